@@ -1,0 +1,1 @@
+"""radswarm services: one asyncio process per service, thin wiring of the mesh to pure logic."""

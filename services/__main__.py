@@ -1,0 +1,7 @@
+"""`python -m services` runs the `radswarm` command line."""
+
+import sys
+
+from services.cli import main
+
+sys.exit(main())

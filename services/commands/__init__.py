@@ -1,0 +1,1 @@
+"""One module per `radswarm` verb; each defines `register(subparsers)`."""

@@ -1,0 +1,1 @@
+"""Navigation sources (MAVLink, SBP), time alignment and geotagged measurements."""

@@ -1,0 +1,1 @@
+"""Ground station: recorder, mission products, dashboard."""

@@ -1,0 +1,1 @@
+"""CLYC gamma-neutron service on a Bridgeport eMorpho: list mode and pulse-shape discrimination."""

@@ -1,0 +1,1 @@
+"""Kromek GR1 CZT spectrometer service: HID driver, emulator, spectrum streaming."""

@@ -1,0 +1,1 @@
+"""Simulation: radiation fields, sensor and vehicle models, autopilot and device emulators."""

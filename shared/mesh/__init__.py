@@ -1,0 +1,1 @@
+"""Zenoh session profiles, the asyncio service runtime and the typed codec."""
