@@ -1,0 +1,422 @@
+"""The radswarm wire schema: one msgspec Struct per stream of the key table (DESIGN §2).
+
+Why msgspec Structs: decoding *is* validation. Every range and length below is declared with
+`msgspec.Meta`, so a receiver that decodes a payload into its type has checked it, and a bad
+payload fails with an error that names the field (`Expected int >= 0 - at $.seq`). Every float
+is bounded, which also rejects NaN and infinities.
+
+Every message is tagged with its schema name (the `schema` field on the wire, from the class
+tag) and carries `version` (the schema's major version: a receiver rejects majors it does not
+know), `t_ns` (acquisition time, integer ns in the fleet timebase: GPS-disciplined UTC) and
+`seq` (per publisher, monotonic, so gaps prove loss). Fields are added with defaults, never
+renamed: unknown fields from newer publishers are ignored, so old receivers keep working.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, ClassVar, Literal
+
+import msgspec
+from msgspec import Meta
+
+from shared.ids import ID_MAX_LENGTH, ID_PATTERN
+
+# --- constrained scalar types: units are in the field names, ranges are physical ----------
+
+Id = Annotated[str, Meta(pattern=ID_PATTERN, max_length=ID_MAX_LENGTH)]
+TimeNs = Annotated[int, Meta(ge=0, le=2**63 - 1, description="integer ns, fleet timebase")]
+Seq = Annotated[int, Meta(ge=0, le=2**63 - 1)]
+NonNegative = Annotated[float, Meta(ge=0.0, le=1e18)]
+Fraction = Annotated[float, Meta(ge=0.0, le=1.0)]
+LatDeg = Annotated[float, Meta(ge=-90.0, le=90.0)]
+LonDeg = Annotated[float, Meta(ge=-180.0, le=180.0)]
+AltM = Annotated[float, Meta(ge=-1000.0, le=100_000.0)]
+LocalM = Annotated[float, Meta(ge=-1e7, le=1e7, description="metres in local ENU")]
+SpeedMps = Annotated[float, Meta(ge=-1000.0, le=1000.0)]
+AngleRad = Annotated[float, Meta(ge=-100.0, le=100.0)]
+Finite = Annotated[float, Meta(ge=-1e18, le=1e18)]
+EnergyKeV = Annotated[float, Meta(ge=0.0, le=100_000.0)]
+Name = Annotated[str, Meta(min_length=1, max_length=64)]
+Text = Annotated[str, Meta(max_length=1024)]
+Channels = Annotated[list[Annotated[int, Meta(ge=0, le=2**32 - 1)]], Meta(max_length=65536)]
+Coefficients = Annotated[list[Finite], Meta(max_length=8)]
+
+SensorKind = Literal["czt", "clyc"]
+FixQuality = Literal["none", "2d", "3d", "dgps", "rtk_float", "rtk_fixed"]
+MissionMode = Literal["seek", "contour", "hold", "abort"]
+AbortAction = Literal["land", "rtl"]
+HealthStatus = Literal["starting", "ok", "degraded", "failed"]
+
+
+class Message(msgspec.Struct, kw_only=True, tag_field="schema", frozen=True):
+    """Common header of every message on the mesh."""
+
+    SCHEMA_VERSION: ClassVar[int] = 1
+
+    version: Annotated[int, Meta(ge=1, le=1000)] = 1
+    t_ns: TimeNs
+    seq: Seq
+
+    def __post_init__(self) -> None:
+        if self.version != self.SCHEMA_VERSION:
+            raise ValueError(
+                f"{type(self).__name__} schema version {self.version} is not supported "
+                f"(this build speaks version {self.SCHEMA_VERSION})"
+            )
+
+
+# --- sensors ---------------------------------------------------------------------------------
+
+
+class SensorInfo(Message, tag="sensor_info", kw_only=True):
+    """What a plugged sensor is: answered by the `sensor/{s}/info` queryable."""
+
+    uas_id: Id
+    sensor_id: Id
+    kind: SensorKind
+    model: Name
+    serial: Name
+    firmware: Annotated[str, Meta(max_length=64)] = ""
+    n_channels: Annotated[int, Meta(ge=1, le=65536)]
+    energy_cal_keV: Coefficients = msgspec.field(default_factory=list)
+    """Polynomial E(ch) = Σ c_k ch^k in keV; empty when uncalibrated."""
+    fwhm_model_keV: Coefficients = msgspec.field(default_factory=list)
+    """Resolution FWHM(E) = √(a + bE + cE²) keV as [a, b, c]; empty when unknown."""
+    gain: Finite = 0.0
+    bias_v: Finite = 0.0
+    lld_channel: Annotated[int, Meta(ge=0, le=65536)] = 0
+    device_path: Text = ""
+    plugged_t_ns: TimeNs = 0
+
+
+class RoiCounts(msgspec.Struct, frozen=True, forbid_unknown_fields=False):
+    """Counts in one region of interest of the energy spectrum during a batch window."""
+
+    name: Name
+    lo_keV: EnergyKeV
+    hi_keV: EnergyKeV
+    counts: Annotated[int, Meta(ge=0)]
+    rate_cps: NonNegative
+
+
+class CountBatch(Message, tag="count_batch", kw_only=True):
+    """Counts of one sensor over one window [t_ns, t_ns + duration_ns): what the swarm follows.
+
+    Rates are live-time corrected (counts / live_time_s); counts are kept as well, because the
+    controller weighs readings by their Poisson variance.
+    """
+
+    uas_id: Id
+    sensor_id: Id
+    duration_ns: Annotated[int, Meta(ge=1, le=3_600_000_000_000)]
+    live_time_s: NonNegative
+    gross_counts: Annotated[int, Meta(ge=0)]
+    gross_rate_cps: NonNegative
+    rois: Annotated[list[RoiCounts], Meta(max_length=64)] = msgspec.field(default_factory=list)
+    gamma_counts: Annotated[int, Meta(ge=0)] = 0
+    gamma_rate_cps: NonNegative = 0.0
+    neutron_counts: Annotated[int, Meta(ge=0)] = 0
+    neutron_rate_cps: NonNegative = 0.0
+    dropped_events: Annotated[int, Meta(ge=0)] = 0
+
+
+class Spectrum(Message, tag="spectrum", kw_only=True):
+    """An accumulated energy spectrum; `t_ns` is the start of the accumulation."""
+
+    uas_id: Id
+    sensor_id: Id
+    real_time_s: NonNegative
+    live_time_s: NonNegative
+    counts: Channels
+    energy_cal_keV: Coefficients = msgspec.field(default_factory=list)
+    fwhm_model_keV: Coefficients = msgspec.field(default_factory=list)
+
+
+class Peak(msgspec.Struct, frozen=True):
+    """A fitted photopeak."""
+
+    energy_keV: EnergyKeV
+    fwhm_keV: NonNegative
+    net_area: Finite
+    net_area_unc: NonNegative
+    significance: Finite
+    channel: NonNegative = 0.0
+
+
+class NuclideId(msgspec.Struct, frozen=True):
+    """A nuclide the identification believes is present, with its evidence."""
+
+    name: Name
+    confidence: Fraction
+    lines_keV: Annotated[list[EnergyKeV], Meta(max_length=64)] = msgspec.field(default_factory=list)
+    category: Annotated[str, Meta(max_length=32)] = ""
+
+
+class PeakReport(Message, tag="peak_report", kw_only=True):
+    """Peaks and nuclides from a sliding window spectrum; `t_ns` is the window start."""
+
+    uas_id: Id
+    sensor_id: Id
+    live_time_s: NonNegative
+    real_time_s: NonNegative
+    peaks: Annotated[list[Peak], Meta(max_length=256)] = msgspec.field(default_factory=list)
+    nuclides: Annotated[list[NuclideId], Meta(max_length=64)] = msgspec.field(default_factory=list)
+
+
+class PsdSummary(Message, tag="psd_summary", kw_only=True):
+    """Neutron/gamma pulse-shape discrimination state of a CLYC sensor."""
+
+    uas_id: Id
+    sensor_id: Id
+    events: Annotated[int, Meta(ge=0)]
+    gammas: Annotated[int, Meta(ge=0)]
+    neutrons: Annotated[int, Meta(ge=0)]
+    fom: NonNegative
+    fom_unc: NonNegative
+    psd_boundary: Finite
+    neutron_fraction: Fraction
+    neutron_peak_keVee: NonNegative = 0.0
+
+
+# --- navigation and fusion -------------------------------------------------------------------
+
+
+class NavFix(Message, tag="nav_fix", kw_only=True):
+    """A position fix: WGS-84 and local ENU about the fleet datum; `t_ns` is the fix epoch."""
+
+    uas_id: Id
+    lat_deg: LatDeg
+    lon_deg: LonDeg
+    alt_m: AltM
+    """Height above the WGS-84 ellipsoid."""
+    east_m: LocalM
+    north_m: LocalM
+    up_m: LocalM
+    fix: FixQuality
+    h_acc_m: NonNegative
+    v_acc_m: NonNegative
+    vel_east_mps: SpeedMps = 0.0
+    vel_north_mps: SpeedMps = 0.0
+    vel_up_mps: SpeedMps = 0.0
+    yaw_rad: AngleRad = 0.0
+    battery_fraction: Annotated[float, Meta(ge=-1.0, le=1.0)] = -1.0
+    """Remaining battery 0..1, or -1 when the autopilot does not say."""
+    battery_v: NonNegative = 0.0
+    mode: Annotated[str, Meta(max_length=32)] = ""
+    armed: bool = False
+    source: Annotated[str, Meta(max_length=16)] = ""
+    clock_offset_ns: Annotated[int, Meta(ge=-(2**62), le=2**62)] = 0
+    """Autopilot/GPS time minus companion clock, as estimated by TIMESYNC/SYSTEM_TIME."""
+    satellites: Annotated[int, Meta(ge=0, le=255)] = 0
+
+
+class FusedMeasurement(Message, tag="fused", kw_only=True):
+    """A count batch geotagged at its mid-time: the unit the swarm and the map are built from.
+
+    `t_ns` is the window mid-time. `seq` numbers the fused stream of one UAS (the history
+    queryable serves seq ranges), `batch_seq` is the source batch's seq on its sensor stream.
+    """
+
+    uas_id: Id
+    sensor_id: Id
+    batch_seq: Seq
+    duration_ns: Annotated[int, Meta(ge=1, le=3_600_000_000_000)]
+    live_time_s: NonNegative
+    gross_counts: Annotated[int, Meta(ge=0)]
+    gross_rate_cps: NonNegative
+    rois: Annotated[list[RoiCounts], Meta(max_length=64)] = msgspec.field(default_factory=list)
+    neutron_counts: Annotated[int, Meta(ge=0)] = 0
+    neutron_rate_cps: NonNegative = 0.0
+    lat_deg: LatDeg
+    lon_deg: LonDeg
+    alt_m: AltM
+    east_m: LocalM
+    north_m: LocalM
+    up_m: LocalM
+    pos_unc_m: NonNegative
+    fix: FixQuality
+    stale: bool = False
+    """No bracketing fixes within the allowed gap: position held, not to be used for control."""
+    flags: Annotated[list[Name], Meta(max_length=16)] = msgspec.field(default_factory=list)
+
+
+# --- health ----------------------------------------------------------------------------------
+
+
+class Health(Message, tag="health", kw_only=True):
+    """Periodic health of one service: what it does, what it drops, whether it keeps up."""
+
+    service: Name
+    uas_id: Annotated[str, Meta(max_length=ID_MAX_LENGTH)] = ""
+    """Empty for ground services."""
+    status: HealthStatus
+    detail: Text = ""
+    uptime_s: NonNegative
+    loop_lag_ms: NonNegative
+    rates_hz: dict[Name, NonNegative] = msgspec.field(default_factory=dict)
+    counters: dict[Name, Annotated[int, Meta(ge=0)]] = msgspec.field(default_factory=dict)
+    """Monotonic counters: messages out/in, drops, decode errors, device errors…"""
+
+
+# --- swarm -----------------------------------------------------------------------------------
+
+
+class Slot(msgspec.Struct, frozen=True):
+    """One member's place in the formation at the command's time."""
+
+    uas_id: Id
+    index: Annotated[int, Meta(ge=0, le=255)]
+    east_m: LocalM
+    north_m: LocalM
+
+
+class SwarmCommand(Message, tag="swarm_cmd", kw_only=True):
+    """The formation command the brain publishes at 10 Hz; agents derive their setpoints.
+
+    An agent follows its slot, advancing it by the spin rate and the centre velocity for the
+    time since `t_ns` (feed-forward between commands); `valid_for_s` bounds that extrapolation.
+    """
+
+    brain_id: Id
+    mission_id: Annotated[str, Meta(max_length=64)] = ""
+    mode: MissionMode
+    center_east_m: LocalM
+    center_north_m: LocalM
+    altitude_m: Annotated[float, Meta(ge=0.0, le=1000.0)]
+    """Height above the datum (local up)."""
+    vel_east_mps: SpeedMps
+    vel_north_mps: SpeedMps
+    heading_rad: AngleRad
+    radius_m: Annotated[float, Meta(ge=0.0, le=1000.0)]
+    spin_phase_rad: AngleRad
+    spin_rate_radps: Annotated[float, Meta(ge=-10.0, le=10.0)]
+    slots: Annotated[list[Slot], Meta(max_length=64)]
+    valid_for_s: Annotated[float, Meta(gt=0.0, le=10.0)] = 1.0
+
+
+class SourceEstimate(msgspec.Struct, frozen=True):
+    """Where the brain believes a source is (local ENU), with a 1-sigma radius."""
+
+    east_m: LocalM
+    north_m: LocalM
+    unc_m: NonNegative
+
+
+class SwarmState(Message, tag="swarm_state", kw_only=True):
+    """The brain's estimate and control state, for operators and the recorder."""
+
+    brain_id: Id
+    mode: MissionMode
+    members: Annotated[list[Id], Meta(max_length=64)]
+    t_avg_cps: NonNegative
+    grad_east_cps_per_m: Finite
+    grad_north_cps_per_m: Finite
+    theta_h_rad: AngleRad
+    heading_rad: AngleRad
+    error_cps: Finite
+    """e_s = T_r − T_m."""
+    r_c: Finite
+    spin_rate_radps: Annotated[float, Meta(ge=-10.0, le=10.0)]
+    estimator: Annotated[str, Meta(max_length=32)] = "circle"
+    curvature_per_m: Finite = 0.0
+    source: SourceEstimate | None = None
+    on_contour: bool = False
+
+
+# --- mission ---------------------------------------------------------------------------------
+
+
+class Geofence(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """An axis-aligned box in local ENU metres; commands and setpoints never leave it."""
+
+    min_east_m: LocalM
+    min_north_m: LocalM
+    max_east_m: LocalM
+    max_north_m: LocalM
+    max_up_m: Annotated[float, Meta(gt=0.0, le=1000.0)] = 120.0
+
+    def __post_init__(self) -> None:
+        if self.min_east_m >= self.max_east_m or self.min_north_m >= self.max_north_m:
+            raise ValueError("geofence min must be below max on both axes")
+
+
+class Mission(Message, tag="mission", kw_only=True):
+    """Mission parameters: what the fleet does, put by the ground and served by a queryable."""
+
+    fleet_id: Id
+    mission_id: Id
+    mode: MissionMode
+    datum_lat_deg: LatDeg
+    datum_lon_deg: LonDeg
+    datum_alt_m: AltM
+    altitude_m: Annotated[float, Meta(gt=0.0, le=1000.0)]
+    contour_cps: NonNegative = 0.0
+    roi: Annotated[str, Meta(max_length=64)] = "gross"
+    """Which rate the swarm follows: 'gross' or the name of an ROI (e.g. 'cs137_662')."""
+    radius_m: Annotated[float, Meta(gt=0.0, le=1000.0)] = 2.0
+    max_speed_mps: Annotated[float, Meta(gt=0.0, le=30.0)] = 2.0
+    max_accel_mps2: Annotated[float, Meta(gt=0.0, le=20.0)] = 2.0
+    spin_min_radps: Annotated[float, Meta(ge=0.0, le=10.0)] = 0.05
+    spin_max_radps: Annotated[float, Meta(ge=0.0, le=10.0)] = 0.3
+    geofence: Geofence
+    start_east_m: LocalM = 0.0
+    start_north_m: LocalM = 0.0
+    on_abort: AbortAction = "land"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.mode == "contour" and self.contour_cps <= 0.0:
+            raise ValueError("a contour mission needs contour_cps > 0")
+        if self.spin_min_radps > self.spin_max_radps:
+            raise ValueError("spin_min_radps must not exceed spin_max_radps")
+
+
+ALL_MESSAGES: tuple[type[Message], ...] = (
+    SensorInfo,
+    CountBatch,
+    Spectrum,
+    PeakReport,
+    PsdSummary,
+    NavFix,
+    FusedMeasurement,
+    Health,
+    SwarmCommand,
+    SwarmState,
+    Mission,
+)
+"""Every message type, in key-table order; `radswarm schema` and the tap decoder use it."""
+
+AnyMessage = (
+    SensorInfo
+    | CountBatch
+    | Spectrum
+    | PeakReport
+    | PsdSummary
+    | NavFix
+    | FusedMeasurement
+    | Health
+    | SwarmCommand
+    | SwarmState
+    | Mission
+)
+
+
+def schema_name(message_type: type[Message]) -> str:
+    """The tag a message type carries on the wire in its `schema` field."""
+    return str(message_type.__struct_config__.tag)
+
+
+def json_schemas() -> dict[str, Any]:
+    """JSON Schema (2020-12) of every message, for users and for tools in other languages."""
+    _, components = msgspec.json.schema_components(ALL_MESSAGES)
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "radswarm wire schema",
+        "description": (
+            "Payloads are MessagePack maps with these fields; 'schema' names the type. "
+            "Times are integer ns (GPS-disciplined UTC); positions in local ENU metres "
+            "about the fleet datum or WGS-84 degrees."
+        ),
+        "oneOf": [{"$ref": f"#/$defs/{t.__name__}"} for t in ALL_MESSAGES],
+        "$defs": components,
+    }
