@@ -208,6 +208,8 @@ class NavFix(Message, tag="nav_fix", kw_only=True):
     clock_offset_ns: Annotated[int, Meta(ge=-(2**62), le=2**62)] = 0
     """Autopilot/GPS time minus companion clock, as estimated by TIMESYNC/SYSTEM_TIME."""
     satellites: Annotated[int, Meta(ge=0, le=255)] = 0
+    clock_offset_unc_ns: Annotated[int, Meta(ge=0, le=2**62)] = 0
+    """1-sigma bound of `clock_offset_ns` (half the best TIMESYNC round trip); 0 = unknown."""
 
 
 class FusedMeasurement(Message, tag="fused", kw_only=True):
