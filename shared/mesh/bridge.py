@@ -1,0 +1,228 @@
+"""Typed publish/subscribe on top of Zenoh, bridged into asyncio.
+
+Zenoh runs callbacks on its own threads (one per subscriber, in order). Each callback decodes
+the payload right there (keeping the event loop free), then hands the message to the loop
+with `call_soon_threadsafe` into a bounded queue. A full queue drops its *oldest* item (fresh
+telemetry matters more than stale) and counts it; a payload that fails to decode is counted
+and logged with its key and reason, and the subscriber goes on.
+
+Publishers use congestion control DROP, so `put()` never blocks the event loop on a stalled
+link (BLOCK froze `put()` for 5 s in DESIGN §2's measurement). Streams that must survive a link
+drop use `zenoh.ext`'s AdvancedPublisher (a cache) and AdvancedSubscriber (recovery).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import logging
+import time
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+from typing import Generic, TypeVar
+
+import zenoh
+import zenoh.ext
+
+from shared.mesh.codec import Codec, DecodeError, encode
+from shared.messages import Message
+
+T = TypeVar("T", bound=Message)
+
+log = logging.getLogger(__name__)
+
+DEFAULT_QUEUE = 1024
+ADVANCED_CACHE_SAMPLES = 2000
+HEARTBEAT_S = 0.5
+_LOG_EVERY_S = 5.0
+
+
+@dataclass(frozen=True, slots=True)
+class Received(Generic[T]):
+    """A decoded sample: the concrete key it arrived on and the message."""
+
+    key: str
+    message: T
+
+
+class TypedPublisher(Generic[T]):
+    """Publishes one message type on one key; numbers the messages with `next_seq()`."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        key: str,
+        message_type: type[T],
+        *,
+        advanced: bool = False,
+        cache_samples: int = ADVANCED_CACHE_SAMPLES,
+        first_seq: int = 0,
+    ) -> None:
+        self.key = key
+        self.message_type = message_type
+        self.sent = 0
+        self._seq = itertools.count(first_seq)
+        if advanced:
+            self._publisher: zenoh.Publisher | zenoh.ext.AdvancedPublisher = (
+                zenoh.ext.declare_advanced_publisher(
+                    session,
+                    key,
+                    congestion_control=zenoh.CongestionControl.DROP,
+                    cache=zenoh.ext.CacheConfig(max_samples=cache_samples),
+                    sample_miss_detection=zenoh.ext.MissDetectionConfig(heartbeat=HEARTBEAT_S),
+                    publisher_detection=True,
+                )
+            )
+        else:
+            self._publisher = session.declare_publisher(
+                key, congestion_control=zenoh.CongestionControl.DROP
+            )
+
+    def next_seq(self) -> int:
+        """The seq for the next message of this publisher (monotonic from `first_seq`)."""
+        return next(self._seq)
+
+    def put(self, message: T) -> None:
+        """Encode and publish; never blocks (congestion control DROP)."""
+        if not isinstance(message, self.message_type):
+            raise TypeError(
+                f"publisher on {self.key} takes {self.message_type.__name__}, "
+                f"got {type(message).__name__}"
+            )
+        self._publisher.put(encode(message))
+        self.sent += 1
+
+    def undeclare(self) -> None:
+        self._publisher.undeclare()
+
+
+class Subscription(Generic[T]):
+    """An async iterator of `Received[T]` from one key expression, with its counters."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        key_expr: str,
+        message_type: type[T],
+        loop: asyncio.AbstractEventLoop,
+        *,
+        maxsize: int = DEFAULT_QUEUE,
+        advanced: bool = False,
+    ) -> None:
+        self.key_expr = key_expr
+        self.received = 0
+        self.dropped = 0
+        self.decode_errors = 0
+        self._codec = Codec(message_type)
+        self._loop = loop
+        self._queue: asyncio.Queue[Received[T]] = asyncio.Queue(maxsize)
+        self._last_error_log = 0.0
+        if advanced:
+            self._subscriber: zenoh.Subscriber | zenoh.ext.AdvancedSubscriber = (
+                zenoh.ext.declare_advanced_subscriber(
+                    session,
+                    key_expr,
+                    self._on_sample,
+                    history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
+                    recovery=zenoh.ext.RecoveryConfig(heartbeat=True),
+                    subscriber_detection=True,
+                )
+            )
+        else:
+            self._subscriber = session.declare_subscriber(key_expr, self._on_sample)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        """Zenoh thread: decode, then hand over to the event loop."""
+        key = str(sample.key_expr)
+        try:
+            message = self._codec.decode(sample.payload.to_bytes())
+        except DecodeError as error:
+            self.decode_errors += 1
+            self._log_decode_error(key, error)
+            return
+        try:
+            self._loop.call_soon_threadsafe(self._enqueue, Received(key, message))
+        except RuntimeError:
+            # The loop is closed: the service is shutting down and nobody will read this.
+            self.dropped += 1
+
+    def _log_decode_error(self, key: str, error: Exception) -> None:
+        now = time.monotonic()
+        if now - self._last_error_log >= _LOG_EVERY_S or self.decode_errors <= 3:
+            self._last_error_log = now
+            log.warning(
+                "undecodable payload",
+                extra={
+                    "fields": {
+                        "key": key,
+                        "reason": str(error),
+                        "decode_errors": self.decode_errors,
+                    }
+                },
+            )
+
+    def _enqueue(self, item: Received[T]) -> None:
+        """Event loop: bounded put that drops the oldest item when full."""
+        if self._queue.full():
+            self._queue.get_nowait()
+            self.dropped += 1
+        self._queue.put_nowait(item)
+        self.received += 1
+
+    def __aiter__(self) -> AsyncIterator[Received[T]]:
+        return self
+
+    async def __anext__(self) -> Received[T]:
+        return await self._queue.get()
+
+    async def get(self, timeout_s: float | None = None) -> Received[T]:
+        """The next message, or `TimeoutError` after `timeout_s`."""
+        return await asyncio.wait_for(self._queue.get(), timeout_s)
+
+    def pending(self) -> int:
+        return self._queue.qsize()
+
+    def undeclare(self) -> None:
+        self._subscriber.undeclare()
+
+
+@dataclass(frozen=True, slots=True)
+class LivelinessChange:
+    """A liveliness token appeared (`alive`) or disappeared."""
+
+    key: str
+    alive: bool
+
+
+class LivelinessWatch:
+    """Async iterator of liveliness changes under a key expression, starting with the
+    tokens already alive (history), so a late joiner sees the current membership."""
+
+    def __init__(
+        self, session: zenoh.Session, key_expr: str, loop: asyncio.AbstractEventLoop
+    ) -> None:
+        self.key_expr = key_expr
+        self._loop = loop
+        self._queue: asyncio.Queue[LivelinessChange] = asyncio.Queue()
+        self._subscriber = session.liveliness().declare_subscriber(
+            key_expr, self._on_sample, history=True
+        )
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        change = LivelinessChange(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+        try:
+            self._loop.call_soon_threadsafe(self._queue.put_nowait, change)
+        except RuntimeError:
+            log.debug("liveliness change after loop closed", extra={"fields": {"key": change.key}})
+
+    def __aiter__(self) -> AsyncIterator[LivelinessChange]:
+        return self
+
+    async def __anext__(self) -> LivelinessChange:
+        return await self._queue.get()
+
+    async def get(self, timeout_s: float | None = None) -> LivelinessChange:
+        return await asyncio.wait_for(self._queue.get(), timeout_s)
+
+    def undeclare(self) -> None:
+        self._subscriber.undeclare()
