@@ -25,6 +25,7 @@ def test_known_ecef_points() -> None:
 def test_inverse_at_poles_and_equator() -> None:
     lat, lon, h = ecef_to_geodetic([[0, 0, WGS84_B_M + 10], [WGS84_A_M, 0, 0]])
     np.testing.assert_allclose(lat, [90, 0], atol=1e-12)
+    assert lon[1] == 0.0
     np.testing.assert_allclose(h, [10, 0], atol=1e-6)
 
 
