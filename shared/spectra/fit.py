@@ -1,0 +1,287 @@
+"""Peak fit: Gaussians on a linear background, multiplets together, all regions at once.
+
+The model of a region is the seed's S_p(i) = Σ_k h_k·exp(−(i − c_k)²/(2(s·σ_k)²)) + B1 +
+B2·(i − i0), with σ_k from the resolution model and one width scale s per region (so a
+multiplet keeps the detector's FWHM(E) shape while a singlet's width is effectively free).
+The fit starts from a closed-form linear least-squares solve for heights and background at
+the search centroids, then takes a few Levenberg–Marquardt steps on all parameters. Every
+region is padded to the same length and the normal equations of all regions are solved in
+one batched call, so the cost is a handful of numpy operations, not one scipy fit per peak.
+
+Weights are Poisson with the variance taken from the current model (Pearson χ²), which does
+not bias areas low the way weighting by the data does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shared.spectra.model import EnergyCalibration
+from shared.spectra.search import Candidates
+
+__all__ = ["FittedPeak", "fit_channels", "fit_peaks"]
+
+_FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
+_SQRT_2PI = np.sqrt(2.0 * np.pi)
+
+
+@dataclass(frozen=True)
+class FittedPeak:
+    """One fitted photopeak."""
+
+    energy_keV: float
+    energy_unc_keV: float
+    fwhm_keV: float
+    net_area: float
+    net_area_unc: float
+    significance: float
+    centroid_ch: float  # channel-index coordinates (centre of channel i is i)
+    fwhm_ch: float
+    height: float
+    background_per_ch: float
+    chi2_per_dof: float
+    multiplet: int  # number of peaks fitted together in its region
+
+    def to_dict(self) -> dict[str, float]:
+        return {
+            "energy_keV": round(self.energy_keV, 3),
+            "energy_unc_keV": round(self.energy_unc_keV, 3),
+            "fwhm_keV": round(self.fwhm_keV, 3),
+            "net_area": round(self.net_area, 2),
+            "net_area_unc": round(self.net_area_unc, 2),
+            "significance": round(self.significance, 2),
+            "multiplet": self.multiplet,
+        }
+
+
+def _group(centroids: np.ndarray, fwhm: np.ndarray, half_fwhm: float, n: int, k_max: int):
+    """Group peaks whose fit windows overlap; returns a list of (lo, hi, member indices)."""
+    order = np.argsort(centroids)
+    groups: list[list[int]] = []
+    lo_edge = centroids - half_fwhm * fwhm
+    hi_edge = centroids + half_fwhm * fwhm
+    for i in order:
+        if groups and lo_edge[i] <= max(hi_edge[j] for j in groups[-1]) and len(groups[-1]) < k_max:
+            groups[-1].append(int(i))
+        else:
+            groups.append([int(i)])
+    out = []
+    for g in groups:
+        lo = int(np.floor(min(lo_edge[j] for j in g)))
+        hi = int(np.ceil(max(hi_edge[j] for j in g))) + 1
+        lo, hi = max(lo, 0), min(hi, n)
+        if hi - lo >= 5:
+            out.append((lo, hi, g))
+    return out
+
+
+def _dedupe(c: np.ndarray, sig: np.ndarray, fwhm: np.ndarray, min_sep: float) -> np.ndarray:
+    """Indices of candidates kept after merging those closer than min_sep·FWHM."""
+    keep: list[int] = []
+    for i in np.argsort(-sig):
+        if all(abs(c[i] - c[j]) >= min_sep * fwhm[j] for j in keep):
+            keep.append(int(i))
+    return np.array(sorted(keep, key=lambda i: c[i]), dtype=int)
+
+
+def fit_channels(
+    counts: np.ndarray,
+    centroid_ch: np.ndarray,
+    fwhm_ch: np.ndarray,
+    significance: np.ndarray | None = None,
+    *,
+    iterations: int = 3,
+    window_fwhm: float = 2.2,
+    k_max: int = 6,
+    width_bounds: tuple[float, float] = (0.5, 2.0),
+    min_separation_fwhm: float = 0.55,
+) -> dict[str, np.ndarray]:
+    """Fit peaks at the given starting centroids (channel-index coordinates).
+
+    Candidates closer than ``min_separation_fwhm``·FWHM are one peak (the more significant,
+    by ``significance``, is kept). Returns parallel arrays: centroid, centroid_unc, fwhm, area, area_unc, height, background
+    (per channel under the peak), chi2 (per dof of its region), multiplet size.
+    """
+    counts = np.asarray(counts, dtype=float)
+    c0 = np.asarray(centroid_ch, dtype=float)
+    f0 = np.asarray(fwhm_ch, dtype=float)
+    if c0.size == 0:
+        return _empty_result()
+    rank = np.ones_like(c0) if significance is None else np.asarray(significance, dtype=float)
+    keep = _dedupe(c0, rank, f0, min_separation_fwhm)
+    c0, f0 = c0[keep], f0[keep]
+    groups = _group(c0, f0, window_fwhm, counts.size, k_max)
+    if not groups:
+        return _empty_result()
+    r = len(groups)
+    k = max(len(g) for _, _, g in groups)
+    length = max(hi - lo for lo, hi, _ in groups)
+    # Padded arrays: x (channel), y (counts), m (mask), peak tables.
+    offs = np.arange(length)
+    los = np.array([lo for lo, _, _ in groups])
+    his = np.array([hi for _, hi, _ in groups])
+    x = los[:, None] + offs[None, :]
+    m = (x < his[:, None]).astype(float)
+    x = np.minimum(x, counts.size - 1).astype(float)
+    y = counts[x.astype(int)] * m
+    pk_mask = np.zeros((r, k))
+    c = np.zeros((r, k))
+    sig = np.ones((r, k))
+    members = np.full((r, k), -1)
+    for gi, (_, _, g) in enumerate(groups):
+        pk_mask[gi, : len(g)] = 1.0
+        c[gi, : len(g)] = c0[g]
+        sig[gi, : len(g)] = f0[g] / _FWHM_PER_SIGMA
+        members[gi, : len(g)] = g
+    x0 = 0.5 * (los + his - 1).astype(float)
+    xr = x - x0[:, None]
+    c_lo = c - sig * _FWHM_PER_SIGMA
+    c_hi = c + sig * _FWHM_PER_SIGMA
+    s = np.ones(r)
+    # 1) Linear solve for B1, B2, h_k at fixed centroids and widths.
+    g = np.exp(-0.5 * ((x[:, :, None] - c[:, None, :]) / sig[:, None, :]) ** 2) * pk_mask[:, None]
+    a = np.concatenate([np.ones((r, length, 1)), xr[:, :, None], g], axis=2)
+    wgt = m / np.maximum(_box3(y), 1.0)
+    params_lin = _solve(a, y, wgt, ridge=1e-9)
+    b1, b2, h = params_lin[:, 0], params_lin[:, 1], np.maximum(params_lin[:, 2:], 0.0) * pk_mask
+    # 2) Levenberg–Marquardt on (B1, B2, s, h_k, c_k). The Jacobian of the last pass also
+    # gives the covariance (one step from convergence, well within its own uncertainty).
+    lo_s, hi_s = width_bounds
+    eye = np.eye(3 + 2 * k)
+    ones = np.ones((r, length, 1))
+    for it in range(iterations + 1):
+        ss = s[:, None] * sig  # (r, k)
+        d = (x[:, :, None] - c[:, None, :]) / ss[:, None, :]
+        g = np.exp(-0.5 * d * d) * pk_mask[:, None]
+        hg = h[:, None, :] * g
+        mu = b1[:, None] + b2[:, None] * xr + hg.sum(axis=2)
+        wgt = m / np.maximum(mu, 1.0)
+        jac = np.concatenate(
+            [
+                ones,
+                xr[:, :, None],
+                (hg * d * d).sum(axis=2, keepdims=True) / s[:, None, None],
+                g,
+                hg * d / ss[:, None, :],
+            ],
+            axis=2,
+        )
+        jw = jac * wgt[:, :, None]
+        jtj = np.matmul(jw.transpose(0, 2, 1), jac)
+        if it == iterations:
+            break
+        jtr = np.matmul(jw.transpose(0, 2, 1), ((y - mu) * m)[:, :, None])
+        diag = np.diagonal(jtj, axis1=1, axis2=2)
+        step = np.linalg.solve(jtj + (1e-3 * diag[:, :, None] + 1e-9) * eye, jtr)[:, :, 0]
+        b1 = b1 + step[:, 0]
+        b2 = b2 + step[:, 1]
+        s = np.clip(s + step[:, 2], lo_s, hi_s)
+        h = np.maximum(h + step[:, 3 : 3 + k], 0.0) * pk_mask
+        c = np.clip(c + step[:, 3 + k :], c_lo, c_hi)
+    p = jac.shape[2]
+    # Unused peak slots have all-zero columns: give them a unit diagonal so the inverse exists.
+    dead = np.concatenate([np.zeros((r, 3)), 1.0 - pk_mask, 1.0 - pk_mask], axis=1)
+    cov = np.linalg.inv(jtj + dead[:, :, None] * np.eye(p))
+    n_par = 3 + 2 * pk_mask.sum(axis=1)
+    dof = np.maximum(m.sum(axis=1) - n_par, 1.0)
+    chi2 = (((y - mu) ** 2) * wgt).sum(axis=1) / dof
+    cov *= np.maximum(chi2, 1.0)[:, None, None]
+    ih = 3 + np.arange(k)
+    ic = 3 + k + np.arange(k)
+    var_h = cov[:, ih, ih]
+    var_s = cov[:, 2, 2][:, None]
+    cov_hs = cov[:, ih, 2]
+    area = _SQRT_2PI * h * ss
+    da_dh = _SQRT_2PI * ss
+    da_ds = _SQRT_2PI * h * sig
+    var_a = da_dh**2 * var_h + da_ds**2 * var_s + 2.0 * da_dh * da_ds * cov_hs
+    bg_at = b1[:, None] + b2[:, None] * (c - x0[:, None])
+    sel = pk_mask > 0
+    mult = np.repeat(pk_mask.sum(axis=1, keepdims=True), k, axis=1)
+    return {
+        "centroid": c[sel],
+        "centroid_unc": np.sqrt(np.maximum(cov[:, ic, ic], 0.0))[sel],
+        "fwhm": (ss * _FWHM_PER_SIGMA)[sel],
+        "area": area[sel],
+        "area_unc": np.sqrt(np.maximum(var_a, 0.0))[sel],
+        "height": h[sel],
+        "background": bg_at[sel],
+        "chi2": np.repeat(chi2[:, None], k, axis=1)[sel],
+        "multiplet": mult[sel].astype(int),
+    }
+
+
+def _box3(y: np.ndarray) -> np.ndarray:
+    """Three-channel running mean along the last axis (a variance estimate for weights)."""
+    p = np.pad(y, ((0, 0), (1, 1)), mode="edge")
+    return (p[:, :-2] + p[:, 1:-1] + p[:, 2:]) / 3.0
+
+
+def _solve(a: np.ndarray, y: np.ndarray, w: np.ndarray, ridge: float) -> np.ndarray:
+    """Batched weighted linear least squares a·p ≈ y."""
+    aw = a * w[:, :, None]
+    ata = np.einsum("rlp,rlq->rpq", aw, a)
+    aty = np.einsum("rlp,rl->rp", aw, y)
+    scale = np.maximum(np.einsum("rpp->rp", ata), 1e-12)
+    ata = ata + ridge * scale[:, :, None] * np.eye(a.shape[2]) + 1e-12 * np.eye(a.shape[2])
+    return np.linalg.solve(ata, aty[:, :, None])[:, :, 0]
+
+
+def _empty_result() -> dict[str, np.ndarray]:
+    e = np.empty(0)
+    keys = ("centroid", "centroid_unc", "fwhm", "area", "area_unc", "height", "background", "chi2")
+    out = {key: e for key in keys}
+    out["multiplet"] = np.empty(0, dtype=int)
+    return out
+
+
+def fit_peaks(
+    counts: np.ndarray,
+    candidates: Candidates,
+    calibration: EnergyCalibration,
+    *,
+    min_significance: float = 3.0,
+    free_width: bool = True,
+) -> list[FittedPeak]:
+    """Fit the search candidates and return the peaks that survive, sorted by energy.
+
+    ``free_width`` lets each region's width scale float in 0.5–2× the expected FWHM;
+    otherwise it is held within ±10 % (useful when the resolution is well known and the
+    statistics are poor).
+    """
+    bounds = (0.5, 2.0) if free_width else (0.9, 1.1)
+    res = fit_channels(
+        counts,
+        candidates.centroid_ch,
+        candidates.fwhm_ch,
+        candidates.significance,
+        width_bounds=bounds,
+    )
+    cen = res["centroid"]
+    area, unc = res["area"], res["area_unc"]
+    good = (cen >= 0.0) & (cen < counts.size) & (area > 0.0) & (unc > 0.0)
+    good &= area >= min_significance * np.where(unc > 0.0, unc, np.inf)
+    x = cen[good] + 0.5
+    energy = calibration.energy(x)
+    slope = calibration.slope(x)
+    out = [
+        FittedPeak(
+            energy_keV=float(energy[j]),
+            energy_unc_keV=float(res["centroid_unc"][i] * slope[j]),
+            fwhm_keV=float(res["fwhm"][i] * slope[j]),
+            net_area=float(area[i]),
+            net_area_unc=float(unc[i]),
+            significance=float(area[i] / unc[i]),
+            centroid_ch=float(cen[i]),
+            fwhm_ch=float(res["fwhm"][i]),
+            height=float(res["height"][i]),
+            background_per_ch=float(res["background"][i]),
+            chi2_per_dof=float(res["chi2"][i]),
+            multiplet=int(res["multiplet"][i]),
+        )
+        for j, i in enumerate(np.flatnonzero(good))
+    ]
+    out.sort(key=lambda p: p.energy_keV)
+    return out

@@ -1,0 +1,167 @@
+"""The spectrum model: counts per channel, times, energy calibration and resolution.
+
+Everything here is plain data plus small pure functions. Channel coordinates follow the
+N42/SpecUtils convention: channel ``i`` spans ``[i, i + 1)`` and the calibration polynomial
+maps that edge coordinate to keV, so the energy of the centre of channel ``i`` is
+``E(i + 0.5)``. Keeping one convention avoids the classic half-channel offset between files.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+__all__ = ["EnergyCalibration", "ResolutionModel", "Spectrum"]
+
+
+@dataclass(frozen=True)
+class EnergyCalibration:
+    """Polynomial energy calibration E(x) = Σ c_k x^k (keV), x in channel-edge coordinates."""
+
+    coeffs: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        coeffs = tuple(float(c) for c in self.coeffs)
+        if not 1 <= len(coeffs) <= 6:
+            raise ValueError(f"energy calibration needs 1..6 coefficients, got {len(coeffs)}")
+        if not all(math.isfinite(c) for c in coeffs):
+            raise ValueError(f"energy calibration coefficients must be finite: {coeffs}")
+        if len(coeffs) < 2 or coeffs[1] <= 0.0:
+            raise ValueError(f"energy calibration needs a positive linear gain: {coeffs}")
+        object.__setattr__(self, "coeffs", coeffs)
+
+    @classmethod
+    def linear(cls, gain_keV_per_ch: float, offset_keV: float = 0.0) -> EnergyCalibration:
+        """E = offset + gain·x."""
+        return cls((offset_keV, gain_keV_per_ch))
+
+    def energy(self, x: np.ndarray | float) -> np.ndarray:
+        """Energy (keV) at channel-edge coordinate ``x``."""
+        return np.polynomial.polynomial.polyval(np.asarray(x, dtype=float), self.coeffs)
+
+    def slope(self, x: np.ndarray | float) -> np.ndarray:
+        """dE/dx (keV per channel) at ``x``."""
+        deriv = np.polynomial.polynomial.polyder(self.coeffs)
+        return np.polynomial.polynomial.polyval(np.asarray(x, dtype=float), deriv)
+
+    def centers_keV(self, n_channels: int) -> np.ndarray:
+        """Energy of each channel centre."""
+        return self.energy(np.arange(n_channels) + 0.5)
+
+    def edges_keV(self, n_channels: int) -> np.ndarray:
+        """Energy of the n + 1 channel edges."""
+        return self.energy(np.arange(n_channels + 1, dtype=float))
+
+    def channel(self, energy_keV: np.ndarray | float, n_channels: int) -> np.ndarray:
+        """Inverse: fractional channel-edge coordinate of ``energy_keV``.
+
+        Uses interpolation on the edges (the polynomial is monotonic over the spectrum for any
+        sane calibration), which is exact for linear and accurate to far below a channel for
+        the small quadratic terms real detectors have.
+        """
+        edges = self.edges_keV(n_channels)
+        return np.interp(energy_keV, edges, np.arange(n_channels + 1, dtype=float))
+
+    def corrected(self, gain: float, offset_keV: float = 0.0) -> EnergyCalibration:
+        """Calibration after a drift correction E' = gain·E + offset."""
+        coeffs = [gain * c for c in self.coeffs]
+        coeffs[0] += offset_keV
+        return EnergyCalibration(tuple(coeffs))
+
+    def is_monotonic(self, n_channels: int) -> bool:
+        """True when energy strictly increases across all channel edges."""
+        return bool(np.all(np.diff(self.edges_keV(n_channels)) > 0))
+
+
+@dataclass(frozen=True)
+class ResolutionModel:
+    """FWHM(E) = √(a + b·E + c·E²) keV; the usual noise + statistics + drift form."""
+
+    a_keV2: float
+    b_keV: float
+    c: float = 0.0
+
+    def __post_init__(self) -> None:
+        vals = (self.a_keV2, self.b_keV, self.c)
+        if not all(math.isfinite(v) for v in vals):
+            raise ValueError(f"resolution coefficients must be finite: {vals}")
+        if self.fwhm_keV(662.0) <= 0.0:
+            raise ValueError(f"resolution model gives no positive FWHM at 662 keV: {vals}")
+
+    def fwhm_keV(self, energy_keV: np.ndarray | float) -> np.ndarray:
+        """FWHM in keV at ``energy_keV`` (floored at a tiny positive value)."""
+        e = np.asarray(energy_keV, dtype=float)
+        var = self.a_keV2 + self.b_keV * e + self.c * e * e
+        return np.sqrt(np.maximum(var, 1e-6))
+
+    def scaled_to(self, fwhm_662_keV: float) -> ResolutionModel:
+        """Same shape, scaled so that FWHM(662 keV) equals ``fwhm_662_keV``."""
+        if not (math.isfinite(fwhm_662_keV) and fwhm_662_keV > 0.0):
+            raise ValueError(f"FWHM at 662 keV must be positive, got {fwhm_662_keV}")
+        k = (fwhm_662_keV / float(self.fwhm_keV(662.0))) ** 2
+        return ResolutionModel(self.a_keV2 * k, self.b_keV * k, self.c * k)
+
+    @classmethod
+    def from_points(
+        cls, energies_keV: Sequence[float], fwhms_keV: Sequence[float]
+    ) -> ResolutionModel:
+        """Model through one point (statistics-dominated, b only) or two (a + b·E)."""
+        e = np.asarray(energies_keV, dtype=float)
+        f = np.asarray(fwhms_keV, dtype=float)
+        if e.size == 1:
+            return cls(0.0, float(f[0] ** 2 / e[0]))
+        if e.size == 2:
+            b = (f[1] ** 2 - f[0] ** 2) / (e[1] - e[0])
+            return cls(float(f[0] ** 2 - b * e[0]), float(b))
+        raise ValueError("from_points takes one or two points; use fit for more")
+
+
+@dataclass
+class Spectrum:
+    """One gamma spectrum: counts per channel and how it was taken.
+
+    ``calibration`` or ``resolution`` may be None when the source did not say; the analysis
+    then estimates what it needs and says so. ``detector_kind`` is a hint from the file
+    (e.g. "HPGe", "CsI") used to pick a preset when the caller gives none.
+    """
+
+    counts: np.ndarray
+    live_time_s: float
+    real_time_s: float
+    start_t_ns: int | None = None
+    calibration: EnergyCalibration | None = None
+    resolution: ResolutionModel | None = None
+    detector_kind: str | None = None
+    title: str = ""
+    meta: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        counts = np.asarray(self.counts, dtype=float)
+        if counts.ndim != 1 or counts.size < 16:
+            raise ValueError(f"counts must be 1-D with at least 16 channels, got {counts.shape}")
+        if not np.all(np.isfinite(counts)) or np.any(counts < 0):
+            raise ValueError("counts must be finite and non-negative")
+        if not (math.isfinite(self.live_time_s) and self.live_time_s >= 0.0):
+            raise ValueError(f"live time must be finite and >= 0, got {self.live_time_s}")
+        if not (math.isfinite(self.real_time_s) and self.real_time_s >= 0.0):
+            raise ValueError(f"real time must be finite and >= 0, got {self.real_time_s}")
+        self.counts = counts
+
+    @property
+    def n_channels(self) -> int:
+        return int(self.counts.size)
+
+    def energies_keV(self) -> np.ndarray:
+        """Channel-centre energies; requires a calibration."""
+        if self.calibration is None:
+            raise ValueError("spectrum has no energy calibration")
+        return self.calibration.centers_keV(self.n_channels)
+
+    def with_calibration(self, calibration: EnergyCalibration) -> Spectrum:
+        return replace(self, calibration=calibration)
+
+    def with_resolution(self, resolution: ResolutionModel | None) -> Spectrum:
+        return replace(self, resolution=resolution)

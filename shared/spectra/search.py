@@ -1,0 +1,176 @@
+"""Peak search by Mariscotti's generalized second difference (NIM 50 (1967) 309).
+
+The second difference S = N[i+1] − 2N[i] + N[i−1], smoothed z times with a w-channel box,
+is the convolution of the counts with a kernel C(z, w) whose coefficients sum to zero, so a
+linear background vanishes and a peak leaves a negative lobe flanked by two positive ones.
+Its standard deviation is F = √(Σ C² N). A peak is where S < −f·F at a local minimum of S
+and the lobe has the shape a Gaussian gives; the shape tests reject Compton edges and the
+low-level-discriminator edge (one-sided lobes) and backscatter bumps (lobes much wider
+than the resolution allows).
+
+The box width follows the resolution (w ≈ 0.6·FWHM, odd). Instead of becquerel's N×N
+kernel matrix we keep w piecewise constant over bands of channels and convolve each band
+with its own small kernel: O(N·len(C)) time and O(N) memory.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+__all__ = ["Candidates", "mariscotti", "search_channels"]
+
+_FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
+# Allowed odd box widths: roughly geometric so a 4096-channel spectrum has few bands.
+_WIDTHS = np.array([1, 3, 5, 7, 9, 11, 13, 15, 17, 21, 25, 29, 33, 39, 45, 51, 59, 67, 77, 87])
+_WIDTHS = np.concatenate([_WIDTHS, (_WIDTHS[-1] * 1.15 ** np.arange(1, 30)).astype(int) | 1])
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Peaks found by the search, as parallel arrays (one entry per peak)."""
+
+    index: np.ndarray  # channel index of the S minimum
+    centroid_ch: np.ndarray  # refined centroid, channel-index coordinates
+    significance: np.ndarray  # −S/F at the minimum
+    fwhm_ch: np.ndarray  # FWHM (channels) the search assumed there
+
+    def __len__(self) -> int:
+        return int(self.index.size)
+
+
+@lru_cache(maxsize=256)
+def _kernel(z: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """C(z, w) = [1, −2, 1] * box_w^{*z} and its square (read-only, cached)."""
+    k = np.array([1.0, -2.0, 1.0])
+    box = np.ones(w)
+    for _ in range(z):
+        k = np.convolve(k, box)
+    k2 = k * k
+    k.setflags(write=False)
+    k2.setflags(write=False)
+    return k, k2
+
+
+def mariscotti(
+    counts: np.ndarray, fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Smoothed second difference S, its standard deviation F and the box width per channel.
+
+    ``fwhm_ch`` is the expected FWHM in channels at every channel.
+    """
+    n = counts.size
+    want = np.maximum(w_factor * fwhm_ch, 1.0)
+    w_idx = np.clip(np.searchsorted(_WIDTHS, want), 0, _WIDTHS.size - 1)
+    # Round to the nearer allowed width, not always up.
+    lower = np.maximum(w_idx - 1, 0)
+    pick_lower = (want - _WIDTHS[lower]) < (_WIDTHS[w_idx] - want)
+    w_idx = np.where(pick_lower, lower, w_idx)
+    widths = _WIDTHS[w_idx]
+    breaks = np.flatnonzero(np.diff(w_idx)) + 1
+    starts = np.concatenate(([0], breaks))
+    stops = np.concatenate((breaks, [n]))
+    half_max = (3 + z * (int(widths.max()) - 1)) // 2
+    padded = np.pad(counts, half_max, mode="edge")
+    s = np.empty(n)
+    var = np.empty(n)
+    for lo, hi in zip(starts, stops, strict=True):
+        k, k2 = _kernel(z, int(widths[lo]))
+        h = (k.size - 1) // 2
+        seg = padded[lo + half_max - h : hi + half_max + h]
+        s[lo:hi] = np.convolve(seg, k, mode="valid")
+        var[lo:hi] = np.convolve(seg, k2, mode="valid")
+    return s, np.sqrt(np.maximum(var, 1e-12)), widths
+
+
+def _first_live_channel(counts: np.ndarray) -> int:
+    """First channel of the first run of three non-empty channels (the LLD cut-off)."""
+    nz = counts > 0
+    run = nz[:-2] & nz[1:-1] & nz[2:]
+    hits = np.flatnonzero(run)
+    return int(hits[0]) if hits.size else 0
+
+
+def search_channels(
+    counts: np.ndarray,
+    fwhm_ch: np.ndarray,
+    *,
+    threshold: float = 3.0,
+    z: int = 5,
+    w_factor: float = 0.6,
+    min_channel: int = 0,
+    lobe_width_max: float = 2.2,
+    side_lobe_min: float = 0.15,
+    side_lobe_max: float = 0.65,
+) -> Candidates:
+    """Find peaks in ``counts`` given the FWHM in channels at every channel.
+
+    ``threshold`` is f in S < −f·F. ``side_lobe_min`` is the smallest side lobe, as a fraction
+    of |S_min| (a Gaussian gives ~0.3–0.45 on both sides, an edge ~0 on one side), after
+    allowing one standard deviation of noise; ``side_lobe_max`` is the largest (an edge is
+    antisymmetric, so its one side lobe is as deep as its negative lobe, while a Gaussian's
+    are 0.46 of it). ``lobe_width_max`` bounds the negative lobe width
+    in units of the width a single Gaussian of the expected FWHM gives.
+    """
+    counts = np.asarray(counts, dtype=float)
+    fwhm_ch = np.broadcast_to(np.asarray(fwhm_ch, dtype=float), counts.shape)
+    n = counts.size
+    s, f, widths = mariscotti(counts, fwhm_ch, z, w_factor)
+    neg = s < 0.0
+    # Local minima of S that pass the significance threshold.
+    interior = np.zeros(n, dtype=bool)
+    interior[1:-1] = (s[1:-1] <= s[:-2]) & (s[1:-1] < s[2:])
+    cand = np.flatnonzero(interior & (s < -threshold * f))
+    if cand.size == 0:
+        return _empty()
+    # Negative-lobe bounds for each candidate: the nearest sign changes.
+    edges = np.flatnonzero(np.diff(neg.astype(np.int8)) != 0) + 1  # first index of a run
+    run_starts = np.concatenate(([0], edges))
+    run_idx = np.searchsorted(run_starts, cand, side="right") - 1
+    lobe_lo = run_starts[run_idx]
+    lobe_hi = np.concatenate((edges, [n]))[run_idx]  # exclusive
+    lobe_w = (lobe_hi - lobe_lo).astype(float)
+    sigma = fwhm_ch[cand] / _FWHM_PER_SIGMA
+    w = widths[cand].astype(float)
+    expected_w = 2.0 * np.sqrt(sigma**2 + z * (w**2 - 1.0) / 12.0 + 1.0 / 6.0)
+    ok = lobe_w <= lobe_width_max * expected_w + 2.0
+    # Side lobes: the largest S within one expected lobe width outside the negative lobe.
+    span = np.maximum(np.ceil(expected_w).astype(int), 2)
+    cs_left = _window_max(s, lobe_lo - span, lobe_lo)
+    cs_right = _window_max(s, lobe_hi, lobe_hi + span)
+    depth = -s[cand]
+    noise = f[cand]
+    ok &= np.minimum(cs_left, cs_right) >= side_lobe_min * depth - noise
+    ok &= np.maximum(cs_left, cs_right) <= side_lobe_max * depth + noise
+    # The LLD edge: nothing within three FWHM of the first live channel.
+    first = max(_first_live_channel(counts), min_channel)
+    ok &= cand >= first + 3.0 * fwhm_ch[np.minimum(first, n - 1)]
+    ok &= (cand > 2) & (cand < n - 3)
+    cand = cand[ok]
+    if cand.size == 0:
+        return _empty()
+    # Parabolic refinement of the minimum.
+    sm, s0, sp = s[cand - 1], s[cand], s[cand + 1]
+    denom = sm - 2.0 * s0 + sp
+    delta = np.where(denom > 0, 0.5 * (sm - sp) / np.where(denom > 0, denom, 1.0), 0.0)
+    centroid = cand + np.clip(delta, -0.5, 0.5)
+    return Candidates(cand, centroid, -s[cand] / f[cand], fwhm_ch[cand].copy())
+
+
+def _window_max(s: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """max(s[lo:hi]) per row, clipped to the array (−inf where the window is empty)."""
+    n = s.size
+    lo = np.clip(lo, 0, n)
+    hi = np.clip(hi, 0, n)
+    out = np.full(lo.size, -np.inf)
+    for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
+        if b > a:
+            out[i] = s[a:b].max()
+    return out
+
+
+def _empty() -> Candidates:
+    e = np.empty(0)
+    return Candidates(np.empty(0, dtype=int), e, e, e)

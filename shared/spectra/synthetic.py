@@ -1,0 +1,96 @@
+"""Synthetic gamma spectra with known truth, for tests and benchmarks.
+
+A pure helper (the caller passes the random generator): photopeaks with the detector
+resolution, each with a Compton continuum ending in a resolution-smeared edge and a broad
+backscatter bump, an exponential background, an LLD cut-off and Poisson noise. It is the
+shape a peak search must cope with, not a transport simulation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import erf, erfc
+
+from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
+
+__all__ = ["Line", "compton_edge_keV", "backscatter_keV", "synthesize"]
+
+_ME_KEV = 510.999
+_FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
+
+
+@dataclass(frozen=True)
+class Line:
+    """A photopeak: energy and expected net area (counts)."""
+
+    energy_keV: float
+    area: float
+
+
+def compton_edge_keV(energy_keV: float) -> float:
+    """Maximum energy deposited by one Compton scatter."""
+    return energy_keV * (1.0 - 1.0 / (1.0 + 2.0 * energy_keV / _ME_KEV))
+
+
+def backscatter_keV(energy_keV: float) -> float:
+    """Energy of a photon scattered through 180° (the backscatter peak)."""
+    return energy_keV / (1.0 + 2.0 * energy_keV / _ME_KEV)
+
+
+def expected_counts(
+    n_channels: int,
+    calibration: EnergyCalibration,
+    resolution: ResolutionModel,
+    lines: Sequence[Line],
+    *,
+    compton_to_peak: float = 3.0,
+    backscatter_fraction: float = 0.15,
+    background_per_keV: float = 50.0,
+    background_scale_keV: float = 300.0,
+    lld_keV: float = 25.0,
+) -> np.ndarray:
+    """Expected counts per channel (no noise)."""
+    edges = calibration.edges_keV(n_channels)
+    centers = 0.5 * (edges[:-1] + edges[1:])
+    width = np.diff(edges)
+    mu = background_per_keV * np.exp(-centers / background_scale_keV) * width
+    for line in lines:
+        sigma = float(resolution.fwhm_keV(line.energy_keV)) / _FWHM_PER_SIGMA
+        cdf = 0.5 * (1.0 + erf((edges - line.energy_keV) / (np.sqrt(2.0) * sigma)))
+        mu += line.area * np.diff(cdf)
+        ec = compton_edge_keV(line.energy_keV)
+        sc = float(resolution.fwhm_keV(ec)) / _FWHM_PER_SIGMA
+        level = compton_to_peak * line.area / ec  # counts per keV on the continuum
+        mu += level * 0.5 * erfc((centers - ec) / (np.sqrt(2.0) * sc)) * width
+        eb = backscatter_keV(line.energy_keV)
+        sb = 3.0 * float(resolution.fwhm_keV(eb)) / _FWHM_PER_SIGMA + 8.0
+        mu += (
+            backscatter_fraction
+            * line.area
+            * np.exp(-0.5 * ((centers - eb) / sb) ** 2)
+            / (np.sqrt(2.0 * np.pi) * sb)
+            * width
+        )
+    lld = 0.5 * (1.0 + erf((centers - lld_keV) / 2.0))
+    return mu * lld
+
+
+def synthesize(
+    rng: np.random.Generator,
+    lines: Sequence[Line],
+    *,
+    n_channels: int = 4096,
+    calibration: EnergyCalibration | None = None,
+    resolution: ResolutionModel | None = None,
+    live_time_s: float = 300.0,
+    **shape: float,
+) -> Spectrum:
+    """A Poisson-noisy spectrum of ``lines`` (defaults: 4096 ch, 0.75 keV/ch, CZT 1.9 %)."""
+    cal = calibration or EnergyCalibration.linear(0.75)
+    res = resolution or ResolutionModel.from_points((59.5, 661.7), (3.2, 12.57))
+    mu = expected_counts(n_channels, cal, res, lines, **shape)
+    counts = rng.poisson(mu).astype(float)
+    return Spectrum(counts, live_time_s, live_time_s * 1.01, 0, cal, res, "CZT", "synthetic")
