@@ -1,0 +1,138 @@
+"""Writing a run's outputs: track.csv, metrics.json and plot.png (matplotlib, Agg backend)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from services.sim.field import Field
+from services.sim.metrics import contour_lines, contour_metrics, evaluation_grid, path_lengths_m
+from services.sim.runner import SimResult
+from services.sim.scenario import Scenario
+
+
+def write_track(path: Path, result: SimResult) -> None:
+    """`t_s,center_x_m,center_y_m,uas0_x_m,uas0_y_m,...`: one row per step, true positions."""
+    header = ["t_s", "center_x_m", "center_y_m"]
+    for u in result.ids:
+        header += [f"{u}_x_m", f"{u}_y_m"]
+    n = result.members_m.shape[1]
+    table = np.column_stack(
+        [result.t_s, result.centers_m, result.members_m.reshape(len(result.t_s), 2 * n)]
+    )
+    np.savetxt(path, table, delimiter=",", header=",".join(header), comments="", fmt="%.4f")
+
+
+def compute_metrics(scenario: Scenario, field: Field, result: SimResult) -> dict[str, Any]:
+    """Everything metrics.json holds; contour metrics for contour missions, source error for seek."""
+    centers = result.centers_m
+    lengths = path_lengths_m(result.members_m)
+    last = result.decisions[-1] if result.decisions else None
+    out: dict[str, Any] = {
+        "mode": scenario.mission.mode,
+        "n_uas": scenario.swarm.n_uas,
+        "duration_s": scenario.duration_s,
+        "path_length_m_mean": float(np.mean(lengths)),
+        "path_length_m": [float(v) for v in lengths],
+        "final_center_m": [float(v) for v in centers[-1]],
+        "sim_wall_s": result.wall_s,
+        "realtime_factor": scenario.duration_s / result.wall_s if result.wall_s > 0 else None,
+        "time_to_contour_s": None,
+        "contour_rmse_m": None,
+        "contour_rel_rmse": None,
+        "source_error_m": None,
+        "source_estimate_m": None,
+        "source_estimate_error_m": None,
+    }
+    if scenario.mission.mode == "contour" and scenario.mission.contour_cps is not None:
+        out["contour_cps"] = scenario.mission.contour_cps
+        out.update(contour_metrics(field, result.t_s, centers, scenario.mission.contour_cps))
+    sources = field.source_positions(float(result.t_s[-1]))
+    if scenario.mission.mode == "seek" and sources.size:
+        d = np.hypot(*(sources - centers[-1]).T)
+        out["source_error_m"] = float(d.min())
+        if last is not None and last.source_east_m is not None and last.source_north_m is not None:
+            est = np.array([last.source_east_m, last.source_north_m])
+            out["source_estimate_m"] = [float(v) for v in est]
+            out["source_estimate_error_m"] = float(np.hypot(*(sources - est).T).min())
+    return out
+
+
+def write_metrics(path: Path, metrics: dict[str, Any]) -> None:
+    clean = {
+        k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+        for k, v in metrics.items()
+    }
+    path.write_text(json.dumps(clean, indent=2) + "\n", encoding="utf-8")
+
+
+def write_plot(path: Path, scenario: Scenario, field: Field, result: SimResult, title: str) -> None:
+    """The field (log colour), the true contour, the centre's path and the members' paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+    from matplotlib.patches import Rectangle
+
+    centers = result.centers_m
+    x, y = evaluation_grid(centers, field, 10.0, 300)
+    gx, gy = np.meshgrid(x, y)
+    t_end = float(result.t_s[-1])
+    z = field.rate_cps(gx, gy, t_end)
+    fig, ax = plt.subplots(figsize=(7, 6), dpi=100)
+    positive = z[z > 0]
+    vmin = max(float(positive.min()) if positive.size else 1e-3, 1e-3)
+    mesh = ax.pcolormesh(
+        x,
+        y,
+        np.maximum(z, vmin),
+        norm=LogNorm(vmin=vmin, vmax=max(float(z.max()), vmin * 10)),
+        cmap="viridis",
+        shading="auto",
+        rasterized=True,
+    )
+    fig.colorbar(mesh, ax=ax, label="rate (cps)")
+    level = scenario.mission.contour_cps
+    if level is not None:
+        if not field.static:
+            z0 = field.rate_cps(gx, gy, 0.0)
+            for line in contour_lines(x, y, z0, level):
+                ax.plot(line[:, 0], line[:, 1], "w:", lw=1.2)
+        for k, line in enumerate(contour_lines(x, y, z, level)):
+            ax.plot(line[:, 0], line[:, 1], "w--", lw=1.5, label="true contour" if k == 0 else None)
+    for k in range(result.members_m.shape[1]):
+        m = result.members_m[:, k]
+        ax.plot(m[:, 0], m[:, 1], lw=0.5, alpha=0.7, label=result.ids[k])
+    ax.plot(centers[:, 0], centers[:, 1], "r-", lw=2, label="centre")
+    ax.plot(centers[0, 0], centers[0, 1], "ro", ms=5)
+    for box in field.obstacles:
+        ax.add_patch(
+            Rectangle(
+                box.min_m,
+                box.max_m[0] - box.min_m[0],
+                box.max_m[1] - box.min_m[1],
+                fill=False,
+                ec="k",
+                lw=1.5,
+                hatch="//",
+            )
+        )
+    for s in field.sources:
+        p0, p1 = s.position_m, s.position_at(t_end)
+        ax.plot([p0[0], p1[0]], [p0[1], p1[1]], "m-", lw=1)
+        ax.plot(p1[0], p1[1], "m*", ms=12)
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.set_aspect("equal")
+    ax.set_xlim(x[0], x[-1])
+    ax.set_ylim(y[0], y[-1])
+    ax.set_title(title, fontsize=9)
+    ax.legend(loc="upper right", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -1,0 +1,172 @@
+"""Scenario files for `radswarm sim run`: TOML decoded strictly into msgspec Structs.
+
+Why Structs with `forbid_unknown_fields`: a misspelt key (`contour_cp = 500`) must fail loudly
+with the key and the file named, not silently fall back to a default. Each top-level section is
+one field of `Scenario`, so adding a section later (`[neutron]`, `[[plug_events]]`) is adding
+one field with a default. The format is documented in docs/swarm.md.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import msgspec
+from msgspec import Meta
+
+from services.sim.field import BoxObstacle, Field, FieldError, GridField, PointSource
+from services.swarm_ctrl.config import ControllerConfig, Direction, Estimator
+from services.swarm_ctrl.types import Mode
+
+Positive = Annotated[float, Meta(gt=0.0, le=1e12)]
+NonNegative = Annotated[float, Meta(ge=0.0, le=1e12)]
+Coord = Annotated[float, Meta(ge=-1e6, le=1e6)]
+Point = tuple[Coord, Coord]
+Speed = Annotated[float, Meta(ge=-100.0, le=100.0)]
+
+
+class ScenarioError(ValueError):
+    """A scenario file is unreadable or invalid; the message names the file and the key."""
+
+
+class _Section(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, frozen=True):
+    """Base of every section: strict keys, keyword construction."""
+
+
+class SourceSpec(_Section):
+    position_m: Point
+    strength_cps_at_1m: Positive
+    velocity_mps: tuple[Speed, Speed] = (0.0, 0.0)
+
+
+class ObstacleSpec(_Section):
+    min_m: Point
+    max_m: Point
+    mu_per_m: NonNegative
+
+    def __post_init__(self) -> None:
+        if not (self.min_m[0] < self.max_m[0] and self.min_m[1] < self.max_m[1]):
+            raise ValueError(f"obstacle min_m {self.min_m} must be below max_m {self.max_m}")
+
+
+class FieldSpec(_Section):
+    background_cps: NonNegative = 0.0
+    air_mu_per_m: NonNegative = 0.0093
+    grid: str | None = None
+    sources: list[SourceSpec] = []
+    obstacles: list[ObstacleSpec] = []
+
+
+class SwarmSpec(_Section):
+    n_uas: Annotated[int, Meta(ge=1, le=64)]
+    radius_m: Positive
+    start_center_m: Point
+    max_speed_mps: Positive = 2.0
+    max_accel_mps2: Positive = 2.0  # vehicle limit in the double integrator
+    estimator: Estimator = "lsq"
+    spin_min_radps: NonNegative = 0.05
+    spin_max_radps: NonNegative = 0.3
+    spin_direction: Direction = 1
+    geofence_min_m: Point | None = None
+    geofence_max_m: Point | None = None
+    control_rate_hz: Annotated[float, Meta(gt=0.0, le=1000.0)] = 10.0
+    lose_uas_at_s: NonNegative | None = None  # drop the last member at this time (robustness)
+
+
+class MissionSpec(_Section):
+    mode: Mode
+    contour_cps: Positive | None = None
+    spin_rate_radps: Annotated[float, Meta(ge=-10.0, le=10.0)] | None = None
+    contour_direction: Direction = 1
+
+    def __post_init__(self) -> None:
+        if self.mode == "contour" and self.contour_cps is None:
+            raise ValueError("mission mode 'contour' requires contour_cps")
+
+
+class SensorSpec(_Section):
+    model: Literal["poisson", "radius_jitter"] = "poisson"
+    window_s: Positive = 0.5
+    jitter_m: NonNegative = 2.5
+
+
+class Scenario(_Section):
+    duration_s: Positive
+    field: FieldSpec
+    swarm: SwarmSpec
+    mission: MissionSpec
+    seed: Annotated[int, Meta(ge=0)] = 0
+    dt_s: Annotated[float, Meta(gt=0.0, le=1.0)] = 0.05
+    sensor: SensorSpec = SensorSpec()
+    controller: dict[str, Any] = {}  # any further ControllerConfig key (tuning, experiments)
+
+
+def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
+    """Read and validate a scenario; returns it with the directory relative paths start from."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read scenario: {exc.strerror or exc}") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
+    scenario = parse_scenario(data, where=str(path))
+    controller_config(scenario, where=str(path))  # validate the [controller] keys now
+    return scenario, path.parent
+
+
+def parse_scenario(data: dict[str, Any], where: str = "scenario") -> Scenario:
+    """Validate a decoded TOML table; errors name `where` and the key path."""
+    try:
+        return msgspec.convert(data, Scenario)
+    except msgspec.ValidationError as exc:
+        raise ScenarioError(f"{where}: {exc}") from exc
+
+
+def build_field(scenario: Scenario, base_dir: Path) -> Field:
+    """The field of a scenario; a grid path is relative to the scenario file."""
+    spec = scenario.field
+    grid = None
+    if spec.grid is not None:
+        try:
+            grid = GridField.load(base_dir / spec.grid)
+        except FieldError as exc:
+            raise ScenarioError(f"[field] grid: {exc}") from exc
+    return Field(
+        sources=tuple(
+            PointSource(s.position_m, s.strength_cps_at_1m, s.velocity_mps) for s in spec.sources
+        ),
+        obstacles=tuple(BoxObstacle(o.min_m, o.max_m, o.mu_per_m) for o in spec.obstacles),
+        background_cps=spec.background_cps,
+        air_mu_per_m=spec.air_mu_per_m,
+        grid=grid,
+    )
+
+
+def controller_config(scenario: Scenario, where: str = "scenario") -> ControllerConfig:
+    """Map the scenario's swarm and mission sections (and [controller]) to the controller."""
+    sw, mi = scenario.swarm, scenario.mission
+    base: dict[str, Any] = {
+        "mode": mi.mode,
+        "contour_cps": mi.contour_cps,
+        "radius_m": sw.radius_m,
+        "max_speed_mps": sw.max_speed_mps,
+        "estimator": sw.estimator,
+        "spin_min_radps": sw.spin_min_radps,
+        "spin_max_radps": sw.spin_max_radps,
+        "spin_direction": sw.spin_direction,
+        "spin_rate_radps": mi.spin_rate_radps,
+        "contour_direction": mi.contour_direction,
+        "geofence_min_m": sw.geofence_min_m,
+        "geofence_max_m": sw.geofence_max_m,
+    }
+    clash = sorted(set(base) & set(scenario.controller))
+    if clash:
+        raise ScenarioError(
+            f"{where}: [controller] must not repeat keys set in [swarm]/[mission]: {clash}"
+        )
+    try:
+        return msgspec.convert({**base, **scenario.controller}, ControllerConfig)
+    except msgspec.ValidationError as exc:
+        raise ScenarioError(f"{where}: [controller]/[swarm]/[mission]: {exc}") from exc
