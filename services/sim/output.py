@@ -28,7 +28,7 @@ def write_track(path: Path, result: SimResult) -> None:
 
 
 def compute_metrics(scenario: Scenario, field: Field, result: SimResult) -> dict[str, Any]:
-    """Everything metrics.json holds; contour metrics for contour missions, source error for seek."""
+    """What metrics.json holds: contour metrics (contour missions), source error (seek)."""
     centers = result.centers_m
     lengths = path_lengths_m(result.members_m)
     last = result.decisions[-1] if result.decisions else None

@@ -255,10 +255,10 @@ class SwarmController:
         assert self.center_m is not None
         home_distance = cfg.seek_home_distance_m or 3.0 * cfg.radius_m
         d_est = 2.0 / max(g_norm, cfg.min_log_gradient_per_m)  # point source: |∇ln T| = 2/d
-        if self.phase in ("home", "found") or d_est < home_distance:
-            if t_s - self._t_last_fit >= cfg.source_fit_interval_s:
-                self._t_last_fit = t_s
-                self._refit_source(d_est)
+        near = self.phase in ("home", "found") or d_est < home_distance
+        if near and t_s - self._t_last_fit >= cfg.source_fit_interval_s:
+            self._t_last_fit = t_s
+            self._refit_source(d_est)
         if self._source is None:
             self.phase = "climb"
             self._e_s = d_est

@@ -29,8 +29,8 @@ def fit_point_source(
     s = np.array(initial_m, dtype=float)
     w = np.asarray(weights, dtype=float)
     y = np.asarray(log_rates, dtype=float)
-    ln_s = float(np.average(y + 2 * np.log(np.maximum(
-        np.hypot(*(positions_m - s).T), min_distance_m))), weights=w))
+    dist0 = np.maximum(np.hypot(*(positions_m - s).T), min_distance_m)
+    ln_s = float(np.average(y + 2 * np.log(dist0), weights=w))
     sqrt_w = np.sqrt(w)
     for _ in range(iterations):
         d = positions_m - s
