@@ -57,7 +57,7 @@ def main() -> int:
     args = parser.parse_args()
     if args.regenerate or not GRID.exists():
         make_building_grid()
-    from bench_common import plot_run, run_named
+    from exp_common import plot_run, run_named
 
     rows = []
     for seed in range(args.seeds):
@@ -69,7 +69,7 @@ def main() -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
-        from bench_common import markdown_summary
+        from exp_common import markdown_summary
 
         print(markdown_summary(rows, "estimator"))
     return 0
