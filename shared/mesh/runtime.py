@@ -367,6 +367,7 @@ async def serve(
         if session is None:
             return 0
         runtime = ServiceRuntime(identity, session, loop, health_period_s=health_period_s)
+        exit_code = 0
         try:
             runtime.declare_token(identity.token_key)
             log.info("service up", extra={"fields": {"token": identity.token_key}})
@@ -376,11 +377,11 @@ async def serve(
         except* Exception as failure:
             for error in failure.exceptions:
                 log.error("service failed", exc_info=error)
-            return 1
+            exit_code = 1
         finally:
             runtime.notifier.stopping()
             runtime.close()
-        return 0
+        return exit_code
     finally:
         for signum in (signal.SIGTERM, signal.SIGINT):
             loop.remove_signal_handler(signum)

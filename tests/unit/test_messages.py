@@ -1,0 +1,105 @@
+"""The wire schema: every type round-trips, and decoding rejects what it must, saying where."""
+
+from __future__ import annotations
+
+import json
+
+import msgspec
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from shared.mesh.codec import ANY_DECODER, Codec, encode
+from shared.messages import ALL_MESSAGES, CountBatch, Geofence, Message, Mission, json_schemas
+from tests.strategies import messages
+
+
+@pytest.mark.parametrize("message_type", ALL_MESSAGES, ids=lambda t: t.__name__)
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_every_schema_round_trips(message_type: type[Message], data: st.DataObject) -> None:
+    message = data.draw(messages(message_type))
+    payload = encode(message)
+    assert Codec(message_type).decode(payload) == message
+    assert ANY_DECODER.decode(payload) == message
+
+
+def _count_batch(**changes: object) -> dict[str, object]:
+    base = CountBatch(
+        t_ns=1,
+        seq=0,
+        uas_id="uas1",
+        sensor_id="czt-1",
+        duration_ns=100_000_000,
+        live_time_s=0.099,
+        gross_counts=12,
+        gross_rate_cps=121.2,
+    )
+    return {**msgspec.to_builtins(base), **changes}
+
+
+@pytest.mark.parametrize(
+    ("changes", "path"),
+    [
+        ({"seq": -1}, "$.seq"),
+        ({"t_ns": "soon"}, "$.t_ns"),
+        ({"uas_id": "uas/*"}, "$.uas_id"),
+        ({"uas_id": ""}, "$.uas_id"),
+        ({"gross_rate_cps": float("nan")}, "$.gross_rate_cps"),
+        ({"live_time_s": float("inf")}, "$.live_time_s"),
+        ({"duration_ns": 0}, "$.duration_ns"),
+        ({"rois": [{"name": "x", "lo_keV": 1.0}]}, "$.rois[0]"),
+    ],
+)
+def test_bad_fields_are_rejected_with_their_path(changes: dict[str, object], path: str) -> None:
+    payload = msgspec.msgpack.encode(_count_batch(**changes))
+    with pytest.raises(msgspec.ValidationError, match=path.replace("[", r"\[").replace("$", r"\$")):
+        Codec(CountBatch).decode(payload)
+
+
+def test_unknown_major_version_is_rejected() -> None:
+    payload = msgspec.msgpack.encode(_count_batch(version=2))
+    with pytest.raises(msgspec.ValidationError, match="version 2 is not supported"):
+        Codec(CountBatch).decode(payload)
+
+
+def test_unknown_fields_from_newer_publishers_are_ignored() -> None:
+    payload = msgspec.msgpack.encode(_count_batch(new_field_from_the_future=1))
+    assert Codec(CountBatch).decode(payload).gross_counts == 12
+
+
+def test_wrong_schema_tag_is_rejected() -> None:
+    payload = msgspec.msgpack.encode(_count_batch(schema="nav_fix"))
+    with pytest.raises(msgspec.ValidationError):
+        Codec(CountBatch).decode(payload)
+
+
+def test_geofence_and_mission_cross_field_rules() -> None:
+    with pytest.raises(msgspec.ValidationError, match="min must be below max"):
+        msgspec.convert(
+            {"min_east_m": 5, "max_east_m": 1, "min_north_m": 0, "max_north_m": 1}, Geofence
+        )
+    mission = {
+        "schema": "mission",
+        "t_ns": 0,
+        "seq": 0,
+        "fleet_id": "f",
+        "mission_id": "m",
+        "mode": "contour",
+        "datum_lat_deg": 0,
+        "datum_lon_deg": 0,
+        "datum_alt_m": 0,
+        "altitude_m": 10,
+        "geofence": {"min_east_m": 0, "max_east_m": 1, "min_north_m": 0, "max_north_m": 1},
+    }
+    with pytest.raises(msgspec.ValidationError, match="contour_cps"):
+        msgspec.convert(mission, Mission)
+
+
+def test_json_schema_covers_every_message() -> None:
+    schema = json_schemas()
+    assert {ref["$ref"].rsplit("/", 1)[1] for ref in schema["oneOf"]} == {
+        t.__name__ for t in ALL_MESSAGES
+    }
+    assert schema["$defs"]["CountBatch"]["properties"]["seq"]["minimum"] == 0
+    json.dumps(schema)
