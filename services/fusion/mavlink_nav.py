@@ -1,0 +1,381 @@
+"""MAVLink telemetry → `NavFix`: a pure decoder (bytes and arrival times in, fixes out).
+
+It parses with pymavlink's generated MAVLink 2 codec in robust mode (garbage and CRC errors come
+back as `BAD_DATA`, counted, never raised) and keeps the vehicle state the fix needs.
+
+Time: a fix's epoch is GPS_RAW_INT.time_usec. ArduPilot stamps it in autopilot boot time; it is
+mapped to the fleet timebase (GPS UTC) with SYSTEM_TIME's `time_unix_usec − time_boot_ms`
+(running minimum: the ms quantisation of time_boot_ms only ever overestimates the offset). The
+companion clock is tied to boot time with TIMESYNC: we send tc1=0, ts1=companion ns; the reply's
+tc1 is the autopilot's ns at about the midpoint, so offset = tc1 − (ts1 + t_recv)/2 with error
+≤ RTT/2, and the sample with the smallest RTT of a window wins (NTP's minimum filter).
+`NavFix.clock_offset_ns` = fleet − companion; `clock_offset_unc_ns` its bound.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections import deque
+from dataclasses import dataclass, field
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from shared.geo import Datum
+from shared.messages import FixQuality, NavFix
+
+FIX_TYPES: dict[int, FixQuality] = {
+    0: "none",
+    1: "none",
+    2: "2d",
+    3: "3d",
+    4: "dgps",
+    5: "rtk_float",
+    6: "rtk_fixed",
+    7: "none",  # static
+    8: "none",  # PPP
+}
+DEFAULT_ACC_M: dict[str, float] = {
+    "rtk_fixed": 0.02,
+    "rtk_float": 0.3,
+    "dgps": 1.0,
+    "3d": 3.0,
+    "2d": 10.0,
+    "none": 100.0,
+}
+"""Accuracy assumed when GPS_RAW_INT carries no h_acc/v_acc (MAVLink 1 peers)."""
+
+_UNIX_US_MIN = 1_000_000_000_000_000
+"""time_usec above this (2001-09) is UNIX time, below it is time since boot."""
+SYSTIME_UNC_NS = 1_000_000
+"""Bound on the SYSTEM_TIME offset error: the 1 ms resolution of time_boot_ms."""
+CLOCK_JUMP_NS = 5_000_000
+TIMESYNC_WINDOW = 16
+_PARSE_ERRORS = (mav2.MAVError, struct.error, ValueError, IndexError, TypeError)
+
+
+def mode_name(autopilot: int, vehicle_type: int, base_mode: int, custom_mode: int) -> str:
+    """The flight mode's name as ground stations show it (ArduPilot per vehicle, PX4 main/sub)."""
+    if autopilot == mav2.MAV_AUTOPILOT_PX4:
+        return mavutil.interpret_px4_mode(base_mode, custom_mode)
+    mapping = mavutil.mode_mapping_byname(vehicle_type) or {}
+    for name, number in mapping.items():
+        if number == custom_mode:
+            return name
+    return f"MODE{custom_mode}"
+
+
+@dataclass
+class VehicleState:
+    """What the autopilot last told us, beyond position fixes."""
+
+    system_id: int | None = None
+    autopilot: int = mav2.MAV_AUTOPILOT_INVALID
+    vehicle_type: int = 0
+    base_mode: int = 0
+    custom_mode: int = 0
+    mode: str = ""
+    armed: bool = False
+    system_status: int = 0
+    heartbeat_ns: int | None = None
+    yaw_rad: float = 0.0
+    vel_ned_mps: tuple[float, float, float] | None = None
+    local_ned_m: tuple[float, float, float] | None = None
+    local_vel_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    local_ns: int | None = None
+    battery_fraction: float = -1.0
+    battery_v: float = 0.0
+    acks: deque = field(default_factory=lambda: deque(maxlen=32))
+    """(command, result) of COMMAND_ACKs, newest last."""
+
+
+class TimeSync:
+    """Companion ↔ autopilot-boot offset from TIMESYNC round trips (minimum-RTT filter)."""
+
+    def __init__(self, window: int = TIMESYNC_WINDOW) -> None:
+        self._outstanding: deque[int] = deque(maxlen=64)
+        self._samples: deque[tuple[int, int]] = deque(maxlen=window)  # (rtt, offset)
+        self.boot_minus_companion_ns: int | None = None
+        self.rtt_ns: int | None = None
+
+    def request(self, now_ns: int) -> int:
+        """Remember a request sent at companion time `now_ns`; returns ts1 to send."""
+        self._outstanding.append(now_ns)
+        return now_ns
+
+    def reply(self, tc1: int, ts1: int, now_ns: int) -> bool:
+        """Use a reply received at `now_ns`; False when it answers no request of ours."""
+        if ts1 not in self._outstanding or now_ns < ts1:
+            return False
+        self._outstanding.remove(ts1)
+        rtt = now_ns - ts1
+        self._samples.append((rtt, tc1 - (ts1 + now_ns) // 2))
+        self.rtt_ns, self.boot_minus_companion_ns = min(self._samples)
+        return True
+
+    def reset(self) -> None:
+        self._samples.clear()
+        self._outstanding.clear()
+        self.boot_minus_companion_ns = self.rtt_ns = None
+
+
+class MavlinkNavDecoder:
+    """Feed raw bytes with their companion arrival time; get `NavFix`es, one per GPS epoch."""
+
+    def __init__(
+        self,
+        uas_id: str,
+        datum: Datum,
+        target_system: int | None = None,
+        geoid_undulation_m: float = 0.0,
+        source_system: int = 255,
+        source_component: int = 191,
+    ) -> None:
+        self.uas_id = uas_id
+        self.datum = datum
+        self.geoid_undulation_m = geoid_undulation_m
+        self.state = VehicleState(system_id=target_system)
+        self.timesync = TimeSync()
+        self.mav = mav2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self.mav.robust_parsing = True
+        self.unix_minus_boot_ns: int | None = None
+        self._last_boot_ms: int | None = None
+        self._last_fix_us: int | None = None
+        self._seq = 0
+        self.counters: dict[str, int] = {
+            k: 0
+            for k in (
+                "messages",
+                "bad_data",
+                "crc_errors",
+                "parse_errors",
+                "other_system",
+                "before_heartbeat",
+                "fixes",
+                "fixes_out_of_order",
+                "fixes_repeated",
+                "fix_time_jumps",
+                "clock_jumps",
+                "autopilot_reboots",
+                "timesync_replies",
+                "timesync_unmatched",
+                "alt_msl_fallback",
+                "invalid_fixes",
+            )
+        }
+
+    # --- encoding for the link --------------------------------------------------------------
+
+    def encode(self, msg: mav2.MAVLink_message) -> bytes:
+        """Pack a message with our system/component ids and sequence."""
+        data = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return data
+
+    def timesync_request(self, now_ns: int) -> bytes:
+        """A TIMESYNC request to send now (companion clock)."""
+        return self.encode(self.mav.timesync_encode(0, self.timesync.request(now_ns)))
+
+    # --- decoding ---------------------------------------------------------------------------
+
+    def feed(self, data: bytes, now_ns: int) -> list[NavFix]:
+        """Parse bytes received at companion time `now_ns`; returns completed fixes."""
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except _PARSE_ERRORS:
+            self.counters["parse_errors"] += 1
+            self.mav.buf, self.mav.buf_index = bytearray(), 0
+            return []
+        out: list[NavFix] = []
+        for msg in msgs:
+            fix = self.handle(msg, now_ns)
+            if fix is not None:
+                out.append(fix)
+        return out
+
+    def handle(self, msg: mav2.MAVLink_message, now_ns: int) -> NavFix | None:
+        """Update the state with one decoded message; returns a fix for a new GPS epoch."""
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            self.counters["bad_data"] += 1
+            if "CRC" in str(getattr(msg, "reason", "")).upper():
+                self.counters["crc_errors"] += 1
+            return None
+        self.counters["messages"] += 1
+        st = self.state
+        src = msg.get_srcSystem()
+        if kind == "HEARTBEAT":
+            if msg.autopilot == mav2.MAV_AUTOPILOT_INVALID or msg.type == mav2.MAV_TYPE_GCS:
+                return None  # a ground station or companion, not the vehicle
+            if st.system_id is None:
+                st.system_id = src
+        if st.system_id is None:
+            self.counters["before_heartbeat"] += 1
+            return None
+        if src != st.system_id:
+            self.counters["other_system"] += 1
+            return None
+        handler = getattr(self, f"_on_{kind.lower()}", None)
+        if handler is None:
+            return None
+        return handler(msg, now_ns)
+
+    def _on_heartbeat(self, msg, now_ns: int) -> None:
+        st = self.state
+        st.autopilot, st.vehicle_type = msg.autopilot, msg.type
+        st.base_mode, st.custom_mode = msg.base_mode, msg.custom_mode
+        st.armed = bool(msg.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED)
+        st.system_status = msg.system_status
+        st.mode = mode_name(msg.autopilot, msg.type, msg.base_mode, msg.custom_mode)[:32]
+        st.heartbeat_ns = now_ns
+
+    def _note_boot_ms(self, boot_ms: int) -> None:
+        """Detect an autopilot reboot: boot time going backwards by more than a second."""
+        if self._last_boot_ms is not None and boot_ms + 1000 < self._last_boot_ms:
+            self.counters["autopilot_reboots"] += 1
+            self.unix_minus_boot_ns = None
+            self.timesync.reset()
+            self._last_fix_us = None
+        self._last_boot_ms = boot_ms
+
+    def _on_system_time(self, msg, now_ns: int) -> None:
+        self._note_boot_ms(msg.time_boot_ms)
+        if msg.time_unix_usec == 0:
+            return  # the autopilot has no GPS time yet
+        offset = msg.time_unix_usec * 1000 - msg.time_boot_ms * 1_000_000
+        cur = self.unix_minus_boot_ns
+        if cur is not None and abs(offset - cur) > CLOCK_JUMP_NS + 1_000_000:
+            self.counters["clock_jumps"] += 1
+            cur = None
+        self.unix_minus_boot_ns = offset if cur is None else min(cur, offset)
+
+    def _on_timesync(self, msg, now_ns: int) -> None:
+        if msg.tc1 == 0:
+            return  # the autopilot's own request; we are not its time source
+        if self.timesync.reply(msg.tc1, msg.ts1, now_ns):
+            self.counters["timesync_replies"] += 1
+        else:
+            self.counters["timesync_unmatched"] += 1
+
+    def _on_attitude(self, msg, now_ns: int) -> None:
+        self._note_boot_ms(msg.time_boot_ms)
+        self.state.yaw_rad = float(msg.yaw)
+
+    def _on_global_position_int(self, msg, now_ns: int) -> None:
+        self._note_boot_ms(msg.time_boot_ms)
+        self.state.vel_ned_mps = (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
+
+    def _on_local_position_ned(self, msg, now_ns: int) -> None:
+        self._note_boot_ms(msg.time_boot_ms)
+        st = self.state
+        st.local_ned_m = (float(msg.x), float(msg.y), float(msg.z))
+        st.local_vel_ned_mps = (float(msg.vx), float(msg.vy), float(msg.vz))
+        st.local_ns = now_ns
+
+    def _on_sys_status(self, msg, now_ns: int) -> None:
+        if msg.battery_remaining >= 0:
+            self.state.battery_fraction = min(msg.battery_remaining, 100) / 100.0
+        if msg.voltage_battery != 0xFFFF:
+            self.state.battery_v = msg.voltage_battery / 1000.0
+
+    def _on_battery_status(self, msg, now_ns: int) -> None:
+        if msg.battery_remaining >= 0:
+            self.state.battery_fraction = min(msg.battery_remaining, 100) / 100.0
+        cells = [v for v in msg.voltages if v != 0xFFFF]
+        if cells:
+            self.state.battery_v = sum(cells) / 1000.0
+
+    def _on_command_ack(self, msg, now_ns: int) -> None:
+        self.state.acks.append((msg.command, msg.result))
+
+    def clock(self) -> tuple[int, int]:
+        """(fleet − companion offset ns, its uncertainty ns; 0 = unknown)."""
+        ts = self.timesync
+        if ts.boot_minus_companion_ns is None or self.unix_minus_boot_ns is None:
+            return 0, 0
+        offset = self.unix_minus_boot_ns + ts.boot_minus_companion_ns
+        return offset, (ts.rtt_ns or 0) // 2 + SYSTIME_UNC_NS
+
+    def _fix_time_ns(self, time_usec: int, now_ns: int) -> int:
+        """The fix epoch in the fleet timebase, by the best mapping known now."""
+        if time_usec >= _UNIX_US_MIN:
+            return time_usec * 1000
+        if self.unix_minus_boot_ns is not None:
+            return time_usec * 1000 + self.unix_minus_boot_ns
+        if self.timesync.boot_minus_companion_ns is not None:
+            # no GPS time: the fleet timebase falls back to the companion clock
+            return time_usec * 1000 - self.timesync.boot_minus_companion_ns
+        return now_ns
+
+    def _on_gps_raw_int(self, msg, now_ns: int) -> NavFix | None:
+        us = int(msg.time_usec)
+        if self._last_fix_us is not None:
+            if us == self._last_fix_us:
+                self.counters["fixes_repeated"] += 1
+                return None
+            if us < self._last_fix_us:
+                self.counters["fixes_out_of_order"] += 1
+                return None
+            if us - self._last_fix_us > 1_000_000:
+                self.counters["fix_time_jumps"] += 1
+        self._last_fix_us = us
+        quality = FIX_TYPES.get(msg.fix_type, "none")
+        if quality in ("none", "2d") or (msg.lat == 0 and msg.lon == 0):
+            self.counters["invalid_fixes"] += 1
+            return None
+        lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+            self.counters["invalid_fixes"] += 1
+            return None
+        alt_e = getattr(msg, "alt_ellipsoid", 0)
+        if alt_e:
+            alt = alt_e / 1000.0
+        else:
+            self.counters["alt_msl_fallback"] += 1
+            alt = msg.alt / 1000.0 + self.geoid_undulation_m
+        if not -1000.0 <= alt <= 100_000.0:
+            self.counters["invalid_fixes"] += 1
+            return None
+        e, n, u = (float(c) for c in self.datum.to_enu(lat, lon, alt))
+        h_acc = getattr(msg, "h_acc", 0) / 1000.0 or DEFAULT_ACC_M[quality]
+        v_acc = getattr(msg, "v_acc", 0) / 1000.0 or 1.5 * DEFAULT_ACC_M[quality]
+        st = self.state
+        if st.vel_ned_mps is not None:
+            vn, ve, vd = st.vel_ned_mps
+        elif msg.vel != 0xFFFF and msg.cog != 0xFFFF:
+            cog = math.radians(msg.cog / 100.0)
+            vn, ve, vd = msg.vel / 100.0 * math.cos(cog), msg.vel / 100.0 * math.sin(cog), 0.0
+        else:
+            vn = ve = vd = 0.0
+        offset, unc = self.clock()
+        t_ns = self._fix_time_ns(us, now_ns)
+        fix = NavFix(
+            t_ns=t_ns,
+            seq=self._seq,
+            uas_id=self.uas_id,
+            lat_deg=lat,
+            lon_deg=lon,
+            alt_m=alt,
+            east_m=e,
+            north_m=n,
+            up_m=u,
+            fix=quality,
+            h_acc_m=h_acc,
+            v_acc_m=v_acc,
+            vel_east_mps=ve,
+            vel_north_mps=vn,
+            vel_up_mps=-vd,
+            yaw_rad=st.yaw_rad,
+            battery_fraction=st.battery_fraction,
+            battery_v=st.battery_v,
+            mode=st.mode,
+            armed=st.armed,
+            source="mavlink",
+            clock_offset_ns=offset,
+            clock_offset_unc_ns=unc,
+            satellites=0 if msg.satellites_visible == 255 else msg.satellites_visible,
+        )
+        self._seq += 1
+        self.counters["fixes"] += 1
+        return fix

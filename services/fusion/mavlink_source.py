@@ -1,0 +1,174 @@
+"""The MAVLink navigation source: a link, the pure decoder, and a TIMESYNC pinger.
+
+    async with MavlinkSource("udpin:0.0.0.0:14550", "uas1", datum, SystemClock()) as src:
+        async for fix in src.fixes():
+            ...
+
+The same object is the agent's autopilot connection (`send()`, `state`, `wait_heartbeat()`),
+so one socket and one reader serve both fusion and control when they share a process. The clock
+is injected: it is the companion clock whose offset to GPS time the fixes report.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import AsyncIterator
+
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from services.fusion.mavlink_nav import MavlinkNavDecoder, VehicleState
+from services.fusion.transport import Endpoint, open_link, parse_connection
+from shared.clock import Clock
+from shared.geo import Datum
+from shared.messages import NavFix
+
+log = logging.getLogger(__name__)
+
+
+class MavlinkSource:
+    """Reads an autopilot; yields `NavFix` per GPS epoch (20 Hz with RTK); counts what it drops."""
+
+    def __init__(
+        self,
+        connection: str | Endpoint,
+        uas_id: str,
+        datum: Datum,
+        clock: Clock,
+        *,
+        target_system: int | None = None,
+        timesync_period_s: float = 0.5,
+        geoid_undulation_m: float = 0.0,
+        reconnect_s: float = 1.0,
+        queue: int = 256,
+    ) -> None:
+        self.endpoint = parse_connection(connection) if isinstance(connection, str) else connection
+        if self.endpoint.protocol != "mavlink":
+            raise ValueError(f"{self.endpoint}: not a MAVLink connection (use SbpSource)")
+        self.clock = clock
+        self.decoder = MavlinkNavDecoder(
+            uas_id, datum, target_system=target_system, geoid_undulation_m=geoid_undulation_m
+        )
+        self.timesync_period_s = timesync_period_s
+        self.reconnect_s = reconnect_s
+        self._fixes: asyncio.Queue[NavFix] = asyncio.Queue(queue)
+        self._link = None
+        self._tasks: list[asyncio.Task] = []
+        self._heartbeat = asyncio.Event()
+        self.link_counters: dict[str, int] = {"link_errors": 0, "fixes_dropped": 0}
+
+    # --- lifecycle --------------------------------------------------------------------------
+
+    async def start(self) -> None:
+        """Open the link and start reading; idempotent."""
+        if self._tasks:
+            return
+        self._link = await open_link(self.endpoint)
+        self._tasks = [
+            asyncio.create_task(self._reader(), name=f"mavlink-reader {self.endpoint}"),
+            asyncio.create_task(self._pinger(), name=f"mavlink-timesync {self.endpoint}"),
+        ]
+
+    async def stop(self) -> None:
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError):
+                await t
+        self._tasks = []
+        if self._link is not None:
+            self._link.close()
+            self._link = None
+
+    async def __aenter__(self) -> MavlinkSource:
+        await self.start()
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.stop()
+
+    # --- API --------------------------------------------------------------------------------
+
+    async def fixes(self) -> AsyncIterator[NavFix]:
+        """Fixes as they arrive (starts the source if needed)."""
+        await self.start()
+        while True:
+            yield await self._fixes.get()
+
+    @property
+    def state(self) -> VehicleState:
+        return self.decoder.state
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """Decoder, link and queue counters in one flat dict (for Health)."""
+        out = dict(self.decoder.counters)
+        out.update(self.link_counters)
+        if self._link is not None:
+            out.update({f"link_{k}": v for k, v in self._link.counters.items()})
+        return out
+
+    @property
+    def local_address(self) -> tuple | None:
+        """The bound (host, port) of a UDP link (for udpin with port 0)."""
+        return getattr(self._link, "local_address", None)
+
+    def send(self, msg: mav2.MAVLink_message) -> None:
+        """Encode and send one message to the autopilot (dropped, counted, when no link)."""
+        if self._link is None:
+            self.link_counters["link_errors"] += 1
+            return
+        self._link.send(self.decoder.encode(msg))
+
+    @property
+    def mav(self) -> mav2.MAVLink:
+        """The pymavlink codec, for its `*_encode` message constructors."""
+        return self.decoder.mav
+
+    async def wait_heartbeat(self, timeout_s: float) -> VehicleState:
+        """Wait for the vehicle's first HEARTBEAT; raises TimeoutError naming the link."""
+        await self.start()
+        try:
+            await asyncio.wait_for(self._heartbeat.wait(), timeout_s)
+        except TimeoutError:
+            raise TimeoutError(
+                f"no autopilot HEARTBEAT on {self.endpoint} in {timeout_s} s"
+            ) from None
+        return self.state
+
+    # --- tasks ------------------------------------------------------------------------------
+
+    async def _reader(self) -> None:
+        while True:
+            try:
+                assert self._link is not None
+                data = await self._link.recv()
+            except (ConnectionError, OSError) as exc:
+                self.link_counters["link_errors"] += 1
+                log.warning("mavlink link %s: %s; reconnecting", self.endpoint, exc)
+                await asyncio.sleep(self.reconnect_s)
+                await self._reopen()
+                continue
+            for fix in self.decoder.feed(data, self.clock.time_ns()):
+                if self._fixes.full():
+                    self._fixes.get_nowait()
+                    self.link_counters["fixes_dropped"] += 1
+                self._fixes.put_nowait(fix)
+            if self.state.heartbeat_ns is not None:
+                self._heartbeat.set()
+
+    async def _reopen(self) -> None:
+        if self._link is not None:
+            self._link.close()
+        try:
+            self._link = await open_link(self.endpoint)
+        except OSError as exc:
+            self.link_counters["link_errors"] += 1
+            log.warning("mavlink link %s: reopen failed: %s", self.endpoint, exc)
+
+    async def _pinger(self) -> None:
+        while True:
+            if self._link is not None:
+                self._link.send(self.decoder.timesync_request(self.clock.time_ns()))
+            await asyncio.sleep(self.timesync_period_s)

@@ -1,0 +1,112 @@
+"""Navigation sources by connection string: MAVLink autopilots and Swift SBP receivers.
+
+`open_source("udpin:0.0.0.0:14550", ...)` gives a `MavlinkSource`, `open_source("sbp+tcp:
+192.168.0.222:55555", ...)` an `SbpSource`; both have `async fixes()`, `counters`, `start()`,
+`stop()` and are async context managers. Syntax: `services/fusion/transport.py`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import AsyncIterator
+
+from services.fusion.mavlink_source import MavlinkSource
+from services.fusion.sbp_nav import SbpNavDecoder
+from services.fusion.transport import Endpoint, open_link, parse_connection
+from shared.clock import Clock
+from shared.geo import Datum
+from shared.messages import NavFix
+
+log = logging.getLogger(__name__)
+
+
+class SbpSource:
+    """Reads a Swift receiver; yields `NavFix` per MSG_POS_LLH (no battery, no vehicle mode)."""
+
+    def __init__(
+        self,
+        connection: str | Endpoint,
+        uas_id: str,
+        datum: Datum,
+        clock: Clock,
+        *,
+        reconnect_s: float = 1.0,
+        queue: int = 256,
+    ) -> None:
+        self.endpoint = parse_connection(connection) if isinstance(connection, str) else connection
+        if self.endpoint.protocol != "sbp":
+            raise ValueError(f"{self.endpoint}: not an SBP connection (prefix sbp+)")
+        self.clock = clock
+        self.decoder = SbpNavDecoder(uas_id, datum)
+        self.reconnect_s = reconnect_s
+        self._fixes: asyncio.Queue[NavFix] = asyncio.Queue(queue)
+        self._link = None
+        self._task: asyncio.Task | None = None
+        self.link_counters = {"link_errors": 0, "fixes_dropped": 0}
+
+    async def start(self) -> None:
+        if self._task is None:
+            self._link = await open_link(self.endpoint)
+            self._task = asyncio.create_task(self._reader(), name=f"sbp-reader {self.endpoint}")
+
+    async def stop(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None
+        if self._link is not None:
+            self._link.close()
+            self._link = None
+
+    async def __aenter__(self) -> SbpSource:
+        await self.start()
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.stop()
+
+    @property
+    def counters(self) -> dict[str, int]:
+        out = {**self.decoder.all_counters, **self.link_counters}
+        if self._link is not None:
+            out.update({f"link_{k}": v for k, v in self._link.counters.items()})
+        return out
+
+    async def fixes(self) -> AsyncIterator[NavFix]:
+        await self.start()
+        while True:
+            yield await self._fixes.get()
+
+    async def _reader(self) -> None:
+        while True:
+            try:
+                assert self._link is not None
+                data = await self._link.recv()
+            except (ConnectionError, OSError) as exc:
+                self.link_counters["link_errors"] += 1
+                log.warning("sbp link %s: %s; reconnecting", self.endpoint, exc)
+                await asyncio.sleep(self.reconnect_s)
+                try:
+                    self._link = await open_link(self.endpoint)
+                except OSError as exc2:
+                    self.link_counters["link_errors"] += 1
+                    log.warning("sbp link %s: reopen failed: %s", self.endpoint, exc2)
+                continue
+            for fix in self.decoder.feed(data, self.clock.time_ns()):
+                if self._fixes.full():
+                    self._fixes.get_nowait()
+                    self.link_counters["fixes_dropped"] += 1
+                self._fixes.put_nowait(fix)
+
+
+def open_source(
+    connection: str, uas_id: str, datum: Datum, clock: Clock, **kwargs: object
+) -> MavlinkSource | SbpSource:
+    """The source a connection string names (not yet started)."""
+    ep = parse_connection(connection)
+    if ep.protocol == "sbp":
+        return SbpSource(ep, uas_id, datum, clock, **kwargs)  # type: ignore[arg-type]
+    return MavlinkSource(ep, uas_id, datum, clock, **kwargs)  # type: ignore[arg-type]

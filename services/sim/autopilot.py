@@ -1,0 +1,483 @@
+"""An ArduPilot-Copter autopilot emulator speaking MAVLink 2 over UDP, with an RTK GPS.
+
+What it implements is what radswarm uses of a real Copter, with the same semantics:
+HEARTBEAT (type quadrotor, autopilot ArduPilot, custom modes STABILIZE 0, GUIDED 4, LOITER 5,
+RTL 6, LAND 9), COMMAND_LONG ARM_DISARM / NAV_TAKEOFF / DO_SET_MODE / NAV_LAND /
+NAV_RETURN_TO_LAUNCH and SET_MODE answered by COMMAND_ACK, SET_POSITION_TARGET_LOCAL_NED in
+MAV_FRAME_LOCAL_NED with the position/velocity type-mask bits (GUIDED only, armed only), the
+3 s guided timeout (no setpoint for 3 s: velocity feed-forward drops to zero and the vehicle
+stops where it is), GPS_RAW_INT with RTK noise and h/v accuracy, GLOBAL_POSITION_INT and
+LOCAL_POSITION_NED at 20 Hz, ATTITUDE, SYS_STATUS and BATTERY_STATUS with a draining battery,
+SYSTEM_TIME and TIMESYNC answers. Telemetry goes to every `--out` endpoint and to every peer
+that sent us a valid message (as MAVProxy/ArduPilot's UDP server ports do).
+
+Dynamics: a double integrator with speed and acceleration limits, tracked by a critically
+damped PD position loop with velocity feed-forward — the same model the fast simulator uses.
+The world reads the truth with `true_position_enu(datum)` (noise-free), the GPS sees it noisy.
+Fault injection for tests: `set_gps("rtk_fixed" | "rtk_float" | "3d" | "lost")`, `silent`.
+Time: `clock` is the GPS/UTC truth (SYSTEM_TIME.time_unix_usec); boot time starts at `start()`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from shared.clock import Clock, SystemClock
+from shared.geo import Datum
+
+MODES = {"STABILIZE": 0, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
+MODE_NAMES = {v: k for k, v in MODES.items()}
+ARMABLE = {0, 4, 5}
+
+GPS_MODELS: dict[str, tuple[int, float, float]] = {
+    "rtk_fixed": (6, 0.010, 0.015),
+    "rtk_float": (5, 0.25, 0.40),
+    "3d": (3, 1.5, 2.5),
+    "lost": (1, 0.0, 0.0),
+}
+"""fix_type, horizontal RMS (m), vertical σ (m): seed §2.3 RTK is 10 mm / 15 mm at 20 Hz."""
+
+MASK_POS = 0b000_000_111
+MASK_VEL = 0b000_111_000
+SETPOINT_TIMEOUT_S = 3.0
+RTL_ALT_M = 15.0
+LAND_SPEED_MPS = 0.5
+
+
+@dataclass
+class VehicleLimits:
+    """Speed and acceleration limits (ArduPilot WPNAV_SPEED/ACCEL, PILOT_SPEED_UP/DN)."""
+
+    max_speed_mps: float = 5.0
+    max_accel_mps2: float = 3.0
+    max_climb_mps: float = 2.5
+    max_descent_mps: float = 1.5
+    omega_radps: float = 1.5
+    """Natural frequency of the position loop (critically damped)."""
+
+
+class AutopilotEmulator:
+    """One simulated Copter. `await start()`, then it streams until `await stop()`."""
+
+    def __init__(
+        self,
+        sysid: int,
+        home: tuple[float, float, float],
+        outs: list[tuple[str, int]] | None = None,
+        *,
+        bind: tuple[str, int] = ("127.0.0.1", 0),
+        clock: Clock | None = None,
+        seed: int = 0,
+        rate_hz: float = 20.0,
+        limits: VehicleLimits | None = None,
+        geoid_undulation_m: float = 0.0,
+        battery_drain_per_s: float = 1.0 / 1200.0,
+    ) -> None:
+        if not 1 <= sysid <= 255:
+            raise ValueError(f"autopilot sysid {sysid} must be 1..255")
+        self.sysid = sysid
+        self.home = Datum(*home)
+        self.outs = list(outs or [])
+        self.bind = bind
+        self.clock = clock or SystemClock()
+        self.rng = np.random.default_rng(seed)
+        self.rate_hz = rate_hz
+        self.limits = limits or VehicleLimits()
+        self.geoid_undulation_m = geoid_undulation_m
+        self.battery_drain_per_s = battery_drain_per_s
+        self.mav = mav2.MAVLink(None, srcSystem=sysid, srcComponent=1)
+        self.mav.robust_parsing = True
+        # truth, local NED about home (= EKF origin)
+        self.pos_ned = np.zeros(3)
+        self.vel_ned = np.zeros(3)
+        self.yaw_rad = 0.0
+        self.mode = MODES["STABILIZE"]
+        self.armed = False
+        self.battery = 1.0
+        self.gps = "rtk_fixed"
+        self.silent = False
+        self.pos_target: np.ndarray | None = None
+        self.vel_ff = np.zeros(3)
+        self.last_setpoint_s: float | None = None
+        self._rtl_phase = ""
+        self._land_xy: np.ndarray | None = None
+        self._boot_ns = self.clock.time_ns()
+        self._t_s = 0.0
+        self._transport: asyncio.DatagramTransport | None = None
+        self._task: asyncio.Task | None = None
+        self.peers: set[tuple[str, int]] = set()
+        self.counters = {
+            "rx_messages": 0,
+            "rx_bad_data": 0,
+            "commands": 0,
+            "setpoints": 0,
+            "setpoints_ignored": 0,
+            "setpoint_timeouts": 0,
+            "timesync_answers": 0,
+            "tx_messages": 0,
+        }
+
+    # --- the world's view -------------------------------------------------------------------
+
+    def true_position_geodetic(self) -> tuple[float, float, float]:
+        n, e, d = self.pos_ned
+        lat, lon, alt = self.home.from_enu([e, n, -d])
+        return float(lat), float(lon), float(alt)
+
+    def true_position_enu(self, datum: Datum | None = None) -> tuple[float, float, float]:
+        """True antenna position in ENU about `datum` (default: home)."""
+        n, e, d = self.pos_ned
+        if datum is None or datum == self.home:
+            return float(e), float(n), float(-d)
+        out = datum.to_enu(*self.true_position_geodetic())
+        return float(out[0]), float(out[1]), float(out[2])
+
+    @property
+    def mode_name(self) -> str:
+        return MODE_NAMES.get(self.mode, str(self.mode))
+
+    @property
+    def landed(self) -> bool:
+        return self.pos_ned[2] >= -0.05 and abs(self.vel_ned[2]) < 0.3
+
+    def set_gps(self, state: str) -> None:
+        """Fault injection: 'rtk_fixed', 'rtk_float', '3d' or 'lost'."""
+        if state not in GPS_MODELS:
+            raise ValueError(f"gps state {state!r}: use one of {sorted(GPS_MODELS)}")
+        self.gps = state
+
+    # --- time -------------------------------------------------------------------------------
+
+    def boot_ns(self) -> int:
+        return self.clock.time_ns() - self._boot_ns
+
+    # --- dynamics (pure given dt) -------------------------------------------------------------
+
+    def step(self, dt_s: float) -> None:
+        """Advance the vehicle by `dt_s` seconds (sub-stepped at ≤ 10 ms)."""
+        n = max(1, math.ceil(dt_s / 0.01))
+        for _ in range(n):
+            self._substep(dt_s / n)
+
+    def _substep(self, dt: float) -> None:
+        self._t_s += dt
+        lim = self.limits
+        if self.armed:
+            self.battery = max(0.0, self.battery - self.battery_drain_per_s * dt)
+        if not self.armed:
+            self.vel_ned[:] = 0.0
+            return
+        self._mode_logic()
+        if (
+            self.mode == MODES["GUIDED"]
+            and self.last_setpoint_s is not None
+            and self._t_s - self.last_setpoint_s > SETPOINT_TIMEOUT_S
+        ):
+            self.counters["setpoint_timeouts"] += 1
+            self.last_setpoint_s = None
+            self.vel_ff = np.zeros(3)
+            if self.pos_target is None:
+                self.pos_target = self.pos_ned.copy()
+        w = lim.omega_radps
+        acc = 2.0 * w * (self.vel_ff - self.vel_ned)
+        if self.pos_target is not None:
+            acc += w * w * (self.pos_target - self.pos_ned)
+        h = np.hypot(acc[0], acc[1])
+        if h > lim.max_accel_mps2:
+            acc[:2] *= lim.max_accel_mps2 / h
+        acc[2] = np.clip(acc[2], -lim.max_accel_mps2, lim.max_accel_mps2)
+        self.vel_ned += acc * dt
+        hv = np.hypot(self.vel_ned[0], self.vel_ned[1])
+        if hv > lim.max_speed_mps:
+            self.vel_ned[:2] *= lim.max_speed_mps / hv
+        self.vel_ned[2] = np.clip(self.vel_ned[2], -lim.max_climb_mps, lim.max_descent_mps)
+        self.pos_ned += self.vel_ned * dt
+        if self.pos_ned[2] > 0.0:  # the ground
+            self.pos_ned[2] = 0.0
+            self.vel_ned[2] = min(self.vel_ned[2], 0.0)
+        if hv > 0.2:
+            self.yaw_rad = math.atan2(self.vel_ned[1], self.vel_ned[0])
+
+    def _mode_logic(self) -> None:
+        if self.mode == MODES["LAND"]:
+            self._descend()
+        elif self.mode == MODES["RTL"]:
+            self._rtl()
+        if self.mode in (MODES["LAND"], MODES["RTL"]) and self._touched_down():
+            self.armed = False
+            self.vel_ned[:] = 0.0
+
+    def _descend(self) -> None:
+        """Descend at LAND_SPEED, holding the horizontal position where the landing began."""
+        if self._land_xy is None:
+            self._land_xy = self.pos_ned[:2].copy()
+        self.pos_target = None
+        err = self._land_xy - self.pos_ned[:2]
+        self.vel_ff = np.array([*(self.limits.omega_radps * err), LAND_SPEED_MPS])
+
+    def _touched_down(self) -> bool:
+        return self.pos_ned[2] >= -0.01 and self.vel_ff[2] > 0.0
+
+    def _rtl(self) -> None:
+        alt = max(RTL_ALT_M, -self.pos_ned[2])
+        if self._rtl_phase == "climb":
+            self.pos_target = np.array([self.pos_ned[0], self.pos_ned[1], -alt])
+            self.vel_ff = np.zeros(3)
+            if abs(self.pos_ned[2] + alt) < 0.3:
+                self._rtl_phase = "return"
+        if self._rtl_phase == "return":
+            self.pos_target = np.array([0.0, 0.0, self.pos_target[2]])
+            if np.hypot(self.pos_ned[0], self.pos_ned[1]) < 0.3:
+                self._rtl_phase = "land"
+                self.pos_target = np.array([0.0, 0.0, self.pos_ned[2]])
+        if self._rtl_phase == "land":
+            self._descend()
+
+    # --- MAVLink in ---------------------------------------------------------------------------
+
+    def on_bytes(self, data: bytes, addr: tuple[str, int]) -> None:
+        """Parse datagram bytes from `addr` and act on every message."""
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except (mav2.MAVError, ValueError, IndexError):
+            self.counters["rx_bad_data"] += 1
+            self.mav.buf, self.mav.buf_index = bytearray(), 0
+            return
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                self.counters["rx_bad_data"] += 1
+                continue
+            self.counters["rx_messages"] += 1
+            self.peers.add(addr)
+            self.handle(msg)
+
+    def handle(self, msg: mav2.MAVLink_message) -> None:
+        kind = msg.get_type()
+        if kind == "COMMAND_LONG":
+            if msg.target_system in (0, self.sysid):
+                self.counters["commands"] += 1
+                self._ack(msg.command, self._command(msg))
+        elif kind == "SET_MODE":
+            if msg.target_system == self.sysid:
+                self._ack(mav2.MAVLINK_MSG_ID_SET_MODE, self._set_mode(msg.custom_mode))
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            if msg.target_system == self.sysid:
+                self._setpoint(msg)
+        elif kind == "TIMESYNC" and msg.tc1 == 0:
+            self.counters["timesync_answers"] += 1
+            self.send(self.mav.timesync_encode(self.boot_ns(), msg.ts1))
+
+    def _command(self, msg) -> int:
+        r = mav2
+        if msg.command == r.MAV_CMD_COMPONENT_ARM_DISARM:
+            if msg.param1 == 1.0:
+                if self.mode not in ARMABLE or GPS_MODELS[self.gps][0] < 3:
+                    return r.MAV_RESULT_FAILED  # pre-arm check failed
+                self.armed = True
+                return r.MAV_RESULT_ACCEPTED
+            if not self.landed and int(msg.param2) != 21196:
+                return r.MAV_RESULT_FAILED
+            self.armed = False
+            return r.MAV_RESULT_ACCEPTED
+        if msg.command == r.MAV_CMD_DO_SET_MODE:
+            return self._set_mode(int(msg.param2))
+        if msg.command == r.MAV_CMD_NAV_TAKEOFF:
+            if self.mode != MODES["GUIDED"] or not self.armed or not self.landed:
+                return r.MAV_RESULT_FAILED
+            if not 0.0 < msg.param7 <= 1000.0:
+                return r.MAV_RESULT_DENIED
+            self.pos_target = np.array([self.pos_ned[0], self.pos_ned[1], -msg.param7])
+            self.vel_ff = np.zeros(3)
+            return r.MAV_RESULT_ACCEPTED
+        if msg.command == r.MAV_CMD_NAV_LAND:
+            return self._set_mode(MODES["LAND"])
+        if msg.command == r.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return self._set_mode(MODES["RTL"])
+        return r.MAV_RESULT_UNSUPPORTED
+
+    def _set_mode(self, custom_mode: int) -> int:
+        if custom_mode not in MODE_NAMES:
+            return mav2.MAV_RESULT_FAILED
+        if custom_mode == MODES["GUIDED"] and GPS_MODELS[self.gps][0] < 3:
+            return mav2.MAV_RESULT_FAILED
+        self.mode = custom_mode
+        self.last_setpoint_s = None
+        self.vel_ff = np.zeros(3)
+        self.pos_target = self.pos_ned.copy()  # every mode starts by holding where it is
+        self._land_xy = None
+        self._rtl_phase = "climb" if custom_mode == MODES["RTL"] else ""
+        return mav2.MAV_RESULT_ACCEPTED
+
+    def _setpoint(self, msg) -> None:
+        use_pos = not msg.type_mask & MASK_POS
+        use_vel = not msg.type_mask & MASK_VEL
+        values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+        if (
+            self.mode != MODES["GUIDED"]
+            or not self.armed
+            or msg.coordinate_frame != mav2.MAV_FRAME_LOCAL_NED
+            or not (use_pos or use_vel)
+            or not all(math.isfinite(v) for v in values)
+        ):
+            self.counters["setpoints_ignored"] += 1
+            return
+        self.counters["setpoints"] += 1
+        self.pos_target = np.array([msg.x, msg.y, msg.z]) if use_pos else None
+        self.vel_ff = np.array([msg.vx, msg.vy, msg.vz]) if use_vel else np.zeros(3)
+        self.last_setpoint_s = self._t_s
+
+    def _ack(self, command: int, result: int) -> None:
+        self.send(self.mav.command_ack_encode(command, result))
+
+    # --- MAVLink out --------------------------------------------------------------------------
+
+    def send(self, msg: mav2.MAVLink_message) -> None:
+        if self.silent or self._transport is None:
+            return
+        data = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.counters["tx_messages"] += 1
+        for peer in set(self.outs) | self.peers:
+            self._transport.sendto(data, peer)
+
+    def telemetry(self, tick: int) -> None:
+        """The 20 Hz stream, and the 1 Hz messages every `rate_hz` ticks."""
+        boot_ms = self.boot_ns() // 1_000_000
+        n, e, d = self.pos_ned
+        vn, ve, vd = self.vel_ned
+        lat, lon, alt = self.true_position_geodetic()
+        msl_mm = round((alt - self.geoid_undulation_m) * 1000)
+        hdg = round(math.degrees(self.yaw_rad) % 360 * 100)
+        self._gps_raw(boot_ms)
+        self.send(
+            self.mav.global_position_int_encode(
+                boot_ms,
+                round(lat * 1e7),
+                round(lon * 1e7),
+                msl_mm,
+                round(-d * 1000),
+                round(vn * 100),
+                round(ve * 100),
+                round(vd * 100),
+                hdg,
+            )
+        )
+        self.send(self.mav.local_position_ned_encode(boot_ms, n, e, d, vn, ve, vd))
+        self.send(self.mav.attitude_encode(boot_ms, 0.0, 0.0, self.yaw_rad, 0.0, 0.0, 0.0))
+        if tick % max(1, round(self.rate_hz)) == 0:
+            self._slow(boot_ms)
+
+    def _gps_raw(self, boot_ms: int) -> None:
+        fix_type, h_rms, v_sigma = GPS_MODELS[self.gps]
+        if self.gps == "lost":
+            self.send(
+                self.mav.gps_raw_int_encode(
+                    boot_ms * 1000, 1, 0, 0, 0, 0xFFFF, 0xFFFF, 0xFFFF, 0xFFFF, 0
+                )
+            )
+            return
+        n, e, d = self.pos_ned
+        noise = self.rng.normal(0.0, 1.0, 3) * [h_rms / math.sqrt(2), h_rms / math.sqrt(2), v_sigma]
+        lat, lon, alt = self.home.from_enu([e + noise[0], n + noise[1], -d + noise[2]])
+        vn, ve, _ = self.vel_ned
+        speed = math.hypot(vn, ve)
+        cog = math.degrees(math.atan2(ve, vn)) % 360
+        sats = {6: 24, 5: 20, 3: 12}[fix_type]
+        self.send(
+            self.mav.gps_raw_int_encode(
+                boot_ms * 1000,
+                fix_type,
+                round(float(lat) * 1e7),
+                round(float(lon) * 1e7),
+                round((float(alt) - self.geoid_undulation_m) * 1000),
+                60 if fix_type == 6 else 120,
+                90 if fix_type == 6 else 180,
+                round(speed * 100),
+                round(cog * 100),
+                sats,
+                alt_ellipsoid=round(float(alt) * 1000),
+                h_acc=round(h_rms * 1000),
+                v_acc=round(v_sigma * 1000),
+                vel_acc=30,
+                hdg_acc=0,
+            )
+        )
+
+    def _slow(self, boot_ms: int) -> None:
+        base = mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav2.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if self.mode == MODES["GUIDED"]:
+            base |= mav2.MAV_MODE_FLAG_GUIDED_ENABLED
+        if self.armed:
+            base |= mav2.MAV_MODE_FLAG_SAFETY_ARMED
+        status = mav2.MAV_STATE_ACTIVE if self.armed else mav2.MAV_STATE_STANDBY
+        self.send(
+            self.mav.heartbeat_encode(
+                mav2.MAV_TYPE_QUADROTOR, mav2.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode, status
+            )
+        )
+        volts = 14.0 + 2.8 * self.battery
+        pct = round(self.battery * 100)
+        self.send(
+            self.mav.sys_status_encode(
+                0, 0, 0, 200, round(volts * 1000), 1500, pct, 0, 0, 0, 0, 0, 0
+            )
+        )
+        cells = [round(volts * 250)] * 4 + [0xFFFF] * 6
+        self.send(self.mav.battery_status_encode(0, 0, 0, 2500, cells, 1500, -1, -1, pct))
+        unix_us = self.clock.time_ns() // 1000
+        self.send(self.mav.system_time_encode(unix_us, self.boot_ns() // 1_000_000))
+
+    # --- lifecycle ----------------------------------------------------------------------------
+
+    async def start(self) -> None:
+        loop = asyncio.get_running_loop()
+        emu = self
+
+        class _Proto(asyncio.DatagramProtocol):
+            def datagram_received(self, data: bytes, addr: tuple) -> None:
+                emu.on_bytes(data, addr)
+
+        self._transport, _ = await loop.create_datagram_endpoint(_Proto, local_addr=self.bind)
+        self._boot_ns = self.clock.time_ns()
+        self._task = asyncio.create_task(self._run(), name=f"autopilot-emulator {self.sysid}")
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        assert self._transport is not None
+        return self._transport.get_extra_info("sockname")
+
+    async def _run(self) -> None:
+        loop = asyncio.get_running_loop()
+        period = 1.0 / self.rate_hz
+        t_last = loop.time()
+        tick = 0
+        while True:
+            now = loop.time()
+            self.step(now - t_last)
+            t_last = now
+            self.telemetry(tick)
+            tick += 1
+            await asyncio.sleep(max(0.0, t_last + period - loop.time()))
+
+    async def stop(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
+
+    async def __aenter__(self) -> AutopilotEmulator:
+        await self.start()
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.stop()
