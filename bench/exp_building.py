@@ -23,8 +23,13 @@ GRID = SCENARIOS / "building_field.npz"
 BUILDING_MIN_M = (40.0, 40.0)
 BUILDING_MAX_M = (60.0, 50.0)
 MU_CONCRETE_4MEV_PER_M = 7.5  # μ/ρ ≈ 0.0327 cm²/g × 2.3 g/cm³ at ~4 MeV
-SOURCES = (((30.0, 62.0), 1.0e5), ((48.0, 72.0), 6.0e4), ((72.0, 62.0), 8.0e4),
-           ((62.0, 28.0), 5.0e4), ((25.0, 25.0), 4.0e4))
+SOURCES = (
+    ((30.0, 62.0), 1.0e5),
+    ((48.0, 72.0), 6.0e4),
+    ((72.0, 62.0), 8.0e4),
+    ((62.0, 28.0), 5.0e4),
+    ((25.0, 25.0), 4.0e4),
+)
 
 
 def make_building_grid(path: Path = GRID, step_m: float = 1.0) -> Path:
@@ -63,8 +68,21 @@ def main() -> int:
     for seed in range(args.seeds):
         for estimator in ("lsq", "kalman"):
             m, _ = run_named("building_grid", seed=seed, swarm={"estimator": estimator})
-            rows.append({"seed": seed, "estimator": estimator, **{k: m[k] for k in (
-                "time_to_contour_s", "contour_rmse_m", "contour_rel_rmse", "path_length_m_mean")}})
+            rows.append(
+                {
+                    "seed": seed,
+                    "estimator": estimator,
+                    **{
+                        k: m[k]
+                        for k in (
+                            "time_to_contour_s",
+                            "contour_rmse_m",
+                            "contour_rel_rmse",
+                            "path_length_m_mean",
+                        )
+                    },
+                }
+            )
     plot_run("building_grid", Path("docs/img/exp_building.png"), seed=0)
     if args.json:
         print(json.dumps(rows, indent=2))

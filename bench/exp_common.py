@@ -44,8 +44,13 @@ def run_named(name: str, seed: int | None = None, **sections: dict[str, Any]):
     return run_table(table)
 
 
-def plot_run(name: str, out: Path, seed: int | None = None, title: str | None = None,
-             **sections: dict[str, Any]) -> dict[str, Any]:
+def plot_run(
+    name: str,
+    out: Path,
+    seed: int | None = None,
+    title: str | None = None,
+    **sections: dict[str, Any],
+) -> dict[str, Any]:
     from services.sim.output import write_plot
 
     metrics, (scenario, field, result) = run_named(name, seed, **sections)
@@ -67,9 +72,14 @@ def markdown_summary(rows: list[dict[str, Any]], key: str) -> str:
     for r in rows:
         groups.setdefault(r[key], []).append(r)
     cols = [c for c in rows[0] if c not in (key, "seed") and isinstance(rows[0][c], (int, float))]
-    lines = [f"| {key} | n | " + " | ".join(f"median {c}" for c in cols) + " |",
-             "|---|---|" + "---|" * len(cols)]
+    lines = [
+        f"| {key} | n | " + " | ".join(f"median {c}" for c in cols) + " |",
+        "|---|---|" + "---|" * len(cols),
+    ]
     for k, rs in groups.items():
-        lines.append(f"| {k} | {len(rs)} | " + " | ".join(
-            f"{median([r[c] for r in rs]):.4g}" for c in cols) + " |")
+        lines.append(
+            f"| {k} | {len(rs)} | "
+            + " | ".join(f"{median([r[c] for r in rs]):.4g}" for c in cols)
+            + " |"
+        )
     return "\n".join(lines)

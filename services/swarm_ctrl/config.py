@@ -30,13 +30,18 @@ class ControllerConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True, 
     cruise_speed_mps: Positive | None = None
     max_accel_mps2: Positive = 1.0  # of the centre command
     estimator: Estimator = "lsq"
-    gradient_window_s: NonNegative = 1.0
-    heading_window_s: NonNegative = 0.5
+    gradient_window_s: NonNegative = 0.5  # minimum averaging window of the gradient
+    gradient_max_window_s: NonNegative = 4.0
+    gradient_sigma_target_rad: Positive = 0.1  # stop growing the window at this angle σ
     level_window_s: NonNegative = 0.5
+    level_max_window_s: NonNegative = 2.0
+    level_sigma_target: Positive = 0.03  # of ln T
+    heading_window_s: NonNegative = 0.5
+    min_speed_fraction: Annotated[float, Meta(gt=0.0, le=1.0)] = 0.3
     kp: float = 1.0
     ki: float = 0.05
     kd: float = 0.0
-    integral_limit_m: NonNegative = 20.0
+    integral_limit_m: NonNegative = 10.0
     r_const_m: Positive = 3.0  # R of φ = atan(R_c / R)
     min_log_gradient_per_m: Positive = 0.005
     contour_direction: Direction = 1
@@ -61,6 +66,10 @@ class ControllerConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True, 
     def __post_init__(self) -> None:
         if self.mode == "contour" and self.contour_cps is None:
             raise ValueError("mode 'contour' needs contour_cps")
+        if self.gradient_window_s > self.gradient_max_window_s:
+            raise ValueError("gradient_window_s must not exceed gradient_max_window_s")
+        if self.level_window_s > self.level_max_window_s:
+            raise ValueError("level_window_s must not exceed level_max_window_s")
         if self.spin_min_radps > self.spin_max_radps:
             raise ValueError("spin_min_radps must not exceed spin_max_radps")
         if (self.geofence_min_m is None) != (self.geofence_max_m is None):

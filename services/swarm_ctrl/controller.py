@@ -19,10 +19,10 @@ from collections import deque
 from collections.abc import Sequence
 
 from services.swarm_ctrl.config import ControllerConfig
-from services.swarm_ctrl.filters import AngleMovingAverage, VectorMovingAverage
+from services.swarm_ctrl.filters import AngleMovingAverage, InformationAverage
 from services.swarm_ctrl.formation import Formation
 from services.swarm_ctrl.geofence import Geofence
-from services.swarm_ctrl.gradient import circle_gradient, log_rate, plane_fit
+from services.swarm_ctrl.gradient import circle_gradient, information, log_rate, plane_fit
 from services.swarm_ctrl.heading import control_angle, heading
 from services.swarm_ctrl.kalman import CooperativeKalman
 from services.swarm_ctrl.pid import PID
@@ -47,10 +47,13 @@ class SwarmController:
             config.ki,
             config.kd,
             integral_limit=config.integral_limit_m,
-            output_limit=1e3 * config.r_const_m,
+            # φ = atan(R_c/R) is within 1° of ±90° beyond this: more is windup, not control.
+            output_limit=57.0 * config.r_const_m,
+            integration_band=config.r_const_m,
         )
-        self._grad_avg = VectorMovingAverage(config.gradient_window_s)
-        self._level_avg = VectorMovingAverage(config.level_window_s)
+        self._grad_avg = InformationAverage(config.gradient_window_s, config.gradient_max_window_s)
+        self._level_avg = InformationAverage(config.level_window_s, config.level_max_window_s)
+        self._speed_fraction = 1.0
         self._heading_avg = AngleMovingAverage(config.heading_window_s)
         self._spin = AdaptiveSpin(
             config.spin_min_radps,
@@ -184,20 +187,42 @@ class SwarmController:
         while self._history and self._history[0][0] < t_s - cfg.source_fit_window_s:
             self._history.popleft()
         curvature = None
+        live = max(r.live_time_s for r in usable)
+        # Sliding windows overlap: a tick brings only dt/window of new counts.
+        overlap = min(1.0, dt / live) if dt > 0 and live > 0 else 1.0
         if self._kalman is not None:
             if self._centroid_prev is not None:
                 self._kalman.predict(
                     centroid[0] - self._centroid_prev[0], centroid[1] - self._centroid_prev[1], dt
                 )
             floor2 = cfg.kalman_measurement_floor**2
-            self._kalman.update(values, offsets, [1.0 / w + floor2 for w in weights])
+            self._kalman.update(values, offsets, [1.0 / (w * overlap) + floor2 for w in weights])
             self._level = self._kalman.level
             self._gradient = self._kalman.gradient
             curvature = self._kalman.curvature_per_m()
+            sigma_level, sigma_angle = self._kalman.uncertainty()
         else:
             level, gx, gy = self._instant_estimate(values, offsets, weights)
-            self._level = self._level_avg.update(t_s, level, 0.0)[0]
-            self._gradient = self._grad_avg.update(t_s, gx, gy)
+            self._level, sigma_level = self._level_avg.update_scalar(
+                t_s, level, overlap * sum(weights), cfg.level_sigma_target
+            )
+            jxx, jxy, jyy = information(offsets, weights)
+            mean, sigma_angle = self._grad_avg.update_vector(
+                t_s,
+                (gx, gy),
+                (jxx * overlap, jxy * overlap, jyy * overlap),
+                cfg.gradient_sigma_target_rad,
+            )
+            if mean is not None:
+                self._gradient = mean
+        self._speed_fraction = max(
+            cfg.min_speed_fraction,
+            min(
+                1.0,
+                cfg.level_sigma_target / max(sigma_level, 1e-12),
+                cfg.gradient_sigma_target_rad / max(sigma_angle, 1e-12),
+            ),
+        )
         self._centroid_prev = centroid
         self._theta_h = math.atan2(self._gradient[1], self._gradient[0])
         return curvature
@@ -227,7 +252,7 @@ class SwarmController:
 
     def _desired_velocity(self, t_s: float, usable: list[MemberReading]) -> tuple[float, float]:
         cfg = self.config
-        speed = cfg.centre_speed_mps
+        speed = cfg.centre_speed_mps * self._speed_fraction
         g_norm = math.hypot(*self._gradient)
         if self.mode == "hold":
             self.phase = "hold"

@@ -46,6 +46,23 @@ def circle_gradient(
     return gx, gy
 
 
+def information(
+    offsets_m: Sequence[tuple[float, float]], weights: Sequence[float]
+) -> tuple[float, float, float]:
+    """(Jxx, Jxy, Jyy) = Σ w_i p̃_i p̃_iᵀ about the weighted mean: the gradient's information
+    (inverse covariance) when w_i is the inverse variance of reading i."""
+    sw = sum(weights)
+    mx = sum(w * p[0] for w, p in zip(weights, offsets_m, strict=True)) / sw
+    my = sum(w * p[1] for w, p in zip(weights, offsets_m, strict=True)) / sw
+    jxx = jxy = jyy = 0.0
+    for p, w in zip(offsets_m, weights, strict=True):
+        dx, dy = p[0] - mx, p[1] - my
+        jxx += w * dx * dx
+        jxy += w * dx * dy
+        jyy += w * dy * dy
+    return jxx, jxy, jyy
+
+
 def plane_fit(
     values: Sequence[float],
     offsets_m: Sequence[tuple[float, float]],

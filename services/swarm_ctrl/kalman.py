@@ -85,6 +85,17 @@ class CooperativeKalman:
     def gradient(self) -> tuple[float, float]:
         return float(self.z[1]), float(self.z[2])
 
+    def uncertainty(self) -> tuple[float, float]:
+        """(σ of the level, σ of the gradient's angle in rad) from the covariance."""
+        gx, gy = self.gradient
+        g2 = gx * gx + gy * gy
+        sigma_level = math.sqrt(max(float(self.P[0, 0]), 0.0))
+        if g2 <= 0:
+            return sigma_level, math.inf
+        pxx, pxy, pyy = float(self.P[1, 1]), float(self.P[1, 2]), float(self.P[2, 2])
+        var = (gy * gy * pxx - 2 * gx * gy * pxy + gx * gx * pyy) / (g2 * g2)
+        return sigma_level, math.sqrt(max(var, 0.0))
+
     def curvature_per_m(self) -> float:
         """Signed curvature of the level curve through the centre (0 if the gradient vanishes)."""
         _, ux, uy, uxx, uxy, uyy = (float(v) for v in self.z)

@@ -2,7 +2,8 @@
 
 Why anti-windup: far from the contour e_s is large for tens of seconds; an unclamped integral
 would then overshoot the contour by metres. The integral is clamped and frozen while the output
-saturates in the direction of the error (conditional integration); the derivative acts on a
+saturates in the direction of the error or the error is outside `integration_band` (conditional
+integration: the integral only learns the small steady bias near the set point); the derivative acts on a
 low-pass-filtered error so Poisson noise is not amplified.
 """
 
@@ -22,6 +23,7 @@ class PID:
         integral_limit: float,
         output_limit: float,
         derivative_tau_s: float = 0.5,
+        integration_band: float = math.inf,
     ):
         if integral_limit < 0 or output_limit <= 0 or derivative_tau_s < 0:
             raise ValueError("PID limits must be positive and the derivative time constant >= 0")
@@ -29,6 +31,7 @@ class PID:
         self.integral_limit = integral_limit
         self.output_limit = output_limit
         self.derivative_tau_s = derivative_tau_s
+        self.integration_band = integration_band
         self.reset()
 
     def reset(self) -> None:
@@ -50,7 +53,7 @@ class PID:
                 self._derivative = (self._e_filtered - previous) / dt_s
         unsat = self.kp * error + self.ki * self.integral + self.kd * self._derivative
         saturated_same_sign = abs(unsat) >= self.output_limit and unsat * error > 0
-        if dt_s > 0 and not saturated_same_sign:
+        if dt_s > 0 and not saturated_same_sign and abs(error) <= self.integration_band:
             self.integral += error * dt_s
             self.integral = max(-self.integral_limit, min(self.integral_limit, self.integral))
         out = self.kp * error + self.ki * self.integral + self.kd * self._derivative
