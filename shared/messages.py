@@ -14,7 +14,7 @@ renamed: unknown fields from newer publishers are ignored, so old receivers keep
 
 from __future__ import annotations
 
-from typing import Annotated, Any, ClassVar, Literal
+from typing import Annotated, Any, Literal
 
 import msgspec
 from msgspec import Meta
@@ -41,6 +41,7 @@ Text = Annotated[str, Meta(max_length=1024)]
 Channels = Annotated[list[Annotated[int, Meta(ge=0, le=2**32 - 1)]], Meta(max_length=65536)]
 Coefficients = Annotated[list[Finite], Meta(max_length=8)]
 
+SchemaVersion = Literal[1]
 SensorKind = Literal["czt", "clyc"]
 FixQuality = Literal["none", "2d", "3d", "dgps", "rtk_float", "rtk_fixed"]
 MissionMode = Literal["seek", "contour", "hold", "abort"]
@@ -48,21 +49,18 @@ AbortAction = Literal["land", "rtl"]
 HealthStatus = Literal["starting", "ok", "degraded", "failed"]
 
 
-class Message(msgspec.Struct, kw_only=True, tag_field="schema", frozen=True):
-    """Common header of every message on the mesh."""
+class Message(msgspec.Struct, kw_only=True, tag_field="schema", frozen=True, gc=False):
+    """Common header of every message on the mesh.
 
-    SCHEMA_VERSION: ClassVar[int] = 1
+    `version` is the schema's major version; it is a literal, so a receiver rejects a major it
+    does not speak while decoding (C speed, no Python hook on the hot path). Messages are
+    trees without reference cycles, so they are not tracked by the cycle collector (`gc=False`):
+    at 100 k messages/s the collector's scans otherwise cost as much as decoding.
+    """
 
-    version: Annotated[int, Meta(ge=1, le=1000)] = 1
+    version: SchemaVersion = 1
     t_ns: TimeNs
     seq: Seq
-
-    def __post_init__(self) -> None:
-        if self.version != self.SCHEMA_VERSION:
-            raise ValueError(
-                f"{type(self).__name__} schema version {self.version} is not supported "
-                f"(this build speaks version {self.SCHEMA_VERSION})"
-            )
 
 
 # --- sensors ---------------------------------------------------------------------------------
@@ -89,7 +87,7 @@ class SensorInfo(Message, tag="sensor_info", kw_only=True):
     plugged_t_ns: TimeNs = 0
 
 
-class RoiCounts(msgspec.Struct, frozen=True, forbid_unknown_fields=False):
+class RoiCounts(msgspec.Struct, frozen=True, gc=False, forbid_unknown_fields=False):
     """Counts in one region of interest of the energy spectrum during a batch window."""
 
     name: Name
@@ -132,7 +130,7 @@ class Spectrum(Message, tag="spectrum", kw_only=True):
     fwhm_model_keV: Coefficients = msgspec.field(default_factory=list)
 
 
-class Peak(msgspec.Struct, frozen=True):
+class Peak(msgspec.Struct, frozen=True, gc=False):
     """A fitted photopeak."""
 
     energy_keV: EnergyKeV
@@ -143,7 +141,7 @@ class Peak(msgspec.Struct, frozen=True):
     channel: NonNegative = 0.0
 
 
-class NuclideId(msgspec.Struct, frozen=True):
+class NuclideId(msgspec.Struct, frozen=True, gc=False):
     """A nuclide the identification believes is present, with its evidence."""
 
     name: Name
@@ -263,7 +261,7 @@ class Health(Message, tag="health", kw_only=True):
 # --- swarm -----------------------------------------------------------------------------------
 
 
-class Slot(msgspec.Struct, frozen=True):
+class Slot(msgspec.Struct, frozen=True, gc=False):
     """One member's place in the formation at the command's time."""
 
     uas_id: Id
@@ -296,7 +294,7 @@ class SwarmCommand(Message, tag="swarm_cmd", kw_only=True):
     valid_for_s: Annotated[float, Meta(gt=0.0, le=10.0)] = 1.0
 
 
-class SourceEstimate(msgspec.Struct, frozen=True):
+class SourceEstimate(msgspec.Struct, frozen=True, gc=False):
     """Where the brain believes a source is (local ENU), with a 1-sigma radius."""
 
     east_m: LocalM
@@ -328,7 +326,7 @@ class SwarmState(Message, tag="swarm_state", kw_only=True):
 # --- mission ---------------------------------------------------------------------------------
 
 
-class Geofence(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+class Geofence(msgspec.Struct, frozen=True, gc=False, forbid_unknown_fields=True):
     """An axis-aligned box in local ENU metres; commands and setpoints never leave it."""
 
     min_east_m: LocalM
@@ -366,7 +364,6 @@ class Mission(Message, tag="mission", kw_only=True):
     on_abort: AbortAction = "land"
 
     def __post_init__(self) -> None:
-        super().__post_init__()
         if self.mode == "contour" and self.contour_cps <= 0.0:
             raise ValueError("a contour mission needs contour_cps > 0")
         if self.spin_min_radps > self.spin_max_radps:

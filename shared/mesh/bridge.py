@@ -2,9 +2,9 @@
 
 Zenoh runs callbacks on its own threads (one per subscriber, in order). Each callback decodes
 the payload right there (keeping the event loop free), then hands the message to the loop
-with `call_soon_threadsafe` into a bounded queue. A full queue drops its *oldest* item (fresh
-telemetry matters more than stale) and counts it; a payload that fails to decode is counted
-and logged with its key and reason, and the subscriber goes on.
+through a bounded queue woken with `call_soon_threadsafe`. A full queue drops its *oldest*
+item (fresh telemetry matters more than stale) and counts it; a payload that fails to decode
+is counted and logged with its key and reason, and the subscriber goes on.
 
 Publishers use congestion control DROP, so `put()` never blocks the event loop on a stalled
 link (BLOCK froze `put()` for 5 s in DESIGN §2's measurement). Streams that must survive a link
@@ -17,9 +17,10 @@ import asyncio
 import itertools
 import logging
 import time
+from collections import deque
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
-from typing import Generic, TypeVar
+from typing import Generic, NamedTuple, TypeVar
 
 import zenoh
 import zenoh.ext
@@ -37,9 +38,9 @@ HEARTBEAT_S = 0.5
 _LOG_EVERY_S = 5.0
 
 
-@dataclass(frozen=True, slots=True)
-class Received(Generic[T]):
-    """A decoded sample: the concrete key it arrived on and the message."""
+class Received(NamedTuple, Generic[T]):
+    """A decoded sample: the concrete key it arrived on and the message (a tuple: it is
+    created once per sample on the hot path)."""
 
     key: str
     message: T
@@ -97,7 +98,13 @@ class TypedPublisher(Generic[T]):
 
 
 class Subscription(Generic[T]):
-    """An async iterator of `Received[T]` from one key expression, with its counters."""
+    """An async iterator of `Received[T]` from one key expression, with its counters.
+
+    The Zenoh thread decodes and appends to a deque (thread-safe for append/popleft); it wakes
+    the event loop with `call_soon_threadsafe` only when the consumer has found the queue
+    empty since the last wake-up, so a burst of samples costs one wake-up, not one each.
+    When `maxsize` items wait, the oldest is dropped and counted.
+    """
 
     def __init__(
         self,
@@ -115,8 +122,13 @@ class Subscription(Generic[T]):
         self.decode_errors = 0
         self._codec = Codec(message_type)
         self._loop = loop
-        self._queue: asyncio.Queue[Received[T]] = asyncio.Queue(maxsize)
+        self._maxsize = maxsize
+        self._items: deque[Received[T]] = deque()
+        self._wake_pending = False
+        self._waiter: asyncio.Future[None] | None = None
         self._last_error_log = 0.0
+        # A key expression without wildcards is the key of every sample: skip converting it.
+        self._fixed_key = "" if any(c in key_expr for c in "*$") else key_expr
         if advanced:
             self._subscriber: zenoh.Subscriber | zenoh.ext.AdvancedSubscriber = (
                 zenoh.ext.declare_advanced_subscriber(
@@ -132,19 +144,30 @@ class Subscription(Generic[T]):
             self._subscriber = session.declare_subscriber(key_expr, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        """Zenoh thread: decode, then hand over to the event loop."""
-        key = str(sample.key_expr)
+        """Zenoh thread: decode, queue, and wake the loop if it is not already being woken."""
+        key = self._fixed_key or str(sample.key_expr)
         try:
             message = self._codec.decode(sample.payload.to_bytes())
         except DecodeError as error:
             self.decode_errors += 1
             self._log_decode_error(key, error)
             return
-        try:
-            self._loop.call_soon_threadsafe(self._enqueue, Received(key, message))
-        except RuntimeError:
-            # The loop is closed: the service is shutting down and nobody will read this.
-            self.dropped += 1
+        if len(self._items) >= self._maxsize:
+            try:
+                self._items.popleft()
+                self.dropped += 1
+            except IndexError:
+                pass  # the consumer took it meanwhile: nothing to drop
+        self._items.append(Received(key, message))
+        self.received += 1
+        if not self._wake_pending:
+            self._wake_pending = True
+            try:
+                self._loop.call_soon_threadsafe(self._wake)
+            except RuntimeError:
+                # The loop is closed: the service is shutting down and nobody will read this.
+                self.dropped += len(self._items)
+                self._items.clear()
 
     def _log_decode_error(self, key: str, error: Exception) -> None:
         now = time.monotonic()
@@ -161,26 +184,37 @@ class Subscription(Generic[T]):
                 },
             )
 
-    def _enqueue(self, item: Received[T]) -> None:
-        """Event loop: bounded put that drops the oldest item when full."""
-        if self._queue.full():
-            self._queue.get_nowait()
-            self.dropped += 1
-        self._queue.put_nowait(item)
-        self.received += 1
+    def _wake(self) -> None:
+        """Event loop: release a waiting consumer."""
+        if self._waiter is not None and not self._waiter.done():
+            self._waiter.set_result(None)
 
     def __aiter__(self) -> AsyncIterator[Received[T]]:
         return self
 
     async def __anext__(self) -> Received[T]:
-        return await self._queue.get()
+        while True:
+            try:
+                return self._items.popleft()
+            except IndexError:
+                # Only now, with the queue empty, must producers wake us again. Clear the flag
+                # first, then look once more: an item appended before the clear is seen here,
+                # one appended after it schedules a wake-up that releases the waiter below.
+                self._wake_pending = False
+                if self._items:
+                    continue
+                self._waiter = self._loop.create_future()
+                try:
+                    await self._waiter
+                finally:
+                    self._waiter = None
 
     async def get(self, timeout_s: float | None = None) -> Received[T]:
         """The next message, or `TimeoutError` after `timeout_s`."""
-        return await asyncio.wait_for(self._queue.get(), timeout_s)
+        return await asyncio.wait_for(self.__anext__(), timeout_s)
 
     def pending(self) -> int:
-        return self._queue.qsize()
+        return len(self._items)
 
     def undeclare(self) -> None:
         self._subscriber.undeclare()

@@ -59,7 +59,7 @@ def test_bad_fields_are_rejected_with_their_path(changes: dict[str, object], pat
 
 def test_unknown_major_version_is_rejected() -> None:
     payload = msgspec.msgpack.encode(_count_batch(version=2))
-    with pytest.raises(msgspec.ValidationError, match="version 2 is not supported"):
+    with pytest.raises(msgspec.ValidationError, match=r"Invalid enum value 2 - at `\$\.version`"):
         Codec(CountBatch).decode(payload)
 
 
