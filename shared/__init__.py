@@ -1,1 +1,4 @@
-"""radswarm shared code: wire schema, key layout, mesh runtime and pure algorithms used by every service."""
+"""radswarm shared code: wire schema, key layout, mesh runtime and pure algorithms.
+
+Used by every service; imports no service.
+"""
