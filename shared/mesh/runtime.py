@@ -31,9 +31,11 @@ from shared import keys
 from shared.mesh.bridge import (
     DEFAULT_QUEUE,
     LivelinessWatch,
+    Received,
     Subscription,
     TypedPublisher,
 )
+from shared.mesh.codec import Codec, DecodeError
 from shared.mesh.profiles import DEFAULT_ROUTER, client_config
 from shared.mesh.systemd import Notifier
 from shared.messages import Health, HealthStatus, Message
@@ -199,6 +201,35 @@ class ServiceRuntime:
             query.reply_err(repr(error).encode())
         finally:
             query.drop()
+
+    async def get(
+        self, selector: str, message_type: type[T], *, timeout_s: float = 2.0
+    ) -> list[Received[T]]:
+        """Query `selector` and decode the replies; bad replies are counted, not raised.
+
+        The blocking reply iteration runs in a worker thread so the event loop keeps going.
+        """
+        codec = Codec(message_type)
+
+        def collect() -> list[Received[T]]:
+            results: list[Received[T]] = []
+            for reply in self.session.get(selector, timeout=timeout_s):
+                if reply.ok is None:
+                    self.counters["query_error_replies"] += 1
+                    continue
+                try:
+                    message = codec.decode(reply.ok.payload.to_bytes())
+                except DecodeError as error:
+                    self.counters["decode_errors_replies"] += 1
+                    log.warning(
+                        "undecodable reply",
+                        extra={"fields": {"key": str(reply.ok.key_expr), "reason": str(error)}},
+                    )
+                    continue
+                results.append(Received(str(reply.ok.key_expr), message))
+            return results
+
+        return await asyncio.to_thread(collect)
 
     def add_health_check(self, check: HealthCheck) -> None:
         """Add a check the health loop runs each period; the worst status wins."""

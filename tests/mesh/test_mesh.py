@@ -164,3 +164,51 @@ def test_sigterm_while_router_is_down_still_ends_promptly() -> None:
     finally:
         if peer.poll() is None:
             peer.kill()
+
+
+async def test_queryable_answers_and_survives_a_failing_handler(router: str) -> None:
+    server = _runtime(router, "server")
+    client = _runtime(router, "client")
+    fix = NavFix(
+        t_ns=5, seq=1, uas_id="u1", lat_deg=36.1, lon_deg=-115.1, alt_m=600.0,
+        east_m=1.0, north_m=2.0, up_m=3.0, fix="rtk_fixed", h_acc_m=0.01, v_acc_m=0.015,
+    )  # fmt: skip
+
+    async def answer(query: zenoh.Query) -> None:
+        if query.parameters.get("fail") is not None:
+            raise ValueError("asked to fail")
+        query.reply(str(query.key_expr), encode(fix))
+
+    try:
+        server.queryable("rs/test/uas/u1/nav/fix", answer)
+        await asyncio.sleep(0.3)
+        assert [r.message for r in await client.get("rs/test/uas/u1/nav/fix", NavFix)] == [fix]
+        assert await client.get("rs/test/uas/u1/nav/fix?fail", NavFix) == []
+        assert client.counters["query_error_replies"] == 1
+        assert server.counters["query_errors"] == 1
+        assert [r.message for r in await client.get("rs/test/uas/*/nav/fix", NavFix)] == [fix]
+    finally:
+        client.close()
+        server.close()
+
+
+async def test_full_queue_drops_oldest_and_counts(router: str) -> None:
+    receiver = _runtime(router, "slow")
+    sender = zenoh.open(client_config(router))
+    try:
+        subscription = receiver.subscribe("test/burst", Health, maxsize=5)
+        publisher = sender.declare_publisher("test/burst")
+        await asyncio.sleep(0.3)
+        for seq in range(20):
+            publisher.put(
+                encode(Health(t_ns=1, seq=seq, service="x", status="ok", uptime_s=0, loop_lag_ms=0))
+            )
+        deadline = time.monotonic() + 5
+        while subscription.received < 20 and time.monotonic() < deadline:
+            await asyncio.to_thread(time.sleep, 0.05)  # keep the loop from draining
+        assert subscription.dropped == 15
+        assert [(await subscription.get(1)).message.seq for _ in range(5)] == [15, 16, 17, 18, 19]
+        publisher.undeclare()
+    finally:
+        sender.close()
+        receiver.close()
