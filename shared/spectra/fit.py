@@ -183,7 +183,10 @@ def fit_channels(
     p = jac.shape[2]
     # Unused peak slots have all-zero columns: give them a unit diagonal so the inverse exists.
     dead = np.concatenate([np.zeros((r, 3)), 1.0 - pk_mask, 1.0 - pk_mask], axis=1)
-    cov = np.linalg.inv(jtj + dead[:, :, None] * np.eye(p))
+    # A peak fitted to zero height has no centroid/width information; a tiny ridge keeps
+    # the inverse finite (that peak is then dropped for its zero area).
+    ridge = 1e-9 * (np.diagonal(jtj, axis1=1, axis2=2) + 1.0)
+    cov = np.linalg.inv(jtj + (dead + ridge)[:, :, None] * np.eye(p))
     n_par = 3 + 2 * pk_mask.sum(axis=1)
     dof = np.maximum(m.sum(axis=1) - n_par, 1.0)
     chi2 = (((y - mu) ** 2) * wgt).sum(axis=1) / dof

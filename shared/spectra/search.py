@@ -104,6 +104,7 @@ def search_channels(
     lobe_width_max: float = 2.2,
     side_lobe_min: float = 0.15,
     side_lobe_max: float = 0.65,
+    allow_doublet_lobes: bool = True,
 ) -> Candidates:
     """Find peaks in ``counts`` given the FWHM in channels at every channel.
 
@@ -111,7 +112,9 @@ def search_channels(
     of |S_min| (a Gaussian gives ~0.3–0.45 on both sides, an edge ~0 on one side), after
     allowing one standard deviation of noise; ``side_lobe_max`` is the largest (an edge is
     antisymmetric, so its one side lobe is as deep as its negative lobe, while a Gaussian's
-    are 0.46 of it). ``lobe_width_max`` bounds the negative lobe width
+    are 0.46 of it). ``allow_doublet_lobes`` keeps a lopsided lobe whose other side lobe is
+    still clearly positive (two close peaks); off, only clean singlets pass (used when
+    estimating the resolution). ``lobe_width_max`` bounds the negative lobe width
     in units of the width a single Gaussian of the expected FWHM gives.
     """
     counts = np.asarray(counts, dtype=float)
@@ -143,7 +146,13 @@ def search_channels(
     depth = -s[cand]
     noise = f[cand]
     ok &= np.minimum(cs_left, cs_right) >= side_lobe_min * depth - noise
-    ok &= np.maximum(cs_left, cs_right) <= side_lobe_max * depth + noise
+    # An edge is one-sided: a deep lobe on one side, little on the other. Two close peaks
+    # also give one large side lobe (theirs add up between them) but keep the outer one.
+    lopsided = np.maximum(cs_left, cs_right) > side_lobe_max * depth + noise
+    if allow_doublet_lobes:
+        ok &= ~(lopsided & (np.minimum(cs_left, cs_right) < 2.0 * side_lobe_min * depth))
+    else:
+        ok &= ~lopsided
     # The LLD edge: nothing within three FWHM of the first live channel.
     first = max(_first_live_channel(counts), min_channel)
     ok &= cand >= first + 3.0 * fwhm_ch[np.minimum(first, n - 1)]

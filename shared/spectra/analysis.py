@@ -1,0 +1,203 @@
+"""One call from counts to peaks and nuclides: resolution, search, fit, identification.
+
+Resolution, in order of precedence: an explicit FWHM at 662 keV (scales the preset's shape),
+an explicit detector preset, the spectrum's own model (file or device), and otherwise an
+estimate from the spectrum's clear peaks (see ``estimate_resolution``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shared.spectra.autocal import auto_calibrate
+from shared.spectra.fit import FittedPeak, fit_peaks
+from shared.spectra.identify import Identification, NuclideMatch, identify
+from shared.spectra.library import LineLibrary
+from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
+from shared.spectra.presets import DetectorPreset, get_preset, preset_for_kind
+from shared.spectra.search import Candidates, search_channels
+
+__all__ = ["Analysis", "analyze", "estimate_resolution", "fwhm_channels", "search_peaks"]
+
+_TRIAL_REL_662 = (0.0015, 0.003, 0.006, 0.012, 0.02, 0.035, 0.06, 0.09)
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """Result of ``analyze``; ``to_dict`` is the CLI's JSON line without the path."""
+
+    live_time_s: float
+    peaks: list[FittedPeak]
+    nuclides: list[NuclideMatch]
+    peak_labels: list[str | None]
+    calibration: EnergyCalibration
+    calibration_source: str
+    resolution: ResolutionModel
+    resolution_source: str
+    detector: str
+
+    def to_dict(self) -> dict[str, object]:
+        peaks = []
+        for p, label in zip(self.peaks, self.peak_labels, strict=True):
+            d = p.to_dict()
+            if label:
+                d["label"] = label
+            peaks.append(d)
+        return {
+            "live_time_s": self.live_time_s,
+            "peaks": peaks,
+            "nuclides": [n.to_dict() for n in self.nuclides],
+            "detector": self.detector,
+            "fwhm_662_keV": round(float(self.resolution.fwhm_keV(661.7)), 3),
+            "resolution_source": self.resolution_source,
+            "calibration_keV": [float(c) for c in self.calibration.coeffs],
+            "calibration_source": self.calibration_source,
+        }
+
+
+def fwhm_channels(
+    n_channels: int, calibration: EnergyCalibration, resolution: ResolutionModel
+) -> np.ndarray:
+    """Expected FWHM in channels at every channel."""
+    x = np.arange(n_channels) + 0.5
+    slope = np.maximum(calibration.slope(x), 1e-9)
+    return resolution.fwhm_keV(calibration.energy(x)) / slope
+
+
+def search_peaks(
+    spectrum: Spectrum,
+    resolution: ResolutionModel | None = None,
+    *,
+    threshold: float = 3.0,
+) -> Candidates:
+    """Mariscotti search with the box width following FWHM(E)."""
+    cal = spectrum.calibration
+    res = resolution or spectrum.resolution
+    if cal is None or res is None:
+        raise ValueError("search_peaks needs a calibrated spectrum and a resolution model")
+    return search_channels(
+        spectrum.counts, fwhm_channels(spectrum.n_channels, cal, res), threshold=threshold
+    )
+
+
+def _trial_model(rel_662: float) -> ResolutionModel:
+    f = rel_662 * 661.7
+    a = (0.35 * f) ** 2
+    return ResolutionModel(a, (f * f - a) / 661.7)
+
+
+def fit_resolution(peaks: list[FittedPeak], fallback: ResolutionModel) -> ResolutionModel:
+    """FWHM² = a + b·E through clean peaks (weighted by significance), else a rescale."""
+    clean = [p for p in peaks if p.significance >= 8.0 and p.multiplet == 1 and p.chi2_per_dof < 4]
+    if not clean:
+        return fallback
+    e = np.array([p.energy_keV for p in clean])
+    f2 = np.array([p.fwhm_keV for p in clean]) ** 2
+    w = np.array([min(p.significance, 100.0) for p in clean])
+    if len(clean) >= 3 and np.ptp(e) > 0.3 * e.max():
+        a_mat = np.stack([np.ones_like(e), e], axis=1) * w[:, None]
+        (a, b), *_ = np.linalg.lstsq(a_mat, f2 * w, rcond=None)
+        if a >= 0 and b > 0:
+            return ResolutionModel(float(a), float(b))
+    ratio = float(np.median(np.sqrt(f2) / fallback.fwhm_keV(e)))
+    return fallback.scaled_to(float(fallback.fwhm_keV(661.7)) * ratio)
+
+
+def estimate_resolution(
+    counts: np.ndarray, calibration: EnergyCalibration
+) -> ResolutionModel | None:
+    """Resolution from the spectrum itself, or None when it has no clear peak.
+
+    A matched filter responds most when its width fits the peaks: search with a ladder of
+    trial resolutions (0.15 %–9 % at 662 keV), keep the trial with the largest summed
+    significance, fit its peaks with free widths and fit FWHM² = a + b·E through them.
+    """
+    best: tuple[float, ResolutionModel, Candidates] | None = None
+    for rel in _TRIAL_REL_662:
+        model = _trial_model(rel)
+        cand = search_channels(
+            counts,
+            fwhm_channels(counts.size, calibration, model),
+            threshold=4.0,
+            allow_doublet_lobes=False,
+        )
+        score = float(np.sort(cand.significance)[-8:].sum()) if len(cand) else 0.0
+        if best is None or score > best[0]:
+            best = (score, model, cand)
+    if best is None or best[0] <= 0.0:
+        return None
+    _, model, cand = best
+    # Two rounds: widths free within 0.5–2× the trial, then search again with the fitted model.
+    for _ in range(2):
+        peaks = fit_peaks(counts, cand, calibration, min_significance=5.0)
+        model = fit_resolution(peaks, model)
+        cand = search_channels(
+            counts,
+            fwhm_channels(counts.size, calibration, model),
+            threshold=4.0,
+            allow_doublet_lobes=False,
+        )
+    return model
+
+
+def analyze(
+    spectrum: Spectrum,
+    detector: str | DetectorPreset | None = None,
+    *,
+    fwhm_662_keV: float | None = None,
+    threshold: float = 3.0,
+    min_significance: float = 3.5,
+    min_confidence: float = 0.25,
+    library: LineLibrary | None = None,
+) -> Analysis:
+    """Search, fit and identify one spectrum.
+
+    ``detector`` is a preset name ("czt", "clyc", "nai", "csi", "labr3", "hpge") or a preset;
+    without it the file's detector kind picks one (CZT when unknown). A spectrum without an
+    energy calibration is calibrated from its own peaks (``auto_calibrate``).
+    """
+    explicit = get_preset(detector) if isinstance(detector, str) else detector
+    preset = explicit or preset_for_kind(spectrum.detector_kind) or get_preset("czt")
+    counts = spectrum.counts
+    cal_tol = 0.0015
+    if spectrum.calibration is not None:
+        cal, cal_src = spectrum.calibration, "file"
+    else:
+        guess = preset.resolution.scaled_to(fwhm_662_keV) if fwhm_662_keV else preset.resolution
+        cal = auto_calibrate(counts, guess)
+        cal_src, cal_tol = "auto (peaks matched to common lines)", 0.02
+    if fwhm_662_keV is not None:
+        res, res_src = preset.resolution.scaled_to(fwhm_662_keV), "fwhm_662"
+    elif explicit is not None:
+        res, res_src = explicit.resolution, f"preset {explicit.name}"
+    elif spectrum.resolution is not None:
+        res, res_src = spectrum.resolution, "file"
+    else:
+        est = estimate_resolution(counts, cal)
+        res, res_src = (est, "estimated") if est else (preset.resolution, f"preset {preset.name}")
+    cand = search_channels(counts, fwhm_channels(counts.size, cal, res), threshold=threshold)
+    free = res_src in ("estimated", "file") or explicit is None
+    peaks = fit_peaks(counts, cand, cal, min_significance=min_significance, free_width=free)
+    ident: Identification = identify(
+        peaks,
+        counts,
+        cal,
+        res,
+        preset,
+        library=library,
+        calibration_tolerance=cal_tol,
+        min_confidence=min_confidence,
+    )
+    return Analysis(
+        live_time_s=spectrum.live_time_s,
+        peaks=peaks,
+        nuclides=ident.nuclides,
+        peak_labels=ident.peak_labels,
+        calibration=cal,
+        calibration_source=cal_src,
+        resolution=res,
+        resolution_source=res_src,
+        detector=preset.name,
+    )

@@ -1,0 +1,146 @@
+"""Currie decision threshold and detection limit (L. A. Currie, Anal. Chem. 40 (1968) 586).
+
+For a region of interest (ROI) around an energy with no fitted peak, the background under it
+is estimated from two flanking windows. With B the estimated background counts in the ROI
+and n_roi/n_side the channel ratio, the standard deviation of the net counts when there is no
+peak is σ0 = √(B·(1 + n_roi/n_side)); the decision threshold is L_C = k_α·σ0 and the
+detection limit L_D = k_β² + 2·L_C (for k_α = k_β, the usual 1.645 at 5 %/5 %). Everything is
+vectorized over energies with cumulative sums, so asking for the limit at every library line
+costs a few array operations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import erf
+from statistics import NormalDist
+
+from shared.spectra.model import EnergyCalibration
+
+__all__ = ["CurrieResult", "currie_arrays", "currie_limits"]
+
+
+@dataclass(frozen=True)
+class CurrieResult:
+    """The answer to "is there a peak at E here, and if not, how big could it be?"."""
+
+    energy_keV: float
+    roi_keV: tuple[float, float]
+    gross_counts: float
+    background_counts: float
+    net_counts: float
+    net_counts_unc: float
+    critical_level: float  # L_C, net counts in the ROI
+    detection_limit: float  # L_D, net counts in the ROI
+    detection_limit_area: float  # L_D as a full-peak net area (ROI holds part of a Gaussian)
+    detection_limit_cps: float  # detection_limit_area per second of live time (nan if none)
+    detected: bool  # net > L_C
+
+    def to_dict(self) -> dict[str, float | bool | list[float]]:
+        return {
+            "energy_keV": self.energy_keV,
+            "roi_keV": list(self.roi_keV),
+            "gross_counts": self.gross_counts,
+            "background_counts": round(self.background_counts, 2),
+            "net_counts": round(self.net_counts, 2),
+            "net_counts_unc": round(self.net_counts_unc, 2),
+            "L_C": round(self.critical_level, 2),
+            "L_D": round(self.detection_limit, 2),
+            "L_D_area": round(self.detection_limit_area, 2),
+            "L_D_cps": self.detection_limit_cps,
+            "detected": self.detected,
+        }
+
+
+def currie_arrays(
+    counts: np.ndarray,
+    calibration: EnergyCalibration,
+    energy_keV: np.ndarray,
+    fwhm_keV: np.ndarray,
+    *,
+    roi_fwhm: float = 1.2,
+    side_fwhm: float = 1.5,
+    alpha: float = 0.05,
+    beta: float = 0.05,
+) -> dict[str, np.ndarray]:
+    """Vectorized Currie limits at many energies (ROI width ``roi_fwhm``·FWHM, centred)."""
+    counts = np.asarray(counts, dtype=float)
+    n = counts.size
+    e = np.atleast_1d(np.asarray(energy_keV, dtype=float))
+    f = np.broadcast_to(np.asarray(fwhm_keV, dtype=float), e.shape)
+    cum = np.concatenate(([0.0], np.cumsum(counts)))
+    ch = lambda en: np.clip(np.rint(calibration.channel(en, n)), 0, n).astype(int)  # noqa: E731
+    lo = ch(e - 0.5 * roi_fwhm * f)
+    hi = np.maximum(ch(e + 0.5 * roi_fwhm * f), lo + 1)
+    hi = np.minimum(hi, n)
+    lo = np.minimum(lo, hi - 1)
+    n_side = np.maximum(np.rint(side_fwhm * f / calibration.slope(0.5 * (lo + hi))), 1).astype(int)
+    l_lo, l_hi = np.clip(lo - n_side, 0, n), lo
+    r_lo, r_hi = hi, np.clip(hi + n_side, 0, n)
+    n_l, n_r = l_hi - l_lo, r_hi - r_lo
+    sides = (cum[l_hi] - cum[l_lo]) + (cum[r_hi] - cum[r_lo])
+    n_sides = np.maximum(n_l + n_r, 1)
+    n_roi = hi - lo
+    gross = cum[hi] - cum[lo]
+    bkg = sides * n_roi / n_sides
+    k_a = NormalDist().inv_cdf(1.0 - alpha)
+    k_b = NormalDist().inv_cdf(1.0 - beta)
+    sigma0 = np.sqrt(np.maximum(bkg, 0.0) * (1.0 + n_roi / n_sides))
+    l_c = k_a * sigma0
+    l_d = k_b**2 + 2.0 * l_c if np.isclose(k_a, k_b) else k_b**2 + (k_a + k_b) * sigma0
+    frac = erf(0.5 * roi_fwhm * np.sqrt(np.log(2.0)))  # Gaussian fraction inside the ROI
+    net = gross - bkg
+    return {
+        "lo": lo,
+        "hi": hi,
+        "gross": gross,
+        "background": bkg,
+        "net": net,
+        "net_unc": np.sqrt(np.maximum(gross, 0.0) + bkg * n_roi / n_sides),
+        "L_C": l_c,
+        "L_D": l_d,
+        "L_D_area": l_d / frac,
+    }
+
+
+def currie_limits(
+    counts: np.ndarray,
+    calibration: EnergyCalibration,
+    energy_keV: float,
+    fwhm_keV: float,
+    *,
+    live_time_s: float | None = None,
+    roi_fwhm: float = 1.2,
+    alpha: float = 0.05,
+    beta: float = 0.05,
+) -> CurrieResult:
+    """Decision threshold and detection limit for a peak at ``energy_keV``."""
+    if not (np.isfinite(energy_keV) and np.isfinite(fwhm_keV) and fwhm_keV > 0):
+        raise ValueError(f"need a finite energy and positive FWHM, got {energy_keV}, {fwhm_keV}")
+    r = currie_arrays(
+        counts,
+        calibration,
+        np.array([energy_keV]),
+        np.array([fwhm_keV]),
+        roi_fwhm=roi_fwhm,
+        alpha=alpha,
+        beta=beta,
+    )
+    edges = calibration.energy(np.array([r["lo"][0], r["hi"][0]], dtype=float))
+    ld_area = float(r["L_D_area"][0])
+    cps = ld_area / live_time_s if live_time_s else float("nan")
+    return CurrieResult(
+        energy_keV=float(energy_keV),
+        roi_keV=(round(float(edges[0]), 3), round(float(edges[1]), 3)),
+        gross_counts=float(r["gross"][0]),
+        background_counts=float(r["background"][0]),
+        net_counts=float(r["net"][0]),
+        net_counts_unc=float(r["net_unc"][0]),
+        critical_level=float(r["L_C"][0]),
+        detection_limit=float(r["L_D"][0]),
+        detection_limit_area=ld_area,
+        detection_limit_cps=cps,
+        detected=bool(r["net"][0] > r["L_C"][0]),
+    )
