@@ -110,7 +110,9 @@ def encode_control(report_id: int, value: int | str) -> bytes:
     if spec.encoding == "serial":
         if not isinstance(value, str):
             raise ProtocolError(f"{spec.name}: value must be a string")
-        raw = value.encode("ascii", errors="strict")
+        if not value.isascii() or not value.isprintable():
+            raise ProtocolError(f"{spec.name}: {value!r} must be printable ASCII")
+        raw = value.encode("ascii")
         if len(raw) >= SERIAL_LENGTH or b"\0" in raw:
             raise ProtocolError(f"{spec.name}: {value!r} does not fit {SERIAL_LENGTH - 1} bytes")
         return bytes([report_id]) + raw.ljust(SERIAL_LENGTH, b"\0")

@@ -126,11 +126,25 @@ class HidTransport(ABC):
     def read_report(self) -> bytes | None:
         """One whole input report, or None when none is pending; raises `DeviceGone`."""
 
+    _gone_after_drain: DeviceGone | None = None
+
     def read_reports(self, max_reports: int = 4096) -> list[bytes]:
-        """Every pending input report, up to `max_reports`."""
+        """Every pending input report, up to `max_reports`.
+
+        Reports read before the device turned out to be gone are returned first; the
+        `DeviceGone` is raised by the next call, so no event that arrived is lost.
+        """
+        if self._gone_after_drain is not None:
+            raise self._gone_after_drain
         out: list[bytes] = []
         while len(out) < max_reports:
-            report = self.read_report()
+            try:
+                report = self.read_report()
+            except DeviceGone as exc:
+                if not out:
+                    raise
+                self._gone_after_drain = exc
+                break
             if report is None:
                 break
             out.append(report)
