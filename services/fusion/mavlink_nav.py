@@ -143,6 +143,7 @@ class MavlinkNavDecoder:
         self._last_boot_ms: int | None = None
         self._last_fix_us: int | None = None
         self._seq = 0
+        self.last_fix: NavFix | None = None
         self.counters: dict[str, int] = {
             k: 0
             for k in (
@@ -289,6 +290,11 @@ class MavlinkNavDecoder:
     def _on_command_ack(self, msg, now_ns: int) -> None:
         self.state.acks.append((msg.command, msg.result))
 
+    @property
+    def boot_ms(self) -> int:
+        """The autopilot's last reported time since boot (ms), 0 before any."""
+        return self._last_boot_ms or 0
+
     def clock(self) -> tuple[int, int]:
         """(fleet − companion offset ns, its uncertainty ns; 0 = unknown)."""
         ts = self.timesync
@@ -378,4 +384,5 @@ class MavlinkNavDecoder:
         )
         self._seq += 1
         self.counters["fixes"] += 1
+        self.last_fix = fix
         return fix
