@@ -27,23 +27,72 @@ def contour_lines(
     return [np.asarray(line, dtype=float) for line in gen.lines(level) if len(line) >= 2]
 
 
-def distance_to_polylines(points_m: np.ndarray, lines: Sequence[np.ndarray]) -> np.ndarray:
-    """Euclidean distance from each point (m, 2) to the nearest segment of the polylines."""
+def densify(line: np.ndarray, max_segment_m: float) -> np.ndarray:
+    """Insert vertices so that no segment is longer than `max_segment_m` (same polyline)."""
+    seg = np.hypot(*np.diff(line, axis=0).T)
+    pieces = np.maximum(1, np.ceil(seg / max_segment_m).astype(int))
+    if np.all(pieces == 1):
+        return line
+    out = [line[:1]]
+    for a, b, n in zip(line[:-1], line[1:], pieces, strict=True):
+        u = np.arange(1, n + 1)[:, None] / n
+        out.append(a + u * (b - a))
+    return np.concatenate(out)
+
+
+def distance_to_polylines(
+    points_m: np.ndarray,
+    lines: Sequence[np.ndarray],
+    max_segment_m: float = 0.25,
+    candidates: int = 8,
+) -> np.ndarray:
+    """Euclidean distance from each point (m, 2) to the nearest segment of the polylines.
+
+    Lines are densified to segments ≤ `max_segment_m`; the `candidates` nearest vertices (found
+    by a chunked |p − v|² matrix product, which is cheaper than importing a k-d tree for the few
+    thousand points of a run) nominate their adjacent segments and the exact point-to-segment distance is taken over
+    those. The result is exact when the nearest segment is nominated, and never more than
+    max_segment_m/2 too large otherwise.
+    """
     points = np.asarray(points_m, dtype=float).reshape(-1, 2)
     if not lines:
         return np.full(points.shape[0], np.inf)
-    a = np.concatenate([ln[:-1] for ln in lines])
-    b = np.concatenate([ln[1:] for ln in lines])
-    ab = b - a
-    ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
-    out = np.empty(points.shape[0])
-    chunk = max(1, 2_000_000 // max(1, a.shape[0]))
-    for start in range(0, points.shape[0], chunk):
-        p = points[start : start + chunk, None, :]
-        u = np.clip(np.einsum("pij,ij->pi", p - a, ab) / ab2, 0.0, 1.0)
-        nearest = a + u[..., None] * ab
-        d2 = np.einsum("pij,pij->pi", p - nearest, p - nearest)
-        out[start : start + chunk] = np.sqrt(d2.min(axis=1))
+    lines = [densify(np.asarray(ln, dtype=float), max_segment_m) for ln in lines]
+    verts = np.concatenate(lines)
+    ends = np.cumsum([len(ln) for ln in lines])
+    starts = ends - np.array([len(ln) for ln in lines])
+    is_first = np.zeros(len(verts), dtype=bool)
+    is_first[starts] = True
+    is_last = np.zeros(len(verts), dtype=bool)
+    is_last[ends - 1] = True
+    k = min(candidates, len(verts))
+    idx = _nearest_vertices(points, verts, k)
+    best = np.full(points.shape[0], np.inf)
+    for seg_start, valid in ((idx - 1, ~is_first[idx]), (idx, ~is_last[idx])):
+        a_i = np.where(valid, seg_start, idx)
+        b_i = np.where(valid, seg_start + 1, idx)
+        a = verts[a_i]
+        ab = verts[b_i] - a
+        ab2 = np.maximum(np.einsum("pkj,pkj->pk", ab, ab), 1e-18)
+        ap = points[:, None, :] - a
+        u = np.clip(np.einsum("pkj,pkj->pk", ap, ab) / ab2, 0.0, 1.0)
+        diff = ap - u[..., None] * ab
+        best = np.minimum(best, np.sqrt(np.einsum("pkj,pkj->pk", diff, diff)).min(axis=1))
+    return best
+
+
+def _nearest_vertices(points: np.ndarray, verts: np.ndarray, k: int) -> np.ndarray:
+    """Indices (m, k) of the k nearest vertices of each point (unordered)."""
+    v2 = np.einsum("ij,ij->i", verts, verts)
+    out = np.empty((points.shape[0], k), dtype=np.intp)
+    rows = max(1, 500_000 // max(1, verts.shape[0]))
+    for start in range(0, points.shape[0], rows):
+        p = points[start : start + rows]
+        d2 = v2[None, :] - 2.0 * (p @ verts.T)  # + |p|², constant per row
+        if k < verts.shape[0]:
+            out[start : start + rows] = np.argpartition(d2, k - 1, axis=1)[:, :k]
+        else:
+            out[start : start + rows] = np.arange(k)[None, :]
     return out
 
 
@@ -80,7 +129,7 @@ def contour_metrics(
     centers_m: np.ndarray,
     level_cps: float,
     sample_dt_s: float = 1.0,
-    max_cells: int = 500,
+    max_cells: int = 400,
 ) -> dict[str, float | None]:
     """time_to_contour_s, contour_rmse_m, contour_rel_rmse, equivalent_radius_m.
 

@@ -87,14 +87,13 @@ def write_plot(path: Path, scenario: Scenario, field: Field, result: SimResult, 
     fig, ax = plt.subplots(figsize=(7, 6), dpi=100)
     positive = z[z > 0]
     vmin = max(float(positive.min()) if positive.size else 1e-3, 1e-3)
-    mesh = ax.pcolormesh(
-        x,
-        y,
+    mesh = ax.imshow(
         np.maximum(z, vmin),
+        origin="lower",
+        extent=(x[0], x[-1], y[0], y[-1]),
         norm=LogNorm(vmin=vmin, vmax=max(float(z.max()), vmin * 10)),
         cmap="viridis",
-        shading="auto",
-        rasterized=True,
+        interpolation="nearest",
     )
     fig.colorbar(mesh, ax=ax, label="rate (cps)")
     level = scenario.mission.contour_cps
@@ -133,6 +132,6 @@ def write_plot(path: Path, scenario: Scenario, field: Field, result: SimResult, 
     ax.set_ylim(y[0], y[-1])
     ax.set_title(title, fontsize=9)
     ax.legend(loc="upper right", fontsize=7)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.08, top=0.95)  # tight_layout costs 0.3 s
     fig.savefig(path)
     plt.close(fig)

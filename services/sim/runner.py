@@ -73,12 +73,14 @@ def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> Sim
     slot_vel = np.zeros_like(slot_pos)
     t_tick = 0.0
     alive = np.ones(n, dtype=bool)
+    all_alive = True
     decisions: list[SwarmDecision] = []
     index = {u: k for k, u in enumerate(ids)}
     for i in range(n_steps):
         t = i * dt
-        if sw.lose_uas_at_s is not None and t >= sw.lose_uas_at_s and alive[-1] and n > 1:
+        if all_alive and sw.lose_uas_at_s is not None and t >= sw.lose_uas_at_s and n > 1:
             alive[-1] = False
+            all_alive = False
         if i > 0 and i % every == 0:
             window = sensor.read(field_model, t)
             readings = [
@@ -103,7 +105,7 @@ def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> Sim
         sensor.step(field_model, t, vehicles.positions_m)
         vehicles.step(slot_pos + slot_vel * (t - t_tick), slot_vel, dt)
         members[i + 1] = vehicles.positions_m
-        if not alive.all():
+        if not all_alive:
             members[i + 1, ~alive] = np.nan
     t_s = np.arange(n_steps + 1) * dt
     return SimResult(t_s, members, ids, decisions, time.perf_counter() - wall0)

@@ -182,10 +182,11 @@ class SwarmController:
         weights = [w for _, w in logs]
         centroid = _mean([(r.east_m, r.north_m) for r in usable])
         offsets = [(r.east_m - centroid[0], r.north_m - centroid[1]) for r in usable]
-        for r, (v, w) in zip(usable, logs, strict=True):
-            self._history.append((t_s, r.east_m, r.north_m, v, w))
-        while self._history and self._history[0][0] < t_s - cfg.source_fit_window_s:
-            self._history.popleft()
+        if self.mode == "seek":  # the source fit's memory
+            for r, (v, w) in zip(usable, logs, strict=True):
+                self._history.append((t_s, r.east_m, r.north_m, v, w))
+            while self._history and self._history[0][0] < t_s - cfg.source_fit_window_s:
+                self._history.popleft()
         curvature = None
         live = max(r.live_time_s for r in usable)
         # Sliding windows overlap: a tick brings only dt/window of new counts.

@@ -64,6 +64,8 @@ class InformationAverage:
     grows back from the newest tick, at least `min_window_s`, until the accumulated information
     reaches the target uncertainty or `max_window_s` is reached; the achieved uncertainty is
     returned so the caller can slow down when even the longest window is not enough.
+    Sums over the newest m samples come from running totals (total − prefix), and m is found by
+    bisection, so a tick costs O(log window) rather than O(window).
     """
 
     def __init__(self, min_window_s: float, max_window_s: float):
@@ -71,10 +73,51 @@ class InformationAverage:
             raise ValueError("need 0 <= min_window_s <= max_window_s")
         self.min_window_s = min_window_s
         self.max_window_s = max_window_s
-        self._samples: deque[tuple[float, float, float, float, float, float]] = deque()
+        self.reset()
 
     def reset(self) -> None:
-        self._samples.clear()
+        # (t, running totals *before* this sample was added); `_total` includes all samples.
+        self._samples: deque[tuple[float, tuple[float, ...]]] = deque()
+        self._total = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def _push(self, t_s: float, increment: tuple[float, ...]) -> None:
+        self._samples.append((t_s, self._total))
+        self._total = tuple(a + b for a, b in zip(self._total, increment, strict=True))
+        while len(self._samples) > 1 and self._samples[0][0] < t_s - self.max_window_s:
+            self._samples.popleft()
+
+    def _sums(self, m: int) -> tuple[float, ...]:
+        """Sums over the newest m samples."""
+        before = self._samples[len(self._samples) - m][1]
+        return tuple(a - b for a, b in zip(self._total, before, strict=True))
+
+    def _min_count(self, t_s: float) -> int:
+        """Fewest newest samples spanning at least min_window_s (all if none does)."""
+        n = len(self._samples)
+        lo, hi = 1, n
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if t_s - self._samples[n - mid][0] >= self.min_window_s:
+                hi = mid
+            else:
+                lo = mid + 1
+        return lo
+
+    def _search(self, t_s: float, sigma_of, target: float):
+        """Smallest m ≥ min window with σ(m) ≤ target (σ falls as m grows), else all."""
+        n = len(self._samples)
+        lo = self._min_count(t_s)
+        best = sigma_of(self._sums(n))
+        if best[1] > target or lo >= n:
+            return best
+        hi = n
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if sigma_of(self._sums(mid))[1] <= target:
+                hi = mid
+            else:
+                lo = mid + 1
+        return sigma_of(self._sums(lo))
 
     def update_vector(
         self,
@@ -85,46 +128,36 @@ class InformationAverage:
     ) -> tuple[tuple[float, float] | None, float]:
         """Add (g, J = (jxx, jxy, jyy)); return (mean g or None if unobservable, σ of its angle)."""
         jxx, jxy, jyy = info
-        self._samples.append((t_s, jxx, jxy, jyy, jxx * g[0] + jxy * g[1], jxy * g[0] + jyy * g[1]))
-        while self._samples and self._samples[0][0] < t_s - self.max_window_s:
-            self._samples.popleft()
-        sxx = sxy = syy = bx = by = 0.0
-        best: tuple[tuple[float, float] | None, float] = (None, math.inf)
-        for ts, a, b, c, u, v in reversed(self._samples):
-            sxx += a
-            sxy += b
-            syy += c
-            bx += u
-            by += v
-            det = sxx * syy - sxy * sxy
-            if det <= 1e-12 * max(1e-300, (sxx + syy) ** 2):
-                continue
-            gx = (syy * bx - sxy * by) / det
-            gy = (sxx * by - sxy * bx) / det
-            g2 = gx * gx + gy * gy
-            if g2 <= 0:
-                continue
-            # Var of the angle: u⊥ᵀ J⁻¹ u⊥ / |g|², u⊥ = (−gy, gx)/|g|
-            var = (gy * gy * syy + 2 * gx * gy * sxy + gx * gx * sxx) / det / (g2 * g2)
-            sigma = math.sqrt(max(var, 0.0))
-            best = ((gx, gy), sigma)
-            if t_s - ts >= self.min_window_s and sigma <= sigma_target_rad:
-                break
-        return best
+        self._push(t_s, (jxx, jxy, jyy, jxx * g[0] + jxy * g[1], jxy * g[0] + jyy * g[1]))
+        return self._search(t_s, _vector_mean, sigma_target_rad)
 
     def update_scalar(
         self, t_s: float, value: float, info: float, sigma_target: float
     ) -> tuple[float, float]:
         """Add (value, inverse variance); return (mean, its standard deviation)."""
-        self._samples.append((t_s, info, info * value, 0.0, 0.0, 0.0))
-        while self._samples and self._samples[0][0] < t_s - self.max_window_s:
-            self._samples.popleft()
-        w = s = 0.0
-        for ts, a, b, *_ in reversed(self._samples):
-            w += a
-            s += b
-            if t_s - ts >= self.min_window_s and w > 0 and 1.0 / math.sqrt(w) <= sigma_target:
-                break
-        if w <= 0:
-            return value, math.inf
-        return s / w, 1.0 / math.sqrt(w)
+        self._push(t_s, (info, info * value, 0.0, 0.0, 0.0))
+        mean, sigma = self._search(t_s, _scalar_mean, sigma_target)
+        return (value if mean is None else mean), sigma
+
+
+def _vector_mean(sums: tuple[float, ...]) -> tuple[tuple[float, float] | None, float]:
+    """(J⁻¹ b, σ of its angle) from summed (Jxx, Jxy, Jyy, bx, by)."""
+    sxx, sxy, syy, bx, by = sums
+    det = sxx * syy - sxy * sxy
+    if det <= 1e-12 * max(1e-300, (sxx + syy) ** 2):
+        return None, math.inf
+    gx = (syy * bx - sxy * by) / det
+    gy = (sxx * by - sxy * bx) / det
+    g2 = gx * gx + gy * gy
+    if g2 <= 0:
+        return None, math.inf
+    # Var of the angle: u⊥ᵀ J⁻¹ u⊥ / |g|² with u⊥ = (−gy, gx)/|g| and J⁻¹ = adj(J)/det.
+    var = (gy * gy * syy + 2 * gx * gy * sxy + gx * gx * sxx) / det / (g2 * g2)
+    return (gx, gy), math.sqrt(max(var, 0.0))
+
+
+def _scalar_mean(sums: tuple[float, ...]) -> tuple[float | None, float]:
+    w, s = sums[0], sums[1]
+    if w <= 0:
+        return None, math.inf
+    return s / w, 1.0 / math.sqrt(w)

@@ -45,7 +45,7 @@ class PathCurvature:
         oldest = self._samples[0]
         if t_s - oldest[0] < 2 * self.span_s * 0.9:
             return math.inf
-        middle = min(self._samples, key=lambda s: abs(s[0] - (t_s - self.span_s)))
+        middle = self._samples[len(self._samples) // 2]  # ticks are (nearly) uniform in time
         p0, p1, p2 = (oldest[1], oldest[2]), (middle[1], middle[2]), (x_m, y_m)
         if math.dist(p0, p1) < self.min_chord_m or math.dist(p1, p2) < self.min_chord_m:
             return math.inf
