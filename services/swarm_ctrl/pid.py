@@ -2,9 +2,9 @@
 
 Why anti-windup: far from the contour e_s is large for tens of seconds; an unclamped integral
 would then overshoot the contour by metres. The integral is clamped and frozen while the output
-saturates in the direction of the error or the error is outside `integration_band` (conditional
-integration: the integral only learns the small steady bias near the set point); the derivative acts on a
-low-pass-filtered error so that Poisson noise is not amplified.
+saturates in the direction of the error or the error is outside `integration_band`
+(conditional integration: the integral only learns the small steady bias near the set point).
+The derivative acts on a low-pass-filtered error so that Poisson noise is not amplified.
 """
 
 from __future__ import annotations
