@@ -51,8 +51,8 @@ def distance_to_polylines(
     Lines are densified to segments ≤ `max_segment_m`; the `candidates` nearest vertices (found
     by a chunked |p − v|² matrix product, which is cheaper than importing a k-d tree for the few
     thousand points of a run) nominate their adjacent segments, and the exact point-to-segment
-    distance is taken over those. The result is exact when the nearest segment is nominated, and never more than
-    max_segment_m/2 too large otherwise.
+    distance is taken over those. The result is exact when the nearest segment is nominated,
+    and never more than max_segment_m/2 too large otherwise.
     """
     points = np.asarray(points_m, dtype=float).reshape(-1, 2)
     if not lines:
