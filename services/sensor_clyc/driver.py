@@ -16,6 +16,7 @@ event; nothing here retries behind the caller's back.
 from __future__ import annotations
 
 import contextlib
+import termios
 import time
 from dataclasses import dataclass
 
@@ -28,6 +29,8 @@ from services.sensor_clyc.timeline import CLOCK_NS, ROLLOVER_CLOCKS
 
 USB_VID = 0x1FA4
 USB_PID = 0x6001
+_IO_ERRORS = (serial.SerialException, OSError, termios.error)
+"""What a vanished tty raises: pyserial wraps reads, but tcflush raises termios.error."""
 
 
 class EmorphoError(Exception):
@@ -96,12 +99,12 @@ class EmorphoDriver:
     def open(self) -> None:
         try:
             self._serial = serial.Serial(self.port, baudrate=3_000_000, timeout=self.timeout_s)
-        except (serial.SerialException, OSError) as exc:
+        except _IO_ERRORS as exc:
             raise DeviceGone(f"{self.port}: cannot open ({exc})") from exc
 
     def close(self) -> None:
         if self._serial is not None:
-            with contextlib.suppress(serial.SerialException, OSError):
+            with contextlib.suppress(*_IO_ERRORS):
                 self._serial.close()
             self._serial = None
 
@@ -122,7 +125,7 @@ class EmorphoDriver:
         port = self._port()
         try:
             data = port.read(n)
-        except (serial.SerialException, OSError) as exc:
+        except _IO_ERRORS as exc:
             raise DeviceGone(f"{self.port}: read failed during {what} ({exc})") from exc
         if len(data) == n:
             return data
@@ -135,7 +138,7 @@ class EmorphoDriver:
         try:
             port.reset_input_buffer()
             port.write(request)
-        except (serial.SerialException, OSError) as exc:
+        except _IO_ERRORS as exc:
             raise DeviceGone(f"{self.port}: write failed ({exc})") from exc
         try:
             head = p.decode_reply_header(self._read_exact(p.HEADER_BYTES, "reply header"))

@@ -87,7 +87,9 @@ class TimelineUnwrapper:
         if self.n_gaps < 2:
             return None
         m = self._sum_live_gaps / self.n_gaps / ROLLOVER_CLOCKS
-        if not 0.0 < m < 0.5 * (1.0 - 1e-3):
+        # Uniform gaps (no information) have mean 1/2 with standard error 1/√(12 n):
+        # within 3 of those, the rate is indistinguishable from 0.
+        if not 0.0 < m < 0.5 - 3.0 / math.sqrt(12.0 * self.n_gaps):
             return None
         if m < 1e-5:  # gaps ≪ T: e^(-λT) is 0 to double precision, 1/x ≈ m
             return 1.0 / (m * ROLLOVER_CLOCKS)

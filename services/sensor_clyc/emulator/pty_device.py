@@ -11,9 +11,12 @@ part of the next reply), and the driver's next read fails with an OS error.
 
 from __future__ import annotations
 
+import array
 import contextlib
+import fcntl
 import os
 import select
+import termios
 import threading
 import time
 import tty
@@ -117,12 +120,26 @@ class PtyEmorpho:
                     reply = self.device.handle(item, self._clock_ns())
                     if self._cut_after is not None and len(reply) > self._cut_after:
                         self._write(reply[: self._cut_after])
+                        self._wait_drained()
                         self._stop.set()
                         return
                     self._write(reply)
         finally:
             if self._stop.is_set() and threading.current_thread() is self._thread:
                 self._release()
+
+    def _wait_drained(self, timeout_s: float = 1.0) -> None:
+        """Wait until the reader took the bytes (a hang-up would discard them)."""
+        start = time.monotonic()
+        pending = array.array("i", [0])
+        seen = False
+        while (elapsed := time.monotonic() - start) < timeout_s:
+            fcntl.ioctl(self._slave, termios.FIONREAD, pending)
+            seen = seen or pending[0] > 0
+            # bytes may still be in flight to the slave side: wait for them to show up
+            if pending[0] == 0 and (seen or elapsed > 0.2):
+                return
+            time.sleep(0.002)
 
     def _write(self, data: bytes) -> None:
         view = memoryview(data)
