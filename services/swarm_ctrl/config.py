@@ -38,6 +38,7 @@ class ControllerConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True, 
     level_sigma_target: Positive = 0.03  # of ln T
     heading_window_s: NonNegative = 0.5
     min_speed_fraction: Annotated[float, Meta(gt=0.0, le=1.0)] = 0.3
+    max_turn_rate_radps: Positive = 0.1  # centre speed ≤ this × path radius of curvature
     kp: float = 1.0
     ki: float = 0.05
     kd: float = 0.0

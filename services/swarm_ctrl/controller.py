@@ -82,6 +82,7 @@ class SwarmController:
         self._theta_h = 0.0
         self._psi = 0.0
         self._t_pid: float | None = None
+        self._rho = math.inf  # radius of curvature of the centre's path
 
     # --- mission ----------------------------------------------------------------------------
 
@@ -132,6 +133,7 @@ class SwarmController:
             desired = (0.0, 0.0)
         self._move(dt, desired)
         rho = self._curvature.update(t_s, *self.center_m)
+        self._rho = rho
         if curvature is not None and curvature != 0.0:
             rho = 1.0 / abs(curvature)
         seeking = self.mode == "seek" and self.phase == "climb"
@@ -254,6 +256,9 @@ class SwarmController:
     def _desired_velocity(self, t_s: float, usable: list[MemberReading]) -> tuple[float, float]:
         cfg = self.config
         speed = cfg.centre_speed_mps * self._speed_fraction
+        if self.mode == "contour" and math.isfinite(self._rho):
+            # On a tight level curve the heading must turn fast: slow down, not cut inside.
+            speed = min(speed, max(cfg.max_turn_rate_radps * self._rho, 0.25 * speed))
         g_norm = math.hypot(*self._gradient)
         if self.mode == "hold":
             self.phase = "hold"
