@@ -3,8 +3,10 @@
     radswarm psd analyze CAPTURE [--kev-per-bin K] [--json]
     radswarm psd generate OUT [--gamma-cps G --neutron-cps N --fom F --duration-s T
                                --seed S --kev-per-bin K]
+    radswarm psd record PORT OUT [--duration-s T]
 
-Exit codes: 0 done, 2 bad arguments or a file that is not a capture.
+Exit codes: 0 done, 1 device lost while recording, 2 bad arguments, a file that is
+not a capture, or a device that cannot be opened.
 """
 
 from __future__ import annotations
@@ -100,6 +102,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     gen.add_argument("--json", action="store_true", help="print the truth as JSON")
     gen.set_defaults(handler=_generate)
 
+    rec = sub.add_parser(
+        "record",
+        help="record raw list-mode buffers from an eMorpho tty",
+        description="Start list mode on the eMorpho at PORT and write every buffer, "
+        "exactly as read, to OUT (the capture format `psd analyze` reads).",
+    )
+    rec.add_argument("port", help="serial device, e.g. /dev/ttyUSB0")
+    rec.add_argument("out", help="output capture file (overwritten)")
+    rec.add_argument("--duration-s", type=_positive, default=10.0, help="default 10 s")
+    rec.set_defaults(handler=_record)
+
 
 def _analyze(args: argparse.Namespace) -> int:
     from services.sensor_clyc.analysis import analyze
@@ -193,4 +206,41 @@ def _generate(args: argparse.Namespace) -> int:
             f"wrote {args.out}: {truth.buffers} buffers, {truth.events} events "
             f"({truth.gammas} γ, {truth.neutrons} n) over {truth.duration_s:g} s"
         )
+    return 0
+
+
+def _record(args: argparse.Namespace) -> int:
+    import time
+
+    from services.sensor_clyc.driver import DeviceGone, EmorphoDriver, EmorphoError
+    from services.sensor_clyc.recorder import ListModeRecorder
+
+    try:
+        recorder = ListModeRecorder(args.out)
+    except OSError as exc:
+        print(f"radswarm psd record: {args.out}: cannot write ({exc})", file=sys.stderr)
+        return 2
+    driver = EmorphoDriver(args.port, recorder=recorder)
+    with recorder:
+        try:
+            driver.open()
+        except DeviceGone as exc:
+            print(f"radswarm psd record: {exc}", file=sys.stderr)
+            return 2
+        try:
+            info = driver.read_info()
+            driver.start_list_mode()
+            deadline = time.monotonic() + args.duration_s
+            while (left := deadline - time.monotonic()) > 0:
+                driver.read_buffer(timeout_s=min(left, 0.5))
+            driver.stop_list_mode()
+        except EmorphoError as exc:
+            print(
+                f"radswarm psd record: {exc}; kept {recorder.buffers} buffers in {args.out}",
+                file=sys.stderr,
+            )
+            return 1
+        finally:
+            driver.close()
+    print(f"recorded {recorder.buffers} buffers from {info.serial} to {args.out}")
     return 0

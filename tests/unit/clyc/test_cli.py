@@ -117,3 +117,22 @@ def test_bad_arguments_exit_2(tmp_path: Path) -> None:
     with pytest.raises(SystemExit) as exc:
         main(["psd", "generate", str(tmp_path / "x"), "--fom", "nan"])
     assert exc.value.code == 2
+
+
+def test_record_from_emulated_device(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from services.sensor_clyc.emulator import EmulatedEmorpho, PtyEmorpho
+
+    out = tmp_path / "rec.bin"
+    with PtyEmorpho(EmulatedEmorpho(serial="EMU-REC", seed=5)) as emu:
+        emu.set_rates(20000.0, 1000.0)
+        rc, text, _ = _run(capsys, "psd", "record", emu.path, str(out), "--duration-s", "0.5")
+    assert rc == 0 and "EMU-REC" in text
+    size = out.stat().st_size
+    assert size > 0 and size % 2048 == 0
+    rc, text, _ = _run(capsys, "psd", "analyze", str(out), "--json")
+    assert rc == 0 and json.loads(text)["errors"] == 0
+
+
+def test_record_unopenable_port_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc, _, err = _run(capsys, "psd", "record", str(tmp_path / "no-tty"), str(tmp_path / "o"))
+    assert rc == 2 and "cannot open" in err
