@@ -12,10 +12,10 @@ costs a few array operations.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from statistics import NormalDist
 
 import numpy as np
 from scipy.special import erf
-from statistics import NormalDist
 
 from shared.spectra.model import EnergyCalibration
 

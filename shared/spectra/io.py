@@ -453,7 +453,7 @@ def write_n42(path: str | Path, spectrum: Spectrum, position: GeoPosition | None
         e = np.array([122.06, 661.66])
         ET.SubElement(fc, q("EnergyValues")).text = " ".join(f"{v:.6g}" for v in e)
         ET.SubElement(fc, q("FWHMValues")).text = " ".join(
-            f"{v:.6g}" for v in spectrum.resolution.fwhm_keV(e)
+            f"{v:.9g}" for v in spectrum.resolution.fwhm_keV(e)
         )
     meas = ET.SubElement(root, q("RadMeasurement"), {"id": "RadMeasurement-1"})
     ET.SubElement(meas, q("MeasurementClassCode")).text = "Foreground"

@@ -102,15 +102,18 @@ def search_channels(
     w_factor: float = 0.6,
     min_channel: int = 0,
     lobe_width_max: float = 2.2,
-    side_lobe_min: float = 0.15,
+    side_lobe_min: float = 0.05,
+    lopsided_other: float = 0.3,
     side_lobe_max: float = 0.65,
     allow_doublet_lobes: bool = True,
 ) -> Candidates:
     """Find peaks in ``counts`` given the FWHM in channels at every channel.
 
     ``threshold`` is f in S < −f·F. ``side_lobe_min`` is the smallest side lobe, as a fraction
-    of |S_min| (a Gaussian gives ~0.3–0.45 on both sides, an edge ~0 on one side), after
-    allowing one standard deviation of noise; ``side_lobe_max`` is the largest (an edge is
+    of |S_min|, after allowing one standard deviation of noise (slightly negative: a broad
+    backscatter bump next to a peak pulls its side lobe down). A lobe is *lopsided* when one
+    side lobe exceeds ``side_lobe_max``·|S_min| and the other stays below
+    ``lopsided_other``·|S_min|; lopsided lobes are edges and are rejected (an edge is
     antisymmetric, so its one side lobe is as deep as its negative lobe, while a Gaussian's
     are 0.46 of it). ``allow_doublet_lobes`` keeps a lopsided lobe whose other side lobe is
     still clearly positive (two close peaks); off, only clean singlets pass (used when
@@ -150,7 +153,7 @@ def search_channels(
     # also give one large side lobe (theirs add up between them) but keep the outer one.
     lopsided = np.maximum(cs_left, cs_right) > side_lobe_max * depth + noise
     if allow_doublet_lobes:
-        ok &= ~(lopsided & (np.minimum(cs_left, cs_right) < 2.0 * side_lobe_min * depth))
+        ok &= ~(lopsided & (np.minimum(cs_left, cs_right) < lopsided_other * depth))
     else:
         ok &= ~lopsided
     # The LLD edge: nothing within three FWHM of the first live channel.

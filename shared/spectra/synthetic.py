@@ -16,7 +16,7 @@ from scipy.special import erf, erfc
 
 from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
 
-__all__ = ["Line", "compton_edge_keV", "backscatter_keV", "synthesize"]
+__all__ = ["Line", "backscatter_keV", "compton_edge_keV", "synthesize"]
 
 _ME_KEV = 510.999
 _FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
