@@ -38,7 +38,7 @@ def test_seed_printed_constant_is_off_by_a_length():
     printed = (
         2
         / (math.pi * r * r)
-        * sum(v * p[0] for v, p in zip(values, offsets))
+        * sum(v * p[0] for v, p in zip(values, offsets, strict=True))
         * (2 * math.pi * r / n)
     )
     assert gx == pytest.approx(1.0)
@@ -50,7 +50,7 @@ def test_plane_fit_exact_for_uneven_positions_and_circle_is_not():
     offsets = [tuple(p) for p in rng.uniform(-3, 3, size=(5, 2))]
     g = (0.8, 0.1)
     values = [1.0 + g[0] * x + g[1] * y for x, y in offsets]
-    a, gx, gy, rank = plane_fit(values, offsets, [1, 2, 3, 4, 5])
+    _, gx, gy, rank = plane_fit(values, offsets, [1, 2, 3, 4, 5])
     assert rank == 3
     assert (gx, gy) == pytest.approx(g)
     cx, cy = circle_gradient(values, offsets, 2.0)
@@ -89,7 +89,10 @@ def test_information_is_inverse_covariance_of_the_plane_fit():
     g_true = np.array([0.1, -0.05])
     est = []
     for _ in range(4000):
-        vals = [5 + g_true @ p + rng.normal(0, 1 / math.sqrt(w)) for p, w in zip(offsets, weights)]
+        vals = [
+            5 + g_true @ p + rng.normal(0, 1 / math.sqrt(w))
+            for p, w in zip(offsets, weights, strict=True)
+        ]
         est.append(plane_fit(vals, offsets, weights)[1:3])
     cov = np.cov(np.array(est).T)
     jxx, jxy, jyy = information(offsets, weights)
