@@ -225,7 +225,8 @@ def event_from_udev(
 ) -> DeviceEvent | None:
     """Map a pyudev `Device` (or a look-alike) to a `DeviceEvent`; None if not a device node.
 
-    Only `add` and `remove` matter (`change`, `bind`, `unbind` are ignored).
+    Only `add` and `remove` matter (`change`, `bind`, `unbind` are ignored), and only USB
+    devices (a USB parent, or udev's `ID_VENDOR_ID` on a remove).
     """
     if action not in ("add", "remove"):
         return None
@@ -237,6 +238,8 @@ def event_from_udev(
         return msgspec.structs.replace(remembered.pop(key), action="remove")
     props = device.properties
     parent = device.find_parent("usb", "usb_device")
+    if parent is None and not props.get("ID_VENDOR_ID"):
+        return None  # not a USB device (serial ports, consoles, ptys): never a sensor here
     vendor = product = bcd = None
     serial = None
     if parent is not None and action == "add":

@@ -31,6 +31,7 @@ from services.sim.gamma_response import (
 
 DEFAULT_BACKGROUND = Background()
 CS137_KEV = 661.657
+MAX_CACHED_BASES = 8
 
 
 class ControlRefused(Exception):
@@ -120,6 +121,8 @@ class GR1Device:
         basis = self._bases.get(key)
         if basis is None:
             basis = SpectrumBasis(self.detector, energies, background)
+            if len(self._bases) >= MAX_CACHED_BASES:  # bounded: callers may vary the background
+                self._bases.pop(next(iter(self._bases)))
             self._bases[key] = basis
         return basis
 

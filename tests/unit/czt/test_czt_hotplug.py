@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import asyncio
+import os
+import sys
+import types
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +17,7 @@ from shared.hotplug import (
     DeviceDescriptor,
     DeviceEvent,
     DirectorySource,
+    UdevSource,
     event_from_udev,
     matches,
     remove_descriptor,
@@ -191,6 +195,8 @@ def test_udev_remove_of_an_unknown_device_falls_back_to_properties() -> None:
 
 def test_udev_events_without_node_or_with_other_actions_are_ignored() -> None:
     assert event_from_udev(FakeDevice(None, parent=GR1_PARENT), "add") is None
+    assert event_from_udev(FakeDevice("/dev/ttyS0", subsystem="tty"), "add") is None  # not USB
+    assert event_from_udev(FakeDevice("/dev/ttyS0", subsystem="tty"), "remove", {}) is None
     assert event_from_udev(FakeDevice("/dev/hidraw0", parent=GR1_PARENT), "change") is None
     assert event_from_udev(FakeDevice("/dev/hidraw0", parent=GR1_PARENT), "bind") is None
 
@@ -210,3 +216,80 @@ def test_matches_needs_vendor_product_and_serial() -> None:
     assert not matches(event, 0x04D8, 0x0000)
     assert not matches(event, 0x1FA4, 0x0101)
     assert not matches(event, 0x04D8, 0x0101, "K102-*")
+
+
+class FakeMonitor:
+    """pyudev.Monitor look-alike: a pipe makes its fd readable when a device is queued."""
+
+    def __init__(self) -> None:
+        self._r, self._w = os.pipe()
+        self._queue: list[FakeDevice] = []
+        self.filters: list[str] = []
+        self.started = False
+
+    def filter_by(self, subsystem: str) -> None:
+        self.filters.append(subsystem)
+
+    def start(self) -> None:
+        self.started = True
+
+    def fileno(self) -> int:
+        return self._r
+
+    def poll(self, timeout: float = 0) -> FakeDevice | None:
+        if not self._queue:
+            return None
+        os.read(self._r, 1)
+        return self._queue.pop(0)
+
+    def push(self, device: FakeDevice, action: str) -> None:
+        device.action = action  # type: ignore[attr-defined]
+        self._queue.append(device)
+        os.write(self._w, b"x")
+
+    def close(self) -> None:
+        os.close(self._r)
+        os.close(self._w)
+
+
+async def test_udev_source_enumerates_then_follows_the_monitor(monkeypatch) -> None:
+    monitor = FakeMonitor()
+    present = FakeDevice("/dev/hidraw0", parent=GR1_PARENT)
+    console = FakeDevice("/dev/ttyS0", subsystem="tty", sys_path="/sys/x/ttyS0")
+
+    class FakeContext:
+        def list_devices(self, subsystem: str) -> list[FakeDevice]:
+            assert monitor.started, "monitor must start before enumerating (no missed plugs)"
+            return {"hidraw": [present], "tty": [console]}[subsystem]
+
+    fake = types.SimpleNamespace(
+        Context=FakeContext,
+        Monitor=types.SimpleNamespace(from_netlink=lambda context: monitor),
+    )
+    monkeypatch.setitem(sys.modules, "pyudev", fake)
+    events = UdevSource().events()
+    try:
+        async with asyncio.timeout(2.0):
+            first = await anext(events)
+            assert (first.action, first.devnode, first.serial) == (
+                "add",
+                "/dev/hidraw0",
+                "GR1A-00123",
+            )
+            plugged = FakeDevice(
+                "/dev/hidraw1",
+                sys_path="/sys/y/hidraw1",
+                parent=FakeUsbDevice(
+                    {"idVendor": b"04d8", "idProduct": b"0000", "serial": b"GR1-7"}
+                ),
+            )
+            monitor.push(plugged, "add")
+            second = await anext(events)
+            monitor.push(FakeDevice("/dev/hidraw1", sys_path="/sys/y/hidraw1"), "remove")
+            third = await anext(events)
+    finally:
+        await events.aclose()
+        monitor.close()
+    assert monitor.filters == ["hidraw", "tty"]
+    assert (second.action, second.product_id, second.serial) == ("add", 0x0000, "GR1-7")
+    assert (third.action, third.serial, third.devnode) == ("remove", "GR1-7", "/dev/hidraw1")
