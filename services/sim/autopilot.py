@@ -210,8 +210,9 @@ class AutopilotEmulator:
         elif self.mode == MODES["RTL"]:
             self._rtl()
         if self.mode in (MODES["LAND"], MODES["RTL"]) and self._touched_down():
-            self.armed = False
+            self.armed = False  # ArduPilot disarms after touchdown in LAND/RTL
             self.vel_ned[:] = 0.0
+            self.pos_ned[2] = 0.0
 
     def _descend(self) -> None:
         """Descend at LAND_SPEED, holding the horizontal position where the landing began."""
