@@ -151,6 +151,7 @@ class MavlinkNavDecoder:
                 "bad_data",
                 "crc_errors",
                 "parse_errors",
+                "truncated_bytes",
                 "other_system",
                 "before_heartbeat",
                 "fixes",
@@ -180,19 +181,45 @@ class MavlinkNavDecoder:
 
     # --- decoding ---------------------------------------------------------------------------
 
-    def feed(self, data: bytes, now_ns: int) -> list[NavFix]:
-        """Parse bytes received at companion time `now_ns`; returns completed fixes."""
+    def feed(self, data: bytes, now_ns: int, packet: bool = False) -> list[NavFix]:
+        """Parse bytes received at companion time `now_ns`; returns completed fixes.
+
+        `packet=True` for datagram links: MAVLink never splits a message across UDP
+        datagrams, so a partial frame left at the end is garbage, dropped (counted), and
+        cannot swallow the next datagram's good messages.
+        """
         try:
-            msgs = self.mav.parse_buffer(data) or []
+            msgs = self._parse(data)
         except _PARSE_ERRORS:
             self.counters["parse_errors"] += 1
             self.mav.buf, self.mav.buf_index = bytearray(), 0
             return []
+        if packet and self.mav.buf_len() > 0:
+            self.counters["truncated_bytes"] += self.mav.buf_len()
+            self.mav.buf, self.mav.buf_index = bytearray(), 0
+            self.mav.expected_length = mav2.HEADER_LEN_V1 + 2
         out: list[NavFix] = []
         for msg in msgs:
             fix = self.handle(msg, now_ns)
             if fix is not None:
                 out.append(fix)
+        return out
+
+    def _parse(self, data: bytes) -> list[mav2.MAVLink_message]:
+        """pymavlink's parser plus a resync: after a bad frame, rescan from its second byte.
+
+        A false start marker in garbage makes the parser swallow up to 280 following bytes as
+        one bogus frame, good messages included; rescanning them recovers those messages.
+        """
+        mav = self.mav
+        out: list[mav2.MAVLink_message] = []
+        m = mav.parse_char(data)
+        while m is not None:
+            out.append(m)
+            if m.get_type() == "BAD_DATA" and m.reason != "Bad prefix" and len(m.data) > 1:
+                rest = mav.buf[mav.buf_index :]
+                mav.buf, mav.buf_index = bytearray(m.data[1:]) + rest, 0
+            m = mav.parse_char(b"")
         return out
 
     def handle(self, msg: mav2.MAVLink_message, now_ns: int) -> NavFix | None:

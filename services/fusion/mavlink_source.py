@@ -150,7 +150,8 @@ class MavlinkSource:
                 await asyncio.sleep(self.reconnect_s)
                 await self._reopen()
                 continue
-            for fix in self.decoder.feed(data, self.clock.time_ns()):
+            packet = self.endpoint.kind in ("udpin", "udpout")
+            for fix in self.decoder.feed(data, self.clock.time_ns(), packet=packet):
                 if self._fixes.full():
                     self._fixes.get_nowait()
                     self.link_counters["fixes_dropped"] += 1
