@@ -70,10 +70,10 @@ def test_grid_bilinear_and_validation(tmp_path):
     np.savez(path, x_m=x, y_m=y, rate_cps=z)
     assert GridField.load(path).rate(np.array(1.0), np.array(0.0)) == pytest.approx(10.0)
     np.savez(path, x_m=x[::-1], y_m=y, rate_cps=z)
-    with pytest.raises(FieldError, match="x_m.*ascending"):
+    with pytest.raises(FieldError, match=r"x_m.*ascending"):
         GridField.load(path)
     np.savez(path, x_m=x, y_m=y, rate_cps=z.T)
-    with pytest.raises(FieldError, match="rate_cps.*shape"):
+    with pytest.raises(FieldError, match=r"rate_cps.*shape"):
         GridField.load(path)
     np.savez(path, x_m=x, y_m=y)
     with pytest.raises(FieldError, match="lacks the array `rate_cps`"):
@@ -126,7 +126,7 @@ def test_scenario_grid_is_relative_to_the_file(tmp_path):
     s, base = load_scenario(
         _write(tmp_path, BASE.replace("[[field.sources]]", 'grid = "nope.npz"\n[[field.sources]]'))
     )
-    with pytest.raises(ScenarioError, match="nope.npz"):
+    with pytest.raises(ScenarioError, match=r"nope\.npz"):
         build_field(s, base)
 
 
