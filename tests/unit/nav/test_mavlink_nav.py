@@ -196,7 +196,7 @@ def test_other_systems_and_ground_stations_are_ignored() -> None:
     gcs = mav2.MAVLink(None, srcSystem=255, srcComponent=190)
     dec.feed(gcs.heartbeat_encode(6, 8, 0, 0, 0).pack(gcs), 0)
     assert dec.state.system_id is None
-    dec, ap = started(sysid=1)
+    dec, _ = started(sysid=1)
     other = FakeAutopilot(sysid=2)
     assert dec.feed(other.gps(1_000_000), 0) == []
     assert dec.counters["other_system"] == 1
