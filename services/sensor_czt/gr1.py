@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass
 
 from services.sensor_czt import gr1_protocol as proto
@@ -36,9 +36,13 @@ from services.sensor_czt.hid import (
     ReportType,
     open_transport,
 )
+from shared.ids import sensor_id
+from shared.messages import SensorInfo
 
 __all__ = [
     "GR1",
+    "NOMINAL_ENERGY_CAL_KEV",
+    "NOMINAL_FWHM_MODEL_KEV",
     "Accumulator",
     "DeviceGone",
     "EventBatch",
@@ -53,6 +57,12 @@ class NotAGR1Error(ValueError):
     """The opened HID device is not a GR1 / GR1-A."""
 
 
+NOMINAL_ENERGY_CAL_KEV = (0.0, 0.75)
+"""E(ch) = 0.75 keV · ch: 30 keV–3 MeV over 4096 channels; replace with a measured calibration."""
+NOMINAL_FWHM_MODEL_KEV = (16.0, 0.06, 2.0e-4)
+"""FWHM(E) = √(a + bE + cE²): 1.8 % at 662 keV (GR1-A spec: < 2 %); the emulator uses the same."""
+
+
 @dataclass(frozen=True)
 class GR1Settings:
     """What the device says about itself and its analogue settings."""
@@ -63,6 +73,38 @@ class GR1Settings:
     gain: int
     bias: int
     lld_channel: int
+
+    def sensor_info(
+        self,
+        *,
+        uas_id: str,
+        t_ns: int,
+        seq: int,
+        device_path: str,
+        plugged_t_ns: int = 0,
+        energy_cal_keV: Sequence[float] = NOMINAL_ENERGY_CAL_KEV,
+        fwhm_model_keV: Sequence[float] = NOMINAL_FWHM_MODEL_KEV,
+    ) -> SensorInfo:
+        """The `info` queryable's answer. Gain and bias are the raw device bytes (the mapping
+        to volts is not public), so `bias_v` carries the raw bias value."""
+        return SensorInfo(
+            t_ns=t_ns,
+            seq=seq,
+            uas_id=uas_id,
+            sensor_id=sensor_id("czt", self.serial),
+            kind="czt",
+            model=self.model,
+            serial=self.serial,
+            firmware=self.firmware,
+            n_channels=proto.N_CHANNELS,
+            energy_cal_keV=list(energy_cal_keV),
+            fwhm_model_keV=list(fwhm_model_keV),
+            gain=float(self.gain),
+            bias_v=float(self.bias),
+            lld_channel=self.lld_channel,
+            device_path=device_path,
+            plugged_t_ns=plugged_t_ns,
+        )
 
 
 @dataclass

@@ -93,7 +93,10 @@ class EmulatorServer:
                     sock = key.fileobj
                     assert isinstance(sock, socket.socket)
                     if key.data == "listen":
-                        conn, _ = sock.accept()
+                        try:
+                            conn, _ = sock.accept()
+                        except BlockingIOError:
+                            continue
                         conn.setblocking(False)
                         sel.register(conn, selectors.EVENT_READ, "hello")
                     else:

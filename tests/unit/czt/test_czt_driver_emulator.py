@@ -12,9 +12,15 @@ import pytest
 from services.sensor_czt import gr1_protocol as proto
 from services.sensor_czt.emulator import ControlRefused, EmulatedGR1, GR1Device
 from services.sensor_czt.emulator.server import EmulatorServer
-from services.sensor_czt.gr1 import GR1, DeviceGone, NotAGR1Error
+from services.sensor_czt.gr1 import (
+    GR1,
+    NOMINAL_ENERGY_CAL_KEV,
+    NOMINAL_FWHM_MODEL_KEV,
+    DeviceGone,
+    NotAGR1Error,
+)
 from services.sensor_czt.hid import ReportError, ReportType, SeqpacketTransport
-from services.sim.gamma_response import GammaLine
+from services.sim.gamma_response import GammaLine, gr1_czt
 
 
 @pytest.fixture
@@ -200,3 +206,23 @@ def test_live_time_correction_recovers_the_true_rate_under_dead_time() -> None:
     assert counts < 0.8 * true_cps * 2.0  # dead time visibly lost events (~23 % at 30 kcps)
     # n/L is the true-rate estimate; its relative sd is ~1/sqrt(n) (times 1/(1 − n·τ/T)).
     assert counts / live == pytest.approx(true_cps, rel=5 / np.sqrt(counts) / 0.7)
+
+
+def test_settings_make_the_info_answer(emulator: EmulatedGR1) -> None:
+    with GR1.open(str(emulator.socket_path)) as gr1:
+        settings = gr1.read_settings()
+    info = settings.sensor_info(uas_id="uas-1", t_ns=5, seq=0, device_path="/dev/hidraw0")
+    assert (info.sensor_id, info.kind, info.model, info.n_channels) == (
+        "czt-GR1A-0042",
+        "czt",
+        "GR1-A",
+        4096,
+    )
+    assert info.energy_cal_keV == list(NOMINAL_ENERGY_CAL_KEV)
+    assert info.lld_channel == 32 and info.firmware == "1.02"
+
+
+def test_driver_defaults_agree_with_the_emulated_detector() -> None:
+    det = gr1_czt()
+    assert det.energy_cal_keV == NOMINAL_ENERGY_CAL_KEV
+    assert det.fwhm_model_keV == NOMINAL_FWHM_MODEL_KEV
