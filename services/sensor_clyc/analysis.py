@@ -75,6 +75,7 @@ class CaptureAnalysis:
     gamma_spectrum: np.ndarray
     """Gamma counts per MCA bin (4096 channels; E = gain × channel-edge coordinate)."""
     duration_s: float
+    duration_unc_s: float | None
     span_s: float
     live_time_s: float
     dead_time_ns: float
@@ -96,6 +97,7 @@ class CaptureAnalysis:
             "psd_status": est.status,
             "neutron_peak_keVee": est.neutron_peak_keVee,
             "neutron_fwhm_keVee": est.neutron_fwhm_keVee,
+            "neutron_peak_saturated": est.saturated,
             "kev_per_bin": est.gain_keV_per_bin,
             "gain_source": est.gain_source,
             "window_keVee": list(est.window_keVee) if est.window_keVee else None,
@@ -104,6 +106,7 @@ class CaptureAnalysis:
             "mu_neutron": fit.mu_neutron if fit else None,
             "sigma_neutron": fit.sigma_neutron if fit else None,
             "duration_s": self.duration_s,
+            "duration_unc_s": self.duration_unc_s,
             "span_s": self.span_s,
             "live_time_s": live,
             "dead_time_per_event_ns": self.dead_time_ns,
@@ -158,6 +161,7 @@ def analyze(
     if trailing_bytes:
         counts.truncated_buffers += 1
     duration = tl.duration_clocks() * CLOCK_NS * 1e-9
+    unc = tl.duration_unc_clocks()
     return CaptureAnalysis(
         counts=counts,
         estimate=est,
@@ -165,6 +169,7 @@ def analyze(
         neutrons=neutrons,
         gamma_spectrum=spectrum,
         duration_s=duration,
+        duration_unc_s=None if unc is None else unc * CLOCK_NS * 1e-9,
         span_s=tl.span_clocks * CLOCK_NS * 1e-9,
         live_time_s=live_time_s(duration, counts.triggers, dead_time_ns),
         dead_time_ns=float(dead_time_ns),

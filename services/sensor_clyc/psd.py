@@ -16,7 +16,8 @@ accumulate, at a cost independent of the number of events:
    above mode + 5σ are neutron-like; the peak of their energy histogram, refined
    by iterated ±3σ moments, is the thermal-neutron peak.
 3. Gain: given (device info / --kev-per-bin) or self-calibrated as 3200 keVee over
-   the peak's MCA bin.
+   the peak's MCA bin, unless the peak runs into full scale (gain too high: the
+   digitiser saturates, `saturated` is set and no gain is claimed).
 4. Window: peak × (1 ± 15 %); a two-Gaussian EM fit of R in the window gives
    μ, σ, weights; the boundary is where the weighted densities cross;
    FOM = |μn − μγ| / (FWHMn + FWHMγ) with a delta-method uncertainty from the
@@ -125,6 +126,8 @@ class PsdEstimate:
     fit: TwoGaussian | None = None
     fom: float | None = None
     fom_unc: float | None = None
+    saturated: bool = False
+    """The neutron peak touches full scale: its position (and a self-calibration) is unknown."""
 
     @property
     def neutron_peak_keVee(self) -> float | None:
@@ -329,14 +332,19 @@ def estimate(
             gain_keV_per_bin=kev_per_bin,
             gain_source="given" if given else "none",
         )
-    gain = kev_per_bin if given else NEUTRON_PEAK_KEVEE / peak.center_bin
+    saturated = peak.center_bin + 3.0 * peak.sigma_bin >= MCA_BINS - BINS_PER_ROW
+    if given:
+        gain: float | None = kev_per_bin
+    else:
+        gain = None if saturated else NEUTRON_PEAK_KEVEE / peak.center_bin
     lo_row = max(math.floor(peak.center_bin * (1 - window_frac) / BINS_PER_ROW), 0)
     hi_row = min(math.ceil(peak.center_bin * (1 + window_frac) / BINS_PER_ROW), E_ROWS)
     window = (lo_row << E_SHIFT, hi_row << E_SHIFT)
     r_hist = counts[lo_row:hi_row].sum(axis=0)
     base = dict(
         gain_keV_per_bin=gain,
-        gain_source="given" if given else "self-calibrated",
+        gain_source="given" if given else ("none" if saturated else "self-calibrated"),
+        saturated=saturated,
         neutron_peak_bin=peak.center_bin,
         neutron_sigma_bin=peak.sigma_bin,
         window_energy=window,

@@ -50,6 +50,8 @@ class TimelineUnwrapper:
         """Σ raw (folded) gaps in clocks = span of the unwrapped timeline."""
         self._sum_live_gaps = 0
         """Σ ((gap − τ) mod T): the folded post-dead-time gaps, for the rate fit."""
+        self._sum_live_sq = 0.0
+        """Σ (((gap − τ) mod T)/T)², for the fit's standard error."""
 
     def unwrap(self, time_raw: np.ndarray) -> np.ndarray:
         """Absolute clock counts (int64) for `time_raw` (uint16), continuing the timeline."""
@@ -67,8 +69,10 @@ class TimelineUnwrapper:
         self.sum_gaps += total
         if n:
             real_gaps = gaps[1:] if first_chunk else gaps
-            n_short = int(np.count_nonzero(real_gaps < self.dead_time_clocks))
-            self._sum_live_gaps += total - n * self.dead_time_clocks + n_short * ROLLOVER_CLOCKS
+            live = (real_gaps - self.dead_time_clocks) & (ROLLOVER_CLOCKS - 1)
+            self._sum_live_gaps += int(live.sum())
+            q = live * (1.0 / ROLLOVER_CLOCKS)
+            self._sum_live_sq += float(np.dot(q, q))
         self._last_raw = int(t[-1])
         self._last_abs = int(absolute[-1])
         return absolute
@@ -78,22 +82,21 @@ class TimelineUnwrapper:
         """Unwrapped first-to-last span, assuming no gap hid a rollover."""
         return self.sum_gaps
 
+    def _mean_folded(self) -> float | None:
+        return self._sum_live_gaps / self.n_gaps / ROLLOVER_CLOCKS if self.n_gaps >= 2 else None
+
     def rate_per_clock(self) -> float | None:
         """Folded-exponential MLE of the incident rate, or None if unidentifiable.
 
         With x = λT the mean folded gap m satisfies m/T = 1/x − 1/(eˣ − 1), a
         decreasing map from 1/2 (no information: uniform gaps) to 0.
         """
-        if self.n_gaps < 2:
-            return None
-        m = self._sum_live_gaps / self.n_gaps / ROLLOVER_CLOCKS
-        # Uniform gaps (no information) have mean 1/2 with standard error 1/√(12 n):
-        # within 3 of those, the rate is indistinguishable from 0.
-        if not 0.0 < m < 0.5 - 3.0 / math.sqrt(12.0 * self.n_gaps):
+        m = self._mean_folded()
+        if m is None or not 0.0 < m < 0.5 - 1e-9:
             return None
         if m < 1e-5:  # gaps ≪ T: e^(-λT) is 0 to double precision, 1/x ≈ m
             return 1.0 / (m * ROLLOVER_CLOCKS)
-        x = brentq(lambda v: _folded_mean(v) - m, 1e-6, 1e6, xtol=1e-12, rtol=1e-12)
+        x = brentq(lambda v: _folded_mean(v) - m, 1e-9, 1e6, xtol=1e-14, rtol=1e-12)
         return x / ROLLOVER_CLOCKS
 
     def hidden_rollovers(self) -> float:
@@ -108,9 +111,31 @@ class TimelineUnwrapper:
         """Best estimate of the real time covered: span plus hidden rollovers."""
         return self.span_clocks + self.hidden_rollovers() * ROLLOVER_CLOCKS
 
-    def ambiguous(self) -> bool:
-        """True when gaps carry no rate information (rate ≪ 1/T): duration is a lower bound."""
-        return self.n_gaps >= 2 and self.rate_per_clock() is None
+    def duration_unc_clocks(self) -> float | None:
+        """1σ of `duration_clocks` from the rate fit (delta method); None if no fit."""
+        rate = self.rate_per_clock()
+        m = self._mean_folded()
+        if rate is None or m is None:
+            return None
+        x = rate * ROLLOVER_CLOCKS
+        if x > 700.0:
+            return 0.0
+        var_q = max(self._sum_live_sq / self.n_gaps - m * m, 0.0)
+        se_m = math.sqrt(var_q / self.n_gaps)
+        em1 = math.expm1(x)
+        dm_dx = -1.0 / (x * x) + (em1 + 1.0) / (em1 * em1)
+        dd_dx = self.n_gaps * ROLLOVER_CLOCKS * (em1 + 1.0) / (em1 * em1)
+        return dd_dx * se_m / abs(dm_dx)
+
+    def ambiguous(self, max_rel_unc: float = 0.1) -> bool:
+        """True when the duration is not known to `max_rel_unc` (rates ≲ 1/T).
+
+        Without a rate fit the duration is only the lower bound `span_clocks`.
+        """
+        if self.n_gaps < 2:
+            return False
+        unc = self.duration_unc_clocks()
+        return unc is None or unc > max_rel_unc * self.duration_clocks()
 
 
 def _folded_mean(x: float) -> float:

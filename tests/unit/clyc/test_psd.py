@@ -130,3 +130,13 @@ def test_estimate_validates_arguments() -> None:
     with pytest.raises(ValueError, match="window_frac"):
         estimate(hist, window_frac=1.5)
     assert estimate(hist).status == "no neutron peak"
+
+
+def test_saturated_neutron_peak_claims_no_gain() -> None:
+    data, truth = capture(kev_per_bin=0.7)  # 3200 keVee lands beyond bin 4095
+    ev, _, est = _estimate(data)
+    assert est.saturated
+    assert est.gain_keV_per_bin is None and est.gain_source == "none"
+    assert est.neutron_peak_keVee is None
+    n = int(classify_neutrons(ev.energy, ev.short_sum, est).sum())
+    assert n == pytest.approx(truth.neutrons, rel=0.01)  # still counted

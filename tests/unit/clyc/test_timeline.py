@@ -62,6 +62,8 @@ def test_hidden_rollovers_are_restored_statistically(rate_cps: float) -> None:
     est_s = tl.duration_clocks() * CLOCK_NS * 1e-9
     assert span_s < 0.95 * truth.duration_s
     assert est_s == pytest.approx(truth.duration_s, rel=0.03)
+    unc_s = tl.duration_unc_clocks() * CLOCK_NS * 1e-9
+    assert abs(est_s - truth.duration_s) < 3 * unc_s
     assert not tl.ambiguous()
 
 
@@ -70,7 +72,19 @@ def test_uniform_gaps_are_flagged_ambiguous() -> None:
     rng = np.random.default_rng(1)
     tl.unwrap(rng.integers(0, ROLLOVER_CLOCKS, 20000).astype(np.uint16))
     assert tl.ambiguous()
-    assert tl.duration_clocks() == tl.span_clocks
+    unc = tl.duration_unc_clocks()
+    assert unc is None or unc > tl.duration_clocks()
+
+
+def test_low_rate_duration_comes_with_its_uncertainty() -> None:
+    data, truth = generate_capture(ClycModel(), 300.0, 50.0, 0.0, seed=3)
+    tl = TimelineUnwrapper(ClycModel().dead_time_ns // CLOCK_NS)
+    tl.unwrap(decode_buffers(data).time_raw)
+    est_s = tl.duration_clocks() * CLOCK_NS * 1e-9
+    unc_s = tl.duration_unc_clocks() * CLOCK_NS * 1e-9
+    assert tl.ambiguous()  # 50 cps: 92 % of gaps hide a rollover
+    assert abs(est_s - truth.duration_s) < 3 * unc_s
+    assert tl.span_clocks * CLOCK_NS * 1e-9 < 0.1 * truth.duration_s
 
 
 def test_live_time_is_real_minus_dead_per_trigger() -> None:
