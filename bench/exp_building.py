@@ -4,21 +4,20 @@ The seed used an MCNP mesh tally (100 m × 100 m × 32 m, five 3–6 MeV sources
 building) at 15 m height. No MCNP here: `make_building_grid` computes a comparable 2-D map with
 the simulator's own physics — five point sources, air attenuation, a concrete box — plus a
 scattered component (5 % of the direct field blurred over 5 m, standing in for buildup and
-skyshine that fill the shadow in a transport calculation), and writes it as the `.npz` grid
+skyshine that fill the shadow in a transport calculation), and writes it in the `.npz` grid
 format (`x_m`, `y_m`, `rate_cps`). The shipped scenario `building_grid.toml` uses that file.
 
-Run: python bench/exp_building.py [--json] [--regenerate]
+Run: python bench/exp_building.py [--json] [--seeds N] [--regenerate]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
+from exp_common import ESTIMATORS, ROOT, SCENARIOS, plot_run, report, sweep
 
-SCENARIOS = Path(__file__).resolve().parent.parent / "services" / "sim" / "scenarios"
 GRID = SCENARIOS / "building_field.npz"
 BUILDING_MIN_M = (40.0, 40.0)
 BUILDING_MAX_M = (60.0, 50.0)
@@ -56,40 +55,20 @@ def make_building_grid(path: Path = GRID, step_m: float = 1.0) -> Path:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", action="store_true", help="print JSON instead of markdown")
+    parser.add_argument("--json", action="store_true", help="print JSON rows instead of markdown")
     parser.add_argument("--regenerate", action="store_true", help="rewrite the grid file")
     parser.add_argument("--seeds", type=int, default=5)
     args = parser.parse_args()
     if args.regenerate or not GRID.exists():
         make_building_grid()
-    from exp_common import plot_run, run_named
-
-    rows = []
-    for seed in range(args.seeds):
-        for estimator in ("lsq", "kalman"):
-            m, _ = run_named("building_grid", seed=seed, swarm={"estimator": estimator})
-            rows.append(
-                {
-                    "seed": seed,
-                    "estimator": estimator,
-                    **{
-                        k: m[k]
-                        for k in (
-                            "time_to_contour_s",
-                            "contour_rmse_m",
-                            "contour_rel_rmse",
-                            "path_length_m_mean",
-                        )
-                    },
-                }
-            )
-    plot_run("building_grid", Path("docs/img/exp_building.png"), seed=0)
-    if args.json:
-        print(json.dumps(rows, indent=2))
-    else:
-        from exp_common import markdown_summary
-
-        print(markdown_summary(rows, "estimator"))
+    rows = sweep("building_grid", args.seeds, ESTIMATORS)
+    plot_run(
+        "building_grid",
+        ROOT / "docs/img/exp_building.png",
+        seed=0,
+        title="Fig. 16: building grid field, 400 cps contour (lsq)",
+    )
+    report(rows, args.json)
     return 0
 
 

@@ -83,3 +83,41 @@ def markdown_summary(rows: list[dict[str, Any]], key: str) -> str:
             + " |"
         )
     return "\n".join(lines)
+
+
+METRIC_KEYS = (
+    "time_to_contour_s",
+    "contour_rmse_m",
+    "contour_rel_rmse",
+    "contour_max_error_m",
+    "path_length_m_mean",
+    "center_path_length_m",
+)
+
+
+def sweep(
+    name: str, seeds: int, variants: dict[str, dict[str, dict[str, Any]]], keys=METRIC_KEYS
+) -> list[dict[str, Any]]:
+    """Run scenario `name` for each variant (label → section overrides) and seed 0..seeds-1."""
+    rows = []
+    for label, sections in variants.items():
+        for seed in range(seeds):
+            m, _ = run_named(name, seed=seed, **sections)
+            rows.append({"variant": label, "seed": seed, **{k: m.get(k) for k in keys}})
+    return rows
+
+
+ESTIMATORS = {
+    "circle (seed)": {"swarm": {"estimator": "circle"}},
+    "lsq": {"swarm": {"estimator": "lsq"}},
+    "kalman": {"swarm": {"estimator": "kalman"}},
+}
+
+
+def report(rows: list[dict[str, Any]], as_json: bool, key: str = "variant") -> None:
+    import json
+
+    if as_json:
+        print(json.dumps(rows, indent=2))
+    else:
+        print(markdown_summary(rows, key))

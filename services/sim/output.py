@@ -38,6 +38,7 @@ def compute_metrics(scenario: Scenario, field: Field, result: SimResult) -> dict
         "duration_s": scenario.duration_s,
         "path_length_m_mean": float(np.mean(lengths)),
         "path_length_m": [float(v) for v in lengths],
+        "center_path_length_m": float(np.nansum(np.hypot(*np.diff(centers, axis=0).T))),
         "final_center_m": [float(v) for v in centers[-1]],
         "sim_wall_s": result.wall_s,
         "realtime_factor": scenario.duration_s / result.wall_s if result.wall_s > 0 else None,
