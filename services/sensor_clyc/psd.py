@@ -214,7 +214,7 @@ def locate_neutron_peak(hist: np.ndarray) -> NeutronPeak | None:
     p = int(np.argmax(_smooth(like, 5)))
     rows = np.arange(E_ROWS, dtype=float)
     center, half = p + 0.5, max(3.0, 0.1 * p)
-    std = half / 3.0
+    std = 0.0
     for _ in range(8):
         sel = np.abs(rows + 0.5 - center) <= half
         n = like[sel].sum()
