@@ -21,6 +21,7 @@ from services.sensor_czt.emulator.device import (
 from services.sensor_czt.emulator.server import EmulatorServer
 from services.sim.gamma_response import Background, DetectorResponse, GammaLine
 from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
+from shared.ids import sensor_id
 
 __all__ = [
     "ControlRefused",
@@ -49,8 +50,9 @@ class EmulatedGR1:
         self.device = GR1Device(serial, product_id=product_id, seed=seed, detector=detector)
         self.device_dir = Path(device_dir)
         sock_dir = Path(socket_dir) if socket_dir is not None else self.device_dir
-        self.socket_path = sock_dir / f"gr1-{serial}.sock"
-        self.descriptor_name = f"czt-{serial}"
+        name = sensor_id("czt", serial)  # file-name safe whatever the serial holds
+        self.socket_path = sock_dir / f"{name}.sock"
+        self.descriptor_name = name
         self._tick_s = tick_s
         self._server: EmulatorServer | None = None
 

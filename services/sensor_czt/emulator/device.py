@@ -139,7 +139,9 @@ class GR1Device:
         `lines` alone: their `rate_cps` are photons/s incident on the detector. With
         `source_cps` (what `sim.field.Field.rate_cps` gives: detected counts/s from the source)
         the lines only set the relative intensities and are scaled so that all their counts sum
-        to `source_cps`; with `photopeak_cps`, so that their full-energy peaks sum to it.
+        to `source_cps`; with `photopeak_cps`, so that their full-energy peaks sum to it (a
+        source rate without lines means Cs-137). Scattered radiation from the field, if the
+        simulator has it, goes into `background` (its continuum).
         """
         if source_cps is not None and photopeak_cps is not None:
             raise ValueError("give source_cps or photopeak_cps, not both")
