@@ -98,7 +98,9 @@ class EmorphoDriver:
     # -- lifecycle -------------------------------------------------------------------
     def open(self) -> None:
         try:
-            self._serial = serial.Serial(self.port, baudrate=3_000_000, timeout=self.timeout_s)
+            self._serial = serial.Serial(
+                self.port, baudrate=3_000_000, timeout=self.timeout_s, exclusive=True
+            )
         except _IO_ERRORS as exc:
             raise DeviceGone(f"{self.port}: cannot open ({exc})") from exc
 

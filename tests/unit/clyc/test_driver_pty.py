@@ -94,3 +94,10 @@ def test_recorder_refuses_wrong_sizes(tmp_path: Path) -> None:
         with pytest.raises(ValueError, match="2048"):
             rec.write(b"\0" * (BUFFER_BYTES - 2))
         assert rec.buffers == 0
+
+
+def test_second_opener_is_refused(emu: PtyEmorpho) -> None:
+    with EmorphoDriver(emu.path) as drv:
+        assert drv.read_info().serial == "EMU-7"
+        with pytest.raises(DeviceGone, match="cannot open"):
+            EmorphoDriver(emu.path).open()
