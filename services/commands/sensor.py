@@ -1,0 +1,40 @@
+"""`radswarm sensor KIND`: run a hot-swap sensor service (one per detector kind)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+from services.commands._args import endpoint, identifier
+
+SENSOR_SERVICES: dict[str, str] = {}
+"""Detector kind → module with `add_arguments(parser)` and `main(args) -> int`."""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from shared.mesh.profiles import DEFAULT_ROUTER
+
+    parser = subparsers.add_parser(
+        "sensor",
+        help="run a hot-swap sensor service (czt, clyc)",
+        description=(
+            "Run a sensor service: it waits for its device (udev, or the emulator's device "
+            "directory with --devices), streams while it is plugged, and withdraws at unplug."
+        ),
+    )
+    kinds = parser.add_subparsers(dest="kind", metavar="KIND")
+    kinds.required = True
+    for kind, module_name in sorted(SENSOR_SERVICES.items()):
+        module = importlib.import_module(module_name)
+        sub = kinds.add_parser(kind, help=(module.__doc__ or "").strip().splitlines()[0])
+        sub.add_argument("--uas", required=True, type=identifier, metavar="ID")
+        sub.add_argument("--fleet", default="default", type=identifier, metavar="F")
+        sub.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
+        sub.add_argument(
+            "--devices",
+            metavar="DIR",
+            help="watch the emulator's device directory instead of udev",
+        )
+        sub.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
+        module.add_arguments(sub)
+        sub.set_defaults(handler=module.main)
