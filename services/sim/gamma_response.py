@@ -289,9 +289,10 @@ def _line_response(
     if tail_frac > 0:
         beta = detector.tail_slope_fwhm * float(detector.fwhm_keV(e))
         photopeak += full * tail_frac * _tail_bins(edges, e, sigma, beta)
-    # Compton continuum: Klein–Nishina on a grid of 4 points per channel, then smeared.
+    # Compton continuum: Klein–Nishina at the midpoints of 2 steps per channel, then smeared.
     t_max = compton_edge_keV(e)
-    t = np.linspace(0.0, t_max, max(64, int(4 * t_max / np.diff(edges).min())))
+    n_steps = max(64, int(2 * t_max / np.diff(edges).min()))
+    t = (np.arange(n_steps) + 0.5) * (t_max / n_steps)
     w = _klein_nishina_electron(e, t)
     w = w / w.sum() * detected * (1.0 - p2t) if w.sum() > 0 else w
     compton = _smear(detector, edges, t, w)

@@ -101,7 +101,9 @@ def test_components_add_up_to_the_detected_rate() -> None:
     s = expected_spectrum(DET, [GammaLine(CS137, rate)])
     detected = rate * DET.efficiency_at(CS137)
     main = s.components["photopeak"] + s.components["escape"] + s.components["compton"]
-    assert main.sum() == pytest.approx(detected, rel=1e-3)
+    # Exact up to the few tenths of a count the resolution smears below channel 0 (E < 0).
+    assert main.sum() == pytest.approx(detected, rel=2e-3)
+    assert main.sum() <= detected
     assert s.components["photopeak"].sum() / main.sum() == pytest.approx(
         DET.peak_to_total_at(CS137), rel=1e-3
     )
