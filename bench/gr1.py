@@ -11,6 +11,9 @@
   holding them (anchor: raw `socket.recv` of the same packets).
 * `hotplug_unplug_latency_ms`: descriptor removed → `remove` event out of `DirectorySource`
   (poll 10 ms), median and max over the cycles.
+* `end_to_end`: an `EmulatedGR1` at `--e2e-cps` for 1 s, read by `GR1.stream()` into an
+  `Accumulator` as the service does: events recorded by the device per second (after LLD and
+  dead time) and the fraction that reached the driver.
 Reported times are medians over the runs.
 """
 
@@ -105,12 +108,50 @@ async def _hotplug_latency(cycles: int) -> list[float]:
     return latencies
 
 
+async def _end_to_end(source_cps: float, duration_s: float) -> dict[str, float]:
+    """Emulator → socket → driver stream → accumulator in real time, like the service."""
+    from services.sensor_czt.emulator import EmulatedGR1
+    from services.sensor_czt.gr1 import GR1, DeviceGone
+    from services.sim.gamma_response import GammaLine
+
+    with tempfile.TemporaryDirectory(prefix="gr1e-") as d:
+        emu = EmulatedGR1("BENCH-1", device_dir=d, seed=2)
+        emu.plug()
+        gr1 = GR1.open(str(emu.socket_path))
+        acc = Accumulator(
+            uas_id="u1",
+            sensor_id="czt-BENCH-1",
+            start_t_ns=time.time_ns(),
+            energy_cal_keV=[0.0, 0.75],
+            rois=default_rois([16.0, 0.06, 2.0e-4]),
+        )
+        emu.set_rates([GammaLine(661.657, 1.0)], source_cps=source_cps)
+        received = 0
+        t0 = time.perf_counter()
+        try:
+            async for batch in gr1.stream():
+                received += batch.events.channels.size
+                acc.add(batch.events.channels, batch.t_ns, batch.events.counters.rejected)
+                if time.perf_counter() - t0 > duration_s and emu.plugged:
+                    emu.unplug()
+        except DeviceGone:
+            pass
+        gr1.close()
+        sent = emu.device.counters.events
+    return {
+        "set_source_cps": source_cps,
+        "recorded_events_per_s": sent / duration_s,
+        "received_fraction": received / sent if sent else 0.0,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--events", type=int, default=1_000_000)
     parser.add_argument("--runs", type=int, default=7)
     parser.add_argument("--hotplug-cycles", type=int, default=30)
+    parser.add_argument("--e2e-cps", type=float, default=50_000.0)
     args = parser.parse_args(argv)
 
     rng = np.random.default_rng(1)
@@ -140,6 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     t_acc = _time(accumulate, max(1, args.runs // 2))
     tr_ours, tr_raw = _transport_bench(reports, args.runs)
     latencies = asyncio.run(_hotplug_latency(args.hotplug_cycles))
+    e2e = asyncio.run(_end_to_end(args.e2e_cps, 1.0))
 
     result = {
         "events": n_events,
@@ -161,6 +203,7 @@ def main(argv: list[str] | None = None) -> int:
             "max": max(latencies),
             "cycles": len(latencies),
         },
+        "end_to_end": e2e,
         "median_s": {"decode": t_decode, "anchor": t_anchor, "accumulate": t_acc},
     }
     if args.json:
@@ -173,7 +216,9 @@ def main(argv: list[str] | None = None) -> int:
             f"{result['accumulate_events_per_s'] / 1e6:.1f} M events/s; transport "
             f"{tr_ours / 1e3:.0f} k reports/s (raw recv {tr_raw / 1e3:.0f} k/s); unplug seen in "
             f"{result['hotplug_unplug_latency_ms']['median']:.1f} ms median, "
-            f"{result['hotplug_unplug_latency_ms']['max']:.1f} ms max"
+            f"{result['hotplug_unplug_latency_ms']['max']:.1f} ms max; end to end at "
+            f"{e2e['set_source_cps'] / 1e3:.0f} kcps set: {e2e['recorded_events_per_s'] / 1e3:.1f}"
+            f" k events/s recorded, {100 * e2e['received_fraction']:.1f} % received"
         )
     return 0
 
