@@ -2,7 +2,8 @@
 
 Files such as the IAEA SPE from a Kromek D3S carry no calibration. Field instruments
 calibrate on lines that are nearly always there (K-40, the U and Th chains) or on the usual
-check sources. We search the channel spectrum, then scan a fine logarithmic grid of gains
+check sources. We search the channel spectrum with a ladder of widths (the resolution is unknown as
+well), then scan a fine logarithmic grid of gains
 (E = g·x, 0.02–20 keV/channel) and score each gain by how many significant peaks land on
 those common lines and how many strong ones land nowhere; the best gain is refined by least
 squares through the matched pairs (quadratic through the origin when three or more lines
@@ -47,7 +48,7 @@ COMMON_LINES_KEV = np.array(
 
 def auto_calibrate(
     counts: np.ndarray,
-    resolution: ResolutionModel,
+    resolution: ResolutionModel | None = None,
     *,
     gain_range: tuple[float, float] = (0.02, 20.0),
     step: float = 0.01,
@@ -56,25 +57,34 @@ def auto_calibrate(
     counts = np.asarray(counts, dtype=float)
     n = counts.size
     x = np.arange(n) + 0.5
-    coarse = np.geomspace(gain_range[0], gain_range[1], 12)
-    found = []
-    for g in coarse:
-        fwhm_ch = resolution.fwhm_keV(g * x) / g
+    # Search once per width of a ladder FWHM_ch = s·√x (the √E shape of any scintillator or
+    # semiconductor seen in channels, for any gain) and keep each peak at its best width.
+    xs_all, sig_all, w_all = [], [], []
+    for s in np.geomspace(0.05, 4.0, 12):
+        fwhm_ch = np.maximum(s * np.sqrt(x), 1.5)
         c = search_channels(counts, fwhm_ch, threshold=4.0)
-        found.append((c.centroid_ch + 0.5, np.minimum(c.significance, 30.0)))
+        xs_all.append(c.centroid_ch + 0.5)
+        sig_all.append(c.significance)
+        w_all.append(c.fwhm_ch)
+    xp_all = np.concatenate(xs_all)
+    sig_all = np.concatenate(sig_all)
+    w_all = np.concatenate(w_all)
+    keep: list[int] = []
+    for i in np.argsort(-sig_all):
+        if all(abs(xp_all[i] - xp_all[j]) > 0.5 * w_all[j] for j in keep):
+            keep.append(int(i))
+    xp, sig, w_ch = xp_all[keep], np.minimum(sig_all[keep], 30.0), w_all[keep]
+    if xp.size == 0:
+        raise ValueError("no energy calibration: the spectrum has no clear peak")
+    del resolution  # the widths found stand in for the resolution, which is unknown too
     fine = np.exp(np.arange(np.log(gain_range[0]), np.log(gain_range[1]), step))
     ref_e, ref_w = COMMON_LINES_KEV[:, 0], COMMON_LINES_KEV[:, 1]
-    ref_tol = 0.6 * resolution.fwhm_keV(ref_e)
-    which = np.abs(np.log(fine)[:, None] - np.log(coarse)[None, :]).argmin(axis=1)
     best_score, best = 0.0, None
-    for gi, g in enumerate(fine):
-        xp, sig = found[which[gi]]
-        if xp.size == 0:
-            continue
+    for g in fine:
         e = g * xp
         j = np.clip(np.searchsorted(ref_e, e), 1, ref_e.size - 1)
         j = np.where(np.abs(e - ref_e[j - 1]) < np.abs(e - ref_e[j]), j - 1, j)
-        hit = np.abs(e - ref_e[j]) <= ref_tol[j]
+        hit = np.abs(e - ref_e[j]) <= 0.6 * g * w_ch
         in_range = (e > 40.0) & (e < 3000.0)
         score = float((ref_w[j] * sig)[hit].sum() - 0.3 * sig[in_range & ~hit].sum())
         if score > best_score:

@@ -101,8 +101,9 @@ def fit_channels(
     """Fit peaks at the given starting centroids (channel-index coordinates).
 
     Candidates closer than ``min_separation_fwhm``·FWHM are one peak (the more significant,
-    by ``significance``, is kept). Returns parallel arrays: centroid, centroid_unc, fwhm, area, area_unc, height, background
-    (per channel under the peak), chi2 (per dof of its region), multiplet size.
+    by ``significance``, is kept). Returns parallel arrays: centroid, centroid_unc, fwhm,
+    area, area_unc, height, background (per channel under the peak), chi2 (per dof of its
+    region), multiplet size.
     """
     counts = np.asarray(counts, dtype=float)
     c0 = np.asarray(centroid_ch, dtype=float)
@@ -216,6 +217,34 @@ def fit_channels(
     }
 
 
+def _edge_like(
+    counts: np.ndarray, centroid: np.ndarray, fwhm: np.ndarray, height: np.ndarray
+) -> np.ndarray:
+    """True where a "peak" is the top corner of a step (a Compton or LLD edge).
+
+    The shoulders 1.5–3 FWHM either side of a real peak sit on the same smooth continuum,
+    so their difference is small against the peak height; across an edge the step between
+    them is larger than the height the Gaussian fit makes up for the corner (1.8–2.8× in
+    synthetic CZT spectra).
+    """
+    n = counts.size
+    cum = np.concatenate(([0.0], np.cumsum(counts)))
+
+    def mean(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a = np.clip(np.rint(a), 0, n).astype(int)
+        b = np.clip(np.rint(b), 0, n).astype(int)
+        b = np.maximum(b, a + 1)
+        b = np.minimum(b, n)
+        k = np.maximum(b - a, 1)
+        total = cum[b] - cum[np.minimum(a, b - 1)]
+        return total / k, np.sqrt(np.maximum(total, 1.0)) / k
+
+    left, sl = mean(centroid - 3.0 * fwhm, centroid - 1.5 * fwhm)
+    right, sr = mean(centroid + 1.5 * fwhm, centroid + 3.0 * fwhm)
+    step = np.abs(left - right)
+    return (step > 1.0 * height) & (step > 5.0 * np.hypot(sl, sr))
+
+
 def _box3(y: np.ndarray) -> np.ndarray:
     """Three-channel running mean along the last axis (a variance estimate for weights)."""
     p = np.pad(y, ((0, 0), (1, 1)), mode="edge")
@@ -266,6 +295,7 @@ def fit_peaks(
     area, unc = res["area"], res["area_unc"]
     good = (cen >= 0.0) & (cen < counts.size) & (area > 0.0) & (unc > 0.0)
     good &= area >= min_significance * np.where(unc > 0.0, unc, np.inf)
+    good &= ~_edge_like(counts, cen, res["fwhm"], res["height"])
     x = cen[good] + 0.5
     energy = calibration.energy(x)
     slope = calibration.slope(x)

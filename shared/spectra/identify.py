@@ -4,10 +4,11 @@ For every nuclide, lines inside the usable energy range get an expected relative
 r = intensity × efficiency(E) (the detector preset's curve). A fitted peak within tolerance of
 a line is a match. From the matched peaks a least-squares activity scale a (net counts per
 unit response) follows; a line that was *not* seen although a·r exceeds the Currie detection
-limit at its energy is a *missed* line and costs the nuclide its share of the response. The
-confidence in [0, 1] is
+limit at its energy is a *missed* line and costs the nuclide its share of the response
+(fully once a·r reaches the limit; x-rays and lines below 80 keV, which encapsulations
+absorb, cost nothing or little). The confidence in [0, 1] is
 
-    explained × evidence × kind factor,
+    explained² × evidence × kind factor,
 
 with explained = matched response (discounted when a peak's area disagrees with a·r by more
 than ×4) over matched + missed response, evidence = 1 − exp(−(S/6)²) for the combined
@@ -156,6 +157,9 @@ def identify(
     if ln_e.size == 0 or n_pk == 0:
         return Identification([], labels)
     ld = currie_arrays(counts, calibration, ln_e, ln_f)["L_D_area"]
+    # Missing x-rays prove nothing (encapsulation, housings and the LLD eat them), and
+    # missing low-energy gammas little: they are evidence when seen, penalties only weakly.
+    miss_weight = np.where(ln_kind == "x", 0.0, np.where(ln_e < 80.0, 0.3, 1.0))
     mp, dist = _nearest(pe, ln_e)
     matched = dist <= tol(ln_e, pe_unc[mp])
     near = dist <= 1.5 * ln_f
@@ -180,7 +184,9 @@ def identify(
         credit = (r_np * np.clip(4.0 * agree, 0.0, 1.0)).sum(axis=1)
         missing = ~matched & ~near & ~neutral
         expected = a[ln_nuc] * ln_r
-        m = np.where(missing, ln_r * np.clip(expected / np.maximum(ld, 1.0) - 1.0, 0.0, 1.0), 0.0)
+        # Full penalty once the expected area reaches the detection limit, none below half.
+        ramp = np.clip(2.0 * expected / np.maximum(ld, 1.0) - 1.0, 0.0, 1.0)
+        m = np.where(missing, ln_r * miss_weight * ramp, 0.0)
         m_sum = np.bincount(ln_nuc, m, n_nuc)
         total = r_np.sum(axis=1) + m_sum
         explained = np.where(total > 0, credit / np.where(total > 0, total, 1.0), 0.0)
@@ -192,7 +198,7 @@ def identify(
         # lends weight to a beta+ emitter.
         f_ann = 0.2 + 0.3 * np.clip((np.sqrt(s2) - 20.0) / 40.0, 0.0, 1.0)
         factor = np.where(n_g > 0, 1.0, np.where(n_x > 0, 0.5, f_ann))
-        return explained * evidence * factor, a, usable
+        return explained**2 * evidence * factor, a, usable
 
     resid = np.maximum(pa.copy(), 0.0)
     conf0, _, usable0 = score(resid)

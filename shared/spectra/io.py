@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import re
+import uuid
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -72,7 +73,13 @@ def _start_ns(text: str | None) -> int | None:
         return None
     if dt.tzinfo is None:
         dt = dt.replace(tzinfo=UTC)
-    return int(round(dt.timestamp() * 1e9))
+    return _to_ns(dt)
+
+
+def _to_ns(dt: datetime) -> int:
+    """Exact integer nanoseconds since the epoch (no float rounding)."""
+    d = dt - datetime(1970, 1, 1, tzinfo=UTC)
+    return (d.days * 86400 + d.seconds) * 1_000_000_000 + d.microseconds * 1000
 
 
 def _floats(text: str | None, what: str) -> np.ndarray:
@@ -329,7 +336,7 @@ def _read_spe(text: str) -> Spectrum:
     if sections.get("$DATE_MEA"):
         try:
             dt = datetime.strptime(sections["$DATE_MEA"][0], "%m/%d/%Y %H:%M:%S")
-            start = int(dt.replace(tzinfo=UTC).timestamp() * 1e9)
+            start = _to_ns(dt.replace(tzinfo=UTC))
         except ValueError:
             start = None
     title = " ".join(sections.get("$SPEC_ID", []))
@@ -497,7 +504,13 @@ def write_n42(path: str | Path, spectrum: Spectrum, position: GeoPosition | None
 
 def _uuid_for(spectrum: Spectrum) -> str:
     """A deterministic UUID (v5) from the content, so equal spectra give equal documents."""
-    import uuid
-
-    digest = f"{spectrum.start_t_ns}:{spectrum.live_time_s}:{spectrum.counts.sum()}:{spectrum.n_channels}"
+    digest = ":".join(
+        str(v)
+        for v in (
+            spectrum.start_t_ns,
+            spectrum.live_time_s,
+            spectrum.counts.sum(),
+            spectrum.n_channels,
+        )
+    )
     return str(uuid.uuid5(uuid.NAMESPACE_URL, "radswarm:" + digest))

@@ -93,6 +93,22 @@ def _first_live_channel(counts: np.ndarray) -> int:
     return int(hits[0]) if hits.size else 0
 
 
+def _lld_hump_top(counts: np.ndarray, first: int, fwhm: float) -> int:
+    """Channel where the smoothed spectrum stops rising after the LLD cut-off.
+
+    Smoothing over two FWHM keeps noise from stopping the climb early; a real low-energy
+    peak right above the cut-off is then merged into the hump and lost, which is the price
+    of not reporting the hump itself as a peak.
+    """
+    w = max(5, round(2.0 * fwhm))
+    seg = counts[first : first + 40 * w]
+    if seg.size <= w:
+        return first
+    sm = np.convolve(seg, np.ones(w) / w, mode="valid")
+    falling = np.flatnonzero(np.diff(sm) < 0)
+    return first + (int(falling[0]) if falling.size else 0) + w // 2
+
+
 def search_channels(
     counts: np.ndarray,
     fwhm_ch: np.ndarray,
@@ -156,9 +172,12 @@ def search_channels(
         ok &= ~(lopsided & (np.minimum(cs_left, cs_right) < lopsided_other * depth))
     else:
         ok &= ~lopsided
-    # The LLD edge: nothing within three FWHM of the first live channel.
+    # The LLD edge: nothing within three FWHM of the first live channel, nor before the top
+    # of the hump that the cut-off makes on a falling continuum (plus one FWHM).
     first = max(_first_live_channel(counts), min_channel)
-    ok &= cand >= first + 3.0 * fwhm_ch[np.minimum(first, n - 1)]
+    f_first = float(fwhm_ch[min(first, n - 1)])
+    ok &= cand >= first + 3.0 * f_first
+    ok &= cand >= _lld_hump_top(counts, first, f_first) + f_first
     ok &= (cand > 2) & (cand < n - 3)
     cand = cand[ok]
     if cand.size == 0:

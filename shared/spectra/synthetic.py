@@ -16,7 +16,7 @@ from scipy.special import erf, erfc
 
 from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
 
-__all__ = ["Line", "backscatter_keV", "compton_edge_keV", "synthesize"]
+__all__ = ["Line", "backscatter_keV", "compton_edge_keV", "norm_background", "synthesize"]
 
 _ME_KEV = 510.999
 _FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
@@ -38,6 +38,28 @@ def compton_edge_keV(energy_keV: float) -> float:
 def backscatter_keV(energy_keV: float) -> float:
     """Energy of a photon scattered through 180° (the backscatter peak)."""
     return energy_keV / (1.0 + 2.0 * energy_keV / _ME_KEV)
+
+
+def norm_background(
+    k40_area: float, ra226_area: float, th232_area: float, efficiency, min_intensity: float = 0.01
+) -> list[Line]:
+    """Lines of K-40 and the Ra-226 and Th-232 chains, scaled so the strongest line of each
+    (1460.8, 609.3 and 2614.5 keV) has the given area; ``efficiency(E)`` ranks the others.
+    """
+    from shared.spectra.library import load_library
+
+    lib = load_library()
+    out: list[Line] = []
+    for name, area, ref in (
+        ("K40", k40_area, 1460.8),
+        ("Ra226", ra226_area, 609.3),
+        ("Th232", th232_area, 2614.5),
+    ):
+        lines = [(e, i) for e, i in lib.lines_of(name) if i >= min_intensity]
+        i_ref = next(i for e, i in lines if e == ref)
+        r_ref = i_ref * float(efficiency(ref))
+        out += [Line(e, area * i * float(efficiency(e)) / r_ref) for e, i in lines]
+    return out
 
 
 def expected_counts(

@@ -7,7 +7,13 @@ import pytest
 
 from shared.spectra import EnergyCalibration, Spectrum, analyze, fit_peaks, search_peaks
 from shared.spectra.presets import get_preset
-from shared.spectra.synthetic import Line, compton_edge_keV, expected_counts, synthesize
+from shared.spectra.synthetic import (
+    Line,
+    compton_edge_keV,
+    expected_counts,
+    norm_background,
+    synthesize,
+)
 
 CZT = get_preset("czt").resolution
 CAL = EnergyCalibration.linear(0.75)
@@ -57,11 +63,6 @@ def test_recall_centroid_and_area_at_5_sigma() -> None:
     assert abs(np.median(pulls)) < 0.5
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known gap: with 20k-count peaks a smeared Compton edge still passes the shape "
-    "tests ~10 keV below the edge at 7-8 sigma; side-lobe tuning unfinished",
-)
 @pytest.mark.parametrize("energy", [661.7, 1173.2, 1460.8])
 def test_no_compton_edge_reported(energy: float) -> None:
     rng = np.random.default_rng(7)
@@ -90,7 +91,7 @@ def test_flat_background_gives_few_false_peaks() -> None:
 )
 def test_analyze_cs137_czt_identifies_cs137_and_not_a_threat_from_background() -> None:
     rng = np.random.default_rng(11)
-    bg_lines = [Line(1460.8, 400.0), Line(609.3, 250.0), Line(2614.5, 150.0), Line(583.2, 120.0)]
+    bg_lines = norm_background(400.0, 250.0, 150.0, get_preset("czt").efficiency)
     sp = synthesize(rng, [*bg_lines, Line(661.7, 5000.0)], calibration=CAL, resolution=CZT)
     result = analyze(sp, "czt")
     names = [n.name for n in result.nuclides]
