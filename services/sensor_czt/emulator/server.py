@@ -75,6 +75,8 @@ class EmulatorServer:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
+            if self._thread.is_alive():
+                log.warning("emulator %s: server thread did not stop in 5 s", self.socket_path)
             self._thread = None
 
     @property
