@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import erf
 
 from shared.spectra.model import EnergyCalibration
 from shared.spectra.search import Candidates
@@ -225,19 +226,24 @@ def _edge_like(
     The shoulders 1.5–3 FWHM either side of a real peak sit on the same smooth continuum,
     so their difference is small against the peak height; across an edge the step between
     them is larger than the height the Gaussian fit makes up for the corner (1.8–2.8× in
-    synthetic CZT spectra).
+    synthetic CZT spectra). The other fitted peaks are subtracted from the shoulders first,
+    so a neighbour does not pass for a step.
     """
     n = counts.size
     cum = np.concatenate(([0.0], np.cumsum(counts)))
+    sigma = fwhm / _FWHM_PER_SIGMA
+    others = 1.0 - np.eye(centroid.size)
 
     def mean(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        a = np.clip(np.rint(a), 0, n).astype(int)
-        b = np.clip(np.rint(b), 0, n).astype(int)
-        b = np.maximum(b, a + 1)
-        b = np.minimum(b, n)
-        k = np.maximum(b - a, 1)
-        total = cum[b] - cum[np.minimum(a, b - 1)]
-        return total / k, np.sqrt(np.maximum(total, 1.0)) / k
+        a = np.clip(np.rint(a), 0, n - 1).astype(int)
+        b = np.clip(np.rint(b), a + 1, n).astype(int)
+        k = b - a
+        total = cum[b] - cum[a]
+        # Mean over [a, b) of every other fitted Gaussian (closed form).
+        za = (a[:, None] - 0.5 - centroid[None, :]) / (np.sqrt(2.0) * sigma[None, :])
+        zb = (b[:, None] - 0.5 - centroid[None, :]) / (np.sqrt(2.0) * sigma[None, :])
+        area = height[None, :] * sigma[None, :] * np.sqrt(np.pi / 2.0) * (erf(zb) - erf(za))
+        return (total - (area * others).sum(axis=1)) / k, np.sqrt(np.maximum(total, 1.0)) / k
 
     left, sl = mean(centroid - 3.0 * fwhm, centroid - 1.5 * fwhm)
     right, sr = mean(centroid + 1.5 * fwhm, centroid + 3.0 * fwhm)
