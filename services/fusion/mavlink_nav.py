@@ -57,7 +57,7 @@ _PARSE_ERRORS = (mav2.MAVError, struct.error, ValueError, IndexError, TypeError)
 
 def mode_name(autopilot: int, vehicle_type: int, base_mode: int, custom_mode: int) -> str:
     """The flight mode's name as ground stations show it (ArduPilot per vehicle, PX4 main/sub)."""
-    if autopilot == mav2.MAV_AUTOPILOT_PX4:
+    if autopilot in (mav2.MAV_AUTOPILOT_PX4, mav2.MAV_AUTOPILOT_GENERIC):
         return mavutil.interpret_px4_mode(base_mode, custom_mode)
     mapping = mavutil.mode_mapping_byname(vehicle_type) or {}
     for name, number in mapping.items():
@@ -141,6 +141,9 @@ class MavlinkNavDecoder:
         self.mav.robust_parsing = True
         self.unix_minus_boot_ns: int | None = None
         self._last_boot_ms: int | None = None
+        self._boot_ms_by_type: dict[str, int] = {}
+        self._systime_outliers = 0
+        self._arrival: deque[int] = deque(maxlen=TIMESYNC_WINDOW)
         self._last_fix_us: int | None = None
         self._seq = 0
         self.last_fix: NavFix | None = None
@@ -159,6 +162,8 @@ class MavlinkNavDecoder:
                 "fixes_repeated",
                 "fix_time_jumps",
                 "clock_jumps",
+                "systime_outliers",
+                "systime_no_boot",
                 "autopilot_reboots",
                 "timesync_replies",
                 "timesync_unmatched",
@@ -258,24 +263,45 @@ class MavlinkNavDecoder:
         st.mode = mode_name(msg.autopilot, msg.type, msg.base_mode, msg.custom_mode)[:32]
         st.heartbeat_ns = now_ns
 
-    def _note_boot_ms(self, boot_ms: int) -> None:
-        """Detect an autopilot reboot: boot time going backwards by more than a second."""
-        if self._last_boot_ms is not None and boot_ms + 1000 < self._last_boot_ms:
+    def _note_boot_ms(self, kind: str, boot_ms: int) -> None:
+        """Detect an autopilot reboot: one message type's boot time going back by over 1 s.
+
+        Per type, because autopilots (and MAVSDK's server) stamp different streams from
+        different clocks; only a stream contradicting itself proves a reboot.
+        """
+        last = self._boot_ms_by_type.get(kind)
+        if last is not None and boot_ms + 1000 < last:
             self.counters["autopilot_reboots"] += 1
             self.unix_minus_boot_ns = None
             self.timesync.reset()
+            self._arrival.clear()
             self._last_fix_us = None
+            self._boot_ms_by_type.clear()
+        self._boot_ms_by_type[kind] = boot_ms
         self._last_boot_ms = boot_ms
 
     def _on_system_time(self, msg, now_ns: int) -> None:
-        self._note_boot_ms(msg.time_boot_ms)
+        self._note_boot_ms("SYSTEM_TIME", msg.time_boot_ms)
         if msg.time_unix_usec == 0:
             return  # the autopilot has no GPS time yet
-        offset = msg.time_unix_usec * 1000 - msg.time_boot_ms * 1_000_000
+        unix_ns = msg.time_unix_usec * 1000
+        self._arrival.append(unix_ns - now_ns)
+        if msg.time_boot_ms == 0:
+            self.counters["systime_no_boot"] += 1
+            return  # UTC without boot time (MAVSDK's server): only the arrival estimate
+        offset = unix_ns - msg.time_boot_ms * 1_000_000
         cur = self.unix_minus_boot_ns
         if cur is not None and abs(offset - cur) > CLOCK_JUMP_NS + 1_000_000:
+            # one odd sample is an outlier (a late-stamped message); three in a row a jump
+            self._systime_outliers += 1
+            if self._systime_outliers < 3:
+                self.counters["systime_outliers"] += 1
+                return
             self.counters["clock_jumps"] += 1
+            self._arrival.clear()
+            self._arrival.append(unix_ns - now_ns)
             cur = None
+        self._systime_outliers = 0
         self.unix_minus_boot_ns = offset if cur is None else min(cur, offset)
 
     def _on_timesync(self, msg, now_ns: int) -> None:
@@ -287,15 +313,15 @@ class MavlinkNavDecoder:
             self.counters["timesync_unmatched"] += 1
 
     def _on_attitude(self, msg, now_ns: int) -> None:
-        self._note_boot_ms(msg.time_boot_ms)
+        self._note_boot_ms("ATTITUDE", msg.time_boot_ms)
         self.state.yaw_rad = float(msg.yaw)
 
     def _on_global_position_int(self, msg, now_ns: int) -> None:
-        self._note_boot_ms(msg.time_boot_ms)
+        self._note_boot_ms("GLOBAL_POSITION_INT", msg.time_boot_ms)
         self.state.vel_ned_mps = (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
 
     def _on_local_position_ned(self, msg, now_ns: int) -> None:
-        self._note_boot_ms(msg.time_boot_ms)
+        self._note_boot_ms("LOCAL_POSITION_NED", msg.time_boot_ms)
         st = self.state
         st.local_ned_m = (float(msg.x), float(msg.y), float(msg.z))
         st.local_vel_ned_mps = (float(msg.vx), float(msg.vy), float(msg.vz))
@@ -323,12 +349,21 @@ class MavlinkNavDecoder:
         return self._last_boot_ms or 0
 
     def clock(self) -> tuple[int, int]:
-        """(fleet − companion offset ns, its uncertainty ns; 0 = unknown)."""
+        """(fleet − companion offset ns, its uncertainty ns; 0 = unknown).
+
+        With TIMESYNC answers: SYSTEM_TIME's unix − boot plus TIMESYNC's boot − companion.
+        From an autopilot that does not answer TIMESYNC (MAVSDK's server): SYSTEM_TIME's UTC
+        minus its arrival time, maximum over the window (latency ≥ 0 only delays arrival),
+        with the window's spread as uncertainty.
+        """
         ts = self.timesync
-        if ts.boot_minus_companion_ns is None or self.unix_minus_boot_ns is None:
-            return 0, 0
-        offset = self.unix_minus_boot_ns + ts.boot_minus_companion_ns
-        return offset, (ts.rtt_ns or 0) // 2 + SYSTIME_UNC_NS
+        if self.unix_minus_boot_ns is not None and ts.boot_minus_companion_ns is not None:
+            offset = self.unix_minus_boot_ns + ts.boot_minus_companion_ns
+            return offset, (ts.rtt_ns or 0) // 2 + SYSTIME_UNC_NS
+        if len(self._arrival) >= 3:
+            hi, lo = max(self._arrival), min(self._arrival)
+            return hi, SYSTIME_UNC_NS + (hi - lo) // 2
+        return 0, 0
 
     def _fix_time_ns(self, time_usec: int, now_ns: int) -> int:
         """The fix epoch in the fleet timebase, by the best mapping known now."""

@@ -149,10 +149,13 @@ class AutopilotLink:
         await self.command(mav2.MAV_CMD_NAV_TAKEOFF, *([0.0] * 6), alt_above_origin_m)
 
     async def land(self) -> None:
-        await self.command(mav2.MAV_CMD_NAV_LAND)
+        """Land where it is: the LAND mode (ArduPilot and PX4 both accept DO_SET_MODE for it;
+        MAVSDK's server answers no NAV_LAND command at all)."""
+        await self.set_mode("LAND")
 
     async def rtl(self) -> None:
-        await self.command(mav2.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+        """Return to launch and land there (RTL mode)."""
+        await self.set_mode("RTL")
 
     # --- frames -------------------------------------------------------------------------------
 

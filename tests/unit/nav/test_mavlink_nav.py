@@ -157,11 +157,18 @@ def test_out_of_order_repeated_and_jumping_fixes() -> None:
 def test_gps_time_jump_resets_the_offset() -> None:
     dec, ap = started()
     dec.feed(ap.system_time(2000), now_ns=0)
-    jumped = ap.pack(ap.mav.system_time_encode(UNIX0_US + 3_000_000 + 2_000_000, 3000))
-    dec.feed(jumped, now_ns=0)
+    # one late-stamped sample is an outlier, ignored
+    dec.feed(ap.pack(ap.mav.system_time_encode(UNIX0_US + 2_500_000 + 2_000_000, 2500)), 0)
+    assert (dec.counters["systime_outliers"], dec.counters["clock_jumps"]) == (1, 0)
+    (fix,) = dec.feed(ap.gps(2_600_000), now_ns=0)
+    assert fix.t_ns == (UNIX0_US + 2_600_000) * 1000
+    # three in a row are a jump of the autopilot's GPS time: adopted
+    for boot_ms in (3000, 3100, 3200):
+        jumped = ap.pack(ap.mav.system_time_encode(UNIX0_US + boot_ms * 1000 + 2_000_000, boot_ms))
+        dec.feed(jumped, now_ns=0)
     assert dec.counters["clock_jumps"] == 1
-    (fix,) = dec.feed(ap.gps(3_100_000), now_ns=0)
-    assert fix.t_ns == (UNIX0_US + 2_000_000 + 3_100_000) * 1000
+    (fix,) = dec.feed(ap.gps(3_300_000), now_ns=0)
+    assert fix.t_ns == (UNIX0_US + 2_000_000 + 3_300_000) * 1000
 
 
 def test_autopilot_reboot_resets_time_mapping() -> None:
