@@ -36,14 +36,15 @@ class ControllerConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True, 
     level_window_s: NonNegative = 0.5
     level_max_window_s: NonNegative = 2.0
     level_sigma_target: Positive = 0.03  # of ln T
-    heading_window_s: NonNegative = 0.5
+    heading_window_s: NonNegative = 0.2
     min_speed_fraction: Annotated[float, Meta(gt=0.0, le=1.0)] = 0.3
     max_turn_rate_radps: Positive = 0.1  # centre speed ≤ this × path radius of curvature
     kp: float = 1.0
     ki: float = 0.05
-    kd: float = 0.0
+    kd: float = 0.5
     integral_limit_m: NonNegative = 10.0
     r_const_m: Positive = 3.0  # R of φ = atan(R_c / R)
+    approach_time_s: Positive | None = None  # if set, R = this × current speed
     min_log_gradient_per_m: Positive = 0.005
     contour_direction: Direction = 1
     spin_min_radps: NonNegative = 0.05

@@ -263,12 +263,18 @@ class SwarmController:
         if self.mode == "hold":
             self.phase = "hold"
             return (0.0, 0.0)
+        if g_norm == 0.0:  # one member, or no baseline yet: no direction to go
+            self.phase = "no_gradient"
+            return (0.0, 0.0)
         if self.mode == "contour":
             assert self.contour_cps is not None
             e_log = math.log(self.contour_cps) - self._level
             self._e_s = e_log / max(g_norm, cfg.min_log_gradient_per_m)
             self._r_c = self._pid.update(self._e_s, self._dt_since_pid(t_s))
-            phi = control_angle(self._r_c, cfg.r_const_m)
+            r_const = cfg.r_const_m
+            if cfg.approach_time_s is not None:  # R ∝ v: the same radial time constant R/v
+                r_const = max(0.3, cfg.approach_time_s * speed)
+            phi = control_angle(self._r_c, r_const)
             self.phase = "track" if abs(phi) < math.radians(60) else "approach"
             psi = heading(self._theta_h, phi, cfg.contour_direction)
             self._psi = self._heading_avg.update(t_s, psi)
@@ -291,10 +297,11 @@ class SwarmController:
             self._t_last_fit = t_s
             self._refit_source(d_est)
         if self._source is None:
+            # Climbing, a noisy direction costs only path length, not accuracy: full speed.
             self.phase = "climb"
             self._e_s = d_est
             self._psi = self._heading_avg.update(t_s, self._theta_h)
-            v = min(speed, cfg.home_gain_per_s * d_est)
+            v = min(cfg.centre_speed_mps, cfg.home_gain_per_s * d_est)
             return (v * math.cos(self._psi), v * math.sin(self._psi))
         dx = self._source[0] - self.center_m[0]
         dy = self._source[1] - self.center_m[1]
