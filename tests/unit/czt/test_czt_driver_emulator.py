@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import errno
+import time
 from pathlib import Path
 
 import numpy as np
@@ -226,3 +227,29 @@ def test_driver_defaults_agree_with_the_emulated_detector() -> None:
     det = gr1_czt()
     assert det.energy_cal_keV == NOMINAL_ENERGY_CAL_KEV
     assert det.fwhm_model_keV == NOMINAL_FWHM_MODEL_KEV
+
+
+def test_server_closes_a_bad_hello_and_takes_output_reports_on_the_data_connection(
+    emulator: EmulatedGR1,
+) -> None:
+    import socket
+
+    bad = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    bad.settimeout(2.0)
+    bad.connect(str(emulator.socket_path))
+    bad.send(b"HELLO?")
+    assert bad.recv(64) == b""  # closed by the emulator
+    bad.close()
+    transport = SeqpacketTransport(str(emulator.socket_path))
+    try:
+        transport._data.send(proto.encode_control(proto.Report.SET_GAIN, 99))  # a hidraw write()
+        # No reply on the data connection, and no ordering against the control connection:
+        # wait until the emulator has applied it (the driver itself sets via control requests).
+        for _ in range(200):
+            got = transport.get_report(ReportType.INPUT, proto.Report.GET_GAIN, 2)
+            if got == bytes([0x82, 99]):
+                break
+            time.sleep(0.01)
+        assert got == bytes([0x82, 99])
+    finally:
+        transport.close()

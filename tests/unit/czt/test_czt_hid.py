@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import errno
+import os
 import socket
+import struct
 from pathlib import Path
 
 import pytest
@@ -104,3 +107,102 @@ def test_connection_reset_is_device_gone(short_dir: Path) -> None:
 def test_no_listener_is_device_gone(short_dir: Path) -> None:
     with pytest.raises(hid.DeviceGone):
         hid.SeqpacketTransport(str(short_dir / "nobody.sock"))
+
+
+class FakeHidrawKernel:
+    """Stands in for the hidraw ioctls on an fd: records requests, answers like the kernel."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[int, bytes]] = []
+        self.fail_errno: int | None = None
+
+    def ioctl(self, fd: int, request: int, buf: bytearray, mutate: bool = True) -> int:
+        assert mutate
+        self.calls.append((request, bytes(buf)))
+        if self.fail_errno is not None:
+            raise OSError(self.fail_errno, os.strerror(self.fail_errno))
+        if request == hid.HIDIOCGRAWINFO:
+            buf[:] = struct.pack("=Ihh", 3, 0x04D8, 0x0101)
+            return 0
+        if request in (hid.HIDIOCGINPUT(len(buf)), hid.HIDIOCGFEATURE(len(buf))):
+            assert buf[0] == 0x89  # the report id goes in byte 0
+            buf[1:3] = b"\x00\x20"
+            return 3
+        return len(buf)
+
+
+@pytest.fixture
+def fake_hidraw(monkeypatch):
+    kernel = FakeHidrawKernel()
+    monkeypatch.setattr(hid.fcntl, "ioctl", kernel.ioctl)
+    transport = hid.HidrawTransport("/dev/null")
+    yield transport, kernel
+    transport.close()
+
+
+def test_hidraw_requests_use_the_right_ioctls(fake_hidraw) -> None:
+    transport, kernel = fake_hidraw
+    assert transport.device_info() == hid.HidDeviceInfo(3, 0x04D8, 0x0101)
+    assert transport.get_report(hid.ReportType.INPUT, 0x89, 3) == b"\x89\x00\x20"
+    assert transport.get_report(hid.ReportType.FEATURE, 0x89, 3) == b"\x89\x00\x20"
+    transport.set_report(hid.ReportType.FEATURE, b"\x02\x07")
+    assert [req for req, _ in kernel.calls] == [
+        hid.HIDIOCGRAWINFO,
+        hid.HIDIOCGINPUT(3),
+        hid.HIDIOCGFEATURE(3),
+        hid.HIDIOCSFEATURE(2),
+    ]
+    assert kernel.calls[-1][1] == b"\x02\x07"
+    with pytest.raises(ValueError, match="cannot get"):
+        transport.get_report(hid.ReportType.OUTPUT, 0x89, 3)
+    with pytest.raises(ValueError, match="cannot set"):
+        transport.set_report(hid.ReportType.INPUT, b"\x02\x07")
+
+
+def test_hidraw_output_reports_are_written(fake_hidraw, monkeypatch) -> None:
+    transport, _ = fake_hidraw
+    written: list[bytes] = []
+    monkeypatch.setattr(hid.os, "write", lambda fd, data: written.append(data) or len(data))
+    transport.set_report(hid.ReportType.OUTPUT, b"\x09\x00\x28")
+    assert written == [b"\x09\x00\x28"]
+
+
+@pytest.mark.parametrize(
+    ("code", "error"),
+    [
+        (errno.ENODEV, hid.DeviceGone),
+        (errno.ESHUTDOWN, hid.DeviceGone),
+        (errno.EPIPE, hid.ReportError),
+        (errno.ETIMEDOUT, hid.ReportError),
+    ],
+)
+def test_hidraw_ioctl_errors_map_to_gone_or_refused(fake_hidraw, code: int, error: type) -> None:
+    transport, kernel = fake_hidraw
+    kernel.fail_errno = code
+    with pytest.raises(error):
+        transport.get_report(hid.ReportType.INPUT, 0x89, 3)
+
+
+@pytest.mark.parametrize("code", [errno.EIO, errno.ENODEV, errno.ESHUTDOWN])
+def test_hidraw_read_errors_of_a_vanished_device_are_device_gone(
+    fake_hidraw, monkeypatch, code: int
+) -> None:
+    transport, _ = fake_hidraw
+
+    def read(fd: int, n: int) -> bytes:
+        raise OSError(code, os.strerror(code))
+
+    monkeypatch.setattr(hid.os, "read", read)
+    with pytest.raises(hid.DeviceGone, match="vanished during read"):
+        transport.read_reports()
+
+
+def test_hidraw_nothing_pending_is_none(fake_hidraw, monkeypatch) -> None:
+    transport, _ = fake_hidraw
+
+    def read(fd: int, n: int) -> bytes:
+        raise BlockingIOError(errno.EAGAIN, "try again")
+
+    monkeypatch.setattr(hid.os, "read", read)
+    assert transport.read_report() is None
+    assert transport.read_reports() == []

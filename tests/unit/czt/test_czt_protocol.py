@@ -188,3 +188,13 @@ def test_decode_checks_the_expected_id() -> None:
 def test_firmware_text_is_bcd() -> None:
     assert proto.firmware_text(0x0102) == "1.02"
     assert proto.firmware_text(0x1234) == "12.34"
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.binary(min_size=0, max_size=80), max_size=40))
+def test_any_bytes_decode_without_raising_and_every_read_is_accounted(reads: list[bytes]) -> None:
+    decoded = proto.decode_reports(reads)
+    c = decoded.counters
+    assert c.reports + c.wrong_report_id + c.wrong_length == len(reads)
+    assert c.events == decoded.channels.size <= 31 * c.reports
+    assert decoded.channels.size == 0 or int(decoded.channels.max()) < proto.N_CHANNELS
