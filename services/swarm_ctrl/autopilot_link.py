@@ -16,6 +16,7 @@ decisions are in `setpoints.py`.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import statistics
 
@@ -270,13 +271,24 @@ class AutopilotLink:
         else:
             # PX4: a setpoint stream must exist before OFFBOARD is accepted
             pos = self.position_enu()
-            assert pos is not None
+            if pos is None:
+                raise AutopilotError("no position to hold before OFFBOARD")
             hold = Setpoint(pos[0], pos[1], altitude_m, hold=True, reason="takeoff")
-            for _ in range(int(self.rate_hz)):
-                self.send_setpoint(hold)
-                await asyncio.sleep(1.0 / self.rate_hz)
-            await self.set_mode("OFFBOARD")
-            await self.arm()
+
+            async def keep_streaming() -> None:
+                while True:
+                    self.send_setpoint(hold)
+                    await asyncio.sleep(1.0 / self.rate_hz)
+
+            streamer = asyncio.create_task(keep_streaming())
+            try:
+                await asyncio.sleep(1.0)  # > 2 Hz for a while before PX4 accepts OFFBOARD
+                await self.set_mode("OFFBOARD")
+                await self.arm()
+            finally:
+                streamer.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await streamer
 
 
 def _cmd_name(command: int) -> str:
