@@ -83,6 +83,56 @@ def _nearest(sorted_e: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return pick, np.abs(sorted_e[pick] - e)
 
 
+def _tolerance(
+    resolution: ResolutionModel, e: np.ndarray, rel: float, extra: np.ndarray | float = 0.0
+) -> np.ndarray:
+    """Match window: half a FWHM plus the calibration error, at most 1.5 FWHM."""
+    f = resolution.fwhm_keV(e)
+    return np.minimum(0.5 * f + rel * e, 1.5 * f) + 2.0 * extra
+
+
+def _label_peaks(
+    pe: np.ndarray,
+    pa: np.ndarray,
+    psig: np.ndarray,
+    tol_pk: np.ndarray,
+    resolution: ResolutionModel,
+    preset: DetectorPreset,
+    lib: LineLibrary,
+    rel: float,
+) -> tuple[list[str | None], np.ndarray]:
+    """Escape, sum and environmental labels; escape peaks are withheld from matching."""
+    n_pk = pe.size
+    labels: list[str | None] = [None] * n_pk
+    avail = np.ones(n_pk, dtype=bool)
+    idx = np.arange(n_pk)
+    # Escape peaks: a much larger peak one x-ray energy above.
+    for d in preset.escape_keV:
+        j, dist = _nearest(pe, pe + d)
+        hit = (dist <= _tolerance(resolution, pe + d, rel)) & (pa[j] >= 3.0 * pa) & (j != idx)
+        for i in np.flatnonzero(hit):
+            labels[i] = f"escape ({d:g} keV below {pe[j[i]]:.1f})"
+            avail[i] = False
+    # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since a
+    # weak real line (e.g. Bi-214 609 keV under Ba-133's 303 + 303) can sit there too.
+    strong = np.flatnonzero(psig >= 10.0)
+    if strong.size:
+        ia, ib = np.triu_indices(strong.size)
+        sa, sb = strong[ia], strong[ib]
+        es = pe[sa] + pe[sb]
+        j, dist = _nearest(pe, es)
+        hit = dist <= _tolerance(resolution, es, rel)
+        hit &= (j != sa) & (j != sb) & (pa[j] < 0.05 * np.minimum(pa[sa], pa[sb])) & avail[j]
+        for h in np.flatnonzero(hit):
+            labels[j[h]] = f"sum ({pe[sa[h]]:.1f} + {pe[sb[h]]:.1f})?"
+    j, dist = _nearest(lib.background_keV, pe)
+    for i in np.flatnonzero(dist <= tol_pk):
+        hpge_only = "(HPGe)" in lib.background_label[j[i]]
+        if labels[i] is None and (preset.name == "hpge" or not hpge_only):
+            labels[i] = lib.background_label[j[i]]
+    return labels, avail
+
+
 def identify(
     peaks: Sequence[FittedPeak],
     counts: np.ndarray,
@@ -101,128 +151,117 @@ def identify(
     (larger when the calibration was estimated).
     """
     lib = library or load_library()
+    rel = calibration_tolerance
     n_ch = counts.size
-    order = np.argsort([p.energy_keV for p in peaks])
-    peaks = [peaks[i] for i in order]
     n_pk = len(peaks)
-    pe = np.array([p.energy_keV for p in peaks])
-    pa = np.array([p.net_area for p in peaks])
-    pu = np.array([max(p.net_area_unc, 1e-9) for p in peaks])
-    pe_unc = np.array([p.energy_unc_keV for p in peaks])
-    labels: list[str | None] = [None] * n_pk
-    avail = np.ones(n_pk, dtype=bool)
+    if n_pk == 0:
+        return Identification([], [])
+    order = np.argsort([p.energy_keV for p in peaks])
+    pe = np.array([peaks[i].energy_keV for i in order])
+    pa = np.array([peaks[i].net_area for i in order])
+    pu = np.array([max(peaks[i].net_area_unc, 1e-9) for i in order])
+    pe_unc = np.array([peaks[i].energy_unc_keV for i in order])
+    psig = np.array([peaks[i].significance for i in order])
+    tol_pk = _tolerance(resolution, pe, rel, pe_unc)
+    labels, avail = _label_peaks(pe, pa, psig, tol_pk, resolution, preset, lib, rel)
+    out_labels: list[str | None] = [None] * n_pk
+    for k, i in enumerate(order):
+        out_labels[i] = labels[k]
 
-    def tol(e: np.ndarray, extra: np.ndarray | float = 0.0) -> np.ndarray:
-        f = resolution.fwhm_keV(e)
-        return np.minimum(0.5 * f + calibration_tolerance * e, 1.5 * f) + 2.0 * extra
-
-    if n_pk:
-        # Escape peaks: a much larger peak one x-ray energy above.
-        for d in preset.escape_keV:
-            j, dist = _nearest(pe, pe + d)
-            hit = (dist <= tol(pe + d, pe_unc)) & (pa[j] >= 3.0 * pa) & (j != np.arange(n_pk))
-            for i in np.flatnonzero(hit & avail):
-                labels[i] = f"escape ({d:g} keV below {pe[j[i]]:.1f})"
-                avail[i] = False
-        # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since
-        # a weak real line (e.g. Bi-214 609 keV under Ba-133's 303 + 303) can sit there too.
-        strong = np.flatnonzero(np.array([p.significance for p in peaks]) >= 10.0)
-        for a_i in strong:
-            for b_i in strong[strong >= a_i]:
-                es = pe[a_i] + pe[b_i]
-                j, dist = _nearest(pe, np.array([es]))
-                if j[0] >= 0 and dist[0] <= tol(np.array([es]))[0]:
-                    k = int(j[0])
-                    if k not in (a_i, b_i) and pa[k] < 0.05 * min(pa[a_i], pa[b_i]) and avail[k]:
-                        labels[k] = f"sum ({pe[a_i]:.1f} + {pe[b_i]:.1f})?"
-        j, dist = _nearest(lib.background_keV, pe)
-        for i in np.flatnonzero(dist <= tol(pe, pe_unc)):
-            hpge_only = "(HPGe)" in lib.background_label[j[i]]
-            if labels[i] is None and (preset.name == "hpge" or not hpge_only):
-                labels[i] = lib.background_label[j[i]]
-
-    # Usable energy range: above the LLD knee, below the last channel.
+    # Lines in the usable range (above the LLD knee, below the last channel) of nuclides
+    # with at least one line on a peak: the others cannot score.
     e_lo = max(
         energy_min_keV, float(calibration.energy(0.0)) + 2.0 * float(resolution.fwhm_keV(50))
     )
     e_hi = float(calibration.energy(float(n_ch))) - float(resolution.fwhm_keV(3000.0))
-    sel = (lib.line_energy_keV >= e_lo) & (lib.line_energy_keV <= e_hi)
-    ln_e = lib.line_energy_keV[sel]
+    ln_e_all = lib.line_energy_keV
+    in_range = (ln_e_all >= e_lo) & (ln_e_all <= e_hi)
+    mp_all, dist_all = _nearest(pe, ln_e_all)
+    matched_all = in_range & (dist_all <= _tolerance(resolution, ln_e_all, rel, pe_unc[mp_all]))
+    # The 511 keV peak is annihilation radiation: only annihilation "lines" may use it.
+    ann_peak = np.abs(pe - 511.0) <= _tolerance(resolution, np.full(n_pk, 511.0), rel, pe_unc)
+    matched_all &= ~(ann_peak[mp_all] & (lib.line_kind != "a"))
+    n_nuc = len(lib.names)
+    live = np.bincount(lib.line_nuclide[matched_all], minlength=n_nuc) > 0
+    sel = in_range & live[lib.line_nuclide]
+    if not sel.any():
+        return Identification([], out_labels)
+    ln_e = ln_e_all[sel]
     ln_nuc = lib.line_nuclide[sel]
     ln_kind = lib.line_kind[sel]
+    ln_f = resolution.fwhm_keV(ln_e)
     # X-rays are weighted down: housings and shields absorb them, so their yield is unreliable.
     ln_r = lib.line_intensity[sel] * preset.efficiency(ln_e) * np.where(ln_kind == "x", 0.3, 1.0)
-    ln_f = resolution.fwhm_keV(ln_e)
-    n_nuc = len(lib.names)
-    if ln_e.size == 0 or n_pk == 0:
-        return Identification([], labels)
     ld = currie_arrays(counts, calibration, ln_e, ln_f)["L_D_area"]
     # Missing x-rays prove nothing (encapsulation, housings and the LLD eat them), and
     # missing low-energy gammas little: they are evidence when seen, penalties only weakly.
     miss_weight = np.where(ln_kind == "x", 0.0, np.where(ln_e < 80.0, 0.3, 1.0))
-    mp, dist = _nearest(pe, ln_e)
-    matched = dist <= tol(ln_e, pe_unc[mp])
-    near = dist <= 1.5 * ln_f
-    mp_safe = np.where(matched, mp, 0)
-    # The 511 keV peak is annihilation radiation: only annihilation "lines" may use it.
-    ann_peak = np.abs(pe - 511.0) <= tol(np.full(n_pk, 511.0), pe_unc)
-    matched &= ~(ann_peak[mp_safe] & (ln_kind != "a"))
+    matched = matched_all[sel]
+    near = dist_all[sel] <= 1.5 * ln_f
+    mp_safe = np.where(matched, mp_all[sel], 0)
+    is_g = ln_kind == "g"
+    is_x = ln_kind == "x"
+    pu2 = pu * pu
 
     def score(resid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        good_pk = avail & (resid >= 2.0 * pu)
-        usable = matched & good_pk[mp_safe]
+        usable = matched & (avail & (resid >= 2.0 * pu))[mp_safe]
         neutral = matched & ~usable
         flat = ln_nuc[usable] * n_pk + mp_safe[usable]
         r_np = np.bincount(flat, ln_r[usable], n_nuc * n_pk).reshape(n_nuc, n_pk)
-        w = resid / pu**2
-        den = (r_np**2 / pu**2).sum(axis=1)
-        a = np.where(den > 0, (r_np * w).sum(axis=1) / np.where(den > 0, den, 1.0), 0.0)
+        den = (r_np * r_np / pu2).sum(axis=1)
+        a = (r_np * (resid / pu2)).sum(axis=1) / np.maximum(den, 1e-300)
         pred = a[:, None] * r_np
         with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(pred > 0, resid / pred, 0.0)
-            agree = np.where(ratio > 0, np.minimum(ratio, 1.0 / np.maximum(ratio, 1e-12)), 0.0)
-        credit = (r_np * np.clip(4.0 * agree, 0.0, 1.0)).sum(axis=1)
-        missing = ~matched & ~near & ~neutral
-        expected = a[ln_nuc] * ln_r
+            ratio = resid / pred
+        agree = np.where(pred > 0, np.minimum(ratio, 1.0 / np.maximum(ratio, 1e-12)), 0.0)
+        credit = (r_np * np.minimum(4.0 * agree, 1.0)).sum(axis=1)
+        missing = ~(matched | near)
         # Full penalty once the expected area reaches the detection limit, none below half.
-        ramp = np.clip(2.0 * expected / np.maximum(ld, 1.0) - 1.0, 0.0, 1.0)
-        m = np.where(missing, ln_r * miss_weight * ramp, 0.0)
-        m_sum = np.bincount(ln_nuc, m, n_nuc)
+        ramp = np.minimum(np.maximum(2.0 * a[ln_nuc] * ln_r / np.maximum(ld, 1.0) - 1.0, 0.0), 1.0)
+        m_sum = np.bincount(
+            ln_nuc, np.where(missing & ~neutral, ln_r * miss_weight * ramp, 0.0), n_nuc
+        )
         total = r_np.sum(axis=1) + m_sum
-        explained = np.where(total > 0, credit / np.where(total > 0, total, 1.0), 0.0)
-        s2 = ((r_np > 0) * (resid**2 / pu**2)).sum(axis=1)
+        explained = credit / np.maximum(total, 1e-300)
+        s2 = ((r_np > 0) * (resid * resid / pu2)).sum(axis=1)
         evidence = 1.0 - np.exp(-s2 / 36.0)
-        n_g = np.bincount(ln_nuc[usable & (ln_kind == "g")], minlength=n_nuc)
-        n_x = np.bincount(ln_nuc[usable & (ln_kind == "x")], minlength=n_nuc)
+        n_g = np.bincount(ln_nuc[usable & is_g], minlength=n_nuc)
+        n_x = np.bincount(ln_nuc[usable & is_x], minlength=n_nuc)
         # 511 keV alone is also pair production and cosmic background: only a very strong one
         # lends weight to a beta+ emitter.
-        f_ann = 0.2 + 0.3 * np.clip((np.sqrt(s2) - 20.0) / 40.0, 0.0, 1.0)
+        f_ann = 0.2 + 0.3 * np.minimum(np.maximum((np.sqrt(s2) - 20.0) / 40.0, 0.0), 1.0)
         factor = np.where(n_g > 0, 1.0, np.where(n_x > 0, 0.5, f_ann))
-        return explained**2 * evidence * factor, a, usable
+        return explained * explained * evidence * factor, a, usable
 
-    resid = np.maximum(pa.copy(), 0.0)
-    conf0, _, usable0 = score(resid)
+    resid = np.maximum(pa, 0.0)
+    conf, a, usable = score(resid)
     is_norm = np.array([c in NORM_CATEGORIES for c in lib.category])
     # Order: hypotheses that explain more peaks first, so Ba-133 (eight peaks) claims the
-    # 81 keV peak before Xe-133 (that peak alone) can.
-    pairs = np.unique(ln_nuc[usable0] * n_pk + mp_safe[usable0])
+    # 81 keV peak before Xe-133 (that peak alone) can; NORM before everything else.
+    pairs = np.unique(ln_nuc[usable] * n_pk + mp_safe[usable])
     n_peaks = np.bincount(pairs // n_pk, minlength=n_nuc)
-    rank = conf0 * (1.0 + 0.25 * n_peaks)
-    cand = [i for i in np.argsort(-rank) if conf0[i] >= 0.5 * min_confidence]
+    rank = conf * (1.0 + 0.25 * n_peaks)
+    cand = [int(i) for i in np.argsort(-rank) if conf[i] >= 0.5 * min_confidence]
     cand = [i for i in cand if is_norm[i]] + [i for i in cand if not is_norm[i]]
+    claimed_any = np.zeros(n_pk, dtype=bool)
+    scored_with = np.zeros(n_pk, dtype=bool)  # claims already reflected in (conf, a, usable)
     accepted: list[NuclideMatch] = []
     for n in cand:
-        conf, a, usable = score(resid)
+        use = usable & (ln_nuc == n)
+        # Rescore only when a peak this nuclide uses was claimed since the last scoring.
+        if (claimed_any & ~scored_with)[mp_safe[use]].any():
+            conf, a, usable = score(resid)
+            scored_with = claimed_any.copy()
+            use = usable & (ln_nuc == n)
         if conf[n] < min_confidence:
             continue
-        use = usable & (ln_nuc == n)
-        pk_idx = np.unique(mp_safe[use])
         # Claim the peaks: a peak whose area agrees with a·r (within the ×4 the crude
         # efficiency allows) is fully explained; a larger one keeps the excess.
         r_p = np.bincount(mp_safe[use], ln_r[use], n_pk)
         pred = a[n] * r_p
         claimed = (r_p > 0) & (resid <= 4.0 * pred)
         resid = np.where(claimed, 0.0, np.maximum(resid - pred, 0.0))
+        claimed_any |= r_p > 0
         accepted.append(
             NuclideMatch(
                 name=lib.names[n],
@@ -230,12 +269,9 @@ def identify(
                 category=lib.category[n],
                 confidence=float(conf[n]),
                 lines_keV=tuple(float(e) for e in np.sort(ln_e[use])),
-                peaks_keV=tuple(round(float(pe[i]), 2) for i in pk_idx),
+                peaks_keV=tuple(round(float(pe[i]), 2) for i in np.unique(mp_safe[use])),
             )
         )
     # By confidence; at equal (rounded) confidence a source before the NORM background.
     accepted.sort(key=lambda m: (-round(m.confidence, 3), m.is_norm))
-    out_labels: list[str | None] = [None] * n_pk
-    for k, i in enumerate(order):
-        out_labels[i] = labels[k]
     return Identification(accepted, out_labels)

@@ -84,11 +84,6 @@ def test_flat_background_gives_few_false_peaks() -> None:
     assert false <= 10
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known gap: multi-line hypotheses (Ag-110m, Cs-134) claim the 662 keV peak before "
-    "Cs-137 in the greedy explain-away order at CZT resolution",
-)
 def test_analyze_cs137_czt_identifies_cs137_and_not_a_threat_from_background() -> None:
     rng = np.random.default_rng(11)
     bg_lines = norm_background(400.0, 250.0, 150.0, get_preset("czt").efficiency)
