@@ -91,6 +91,31 @@ class SensorSpec(_Section):
     jitter_m: NonNegative = 2.5
 
 
+class NeutronSourceSpec(_Section):
+    position_m: Point
+    strength_cps_at_1m: Positive
+    """Thermal-neutron counts/s a CLYC would record at 1 m."""
+
+
+class NeutronSpec(_Section):
+    """Optional neutron term for the fleet's CLYC sensors (1/R², air-attenuated)."""
+
+    background_cps: NonNegative = 0.01
+    air_mu_per_m: NonNegative = 0.01
+    sources: list[NeutronSourceSpec] = []
+    clyc_gamma_scale: Positive = 3.0
+    """CLYC gamma counts per CZT count in the same field (larger crystal)."""
+
+
+class PlugEventSpec(_Section):
+    """Unplug or replug one drone's sensor at a given time (hot-swap in the fleet run)."""
+
+    t_s: NonNegative
+    uas: Annotated[int, Meta(ge=0, le=63)]
+    sensor: Literal["czt", "clyc"]
+    action: Literal["unplug", "plug"]
+
+
 class Scenario(_Section):
     duration_s: Positive
     field: FieldSpec
@@ -100,6 +125,8 @@ class Scenario(_Section):
     dt_s: Annotated[float, Meta(gt=0.0, le=1.0)] = 0.05
     sensor: SensorSpec = SensorSpec()
     controller: dict[str, Any] = {}  # any further ControllerConfig key (tuning, experiments)
+    neutron: NeutronSpec | None = None  # the fleet run's CLYC neutron term
+    plug_events: list[PlugEventSpec] = []  # the fleet run's sensor unplug/replug events
 
 
 def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
