@@ -83,6 +83,7 @@ class SwarmController:
         self._psi = 0.0
         self._t_pid: float | None = None
         self._rho = math.inf  # radius of curvature of the centre's path
+        self._sigma_angle = math.inf  # σ of the filtered gradient's direction
 
     # --- mission ----------------------------------------------------------------------------
 
@@ -215,9 +216,11 @@ class SwarmController:
                 (gx, gy),
                 (jxx * overlap, jxy * overlap, jyy * overlap),
                 cfg.gradient_sigma_target_rad,
+                prior=self._gradient,
             )
             if mean is not None:
                 self._gradient = mean
+        self._sigma_angle = sigma_angle
         self._speed_fraction = max(
             cfg.min_speed_fraction,
             min(
@@ -292,7 +295,9 @@ class SwarmController:
         assert self.center_m is not None
         home_distance = cfg.seek_home_distance_m or 3.0 * cfg.radius_m
         d_est = 2.0 / max(g_norm, cfg.min_log_gradient_per_m)  # point source: |∇ln T| = 2/d
-        near = self.phase in ("home", "found") or d_est < home_distance
+        near = self.phase in ("home", "found") or (
+            d_est < home_distance and self._sigma_angle < 0.5
+        )
         if near and t_s - self._t_last_fit >= cfg.source_fit_interval_s:
             self._t_last_fit = t_s
             self._refit_source(d_est)
@@ -323,6 +328,9 @@ class SwarmController:
         if len(self._history) < 8:
             return
         rows = np.array(self._history)
+        spread = np.linalg.eigvalsh(np.cov(rows[:, 1:3].T))
+        if spread[0] < (0.25 * self.config.radius_m) ** 2:
+            return  # positions (nearly) on a line: a point source is not determined
         if self._source is not None:
             guess = self._source
         else:

@@ -125,11 +125,26 @@ class InformationAverage:
         g: tuple[float, float],
         info: tuple[float, float, float],
         sigma_target_rad: float,
+        prior: tuple[float, float] = (0.0, 0.0),
+        ridge: float = 1e-2,
     ) -> tuple[tuple[float, float] | None, float]:
-        """Add (g, J = (jxx, jxy, jyy)); return (mean g or None if unobservable, σ of its angle)."""
+        """Add (g, J = (jxx, jxy, jyy)); return (mean g or None if unobservable, σ of its angle).
+
+        A weak prior (ridge × trace(J) × I towards `prior`, the previous estimate) keeps the
+        mean defined when the window's geometry is degenerate (two members, a collinear
+        formation): the unobserved component then stays where it was instead of being noise.
+        """
         jxx, jxy, jyy = info
         self._push(t_s, (jxx, jxy, jyy, jxx * g[0] + jxy * g[1], jxy * g[0] + jyy * g[1]))
-        return self._search(t_s, _vector_mean, sigma_target_rad)
+
+        def mean(sums: tuple[float, ...]) -> tuple[tuple[float, float] | None, float]:
+            sxx, sxy, syy, bx, by = sums
+            eps = ridge * 0.5 * (sxx + syy)
+            return _vector_mean(
+                (sxx + eps, sxy, syy + eps, bx + eps * prior[0], by + eps * prior[1])
+            )
+
+        return self._search(t_s, mean, sigma_target_rad)
 
     def update_scalar(
         self, t_s: float, value: float, info: float, sigma_target: float

@@ -2,8 +2,8 @@
 
 Far below the contour (R_c ≫ R) φ → +π/2 and the swarm climbs the gradient (source seeking);
 above it φ → −π/2 and it descends; on it φ ≈ 0 and it moves along the level curve.
-`direction = +1` moves clockwise around a maximum (the gradient turned by −π/2, the seed's
-choice); `-1` moves counter-clockwise.
+`direction = +1` moves counter-clockwise round a maximum (the gradient turned by −π/2, the
+seed's choice: the maximum stays on the left); `-1` moves clockwise.
 """
 
 from __future__ import annotations

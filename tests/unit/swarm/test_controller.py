@@ -157,3 +157,18 @@ def test_mode_change_keeps_velocity_continuous():
     assert dv <= 1.0 * 0.1 + 1e-9
     with pytest.raises(ValueError):
         ctrl.set_mission("contour", None)
+
+
+def test_single_member_cannot_estimate_a_gradient_and_stays():
+    ctrl = SwarmController(ControllerConfig(mode="contour", contour_cps=500.0))
+    rng = np.random.default_rng(7)
+    ds = _fly(ctrl, FIELD, {"solo": (0.0, 0.0)}, 3.0, rng)
+    assert ds[-1].phase == "no_gradient"
+    assert (ds[-1].center_east_m, ds[-1].center_north_m) == pytest.approx((0.0, 0.0))
+
+
+def test_two_members_still_climb_towards_the_source():
+    ctrl = SwarmController(ControllerConfig(mode="seek"))
+    rng = np.random.default_rng(8)
+    ds = _fly(ctrl, FIELD, _start(2), 20.0, rng)
+    assert ds[-1].center_east_m > 10.0  # the source is 30 m due east

@@ -103,7 +103,7 @@ def test_information_is_inverse_covariance_of_the_plane_fit():
 def test_information_average_grows_window_when_information_is_low():
     avg = InformationAverage(min_window_s=0.5, max_window_s=4.0)
     for k in range(100):
-        mean, sigma = avg.update_vector(k * 0.1, (1.0, 0.0), (10.0, 0.0, 10.0), 0.01)
+        mean, sigma = avg.update_vector(k * 0.1, (1.0, 0.0), (10.0, 0.0, 10.0), 0.01, (1.0, 0.0))
     # 10 per tick: 40 ticks in the max window → σ_angle = 1/sqrt(400) = 0.05 > target
     assert mean == pytest.approx((1.0, 0.0))
     assert sigma == pytest.approx(1 / math.sqrt(41 * 10), rel=0.05)

@@ -38,7 +38,9 @@ def test_pid_integration_band_keeps_integral_out_of_the_approach():
 def test_heading_law():
     theta = math.radians(30)
     assert heading(theta, control_angle(1e9, 3.0)) == pytest.approx(theta, abs=1e-6)  # seek
-    assert heading(theta, 0.0) == pytest.approx(theta - math.pi / 2)  # tangential, clockwise
+    assert heading(theta, 0.0) == pytest.approx(
+        theta - math.pi / 2
+    )  # tangential, ccw round the max
     assert heading(theta, 0.0, -1) == pytest.approx(theta + math.pi / 2)
     downhill = heading(theta, control_angle(-1e9, 3.0))
     assert math.cos(downhill - theta) == pytest.approx(-1.0, abs=1e-6)

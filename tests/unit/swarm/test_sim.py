@@ -193,3 +193,19 @@ def test_shipped_scenarios_load():
     for p in shipped:
         s, base = load_scenario(p)
         build_field(s, base)
+
+
+def test_lost_member_in_a_run_and_geofence(tmp_path):
+    text = BASE.replace("duration_s = 20.0", "duration_s = 40.0").replace(
+        "n_uas = 3",
+        "n_uas = 4\nlose_uas_at_s = 10.0\ngeofence_min_m = [0.0, 0.0]\n"
+        "geofence_max_m = [30.0, 30.0]",
+    )
+    out = tmp_path / "lost"
+    assert main(["sim", "run", str(_write(tmp_path, text)), "--out", str(out), "--no-plot"]) == 0
+    track = np.genfromtxt(out / "track.csv", delimiter=",", skip_header=1)
+    lost = track[:, 9:11]
+    assert np.all(np.isfinite(lost[:150])) and np.all(np.isnan(lost[250:]))
+    assert np.all(np.isfinite(track[:, 1:3]))
+    members = track[:, 3:9]
+    assert np.nanmin(members) > -0.5 and np.nanmax(members) < 30.5  # vehicles lag slots a little
