@@ -120,3 +120,37 @@ def test_time_order_velocity_and_week_rollover() -> None:
     assert (dec.counters["fixes_out_of_order"], dec.counters["fixes_repeated"]) == (1, 1)
     dec.feed(pos(5000), 0)
     assert dec.counters["fix_time_jumps"] == 1
+
+
+async def test_sbp_source_over_tcp_survives_garbage_and_reports_rtk_loss() -> None:
+    import asyncio
+
+    from services.fusion.sources import SbpSource, open_source
+    from shared.clock import SystemClock
+
+    rx = emulator()
+    await rx.start()
+    src = open_source(f"sbp+tcp:127.0.0.1:{rx.port}", UAS, DATUM, SystemClock())
+    assert isinstance(src, SbpSource)
+
+    async def take(n: int) -> list:
+        out = []
+        async for f in src.fixes():
+            out.append(f)
+            if len(out) == n:
+                return out
+        return out
+
+    try:
+        first = await asyncio.wait_for(take(5), 5)
+        assert all(f.fix == "rtk_fixed" for f in first)
+        rx.inject(b"\x55\x0a\x02garbage" * 4)
+        rx.corrupt_next = True
+        rx.mode = "rtk_float"
+        later = await asyncio.wait_for(take(10), 5)
+        assert later[-1].fix == "rtk_float"
+        assert src.counters["crc_errors"] >= 1 and src.counters["garbage_bytes"] > 0
+        assert abs(later[-1].clock_offset_ns) < 50_000_000  # same host clock, < 50 ms latency
+    finally:
+        await src.stop()
+        await rx.stop()

@@ -61,3 +61,19 @@ async def test_udpin_answers_the_last_sender_and_udpout_its_peer() -> None:
     assert await asyncio.wait_for(client.recv(), 2) == b"pong"
     client.close()
     server.close()
+
+
+async def test_serial_link_on_a_pty() -> None:
+    import os
+
+    master, slave = os.openpty()
+    try:
+        link = await open_link(f"{os.ttyname(slave)},115200")
+        os.write(master, b"\xfe\x09hello")
+        assert await asyncio.wait_for(link.recv(), 2) == b"\xfe\x09hello"
+        link.send(b"to-device")
+        assert os.read(master, 100) == b"to-device"
+        link.close()
+    finally:
+        os.close(master)
+        os.close(slave)

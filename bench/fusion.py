@@ -1,0 +1,281 @@
+"""Fusion benchmark: count-batch → FusedMeasurement latency, and the CPU cost of navigation.
+
+    python bench/fusion.py --json
+
+fuse_latency: a CountBatch's wire bytes arrive → decoded, geotagged by the FusionEngine,
+appended to the sqlite WAL store (commit per measurement), encoded for publishing. The mesh
+hop is not included. Anchor: a bare sqlite insert+commit of the same payload bytes, in the
+same run (the store's floor); the ratio says how much the engine adds over it.
+
+nav_cpu: 20 Hz MAVLink telemetry as the emulator sends it (GPS_RAW_INT, GLOBAL_POSITION_INT,
+LOCAL_POSITION_NED, ATTITUDE per tick; HEARTBEAT, SYS_STATUS, BATTERY_STATUS, SYSTEM_TIME at
+1 Hz) decoded into NavFix, encoded, fed to the engine, plus two sensors at 10 Hz fused and
+stored: process CPU seconds per second of data = fraction of one core. Anchor: pymavlink's
+parse of the same bytes alone. Pre-built bytes are replayed as fast as possible (no asyncio,
+no sockets), so this is the work of the service, not its waiting. live_nav_cpu: the real path
+for --live-seconds (emulator in a subprocess → UDP → asyncio MavlinkSource with TIMESYNC →
+engine → store, two 10 Hz sensors), this process's CPU seconds per wall second.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sqlite3
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import msgspec
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from services.fusion.align import FusionConfig, FusionEngine
+from services.fusion.mavlink_nav import MavlinkNavDecoder
+from services.fusion.store import FusedStore
+from services.sim.autopilot import AutopilotEmulator
+from shared.clock import ManualClock
+from shared.geo import Datum
+from shared.messages import CountBatch, NavFix, RoiCounts
+
+DATUM = Datum(47.3977, 8.5456, 488.0)
+T0 = 1_780_000_000_000_000_000
+
+
+def telemetry_ticks(seconds: float) -> list[tuple[int, bytes]]:
+    """(companion arrival ns, datagram) of `seconds` of 20 Hz emulator telemetry, in flight."""
+    clock = ManualClock(T0)
+    emu = AutopilotEmulator(1, (DATUM.lat_deg, DATUM.lon_deg, DATUM.alt_m), clock=clock)
+    emu.armed, emu.mode = True, 4
+    emu.vel_ff[:] = (2.0, 0.0, 0.0)
+    emu.pos_target = None
+    out: list[tuple[int, bytes]] = []
+    emu.send = lambda m: out.append((clock.time_ns(), m.pack(emu.mav)))  # type: ignore[method-assign]
+    for tick in range(int(seconds * 20)):
+        emu.step(0.05)
+        emu.last_setpoint_s = emu._t_s  # keep the velocity target alive
+        emu.telemetry(tick)
+        clock.advance(50_000_000)
+    return out
+
+
+def batch(sensor: str, seq: int, t_ns: int) -> CountBatch:
+    return CountBatch(
+        t_ns=t_ns,
+        seq=seq,
+        uas_id="uas1",
+        sensor_id=sensor,
+        duration_ns=100_000_000,
+        live_time_s=0.0998,
+        gross_counts=83,
+        gross_rate_cps=831.7,
+        rois=[RoiCounts(name="cs137_662", lo_keV=630.0, hi_keV=694.0, counts=41, rate_cps=410.8)],
+        gamma_counts=83,
+        gamma_rate_cps=831.7,
+    )
+
+
+def primed_engine() -> FusionEngine:
+    engine = FusionEngine(FusionConfig(uas_id="uas1", batch_clock="fleet"), DATUM)
+    dec = MavlinkNavDecoder("uas1", DATUM)
+    for now, data in telemetry_ticks(12.0):
+        for fix in dec.feed(data, now):
+            engine.on_fix(fix)
+    return engine
+
+
+def bench_latency(n: int, tmp: Path) -> dict:
+    engine = primed_engine()
+    t_first = engine._times[0]
+    enc = msgspec.msgpack.Encoder()
+    dec = msgspec.msgpack.Decoder(CountBatch)
+    step = 10_000_000_000 // n  # spread over 10 s of the 12 s of fixes
+    wires = [enc.encode(batch("czt-A1", k, t_first + 10**9 + k * step)) for k in range(n)]
+    store = FusedStore(tmp / "fused.db")
+    lat_ms = []
+    out_bytes = b""
+    for wire in wires:
+        t0 = time.perf_counter_ns()
+        m = engine.on_batch(dec.decode(wire))
+        assert m is not None
+        store.append(m)
+        out_bytes = enc.encode(m)
+        lat_ms.append((time.perf_counter_ns() - t0) / 1e6)
+    store.close()
+    db = sqlite3.connect(tmp / "anchor.db", isolation_level=None)
+    db.execute("PRAGMA journal_mode=WAL")
+    db.execute("PRAGMA synchronous=NORMAL")
+    db.execute("CREATE TABLE t (seq INTEGER PRIMARY KEY, t_ns INTEGER, s TEXT, payload BLOB)")
+    anchor_ms = []
+    for k in range(n):
+        t0 = time.perf_counter_ns()
+        db.execute("INSERT INTO t VALUES (?, ?, ?, ?)", (k, k, "czt-A1", out_bytes))
+        anchor_ms.append((time.perf_counter_ns() - t0) / 1e6)
+    db.close()
+    p50, anchor = statistics.median(lat_ms), statistics.median(anchor_ms)
+    return {
+        "fuse_latency_p50_ms": round(p50, 4),
+        "fuse_latency_p99_ms": round(sorted(lat_ms)[int(0.99 * n)], 4),
+        "anchor_sqlite_insert_p50_ms": round(anchor, 4),
+        "ratio_fuse_to_anchor": round(p50 / anchor, 2),
+        "fused_record_bytes": len(out_bytes),
+        "latency_samples": n,
+    }
+
+
+def bench_cpu(seconds: float, tmp: Path) -> dict:
+    ticks = telemetry_ticks(seconds)
+    enc = msgspec.msgpack.Encoder()
+    # anchor: pymavlink's parser alone on the same bytes
+    mav = mav2.MAVLink(None)
+    mav.robust_parsing = True
+    c0 = time.process_time()
+    for _, data in ticks:
+        mav.parse_buffer(data)
+    anchor_cpu = time.process_time() - c0
+    dec = MavlinkNavDecoder("uas1", DATUM)
+    engine = FusionEngine(FusionConfig(uas_id="uas1", batch_clock="fleet"), DATUM)
+    store = FusedStore(tmp / "cpu.db")
+    nav_dec = msgspec.msgpack.Decoder(NavFix)
+    batch_dec = msgspec.msgpack.Decoder(CountBatch)
+    fused = 0
+    seq = 0
+    next_batch_ns = T0 + 1_000_000_000
+    c0 = time.process_time()
+    for now, data in ticks:
+        for fix in dec.feed(data, now):
+            nav_dec.decode(enc.encode(fix))  # publish + a subscriber's decode
+            for m in engine.on_fix(fix):
+                store.append(m)
+                enc.encode(m)
+                fused += 1
+        while next_batch_ns + 100_000_000 <= now:  # two sensors, 10 Hz windows each
+            for sensor in ("czt-A1", "clyc-B2"):
+                b = batch_dec.decode(enc.encode(batch(sensor, seq, next_batch_ns)))
+                seq += 1
+                m = engine.on_batch(b)
+                if m is not None:
+                    store.append(m)
+                    enc.encode(m)
+                    fused += 1
+            next_batch_ns += 100_000_000
+    cpu = time.process_time() - c0
+    store.close()
+    return {
+        "nav_cpu_fraction_of_core": round(cpu / seconds, 5),
+        "anchor_parse_only_cpu_fraction": round(anchor_cpu / seconds, 5),
+        "ratio_nav_to_parse": round(cpu / anchor_cpu, 2),
+        "simulated_s": seconds,
+        "fixes": dec.counters["fixes"],
+        "fused": fused,
+    }
+
+
+_EMULATOR = (
+    "import argparse, sys; from services.sim import autopilot_cli as c; "
+    "p = argparse.ArgumentParser(); c.add_arguments(p); "
+    "raise SystemExit(c.main(p.parse_args(sys.argv[1:])))"
+)
+
+
+async def _live(seconds: float, tmp: Path) -> dict:
+    """The real path: emulator in another process → UDP → asyncio MavlinkSource → engine."""
+    import asyncio
+    import subprocess
+    import sys
+
+    from services.fusion.mavlink_source import MavlinkSource
+    from shared.clock import SystemClock
+
+    clock = SystemClock()
+    src = MavlinkSource("udpin:127.0.0.1:0", "uas1", DATUM, clock)
+    await src.start()
+    port = src.local_address[1]
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            _EMULATOR,
+            "--out",
+            f"127.0.0.1:{port}",
+            "--home",
+            f"{DATUM.lat_deg},{DATUM.lon_deg},{DATUM.alt_m}",
+            "--duration",
+            str(seconds + 3),
+        ],
+        stdout=subprocess.DEVNULL,
+    )
+    engine = FusionEngine(FusionConfig(uas_id="uas1"), DATUM)
+    store = FusedStore(tmp / "live.db")
+    enc = msgspec.msgpack.Encoder()
+    fixes = fused = seq = 0
+
+    async def consume() -> None:
+        nonlocal fixes, fused
+        async for fix in src.fixes():
+            enc.encode(fix)
+            fixes += 1
+            for m in engine.on_fix(fix):
+                store.append(m)
+                fused += 1
+
+    async def sensors() -> None:
+        nonlocal seq, fused
+        while True:
+            await asyncio.sleep(0.1)
+            t = clock.time_ns() - 100_000_000
+            for sensor in ("czt-A1", "clyc-B2"):
+                m = engine.on_batch(batch(sensor, seq, t))
+                seq += 1
+                if m is not None:
+                    store.append(m)
+                    fused += 1
+            for m in engine.flush(clock.time_ns()):
+                store.append(m)
+                fused += 1
+
+    try:
+        await src.wait_heartbeat(10.0)
+        tasks = [asyncio.create_task(consume()), asyncio.create_task(sensors())]
+        c0, w0 = time.process_time(), time.perf_counter()
+        await asyncio.sleep(seconds)
+        cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        await src.stop()
+        store.close()
+    return {
+        "live_nav_cpu_fraction_of_core": round(cpu / wall, 5),
+        "live_seconds": round(wall, 2),
+        "live_fix_rate_hz": round(fixes / wall, 1),
+        "live_fused": fused,
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--samples", type=int, default=2000)
+    ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds for nav_cpu")
+    ap.add_argument("--live-seconds", type=float, default=5.0, help="0 skips the live run")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        result = {**bench_latency(args.samples, Path(d)), **bench_cpu(args.seconds, Path(d))}
+        if args.live_seconds > 0:
+            import asyncio
+
+            result.update(asyncio.run(_live(args.live_seconds, Path(d))))
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for k, v in result.items():
+            print(f"{k:34s} {v}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
