@@ -1,0 +1,279 @@
+"""The simulated world of the laptop fleet: autopilots, devices and the radiation field.
+
+One process holds, per drone, an ArduPilot-like autopilot emulator (MAVLink 2 over UDP), an
+emulated GR1 (HID reports on a seqpacket socket) and an emulated eMorpho (a pty), and drives
+the devices from the scenario's field at each drone's *true* position. The services see only
+the byte-level interfaces and the device descriptors, exactly as on a real drone, so nothing
+downstream knows it is simulated.
+
+The world writes `world.json` (the manifest: per drone its UDP ports and device directory) for
+the orchestrator, and `truth.csv` (true positions and field rates at 10 Hz) for the mission
+metrics. Scenario `[[plug_events]]` unplug and replug sensors at given times.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import logging
+import math
+import socket
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import msgspec
+
+from services.sensor_clyc.driver import USB_PID, USB_VID
+from services.sensor_clyc.emulator.device import EmulatedEmorpho
+from services.sensor_clyc.emulator.pty_device import PtyEmorpho
+from services.sensor_czt.emulator import EmulatedGR1
+from services.sim.autopilot import AutopilotEmulator
+from services.sim.field import Field, PointSource
+from services.sim.gamma_response import Background
+from services.sim.scenario import PlugEventSpec, Scenario
+from shared.geo import Datum
+from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
+
+log = logging.getLogger(__name__)
+
+TICK_S = 0.1
+DEFAULT_DATUM = (36.0, -115.0, 700.0)
+"""An arbitrary desert datum (lat, lon, ellipsoidal height) for the emulated fleet."""
+
+
+def free_udp_port() -> int:
+    """A UDP port free on loopback now (bound and released: fine for a local fleet)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def start_positions_m(scenario: Scenario, n: int) -> list[tuple[float, float]]:
+    """Where the drones stand before take-off: evenly on the formation circle."""
+    cx, cy = scenario.swarm.start_center_m
+    r = scenario.swarm.radius_m
+    return [
+        (cx + r * math.cos(2 * math.pi * k / n), cy + r * math.sin(2 * math.pi * k / n))
+        for k in range(n)
+    ]
+
+
+def neutron_field(scenario: Scenario) -> Field:
+    """The thermal-neutron field for the CLYCs (background only when the scenario has none)."""
+    spec = scenario.neutron
+    if spec is None:
+        return Field(background_cps=0.0)
+    return Field(
+        sources=tuple(PointSource(s.position_m, s.strength_cps_at_1m) for s in spec.sources),
+        background_cps=spec.background_cps,
+        air_mu_per_m=spec.air_mu_per_m,
+    )
+
+
+class DroneManifest(msgspec.Struct, frozen=True):
+    """What the orchestrator needs to start one drone's services."""
+
+    uas_id: str
+    sysid: int
+    autopilot_port: int
+    """The autopilot's own UDP port: the agent connects with `udpout:127.0.0.1:PORT`."""
+    telemetry_port: int
+    """Where the autopilot streams telemetry: fusion listens with `udpin:127.0.0.1:PORT`."""
+    device_dir: str
+    home_lat_deg: float
+    home_lon_deg: float
+    home_alt_m: float
+
+
+class WorldManifest(msgspec.Struct, frozen=True):
+    datum_lat_deg: float
+    datum_lon_deg: float
+    datum_alt_m: float
+    drones: list[DroneManifest]
+
+
+@dataclass
+class ClycUnit:
+    """An emulated eMorpho with its hot-plug descriptor (a new pty at every plug)."""
+
+    serial: str
+    device_dir: Path
+    seed: int
+    pty: PtyEmorpho | None = None
+    rates: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def descriptor_name(self) -> str:
+        return f"clyc-{self.serial}"
+
+    def plug(self) -> None:
+        if self.pty is not None:
+            return
+        self.pty = PtyEmorpho(EmulatedEmorpho(serial=self.serial, seed=self.seed))
+        self.pty.set_rates(*self.rates)
+        self.pty.start()
+        write_descriptor(
+            self.device_dir,
+            self.descriptor_name,
+            DeviceDescriptor(
+                devnode=self.pty.path,
+                subsystem="tty",
+                vendor_id=USB_VID,
+                product_id=USB_PID,
+                serial=self.serial,
+                model="eMorpho CLYC",
+            ),
+        )
+
+    def unplug(self) -> None:
+        if self.pty is None:
+            return
+        remove_descriptor(self.device_dir, self.descriptor_name)
+        self.pty.vanish()
+        self.pty = None
+
+    def set_rates(self, gamma_cps: float, neutron_cps: float) -> None:
+        self.rates = (gamma_cps, neutron_cps)
+        if self.pty is not None:
+            self.pty.set_rates(gamma_cps, neutron_cps)
+
+
+@dataclass
+class WorldDrone:
+    index: int
+    uas_id: str
+    autopilot: AutopilotEmulator
+    czt: EmulatedGR1
+    clyc: ClycUnit
+    manifest: DroneManifest
+
+
+@dataclass
+class World:
+    """N drones in one radiation field; `run()` until stopped."""
+
+    scenario: Scenario
+    gamma_field: Field
+    run_dir: Path
+    n_drones: int
+    datum: Datum = field(default_factory=lambda: Datum(*DEFAULT_DATUM))
+    seed: int = 0
+    drones: list[WorldDrone] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.neutrons = neutron_field(self.scenario)
+        self._pending_events: list[PlugEventSpec] = sorted(
+            self.scenario.plug_events, key=lambda e: e.t_s
+        )
+        bad = [e for e in self._pending_events if e.uas >= self.n_drones]
+        if bad:
+            raise ValueError(f"plug event for UAS index {bad[0].uas}: only {self.n_drones} drones")
+
+    def build(self) -> None:
+        """Create the drones (emulators not yet started) and write the manifest."""
+        for k, (east, north) in enumerate(start_positions_m(self.scenario, self.n_drones)):
+            uas_id = f"uas{k + 1}"
+            device_dir = self.run_dir / uas_id / "devices"
+            device_dir.mkdir(parents=True, exist_ok=True)
+            lat, lon, alt = (float(v) for v in self.datum.from_enu([east, north, 0.0]))
+            telemetry_port, autopilot_port = free_udp_port(), free_udp_port()
+            autopilot = AutopilotEmulator(
+                sysid=k + 1,
+                home=(lat, lon, alt),
+                outs=[("127.0.0.1", telemetry_port)],
+                bind=("127.0.0.1", autopilot_port),
+                seed=self.seed * 100 + k,
+            )
+            czt = EmulatedGR1(
+                f"GR1A-{k + 1:04d}", device_dir=device_dir, seed=self.seed * 100 + 10 + k
+            )
+            clyc = ClycUnit(f"EMO-{k + 1:04d}", device_dir, seed=self.seed * 100 + 20 + k)
+            manifest = DroneManifest(
+                uas_id, k + 1, autopilot_port, telemetry_port, str(device_dir), lat, lon, alt
+            )
+            self.drones.append(WorldDrone(k, uas_id, autopilot, czt, clyc, manifest))
+        world = WorldManifest(
+            self.datum.lat_deg,
+            self.datum.lon_deg,
+            self.datum.alt_m,
+            [d.manifest for d in self.drones],
+        )
+        path = self.run_dir / "world.json"
+        tmp = path.with_suffix(".tmp")
+        tmp.write_bytes(msgspec.json.encode(world))
+        tmp.replace(path)
+
+    def update_devices(self, t_s: float) -> list[tuple[float, float, float, float, float]]:
+        """Set every device's rates from the field at its drone's true position.
+
+        Returns (east, north, up, gamma_cps, neutron_cps) per drone, for the truth log.
+        """
+        background = self.gamma_field.background_cps
+        clyc_scale = self.scenario.neutron.clyc_gamma_scale if self.scenario.neutron else 3.0
+        truth = []
+        for drone in self.drones:
+            east, north, up = drone.autopilot.true_position_enu(self.datum)
+            gamma = float(self.gamma_field.rate_cps(east, north, t_s))
+            neutron = float(self.neutrons.rate_cps(east, north, t_s))
+            drone.czt.set_rates(
+                source_cps=max(gamma - background, 0.0),
+                background=Background(continuum_cps=background, k40_incident_cps=0.0),
+            )
+            drone.clyc.set_rates(gamma * clyc_scale, neutron)
+            truth.append((east, north, up, gamma, neutron))
+        return truth
+
+    def apply_plug_events(self, t_s: float) -> None:
+        while self._pending_events and self._pending_events[0].t_s <= t_s:
+            event = self._pending_events.pop(0)
+            drone = self.drones[event.uas]
+            unit = drone.czt if event.sensor == "czt" else drone.clyc
+            (unit.unplug if event.action == "unplug" else unit.plug)()
+            log.info(
+                "plug event",
+                extra={
+                    "fields": {"uas": drone.uas_id, "sensor": event.sensor, "action": event.action}
+                },
+            )
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Start the emulators, follow the field at 10 Hz, log the truth; stop cleanly."""
+        for drone in self.drones:
+            await drone.autopilot.start()
+        self.update_devices(0.0)
+        for drone in self.drones:
+            drone.czt.plug()
+            drone.clyc.plug()
+        loop = asyncio.get_running_loop()
+        start = loop.time()
+        truth_path = self.run_dir / "truth.csv"
+        try:
+            with truth_path.open("w", newline="") as handle:
+                writer = csv.writer(handle)
+                header = ["t_s", "t_ns"]
+                for drone in self.drones:
+                    header += [f"{drone.uas_id}_{c}" for c in ("x_m", "y_m", "z_m", "cps", "ncps")]
+                writer.writerow(header)
+                while not stop.is_set():
+                    t_s = loop.time() - start
+                    self.apply_plug_events(t_s)
+                    row: list[float | int] = [round(t_s, 3), time.time_ns()]
+                    for values in self.update_devices(t_s):
+                        row += [round(v, 4) for v in values]
+                    writer.writerow(row)
+                    handle.flush()
+                    try:
+                        await asyncio.wait_for(stop.wait(), TICK_S)
+                    except TimeoutError:
+                        continue
+        finally:
+            for drone in self.drones:
+                drone.czt.unplug()
+                drone.clyc.unplug()
+                await drone.autopilot.stop()
+
+
+def load_manifest(run_dir: Path) -> WorldManifest:
+    """Read the world's manifest (written atomically by `World.build`)."""
+    return msgspec.json.decode((run_dir / "world.json").read_bytes(), type=WorldManifest)
