@@ -34,6 +34,7 @@ from services.sim.gamma_response import Background
 from services.sim.scenario import PlugEventSpec, Scenario
 from shared.geo import Datum
 from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
+from shared.messages import Geofence, Mission
 
 log = logging.getLogger(__name__)
 
@@ -277,3 +278,36 @@ class World:
 def load_manifest(run_dir: Path) -> WorldManifest:
     """Read the world's manifest (written atomically by `World.build`)."""
     return msgspec.json.decode((run_dir / "world.json").read_bytes(), type=WorldManifest)
+
+
+def mission_from_scenario(
+    scenario: Scenario, datum: Datum, fleet: str, mission_id: str, altitude_m: float = 10.0
+) -> Mission:
+    """The mission a scenario describes, as the ground station will serve it.
+
+    The geofence is the scenario's, or a 400 m square about the start (the field of a demo).
+    """
+    sw, mi = scenario.swarm, scenario.mission
+    cx, cy = sw.start_center_m
+    lo = sw.geofence_min_m or (cx - 200.0, cy - 200.0)
+    hi = sw.geofence_max_m or (cx + 200.0, cy + 200.0)
+    return Mission(
+        t_ns=time.time_ns(),
+        seq=0,
+        fleet_id=fleet,
+        mission_id=mission_id,
+        mode=mi.mode,
+        datum_lat_deg=datum.lat_deg,
+        datum_lon_deg=datum.lon_deg,
+        datum_alt_m=datum.alt_m,
+        altitude_m=altitude_m,
+        contour_cps=mi.contour_cps or 0.0,
+        radius_m=sw.radius_m,
+        max_speed_mps=sw.max_speed_mps,
+        max_accel_mps2=sw.max_accel_mps2,
+        spin_min_radps=sw.spin_min_radps,
+        spin_max_radps=sw.spin_max_radps,
+        geofence=Geofence(lo[0], lo[1], hi[0], hi[1]),
+        start_east_m=cx,
+        start_north_m=cy,
+    )

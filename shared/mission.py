@@ -1,0 +1,160 @@
+"""Mission parameters: the TOML file an operator writes, and how services obtain the mission.
+
+The ground station owns the mission: it puts `rs/{f}/mission` and answers queries on it. Every
+service that needs it (fusion for the datum, the agent for altitude, geofence and abort action,
+the brain for mode and contour level) calls `MissionWatch.current()` — a query at start, then
+the put stream for changes — and waits until one is known.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from pathlib import Path
+
+import msgspec
+import zenoh
+
+from shared import keys
+from shared.config import ConfigError, load_config
+from shared.mesh.codec import encode
+from shared.mesh.runtime import ServiceRuntime
+from shared.messages import AbortAction, Geofence, Mission, MissionMode
+
+log = logging.getLogger(__name__)
+
+QUERY_RETRY_S = 0.5
+
+
+class MissionFile(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, frozen=True):
+    """`mission.toml`: the `Mission` message without its header (see `shared.messages`)."""
+
+    fleet_id: str
+    mission_id: str
+    mode: MissionMode
+    datum_lat_deg: float
+    datum_lon_deg: float
+    datum_alt_m: float
+    altitude_m: float
+    geofence: Geofence
+    contour_cps: float = 0.0
+    roi: str = "gross"
+    radius_m: float = 2.0
+    max_speed_mps: float = 2.0
+    max_accel_mps2: float = 2.0
+    spin_min_radps: float = 0.05
+    spin_max_radps: float = 0.3
+    start_east_m: float = 0.0
+    start_north_m: float = 0.0
+    on_abort: AbortAction = "land"
+
+    def to_message(self, t_ns: int, seq: int) -> Mission:
+        """The validated `Mission` message (ranges checked by decoding, as on the wire)."""
+        fields = msgspec.to_builtins(self)
+        try:
+            return msgspec.convert(
+                {"schema": "mission", "t_ns": t_ns, "seq": seq, **fields}, Mission
+            )
+        except msgspec.ValidationError as error:
+            raise ConfigError(f"mission: {error}") from error
+
+
+def load_mission(path: str | Path, overrides: tuple[str, ...] = ()) -> Mission:
+    """Read `mission.toml` into a validated `Mission` (errors name the file and field)."""
+    mission_file = load_config(MissionFile, path, overrides)
+    try:
+        return mission_file.to_message(time.time_ns(), 0)
+    except ConfigError as error:
+        raise ConfigError(f"{path}: {error}") from error
+
+
+def write_mission(path: str | Path, mission: Mission) -> None:
+    """Write a `Mission` as `mission.toml` (for the demo and for operators to edit)."""
+    data = msgspec.to_builtins(mission)
+    for header in ("schema", "version", "t_ns", "seq"):
+        data.pop(header, None)
+    fence = data.pop("geofence")
+    lines = [f"{name} = {_toml(value)}" for name, value in data.items()]
+    lines.append("\n[geofence]")
+    lines += [f"{name} = {_toml(value)}" for name, value in fence.items()]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def _toml(value: object) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value)
+
+
+class MissionServer:
+    """The ground side: puts the mission and answers `rs/{f}/mission` queries."""
+
+    def __init__(self, runtime: ServiceRuntime, mission: Mission) -> None:
+        self.runtime = runtime
+        self.mission = mission
+        self._publisher = runtime.publisher(keys.mission(mission.fleet_id), Mission)
+        runtime.queryable(keys.mission(mission.fleet_id), self._answer)
+
+    async def _answer(self, query: zenoh.Query) -> None:
+        query.reply(keys.mission(self.mission.fleet_id), encode(self.mission))
+
+    def put(self, mission: Mission | None = None) -> None:
+        """Publish the (new) mission; services following it switch at once."""
+        if mission is not None:
+            self.mission = mission
+        self._publisher.put(self.mission)
+
+
+class MissionWatch:
+    """The service side: the current mission, from a query and then the put stream."""
+
+    def __init__(self, runtime: ServiceRuntime, fleet: str) -> None:
+        self.runtime = runtime
+        self.fleet = fleet
+        self.mission: Mission | None = None
+        self._changed = asyncio.Event()
+        self._updates = runtime.subscribe(keys.mission(fleet), Mission)
+
+    async def current(self) -> Mission:
+        """The mission, waiting (and re-querying) until the ground station serves one."""
+        while self.mission is None:
+            replies = await self.runtime.get(keys.mission(self.fleet), Mission, timeout_s=1.0)
+            if replies:
+                self._accept(max(replies, key=lambda r: r.message.t_ns).message)
+                break
+            try:
+                received = await self._updates.get(timeout_s=QUERY_RETRY_S)
+                self._accept(received.message)
+            except TimeoutError:
+                continue
+        return self.mission
+
+    async def follow(self) -> None:
+        """Apply mission updates as they are put (run as a task for the service's lifetime)."""
+        async for received in self._updates:
+            self._accept(received.message)
+
+    def _accept(self, mission: Mission) -> None:
+        if mission.fleet_id != self.fleet:
+            self.runtime.count("mission_wrong_fleet")
+            log.warning(
+                "mission for another fleet ignored", extra={"fields": {"fleet": mission.fleet_id}}
+            )
+            return
+        if self.mission is None or mission.t_ns >= self.mission.t_ns:
+            self.mission = mission
+            self._changed.set()
+            log.info(
+                "mission",
+                extra={"fields": {"mission_id": mission.mission_id, "mode": mission.mode}},
+            )
+
+    async def changed(self) -> Mission:
+        """Wait for the next mission change."""
+        self._changed.clear()
+        await self._changed.wait()
+        assert self.mission is not None
+        return self.mission
