@@ -6,6 +6,7 @@ fuse_latency: a CountBatch's wire bytes arrive → decoded, geotagged by the Fus
 appended to the sqlite WAL store (commit per measurement), encoded for publishing. The mesh
 hop is not included. Anchor: a bare sqlite insert+commit of the same payload bytes, in the
 same run (the store's floor); the ratio says how much the engine adds over it.
+store_range_1000: the history queryable's read of 1000 consecutive seqs, decoded.
 
 nav_cpu: 20 Hz MAVLink telemetry as the emulator sends it (GPS_RAW_INT, GLOBAL_POSITION_INT,
 LOCAL_POSITION_NED, ATTITUDE per tick; HEARTBEAT, SYS_STATUS, BATTERY_STATUS, SYSTEM_TIME at
@@ -101,6 +102,13 @@ def bench_latency(n: int, tmp: Path) -> dict:
         store.append(m)
         out_bytes = enc.encode(m)
         lat_ms.append((time.perf_counter_ns() - t0) / 1e6)
+    # the history queryable: 1000 consecutive seqs out of the stored ones, decoded
+    range_ms = []
+    for lo in range(0, n - 1000, max(1, (n - 1000) // 20)):
+        t0 = time.perf_counter_ns()
+        rows = store.range(lo, lo + 1000)
+        range_ms.append((time.perf_counter_ns() - t0) / 1e6)
+        assert len(rows) == 1000
     store.close()
     db = sqlite3.connect(tmp / "anchor.db", isolation_level=None)
     db.execute("PRAGMA journal_mode=WAL")
@@ -118,6 +126,7 @@ def bench_latency(n: int, tmp: Path) -> dict:
         "fuse_latency_p99_ms": round(sorted(lat_ms)[int(0.99 * n)], 4),
         "anchor_sqlite_insert_p50_ms": round(anchor, 4),
         "ratio_fuse_to_anchor": round(p50 / anchor, 2),
+        "store_range_1000_p50_ms": round(statistics.median(range_ms), 3),
         "fused_record_bytes": len(out_bytes),
         "latency_samples": n,
     }
@@ -259,10 +268,12 @@ async def _live(seconds: float, tmp: Path) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--samples", type=int, default=2000)
+    ap.add_argument("--samples", type=int, default=5000, help="batches (>= 2000)")
     ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds for nav_cpu")
     ap.add_argument("--live-seconds", type=float, default=5.0, help="0 skips the live run")
     args = ap.parse_args()
+    if args.samples < 2000:
+        ap.error("--samples must be at least 2000 (the range query reads 1000 rows)")
     with tempfile.TemporaryDirectory() as d:
         result = {**bench_latency(args.samples, Path(d)), **bench_cpu(args.seconds, Path(d))}
         if args.live_seconds > 0:

@@ -12,6 +12,7 @@ costs a few array operations.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from statistics import NormalDist
 
 import numpy as np
@@ -54,6 +55,12 @@ class CurrieResult:
         }
 
 
+@lru_cache(maxsize=16)
+def _k(p: float) -> float:
+    """One-sided standard-normal quantile k_p (1.645 for p = 0.05)."""
+    return NormalDist().inv_cdf(1.0 - p)
+
+
 def currie_arrays(
     counts: np.ndarray,
     calibration: EnergyCalibration,
@@ -71,25 +78,25 @@ def currie_arrays(
     e = np.atleast_1d(np.asarray(energy_keV, dtype=float))
     f = np.broadcast_to(np.asarray(fwhm_keV, dtype=float), e.shape)
     cum = np.concatenate(([0.0], np.cumsum(counts)))
-    ch = lambda en: np.clip(np.rint(calibration.channel(en, n)), 0, n).astype(int)  # noqa: E731
-    lo = ch(e - 0.5 * roi_fwhm * f)
-    hi = np.maximum(ch(e + 0.5 * roi_fwhm * f), lo + 1)
-    hi = np.minimum(hi, n)
-    lo = np.minimum(lo, hi - 1)
-    n_side = np.maximum(np.rint(side_fwhm * f / calibration.slope(0.5 * (lo + hi))), 1).astype(int)
-    l_lo, l_hi = np.clip(lo - n_side, 0, n), lo
-    r_lo, r_hi = hi, np.clip(hi + n_side, 0, n)
+    half = 0.5 * roi_fwhm * f
+    x_lo = calibration.channel(e - half, n)
+    x_hi = calibration.channel(e + half, n)
+    lo = np.minimum(np.maximum(np.rint(x_lo), 0), n - 1).astype(int)
+    hi = np.minimum(np.maximum(np.rint(x_hi), lo + 1), n).astype(int)
+    per_keV = (x_hi - x_lo) / np.maximum(2.0 * half, 1e-12)  # channels per keV there
+    n_side = np.maximum(np.rint(side_fwhm * f * per_keV), 1).astype(int)
+    l_lo, l_hi = np.maximum(lo - n_side, 0), lo
+    r_lo, r_hi = hi, np.minimum(hi + n_side, n)
     n_l, n_r = l_hi - l_lo, r_hi - r_lo
     sides = (cum[l_hi] - cum[l_lo]) + (cum[r_hi] - cum[r_lo])
     n_sides = np.maximum(n_l + n_r, 1)
     n_roi = hi - lo
     gross = cum[hi] - cum[lo]
     bkg = sides * n_roi / n_sides
-    k_a = NormalDist().inv_cdf(1.0 - alpha)
-    k_b = NormalDist().inv_cdf(1.0 - beta)
+    k_a, k_b = _k(alpha), _k(beta)
     sigma0 = np.sqrt(np.maximum(bkg, 0.0) * (1.0 + n_roi / n_sides))
     l_c = k_a * sigma0
-    l_d = k_b**2 + 2.0 * l_c if np.isclose(k_a, k_b) else k_b**2 + (k_a + k_b) * sigma0
+    l_d = k_b**2 + (k_a + k_b) * sigma0  # = k² + 2·L_C when k_α = k_β
     frac = erf(0.5 * roi_fwhm * np.sqrt(np.log(2.0)))  # Gaussian fraction inside the ROI
     net = gross - bkg
     return {

@@ -14,6 +14,7 @@ not bias areas low the way weighting by the data does.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,32 +60,33 @@ class FittedPeak:
 
 def _group(centroids: np.ndarray, fwhm: np.ndarray, half_fwhm: float, n: int, k_max: int):
     """Group peaks whose fit windows overlap; returns a list of (lo, hi, member indices)."""
-    order = np.argsort(centroids)
-    groups: list[list[int]] = []
-    lo_edge = centroids - half_fwhm * fwhm
-    hi_edge = centroids + half_fwhm * fwhm
-    for i in order:
-        if groups and lo_edge[i] <= max(hi_edge[j] for j in groups[-1]) and len(groups[-1]) < k_max:
-            groups[-1].append(int(i))
+    lo_edge = (centroids - half_fwhm * fwhm).tolist()
+    hi_edge = (centroids + half_fwhm * fwhm).tolist()
+    groups: list[tuple[float, float, list[int]]] = []
+    for i in np.argsort(centroids).tolist():
+        if groups and lo_edge[i] <= groups[-1][1] and len(groups[-1][2]) < k_max:
+            lo, hi, members = groups[-1]
+            members.append(i)
+            groups[-1] = (min(lo, lo_edge[i]), max(hi, hi_edge[i]), members)
         else:
-            groups.append([int(i)])
+            groups.append((lo_edge[i], hi_edge[i], [i]))
     out = []
-    for g in groups:
-        lo = int(np.floor(min(lo_edge[j] for j in g)))
-        hi = int(np.ceil(max(hi_edge[j] for j in g))) + 1
-        lo, hi = max(lo, 0), min(hi, n)
+    for lo_f, hi_f, members in groups:
+        lo, hi = max(math.floor(lo_f), 0), min(math.ceil(hi_f) + 1, n)
         if hi - lo >= 5:
-            out.append((lo, hi, g))
+            out.append((lo, hi, members))
     return out
 
 
 def _dedupe(c: np.ndarray, sig: np.ndarray, fwhm: np.ndarray, min_sep: float) -> np.ndarray:
     """Indices of candidates kept after merging those closer than min_sep·FWHM."""
+    cl, fl = c.tolist(), (min_sep * fwhm).tolist()
     keep: list[int] = []
-    for i in np.argsort(-sig):
-        if all(abs(c[i] - c[j]) >= min_sep * fwhm[j] for j in keep):
-            keep.append(int(i))
-    return np.array(sorted(keep, key=lambda i: c[i]), dtype=int)
+    for i in np.argsort(-sig).tolist():
+        if all(abs(cl[i] - cl[j]) >= fl[j] for j in keep):
+            keep.append(i)
+    keep.sort(key=lambda i: cl[i])
+    return np.array(keep, dtype=int)
 
 
 def fit_channels(
@@ -93,7 +95,7 @@ def fit_channels(
     fwhm_ch: np.ndarray,
     significance: np.ndarray | None = None,
     *,
-    iterations: int = 3,
+    iterations: int = 2,
     window_fwhm: float = 2.2,
     k_max: int = 6,
     width_bounds: tuple[float, float] = (0.5, 2.0),
@@ -142,47 +144,47 @@ def fit_channels(
     c_lo = c - sig * _FWHM_PER_SIGMA
     c_hi = c + sig * _FWHM_PER_SIGMA
     s = np.ones(r)
+    # Layout (region, peak, channel) and a Jacobian (region, parameter, channel): the long
+    # channel axis innermost keeps numpy's broadcasting loops fast.
+    p = 3 + 2 * k
+    jac = np.empty((r, p, length))
+    jac[:, 0, :] = 1.0
+    jac[:, 1, :] = xr
+    xk = x[:, None, :]
     # 1) Linear solve for B1, B2, h_k at fixed centroids and widths.
-    g = np.exp(-0.5 * ((x[:, :, None] - c[:, None, :]) / sig[:, None, :]) ** 2) * pk_mask[:, None]
-    a = np.concatenate([np.ones((r, length, 1)), xr[:, :, None], g], axis=2)
+    g = np.exp(-0.5 * ((xk - c[:, :, None]) / sig[:, :, None]) ** 2) * pk_mask[:, :, None]
+    jac[:, 3 : 3 + k, :] = g
     wgt = m / np.maximum(_box3(y), 1.0)
-    params_lin = _solve(a, y, wgt, ridge=1e-9)
+    lin = np.r_[0, 1, 3 : 3 + k]
+    params_lin = _solve(jac[:, lin, :], y, wgt, ridge=1e-9)
     b1, b2, h = params_lin[:, 0], params_lin[:, 1], np.maximum(params_lin[:, 2:], 0.0) * pk_mask
     # 2) Levenberg–Marquardt on (B1, B2, s, h_k, c_k). The Jacobian of the last pass also
     # gives the covariance (one step from convergence, well within its own uncertainty).
     lo_s, hi_s = width_bounds
-    eye = np.eye(3 + 2 * k)
-    ones = np.ones((r, length, 1))
+    eye = np.eye(p)
     for it in range(iterations + 1):
         ss = s[:, None] * sig  # (r, k)
-        d = (x[:, :, None] - c[:, None, :]) / ss[:, None, :]
-        g = np.exp(-0.5 * d * d) * pk_mask[:, None]
-        hg = h[:, None, :] * g
-        mu = b1[:, None] + b2[:, None] * xr + hg.sum(axis=2)
+        d = (xk - c[:, :, None]) / ss[:, :, None]
+        g = np.exp(-0.5 * d * d) * pk_mask[:, :, None]
+        hg = h[:, :, None] * g
+        mu = b1[:, None] + b2[:, None] * xr + hg.sum(axis=1)
         wgt = m / np.maximum(mu, 1.0)
-        jac = np.concatenate(
-            [
-                ones,
-                xr[:, :, None],
-                (hg * d * d).sum(axis=2, keepdims=True) / s[:, None, None],
-                g,
-                hg * d / ss[:, None, :],
-            ],
-            axis=2,
-        )
-        jw = jac * wgt[:, :, None]
-        jtj = np.matmul(jw.transpose(0, 2, 1), jac)
+        hgd = hg * d
+        jac[:, 2, :] = (hgd * d).sum(axis=1) / s[:, None]
+        jac[:, 3 : 3 + k, :] = g
+        jac[:, 3 + k :, :] = hgd / ss[:, :, None]
+        jw = jac * wgt[:, None, :]
+        jtj = np.matmul(jw, jac.transpose(0, 2, 1))
         if it == iterations:
             break
-        jtr = np.matmul(jw.transpose(0, 2, 1), ((y - mu) * m)[:, :, None])
+        jtr = np.matmul(jw, ((y - mu) * m)[:, :, None])
         diag = np.diagonal(jtj, axis1=1, axis2=2)
         step = np.linalg.solve(jtj + (1e-3 * diag[:, :, None] + 1e-9) * eye, jtr)[:, :, 0]
         b1 = b1 + step[:, 0]
         b2 = b2 + step[:, 1]
-        s = np.clip(s + step[:, 2], lo_s, hi_s)
+        s = np.minimum(np.maximum(s + step[:, 2], lo_s), hi_s)
         h = np.maximum(h + step[:, 3 : 3 + k], 0.0) * pk_mask
-        c = np.clip(c + step[:, 3 + k :], c_lo, c_hi)
-    p = jac.shape[2]
+        c = np.minimum(np.maximum(c + step[:, 3 + k :], c_lo), c_hi)
     # Unused peak slots have all-zero columns: give them a unit diagonal so the inverse exists.
     dead = np.concatenate([np.zeros((r, 3)), 1.0 - pk_mask, 1.0 - pk_mask], axis=1)
     # A peak fitted to zero height has no centroid/width information; a tiny ridge keeps
@@ -253,18 +255,21 @@ def _edge_like(
 
 def _box3(y: np.ndarray) -> np.ndarray:
     """Three-channel running mean along the last axis (a variance estimate for weights)."""
-    p = np.pad(y, ((0, 0), (1, 1)), mode="edge")
-    return (p[:, :-2] + p[:, 1:-1] + p[:, 2:]) / 3.0
+    out = y.copy()
+    out[:, 1:-1] += y[:, :-2] + y[:, 2:]
+    out[:, 1:-1] /= 3.0
+    return out
 
 
 def _solve(a: np.ndarray, y: np.ndarray, w: np.ndarray, ridge: float) -> np.ndarray:
-    """Batched weighted linear least squares a·p ≈ y."""
-    aw = a * w[:, :, None]
-    ata = np.einsum("rlp,rlq->rpq", aw, a)
-    aty = np.einsum("rlp,rl->rp", aw, y)
-    scale = np.maximum(np.einsum("rpp->rp", ata), 1e-12)
-    ata = ata + ridge * scale[:, :, None] * np.eye(a.shape[2]) + 1e-12 * np.eye(a.shape[2])
-    return np.linalg.solve(ata, aty[:, :, None])[:, :, 0]
+    """Batched weighted linear least squares aᵀ·p ≈ y, ``a`` as (region, parameter, channel)."""
+    aw = a * w[:, None, :]
+    ata = np.matmul(aw, a.transpose(0, 2, 1))
+    aty = np.matmul(aw, y[:, :, None])
+    scale = np.maximum(np.diagonal(ata, axis1=1, axis2=2), 1e-12)
+    eye = np.eye(a.shape[1])
+    ata = ata + (ridge * scale[:, :, None] + 1e-12) * eye
+    return np.linalg.solve(ata, aty)[:, :, 0]
 
 
 def _empty_result() -> dict[str, np.ndarray]:

@@ -235,7 +235,7 @@ def identify(
 
     resid = np.maximum(pa, 0.0)
     conf, a, usable = score(resid)
-    is_norm = np.array([c in NORM_CATEGORIES for c in lib.category])
+    is_norm = lib.is_norm
     # Order: hypotheses that explain more peaks first, so Ba-133 (eight peaks) claims the
     # 81 keV peak before Xe-133 (that peak alone) can; NORM before everything else.
     pairs = np.unique(ln_nuc[usable] * n_pk + mp_safe[usable])

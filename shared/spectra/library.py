@@ -34,6 +34,7 @@ class LineLibrary:
     line_emitter: tuple[str, ...]
     background_keV: np.ndarray
     background_label: tuple[str, ...]
+    is_norm: np.ndarray  # per nuclide
 
     def index(self, name: str) -> int:
         try:
@@ -95,6 +96,7 @@ def parse_library(doc: dict) -> LineLibrary:
         line_emitter=tuple(emitter),
         background_keV=np.array([float(b[0]) for b in bg]),
         background_label=tuple(str(b[1]) for b in bg),
+        is_norm=np.array([c in NORM_CATEGORIES for c in category]),
     )
 
 

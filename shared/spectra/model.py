@@ -58,12 +58,21 @@ class EnergyCalibration:
     def channel(self, energy_keV: np.ndarray | float, n_channels: int) -> np.ndarray:
         """Inverse: fractional channel-edge coordinate of ``energy_keV``.
 
-        Uses interpolation on the edges (the polynomial is monotonic over the spectrum for any
-        sane calibration), which is exact for linear and accurate to far below a channel for
-        the small quadratic terms real detectors have.
+        Closed form for linear and quadratic calibrations (the root on the increasing
+        branch); higher orders interpolate on the channel edges, which is accurate to far
+        below a channel for the small higher-order terms real detectors have.
         """
+        e = np.asarray(energy_keV, dtype=float)
+        c = self.coeffs + (0.0,) * max(0, 3 - len(self.coeffs))
+        if len(self.coeffs) <= 3:
+            c0, c1, c2 = c[0], c[1], c[2]
+            if c2 == 0.0:
+                return (e - c0) / c1
+            disc = np.maximum(c1 * c1 + 4.0 * c2 * (e - c0), 0.0)
+            # (−c1 + √disc)/(2·c2), written to stay exact when c2 is tiny.
+            return 2.0 * (e - c0) / (c1 + np.sqrt(disc))
         edges = self.edges_keV(n_channels)
-        return np.interp(energy_keV, edges, np.arange(n_channels + 1, dtype=float))
+        return np.interp(e, edges, np.arange(n_channels + 1, dtype=float))
 
     def corrected(self, gain: float, offset_keV: float = 0.0) -> EnergyCalibration:
         """Calibration after a drift correction E' = gain·E + offset."""

@@ -73,7 +73,7 @@ def mariscotti(
     starts = np.concatenate(([0], breaks))
     stops = np.concatenate((breaks, [n]))
     half_max = (3 + z * (int(widths.max()) - 1)) // 2
-    padded = np.pad(counts, half_max, mode="edge")
+    padded = np.concatenate((np.full(half_max, counts[0]), counts, np.full(half_max, counts[-1])))
     s = np.empty(n)
     var = np.empty(n)
     for lo, hi in zip(starts, stops, strict=True):
