@@ -39,6 +39,7 @@ class SwarmController:
         self.contour_cps = config.contour_cps
         self.phase = "start"
         self.rejected_readings = 0
+        self.time_regressions = 0
         self.center_m: tuple[float, float] | None = None
         self.velocity_mps = (0.0, 0.0)
         self._t_last: float | None = None
@@ -101,11 +102,18 @@ class SwarmController:
     # --- the tick ---------------------------------------------------------------------------
 
     def step(self, t_s: float, readings: Sequence[MemberReading]) -> SwarmDecision:
-        """Advance to `t_s` with the latest reading of every present member."""
+        """Advance to `t_s` with the latest reading of every present member.
+
+        The first call needs at least one finite member position (it places the virtual centre
+        at their mean): the brain starts ticking once a member has reported.
+        """
         cfg = self.config
         if not math.isfinite(t_s):
             raise ValueError(f"t_s must be finite, got {t_s}")
-        dt = 0.0 if self._t_last is None else max(0.0, t_s - self._t_last)
+        if self._t_last is not None and t_s < self._t_last:
+            self.time_regressions += 1  # a tick older than the last one: treat as dt = 0
+            t_s = self._t_last
+        dt = 0.0 if self._t_last is None else t_s - self._t_last
         self._t_last = t_s
         present: dict[str, MemberReading] = {}
         for r in readings:

@@ -172,3 +172,17 @@ def test_two_members_still_climb_towards_the_source():
     rng = np.random.default_rng(8)
     ds = _fly(ctrl, FIELD, _start(2), 20.0, rng)
     assert ds[-1].center_east_m > 10.0  # the source is 30 m due east
+
+
+def test_time_regression_is_counted_not_integrated():
+    ctrl = SwarmController(ControllerConfig(mode="seek"))
+    rng = np.random.default_rng(9)
+    pos = _start()
+    d1 = _fly(ctrl, FIELD, pos, 2.0, rng)[-1]
+    d2 = ctrl.step(1.0, _readings(FIELD, pos, rng))
+    assert ctrl.time_regressions == 1
+    assert (d2.center_east_m, d2.center_north_m) == pytest.approx(
+        (d1.center_east_m, d1.center_north_m)
+    )
+    with pytest.raises(ValueError, match="at least one member"):
+        SwarmController(ControllerConfig(mode="seek")).step(0.0, [])

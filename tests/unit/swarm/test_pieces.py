@@ -118,3 +118,4 @@ def test_geofence_clamp():
     assert (x, y) == (10.0, 10.0) and v == (1.0, 1.0) and not touched
     with pytest.raises(ValueError):
         Geofence((1.0, 0.0), (0.0, 1.0))
+    assert fence.contains(10.0, 10.0) and not fence.contains(60.0, 10.0)
