@@ -7,7 +7,9 @@ import importlib
 
 from services.commands._args import endpoint, identifier
 
-SENSOR_SERVICES: dict[str, str] = {}
+SENSOR_SERVICES: dict[str, str] = {
+    "clyc": "services.sensor_clyc.service",
+}
 """Detector kind → module with `add_arguments(parser)` and `main(args) -> int`."""
 
 

@@ -1,0 +1,161 @@
+"""The blocking side of a CLYC plug session: one thread that owns the eMorpho driver.
+
+Why a thread of its own: every driver call blocks (bounded by its timeout) and calls on one
+driver must not overlap, so exactly one thread talks to the device for the whole session and
+the event loop never waits on the tty. The thread opens the port, reads the identity, starts
+list mode, then loops: read every buffer the device has ready, and once per count window read
+the statistics counters and hand the window's raw buffers over (`Chunk`). It reports through a
+`post` callback (the service wraps `loop.call_soon_threadsafe`), always ending with `Ended`.
+
+`stop()` never blocks: the thread notices within one poll (10 ms) or one transaction (≤ the
+driver timeout), stops list mode if the device is still there, and closes the port. The
+service does not wait for it, so an unplug is withdrawn from the mesh at once; a new session
+on the same device node joins the old thread first (the port is opened exclusively).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from services.sensor_clyc.driver import DeviceInfo, EmorphoDriver, EmorphoError, Statistics
+from services.sensor_clyc.recorder import ListModeRecorder
+
+log = logging.getLogger(__name__)
+
+DEFAULT_TIMEOUT_S = 0.5
+"""Driver transaction timeout: a live eMorpho answers in milliseconds."""
+
+
+@dataclass(frozen=True, slots=True)
+class Opened:
+    """The device is open, identified and in list mode; `baseline` is the counters right after."""
+
+    info: DeviceInfo
+    baseline: Statistics
+    t_ns: int
+
+
+@dataclass(frozen=True, slots=True)
+class Chunk:
+    """One count window: the raw buffers read in it, then the counters and the host UTC."""
+
+    buffers: list[bytes]
+    stats: Statistics
+    t_ns: int
+    record_error: str = ""
+    """Set once if writing the capture failed (recording then stops, streaming goes on)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Ended:
+    """The thread is done: `error` is why (empty when stopped on request)."""
+
+    error: str = ""
+    device_error: bool = False
+    """True for an `EmorphoError` (unplug, timeout, rejected reply), False for anything else."""
+
+
+Item = Opened | Chunk | Ended
+
+
+class Acquisition:
+    """Runs one eMorpho in a dedicated thread for one plug session."""
+
+    def __init__(
+        self,
+        port: str,
+        window_s: float,
+        post: Callable[[Item], None],
+        *,
+        recorder: ListModeRecorder | None = None,
+        timeout_s: float = DEFAULT_TIMEOUT_S,
+        driver_factory: Callable[..., EmorphoDriver] = EmorphoDriver,
+    ) -> None:
+        self.port = port
+        self.window_s = window_s
+        self.recorder = recorder
+        self._post = post
+        self._driver = driver_factory(port, timeout_s=timeout_s)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, name=f"emorpho {port}", daemon=False)
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def stop(self) -> None:
+        """Ask the thread to finish; returns at once."""
+        self._stop.set()
+
+    def _emit(self, item: Item) -> None:
+        try:
+            self._post(item)
+        except RuntimeError:  # the event loop is closed: nobody listens any more
+            self._stop.set()
+
+    def _run(self) -> None:
+        drv = self._driver
+        ended = Ended()
+        failed = False
+        try:
+            drv.open()
+            info = drv.read_info()
+            drv.start_list_mode()
+            self._emit(Opened(info, drv.read_statistics(), time.time_ns()))
+            self._loop(drv)
+        except EmorphoError as error:
+            failed = True
+            ended = Ended(str(error), device_error=True)
+        except Exception as error:  # reported to the session, which logs and counts it
+            failed = True
+            ended = Ended(f"{type(error).__name__}: {error}")
+        finally:
+            if not failed:
+                self._stop_list_mode(drv)
+            drv.close()
+            if self.recorder is not None:
+                self.recorder.close()
+            self._emit(ended)
+
+    def _loop(self, drv: EmorphoDriver) -> None:
+        deadline = time.monotonic() + self.window_s
+        pending: list[bytes] = []
+        record_error = ""
+        while not self._stop.is_set():
+            raw = drv.read_buffer(timeout_s=max(0.0, deadline - time.monotonic()))
+            if raw is not None:
+                pending.append(raw)
+                record_error = self._record(raw) or record_error
+            now = time.monotonic()
+            if now < deadline:
+                continue
+            stats = drv.read_statistics()
+            self._emit(Chunk(pending, stats, time.time_ns(), record_error))
+            pending, record_error = [], ""
+            deadline = max(deadline + self.window_s, now)
+
+    def _record(self, raw: bytes) -> str:
+        """Append the buffer to the capture; on failure stop recording and say why."""
+        if self.recorder is None:
+            return ""
+        try:
+            self.recorder.write(raw)
+        except OSError as error:
+            recorder, self.recorder = self.recorder, None
+            try:
+                recorder.close()
+            except OSError as close_error:
+                return f"{recorder.path}: {error}; closing failed too: {close_error}"
+            return f"{recorder.path}: {error}"
+        return ""
+
+    def _stop_list_mode(self, drv: EmorphoDriver) -> None:
+        try:
+            drv.stop_list_mode()
+        except EmorphoError as error:  # the device left while we stopped: nothing to undo
+            log.debug(
+                "stop list mode failed", extra={"fields": {"port": self.port, "reason": str(error)}}
+            )
