@@ -110,36 +110,42 @@ def estimate_resolution(
 ) -> ResolutionModel | None:
     """Resolution from the spectrum itself, or None when it has no clear peak.
 
-    A matched filter responds most when its width fits the peaks: search with a ladder of
-    trial resolutions (0.15 %–9 % at 662 keV), keep the trial with the largest summed
-    significance, fit its peaks with free widths and fit FWHM² = a + b·E through them.
+    Search and fit (widths free within 0.5–2×) with a ladder of trial resolutions
+    (0.15 %–9 % at 662 keV). The Mariscotti significance keeps growing for filters wider
+    than the peaks, so it cannot pick the trial; self-consistency does: keep the trial whose
+    clean peaks (significance ≥ 8, single, χ²/dof < 4) come out closest to the width it
+    assumed, fit FWHM² = a + b·E through them, and repeat the search and fit once with it.
     """
-    best: tuple[float, ResolutionModel, Candidates] | None = None
+    best: tuple[float, int, ResolutionModel, list[FittedPeak]] | None = None
     for rel in _TRIAL_REL_662:
         model = _trial_model(rel)
-        cand = search_channels(
-            counts,
-            fwhm_channels(counts.size, calibration, model),
-            threshold=4.0,
-            allow_doublet_lobes=False,
-        )
-        score = float(np.sort(cand.significance)[-8:].sum()) if len(cand) else 0.0
-        if best is None or score > best[0]:
-            best = (score, model, cand)
-    if best is None or best[0] <= 0.0:
+        peaks = _clean_peaks(counts, calibration, model)
+        if not peaks:
+            continue
+        e = np.array([p.energy_keV for p in peaks])
+        ratio = np.array([p.fwhm_keV for p in peaks]) / model.fwhm_keV(e)
+        miss = abs(float(np.log(np.median(ratio))))
+        if best is None or (miss, -len(peaks)) < (best[0], -best[1]):
+            best = (miss, len(peaks), model, peaks)
+    if best is None:
         return None
-    _, model, cand = best
-    # Two rounds: widths free within 0.5–2× the trial, then search again with the fitted model.
-    for _ in range(2):
-        peaks = fit_peaks(counts, cand, calibration, min_significance=5.0)
-        model = fit_resolution(peaks, model)
-        cand = search_channels(
-            counts,
-            fwhm_channels(counts.size, calibration, model),
-            threshold=4.0,
-            allow_doublet_lobes=False,
-        )
-    return model
+    _, _, model, peaks = best
+    model = fit_resolution(peaks, model)
+    peaks = _clean_peaks(counts, calibration, model)
+    return fit_resolution(peaks, model) if peaks else model
+
+
+def _clean_peaks(
+    counts: np.ndarray, calibration: EnergyCalibration, model: ResolutionModel
+) -> list[FittedPeak]:
+    cand = search_channels(
+        counts,
+        fwhm_channels(counts.size, calibration, model),
+        threshold=4.0,
+        allow_doublet_lobes=False,
+    )
+    peaks = fit_peaks(counts, cand, calibration, min_significance=8.0)
+    return [p for p in peaks if p.multiplet == 1 and p.chi2_per_dof < 4.0]
 
 
 def analyze(

@@ -220,7 +220,15 @@ def _read_n42_2012(root: ET.Element) -> Spectrum:
         coeffs = _text(ec, "CoefficientValues")
         if coeffs is not None:
             vals = _floats(coeffs, "EnergyCalibration/CoefficientValues")
-            cals[ec.get("id", "")] = EnergyCalibration(tuple(vals))
+            pairs: tuple[tuple[float, float], ...] = ()
+            dev_e, dev_d = _text(ec, "EnergyValues"), _text(ec, "EnergyDeviationValues")
+            if dev_e is not None and dev_d is not None:
+                e = _floats(dev_e, "EnergyCalibration/EnergyValues")
+                d = _floats(dev_d, "EnergyCalibration/EnergyDeviationValues")
+                if e.size != d.size:
+                    raise ValueError("EnergyValues and EnergyDeviationValues differ in length")
+                pairs = tuple(zip(e.tolist(), d.tolist(), strict=True))
+            cals[ec.get("id", "")] = EnergyCalibration(tuple(vals), pairs)
     res = None
     for fc in _children(root, "FWHMCalibration"):
         e = _floats(_text(fc, "EnergyValues"), "FWHMCalibration/EnergyValues")
@@ -455,6 +463,10 @@ def write_n42(path: str | Path, spectrum: Spectrum, position: GeoPosition | None
         ET.SubElement(ec, q("CoefficientValues")).text = " ".join(
             f"{c:.9g}" for c in spectrum.calibration.coeffs
         )
+        if spectrum.calibration.deviation_pairs:
+            e, d = zip(*spectrum.calibration.deviation_pairs, strict=True)
+            ET.SubElement(ec, q("EnergyValues")).text = " ".join(f"{v:.9g}" for v in e)
+            ET.SubElement(ec, q("EnergyDeviationValues")).text = " ".join(f"{v:.9g}" for v in d)
     if spectrum.resolution is not None:
         fc = ET.SubElement(root, q("FWHMCalibration"), {"id": "FWHMCalibration-1"})
         e = np.array([122.06, 661.66])

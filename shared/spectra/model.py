@@ -11,19 +11,35 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 __all__ = ["EnergyCalibration", "ResolutionModel", "Spectrum"]
 
 
 @dataclass(frozen=True)
 class EnergyCalibration:
-    """Polynomial energy calibration E(x) = Σ c_k x^k (keV), x in channel-edge coordinates."""
+    """Polynomial energy calibration E(x) = Σ c_k x^k (keV), x in channel-edge coordinates.
+
+    ``deviation_pairs`` are N42-2012/SpecUtils non-linear deviation pairs (energy, offset
+    keV): the offset, interpolated with a natural cubic spline at the polynomial's energy,
+    is added to it.
+    """
 
     coeffs: tuple[float, ...]
+    deviation_pairs: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
+        pairs = tuple((float(e), float(d)) for e, d in self.deviation_pairs)
+        if pairs:
+            e = np.array([p[0] for p in pairs])
+            if not (np.all(np.isfinite(e)) and np.all(np.diff(e) > 0)):
+                raise ValueError(f"deviation pair energies must increase: {pairs}")
+            if not all(math.isfinite(p[1]) for p in pairs):
+                raise ValueError(f"deviation pair offsets must be finite: {pairs}")
+        object.__setattr__(self, "deviation_pairs", pairs)
         coeffs = tuple(float(c) for c in self.coeffs)
         if not 1 <= len(coeffs) <= 6:
             raise ValueError(f"energy calibration needs 1..6 coefficients, got {len(coeffs)}")
@@ -40,12 +56,20 @@ class EnergyCalibration:
 
     def energy(self, x: np.ndarray | float) -> np.ndarray:
         """Energy (keV) at channel-edge coordinate ``x``."""
-        return np.polynomial.polynomial.polyval(np.asarray(x, dtype=float), self.coeffs)
+        e = np.polynomial.polynomial.polyval(np.asarray(x, dtype=float), self.coeffs)
+        if self.deviation_pairs:
+            e = e + _deviation(self.deviation_pairs, e, 0)
+        return e
 
     def slope(self, x: np.ndarray | float) -> np.ndarray:
         """dE/dx (keV per channel) at ``x``."""
+        xx = np.asarray(x, dtype=float)
         deriv = np.polynomial.polynomial.polyder(self.coeffs)
-        return np.polynomial.polynomial.polyval(np.asarray(x, dtype=float), deriv)
+        s = np.polynomial.polynomial.polyval(xx, deriv)
+        if self.deviation_pairs:
+            e = np.polynomial.polynomial.polyval(xx, self.coeffs)
+            s = s * (1.0 + _deviation(self.deviation_pairs, e, 1))
+        return s
 
     def centers_keV(self, n_channels: int) -> np.ndarray:
         """Energy of each channel centre."""
@@ -64,7 +88,7 @@ class EnergyCalibration:
         """
         e = np.asarray(energy_keV, dtype=float)
         c = self.coeffs + (0.0,) * max(0, 3 - len(self.coeffs))
-        if len(self.coeffs) <= 3:
+        if len(self.coeffs) <= 3 and not self.deviation_pairs:
             c0, c1, c2 = c[0], c[1], c[2]
             if c2 == 0.0:
                 return (e - c0) / c1
@@ -78,11 +102,36 @@ class EnergyCalibration:
         """Calibration after a drift correction E' = gain·E + offset."""
         coeffs = [gain * c for c in self.coeffs]
         coeffs[0] += offset_keV
-        return EnergyCalibration(tuple(coeffs))
+        pairs = tuple((gain * e + offset_keV, gain * d) for e, d in self.deviation_pairs)
+        return EnergyCalibration(tuple(coeffs), pairs)
 
     def is_monotonic(self, n_channels: int) -> bool:
         """True when energy strictly increases across all channel edges."""
         return bool(np.all(np.diff(self.edges_keV(n_channels)) > 0))
+
+
+@lru_cache(maxsize=64)
+def _deviation_spline(pairs: tuple[tuple[float, float], ...]) -> CubicSpline | None:
+    if len(pairs) < 2:
+        return None
+    e, d = zip(*pairs, strict=True)
+    return CubicSpline(np.array(e), np.array(d), bc_type="natural", extrapolate=False)
+
+
+def _deviation(pairs: tuple[tuple[float, float], ...], e: np.ndarray, nu: int) -> np.ndarray:
+    """Deviation offset (nu = 0) or its derivative (nu = 1) at polynomial energy ``e``.
+
+    A natural cubic spline through the pairs, as SpecUtils does; outside the pairs the end
+    offset holds (derivative 0).
+    """
+    spline = _deviation_spline(pairs)
+    if spline is None:
+        return np.full(np.shape(e), pairs[0][1] if nu == 0 else 0.0)
+    inside = spline(e, nu)
+    if nu == 1:
+        return np.nan_to_num(inside, nan=0.0)
+    ends = np.where(np.asarray(e) < pairs[0][0], pairs[0][1], pairs[-1][1])
+    return np.where(np.isnan(inside), ends, inside)
 
 
 @dataclass(frozen=True)

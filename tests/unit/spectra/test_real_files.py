@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from shared.spectra import analyze, read_spectrum
@@ -42,3 +44,34 @@ def test_csi_cs_ba_gives_both() -> None:
 
 def test_csi_gives_cs137() -> None:
     assert "Cs137" in _names("becquerel_SGM102432_D3S_CsI_Ba133_Cs137.spe")
+
+
+def _interspec_peaks(path: Path) -> list[tuple[float, float, float, float]]:
+    """(centroid keV, FWHM keV, area, area unc) of the peaks InterSpec fitted and embedded."""
+    text = path.read_text()
+    out = []
+    for block in re.findall(r"<Peak [^>]*>(.*?)</Peak>", text, re.S):
+
+        def val(tag: str, b: str = block) -> list[float]:
+            return [float(v) for v in re.search(rf"<{tag}[^>]*>([^<]*)<", b).group(1).split()]
+
+        out.append((val("Centroid")[0], 2.3548 * val("Width")[0], *val("Amplitude")[:2]))
+    return out
+
+
+def test_mn56_peaks_agree_with_interspec_fit() -> None:
+    path = DATA / "specutils_Mn56_DetX_Shielded_HPGe.n42"
+    truth = _interspec_peaks(path)
+    assert len(truth) > 20
+    peaks = analyze(read_spectrum(path)).peaks
+    energies = np.array([p.energy_keV for p in peaks])
+    found = 0
+    for centroid, fwhm, area, area_unc in truth:
+        i = int(np.argmin(np.abs(energies - centroid)))
+        if abs(energies[i] - centroid) > 0.5 * fwhm:
+            continue
+        found += 1
+        p = peaks[i]
+        assert abs(p.energy_keV - centroid) <= 0.1 * fwhm, (centroid, p.energy_keV)
+        assert abs(p.net_area - area) <= 2.0 * np.hypot(p.net_area_unc, area_unc), (centroid, p)
+    assert found >= 0.75 * len(truth)

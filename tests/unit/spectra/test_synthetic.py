@@ -102,9 +102,6 @@ def test_analyze_cs137_czt_identifies_cs137_and_not_a_threat_from_background() -
     assert all(n.is_norm for n in analyze(bg, "czt").nuclides)
 
 
-@pytest.mark.xfail(
-    strict=True, reason="known gap: trial-resolution ladder picks a too-wide trial on CZT"
-)
 def test_resolution_estimated_when_not_given() -> None:
     rng = np.random.default_rng(5)
     lines = [Line(e, 8000.0) for e in (122.1, 661.7, 1173.2, 1332.5)]
