@@ -120,7 +120,11 @@ class FusionEngine:
         return self._resolve_pending()
 
     def on_batch(self, batch: CountBatch) -> FusedMeasurement | None:
-        """Geotag a batch now if fixes bracket its mid-time, else keep it pending (None)."""
+        """Geotag a batch now if fixes bracket its mid-time, else keep it pending (None).
+
+        When the pending queue overflows, the oldest pending batch is returned instead,
+        flushed stale (`batch_seq` says which batch a measurement belongs to).
+        """
         if batch.uas_id != self.config.uas_id:
             self.counters["batches_wrong_uas"] += 1
             return None

@@ -42,6 +42,7 @@ class MavlinkSource:
         geoid_undulation_m: float = 0.0,
         reconnect_s: float = 1.0,
         queue: int = 256,
+        keep_fixes: bool = True,
     ) -> None:
         self.endpoint = parse_connection(connection) if isinstance(connection, str) else connection
         if self.endpoint.protocol != "mavlink":
@@ -53,6 +54,8 @@ class MavlinkSource:
         self.timesync_period_s = timesync_period_s
         self.reconnect_s = reconnect_s
         self._fixes: asyncio.Queue[NavFix] = asyncio.Queue(queue)
+        self.keep_fixes = keep_fixes
+        """False when nobody iterates `fixes()` (an agent-only process): nothing is queued."""
         self._link = None
         self._tasks: list[asyncio.Task] = []
         self._heartbeat = asyncio.Event()
@@ -91,7 +94,7 @@ class MavlinkSource:
     # --- API --------------------------------------------------------------------------------
 
     async def fixes(self) -> AsyncIterator[NavFix]:
-        """Fixes as they arrive (starts the source if needed)."""
+        """Fixes as they arrive (starts the source if needed); one consumer per source."""
         await self.start()
         while True:
             yield await self._fixes.get()
@@ -152,6 +155,8 @@ class MavlinkSource:
                 continue
             packet = self.endpoint.kind in ("udpin", "udpout")
             for fix in self.decoder.feed(data, self.clock.time_ns(), packet=packet):
+                if not self.keep_fixes:
+                    continue
                 if self._fixes.full():
                     self._fixes.get_nowait()
                     self.link_counters["fixes_dropped"] += 1

@@ -23,6 +23,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,6 +48,8 @@ MASK_POS = 0b000_000_111
 MASK_VEL = 0b000_111_000
 SETPOINT_TIMEOUT_S = 3.0
 RTL_ALT_M = 15.0
+MAX_PEERS = 16
+"""Telemetry also goes to this many peers that sent us MAVLink (beyond the fixed outs)."""
 LAND_SPEED_MPS = 0.5
 
 
@@ -246,7 +249,7 @@ class AutopilotEmulator:
         """Parse datagram bytes from `addr` and act on every message."""
         try:
             msgs = self.mav.parse_buffer(data) or []
-        except (mav2.MAVError, ValueError, IndexError):
+        except (mav2.MAVError, struct.error, ValueError, IndexError, TypeError):
             self.counters["rx_bad_data"] += 1
             self.mav.buf, self.mav.buf_index = bytearray(), 0
             return
@@ -255,7 +258,8 @@ class AutopilotEmulator:
                 self.counters["rx_bad_data"] += 1
                 continue
             self.counters["rx_messages"] += 1
-            self.peers.add(addr)
+            if addr not in self.peers and len(self.peers) < MAX_PEERS:
+                self.peers.add(addr)
             self.handle(msg)
 
     def handle(self, msg: mav2.MAVLink_message) -> None:

@@ -9,8 +9,9 @@ LOCAL_NED, type_mask 3520 (position + velocity feed-forward), at `rate_hz` (≥ 
 Frames: swarm commands and fixes are fleet ENU about the mission datum; the autopilot flies local
 NED about its EKF origin. The origin is measured on the ground before takeoff as the median of
 (RTK fix in fleet ENU − LOCAL_POSITION_NED) while the vehicle is still, then frozen; `FrameMap`
-converts exactly. The I/O is a `MavlinkSource` (shared with fusion when in one process); the
-decisions are in `setpoints.py`.
+converts exactly. The I/O is a `MavlinkSource` (shared with fusion when in one process; make
+it with `keep_fixes=False` when nothing iterates its fixes); the decisions are in
+`setpoints.py`.
 """
 
 from __future__ import annotations
@@ -253,6 +254,7 @@ class AutopilotLink:
             await self.establish_frame()
         assert self.frame is not None
         origin_up = self.frame.ned_to_fleet((0.0, 0.0, 0.0))[2]
+        self.planner.default_up_m = altitude_m  # hold there until the first swarm command
         if self.flavour == "ardupilot":
             await self.set_mode("GUIDED")
             await self.arm()

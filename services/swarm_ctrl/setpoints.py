@@ -75,6 +75,8 @@ class SetpointPlanner:
         self.mission_id = mission_id
         self.on_abort = on_abort
         self.latest: SwarmCommand | None = None
+        self.default_up_m: float | None = None
+        """Height to hold at before the first command (the mission altitude after takeoff)."""
         self._last_seq: dict[str, int] = {}
         self._hold: tuple[float, float, float] | None = None
         self.counters: dict[str, int] = {
@@ -92,6 +94,7 @@ class SetpointPlanner:
             return reason
         self._last_seq[cmd.brain_id] = cmd.seq
         self.latest = cmd
+        self._hold = None  # a later hold latches where the vehicle is then
         self.counters["accepted"] += 1
         return None
 
@@ -134,6 +137,8 @@ class SetpointPlanner:
                 self._hold = tuple(position_enu)  # type: ignore[assignment]
             e, n, u = self._hold  # type: ignore[misc]
             reason = "no_command" if cmd is None else "stale"
+            if cmd is None and self.default_up_m is not None:
+                u = self.default_up_m
             return self._clamp(Setpoint(e, n, u, hold=True, reason=reason))
         self._hold = None
         return self._clamp(advance_slot(cmd, self.uas_id, now_ns))

@@ -143,3 +143,13 @@ def test_frame_map_is_exact_between_datum_and_a_distant_origin() -> None:
     assert math.hypot(vn, ve, vd) == pytest.approx(1.0) and ve == pytest.approx(1.0, abs=1e-3)
     fm2 = FrameMap.from_offset(DATUM, (600.0, 530.0, 3.0))
     assert fm2.fleet_to_ned(p) == pytest.approx(fm.fleet_to_ned(p), abs=1e-6)
+
+
+def test_before_the_first_command_hold_at_the_takeoff_altitude() -> None:
+    p = planner()
+    p.default_up_m = 12.0
+    sp = p.setpoint(T, (1.0, 2.0, 0.2))  # just armed on the ground (PX4 takes off this way)
+    assert (sp.east_m, sp.north_m, sp.up_m, sp.reason) == (1.0, 2.0, 12.0, "no_command")
+    p.offer(cmd(), T)
+    stale = p.setpoint(T + 2_000_000_000, (5.0, 5.0, 14.0))
+    assert stale.up_m == 14.0  # once commanded, a stale hold is where it is
