@@ -20,6 +20,7 @@ import asyncio
 import contextlib
 import logging
 import statistics
+from collections.abc import AsyncIterator
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
@@ -27,7 +28,7 @@ from services.fusion.mavlink_source import MavlinkSource
 from services.swarm_ctrl.setpoints import FrameMap, Setpoint, SetpointPlanner
 from shared.clock import Clock
 from shared.geo import Datum
-from shared.messages import SwarmCommand
+from shared.messages import AbortAction, SwarmCommand
 
 log = logging.getLogger(__name__)
 
@@ -65,6 +66,7 @@ class AutopilotLink:
         self.command_timeout_s = command_timeout_s
         self.retries = retries
         self.frame: FrameMap | None = None
+        self._abort: AbortAction | None = None
         self.last_setpoint: Setpoint | None = None
         self.counters = {"setpoints_sent": 0, "commands_offered": 0, "nav_stale": 0}
 
@@ -93,6 +95,12 @@ class AutopilotLink:
         """Hand a swarm command to the planner; returns the rejection reason or None."""
         self.counters["commands_offered"] += 1
         return self.planner.offer(cmd, self.fleet_now_ns())
+
+    def request_abort(self, action: AbortAction) -> None:
+        """A mission abort from outside the swarm stream (e.g. the Mission put to `abort`)."""
+        if action not in ("land", "rtl"):
+            raise ValueError(f"abort action {action!r}: use 'land' or 'rtl'")
+        self._abort = action
 
     # --- commands -----------------------------------------------------------------------------
 
@@ -240,10 +248,11 @@ class AutopilotLink:
         loop = asyncio.get_running_loop()
         t_next = loop.time()
         while stop is None or not stop.is_set():
-            sp = self.tick()
-            if sp is not None and sp.abort is not None:
-                await (self.land() if sp.abort == "land" else self.rtl())
-                return sp.abort
+            sp = self.tick() if self._abort is None else None
+            action = self._abort or (sp.abort if sp is not None else None)
+            if action is not None:
+                await (self.land() if action == "land" else self.rtl())
+                return action
             t_next += period
             await asyncio.sleep(max(0.0, t_next - loop.time()))
         return "stopped"
@@ -291,6 +300,29 @@ class AutopilotLink:
                 streamer.cancel()
                 with contextlib.suppress(asyncio.CancelledError):
                     await streamer
+
+    async def fly_mission(
+        self, altitude_m: float, commands: AsyncIterator[SwarmCommand] | None = None
+    ) -> str:
+        """The whole flight: frame, mode/arm/takeoff, then setpoints from `commands` (each is
+        offered as it arrives) until an abort; returns 'land' or 'rtl'."""
+        await self.start_flight(altitude_m)
+
+        async def feed() -> None:
+            assert commands is not None
+            async for cmd in commands:
+                reason = self.offer(cmd)
+                if reason is not None:
+                    log.debug("swarm command seq %d rejected: %s", cmd.seq, reason)
+
+        feeder = asyncio.create_task(feed()) if commands is not None else None
+        try:
+            return await self.stream()
+        finally:
+            if feeder is not None:
+                feeder.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await feeder
 
 
 def _cmd_name(command: int) -> str:

@@ -168,3 +168,27 @@ async def test_refused_commands_raise_with_the_reason(rig) -> None:
         await link.arm()
     with pytest.raises(AutopilotError, match="mode 'OFFBOARD'"):
         await link.set_mode("OFFBOARD")
+
+
+async def test_fly_mission_from_a_command_stream_and_abort_to_rtl(rig) -> None:
+    src, emu, clock = rig
+    fence = Geofence(min_east_m=-50, min_north_m=-50, max_east_m=50, max_north_m=50)
+    link = AutopilotLink(src, SetpointPlanner(UAS, fence, max_speed_mps=5.0), DATUM, clock)
+    await link.connect(5.0)
+
+    async def brain():
+        for k in range(10):
+            yield command(
+                link,
+                k,
+                center_east_m=4.0,
+                slots=[Slot(uas_id=UAS, index=0, east_m=5.0, north_m=-3.0)],
+            )
+            await asyncio.sleep(0.1)
+        link.request_abort("rtl")
+        await asyncio.sleep(10)
+
+    assert await asyncio.wait_for(link.fly_mission(3.0, brain()), 20.0) == "rtl"
+    assert emu.mode_name == "RTL" and link.planner.counters["accepted"] == 10
+    with pytest.raises(ValueError, match="abort action"):
+        link.request_abort("explode")  # type: ignore[arg-type]
