@@ -92,6 +92,14 @@ class EmulatedEmorpho:
             self._gamma_cps = float(gamma_cps)
             self._neutron_cps = float(neutron_cps)
 
+    def inject_buffer(self, raw: bytes) -> None:
+        """Fault injection: queue 2048 raw bytes as the next list-mode buffer, whatever they say
+        (a corrupt tail word, impossible events), behind the buffers already waiting."""
+        if len(raw) != BUFFER_BYTES:
+            raise ValueError(f"a list-mode buffer is {BUFFER_BYTES} bytes, got {len(raw)}")
+        with self._lock:
+            self._push(bytes(raw))
+
     @property
     def lm_running(self) -> bool:
         return bool(self.blocks[p.Address.MA_ACTIONS][2] & p.AR2_LM_RUN)

@@ -1,0 +1,202 @@
+"""`radswarm sensor clyc` as a process on a real router, with the pty-emulated eMorpho.
+
+One scenario, end to end: plug (descriptor for the emulator's pty), token and first counts
+fast, rates and FOM as set in the emulator, `info` and `spectrum` queryables, peaks, corrupt
+buffers counted in health, unplug withdrawn within 100 ms, replug streams again in the same
+process, SIGTERM exits 0.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from services.sensor_clyc.driver import USB_PID, USB_VID
+from services.sensor_clyc.emulator import ClycModel, EmulatedEmorpho, PtyEmorpho
+from services.sensor_clyc.listmode import BUFFER_WORDS, MAX_EVENTS, TAIL_INDEX
+from shared import keys
+from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
+from shared.mesh.bridge import Subscription
+from shared.mesh.profiles import client_config
+from shared.mesh.runtime import ServiceIdentity, ServiceRuntime
+from shared.messages import CountBatch, Health, PeakReport, PsdSummary, SensorInfo, Spectrum
+
+pytestmark = pytest.mark.mesh
+
+REPO = Path(__file__).resolve().parents[2]
+FLEET, UAS, SERIAL = "test", "u1", "EMU-42"
+SID = f"clyc-{SERIAL}"
+GAMMA_CPS, NEUTRON_CPS, FOM = 20_000.0, 1_000.0, 2.3
+SETTLE_S = 1.0
+"""Counts from the first second are not compared: the PSD model is still forming."""
+MEASURE_S = 3.0
+
+
+def _descriptor(path: str) -> DeviceDescriptor:
+    return DeviceDescriptor(
+        devnode=path, subsystem="tty", vendor_id=USB_VID, product_id=USB_PID, serial=SERIAL,
+        model="eMorpho emulator",
+    )  # fmt: skip
+
+
+def _emulator(seed: int) -> PtyEmorpho:
+    emu = PtyEmorpho(EmulatedEmorpho(ClycModel(fom=FOM), serial=SERIAL, seed=seed))
+    emu.set_rates(GAMMA_CPS, NEUTRON_CPS)
+    emu.start()
+    return emu
+
+
+def _corrupt_buffers() -> tuple[bytes, bytes]:
+    """A buffer announcing 4095 events (impossible) and one with a zero-energy event."""
+    bad_count = np.zeros(BUFFER_WORDS, dtype="<u2")
+    bad_count[TAIL_INDEX] = 0x0FFF
+    zero = np.zeros(BUFFER_WORDS, dtype="<u2")
+    zero[:6] = (0, 0, 10, 800, 500, 20)
+    zero[TAIL_INDEX] = 2
+    return bad_count.tobytes(), zero.tobytes()
+
+
+@pytest.fixture
+def service(router: str, tmp_path: Path) -> Iterator[tuple[subprocess.Popen[bytes], Path]]:
+    devices = tmp_path / "devices"
+    devices.mkdir()
+    log = (tmp_path / "service.log").open("wb")
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    args = [
+        sys.executable, "-m", "services", "sensor", "clyc", "--uas", UAS, "--fleet", FLEET,
+        "--router", router, "--devices", str(devices), "--spectrum-period-s", "1",
+        "--peaks-window-s", "2", "--record", str(tmp_path / "capture.bin"),
+    ]  # fmt: skip
+    proc = subprocess.Popen(args, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        yield proc, devices
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+        log.close()
+
+
+async def _latest(sub: Subscription, timeout_s: float = 5.0):  # type: ignore[no-untyped-def]
+    """The newest message: drain what waits, else wait for the next."""
+    item = await sub.get(timeout_s=timeout_s)
+    while sub.pending():
+        item = await sub.get(timeout_s=timeout_s)
+    return item.message
+
+
+async def test_plug_stream_unplug_replug_sigterm(
+    router: str, service: tuple[subprocess.Popen[bytes], Path], tmp_path: Path
+) -> None:
+    proc, devices = service
+    loop = asyncio.get_running_loop()
+    obs = ServiceRuntime(
+        ServiceIdentity("observer", FLEET), zenoh.open(client_config(router)), loop
+    )
+    emulators: list[PtyEmorpho] = []
+    try:
+        up = obs.watch_liveliness(keys.service_token(FLEET, UAS, "sensor-clyc"))
+        assert (await up.get(timeout_s=20)).alive, "service did not come up"
+        tokens = obs.watch_liveliness(keys.sensor_token(FLEET, UAS, keys.ANY))
+        counts = obs.subscribe(keys.sensor_counts(FLEET, UAS, SID), CountBatch)
+        psd = obs.subscribe(keys.sensor_psd(FLEET, UAS, SID), PsdSummary)
+        peaks = obs.subscribe(keys.sensor_peaks(FLEET, UAS, SID), PeakReport)
+        health = obs.subscribe(keys.health(FLEET, UAS), Health)
+        await asyncio.sleep(0.2)  # let the subscriptions reach the router
+
+        # --- plug ----------------------------------------------------------------------------
+        emulators.append(emu := _emulator(seed=7))
+        plugged = time.perf_counter()
+        write_descriptor(devices, "emorpho", _descriptor(emu.path))
+        change = await tokens.get(timeout_s=5)
+        assert change.alive and change.key == keys.sensor_token(FLEET, UAS, SID)
+        first = (await counts.get(timeout_s=5)).message
+        assert time.perf_counter() - plugged < 0.5
+        assert first.sensor_id == SID and first.seq == 0 and first.duration_ns > 0
+
+        (info,) = await obs.get(keys.sensor_info(FLEET, UAS, SID), SensorInfo)
+        assert info.message.serial == SERIAL and info.message.kind == "clyc"
+        assert info.message.n_channels == 4096 and info.message.device_path == emu.path
+        assert info.message.energy_cal_keV == pytest.approx([0.0, 1.25])
+
+        for raw in _corrupt_buffers():
+            emu.device.inject_buffer(raw)
+
+        # --- rates: counts per live second over MEASURE_S after SETTLE_S ---------------------
+        gammas = neutrons = 0
+        live_s = 0.0
+        while time.perf_counter() - plugged < SETTLE_S + MEASURE_S:
+            batch = (await counts.get(timeout_s=2)).message
+            assert batch.gross_counts == batch.gamma_counts + batch.neutron_counts
+            if time.perf_counter() - plugged < SETTLE_S:
+                continue
+            gammas += batch.gamma_counts
+            neutrons += batch.neutron_counts
+            live_s += batch.live_time_s
+        assert live_s > 0.8 * MEASURE_S
+        for measured, rate in ((gammas, GAMMA_CPS), (neutrons, NEUTRON_CPS)):
+            expected = rate * live_s
+            # Poisson 4σ, plus one partly filled buffer at each end of the measurement.
+            assert abs(measured - expected) < 4 * math.sqrt(expected) + 2 * MAX_EVENTS
+
+        summary = await _latest(psd)
+        assert summary.fom == pytest.approx(FOM, abs=max(4 * summary.fom_unc, 0.1))
+        assert summary.neutron_peak_keVee == pytest.approx(3200, rel=0.02)
+        assert summary.neutrons > 0 and summary.gammas > summary.neutrons
+
+        report = await _latest(peaks)
+        assert any(abs(p.energy_keV - 661.7) < 7 for p in report.peaks)
+        assert "Cs137" in {n.name for n in report.nuclides}
+
+        (spectrum,) = await obs.get(keys.sensor_spectrum(FLEET, UAS, SID), Spectrum)
+        assert len(spectrum.message.counts) == 4096 and sum(spectrum.message.counts) > 0
+
+        seen = (await _latest(health)).counters
+        assert seen.get("clyc_bad_count_buffers", 0) >= 1
+        assert seen.get("clyc_zero_energy_events", 0) >= 1
+        assert seen.get("clyc_device_errors", 0) == 0
+
+        # --- unplug ---------------------------------------------------------------------------
+        unplugged = time.perf_counter()
+        remove_descriptor(devices, "emorpho")
+        emu.vanish()
+        change = await tokens.get(timeout_s=5)
+        assert not change.alive and change.key == keys.sensor_token(FLEET, UAS, SID)
+        assert time.perf_counter() - unplugged < 0.1
+
+        # --- replug: a new unit on a new pty, same process ------------------------------------
+        await asyncio.sleep(0.2)
+        while counts.pending():
+            await counts.get(timeout_s=1)
+        emulators.append(emu := _emulator(seed=8))
+        write_descriptor(devices, "emorpho", _descriptor(emu.path))
+        change = await tokens.get(timeout_s=5)
+        assert change.alive and change.key == keys.sensor_token(FLEET, UAS, SID)
+        batch = (await counts.get(timeout_s=5)).message
+        assert batch.seq == 0 and batch.gross_counts > 0  # a new session's stream
+        assert proc.poll() is None
+
+        # --- the capture holds raw buffers, whole --------------------------------------------
+        capture = (tmp_path / "capture.bin").stat().st_size
+        assert capture > 0 and capture % (2 * BUFFER_WORDS) == 0
+
+        # --- SIGTERM ---------------------------------------------------------------------------
+        stopping = time.perf_counter()
+        proc.send_signal(signal.SIGTERM)
+        assert await asyncio.to_thread(proc.wait, 2.0) == 0
+        assert time.perf_counter() - stopping < 2.0
+    finally:
+        for emu in emulators:
+            emu.close()
+        obs.close()
