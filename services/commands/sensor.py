@@ -9,6 +9,7 @@ from services.commands._args import endpoint, identifier
 
 SENSOR_SERVICES: dict[str, str] = {
     "clyc": "services.sensor_clyc.service",
+    "czt": "services.sensor_czt.service",
 }
 """Detector kind → module with `add_arguments(parser)` and `main(args) -> int`."""
 

@@ -55,16 +55,26 @@ class Roi:
         return cls(name, max(0.0, energy_keV - half), energy_keV + half)
 
 
+DEFAULT_ROI_LINES_KEV: tuple[tuple[str, float], ...] = (
+    ("am241_60", 59.54),
+    ("cs137_662", 661.66),
+    ("co60_1173", 1173.23),
+    ("co60_1332", 1332.49),
+    ("k40_1461", 1460.82),
+)
+"""(name, line energy) of the ROIs a CZT drone reports by default."""
+
+
+def rois_around(
+    lines_keV: Sequence[tuple[str, float]], fwhm_model_keV: Sequence[float]
+) -> list[Roi]:
+    """One ROI per (name, energy): energy ± 1.5 FWHM of the resolution model."""
+    return [Roi.around(name, e, fwhm_keV(fwhm_model_keV, e)) for name, e in lines_keV]
+
+
 def default_rois(fwhm_model_keV: Sequence[float]) -> list[Roi]:
     """The ROIs a CZT drone reports by default, each ± 1.5 FWHM of the calibrated model."""
-    lines = (
-        ("am241_60", 59.54),
-        ("cs137_662", 661.66),
-        ("co60_1173", 1173.23),
-        ("co60_1332", 1332.49),
-        ("k40_1461", 1460.82),
-    )
-    return [Roi.around(name, e, fwhm_keV(fwhm_model_keV, e)) for name, e in lines]
+    return rois_around(DEFAULT_ROI_LINES_KEV, fwhm_model_keV)
 
 
 class Accumulator:
@@ -85,19 +95,13 @@ class Accumulator:
     ) -> None:
         if window_ns <= 0:
             raise ValueError(f"window {window_ns} ns must be > 0")
-        if not energy_cal_keV:
-            raise ValueError("an energy calibration is needed to place ROIs")
         self.uas_id = uas_id
         self.sensor_id = sensor_id
         self.window_ns = int(window_ns)
         self.dead_time_s = float(dead_time_s)
         self.n_channels = n_channels
-        self.energy_cal_keV = tuple(float(c) for c in energy_cal_keV)
         self.rois = tuple(rois)
-        energies = np.polynomial.polynomial.polyval(np.arange(n_channels), self.energy_cal_keV)
-        self._roi_masks = np.array(
-            [(energies >= r.lo_keV) & (energies < r.hi_keV) for r in self.rois], dtype=np.int64
-        ).reshape(len(self.rois), n_channels)
+        self.recalibrate(energy_cal_keV)
         self.seq = first_seq
         self.skipped_windows = 0
         self.late_events = 0
@@ -108,6 +112,20 @@ class Accumulator:
         self.histogram = np.zeros(n_channels, dtype=np.int64)
         """Cumulative spectrum since `reset_spectrum` (closed windows and the open one)."""
         self._spectrum_start_ns = int(start_t_ns)
+
+    def recalibrate(self, energy_cal_keV: Sequence[float]) -> None:
+        """Use a new calibration (e.g. after a gain-drift correction) for ROIs and spectra.
+
+        Channels already counted stay where they are; only the channel→keV map changes, so the
+        ROIs follow their lines as the gain drifts.
+        """
+        if not energy_cal_keV:
+            raise ValueError("an energy calibration is needed to place ROIs")
+        self.energy_cal_keV = tuple(float(c) for c in energy_cal_keV)
+        energies = np.polynomial.polynomial.polyval(np.arange(self.n_channels), self.energy_cal_keV)
+        self._roi_masks = np.array(
+            [(energies >= r.lo_keV) & (energies < r.hi_keV) for r in self.rois], dtype=np.int64
+        ).reshape(len(self.rois), self.n_channels)
 
     @property
     def window_start_ns(self) -> int:

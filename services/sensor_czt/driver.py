@@ -1,0 +1,336 @@
+"""The GR1 `SensorDriver` for the hot-swap framework: one plug session per plugged unit.
+
+`serve(plug)` opens the device and reads its settings in worker threads (control requests are
+synchronous ioctls or socket round trips), announces the unit, then runs two tasks on the
+event loop until the device is gone:
+
+- the reader: `GR1.stream()` → `Accumulator.add` → `plug.counts` for every closed window;
+  every rejected report or slot is counted in health (`czt_<reason>`);
+- the ticker: closes windows on time when no events come (an empty window is a measurement,
+  too), publishes the period spectrum, and hands closed periods to the `PeakAnalyzer` in a
+  worker thread. The reader never waits for the analysis: hidraw keeps only 64 reports.
+
+`DeviceGone` ends the session normally (the framework withdraws the token); any other error
+ends it with an error the framework counts.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from services.sensor_czt import gr1_protocol as proto
+from services.sensor_czt.accumulator import (
+    DEFAULT_ROI_LINES_KEV,
+    Accumulator,
+    rois_around,
+)
+from services.sensor_czt.gr1 import (
+    GR1,
+    NOMINAL_ENERGY_CAL_KEV,
+    NOMINAL_FWHM_MODEL_KEV,
+    DeviceGone,
+    EventBatch,
+    GR1Settings,
+)
+from services.sensor_czt.hid import ReportError
+from services.sensor_czt.peaks import Chunk, PeakAnalyzer, WindowAnalysis, peak_report
+from shared.hotplug import DeviceEvent
+from shared.hotswap import Plug
+
+log = logging.getLogger(__name__)
+
+TICK_SLACK_S = 0.002
+"""The ticker wakes this long after a window's end, so reads stamped before it are in."""
+REJECT_REASONS = ("wrong_report_id", "wrong_length", "slot_after_gap", "channel_out_of_range")
+
+
+@dataclass(frozen=True)
+class DriverConfig:
+    """What the service's flags set; validated here so a bad value names itself."""
+
+    window_ns: int = 100_000_000
+    spectrum_period_ns: int = 5_000_000_000
+    peaks_window_s: float = 30.0
+    roi_lines_keV: tuple[tuple[str, float], ...] = DEFAULT_ROI_LINES_KEV
+    gain: int | None = None
+    lld_channel: int | None = None
+    serial_glob: str = "*"
+    energy_cal_keV: tuple[float, ...] = NOMINAL_ENERGY_CAL_KEV
+    fwhm_model_keV: tuple[float, ...] = NOMINAL_FWHM_MODEL_KEV
+    max_gain_drift: float = 0.06
+    max_gain_unc: float = 0.005
+
+    def __post_init__(self) -> None:
+        if not 1_000_000 <= self.window_ns <= 60_000_000_000:
+            raise ValueError(f"count window {self.window_ns * 1e-9} s must be in [0.001, 60]")
+        if self.spectrum_period_ns < self.window_ns:
+            raise ValueError("the spectrum period must be at least one count window")
+        if self.peaks_window_s * 1e9 < self.spectrum_period_ns:
+            raise ValueError("the peak window must be at least one spectrum period")
+        if len(self.roi_lines_keV) > 64:
+            raise ValueError(f"at most 64 ROIs fit a count batch, got {len(self.roi_lines_keV)}")
+        if self.gain is not None and not 0 <= self.gain <= 255:
+            raise ValueError(f"gain {self.gain} must be in 0..255")
+        if self.lld_channel is not None and not (
+            proto.MIN_LLD_CHANNEL <= self.lld_channel < proto.N_CHANNELS
+        ):
+            raise ValueError(
+                f"LLD channel {self.lld_channel} must be in "
+                f"{proto.MIN_LLD_CHANNEL}..{proto.N_CHANNELS - 1}"
+            )
+
+    @property
+    def peak_chunks(self) -> int:
+        """Spectrum periods in the peak window (rounded; at least one)."""
+        return max(1, round(self.peaks_window_s * 1e9 / self.spectrum_period_ns))
+
+
+class GR1Driver:
+    """Serves every plugged Kromek GR1 / GR1-A whose serial matches the glob."""
+
+    kind = "czt"
+
+    def __init__(self, config: DriverConfig, clock_ns: Callable[[], int] = time.time_ns) -> None:
+        self.config = config
+        self.clock_ns = clock_ns
+
+    def accepts(self, event: DeviceEvent) -> bool:
+        """hidraw nodes with Microchip's vendor id, a GR1 product id and a matching serial."""
+        return event.subsystem == "hidraw" and event.matches(
+            proto.VENDOR_ID, proto.MODELS, self.config.serial_glob
+        )
+
+    async def serve(self, plug: Plug) -> None:
+        gr1 = await _open(plug.event, self.clock_ns)
+        try:
+            settings = await asyncio.to_thread(_configure, gr1, self.config, plug)
+            now = self.clock_ns()
+            plug.announce(
+                settings.sensor_info(
+                    uas_id=plug.uas,
+                    t_ns=now,
+                    seq=0,
+                    device_path=plug.event.devnode,
+                    plugged_t_ns=now,
+                    energy_cal_keV=self.config.energy_cal_keV,
+                    fwhm_model_keV=self.config.fwhm_model_keV,
+                )
+            )
+            await _Session(plug, gr1, self.config, self.clock_ns).run()
+        finally:
+            gr1.close()
+
+
+async def _open(event: DeviceEvent, clock_ns: Callable[[], int]) -> GR1:
+    """`GR1.open` in a thread; a device opened after the session was cancelled is closed."""
+    opening = asyncio.ensure_future(
+        asyncio.to_thread(
+            GR1.open,
+            event.devnode,
+            usb_serial=event.serial,
+            usb_bcd_device=event.bcd_device,
+            clock_ns=clock_ns,
+        )
+    )
+    try:
+        return await asyncio.shield(opening)
+    except asyncio.CancelledError:
+        opening.add_done_callback(_close_if_opened)
+        raise
+
+
+def _close_if_opened(opening: asyncio.Future[GR1]) -> None:
+    if not opening.cancelled() and opening.exception() is None:
+        opening.result().close()
+
+
+def _configure(gr1: GR1, config: DriverConfig, plug: Plug) -> GR1Settings:
+    """Apply --gain/--lld, then read the settings back (worker thread).
+
+    The SDK's Linux path cannot read gain, bias or LLD back; if this unit refuses, the serial
+    and firmware still come from USB and the settings we set (or 0 = unknown) are reported.
+    """
+    if config.gain is not None:
+        gr1.set_gain(config.gain)
+    if config.lld_channel is not None:
+        gr1.set_lld(config.lld_channel)
+    try:
+        return gr1.read_settings()
+    except ReportError as error:
+        if not gr1.usb_serial:
+            raise
+        plug.runtime.count("czt_settings_unreadable")
+        log.warning(
+            "settings not readable, reporting what was set",
+            extra={"fields": {"devnode": plug.event.devnode, "reason": str(error)}},
+        )
+        bcd = gr1.usb_bcd_device
+        return GR1Settings(
+            model=gr1.model,
+            serial=gr1.usb_serial,
+            firmware=proto.firmware_text(bcd) if bcd is not None else "",
+            gain=config.gain or 0,
+            bias=0,
+            lld_channel=config.lld_channel or 0,
+        )
+
+
+class _Session:
+    """The streaming state of one plugged unit (lives on the event loop)."""
+
+    def __init__(
+        self, plug: Plug, gr1: GR1, config: DriverConfig, clock_ns: Callable[[], int]
+    ) -> None:
+        assert plug.counts is not None and plug.peaks is not None and plug.spectra is not None
+        self.plug = plug
+        self.gr1 = gr1
+        self.config = config
+        self.clock_ns = clock_ns
+        self.sensor_id = plug.sensor_id
+        start = clock_ns()
+        self.acc = Accumulator(
+            uas_id=plug.uas,
+            sensor_id=self.sensor_id,
+            start_t_ns=start,
+            energy_cal_keV=config.energy_cal_keV,
+            rois=rois_around(config.roi_lines_keV, config.fwhm_model_keV),
+            window_ns=config.window_ns,
+            dead_time_s=proto.DEAD_TIME_PER_EVENT_S,
+        )
+        self.analyzer = PeakAnalyzer(
+            n_chunks=config.peak_chunks,
+            n_channels=proto.N_CHANNELS,
+            energy_cal_keV=config.energy_cal_keV,
+            fwhm_model_keV=config.fwhm_model_keV,
+            max_drift=config.max_gain_drift,
+            max_gain_unc=config.max_gain_unc,
+        )
+        self.pending: list[Chunk] = []
+        self.analysis: asyncio.Task[None] | None = None
+        self._late_events = 0
+        self._skipped_windows = 0
+        self._rejected_corrections = 0
+
+    async def run(self) -> None:
+        reader = asyncio.create_task(self._read(), name=f"read:{self.sensor_id}")
+        ticker = asyncio.create_task(self._tick(), name=f"tick:{self.sensor_id}")
+        try:
+            done, _ = await asyncio.wait({reader, ticker}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            tasks = [reader, ticker, *([self.analysis] if self.analysis else [])]
+            for task in tasks:
+                task.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+        for task in done:
+            task.result()  # a driver error ends the session as an error
+
+    # --- reader ------------------------------------------------------------------------------
+
+    async def _read(self) -> None:
+        try:
+            async for batch in self.gr1.stream():
+                self._on_batch(batch)
+        except DeviceGone as gone:
+            log.info(
+                "device gone", extra={"fields": {"sensor": self.sensor_id, "reason": str(gone)}}
+            )
+
+    def _on_batch(self, batch: EventBatch) -> None:
+        counters = batch.events.counters
+        runtime = self.plug.runtime
+        runtime.count("czt_reports", batch.reports)
+        runtime.count("czt_events", counters.events)
+        for reason in REJECT_REASONS:
+            n = getattr(counters, reason)
+            if n:
+                runtime.count(f"czt_{reason}", n)
+        self.plug.data_arrived()
+        self._publish(self.acc.add(batch.events.channels, batch.t_ns, counters.rejected))
+
+    def _publish(self, batches: list) -> None:
+        assert self.plug.counts is not None
+        for batch in batches:
+            self.plug.counts.put(batch)
+        runtime = self.plug.runtime
+        if self.acc.late_events != self._late_events:
+            runtime.count("czt_late_events", self.acc.late_events - self._late_events)
+            self._late_events = self.acc.late_events
+        if self.acc.skipped_windows != self._skipped_windows:
+            runtime.count("czt_skipped_windows", self.acc.skipped_windows - self._skipped_windows)
+            self._skipped_windows = self.acc.skipped_windows
+
+    # --- ticker ------------------------------------------------------------------------------
+
+    async def _tick(self) -> None:
+        period = self.config.spectrum_period_ns
+        spectrum_start = self.clock_ns()
+        while True:
+            window_end = self.acc.window_start_ns + self.acc.window_ns
+            await asyncio.sleep(max(0, window_end - self.clock_ns()) * 1e-9 + TICK_SLACK_S)
+            now = self.clock_ns()
+            self._publish(self.acc.flush(now))
+            if now - spectrum_start >= period:
+                self._close_period(now)
+                spectrum_start = now
+
+    def _close_period(self, now: int) -> None:
+        """Publish the period's spectrum, start the next, queue the period for analysis."""
+        plug, acc = self.plug, self.acc
+        assert plug.spectra is not None
+        spectrum = acc.spectrum(now, plug.spectra.next_seq(), self.config.fwhm_model_keV)
+        plug.publish_spectrum(spectrum)
+        self.pending.append(
+            Chunk(
+                start_t_ns=spectrum.t_ns,
+                real_time_s=spectrum.real_time_s,
+                live_time_s=spectrum.live_time_s,
+                counts=acc.histogram.copy(),
+            )
+        )
+        acc.reset_spectrum(now)
+        if self.analysis is None or self.analysis.done():
+            chunks, self.pending = self.pending, []
+            self.analysis = asyncio.create_task(self._analyze(chunks))
+        else:
+            plug.runtime.count("czt_analysis_behind")
+
+    async def _analyze(self, chunks: list[Chunk]) -> None:
+        """Peak search in a worker thread; the result is published from the loop."""
+        runtime = self.plug.runtime
+        started = time.perf_counter()
+        try:
+            result: WindowAnalysis = await asyncio.to_thread(self.analyzer.update, chunks)
+        except Exception as error:  # a library failure costs one report, never the stream
+            runtime.count("czt_analysis_errors")
+            log.warning(
+                "peak analysis failed",
+                exc_info=error,
+                extra={"fields": {"sensor": self.sensor_id, "reason": repr(error)}},
+            )
+            return
+        runtime.count("czt_analysis_us_total", int((time.perf_counter() - started) * 1e6))
+        if result.energy_cal_keV != self.acc.energy_cal_keV:
+            self.acc.recalibrate(result.energy_cal_keV)
+            log.info(
+                "gain drift corrected",
+                extra={
+                    "fields": {"sensor": self.sensor_id, "energy_cal_keV": result.energy_cal_keV}
+                },
+            )
+        assert self.plug.peaks is not None
+        report, rejected = peak_report(
+            result, uas_id=self.plug.uas, sensor_id=self.sensor_id, seq=self.plug.peaks.next_seq()
+        )
+        if rejected:
+            runtime.count("czt_peaks_rejected", rejected)
+        self.plug.peaks.put(report)
+        if self.analyzer.rejected_corrections != self._rejected_corrections:
+            runtime.count(
+                "czt_gain_corrections_rejected",
+                self.analyzer.rejected_corrections - self._rejected_corrections,
+            )
+            self._rejected_corrections = self.analyzer.rejected_corrections
