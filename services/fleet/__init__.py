@@ -1,0 +1,1 @@
+"""Running a fleet: the laptop demo and fleet files, as separate processes over Zenoh."""
