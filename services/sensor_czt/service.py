@@ -137,7 +137,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"radswarm sensor czt: {error}", file=sys.stderr)
         return 2
     setup_logging("sensor-czt", args.uas, args.log_level)
-    source = DirectorySource(args.devices) if args.devices else UdevSource()
+    source = DirectorySource(args.devices) if args.devices else UdevSource(("hidraw",))
     driver = GR1Driver(config)
 
     async def run(runtime: ServiceRuntime) -> None:

@@ -14,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -69,7 +70,8 @@ async def _until(sub: Subscription, predicate, timeout_s: float):
 async def test_czt_service_plug_stream_unplug_replug(router: str, tmp_path: Path) -> None:
     devices = tmp_path / "dev"
     log_path = tmp_path / "service.log"
-    emu = EmulatedGR1(SERIAL, device_dir=devices, socket_dir=tmp_path, seed=7)
+    sockets = tempfile.TemporaryDirectory(prefix="czt-")  # AF_UNIX paths are <= 107 bytes
+    emu = EmulatedGR1(SERIAL, device_dir=devices, socket_dir=sockets.name, seed=7)
     emu.set_rates([GammaLine(661.657, 1.0)], source_cps=SOURCE_CPS)
     expected_cps = emu.device.expected_cps.copy()
     true_cps = float(expected_cps[DEFAULT_LLD_CHANNEL:].sum())  # the device drops < LLD
@@ -175,3 +177,4 @@ async def test_czt_service_plug_stream_unplug_replug(router: str, tmp_path: Path
             service.kill()
             service.wait()
         observer.close()
+        sockets.cleanup()

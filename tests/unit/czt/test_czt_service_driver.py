@@ -1,0 +1,226 @@
+"""The GR1 `SensorDriver` without a mesh: a recording plug, the emulator on its socket."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import itertools
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from services.sensor_czt import gr1_protocol as proto
+from services.sensor_czt.driver import DriverConfig, GR1Driver, _Session
+from services.sensor_czt.emulator import EmulatedGR1
+from services.sensor_czt.gr1 import GR1, EventBatch
+from services.sensor_czt.hid import ReportError
+from services.sensor_czt.service import add_arguments, build_config, parse_roi
+from services.sim.gamma_response import GammaLine
+from shared.clock import ManualClock
+from shared.hotplug import DeviceEvent
+from shared.messages import CountBatch, PeakReport, SensorInfo, Spectrum
+
+
+class Recorder:
+    """A publisher stand-in: numbers and keeps what is put."""
+
+    def __init__(self) -> None:
+        self.messages: list = []
+        self._seq = 0
+
+    def next_seq(self) -> int:
+        self._seq += 1
+        return self._seq - 1
+
+    def put(self, message) -> None:
+        self.messages.append(message)
+
+
+class Runtime:
+    def __init__(self) -> None:
+        self.counters: Counter[str] = Counter()
+
+    def count(self, name: str, n: int = 1) -> None:
+        self.counters[name] += n
+
+
+class FakePlug:
+    """What the driver uses of `shared.hotswap.Plug`, recording instead of publishing."""
+
+    def __init__(self, event: DeviceEvent) -> None:
+        self.event = event
+        self.uas = "u1"
+        self.runtime = Runtime()
+        self.info: SensorInfo | None = None
+        self.counts = Recorder()
+        self.spectra = Recorder()
+        self.peaks = Recorder()
+        self.data = 0
+
+    @property
+    def sensor_id(self) -> str:
+        assert self.info is not None
+        return self.info.sensor_id
+
+    def announce(self, info: SensorInfo) -> None:
+        self.info = info
+
+    def publish_spectrum(self, spectrum: Spectrum) -> None:
+        self.spectra.put(spectrum)
+
+    def data_arrived(self) -> None:
+        self.data += 1
+
+
+def _event(devnode: str = "/dev/hidraw0", **overrides) -> DeviceEvent:
+    fields = {
+        "action": "add", "devnode": devnode, "subsystem": "hidraw", "vendor_id": 0x04D8,
+        "product_id": 0x0101, "serial": "GR1A-7", "bcd_device": 0x0102, **overrides,
+    }  # fmt: skip
+    return DeviceEvent(**fields)
+
+
+def test_accepts_gr1_hidraw_nodes_with_a_matching_serial() -> None:
+    driver = GR1Driver(DriverConfig(serial_glob="GR1A-*"))
+    assert driver.accepts(_event())
+    assert driver.accepts(_event(product_id=0x0000))
+    assert not driver.accepts(_event(subsystem="tty"))
+    assert not driver.accepts(_event(product_id=0x000A))
+    assert not driver.accepts(_event(vendor_id=0x1FA4))
+    assert not driver.accepts(_event(serial="OTHER-1"))
+
+
+@pytest.fixture
+def emulator(short_dir: Path):
+    emu = EmulatedGR1("GR1A-7", device_dir=short_dir / "dev", socket_dir=short_dir, seed=5)
+    emu.set_rates([GammaLine(661.657, 1.0)], source_cps=3000.0)
+    emu.plug()
+    yield emu
+    emu.unplug()
+
+
+async def test_serve_streams_counts_spectra_peaks_and_returns_at_unplug(emulator) -> None:
+    config = DriverConfig(
+        spectrum_period_ns=400_000_000, peaks_window_s=0.8, gain=7, lld_channel=40
+    )
+    plug = FakePlug(_event(str(emulator.socket_path)))
+    session = asyncio.create_task(GR1Driver(config).serve(plug))  # type: ignore[arg-type]
+    try:
+        for _ in range(200):
+            if len(plug.peaks.messages) >= 2:
+                break
+            await asyncio.sleep(0.02)
+    finally:
+        emulator.unplug()
+    await asyncio.wait_for(session, 5.0)  # DeviceGone ends the session without an error
+    info = plug.info
+    assert info is not None
+    assert (info.sensor_id, info.model, info.gain, info.lld_channel) == (
+        "czt-GR1A-7",
+        "GR1-A",
+        7,
+        40,
+    )
+    assert emulator.device.lld_channel == 40 and emulator.device.gain == 7
+    batches: list[CountBatch] = plug.counts.messages
+    assert len(batches) >= 8
+    assert [b.seq for b in batches] == list(range(len(batches)))
+    starts = [b.t_ns for b in batches]
+    assert all(b - a == 100_000_000 for a, b in itertools.pairwise(starts))
+    assert {r.name for r in batches[-1].rois} >= {"cs137_662", "k40_1461"}
+    assert sum(b.gross_counts for b in batches) > 0
+    spectrum: Spectrum = plug.spectra.messages[0]
+    assert len(spectrum.counts) == 4096 and list(spectrum.energy_cal_keV) == [0.0, 0.75]
+    report: PeakReport = plug.peaks.messages[-1]
+    assert "Cs137" in [n.name for n in report.nuclides]
+    assert plug.runtime.counters["czt_events"] > 0
+    assert plug.runtime.counters["czt_analysis_errors"] == 0
+
+
+def test_rejected_reports_are_counted_and_reach_the_batch() -> None:
+    clock = ManualClock(10_000_000_000)
+    plug = FakePlug(_event())
+    plug.info = SensorInfo(
+        t_ns=0, seq=0, uas_id="u1", sensor_id="czt-GR1A-7", kind="czt", model="GR1-A",
+        serial="GR1A-7", n_channels=4096,
+    )  # fmt: skip
+    session = _Session(plug, None, DriverConfig(), clock.time_ns)  # type: ignore[arg-type]
+    good = proto.encode_events(np.array([100, 883, 883]))
+    bad_id = bytes([0x05]) + good[0][1:]
+    decoded = proto.decode_reports([*good, good[0][:10], bad_id])
+    clock.advance(50_000_000)
+    session._on_batch(EventBatch(t_ns=clock.time_ns(), events=decoded, reports=3))
+    clock.advance(100_000_000)
+    session._publish(session.acc.flush(clock.time_ns()))
+    counters = plug.runtime.counters
+    assert (counters["czt_wrong_length"], counters["czt_wrong_report_id"]) == (1, 1)
+    assert counters["czt_events"] == 3
+    [batch] = plug.counts.messages
+    assert (batch.gross_counts, batch.dropped_events) == (3, 2)
+    assert plug.data == 1
+
+
+async def test_unreadable_settings_fall_back_to_usb_identity(emulator, monkeypatch) -> None:
+    def refuse(self: GR1) -> int:
+        raise ReportError("get report 0x82: stalled")
+
+    monkeypatch.setattr(GR1, "read_gain", refuse)
+    plug = FakePlug(_event(str(emulator.socket_path), serial="GR1A-7", bcd_device=0x0203))
+    session = asyncio.create_task(GR1Driver(DriverConfig(lld_channel=50)).serve(plug))  # type: ignore[arg-type]
+    for _ in range(200):
+        if plug.counts.messages:
+            break
+        await asyncio.sleep(0.01)
+    emulator.unplug()
+    await asyncio.wait_for(session, 5.0)
+    assert plug.info is not None
+    assert (plug.info.serial, plug.info.firmware, plug.info.lld_channel) == ("GR1A-7", "2.03", 50)
+    assert plug.runtime.counters["czt_settings_unreadable"] == 1
+
+
+def _parse(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    return parser.parse_args(argv)
+
+
+def test_flags_build_the_driver_config() -> None:
+    config = build_config(
+        _parse("--window-s", "0.25", "--spectrum-period-s", "2", "--peaks-window-s", "10",
+               "--roi", "cs137_662:661.66", "--roi", "i131:364.5", "--lld", "40")
+    )  # fmt: skip
+    assert config.window_ns == 250_000_000 and config.spectrum_period_ns == 2_000_000_000
+    assert config.peak_chunks == 5
+    assert config.roi_lines_keV == (("cs137_662", 661.66), ("i131", 364.5))
+    assert config.lld_channel == 40 and config.gain is None
+    assert [name for name, _ in build_config(_parse()).roi_lines_keV][:2] == [
+        "am241_60",
+        "cs137_662",
+    ]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (("--roi", "a:1", "--roi", "a:2"), "unique"),
+        (("--spectrum-period-s", "5", "--peaks-window-s", "1"), "peak window"),
+        (("--window-s", "2", "--spectrum-period-s", "1"), "spectrum period"),
+    ],
+)
+def test_bad_flag_combinations_name_themselves(argv, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        build_config(_parse(*argv))
+
+
+@pytest.mark.parametrize("text", ["cs137", ":662", "cs 137:662", "x:abc", "x:-1", "x:nan"])
+def test_bad_roi_flags_are_refused(text: str) -> None:
+    with pytest.raises(argparse.ArgumentTypeError):
+        parse_roi(text)
+
+
+@pytest.mark.parametrize("argv", [("--lld", "2"), ("--gain", "256"), ("--window-s", "0")])
+def test_out_of_range_flags_are_refused(argv, capsys) -> None:
+    with pytest.raises(SystemExit):
+        _parse(*argv)
