@@ -37,6 +37,7 @@ from shared.messages import (
     Peak,
     PeakReport,
     PsdSummary,
+    RoiCounts,
     SensorInfo,
     Spectrum,
 )
@@ -49,6 +50,16 @@ _MAX_PEAKS = 256
 _MAX_NUCLIDES = 64
 _MAX_LINES = 64
 _MAX_KEV = 100_000.0
+ROI_HALF_WIDTH_FWHM = 1.5
+DEFAULT_ROI_LINES_KEV: tuple[tuple[str, float], ...] = (
+    ("am241_60", 59.54),
+    ("cs137_662", 661.66),
+    ("co60_1173", 1173.23),
+    ("co60_1332", 1332.49),
+    ("k40_1461", 1460.82),
+)
+"""(name, line energy) of the default gamma ROIs: the names and lines the CZT service reports,
+so a mission's `roi` means the same line on either detector."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,21 +71,29 @@ class PipelineConfig:
     peaks_window_s: float = 30.0
     kev_per_bin: float | None = None
     """Overrides the device's gain; None: the device's, else PSD self-calibration."""
+    roi_lines_keV: tuple[tuple[str, float], ...] = DEFAULT_ROI_LINES_KEV
+    """Gamma ROIs as (name, line keV); each is the line ± 1.5 FWHM of the CLYC resolution."""
 
     def __post_init__(self) -> None:
+        names = [name for name, _ in self.roi_lines_keV]
+        if len(set(names)) != len(names) or len(names) > 64:
+            raise ValueError(f"ROI names must be unique and at most 64: {names}")
+        for name, energy in self.roi_lines_keV:
+            if not (math.isfinite(energy) and 0.0 < energy <= 10_000.0):
+                raise ValueError(f"ROI {name}: line energy {energy} keV outside (0, 10000]")
         for name in ("window_s", "spectrum_period_s", "peaks_window_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and 0.0 < value <= 3600.0):
                 raise ValueError(f"{name} must be in (0, 3600] s, got {value}")
         if self.spectrum_period_s < self.window_s:
             raise ValueError(
-                f"spectrum_period_s ({self.spectrum_period_s}) must be at least "
-                f"window_s ({self.window_s})"
+                f"the spectrum period ({self.spectrum_period_s} s) must be at least "
+                f"the count window ({self.window_s} s)"
             )
         if self.peaks_window_s < self.spectrum_period_s:
             raise ValueError(
-                f"peaks_window_s ({self.peaks_window_s}) must be at least "
-                f"spectrum_period_s ({self.spectrum_period_s})"
+                f"the peaks window ({self.peaks_window_s} s) must be at least "
+                f"the spectrum period ({self.spectrum_period_s} s)"
             )
         if self.kev_per_bin is not None and not (
             math.isfinite(self.kev_per_bin) and self.kev_per_bin > 0
@@ -88,6 +107,42 @@ class PipelineConfig:
     @property
     def segments_per_peaks(self) -> int:
         return max(1, math.ceil(self.peaks_window_s / self.spectrum_period_s - 1e-9))
+
+
+def roi_windows(lines_keV: tuple[tuple[str, float], ...]) -> list[tuple[str, float, float]]:
+    """(name, lo_keV, hi_keV) per line: ± 1.5 FWHM of the CLYC preset's resolution."""
+    res = get_preset("clyc").resolution
+    out = []
+    for name, energy in lines_keV:
+        half = ROI_HALF_WIDTH_FWHM * float(res.fwhm_keV(energy))
+        out.append((name, max(0.0, energy - half), energy + half))
+    return out
+
+
+def roi_counts(
+    spectrum: np.ndarray,
+    gain_keV_per_bin: float,
+    windows: list[tuple[str, float, float]],
+    live_s: float,
+) -> list[RoiCounts]:
+    """Counts of the channels whose centre, gain·(i + ½), lies in [lo, hi) of each ROI."""
+    cumulative = np.concatenate([[0], np.cumsum(spectrum)])
+    n = spectrum.size
+    out = []
+    for name, lo, hi in windows:
+        first = min(n, max(0, math.ceil(lo / gain_keV_per_bin - 0.5)))
+        last = min(n, max(0, math.ceil(hi / gain_keV_per_bin - 0.5)))
+        counts = int(cumulative[last] - cumulative[first])
+        out.append(
+            RoiCounts(
+                name=name,
+                lo_keV=min(lo, _MAX_KEV),
+                hi_keV=min(hi, _MAX_KEV),
+                counts=counts,
+                rate_cps=_rate(counts, live_s),
+            )
+        )
+    return out
 
 
 def sensor_info(
@@ -199,6 +254,7 @@ class ClycPipeline:
         self._pending_dead = 0.0
         self._segment = _Segment(t0_ns)
         self._segments: deque[_Segment] = deque(maxlen=config.segments_per_peaks)
+        self._roi_windows = roi_windows(config.roi_lines_keV)
 
     # --- the heavy step (a worker thread) -----------------------------------------------------
 
@@ -243,6 +299,10 @@ class ClycPipeline:
         duration_ns = max(1, round(result.real_time_s * 1e9))
         live = result.live_time_s
         gross = w.gammas + w.neutrons
+        gain = self.gain_keV_per_bin
+        rois = (
+            roi_counts(w.gamma_spectrum, gain, self._roi_windows, live) if gain is not None else []
+        )
         return CountBatch(
             t_ns=max(0, result.t_end_ns - duration_ns),
             seq=seq,
@@ -252,6 +312,7 @@ class ClycPipeline:
             live_time_s=live,
             gross_counts=gross,
             gross_rate_cps=_rate(gross, live),
+            rois=rois,
             gamma_counts=w.gammas,
             gamma_rate_cps=_rate(w.gammas, live),
             neutron_counts=w.neutrons,

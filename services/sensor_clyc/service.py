@@ -1,7 +1,8 @@
 """CLYC gamma-neutron sensor on a Bridgeport eMorpho
 
 `radswarm sensor clyc --uas U [--fleet F] [--router E] [--devices DIR] [--kev-per-bin K]
-[--record PATH] [--window-s 0.1] [--spectrum-period-s 5] [--peaks-window-s 30]`
+[--record PATH] [--window-s 0.1] [--spectrum-period-s 5] [--peaks-window-s 30]
+[--roi NAME:KEV]...`
 
 Runs all the time; each eMorpho that appears (udev, or a descriptor in the emulator's device
 directory with --devices) becomes `rs/{f}/uas/{u}/sensor/clyc-{serial}` with its `info`,
@@ -39,6 +40,25 @@ def _kev_per_bin(text: str) -> float:
     return value
 
 
+def _roi(text: str) -> tuple[str, float]:
+    """argparse type for `NAME:KEV` (the ROI is KEV ± 1.5 FWHM); the name is an id."""
+    from shared.ids import InvalidIdError, validate_id
+
+    name, sep, kev_text = text.rpartition(":")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"ROI {text!r} must be NAME:KEV, e.g. cs137_662:661.66")
+    try:
+        validate_id(name, "ROI name")
+        energy_keV = float(kev_text)
+    except InvalidIdError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"ROI {text!r}: {kev_text!r} is not keV") from None
+    if not (math.isfinite(energy_keV) and 0.0 < energy_keV <= 10_000.0):
+        raise argparse.ArgumentTypeError(f"ROI {text!r}: energy must be in (0, 10000] keV")
+    return name, energy_keV
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The CLYC-specific flags of `radswarm sensor clyc`."""
     parser.add_argument(
@@ -70,13 +90,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="sliding window of the peak analysis, in steps of the spectrum period (30 s)",
     )
+    parser.add_argument(
+        "--roi",
+        type=_roi,
+        action="append",
+        metavar="NAME:KEV",
+        help="gamma region of interest KEV ± 1.5 FWHM, repeatable; replaces the default set "
+        "(am241_60, cs137_662, co60_1173, co60_1332, k40_1461, as the CZT service)",
+    )
 
 
 def main(args: argparse.Namespace) -> int:
     """Run the service until SIGTERM/SIGINT; 0 on a clean stop, 1 on failure, 2 on bad args."""
     import asyncio
 
-    from services.sensor_clyc.pipeline import PipelineConfig
+    from services.sensor_clyc.pipeline import DEFAULT_ROI_LINES_KEV, PipelineConfig
     from services.sensor_clyc.sensor import ClycServiceConfig, EmorphoSensor
     from shared.hotplug import DirectorySource, HotplugSource, UdevSource
     from shared.hotswap import HotSwap
@@ -89,6 +117,7 @@ def main(args: argparse.Namespace) -> int:
             spectrum_period_s=args.spectrum_period_s,
             peaks_window_s=args.peaks_window_s,
             kev_per_bin=args.kev_per_bin,
+            roi_lines_keV=tuple(args.roi) if args.roi else DEFAULT_ROI_LINES_KEV,
         )
     except ValueError as error:
         print(f"radswarm sensor clyc: {error}", file=sys.stderr)

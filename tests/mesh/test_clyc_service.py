@@ -139,6 +139,7 @@ async def test_plug_stream_unplug_replug_sigterm(
         while time.perf_counter() - plugged < SETTLE_S + MEASURE_S:
             batch = (await counts.get(timeout_s=2)).message
             assert batch.gross_counts == batch.gamma_counts + batch.neutron_counts
+            assert {r.name for r in batch.rois} >= {"cs137_662", "k40_1461"}
             if time.perf_counter() - plugged < SETTLE_S:
                 continue
             gammas += batch.gamma_counts
