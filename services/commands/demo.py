@@ -1,0 +1,59 @@
+"""`radswarm demo`: the whole emulated fleet on one laptop, over the real mesh."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from services.commands._args import positive_int
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "demo",
+        help="run the emulated fleet mapping a radiation contour, with its mission report",
+        description=(
+            "Start the ground router, the world (autopilot and device emulators), the ground "
+            "station, the swarm brain, and per drone a router, the CZT and CLYC sensor "
+            "services, fusion and the agent, as separate processes over Zenoh; follow the "
+            "mission live; write the products to --out. With no arguments: three drones "
+            "mapping a Cs-137 contour in about two minutes. Exit code 0 when the mission "
+            "succeeded."
+        ),
+    )
+    parser.add_argument("--scenario", type=Path, metavar="FILE", help="scenario TOML")
+    parser.add_argument("--drones", type=positive_int, metavar="N", help="default: the scenario's")
+    parser.add_argument("--duration", type=float, metavar="S", help="default: the scenario's")
+    parser.add_argument("--out", type=Path, default=Path("out"), metavar="DIR")
+    parser.add_argument("--seed", type=int, metavar="K", help="default: the scenario's seed")
+    parser.add_argument("--fleet", default="demo", metavar="F")
+    parser.add_argument("--no-live", action="store_true", help="plain progress lines, no table")
+    parser.set_defaults(handler=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    import asyncio
+    import sys
+
+    from services.fleet.demo import DemoOptions, run_demo
+    from services.sim.scenario import ScenarioError
+    from shared.ids import InvalidIdError, validate_id
+
+    if args.duration is not None and not 0 < args.duration <= 86400:
+        print("radswarm demo: --duration must be in (0, 86400] s", file=sys.stderr)
+        return 2
+    try:
+        validate_id(args.fleet, "--fleet")
+        options = DemoOptions(
+            scenario=args.scenario,
+            drones=args.drones,
+            duration_s=args.duration,
+            out_dir=args.out,
+            seed=args.seed,
+            fleet=args.fleet,
+            live=not args.no_live,
+        )
+        return asyncio.run(run_demo(options))
+    except (ScenarioError, InvalidIdError) as error:
+        print(f"radswarm demo: {error}", file=sys.stderr)
+        return 2

@@ -1,0 +1,333 @@
+"""`radswarm demo`: the whole fleet on one laptop, as separate processes over the real mesh.
+
+Started, in order, each as its own process: the ground router; the world (autopilot and device
+emulators in the scenario's field); the ground station (recorder, mission server, products);
+the swarm brain; and per drone a router that dials the ground router through its own link
+proxy (so a drone's radio link can be cut, faded and healed), the CZT and CLYC sensor services,
+fusion and the agent. Services talk only over Zenoh. A live view follows the mission; at the
+end (duration, Ctrl-C or a failure) everything stops in an order that loses nothing — commands
+first, then sensors, then the ground station (it fills gaps from the drones' history queryables
+and writes the mission products while fusion still serves them), then the rest.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import signal
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import zenoh
+
+from services.fleet.processes import Child, ProcessGroup, radswarm
+from services.fleet.view import FleetView
+from services.sim.field import Field
+from services.sim.scenario import Scenario, build_field, load_scenario
+from services.sim.world import WorldManifest, load_manifest, mission_from_scenario
+from shared import keys
+from shared.geo import Datum
+from shared.mesh.codec import ANY_DECODER, DecodeError
+from shared.mesh.profiles import client_config
+from shared.mesh.proxy import LinkProxy
+from shared.mission import write_mission
+
+log = logging.getLogger(__name__)
+
+DEFAULT_SCENARIO = "cs137_contour.toml"
+SUCCESS_REL_RMSE = 0.08
+"""A contour mission succeeds when the centre stayed within 8 % of the contour's equivalent
+radius after reaching it (the seed's own indoor result), a seek when it ends within 2 m."""
+SUCCESS_SOURCE_ERROR_M = 2.0
+
+
+@dataclass(frozen=True)
+class DemoOptions:
+    scenario: Path | None
+    drones: int | None
+    duration_s: float | None
+    out_dir: Path
+    seed: int | None
+    fleet: str = "demo"
+    live: bool = True
+
+
+def default_scenario_path() -> Path:
+    """The built-in scenario: three drones mapping a Cs-137 contour in about two minutes."""
+    return Path(str(resources.files("services.sim") / "scenarios" / DEFAULT_SCENARIO))
+
+
+@dataclass
+class Demo:
+    options: DemoOptions
+    scenario: Scenario
+    scenario_path: Path
+    failed: bool = False
+    ground_endpoint: str = ""
+
+    def __post_init__(self) -> None:
+        self.out = self.options.out_dir
+        self.run_dir = self.out / "run"
+        self.group = ProcessGroup(self.out / "logs")
+        self.proxies: dict[str, LinkProxy] = {}
+        self.stop = asyncio.Event()
+        self.view = FleetView(self.options.fleet)
+        self.started_monotonic = 0.0
+
+    @property
+    def duration_s(self) -> float:
+        return self.options.duration_s or self.scenario.duration_s
+
+    async def start_router(self, name: str, connect: list[str]) -> tuple[Child, str]:
+        args = ["router", "--listen", "tcp/127.0.0.1:0"]
+        for endpoint in connect:
+            args += ["--connect", endpoint]
+        child = self.group.start(name, radswarm(*args))
+        record = await child.wait_for_log("router up")
+        listen = record.get("listen")
+        if not isinstance(listen, list) or not listen:
+            raise RuntimeError(f"{name} did not report its endpoint")
+        return child, str(listen[0])
+
+    async def wait_for_world(self, world: Child, timeout_s: float = 20.0) -> WorldManifest:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if not world.alive():
+                raise RuntimeError(f"world exited with {world.exit_code()}: see {world.log_path}")
+            if (self.run_dir / "world.json").exists():
+                return load_manifest(self.run_dir)
+            await asyncio.sleep(0.05)
+        raise TimeoutError("the world did not write its manifest")
+
+    async def start(self) -> None:
+        fleet, n = self.options.fleet, self.options.drones or self.scenario.swarm.n_uas
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        _, ground_endpoint = await self.start_router("router-ground", [])
+        ground_port = int(ground_endpoint.rsplit(":", 1)[1])
+        world_args = ["sim", "world", "--scenario", str(self.scenario_path)]
+        world_args += ["--run-dir", str(self.run_dir), "--drones", str(n)]
+        if self.options.seed is not None:
+            world_args += ["--seed", str(self.options.seed)]
+        world = self.group.start("world", radswarm(*world_args))
+        manifest = await self.wait_for_world(world)
+        datum = Datum(manifest.datum_lat_deg, manifest.datum_lon_deg, manifest.datum_alt_m)
+        mission = mission_from_scenario(self.scenario, datum, fleet, f"demo-{int(time.time())}")
+        mission_path = self.run_dir / "mission.toml"
+        write_mission(mission_path, mission)
+        self.group.start(
+            "ground-station",
+            radswarm(
+                "ground", "--fleet", fleet, "--router", ground_endpoint,
+                "--mission", str(mission_path), "--out", str(self.out),
+                "--scenario", str(self.scenario_path), "--truth", str(self.run_dir / "truth.csv"),
+            ),
+        )  # fmt: skip
+        self.group.start("brain", radswarm("swarm", "--fleet", fleet, "--router", ground_endpoint))
+        for drone in manifest.drones:
+            uas = drone.uas_id
+            proxy = LinkProxy("127.0.0.1", ground_port)
+            await proxy.start()
+            self.proxies[uas] = proxy
+            _, endpoint = await self.start_router(f"router-{uas}", [proxy.endpoint])
+            common = ["--uas", uas, "--fleet", fleet, "--router", endpoint]
+            for kind in ("czt", "clyc"):
+                self.group.start(
+                    f"{uas}-sensor-{kind}",
+                    radswarm("sensor", kind, *common, "--devices", drone.device_dir),
+                )
+            self.group.start(
+                f"{uas}-fusion",
+                radswarm(
+                    "fusion", *common, "--nav", f"udpin:127.0.0.1:{drone.telemetry_port}",
+                    "--store", str(self.run_dir / uas / "fused.sqlite"),
+                ),
+            )  # fmt: skip
+            self.group.start(
+                f"{uas}-agent",
+                radswarm(
+                    "agent", *common, "--autopilot", f"udpout:127.0.0.1:{drone.autopilot_port}"
+                ),
+            )
+        self.ground_endpoint = ground_endpoint
+        self.started_monotonic = time.monotonic()
+
+    async def follow(self) -> None:
+        """Feed the live view from the mesh until stopped or the mission's time is up."""
+        session = await asyncio.to_thread(zenoh.open, client_config(self.ground_endpoint))
+        loop = asyncio.get_running_loop()
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                message = ANY_DECODER.decode(sample.payload.to_bytes())
+            except DecodeError:
+                return
+            loop.call_soon_threadsafe(
+                self.view.on_message, str(sample.key_expr), message, time.monotonic()
+            )
+
+        def on_token(sample: zenoh.Sample) -> None:
+            alive = sample.kind == zenoh.SampleKind.PUT
+            loop.call_soon_threadsafe(
+                self.view.on_token, str(sample.key_expr), alive, time.monotonic()
+            )
+
+        subscriber = session.declare_subscriber(keys.fleet_all(self.options.fleet), on_sample)
+        tokens = session.liveliness().declare_subscriber(
+            keys.fleet_all(self.options.fleet), on_token, history=True
+        )
+        try:
+            await self.render_until_done()
+        finally:
+            subscriber.undeclare()
+            tokens.undeclare()
+            session.close()
+
+    async def render_until_done(self) -> None:
+        deadline = self.started_monotonic + self.duration_s
+        live = self.options.live and sys.stdout.isatty()
+        renderer = _RichRenderer(self) if live else None
+        last_line = 0.0
+        with renderer or contextlib.nullcontext():
+            while not self.stop.is_set() and time.monotonic() < deadline:
+                failed = [c for c in self.group.failed() if c.exit_code() not in (0, None)]
+                if failed:
+                    names = ", ".join(f"{c.name} (exit {c.exit_code()})" for c in failed)
+                    print(f"radswarm demo: stopping, a process failed: {names}", file=sys.stderr)
+                    self.failed = True
+                    return
+                now = time.monotonic()
+                if renderer is not None:
+                    renderer.update(now)
+                elif now - last_line >= 10.0:
+                    last_line = now
+                    print(
+                        f"[{now - self.started_monotonic:5.0f} s] {self.view.summary()}", flush=True
+                    )
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(self.stop.wait(), 0.5)
+
+    async def shutdown(self) -> None:
+        """Stop in the order that loses nothing (see the module docstring)."""
+        names = [c.name for c in self.group.children]
+        stages = [
+            [n for n in names if n == "brain"],
+            [n for n in names if n.endswith("-agent")],
+            [n for n in names if "-sensor-" in n],
+            ["ground-station"],
+            [n for n in names if n.endswith("-fusion")],
+            ["world"],
+            [n for n in names if n.startswith("router-uas")],
+            ["router-ground"],
+        ]
+        for stage in stages:
+            await self.group.stop(stage, timeout_s=60.0 if stage == ["ground-station"] else 10.0)
+        for proxy in self.proxies.values():
+            await proxy.stop()
+
+    def verdict(self) -> tuple[bool, str]:
+        """Did the mission succeed? From the ground station's metrics.json."""
+        path = self.out / "metrics.json"
+        if not path.exists():
+            return False, f"no {path} (see {self.out / 'logs'})"
+        metrics = json.loads(path.read_text())
+        if self.scenario.mission.mode == "contour":
+            rel = metrics.get("contour_rel_rmse")
+            if rel is None:
+                return False, "the swarm never reached the contour"
+            ok = rel <= SUCCESS_REL_RMSE
+            return ok, (
+                f"contour reached after {metrics.get('time_to_contour_s'):.0f} s, "
+                f"RMS error {metrics.get('contour_rmse_m'):.2f} m = {rel * 100:.1f} % of its radius"
+            )
+        error = metrics.get("source_error_m")
+        if error is None:
+            return False, "no source estimate"
+        return error <= SUCCESS_SOURCE_ERROR_M, f"final centre {error:.2f} m from the source"
+
+
+class _RichRenderer:
+    """The terminal view (rich), refreshed twice a second."""
+
+    def __init__(self, demo: Demo) -> None:
+        from rich.live import Live
+
+        self.demo = demo
+        self.live = Live(auto_refresh=False)
+
+    def __enter__(self) -> _RichRenderer:
+        self.live.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.live.__exit__(None, None, None)
+
+    def update(self, now: float) -> None:
+        from rich.table import Table
+
+        demo = self.demo
+        elapsed = now - demo.started_monotonic
+        table = Table(
+            title=(
+                f"radswarm demo — fleet {demo.options.fleet} — "
+                f"{elapsed:.0f}/{demo.duration_s:.0f} s"
+            ),
+            caption=demo.view.summary(),
+        )
+        columns = ["uas", "mode", "link", "fix", "battery", "position", "sensors", "rates_cps",
+                   "neutron_cps", "alarms"]  # fmt: skip
+        for column in columns:
+            table.add_column(column.replace("_", " "))
+        for row in demo.view.rows(now):
+            style = "bold red" if row["alarms"] or row["link"] != "up" else None
+            table.add_row(*(row[c] for c in columns), style=style)
+        self.live.update(table, refresh=True)
+
+
+async def run_demo(options: DemoOptions) -> int:
+    scenario_path = options.scenario or default_scenario_path()
+    scenario, base_dir = load_scenario(scenario_path)
+    demo = Demo(options, scenario, scenario_path)
+    field = build_field(scenario, base_dir)
+    if scenario.mission.mode == "contour" and scenario.mission.contour_cps:
+        demo.view.contour_error_m = _contour_distance(field, scenario.mission.contour_cps)
+    loop = asyncio.get_running_loop()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(signum, demo.stop.set)
+    try:
+        await demo.start()
+        print(
+            f"radswarm demo: {len(demo.proxies)} drones up; logs in {demo.out / 'logs'}",
+            flush=True,
+        )
+        await demo.follow()
+    finally:
+        print("radswarm demo: stopping the fleet (the ground station writes the products)…")
+        await demo.shutdown()
+    ok, why = demo.verdict()
+    print(f"radswarm demo: mission {'succeeded' if ok else 'FAILED'}: {why}")
+    print(f"radswarm demo: products in {demo.out} (report.html, track.csv, measurements.csv, …)")
+    return 0 if ok and not demo.failed else 1
+
+
+def _contour_distance(field: Field, level_cps: float) -> Callable[[float, float], float]:
+    """Distance (m) from a point to the true contour (at t = 0), from a grid evaluated once."""
+    import numpy as np
+
+    from services.sim.metrics import contour_lines, distance_to_polylines, evaluation_grid
+
+    sources = field.source_positions(0.0)
+    centre = sources.mean(axis=0) if sources.size else np.zeros(2)
+    x, y = evaluation_grid(centre[None, :], field, 200.0, 400)
+    gx, gy = np.meshgrid(x, y)
+    lines = contour_lines(x, y, field.rate_cps(gx, gy, 0.0), level_cps)
+
+    def distance(east_m: float, north_m: float) -> float:
+        return float(distance_to_polylines(np.array([[east_m, north_m]]), lines)[0])
+
+    return distance
