@@ -7,8 +7,9 @@ event loop until the device is gone:
 - the reader: `GR1.stream()` → `Accumulator.add` → `plug.counts` for every closed window;
   every rejected report or slot is counted in health (`czt_<reason>`);
 - the ticker: closes windows on time when no events come (an empty window is a measurement,
-  too), publishes the period spectrum, and hands closed periods to the `PeakAnalyzer` in a
-  worker thread. The reader never waits for the analysis: hidraw keeps only 64 reports.
+  too), publishes the spectrum every `period_windows` windows, and hands closed periods to the
+  `PeakAnalyzer` in a worker thread. The reader never waits for the analysis: hidraw keeps
+  only 64 reports.
 
 `DeviceGone` ends the session normally (the framework withdraws the token); any other error
 ends it with an error the framework counts.
@@ -84,6 +85,11 @@ class DriverConfig:
             )
 
     @property
+    def period_windows(self) -> int:
+        """Count windows per spectrum period (rounded; at least one)."""
+        return max(1, round(self.spectrum_period_ns / self.window_ns))
+
+    @property
     def peak_chunks(self) -> int:
         """Spectrum periods in the peak window (rounded; at least one)."""
         return max(1, round(self.peaks_window_s * 1e9 / self.spectrum_period_ns))
@@ -107,7 +113,13 @@ class GR1Driver:
     async def serve(self, plug: Plug) -> None:
         gr1 = await _open(plug.event, self.clock_ns)
         try:
-            settings = await asyncio.to_thread(_configure, gr1, self.config, plug)
+            settings, refused = await asyncio.to_thread(_configure, gr1, self.config)
+            if refused is not None:
+                plug.runtime.count("czt_settings_unreadable")
+                log.warning(
+                    "settings not readable, reporting what was set",
+                    extra={"fields": {"devnode": plug.event.devnode, "reason": str(refused)}},
+                )
             now = self.clock_ns()
             plug.announce(
                 settings.sensor_info(
@@ -148,28 +160,24 @@ def _close_if_opened(opening: asyncio.Future[GR1]) -> None:
         opening.result().close()
 
 
-def _configure(gr1: GR1, config: DriverConfig, plug: Plug) -> GR1Settings:
-    """Apply --gain/--lld, then read the settings back (worker thread).
+def _configure(gr1: GR1, config: DriverConfig) -> tuple[GR1Settings, ReportError | None]:
+    """Apply --gain/--lld, then read the settings back (worker thread, no shared state).
 
     The SDK's Linux path cannot read gain, bias or LLD back; if this unit refuses, the serial
-    and firmware still come from USB and the settings we set (or 0 = unknown) are reported.
+    and firmware still come from USB and the settings we set (or 0 = unknown) are reported,
+    together with the refusal.
     """
     if config.gain is not None:
         gr1.set_gain(config.gain)
     if config.lld_channel is not None:
         gr1.set_lld(config.lld_channel)
     try:
-        return gr1.read_settings()
+        return gr1.read_settings(), None
     except ReportError as error:
         if not gr1.usb_serial:
             raise
-        plug.runtime.count("czt_settings_unreadable")
-        log.warning(
-            "settings not readable, reporting what was set",
-            extra={"fields": {"devnode": plug.event.devnode, "reason": str(error)}},
-        )
         bcd = gr1.usb_bcd_device
-        return GR1Settings(
+        settings = GR1Settings(
             model=gr1.model,
             serial=gr1.usb_serial,
             firmware=proto.firmware_text(bcd) if bcd is not None else "",
@@ -177,6 +185,7 @@ def _configure(gr1: GR1, config: DriverConfig, plug: Plug) -> GR1Settings:
             bias=0,
             lld_channel=config.lld_channel or 0,
         )
+        return settings, error
 
 
 class _Session:
@@ -266,16 +275,19 @@ class _Session:
     # --- ticker ------------------------------------------------------------------------------
 
     async def _tick(self) -> None:
-        period = self.config.spectrum_period_ns
-        spectrum_start = self.clock_ns()
+        """Close windows on time; every `period_windows` closed windows, close a period."""
+        acc = self.acc
+        period_windows = self.config.period_windows
+        next_period_seq = acc.seq + period_windows
         while True:
-            window_end = self.acc.window_start_ns + self.acc.window_ns
-            await asyncio.sleep(max(0, window_end - self.clock_ns()) * 1e-9 + TICK_SLACK_S)
+            to_end_ns = acc.window_start_ns + acc.window_ns - self.clock_ns()
+            await asyncio.sleep(min(max(0, to_end_ns), acc.window_ns) * 1e-9 + TICK_SLACK_S)
             now = self.clock_ns()
-            self._publish(self.acc.flush(now))
-            if now - spectrum_start >= period:
+            self._publish(acc.flush(now))
+            if acc.seq >= next_period_seq:
                 self._close_period(now)
-                spectrum_start = now
+                while next_period_seq <= acc.seq:
+                    next_period_seq += period_windows
 
     def _close_period(self, now: int) -> None:
         """Publish the period's spectrum, start the next, queue the period for analysis."""
