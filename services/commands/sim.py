@@ -15,11 +15,41 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "sim",
         help="simulate missions (fast in-process simulator)",
-        description="Simulation tools: `run` runs a scenario with the real controller, no mesh.",
+        description=(
+            "Simulation tools: `run` runs a scenario with the real controller, no mesh; "
+            "`world` emulates the fleet's drones and devices for the mesh; `autopilot` runs "
+            "one MAVLink autopilot emulator."
+        ),
     )
     sub = parser.add_subparsers(dest="sim_verb", metavar="SUBVERB")
     sub.required = True
     _register_run(sub)
+    _register_world(sub)
+    _register_autopilot(sub)
+
+
+def _register_world(sub: argparse._SubParsersAction) -> None:
+    from services.sim import world_cli
+
+    p = sub.add_parser(
+        "world",
+        help="the laptop fleet's emulated drones, devices and radiation field",
+        description=world_cli.__doc__,
+    )
+    world_cli.add_arguments(p)
+    p.set_defaults(handler=world_cli.main)
+
+
+def _register_autopilot(sub: argparse._SubParsersAction) -> None:
+    from services.sim import autopilot_cli
+
+    p = sub.add_parser(
+        "autopilot",
+        help="an ArduPilot-Copter MAVLink 2 emulator over UDP",
+        description=autopilot_cli.__doc__,
+    )
+    autopilot_cli.add_arguments(p)
+    p.set_defaults(handler=autopilot_cli.main)
 
 
 def _register_run(sub: argparse._SubParsersAction) -> None:
