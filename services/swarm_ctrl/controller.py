@@ -269,7 +269,8 @@ class SwarmController:
         speed = cfg.centre_speed_mps * self._speed_fraction
         if self.mode == "contour" and math.isfinite(self._rho):
             # On a tight level curve the heading must turn fast: slow down, not cut inside.
-            speed = min(speed, max(cfg.max_turn_rate_radps * self._rho, 0.25 * speed))
+            limit = cfg.max_turn_rate_radps * self._rho
+            speed = min(speed, max(limit, cfg.min_speed_fraction * cfg.centre_speed_mps))
         g_norm = math.hypot(*self._gradient)
         if self.mode == "hold":
             self.phase = "hold"
