@@ -16,7 +16,6 @@ from __future__ import annotations
 import asyncio
 import csv
 import logging
-import math
 import socket
 import time
 from dataclasses import dataclass, field
@@ -31,6 +30,7 @@ from services.sensor_czt.emulator import EmulatedGR1
 from services.sim.autopilot import AutopilotEmulator
 from services.sim.field import Field, PointSource
 from services.sim.gamma_response import Background
+from services.sim.runner import start_positions
 from services.sim.scenario import PlugEventSpec, Scenario
 from shared.geo import Datum
 from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
@@ -48,16 +48,6 @@ def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
         return int(probe.getsockname()[1])
-
-
-def start_positions_m(scenario: Scenario, n: int) -> list[tuple[float, float]]:
-    """Where the drones stand before take-off: evenly on the formation circle."""
-    cx, cy = scenario.swarm.start_center_m
-    r = scenario.swarm.radius_m
-    return [
-        (cx + r * math.cos(2 * math.pi * k / n), cy + r * math.sin(2 * math.pi * k / n))
-        for k in range(n)
-    ]
 
 
 def neutron_field(scenario: Scenario) -> Field:
@@ -173,8 +163,10 @@ class World:
 
     def build(self) -> None:
         """Create the drones (emulators not yet started) and write the manifest."""
-        for k, (east, north) in enumerate(start_positions_m(self.scenario, self.n_drones)):
-            uas_id = f"uas{k + 1}"
+        sw = self.scenario.swarm
+        starts = start_positions(self.n_drones, sw.start_center_m, sw.radius_m)
+        for k, (east, north) in enumerate(starts.tolist()):
+            uas_id = f"uas{k}"
             device_dir = self.run_dir / uas_id / "devices"
             device_dir.mkdir(parents=True, exist_ok=True)
             lat, lon, alt = (float(v) for v in self.datum.from_enu([east, north, 0.0]))
