@@ -55,6 +55,8 @@ _BAND_ROWS = 16
 _GAMMA_QUANTILE = 0.30
 _NEUTRON_SIGMAS = 5.0
 _MIN_EVENTS = 20
+_DENSE_ADD_EVENTS = E_ROWS * R_BINS // 4
+"""From this many events on, one dense bincount over all cells is cheaper than scatter-adds."""
 
 
 def psd_ratio(energy: np.ndarray, short_sum: np.ndarray) -> np.ndarray:
@@ -77,7 +79,11 @@ class PsdHistogram:
         tail = e - short_sum.astype(np.int32)
         r_idx = np.minimum((tail << R_BITS) // e, R_BINS - 1)
         flat = (e >> E_SHIFT) * R_BINS + r_idx
-        self.counts += np.bincount(flat, minlength=E_ROWS * R_BINS).reshape(E_ROWS, R_BINS)
+        if flat.size < _DENSE_ADD_EVENTS:
+            # A live window's few thousand events: scatter-add beats a 1 M-cell bincount 100×.
+            np.add.at(self.counts.reshape(-1), flat, 1)
+        else:
+            self.counts += np.bincount(flat, minlength=E_ROWS * R_BINS).reshape(E_ROWS, R_BINS)
 
     @property
     def total(self) -> int:

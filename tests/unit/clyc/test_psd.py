@@ -140,3 +140,14 @@ def test_saturated_neutron_peak_claims_no_gain() -> None:
     assert est.neutron_peak_keVee is None
     n = int(classify_neutrons(ev.energy, ev.short_sum, est).sum())
     assert n == pytest.approx(truth.neutrons, rel=0.01)  # still counted
+
+
+def test_histogram_small_and_large_adds_agree() -> None:
+    """Scatter-add (live windows) and dense bincount (whole captures) fill the same cells."""
+    ev = decode_buffers(capture(gamma_cps=100_000.0, neutron_cps=5_000.0, duration_s=4.0)[0])
+    assert len(ev) >= 1024 * 1024 // 4  # large enough for the dense path in one call
+    dense, sparse = PsdHistogram(), PsdHistogram()
+    dense.add(ev.energy, ev.short_sum)
+    for i in range(0, len(ev), 2000):
+        sparse.add(ev.energy[i : i + 2000], ev.short_sum[i : i + 2000])
+    assert np.array_equal(dense.counts, sparse.counts) and dense.total == len(ev)
