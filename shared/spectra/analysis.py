@@ -17,7 +17,7 @@ from shared.spectra.identify import Identification, NuclideMatch, identify
 from shared.spectra.library import LineLibrary
 from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
 from shared.spectra.presets import DetectorPreset, get_preset, preset_for_kind
-from shared.spectra.search import Candidates, search_channels
+from shared.spectra.search import Candidates, search_channels, search_floor
 
 __all__ = ["Analysis", "analyze", "estimate_resolution", "fwhm_channels", "search_peaks"]
 
@@ -186,6 +186,7 @@ def analyze(
     cand = search_channels(counts, fwhm_channels(counts.size, cal, res), threshold=threshold)
     free = res_src in ("estimated", "file") or explicit is None
     peaks = fit_peaks(counts, cand, cal, min_significance=min_significance, free_width=free)
+    floor_ch = search_floor(counts, fwhm_channels(counts.size, cal, res))
     ident: Identification = identify(
         peaks,
         counts,
@@ -195,6 +196,7 @@ def analyze(
         library=library,
         calibration_tolerance=cal_tol,
         min_confidence=min_confidence,
+        energy_min_keV=max(20.0, float(cal.energy(float(floor_ch)))),
     )
     return Analysis(
         live_time_s=spectrum.live_time_s,

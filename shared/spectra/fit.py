@@ -226,10 +226,10 @@ def _edge_like(
     """True where a "peak" is the top corner of a step (a Compton or LLD edge).
 
     The shoulders 1.5–3 FWHM either side of a real peak sit on the same smooth continuum,
-    so their difference is small against the peak height; across an edge the step between
-    them is larger than the height the Gaussian fit makes up for the corner (1.8–2.8× in
-    synthetic CZT spectra). The other fitted peaks are subtracted from the shoulders first,
-    so a neighbour does not pass for a step.
+    so the step between them follows the continuum's slope beside them; across an edge the
+    step is not explained by that slope and is larger than the height the Gaussian fit makes
+    up for the corner (1.8–2.8× in synthetic CZT spectra). The other fitted peaks are
+    subtracted from the shoulders first, so a neighbour does not pass for a step.
     """
     n = counts.size
     cum = np.concatenate(([0.0], np.cumsum(counts)))
@@ -247,10 +247,16 @@ def _edge_like(
         area = height[None, :] * sigma[None, :] * np.sqrt(np.pi / 2.0) * (erf(zb) - erf(za))
         return (total - (area * others).sum(axis=1)) / k, np.sqrt(np.maximum(total, 1.0)) / k
 
-    left, sl = mean(centroid - 3.0 * fwhm, centroid - 1.5 * fwhm)
-    right, sr = mean(centroid + 1.5 * fwhm, centroid + 3.0 * fwhm)
-    step = np.abs(left - right)
-    return (step > 1.0 * height) & (step > 5.0 * np.hypot(sl, sr))
+    l2, sl2 = mean(centroid - 4.5 * fwhm, centroid - 3.0 * fwhm)
+    l1, sl1 = mean(centroid - 3.0 * fwhm, centroid - 1.5 * fwhm)
+    r1, sr1 = mean(centroid + 1.5 * fwhm, centroid + 3.0 * fwhm)
+    r2, sr2 = mean(centroid + 3.0 * fwhm, centroid + 4.5 * fwhm)
+    # On a straight (or gently curved) continuum the step across the peak is three times the
+    # steps beside it (window centres 4.5 and 1.5 FWHM apart); across an edge the plateaus
+    # beside it are flat and the whole step is excess.
+    excess = np.abs(l1 - r1) - 1.5 * (np.abs(l2 - l1) + np.abs(r1 - r2))
+    noise = np.sqrt(sl1**2 + sr1**2 + 2.25 * (sl2**2 + sl1**2 + sr1**2 + sr2**2))
+    return (excess > 1.0 * height) & (excess > 5.0 * noise)
 
 
 def _box3(y: np.ndarray) -> np.ndarray:

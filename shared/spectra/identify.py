@@ -197,24 +197,35 @@ def identify(
     # missing low-energy gammas little: they are evidence when seen, penalties only weakly.
     miss_weight = np.where(ln_kind == "x", 0.0, np.where(ln_e < 80.0, 0.3, 1.0))
     matched = matched_all[sel]
-    near = dist_all[sel] <= 1.5 * ln_f
+    near = dist_all[sel] <= 2.0 * ln_f
     mp_safe = np.where(matched, mp_all[sel], 0)
+    # How well the centroid sits on the line: a Gaussian factor with the match window as 1σ,
+    # so of two candidate lines the nearer one earns more credit. Not for x-ray groups: their
+    # tabulated energy is a mean over an unresolved Kα1/Kα2 pair.
+    window = _tolerance(resolution, ln_e, rel, pe_unc[mp_safe])
+    closeness = np.where(ln_kind == "x", 1.0, np.exp(-0.5 * (dist_all[sel] / window) ** 2))
     is_g = ln_kind == "g"
     is_x = ln_kind == "x"
     pu2 = pu * pu
 
-    def score(resid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def score(resid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         usable = matched & (avail & (resid >= 2.0 * pu))[mp_safe]
         neutral = matched & ~usable
         flat = ln_nuc[usable] * n_pk + mp_safe[usable]
         r_np = np.bincount(flat, ln_r[usable], n_nuc * n_pk).reshape(n_nuc, n_pk)
+        close = np.bincount(flat, (ln_r * closeness)[usable], n_nuc * n_pk).reshape(n_nuc, n_pk)
         den = (r_np * r_np / pu2).sum(axis=1)
         a = (r_np * (resid / pu2)).sum(axis=1) / np.maximum(den, 1e-300)
         pred = a[:, None] * r_np
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = resid / pred
         agree = np.where(pred > 0, np.minimum(ratio, 1.0 / np.maximum(ratio, 1e-12)), 0.0)
-        credit = (r_np * np.minimum(4.0 * agree, 1.0)).sum(axis=1)
+        full = np.minimum(4.0 * agree, 1.0)
+        credit = (r_np * full).sum(axis=1)
+        # Share of the credit kept when centroid offsets count: used to rank rivals only.
+        near_share = (close * full).sum(axis=1) / np.maximum(credit, 1e-300)
+        # Peaks the hypothesis really accounts for (area within ×4 of a·r): ordering weight.
+        n_peaks = (agree >= 0.25).sum(axis=1)
         missing = ~(matched | near)
         # Full penalty once the expected area reaches the detection limit, none below half.
         ramp = np.minimum(np.maximum(2.0 * a[ln_nuc] * ln_r / np.maximum(ld, 1.0) - 1.0, 0.0), 1.0)
@@ -223,7 +234,9 @@ def identify(
         )
         total = r_np.sum(axis=1) + m_sum
         explained = credit / np.maximum(total, 1e-300)
-        s2 = ((r_np > 0) * (resid * resid / pu2)).sum(axis=1)
+        # Evidence counts only the part of each peak the hypothesis accounts for.
+        shown = np.minimum(pred, resid)
+        s2 = (shown * shown / pu2).sum(axis=1)
         evidence = 1.0 - np.exp(-s2 / 36.0)
         n_g = np.bincount(ln_nuc[usable & is_g], minlength=n_nuc)
         n_x = np.bincount(ln_nuc[usable & is_x], minlength=n_nuc)
@@ -231,27 +244,33 @@ def identify(
         # lends weight to a beta+ emitter.
         f_ann = 0.2 + 0.3 * np.minimum(np.maximum((np.sqrt(s2) - 20.0) / 40.0, 0.0), 1.0)
         factor = np.where(n_g > 0, 1.0, np.where(n_x > 0, 0.5, f_ann))
-        return explained * explained * evidence * factor, a, usable
+        conf = explained * explained * evidence * factor
+        return conf, a, usable, n_peaks * near_share
 
     resid = np.maximum(pa, 0.0)
-    conf, a, usable = score(resid)
+    conf, a, usable, weight = score(resid)
     is_norm = lib.is_norm
     # Order: hypotheses that explain more peaks first, so Ba-133 (eight peaks) claims the
-    # 81 keV peak before Xe-133 (that peak alone) can; NORM before everything else.
-    pairs = np.unique(ln_nuc[usable] * n_pk + mp_safe[usable])
-    n_peaks = np.bincount(pairs // n_pk, minlength=n_nuc)
-    rank = conf * (1.0 + 0.25 * n_peaks)
+    # 81 keV peak before Xe-133 (that peak alone) can.
+    # weight = peaks accounted for × how closely their centroids sit on the lines.
+    rank = conf * (1.0 + 0.25 * weight)
     cand = [int(i) for i in np.argsort(-rank) if conf[i] >= 0.5 * min_confidence]
-    cand = [i for i in cand if is_norm[i]] + [i for i in cand if not is_norm[i]]
-    claimed_any = np.zeros(n_pk, dtype=bool)
-    scored_with = np.zeros(n_pk, dtype=bool)  # claims already reflected in (conf, a, usable)
+    # Background first, but only a convincing one: a chain that should show several strong
+    # lines must account for at least two peaks, or one line of it could take a source's peak.
+    r_max = np.zeros(n_nuc)
+    np.maximum.at(r_max, ln_nuc, ln_r)
+    n_strong = np.bincount(ln_nuc[ln_r >= 0.3 * r_max[ln_nuc]], minlength=n_nuc)
+    need = np.minimum(n_strong, 2) - 0.5
+    first = [i for i in cand if is_norm[i] and conf[i] >= 0.5 and weight[i] >= need[i]]
+    cand = first + [i for i in cand if i not in first]
+    scored_resid = resid.copy()  # the residual areas (conf, a, usable) were computed from
     accepted: list[NuclideMatch] = []
     for n in cand:
         use = usable & (ln_nuc == n)
-        # Rescore only when a peak this nuclide uses was claimed since the last scoring.
-        if (claimed_any & ~scored_with)[mp_safe[use]].any():
-            conf, a, usable = score(resid)
-            scored_with = claimed_any.copy()
+        # Rescore only when a peak this nuclide uses lost area since the last scoring.
+        if (resid != scored_resid)[mp_safe[use]].any():
+            conf, a, usable, _ = score(resid)
+            scored_resid = resid.copy()
             use = usable & (ln_nuc == n)
         if conf[n] < min_confidence:
             continue
@@ -261,7 +280,6 @@ def identify(
         pred = a[n] * r_p
         claimed = (r_p > 0) & (resid <= 4.0 * pred)
         resid = np.where(claimed, 0.0, np.maximum(resid - pred, 0.0))
-        claimed_any |= r_p > 0
         accepted.append(
             NuclideMatch(
                 name=lib.names[n],

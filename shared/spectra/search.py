@@ -15,12 +15,13 @@ with its own small kernel: O(N·len(C)) time and O(N) memory.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["Candidates", "mariscotti", "search_channels"]
+__all__ = ["Candidates", "mariscotti", "search_channels", "search_floor"]
 
 _FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
 # Allowed odd box widths: roughly geometric so a 4096-channel spectrum has few bands.
@@ -109,6 +110,21 @@ def _lld_hump_top(counts: np.ndarray, first: int, fwhm: float) -> int:
     return first + (int(falling[0]) if falling.size else 0) + w // 2
 
 
+def search_floor(counts: np.ndarray, fwhm_ch: np.ndarray, min_channel: int = 0) -> int:
+    """Lowest channel where the search may report a peak (above the LLD edge).
+
+    Nothing within three FWHM of the first live channel, nor before the top of the hump that
+    the cut-off makes on a falling continuum (plus one FWHM). Identification uses it too:
+    lines below it can be neither seen nor missed.
+    """
+    n = counts.size
+    first = max(_first_live_channel(counts), min_channel)
+    f_first = float(fwhm_ch[min(first, n - 1)])
+    return int(
+        math.ceil(max(first + 3.0 * f_first, _lld_hump_top(counts, first, f_first) + f_first))
+    )
+
+
 def search_channels(
     counts: np.ndarray,
     fwhm_ch: np.ndarray,
@@ -172,12 +188,7 @@ def search_channels(
         ok &= ~(lopsided & (np.minimum(cs_left, cs_right) < lopsided_other * depth))
     else:
         ok &= ~lopsided
-    # The LLD edge: nothing within three FWHM of the first live channel, nor before the top
-    # of the hump that the cut-off makes on a falling continuum (plus one FWHM).
-    first = max(_first_live_channel(counts), min_channel)
-    f_first = float(fwhm_ch[min(first, n - 1)])
-    ok &= cand >= first + 3.0 * f_first
-    ok &= cand >= _lld_hump_top(counts, first, f_first) + f_first
+    ok &= cand >= search_floor(counts, fwhm_ch, min_channel)
     ok &= (cand > 2) & (cand < n - 3)
     cand = cand[ok]
     if cand.size == 0:

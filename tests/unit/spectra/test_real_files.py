@@ -37,7 +37,6 @@ def test_mn56_first() -> None:
     assert _names("specutils_Mn56_DetX_Shielded_HPGe.n42")[0] == "Mn56"
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: Ba-133 blob at CsI resolution goes to Ra-226")
 def test_csi_cs_ba_gives_both() -> None:
     assert {"Cs137", "Ba133"} <= set(_names("becquerel_SGM102432_D3S_CsI_Ba133_Cs137.spe"))
 
