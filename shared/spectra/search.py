@@ -120,9 +120,8 @@ def search_floor(counts: np.ndarray, fwhm_ch: np.ndarray, min_channel: int = 0) 
     n = counts.size
     first = max(_first_live_channel(counts), min_channel)
     f_first = float(fwhm_ch[min(first, n - 1)])
-    return int(
-        math.ceil(max(first + 3.0 * f_first, _lld_hump_top(counts, first, f_first) + f_first))
-    )
+    hump = _lld_hump_top(counts, first, f_first)
+    return math.ceil(max(first + 3.0 * f_first, hump + f_first))
 
 
 def search_channels(
