@@ -111,7 +111,11 @@ class GR1Driver:
         )
 
     async def serve(self, plug: Plug) -> None:
-        gr1 = await _open(plug.event, self.clock_ns)
+        try:
+            gr1 = await _open(plug.event, self.clock_ns)
+        except DeviceGone as gone:  # unplugged before it could be opened: a normal end
+            _log_gone(plug.event.devnode, gone)
+            return
         try:
             settings, refused = await asyncio.to_thread(_configure, gr1, self.config)
             if refused is not None:
@@ -132,9 +136,18 @@ class GR1Driver:
                     fwhm_model_keV=self.config.fwhm_model_keV,
                 )
             )
+            # Reports buffered while configuring predate the first window: drop them, counted.
+            early, _ = gr1.read_events()
+            plug.runtime.count("czt_events_before_start", early.counters.events)
             await _Session(plug, gr1, self.config, self.clock_ns).run()
+        except DeviceGone as gone:  # unplugged while configuring: a normal end
+            _log_gone(plug.event.devnode, gone)
         finally:
             gr1.close()
+
+
+def _log_gone(devnode: str, gone: DeviceGone) -> None:
+    log.info("device gone", extra={"fields": {"devnode": devnode, "reason": str(gone)}})
 
 
 async def _open(event: DeviceEvent, clock_ns: Callable[[], int]) -> GR1:
@@ -244,9 +257,7 @@ class _Session:
             async for batch in self.gr1.stream():
                 self._on_batch(batch)
         except DeviceGone as gone:
-            log.info(
-                "device gone", extra={"fields": {"sensor": self.sensor_id, "reason": str(gone)}}
-            )
+            _log_gone(self.plug.event.devnode, gone)
 
     def _on_batch(self, batch: EventBatch) -> None:
         counters = batch.events.counters

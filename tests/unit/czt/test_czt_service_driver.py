@@ -224,3 +224,9 @@ def test_bad_roi_flags_are_refused(text: str) -> None:
 def test_out_of_range_flags_are_refused(argv, capsys) -> None:
     with pytest.raises(SystemExit):
         _parse(*argv)
+
+
+async def test_a_device_gone_before_open_ends_the_session_quietly(short_dir: Path) -> None:
+    plug = FakePlug(_event(str(short_dir / "unplugged.sock")))
+    await GR1Driver(DriverConfig()).serve(plug)  # type: ignore[arg-type]
+    assert plug.info is None and not plug.counts.messages
