@@ -125,7 +125,7 @@ class Demo:
             radswarm(
                 "ground", "--fleet", fleet, "--router", ground_endpoint,
                 "--mission", str(mission_path), "--out", str(self.out),
-                "--scenario", str(self.scenario_path), "--truth", str(self.run_dir / "truth.csv"),
+                "--scenario", str(self.scenario_path),
             ),
         )  # fmt: skip
         self.group.start("brain", radswarm("swarm", "--fleet", fleet, "--router", ground_endpoint))

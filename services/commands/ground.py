@@ -1,0 +1,67 @@
+"""`radswarm ground`: the ground station (mission server, recorder, mission products)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from services.commands._args import endpoint, identifier
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from shared.mesh.profiles import DEFAULT_ROUTER
+
+    parser = subparsers.add_parser(
+        "ground",
+        help="run the ground station: serve the mission, record everything, write products",
+        description=(
+            "Serve the mission from --mission, record every stream of the fleet into "
+            "DIR/mission.mcap, fill gaps from the drones' fused history, and on SIGTERM "
+            "write the mission products into --out (track.csv, measurements.csv, "
+            "metrics.json, plot.png, …)."
+        ),
+    )
+    parser.add_argument("--fleet", default="default", type=identifier, metavar="F")
+    parser.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
+    parser.add_argument("--mission", required=True, type=Path, metavar="FILE", help="mission.toml")
+    parser.add_argument("--out", required=True, type=Path, metavar="DIR")
+    parser.add_argument(
+        "--scenario", type=Path, metavar="FILE", help="simulated mission: score against its field"
+    )
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a mission.toml value")  # fmt: skip
+    parser.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
+    parser.set_defaults(handler=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    import asyncio
+    import sys
+
+    from services.ground_station.products import ProductOptions
+    from services.ground_station.service import GroundStation
+    from shared.config import ConfigError
+    from shared.log import setup_logging
+    from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, serve
+    from shared.mission import load_mission
+
+    setup_logging("ground-station", level=args.log_level)
+    try:
+        mission = load_mission(args.mission, tuple(args.set))
+    except ConfigError as error:
+        print(f"radswarm ground: {error}", file=sys.stderr)
+        return 2
+    if mission.fleet_id != args.fleet:
+        print(
+            f"radswarm ground: {args.mission} is for fleet {mission.fleet_id!r}, "
+            f"not --fleet {args.fleet!r}",
+            file=sys.stderr,
+        )
+        return 2
+
+    async def run(runtime: ServiceRuntime) -> None:
+        station = GroundStation(runtime, mission, args.out, ProductOptions(args.scenario))
+        await station.run()
+
+    identity = ServiceIdentity("ground-station", args.fleet)
+    return asyncio.run(serve(identity, run, router=args.router))

@@ -1,0 +1,98 @@
+"""What the ground station keeps of a mission, and which fused measurements are still missing.
+
+Pure: messages go in with `add`; `missing_ranges` says, per UAS, which `seq` ranges of the
+fused stream have not arrived (gaps between received seqs, and the tail up to the newest seq a
+drone reports), so the service can fetch them from the drones' history queryables.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+from shared.messages import (
+    FusedMeasurement,
+    Message,
+    Mission,
+    NavFix,
+    PeakReport,
+    PsdSummary,
+    Spectrum,
+    SwarmState,
+)
+
+SensorKey = tuple[str, str]
+"""(uas_id, sensor_id)."""
+
+
+@dataclass
+class Recording:
+    """The mission's data, as the products need it."""
+
+    mission: Mission | None = None
+    fixes: dict[str, list[NavFix]] = field(default_factory=lambda: defaultdict(list))
+    fused: dict[str, dict[int, FusedMeasurement]] = field(default_factory=lambda: defaultdict(dict))
+    spectra: dict[SensorKey, Spectrum] = field(default_factory=dict)
+    peaks: dict[SensorKey, PeakReport] = field(default_factory=dict)
+    psd: dict[SensorKey, PsdSummary] = field(default_factory=dict)
+    swarm: list[SwarmState] = field(default_factory=list)
+    newest_seq: dict[str, int] = field(default_factory=dict)
+    duplicates: int = 0
+
+    def add(self, message: Message) -> bool:
+        """Keep a message; returns False for a fused measurement already held (a duplicate)."""
+        if isinstance(message, FusedMeasurement):
+            held = self.fused[message.uas_id]
+            if message.seq in held:
+                self.duplicates += 1
+                return False
+            held[message.seq] = message
+            self.note_newest(message.uas_id, message.seq)
+        elif isinstance(message, NavFix):
+            self.fixes[message.uas_id].append(message)
+        elif isinstance(message, Spectrum):
+            self.spectra[(message.uas_id, message.sensor_id)] = message
+        elif isinstance(message, PeakReport):
+            self.peaks[(message.uas_id, message.sensor_id)] = message
+        elif isinstance(message, PsdSummary):
+            self.psd[(message.uas_id, message.sensor_id)] = message
+        elif isinstance(message, SwarmState):
+            self.swarm.append(message)
+        elif isinstance(message, Mission):
+            self.mission = message
+        return True
+
+    def note_newest(self, uas_id: str, seq: int) -> None:
+        """A drone's fused stream reached `seq` (from a sample or from a `last` query)."""
+        self.newest_seq[uas_id] = max(seq, self.newest_seq.get(uas_id, -1))
+
+    def missing_ranges(self, uas_id: str, first_seq: int = 0) -> list[tuple[int, int]]:
+        """Half-open [lo, hi) seq ranges of this UAS's fused stream not yet held."""
+        newest = self.newest_seq.get(uas_id, -1)
+        held = self.fused.get(uas_id, {})
+        ranges: list[tuple[int, int]] = []
+        start: int | None = None
+        for seq in range(first_seq, newest + 1):
+            if seq in held:
+                if start is not None:
+                    ranges.append((start, seq))
+                    start = None
+            elif start is None:
+                start = seq
+        if start is not None:
+            ranges.append((start, newest + 1))
+        return ranges
+
+    def lost(self, first_seq: dict[str, int] | None = None) -> int:
+        """How many fused measurements are still missing, over all UAS."""
+        first = first_seq or {}
+        return sum(
+            hi - lo for u in self.newest_seq for lo, hi in self.missing_ranges(u, first.get(u, 0))
+        )
+
+    def sorted_fused(self) -> list[FusedMeasurement]:
+        """All fused measurements in time order."""
+        return sorted(
+            (m for per_uas in self.fused.values() for m in per_uas.values()),
+            key=lambda m: (m.t_ns, m.uas_id, m.seq),
+        )

@@ -1,0 +1,162 @@
+"""The ground station: mission server, recorder of every stream, gap filler, mission products.
+
+It serves the mission (`rs/{f}/mission`), records every stream of the fleet into
+`mission.mcap`, and keeps the fused measurements complete: every few seconds, and once more at
+the end, it asks each drone's fusion service for its newest `seq` (`?last`) and fetches every
+missing range from the history queryable (`?seq_lo=A;seq_hi=B`), so that a link outage loses
+nothing. On SIGTERM it does the final fill, closes the recording and writes the products.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from services.ground_station.mcap_log import McapLog
+from services.ground_station.products import ProductOptions, write_products
+from services.ground_station.recording import Recording
+from shared import keys
+from shared.mesh.bridge import LivelinessWatch, Subscription
+from shared.mesh.runtime import ServiceRuntime
+from shared.messages import (
+    CountBatch,
+    FusedMeasurement,
+    Health,
+    Message,
+    Mission,
+    NavFix,
+    PeakReport,
+    PsdSummary,
+    Spectrum,
+    SwarmCommand,
+    SwarmState,
+)
+from shared.mission import MissionServer
+
+log = logging.getLogger(__name__)
+
+GAP_FILL_PERIOD_S = 5.0
+HISTORY_PAGE = 1000
+
+
+@dataclass
+class GroundStation:
+    runtime: ServiceRuntime
+    mission: Mission
+    out_dir: Path
+    products: ProductOptions
+    recording: Recording = field(default_factory=Recording)
+    first_seq: dict[str, int] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.fleet = self.mission.fleet_id
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.log = McapLog(self.out_dir / "mission.mcap")
+        self.recording.add(self.mission)
+
+    def record(self, key: str, message: Message) -> None:
+        """Keep and log one message (duplicates of fused measurements are dropped)."""
+        if isinstance(message, FusedMeasurement) and message.uas_id not in self.first_seq:
+            self.first_seq[message.uas_id] = message.seq
+        if self.recording.add(message):
+            self.log.message(key, message, time.time_ns())
+
+    def _streams(self) -> list[Subscription]:
+        f, any_ = self.fleet, keys.ANY
+        rt = self.runtime
+        return [
+            rt.subscribe(keys.fused(f, any_), FusedMeasurement, advanced=True, maxsize=65536),
+            rt.subscribe(keys.nav_fix(f, any_), NavFix, maxsize=4096),
+            rt.subscribe(keys.sensor_counts(f, any_, any_), CountBatch, maxsize=4096),
+            rt.subscribe(keys.sensor_spectrum(f, any_, any_), Spectrum),
+            rt.subscribe(keys.sensor_peaks(f, any_, any_), PeakReport),
+            rt.subscribe(keys.sensor_psd(f, any_, any_), PsdSummary),
+            rt.subscribe(keys.health(f, any_), Health),
+            rt.subscribe(keys.ground_health(f), Health),
+            rt.subscribe(keys.swarm_cmd(f), SwarmCommand),
+            rt.subscribe(keys.swarm_state(f), SwarmState),
+        ]
+
+    async def _consume(self, subscription: Subscription) -> None:
+        async for received in subscription:
+            self.record(received.key, received.message)
+
+    async def _events(self, watch: LivelinessWatch) -> None:
+        async for change in watch:
+            self.log.event(time.time_ns(), {"key": change.key, "alive": change.alive})
+            log.info("liveliness", extra={"fields": {"key": change.key, "alive": change.alive}})
+
+    async def fill_gaps(self) -> int:
+        """Fetch what is missing from every drone's fused history; returns how many arrived."""
+        fetched = 0
+        uas_ids = set(self.recording.newest_seq) | await self._drones_with_history()
+        for uas in sorted(uas_ids):
+            key = keys.fused(self.fleet, uas)
+            for reply in await self.runtime.get(f"{key}?last", FusedMeasurement):
+                self.recording.note_newest(uas, reply.message.seq)
+            first = self.first_seq.get(uas, 0)
+            for lo, hi in self.recording.missing_ranges(uas, first):
+                while lo < hi:
+                    replies = await self.runtime.get(
+                        f"{key}?seq_lo={lo};seq_hi={hi}", FusedMeasurement, timeout_s=5.0
+                    )
+                    for reply in replies:
+                        if reply.message.uas_id == uas:
+                            self.record(key, reply.message)
+                            fetched += 1
+                    if len(replies) < HISTORY_PAGE:
+                        break
+                    lo = max(r.message.seq for r in replies) + 1
+        if fetched:
+            self.runtime.count("fused_recovered", fetched)
+            log.info("gaps filled", extra={"fields": {"recovered": fetched}})
+        return fetched
+
+    async def _drones_with_history(self) -> set[str]:
+        """UAS whose fusion service answers `?last` (also those we never heard live)."""
+        replies = await self.runtime.get(
+            f"{keys.fused(self.fleet, keys.ANY)}?last", FusedMeasurement
+        )
+        for reply in replies:
+            self.recording.note_newest(reply.message.uas_id, reply.message.seq)
+            self.first_seq.setdefault(reply.message.uas_id, 0)
+        return {r.message.uas_id for r in replies}
+
+    async def _gap_loop(self) -> None:
+        while True:
+            await asyncio.sleep(GAP_FILL_PERIOD_S)
+            await self.fill_gaps()
+
+    async def run(self) -> None:
+        """Serve, record and fill until cancelled; then finish (final fill, products)."""
+        server = MissionServer(self.runtime, self.mission)
+        server.put()
+        watch = self.runtime.watch_liveliness(keys.fleet_all(self.fleet))
+        self.runtime.add_health_check(self._health)
+        try:
+            async with asyncio.TaskGroup() as group:
+                for subscription in self._streams():
+                    group.create_task(self._consume(subscription))
+                group.create_task(self._events(watch))
+                group.create_task(self._gap_loop())
+        finally:
+            await self.finish()
+
+    async def finish(self) -> None:
+        try:
+            await self.fill_gaps()
+        finally:
+            self.log.close()
+        lost = self.recording.lost(self.first_seq)
+        write_products(self.recording, self.out_dir, self.products, lost=lost)
+        log.info(
+            "mission products written",
+            extra={"fields": {"out": str(self.out_dir), "fused_lost": lost}},
+        )
+
+    def _health(self) -> tuple[str, str]:
+        held = sum(len(v) for v in self.recording.fused.values())
+        return "ok", f"recording: {held} fused, {self.log.messages} messages"
