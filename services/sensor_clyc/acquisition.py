@@ -48,6 +48,9 @@ class Chunk:
     t_ns: int
     record_error: str = ""
     """Set once if writing the capture failed (recording then stops, streaming goes on)."""
+    backlog: bool = False
+    """Draining the device's finished buffers at the window's end took longer than a window:
+    the reader is not keeping up (counts lag their window; a full FIFO would lose buffers)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,10 +135,18 @@ class Acquisition:
             now = time.monotonic()
             if now < deadline:
                 continue
+            backlog = False
+            drain_end = now + self.window_s
+            while (raw := drv.read_buffer(timeout_s=0.0)) is not None:
+                pending.append(raw)
+                record_error = self._record(raw) or record_error
+                if time.monotonic() > drain_end:
+                    backlog = True
+                    break
             stats = drv.read_statistics()
-            self._emit(Chunk(pending, stats, time.time_ns(), record_error))
+            self._emit(Chunk(pending, stats, time.time_ns(), record_error, backlog))
             pending, record_error = [], ""
-            deadline = max(deadline + self.window_s, now)
+            deadline = max(deadline + self.window_s, time.monotonic())
 
     def _record(self, raw: bytes) -> str:
         """Append the buffer to the capture; on failure stop recording and say why."""

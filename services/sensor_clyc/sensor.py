@@ -153,6 +153,8 @@ class EmorphoSensor:
         rt = plug.runtime
         if chunk.buffers:
             plug.data_arrived()
+        if chunk.backlog:
+            rt.count("clyc_reader_behind")
         if chunk.record_error:
             rt.count("clyc_record_errors")
             log.warning("recording stopped", extra={"fields": {"reason": chunk.record_error}})
