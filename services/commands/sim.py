@@ -29,27 +29,43 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _register_world(sub: argparse._SubParsersAction) -> None:
-    from services.sim import world_cli
-
-    p = sub.add_parser(
+    _register_lazy(
+        sub,
         "world",
-        help="the laptop fleet's emulated drones, devices and radiation field",
-        description=world_cli.__doc__,
+        "the laptop fleet's emulated drones, devices and radiation field",
+        "services.sim.world_cli",
     )
-    world_cli.add_arguments(p)
-    p.set_defaults(handler=world_cli.main)
 
 
 def _register_autopilot(sub: argparse._SubParsersAction) -> None:
-    from services.sim import autopilot_cli
-
-    p = sub.add_parser(
+    _register_lazy(
+        sub,
         "autopilot",
-        help="an ArduPilot-Copter MAVLink 2 emulator over UDP",
-        description=autopilot_cli.__doc__,
+        "an ArduPilot-Copter MAVLink 2 emulator over UDP",
+        "services.sim.autopilot_cli",
     )
-    autopilot_cli.add_arguments(p)
-    p.set_defaults(handler=autopilot_cli.main)
+
+
+def _register_lazy(sub: argparse._SubParsersAction, name: str, help_text: str, module: str) -> None:
+    """A sub-verb whose options are built only when it runs.
+
+    Why: building `sim world`'s options imports the whole emulated fleet (~1 s); doing that for
+    every `radswarm` invocation would cost `sim run` its start-up budget. The stub takes the
+    remaining words verbatim (`prefix_chars` that no option uses) and the handler parses them
+    with the module's own `add_arguments`, so `--help`, errors and defaults are unchanged.
+    """
+    p = sub.add_parser(name, help=help_text, add_help=False, prefix_chars="\x00")
+    p.add_argument("words", nargs=argparse.REMAINDER)
+
+    def handler(args: argparse.Namespace) -> int:
+        import importlib
+
+        mod = importlib.import_module(module)
+        full = argparse.ArgumentParser(prog=f"radswarm sim {name}", description=mod.__doc__)
+        mod.add_arguments(full)
+        return int(mod.main(full.parse_args(args.words)) or 0)
+
+    p.set_defaults(handler=handler)
 
 
 def _register_run(sub: argparse._SubParsersAction) -> None:

@@ -73,11 +73,10 @@ def write_metrics(path: Path, metrics: dict[str, Any]) -> None:
 
 def write_plot(path: Path, scenario: Scenario, field: Field, result: SimResult, title: str) -> None:
     """The field (log colour), the true contour, the centre's path and the members' paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # Figure + the Agg canvas directly: importing pyplot would double the plotting cost.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.colors import LogNorm
+    from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
 
     centers = result.centers_m
@@ -85,7 +84,9 @@ def write_plot(path: Path, scenario: Scenario, field: Field, result: SimResult, 
     gx, gy = np.meshgrid(x, y)
     t_end = float(result.t_s[-1])
     z = field.rate_cps(gx, gy, t_end)
-    fig, ax = plt.subplots(figsize=(7, 6), dpi=100)
+    fig = Figure(figsize=(7, 6), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
     positive = z[z > 0]
     vmin = max(float(positive.min()) if positive.size else 1e-3, 1e-3)
     mesh = ax.imshow(
@@ -135,4 +136,3 @@ def write_plot(path: Path, scenario: Scenario, field: Field, result: SimResult, 
     ax.legend(loc="upper right", fontsize=7)
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.08, top=0.95)  # tight_layout costs 0.3 s
     fig.savefig(path)
-    plt.close(fig)
