@@ -104,7 +104,14 @@ class EmorphoSensor:
                 extra={"fields": {"devnode": devnode, "recording": self._recording}},
             )
             return None
-        recorder = ListModeRecorder(path, append=True)
+        try:
+            recorder = ListModeRecorder(path, append=True)
+        except OSError as error:  # streaming matters more than the capture: go on without it
+            log.warning(
+                "cannot open the capture; not recording",
+                extra={"fields": {"path": str(path), "reason": str(error)}},
+            )
+            return None
         self._recording = devnode
         return recorder
 
@@ -160,24 +167,30 @@ class EmorphoSensor:
             log.warning("recording stopped", extra={"fields": {"reason": chunk.record_error}})
         result = await asyncio.to_thread(pipeline.add_chunk, chunk.buffers, chunk.stats, chunk.t_ns)
         self._count_decoding(plug, result)
-        assert plug.counts is not None and plug.psd is not None and plug.peaks is not None
-        batch = pipeline.count_batch(result, plug.counts.next_seq()) if result.window else None
-        if batch is not None:
-            plug.counts.put(batch)
+        counts, spectra, psd, peaks = plug.counts, plug.spectra, plug.psd, plug.peaks
+        if counts is None or spectra is None or psd is None or peaks is None:
+            raise RuntimeError("chunk before the sensor was announced")
+        if result.window is not None:
+            batch = pipeline.count_batch(result, counts.next_seq())
+            if batch is not None:
+                counts.put(batch)
         if not result.period_closed:
             return
-        plug.publish_spectrum(pipeline.spectrum(_next_seq(plug)))
-        plug.psd.put(pipeline.psd_summary(chunk.t_ns, plug.psd.next_seq()))
+        plug.publish_spectrum(pipeline.spectrum(spectra.next_seq()))
+        psd.put(pipeline.psd_summary(chunk.t_ns, psd.next_seq()))
         analysed = pipeline.peaks_input()
         if analysed is None:
             return
         try:
             analysis = await asyncio.to_thread(_analyze, analysed)
-        except ValueError as error:  # a spectrum the library cannot work with: skip this period
+        except Exception as error:  # the analysis failing must not end the sensor's stream
             rt.count("clyc_peak_analysis_errors")
-            log.warning("peak analysis failed", extra={"fields": {"reason": str(error)}})
+            log.warning(
+                "peak analysis failed; no peaks this period",
+                extra={"fields": {"reason": f"{type(error).__name__}: {error}"}},
+            )
             return
-        plug.peaks.put(pipeline.peak_report(analysed, analysis, plug.peaks.next_seq()))
+        peaks.put(pipeline.peak_report(analysed, analysis, peaks.next_seq()))
 
     @staticmethod
     def _count_decoding(plug: Plug, result: WindowResult) -> None:
@@ -199,11 +212,6 @@ class EmorphoSensor:
             "eMorpho session ended",
             extra={"fields": {"devnode": plug.event.devnode, "reason": ended.error}},
         )
-
-
-def _next_seq(plug: Plug) -> int:
-    assert plug.spectra is not None
-    return plug.spectra.next_seq()
 
 
 def _analyze(spectrum: AnalysisSpectrum) -> Analysis:

@@ -122,9 +122,12 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as error:
         print(f"radswarm sensor clyc: {error}", file=sys.stderr)
         return 2
-    if args.record is not None and args.record.is_dir():
-        print(f"radswarm sensor clyc: --record {args.record} is a directory", file=sys.stderr)
-        return 2
+    if args.record is not None:
+        try:
+            args.record.open("ab").close()  # fail now, not at the first plug
+        except OSError as error:
+            print(f"radswarm sensor clyc: --record {args.record}: {error}", file=sys.stderr)
+            return 2
     setup_logging("sensor-clyc", args.uas, args.log_level)
     source: HotplugSource = DirectorySource(args.devices) if args.devices else UdevSource(("tty",))
     driver = EmorphoSensor(ClycServiceConfig(pipeline=pipeline, record_path=args.record))

@@ -25,8 +25,11 @@ import zenoh
 from services.sensor_clyc.driver import USB_PID, USB_VID
 from services.sensor_clyc.emulator import ClycModel, EmulatedEmorpho, PtyEmorpho
 from services.sensor_clyc.listmode import BUFFER_WORDS, MAX_EVENTS, TAIL_INDEX
+from services.sensor_clyc.pipeline import PipelineConfig
+from services.sensor_clyc.sensor import ClycServiceConfig, EmorphoSensor
 from shared import keys
-from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
+from shared.hotplug import DeviceDescriptor, DirectorySource, remove_descriptor, write_descriptor
+from shared.hotswap import HotSwap
 from shared.mesh.bridge import Subscription
 from shared.mesh.profiles import client_config
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime
@@ -200,4 +203,41 @@ async def test_plug_stream_unplug_replug_sigterm(
     finally:
         for emu in emulators:
             emu.close()
+        obs.close()
+
+
+async def test_device_failure_without_remove_event_ends_the_session(
+    router: str, tmp_path: Path
+) -> None:
+    """The pty vanishes but its descriptor stays (udev's remove not yet seen): the failing read
+    ends the session, the token goes, and the error is counted."""
+    loop = asyncio.get_running_loop()
+    rt = ServiceRuntime(
+        ServiceIdentity("sensor-clyc", FLEET, UAS), zenoh.open(client_config(router)), loop
+    )
+    obs = ServiceRuntime(
+        ServiceIdentity("observer", FLEET), zenoh.open(client_config(router)), loop
+    )
+    sensor = EmorphoSensor(ClycServiceConfig(pipeline=PipelineConfig(), timeout_s=0.3))
+    hotswap = HotSwap(rt, FLEET, UAS, DirectorySource(tmp_path), sensor)
+    runner = asyncio.create_task(hotswap.run())
+    emu = _emulator(seed=9)
+    try:
+        tokens = obs.watch_liveliness(keys.sensor_token(FLEET, UAS, keys.ANY))
+        await asyncio.sleep(0.2)
+        write_descriptor(tmp_path, "emorpho", _descriptor(emu.path))
+        assert (await tokens.get(timeout_s=5)).alive
+        await asyncio.sleep(0.3)
+        failed = time.perf_counter()
+        emu.vanish()
+        change = await tokens.get(timeout_s=5)
+        assert not change.alive
+        assert time.perf_counter() - failed < 1.0
+        assert rt.counters["clyc_device_errors"] == 1
+        assert rt.counters["clyc_buffers"] > 0
+    finally:
+        runner.cancel()
+        await asyncio.gather(runner, return_exceptions=True)
+        emu.close()
+        rt.close()
         obs.close()

@@ -136,3 +136,29 @@ def test_record_from_emulated_device(tmp_path: Path, capsys: pytest.CaptureFixtu
 def test_record_unopenable_port_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rc, _, err = _run(capsys, "psd", "record", str(tmp_path / "no-tty"), str(tmp_path / "o"))
     assert rc == 2 and "cannot open" in err
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--spectrum-period-s", "0.05"], "at least the count window"),
+        (["--peaks-window-s", "1"], "at least the spectrum period"),
+        (["--roi", "a:100", "--roi", "a:200"], "unique"),
+        (["--record", "."], "--record"),
+    ],
+)
+def test_sensor_clyc_rejects_bad_flag_combinations(
+    capsys: pytest.CaptureFixture[str], extra: list[str], message: str
+) -> None:
+    rc, _, err = _run(capsys, "sensor", "clyc", "--uas", "u1", *extra)
+    assert rc == 2 and message in err
+
+
+@pytest.mark.parametrize(
+    "bad", [["--window-s", "0"], ["--kev-per-bin", "-1"], ["--roi", "cs137"], ["--roi", "x/y:1"]]
+)
+def test_sensor_clyc_flag_types(capsys: pytest.CaptureFixture[str], bad: list[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["sensor", "clyc", "--uas", "u1", *bad])
+    assert exc.value.code == 2
+    assert "error: argument" in capsys.readouterr().err
