@@ -1,0 +1,264 @@
+"""The swarm brain: the fleet's controller on the mesh (`radswarm swarm --fleet F`).
+
+It follows the mission (`MissionWatch`), tracks membership from the agents' liveliness tokens
+(`rs/{f}/uas/*/alive`), keeps each member's latest fused measurement of the followed sensor
+kind, runs the pure `SwarmController` at 10 Hz and publishes `swarm/cmd` (centre, velocity,
+heading, radius, spin phase and rate, a slot per member) and `swarm/state`.
+
+A member's reading is used for the estimate only while it is fresh (≤ `FRESH_S`), RTK-fixed or
+-float and not flagged stale; otherwise the member stays in formation but out of the estimate
+("RTK lost on one drone: its measurements are not used for control, the formation holds").
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from dataclasses import dataclass, field
+
+import msgspec
+
+from services.swarm_ctrl.config import ControllerConfig
+from services.swarm_ctrl.controller import SwarmController
+from services.swarm_ctrl.types import MemberReading, Mode, SwarmDecision
+from shared import keys
+from shared.mesh.bridge import LivelinessWatch, Subscription, TypedPublisher
+from shared.mesh.runtime import ServiceRuntime
+from shared.messages import (
+    FusedMeasurement,
+    HealthStatus,
+    Mission,
+    SourceEstimate,
+    SwarmCommand,
+    SwarmState,
+)
+from shared.messages import Slot as WireSlot
+from shared.mission import MissionWatch
+
+log = logging.getLogger(__name__)
+
+FRESH_S = 2.0
+USABLE_FIXES = ("rtk_fixed", "rtk_float")
+COMMAND_VALID_S = 1.0
+
+
+def controller_config(
+    mission: Mission, estimator: str, overrides: dict[str, object]
+) -> ControllerConfig:
+    """The controller tuning a mission asks for (hold and abort keep the swarm in place)."""
+    mode: Mode = mission.mode if mission.mode in ("seek", "contour") else "hold"
+    fence = mission.geofence
+    data: dict[str, object] = {
+        "mode": mode,
+        "contour_cps": mission.contour_cps if mission.mode == "contour" else None,
+        "radius_m": mission.radius_m,
+        "max_speed_mps": mission.max_speed_mps,
+        "spin_min_radps": mission.spin_min_radps,
+        "spin_max_radps": mission.spin_max_radps,
+        "estimator": estimator,
+        "geofence_min_m": (fence.min_east_m, fence.min_north_m),
+        "geofence_max_m": (fence.max_east_m, fence.max_north_m),
+        **overrides,
+    }
+    return msgspec.convert(data, ControllerConfig)
+
+
+def reading_of(
+    measurement: FusedMeasurement, roi: str, received_s: float, now_s: float
+) -> MemberReading:
+    """A member reading from its latest fused measurement: the followed rate and its counts."""
+    rate, counts = measurement.gross_rate_cps, float(measurement.gross_counts)
+    if roi != "gross":
+        match = next((r for r in measurement.rois if r.name == roi), None)
+        rate, counts = (match.rate_cps, float(match.counts)) if match else (0.0, 0.0)
+    usable = (
+        measurement.fix in USABLE_FIXES
+        and not measurement.stale
+        and now_s - received_s <= FRESH_S
+        and (roi == "gross" or any(r.name == roi for r in measurement.rois))
+    )
+    return MemberReading(
+        uas_id=measurement.uas_id,
+        east_m=measurement.east_m,
+        north_m=measurement.north_m,
+        rate_cps=rate,
+        counts=counts,
+        live_time_s=measurement.live_time_s,
+        usable=usable,
+    )
+
+
+@dataclass
+class Brain:
+    runtime: ServiceRuntime
+    fleet: str
+    brain_id: str
+    sensor_kind: str = "czt"
+    estimator: str = "lsq"
+    rate_hz: float = 10.0
+    tuning: dict[str, object] = field(default_factory=dict)
+    members: set[str] = field(default_factory=set)
+    latest: dict[str, tuple[FusedMeasurement, float]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.controller: SwarmController | None = None
+        self.mission: Mission | None = None
+        self.last_decision: SwarmDecision | None = None
+        self._t0 = time.monotonic()
+
+    def now_s(self) -> float:
+        return time.monotonic() - self._t0
+
+    def apply_mission(self, mission: Mission) -> None:
+        """Start or re-tune the controller for a (new) mission; mode changes keep continuity."""
+        config = controller_config(mission, self.estimator, self.tuning)
+        if (
+            self.controller is None
+            or self.mission is None
+            or (self.mission.mission_id != mission.mission_id)
+        ):
+            self.controller = SwarmController(config)
+        else:
+            self.controller.set_mission(config.mode, config.contour_cps)
+        self.mission = mission
+        log.info(
+            "mission applied", extra={"fields": {"mode": config.mode, "id": mission.mission_id}}
+        )
+
+    def on_fused(self, measurement: FusedMeasurement) -> None:
+        if measurement.sensor_id.split("-", 1)[0] != self.sensor_kind:
+            return
+        held = self.latest.get(measurement.uas_id)
+        if held is None or measurement.t_ns >= held[0].t_ns:
+            self.latest[measurement.uas_id] = (measurement, self.now_s())
+
+    def readings(self, now_s: float) -> list[MemberReading]:
+        assert self.mission is not None
+        return [
+            reading_of(m, self.mission.roi, received, now_s)
+            for uas, (m, received) in sorted(self.latest.items())
+            if uas in self.members
+        ]
+
+    def tick(self) -> SwarmDecision | None:
+        """One control step, or None while no member has reported yet."""
+        if self.controller is None:
+            return None
+        now = self.now_s()
+        readings = self.readings(now)
+        if not readings and self.controller.center_m is None:
+            return None
+        decision = self.controller.step(now, readings)
+        self.last_decision = decision
+        return decision
+
+    def command(self, decision: SwarmDecision, seq: int, t_ns: int) -> SwarmCommand:
+        assert self.mission is not None
+        return SwarmCommand(
+            t_ns=t_ns,
+            seq=seq,
+            brain_id=self.brain_id,
+            mission_id=self.mission.mission_id,
+            mode=self.mission.mode,
+            center_east_m=decision.center_east_m,
+            center_north_m=decision.center_north_m,
+            altitude_m=self.mission.altitude_m,
+            vel_east_mps=decision.vel_east_mps,
+            vel_north_mps=decision.vel_north_mps,
+            heading_rad=decision.heading_rad,
+            radius_m=decision.radius_m,
+            spin_phase_rad=decision.spin_phase_rad,
+            spin_rate_radps=decision.spin_rate_radps,
+            slots=[
+                WireSlot(slot.uas_id, index, slot.east_m, slot.north_m)
+                for index, slot in enumerate(decision.slots)
+            ],
+            valid_for_s=COMMAND_VALID_S,
+        )
+
+    def state(self, decision: SwarmDecision, seq: int, t_ns: int) -> SwarmState:
+        assert self.mission is not None
+        source = None
+        if decision.source_east_m is not None and decision.source_north_m is not None:
+            source = SourceEstimate(decision.source_east_m, decision.source_north_m, 0.0)
+        return SwarmState(
+            t_ns=t_ns,
+            seq=seq,
+            brain_id=self.brain_id,
+            mode=self.mission.mode,
+            members=sorted(self.members),
+            t_avg_cps=decision.t_avg_cps,
+            grad_east_cps_per_m=decision.gradient_east_cps_per_m,
+            grad_north_cps_per_m=decision.gradient_north_cps_per_m,
+            theta_h_rad=decision.theta_h_rad,
+            heading_rad=decision.heading_rad,
+            error_cps=decision.e_s,
+            r_c=decision.r_c,
+            spin_rate_radps=decision.spin_rate_radps,
+            estimator=decision.estimator,
+            curvature_per_m=decision.curvature_per_m or 0.0,
+            source=source,
+            on_contour=decision.phase == "track",
+        )
+
+    # --- wiring --------------------------------------------------------------------------
+
+    async def run(self) -> None:
+        rt = self.runtime
+        watch = MissionWatch(rt, self.fleet)
+        self.apply_mission(await watch.current())
+        fused = rt.subscribe(keys.fused(self.fleet, keys.ANY), FusedMeasurement, maxsize=4096)
+        agents = rt.watch_liveliness(keys.uas_alive(self.fleet, keys.ANY))
+        commands = rt.publisher(keys.swarm_cmd(self.fleet), SwarmCommand)
+        states = rt.publisher(keys.swarm_state(self.fleet), SwarmState)
+        rt.add_health_check(self.health)
+        async with asyncio.TaskGroup() as group:
+            group.create_task(self._follow_mission(watch))
+            group.create_task(self._take_fused(fused))
+            group.create_task(self._track_members(agents))
+            group.create_task(self._control(commands, states))
+
+    async def _follow_mission(self, watch: MissionWatch) -> None:
+        follower = asyncio.create_task(watch.follow())
+        try:
+            while True:
+                self.apply_mission(await watch.changed())
+        finally:
+            follower.cancel()
+
+    async def _take_fused(self, fused: Subscription[FusedMeasurement]) -> None:
+        async for received in fused:
+            self.on_fused(received.message)
+
+    async def _track_members(self, agents: LivelinessWatch) -> None:
+        async for change in agents:
+            uas = keys.parse_key(change.key).uas
+            (self.members.add if change.alive else self.members.discard)(uas)
+            log.info("member", extra={"fields": {"uas": uas, "alive": change.alive}})
+
+    async def _control(
+        self, commands: TypedPublisher[SwarmCommand], states: TypedPublisher[SwarmState]
+    ) -> None:
+        period = 1.0 / self.rate_hz
+        next_tick = time.monotonic()
+        while True:
+            decision = self.tick()
+            if decision is not None:
+                t_ns = time.time_ns()
+                commands.put(self.command(decision, commands.next_seq(), t_ns))
+                states.put(self.state(decision, states.next_seq(), t_ns))
+            next_tick += period
+            await asyncio.sleep(max(0.0, next_tick - time.monotonic()))
+
+    def health(self) -> tuple[HealthStatus, str]:
+        if self.mission is None:
+            return "starting", "waiting for the mission"
+        d = self.last_decision
+        if d is None:
+            return "ok", f"waiting for members ({len(self.members)} agents up)"
+        status: HealthStatus = "ok" if d.n_usable >= 3 or d.mode == "hold" else "degraded"
+        return status, (
+            f"{d.mode}/{d.phase}: {d.n_usable} usable of {len(self.members)} members, "
+            f"T_avg {d.t_avg_cps:.0f} cps"
+        )
