@@ -155,7 +155,7 @@ def analyze(
     fwhm_662_keV: float | None = None,
     threshold: float = 3.0,
     min_significance: float = 3.5,
-    min_confidence: float = 0.25,
+    min_confidence: float = 0.4,
     library: LineLibrary | None = None,
 ) -> Analysis:
     """Search, fit and identify one spectrum.

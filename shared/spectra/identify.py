@@ -142,7 +142,7 @@ def identify(
     *,
     library: LineLibrary | None = None,
     calibration_tolerance: float = 0.0015,
-    min_confidence: float = 0.25,
+    min_confidence: float = 0.4,
     energy_min_keV: float = 20.0,
 ) -> Identification:
     """Identify nuclides in fitted ``peaks`` of the spectrum ``counts``.
@@ -178,9 +178,11 @@ def identify(
     in_range = (ln_e_all >= e_lo) & (ln_e_all <= e_hi)
     mp_all, dist_all = _nearest(pe, ln_e_all)
     matched_all = in_range & (dist_all <= _tolerance(resolution, ln_e_all, rel, pe_unc[mp_all]))
-    # The 511 keV peak is annihilation radiation: only annihilation "lines" may use it.
+    # A peak at 511 keV is annihilation radiation: a gamma line may use it only when the
+    # centroid sits closer to that line than to 511 (Sr-85's 514 keV at CZT resolution).
     ann_peak = np.abs(pe - 511.0) <= _tolerance(resolution, np.full(n_pk, 511.0), rel, pe_unc)
-    matched_all &= ~(ann_peak[mp_all] & (lib.line_kind != "a"))
+    closer = dist_all < np.abs(pe[mp_all] - 511.0)
+    matched_all &= ~(ann_peak[mp_all] & (lib.line_kind != "a") & ~closer)
     n_nuc = len(lib.names)
     live = np.bincount(lib.line_nuclide[matched_all], minlength=n_nuc) > 0
     sel = in_range & live[lib.line_nuclide]
@@ -197,7 +199,8 @@ def identify(
     # missing low-energy gammas little: they are evidence when seen, penalties only weakly.
     miss_weight = np.where(ln_kind == "x", 0.0, np.where(ln_e < 80.0, 0.3, 1.0))
     matched = matched_all[sel]
-    near = dist_all[sel] <= 2.0 * ln_f
+    near = dist_all[sel] <= 1.5 * ln_f
+    mp_near = mp_all[sel]
     mp_safe = np.where(matched, mp_all[sel], 0)
     # How well the centroid sits on the line: a Gaussian factor with the match window as 1σ,
     # so of two candidate lines the nearer one earns more credit. Not for x-ray groups: their
@@ -226,7 +229,10 @@ def identify(
         near_share = (close * full).sum(axis=1) / np.maximum(credit, 1e-300)
         # Peaks the hypothesis really accounts for (area within ×4 of a·r): ordering weight.
         n_peaks = (agree >= 0.25).sum(axis=1)
-        missing = ~(matched | near)
+        # A line near a peak it is not matched to may hide in it only if that peak could
+        # hold the area the hypothesis predicts for the line.
+        hidden = near & (pa[mp_near] >= 0.5 * a[ln_nuc] * ln_r)
+        missing = ~(matched | hidden)
         # Full penalty once the expected area reaches the detection limit, none below half.
         ramp = np.minimum(np.maximum(2.0 * a[ln_nuc] * ln_r / np.maximum(ld, 1.0) - 1.0, 0.0), 1.0)
         m_sum = np.bincount(
@@ -259,7 +265,10 @@ def identify(
     # lines must account for at least two peaks, or one line of it could take a source's peak.
     r_max = np.zeros(n_nuc)
     np.maximum.at(r_max, ln_nuc, ln_r)
-    n_strong = np.bincount(ln_nuc[ln_r >= 0.3 * r_max[ln_nuc]], minlength=n_nuc)
+    strong_line = ln_r >= 0.3 * r_max[ln_nuc]
+    n_strong = np.bincount(ln_nuc[strong_line], minlength=n_nuc)
+    norm_peak = np.zeros(n_pk, dtype=bool)
+    norm_peak[mp_safe[matched & strong_line & is_norm[ln_nuc]]] = True
     need = np.minimum(n_strong, 2) - 0.5
     first = [i for i in cand if is_norm[i] and conf[i] >= 0.5 and weight[i] >= need[i]]
     cand = first + [i for i in cand if i not in first]
@@ -272,7 +281,12 @@ def identify(
             conf, a, usable, _ = score(resid)
             scored_resid = resid.copy()
             use = usable & (ln_nuc == n)
-        if conf[n] < min_confidence:
+        c_n = float(conf[n])
+        # A source seen only on peaks that strong NORM lines explain just as well is half
+        # as credible: background alone must not make a threat.
+        if not is_norm[n] and use.any() and norm_peak[mp_safe[use]].all():
+            c_n *= 0.5
+        if c_n < min_confidence:
             continue
         # Claim the peaks: a peak whose area agrees with a·r (within the ×4 the crude
         # efficiency allows) is fully explained; a larger one keeps the excess.
@@ -285,7 +299,7 @@ def identify(
                 name=lib.names[n],
                 display=lib.display[n],
                 category=lib.category[n],
-                confidence=float(conf[n]),
+                confidence=c_n,
                 lines_keV=tuple(float(e) for e in np.sort(ln_e[use])),
                 peaks_keV=tuple(round(float(pe[i]), 2) for i in np.unique(mp_safe[use])),
             )

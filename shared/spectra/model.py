@@ -166,14 +166,23 @@ class ResolutionModel:
     def from_points(
         cls, energies_keV: Sequence[float], fwhms_keV: Sequence[float]
     ) -> ResolutionModel:
-        """Model through one point (statistics-dominated, b only) or two (a + b·E)."""
+        """Model through one point (statistics only, b·E) or two points.
+
+        Two points give a + b·E when that keeps a ≥ 0 (noise cannot be negative), otherwise
+        b·E + c·E² (the width grows faster than √E, as in scintillators).
+        """
         e = np.asarray(energies_keV, dtype=float)
         f = np.asarray(fwhms_keV, dtype=float)
         if e.size == 1:
             return cls(0.0, float(f[0] ** 2 / e[0]))
         if e.size == 2:
             b = (f[1] ** 2 - f[0] ** 2) / (e[1] - e[0])
-            return cls(float(f[0] ** 2 - b * e[0]), float(b))
+            a = f[0] ** 2 - b * e[0]
+            if a >= 0.0:
+                return cls(float(a), float(b))
+            m = np.array([[e[0], e[0] ** 2], [e[1], e[1] ** 2]])
+            b, c = np.linalg.solve(m, f**2)
+            return cls(0.0, float(b), float(c))
         raise ValueError("from_points takes one or two points; use fit for more")
 
 

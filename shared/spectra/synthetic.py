@@ -16,7 +16,14 @@ from scipy.special import erf, erfc
 
 from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
 
-__all__ = ["Line", "backscatter_keV", "compton_edge_keV", "norm_background", "synthesize"]
+__all__ = [
+    "Line",
+    "backscatter_keV",
+    "compton_edge_keV",
+    "norm_background",
+    "nuclide_lines",
+    "synthesize",
+]
 
 _ME_KEV = 510.999
 _FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
@@ -40,25 +47,33 @@ def backscatter_keV(energy_keV: float) -> float:
     return energy_keV / (1.0 + 2.0 * energy_keV / _ME_KEV)
 
 
-def norm_background(
-    k40_area: float, ra226_area: float, th232_area: float, efficiency, min_intensity: float = 0.01
+def nuclide_lines(
+    name: str, area: float, efficiency, min_intensity: float = 0.005, *, gammas_only: bool = True
 ) -> list[Line]:
-    """Lines of K-40 and the Ra-226 and Th-232 chains, scaled so the strongest line of each
-    (1460.8, 609.3 and 2614.5 keV) has the given area; ``efficiency(E)`` ranks the others.
+    """Photopeaks of one nuclide from the packaged line table, scaled so its strongest
+    (intensity × ``efficiency(E)``) line has net area ``area``; x-rays left out by default.
     """
     from shared.spectra.library import load_library
 
     lib = load_library()
+    n = lib.index(name)
+    sel = (lib.line_nuclide == n) & (lib.line_intensity >= min_intensity)
+    if gammas_only:
+        sel &= lib.line_kind != "x"
+    e = lib.line_energy_keV[sel]
+    r = lib.line_intensity[sel] * np.asarray(efficiency(e), dtype=float)
+    return [Line(float(ei), float(area * ri / r.max())) for ei, ri in zip(e, r, strict=True)]
+
+
+def norm_background(
+    k40_area: float, ra226_area: float, th232_area: float, efficiency, min_intensity: float = 0.01
+) -> list[Line]:
+    """Lines of K-40 and the Ra-226 and Th-232 chains, the strongest line of each with the
+    given area; ``efficiency(E)`` ranks the others.
+    """
     out: list[Line] = []
-    for name, area, ref in (
-        ("K40", k40_area, 1460.8),
-        ("Ra226", ra226_area, 609.3),
-        ("Th232", th232_area, 2614.5),
-    ):
-        lines = [(e, i) for e, i in lib.lines_of(name) if i >= min_intensity]
-        i_ref = next(i for e, i in lines if e == ref)
-        r_ref = i_ref * float(efficiency(ref))
-        out += [Line(e, area * i * float(efficiency(e)) / r_ref) for e, i in lines]
+    for name, area in (("K40", k40_area), ("Ra226", ra226_area), ("Th232", th232_area)):
+        out += nuclide_lines(name, area, efficiency, min_intensity)
     return out
 
 
