@@ -1,0 +1,58 @@
+"""Identification against synthetic spectra built from the line table on NORM background.
+
+Self-consistent by construction (same table and efficiency curve make and read the spectra),
+so it tests the matching, missed-line and explain-away logic, not the table itself.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from shared.spectra import EnergyCalibration, analyze
+from shared.spectra.presets import get_preset
+from shared.spectra.synthetic import norm_background, nuclide_lines, synthesize
+
+SOURCES = (
+    "Am241 Ba133 Co57 Co60 Cs137 Cs134 Eu152 Eu154 Ir192 Na22 Mn54 Y88 Se75 I131 I123 Tc99m "
+    "Ga67 In111 Lu177 Ho166m Sr85 Zn65 Ag110m Sb125 Mo99 Na24 Hg203 Cr51 Co58 U235 Np237"
+).split()
+
+
+def _setup(detector: str):
+    preset = get_preset(detector)
+    if detector == "hpge":
+        return preset, EnergyCalibration.linear(0.25), 12000
+    return preset, EnergyCalibration.linear(0.75), 4096
+
+
+@pytest.mark.parametrize("detector", ["czt", "hpge"])
+def test_sources_on_background_are_identified_first(detector: str) -> None:
+    preset, cal, n_ch = _setup(detector)
+    rng = np.random.default_rng(42)
+    wrong = []
+    for src in SOURCES:
+        lines = nuclide_lines(src, float(rng.uniform(800, 20000)), preset.efficiency)
+        lines += norm_background(300.0, 200.0, 120.0, preset.efficiency)
+        sp = synthesize(rng, lines, n_channels=n_ch, calibration=cal, resolution=preset.resolution)
+        threats = [n.name for n in analyze(sp, detector).nuclides if not n.is_norm]
+        if not threats or threats[0] != src:
+            wrong.append((src, threats))
+    assert len(wrong) <= 1, wrong
+
+
+@pytest.mark.parametrize("detector", ["czt", "hpge", "clyc"])
+def test_background_alone_is_no_threat(detector: str) -> None:
+    preset, cal, n_ch = _setup(detector)
+    rng = np.random.default_rng(7)
+    threats = []
+    reported_norm = 0
+    for _ in range(12):
+        areas = rng.uniform(100, 3000), rng.uniform(80, 2000), rng.uniform(50, 1500)
+        lines = norm_background(*(float(a) for a in areas), preset.efficiency)
+        sp = synthesize(rng, lines, n_channels=n_ch, calibration=cal, resolution=preset.resolution)
+        nuclides = analyze(sp, detector).nuclides
+        threats += [n.name for n in nuclides if not n.is_norm]
+        reported_norm += any(n.name == "K40" for n in nuclides)
+    assert not threats
+    assert reported_norm >= 10
