@@ -1,0 +1,165 @@
+"""Fleet benchmark: the whole `radswarm demo` — CPU of the process tree, RSS per service.
+
+Runs `radswarm demo` (default scenario unless --scenario) as a child, samples every descendant's
+resident memory from /proc twice a second, and takes the CPU time of the whole tree from
+`getrusage(RUSAGE_CHILDREN)` once it has exited (the demo reaps its services, we reap the
+demo). Anchor, in the same run: one idle Python process holding a Zenoh client session (the
+floor of every service's memory) — the ratio says what a service costs above that floor.
+
+    python bench/fleet.py [--json] [--drones N] [--duration S] [--scenario FILE]
+
+`cpu_fraction` is CPU-seconds over wall-seconds × cores (1.0 = the whole machine busy);
+`cpu_cores` is the same without dividing by the core count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+PAGE_KB = os.sysconf("SC_PAGE_SIZE") // 1024
+
+
+def descendants(pid: int) -> list[int]:
+    """All descendants of `pid`, from /proc/*/stat parent links."""
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        children.setdefault(ppid, []).append(int(entry))
+    out, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            out.append(child)
+            todo.append(child)
+    return out
+
+
+def service_name(pid: int) -> str | None:
+    """`verb[-kind]@uas` from a radswarm child's command line, None for anything else."""
+    try:
+        argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except OSError:
+        return None
+    args = [a.decode() for a in argv if a]
+    if "services" not in args:
+        return None
+    verb_args = args[args.index("services") + 1 :]
+    if not verb_args:
+        return None
+    name = verb_args[0]
+    if name in ("sensor", "sim") and len(verb_args) > 1:
+        name = f"{name}-{verb_args[1]}"
+    if "--uas" in verb_args:
+        name += "@" + verb_args[verb_args.index("--uas") + 1]
+    return name
+
+
+def rss_mb(pid: int) -> float | None:
+    try:
+        fields = Path(f"/proc/{pid}/statm").read_text().split()
+    except OSError:
+        return None
+    return int(fields[1]) * PAGE_KB / 1024
+
+
+def anchor_rss_mb() -> float:
+    """RSS of an idle Python process with a Zenoh client session (no router needed)."""
+    code = (
+        "import zenoh, time, sys\n"
+        "c = zenoh.Config(); c.insert_json5('mode', '\"peer\"')\n"
+        "c.insert_json5('scouting/multicast/enabled', 'false')\n"
+        "s = zenoh.open(c); print('ready', flush=True); sys.stdin.read(); s.close()\n"
+    )
+    child = subprocess.Popen(
+        [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    assert child.stdout is not None and child.stdin is not None
+    child.stdout.readline()
+    time.sleep(0.5)
+    value = rss_mb(child.pid) or 0.0
+    child.stdin.close()
+    child.wait()
+    return value
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--drones", type=int)
+    parser.add_argument("--duration", type=float)
+    parser.add_argument("--scenario", type=Path)
+    args = parser.parse_args()
+    anchor = anchor_rss_mb()
+    out = Path(tempfile.mkdtemp(prefix="radswarm-bench-fleet-"))
+    argv = [sys.executable, "-m", "services", "demo", "--out", str(out), "--no-live"]
+    for flag, value in (("--drones", args.drones), ("--duration", args.duration),
+                        ("--scenario", args.scenario)):  # fmt: skip
+        if value is not None:
+            argv += [flag, str(value)]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    started = time.monotonic()
+    demo = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, text=True)
+    peak: dict[str, float] = {}
+    samples: dict[str, list[float]] = {}
+    steady_after = started + 20.0
+    while demo.poll() is None:
+        for pid in descendants(demo.pid):
+            name, rss = service_name(pid), rss_mb(pid)
+            if name is None or rss is None:
+                continue
+            peak[name] = max(peak.get(name, 0.0), rss)
+            if time.monotonic() > steady_after:
+                samples.setdefault(name, []).append(rss)
+        time.sleep(0.5)
+    wall = time.monotonic() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    assert demo.stdout is not None
+    log = demo.stdout.read()
+    metrics_path = out / "metrics.json"
+    metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
+    cores = os.cpu_count() or 1
+    onboard = {n: v for n, v in peak.items() if "@" in n}
+    result = {
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "cores": cores,
+        "cpu_cores": cpu / wall,
+        "cpu_fraction": cpu / (wall * cores),
+        "processes": len(peak),
+        "rss_mb_peak": dict(sorted(peak.items())),
+        "rss_mb_median_steady": {n: statistics.median(v) for n, v in sorted(samples.items())},
+        "onboard_rss_mb_max": max(onboard.values()) if onboard else None,
+        "anchor_idle_session_rss_mb": anchor,
+        "onboard_rss_ratio_to_anchor": (max(onboard.values()) / anchor) if onboard else None,
+        "demo_exit_code": demo.returncode,
+        "contour_rel_rmse": metrics.get("contour_rel_rmse"),
+        "time_to_contour_s": metrics.get("time_to_contour_s"),
+        "fused_lost": metrics.get("fused_lost"),
+        "out": str(out),
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(log)
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
