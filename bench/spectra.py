@@ -1,8 +1,14 @@
-"""Benchmark: search + fit + identification of a 4096-channel CZT spectrum.
+"""Benchmark: search + fit + identification of one 4096-channel CZT spectrum.
 
-Prints one JSON object with --json. The anchor measured in the same run is a plain
-np.convolve of the spectrum with one 3-channel kernel (machine speed), and, if becquerel is
-installed, its PeakFinder on the same spectrum (not installed by this project).
+`python bench/spectra.py --json` prints one JSON object. The spectrum is synthetic and
+seeded: Cs-137 and Co-60 sources on K-40/U/Th background at GR1 resolution (1.9 % at
+662 keV), 0.75 keV/channel. Reported: the median of `analyze` (search + fit + ID) with the
+detector preset given (`analyze_ms_p50`), the stages separately, peak memory by
+tracemalloc, and an anchor measured in the same run — one np.convolve of the spectrum with
+a 49-tap kernel, the kind of work the search does per band — with the ratio to it, so runs
+on different machines compare. If becquerel (LBNL) is importable, its PeakFinder runs on the
+same spectrum and its time and the ratio are printed; this project does not install it
+(24 packages, numba and pandas among them), so by default the JSON says it is absent.
 """
 
 from __future__ import annotations
@@ -16,27 +22,22 @@ import tracemalloc
 import numpy as np
 
 from shared.spectra import EnergyCalibration, analyze
+from shared.spectra.analysis import fwhm_channels
+from shared.spectra.fit import fit_peaks
+from shared.spectra.identify import identify
 from shared.spectra.presets import get_preset
-from shared.spectra.synthetic import Line, synthesize
+from shared.spectra.search import search_channels
+from shared.spectra.synthetic import Line, norm_background, synthesize
 
 
-def _spectrum():
+def bench_spectrum():
+    """The benchmark spectrum (also used by tests that want a realistic CZT spectrum)."""
+    preset = get_preset("czt")
     rng = np.random.default_rng(42)
-    lines = [
-        Line(1460.8, 400),
-        Line(609.3, 250),
-        Line(2614.5, 150),
-        Line(661.7, 5000),
-        Line(59.5, 2000),
-        Line(1173.2, 1500),
-        Line(1332.5, 1400),
-    ]
-    return synthesize(
-        rng,
-        lines,
-        calibration=EnergyCalibration.linear(0.75),
-        resolution=get_preset("czt").resolution,
-    )
+    lines = norm_background(400.0, 250.0, 150.0, preset.efficiency)
+    lines += [Line(661.7, 5000.0), Line(1173.2, 1500.0), Line(1332.5, 1400.0)]
+    cal = EnergyCalibration.linear(0.75)
+    return synthesize(rng, lines, calibration=cal, resolution=preset.resolution), preset
 
 
 def _median_ms(fn, n: int) -> float:
@@ -48,33 +49,68 @@ def _median_ms(fn, n: int) -> float:
     return statistics.median(times)
 
 
+def _becquerel_ms(counts: np.ndarray, fwhm_662_ch: float, repeat: int) -> dict[str, object]:
+    try:
+        import becquerel as bq
+    except ImportError:
+        return {
+            "becquerel": "not installed (not trivially available: 24 packages incl. numba, "
+            "pandas; this project does not install it)"
+        }
+    spec = bq.Spectrum(counts=counts)
+    kernel = bq.GaussianPeakFilter(882, fwhm_662_ch, fwhm_at_0=0.3 * fwhm_662_ch)
+
+    def run() -> None:
+        finder = bq.PeakFinder(spec, kernel)
+        finder.find_peaks(min_snr=3.0)
+
+    return {"becquerel_find_peaks_ms_p50": round(_median_ms(run, repeat), 3)}
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--json", action="store_true")
-    ap.add_argument("--repeat", type=int, default=200)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--repeat", type=int, default=300, help="timed runs per measurement")
     args = ap.parse_args()
-    sp = _spectrum()
-    preset = get_preset("czt")
-    analyze(sp, preset)  # warm caches
+    sp, preset = bench_spectrum()
+    cal, res, counts = sp.calibration, preset.resolution, sp.counts
+    result = analyze(sp, preset)  # warm caches
     ms = _median_ms(lambda: analyze(sp, preset), args.repeat)
+    fwhm_ch = fwhm_channels(sp.n_channels, cal, res)
+    cand = search_channels(counts, fwhm_ch)
+    peaks = fit_peaks(counts, cand, cal, min_significance=3.5, free_width=False)
+    stages = {
+        "search_ms_p50": _median_ms(lambda: search_channels(counts, fwhm_ch), args.repeat),
+        "fit_ms_p50": _median_ms(
+            lambda: fit_peaks(counts, cand, cal, min_significance=3.5, free_width=False),
+            args.repeat,
+        ),
+        "identify_ms_p50": _median_ms(
+            lambda: identify(peaks, counts, cal, res, preset), args.repeat
+        ),
+    }
     tracemalloc.start()
     analyze(sp, preset)
-    _, peak = tracemalloc.get_traced_memory()
+    _, peak_bytes = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    anchor = _median_ms(lambda: np.convolve(sp.counts, [1.0, -2.0, 1.0]), args.repeat)
-    out = {
+    kernel = np.ones(49) / 49.0
+    anchor = _median_ms(lambda: np.convolve(counts, kernel, mode="same"), args.repeat)
+    out: dict[str, object] = {
         "n_channels": sp.n_channels,
-        "analyze_ms_p50": round(ms, 4),
-        "peak_memory_MB": round(peak / 2**20, 3),
-        "anchor_convolve3_ms_p50": round(anchor, 5),
+        "analyze_ms_p50": round(ms, 3),
+        **{k: round(v, 3) for k, v in stages.items()},
+        "peak_memory_MB": round(peak_bytes / 2**20, 3),
+        "anchor_convolve49_ms_p50": round(anchor, 4),
         "ratio_analyze_to_anchor": round(ms / anchor, 1),
-        "n_peaks": len(analyze(sp, preset).peaks),
-        "nuclides": [n.name for n in analyze(sp, preset).nuclides],
+        "n_peaks": len(result.peaks),
+        "nuclides": [n.name for n in result.nuclides],
+        "repeat": args.repeat,
     }
-    try:
-        import becquerel as bq  # noqa: F401
-    except ImportError:
-        out["becquerel"] = "not installed (not trivially available: heavy dependency tree)"
+    fwhm_662_ch = float(res.fwhm_keV(661.7)) / 0.75
+    bq = _becquerel_ms(counts, fwhm_662_ch, max(3, args.repeat // 100))
+    out.update(bq)
+    if "becquerel_find_peaks_ms_p50" in bq:
+        out["ratio_becquerel_to_analyze"] = round(bq["becquerel_find_peaks_ms_p50"] / ms, 1)
     print(json.dumps(out) if args.json else json.dumps(out, indent=2))
 
 

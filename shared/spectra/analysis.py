@@ -183,10 +183,11 @@ def analyze(
     else:
         est = estimate_resolution(counts, cal)
         res, res_src = (est, "estimated") if est else (preset.resolution, f"preset {preset.name}")
-    cand = search_channels(counts, fwhm_channels(counts.size, cal, res), threshold=threshold)
+    fwhm_ch = fwhm_channels(counts.size, cal, res)
+    cand = search_channels(counts, fwhm_ch, threshold=threshold)
     free = res_src in ("estimated", "file") or explicit is None
     peaks = fit_peaks(counts, cand, cal, min_significance=min_significance, free_width=free)
-    floor_ch = search_floor(counts, fwhm_channels(counts.size, cal, res))
+    floor_ch = search_floor(counts, fwhm_ch)
     ident: Identification = identify(
         peaks,
         counts,
