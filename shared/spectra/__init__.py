@@ -15,7 +15,7 @@ from shared.spectra.currie import CurrieResult, currie_limits
 from shared.spectra.drift import GainCorrection, GainDriftTracker, estimate_gain
 from shared.spectra.fit import FittedPeak, fit_peaks
 from shared.spectra.identify import Identification, NuclideMatch, identify
-from shared.spectra.io import SpectrumFileError, read_spectrum, write_n42
+from shared.spectra.io import GeoPosition, SpectrumFileError, read_spectrum, write_n42
 from shared.spectra.library import LineLibrary, load_library
 from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
 from shared.spectra.presets import PRESETS, DetectorPreset, get_preset
@@ -31,6 +31,7 @@ __all__ = [
     "FittedPeak",
     "GainCorrection",
     "GainDriftTracker",
+    "GeoPosition",
     "Identification",
     "LineLibrary",
     "NuclideMatch",

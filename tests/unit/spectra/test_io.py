@@ -8,8 +8,17 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from shared.spectra import EnergyCalibration, ResolutionModel, Spectrum, read_spectrum, write_n42
+from shared.spectra import (
+    EnergyCalibration,
+    ResolutionModel,
+    Spectrum,
+    analyze,
+    read_spectrum,
+    write_n42,
+)
 from shared.spectra.io import GeoPosition, SpectrumFileError
 
 
@@ -83,3 +92,65 @@ def test_cli_error_line_and_exit_code(tmp_path) -> None:
     assert out.returncode == 1
     assert lines[0]["path"] == str(bad) and "error" in lines[0]
     assert lines[1]["path"] == str(good) and "peaks" in lines[1] and "nuclides" in lines[1]
+
+
+@settings(max_examples=150, derandomize=True, deadline=None)
+@given(st.binary(max_size=600))
+def test_fuzz_bytes_never_crash_the_reader(tmp_path_factory, data: bytes) -> None:
+    path = tmp_path_factory.mktemp("fuzz") / "x.spe"
+    path.write_bytes(data)
+    try:
+        read_spectrum(path)
+    except SpectrumFileError as exc:
+        assert str(path) in str(exc)
+
+
+@settings(max_examples=40, derandomize=True, deadline=None)
+@given(st.lists(st.integers(0, 10**6), min_size=16, max_size=300), st.sampled_from(["czt", "hpge"]))
+def test_fuzz_counts_never_crash_analyze(counts: list[int], detector: str) -> None:
+    sp = Spectrum(np.array(counts, float), 10.0, 10.0, calibration=EnergyCalibration.linear(3.0))
+    result = analyze(sp, detector).to_dict()
+    assert all(0.0 <= n["confidence"] <= 1.0 for n in result["nuclides"])
+
+
+_N42 = (
+    '<?xml version="1.0"?><RadInstrumentData xmlns="http://physics.nist.gov/N42/2011/N42">'
+    '<EnergyCalibration id="c"><CoefficientValues>{cal}</CoefficientValues></EnergyCalibration>'
+    "<RadMeasurement><MeasurementClassCode>Foreground</MeasurementClassCode>"
+    "<RealTimeDuration>{real}</RealTimeDuration>"
+    '<Spectrum energyCalibrationReference="c"><LiveTimeDuration>PT10S</LiveTimeDuration>'
+    '<ChannelData compressionCode="{comp}">{data}</ChannelData></Spectrum>'
+    "</RadMeasurement></RadInstrumentData>"
+)
+_GOOD = {"cal": "0 3", "real": "PT11S", "comp": "None", "data": " ".join(["5"] * 32)}
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "needle"),
+    [
+        ("cal", "0 0", "gain"),
+        ("cal", "0 nan", "finite"),
+        ("real", "11 seconds", "duration"),
+        ("data", "1 2 x 4", "non-number"),
+        ("data", " ".join(["-1"] * 32), "negative"),
+        ("comp", "CountedZeroes", "out of range"),
+        ("data", "5 0", "16 channels"),
+    ],
+)
+def test_bad_n42_fields_name_the_problem(tmp_path, field: str, value: str, needle: str) -> None:
+    fields = dict(_GOOD)
+    fields[field] = value
+    if field == "comp":
+        fields["data"] = "5 0 999999999"
+    path = tmp_path / "bad.n42"
+    path.write_text(_N42.format(**fields))
+    with pytest.raises(SpectrumFileError) as err:
+        read_spectrum(path)
+    assert needle in str(err.value)
+
+
+def test_good_n42_template_reads(tmp_path) -> None:
+    path = tmp_path / "good.n42"
+    path.write_text(_N42.format(**_GOOD))
+    sp = read_spectrum(path)
+    assert sp.n_channels == 32 and sp.live_time_s == 10.0 and sp.real_time_s == 11.0
