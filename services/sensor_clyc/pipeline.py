@@ -30,6 +30,7 @@ import numpy as np
 
 from services.sensor_clyc.driver import DeviceInfo, Statistics
 from services.sensor_clyc.listmode import MCA_BINS, DecodeCounts
+from services.sensor_clyc.psd import PsdEstimate
 from services.sensor_clyc.stream import ClycStream, CountWindow
 from shared.messages import (
     CountBatch,
@@ -418,6 +419,20 @@ class ClycPipeline:
             peaks=peaks,
             nuclides=nuclides,
         )
+
+
+FOM_DEGRADED = 1.0
+"""Below this FOM (by more than 3σ) neutrons and gammas overlap: neutron counts are unreliable."""
+
+
+def psd_health(sensor_id: str, est: PsdEstimate) -> str:
+    """Why this unit's n/γ separation is not trustworthy, or "" when it is (or not yet known:
+    no neutron peak is normal without a neutron source)."""
+    if est.fom is None or est.fom_unc is None:
+        return ""
+    if est.fom + 3.0 * est.fom_unc < FOM_DEGRADED:
+        return f"{sensor_id}: PSD FOM {est.fom:.2f} ± {est.fom_unc:.2f} < {FOM_DEGRADED}"
+    return ""
 
 
 def _rate(counts: int, live_s: float) -> float:

@@ -30,11 +30,18 @@ from services.sensor_clyc.acquisition import (
     Opened,
 )
 from services.sensor_clyc.driver import USB_PID, USB_VID
-from services.sensor_clyc.pipeline import ClycPipeline, PipelineConfig, WindowResult, sensor_info
+from services.sensor_clyc.pipeline import (
+    ClycPipeline,
+    PipelineConfig,
+    WindowResult,
+    psd_health,
+    sensor_info,
+)
 from services.sensor_clyc.recorder import ListModeRecorder
 from shared.hotplug import DeviceEvent
 from shared.hotswap import Plug
 from shared.ids import sensor_id as make_sensor_id
+from shared.messages import HealthStatus
 from shared.spectra import Analysis, analyze
 from shared.spectra import Spectrum as AnalysisSpectrum
 
@@ -63,12 +70,27 @@ class EmorphoSensor:
         self._threads: dict[str, threading.Thread] = {}
         self._recording: str | None = None
         """Device node whose session owns the capture file (one writer at a time)."""
+        self._pipelines: dict[str, ClycPipeline] = {}
+        """Device node → the data path of its live session (read by the health check)."""
+        self._health_registered = False
 
     def accepts(self, event: DeviceEvent) -> bool:
         return event.subsystem == "tty" and event.matches(USB_VID, USB_PID)
 
+    def health(self) -> tuple[HealthStatus, str]:
+        """Degraded while a plugged unit's n/γ separation is poor (see `psd_health`)."""
+        problems = [
+            problem
+            for pipeline in list(self._pipelines.values())
+            if (problem := psd_health(pipeline.sensor_id, pipeline.stream.estimate))
+        ]
+        return ("degraded", "; ".join(problems)) if problems else ("ok", "")
+
     async def serve(self, plug: Plug) -> None:
         devnode = plug.event.devnode
+        if not self._health_registered:
+            plug.runtime.add_health_check(self.health)
+            self._health_registered = True
         previous = self._threads.get(devnode)
         if previous is not None and previous.is_alive():
             await asyncio.to_thread(previous.join, JOIN_PREVIOUS_S)
@@ -91,6 +113,7 @@ class EmorphoSensor:
             await self._stream(plug, items)
         finally:
             acquisition.stop()
+            self._pipelines.pop(devnode, None)
             if self._recording == devnode:
                 self._recording = None
 
@@ -123,6 +146,7 @@ class EmorphoSensor:
         if not isinstance(first, Opened):
             raise RuntimeError(f"acquisition sent {type(first).__name__} before Opened")
         pipeline = self._announce(plug, first)
+        self._pipelines[plug.event.devnode] = pipeline
         while True:
             item = await items.get()
             if isinstance(item, Ended):

@@ -24,7 +24,7 @@ import zenoh
 
 from services.sensor_clyc.driver import USB_PID, USB_VID
 from services.sensor_clyc.emulator import ClycModel, EmulatedEmorpho, PtyEmorpho
-from services.sensor_clyc.listmode import BUFFER_WORDS, MAX_EVENTS, TAIL_INDEX
+from services.sensor_clyc.listmode import BUFFER_WORDS, TAIL_INDEX
 from services.sensor_clyc.pipeline import PipelineConfig
 from services.sensor_clyc.sensor import ClycServiceConfig, EmorphoSensor
 from shared import keys
@@ -41,8 +41,6 @@ REPO = Path(__file__).resolve().parents[2]
 FLEET, UAS, SERIAL = "test", "u1", "EMU-42"
 SID = f"clyc-{SERIAL}"
 GAMMA_CPS, NEUTRON_CPS, FOM = 20_000.0, 1_000.0, 2.3
-SETTLE_S = 1.0
-"""Counts from the first second are not compared: the PSD model is still forming."""
 MEASURE_S = 3.0
 
 
@@ -136,30 +134,47 @@ async def test_plug_stream_unplug_replug_sigterm(
         for raw in _corrupt_buffers():
             emu.device.inject_buffer(raw)
 
-        # --- rates: counts per live second over MEASURE_S after SETTLE_S ---------------------
-        gammas = neutrons = 0
+        # --- rates: every count from the plug on, over the live time until the source stops --
+        # The reader may lag the device when the machine is loaded (counts wait in the device
+        # FIFO, the windows' live time does not), so the source is switched off after
+        # MEASURE_S and the stream drained: what lagged arrives late but is still counted.
+        batches = [first]
+        while time.perf_counter() - plugged < MEASURE_S:
+            batches.append((await counts.get(timeout_s=2)).message)
+        report = await _latest(peaks)  # the sliding window while the source is on
+        stopped_ns = time.time_ns()
+        emu.set_rates(0.0, 0.0)
+        quiet = 0
+        while quiet < 3:
+            batches.append(batch := (await counts.get(timeout_s=2)).message)
+            quiet = quiet + 1 if batch.gross_counts == 0 else 0
         live_s = 0.0
-        while time.perf_counter() - plugged < SETTLE_S + MEASURE_S:
-            batch = (await counts.get(timeout_s=2)).message
+        for batch in batches:
             assert batch.gross_counts == batch.gamma_counts + batch.neutron_counts
-            assert {r.name for r in batch.rois} >= {"cs137_662", "k40_1461"}
-            if time.perf_counter() - plugged < SETTLE_S:
-                continue
-            gammas += batch.gamma_counts
-            neutrons += batch.neutron_counts
-            live_s += batch.live_time_s
-        assert live_s > 0.8 * MEASURE_S
-        for measured, rate in ((gammas, GAMMA_CPS), (neutrons, NEUTRON_CPS)):
+            on = (stopped_ns - batch.t_ns) / batch.duration_ns  # share of the window before stop
+            live_s += batch.live_time_s * min(max(on, 0.0), 1.0)
+        assert {r.name for r in batches[-1].rois} >= {"cs137_662", "k40_1461"}
+        assert live_s > 0.8 * MEASURE_S * 0.6  # dead time takes ~40 % at these rates
+        gross = sum(b.gross_counts for b in batches)
+        neutrons = sum(b.neutron_counts for b in batches)
+        total_cps = GAMMA_CPS + NEUTRON_CPS
+        # Poisson 4σ; the windows' host timestamps are good to a few ms (of total rate);
+        # the first 2000 events precede the first PSD model and all count as gammas.
+        timing = 0.005 * total_cps
+        unclassified = 2000 * NEUTRON_CPS / total_cps
+        for measured, rate, slack in (
+            (gross, total_cps, timing),
+            (neutrons, NEUTRON_CPS, unclassified),
+            (gross - neutrons, GAMMA_CPS, timing + unclassified),
+        ):
             expected = rate * live_s
-            # Poisson 4σ, plus one partly filled buffer at each end of the measurement.
-            assert abs(measured - expected) < 4 * math.sqrt(expected) + 2 * MAX_EVENTS
+            assert abs(measured - expected) < 4 * math.sqrt(expected) + slack, (rate, measured)
 
         summary = await _latest(psd)
         assert summary.fom == pytest.approx(FOM, abs=max(4 * summary.fom_unc, 0.1))
         assert summary.neutron_peak_keVee == pytest.approx(3200, rel=0.02)
         assert summary.neutrons > 0 and summary.gammas > summary.neutrons
 
-        report = await _latest(peaks)
         assert any(abs(p.energy_keV - 661.7) < 7 for p in report.peaks)
         assert "Cs137" in {n.name for n in report.nuclides}
 

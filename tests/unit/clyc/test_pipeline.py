@@ -11,10 +11,12 @@ from services.sensor_clyc.pipeline import (
     ClycPipeline,
     DeviceClock,
     PipelineConfig,
+    psd_health,
     roi_counts,
     roi_windows,
     sensor_info,
 )
+from services.sensor_clyc.psd import PsdEstimate
 from shared.spectra import analyze
 from tests.unit.clyc.helpers import as_bytes, buffer_words, capture
 
@@ -181,3 +183,11 @@ def test_roi_counts_use_channel_centres() -> None:
     assert (roi.counts, roi.rate_cps) == (5, 2.5)
     (name, lo, hi), *_ = roi_windows((("cs137_662", 661.66),))
     assert name == "cs137_662" and hi - lo == pytest.approx(3.0 * 0.05 * 661.66, rel=0.01)
+
+
+def test_psd_health_flags_poor_separation_only() -> None:
+    assert psd_health("clyc-A", PsdEstimate(status="no neutron peak")) == ""
+    assert psd_health("clyc-A", PsdEstimate(status="ok", fom=2.3, fom_unc=0.05)) == ""
+    assert psd_health("clyc-A", PsdEstimate(status="ok", fom=0.8, fom_unc=0.2)) == ""  # unsure
+    problem = psd_health("clyc-A", PsdEstimate(status="ok", fom=0.6, fom_unc=0.05))
+    assert problem.startswith("clyc-A: PSD FOM 0.60")
