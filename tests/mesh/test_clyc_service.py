@@ -154,7 +154,7 @@ async def test_plug_stream_unplug_replug_sigterm(
             on = (stopped_ns - batch.t_ns) / batch.duration_ns  # share of the window before stop
             live_s += batch.live_time_s * min(max(on, 0.0), 1.0)
         assert {r.name for r in batches[-1].rois} >= {"cs137_662", "k40_1461"}
-        assert live_s > 0.8 * MEASURE_S * 0.6  # dead time takes ~40 % at these rates
+        assert live_s > 0.8 * MEASURE_S  # 3 µs dead time per event: ~6 % at these rates
         gross = sum(b.gross_counts for b in batches)
         neutrons = sum(b.neutron_counts for b in batches)
         total_cps = GAMMA_CPS + NEUTRON_CPS
