@@ -1,6 +1,10 @@
 """CLYC gamma-neutron service on a Bridgeport eMorpho: list mode and pulse-shape discrimination.
 
-Entry points for the service (see docs/clyc.md):
+Entry points (see docs/clyc.md):
+- `service`: `radswarm sensor clyc` (flags, logging, device source, `serve` + `HotSwap`).
+- `sensor.EmorphoSensor(ClycServiceConfig(...))`: the hot-swap `SensorDriver`.
+- `pipeline.ClycPipeline`: one plug session's pure data path (chunks → message contents).
+- `acquisition.Acquisition`: the reader thread that owns the driver for a session.
 - `driver.EmorphoDriver(port, recorder=...)`: registers, identity, statistics,
   `read_buffer(timeout_s)` → raw 2048-byte list-mode buffers.
 - `stream.ClycStream`: raw buffers → windows of n/γ counts, live time, gamma spectrum.
