@@ -66,6 +66,8 @@ def service_name(pid: int) -> str | None:
         name = f"{name}-{verb_args[1]}"
     if "--uas" in verb_args:
         name += "@" + verb_args[verb_args.index("--uas") + 1]
+    elif name == "router":
+        name += "-drone" if "--connect" in verb_args else "-ground"
     return name
 
 
@@ -134,7 +136,7 @@ def main() -> int:
     metrics_path = out / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
     cores = os.cpu_count() or 1
-    onboard = {n: v for n, v in peak.items() if "@" in n}
+    onboard = {n: v for n, v in peak.items() if "@" in n or n == "router-drone"}
     result = {
         "wall_s": wall,
         "cpu_s": cpu,
