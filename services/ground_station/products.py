@@ -1,27 +1,42 @@
-"""The mission products written at the end of a mission.
+"""The mission products written at the end of a mission (docs/fleet.md, "Mission products").
 
 - `track.csv`: the columns of `radswarm sim run`, from the recorded nav fixes;
 - `measurements.csv`: one row per fused measurement;
 - `metrics.json`: as `radswarm sim run` (with the true field when the mission was simulated:
-  `--scenario`), plus the recording's own numbers (fused measurements held and lost);
-- `plot.png`: the field (in simulation), the true contour and the recorded paths.
+  `--scenario`), plus the recording's own numbers (fused measurements held and lost), the
+  map's numbers and which products were skipped and why;
+- `plot.png`: the field (in simulation), the true contour and the recorded paths;
+- `contour.geojson`, `contour.kml`: the T_r contour estimated from the measurements (`maps.py`,
+  `geo_out.py`); `map.tif`: the estimated rate map as GeoTIFF (optional extra `geo`);
+- `spectra/{uas}_{sensor}.n42`: each sensor's spectra summed over the mission (`n42_out.py`);
+- `report.html` with `map.png`: map, tracks, contours, source, peaks, neutrons, numbers.
+
+A product that cannot be made (no fixes, no CZT or CLYC data, no rasterio) is skipped with a
+log line and a `products_skipped` entry in metrics.json; the others are still written.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from services.ground_station.maps import MapOptions, RateMap, contour_enu, rate_map, samples
 from services.ground_station.recording import Recording
 from services.ground_station.track import track_from_fixes, write_measurements
 from services.sim.runner import SimResult
+from shared.geo import Datum
+from shared.messages import Mission
 
 log = logging.getLogger(__name__)
+
+FOLLOWED_KIND = "czt"
+"""The sensor whose rate the swarm follows (the brain's T_m)."""
 
 
 @dataclass(frozen=True)
@@ -29,17 +44,75 @@ class ProductOptions:
     """What the products may use beyond the recording: the simulated truth, when there is one."""
 
     scenario_path: Path | None = None
+    map: MapOptions = field(default_factory=MapOptions)
+
+
+@dataclass(frozen=True)
+class Survey:
+    """The map estimated from the measurements and its T_r contour (ENU and GeoJSON)."""
+
+    rate: RateMap
+    datum: Datum
+    level_cps: float | None
+    """None for a mission without a contour level (seek): map only."""
+    lines_enu: list[np.ndarray]
+    geojson: dict[str, Any] | None
+    lonlat: list[np.ndarray]
+    properties: dict[str, Any]
+
+
+def map_survey(recording: Recording, options: MapOptions | None = None) -> Survey | None:
+    """The estimated map and contour of the rate the swarm follows; None (logged) if impossible.
+
+    The service calls it before closing the MCAP (the contour goes in as `/contour`) and hands
+    the result to `write_products`, so it is computed once.
+    """
+    mission = recording.mission
+    if mission is None:
+        log.warning("no map", extra={"fields": {"reason": "no mission recorded"}})
+        return None
+    data = samples(recording.sorted_fused(), mission.roi, FOLLOWED_KIND)
+    if len(data) == 0:
+        reason = f"no usable {FOLLOWED_KIND} fused measurement with rate {mission.roi!r}"
+        log.warning("no map", extra={"fields": {"reason": reason}})
+        return None
+    rate = rate_map(data, options)
+    datum = Datum(mission.datum_lat_deg, mission.datum_lon_deg, mission.datum_alt_m)
+    level = mission.contour_cps if mission.contour_cps > 0 else None
+    properties: dict[str, Any] = {
+        "level_cps": level,
+        "roi": mission.roi,
+        "mission_id": mission.mission_id,
+        "n_measurements": len(data),
+        "sensor_kind": FOLLOWED_KIND,
+        "flight_altitude_m": mission.altitude_m,
+        "estimated_from": "fused measurements (kernel map, docs/fleet.md)",
+    }
+    if level is None:
+        return Survey(rate, datum, None, [], None, [], properties)
+    from services.ground_station.geo_out import contour_geojson, lines_lonlat
+
+    lines = contour_enu(rate, level)
+    lonlat = lines_lonlat(datum, lines)
+    return Survey(
+        rate, datum, level, lines, contour_geojson(lonlat, properties), lonlat, properties
+    )
 
 
 def write_products(
-    recording: Recording, out_dir: Path, options: ProductOptions, *, lost: int
+    recording: Recording,
+    out_dir: Path,
+    options: ProductOptions,
+    *,
+    lost: int,
+    survey: Survey | None = None,
 ) -> dict[str, Any]:
-    """Write every product into `out_dir`; returns the metrics."""
-    from services.sim.metrics import path_lengths_m
-    from services.sim.output import compute_metrics, write_metrics, write_plot, write_track
-    from services.sim.scenario import build_field, load_scenario
+    """Write every product into `out_dir`; returns the metrics.
 
+    `survey` is `map_survey(recording, options.map)` when the caller already made it.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
+    writer = _Writer()
     rows = write_measurements(out_dir / "measurements.csv", recording)
     metrics: dict[str, Any] = {
         "fused_measurements": rows,
@@ -47,32 +120,123 @@ def write_products(
         "fused_duplicates": recording.duplicates,
         "uas": sorted(recording.fixes),
     }
+    result: SimResult | None = None
     try:
         result, t0_ns = track_from_fixes(recording)
     except ValueError as error:
         log.warning("no track", extra={"fields": {"reason": str(error)}})
-        write_metrics(out_dir / "metrics.json", metrics)
-        return metrics
-    write_track(out_dir / "track.csv", result)
-    metrics["t0_ns"] = t0_ns
-    if options.scenario_path is not None:
-        scenario, base_dir = load_scenario(options.scenario_path)
-        field = build_field(scenario, base_dir)
-        metrics = {**compute_metrics(scenario, field, _present(result)), **metrics}
-        metrics.pop("sim_wall_s", None)
-        metrics.pop("realtime_factor", None)
-        metrics["duration_s"] = float(result.t_s[-1])
-        source = _source_estimate(recording)
-        if source is not None:
-            metrics["source_estimate_m"] = list(source)
-        write_plot(out_dir / "plot.png", scenario, field, result, "radswarm demo (mesh)")
+        writer.skipped["track.csv"] = str(error)
+    truth = _Truth.load(options.scenario_path) if options.scenario_path else None
+    if result is not None:
+        write_track(out_dir / "track.csv", result)
+        metrics["t0_ns"] = t0_ns
+        metrics = {**_track_metrics(result, truth, recording), **metrics}
+        if truth is not None:
+            writer.attempt("plot.png", lambda: _write_truth_plot(out_dir, truth, result))
+    if survey is None:
+        survey = writer.attempt("map", lambda: map_survey(recording, options.map))
+    if survey is None:
+        writer.skipped.setdefault("map", "no usable measurement (see log)")
     else:
-        metrics["path_length_m"] = [float(v) for v in path_lengths_m(result.members_m)]
-    write_metrics(out_dir / "metrics.json", metrics)
-    (out_dir / "products.json").write_text(
-        json.dumps(sorted(p.name for p in out_dir.iterdir() if p.is_file()), indent=2) + "\n"
+        metrics["map"] = _map_metrics(survey, truth, result)
+        writer.attempt("contour", lambda: _write_contour(out_dir, survey))
+        writer.attempt("map.tif", lambda: _write_geotiff(out_dir, survey, writer))
+    mission_id = recording.mission.mission_id if recording.mission else "unknown"
+    from services.ground_station.n42_out import write_spectra
+
+    spectra = writer.attempt(
+        "spectra", lambda: write_spectra(recording, out_dir / "spectra", mission_id)
     )
+    if not spectra:
+        writer.skipped.setdefault("spectra", "no spectrum was recorded")
+    else:
+        metrics["spectra"] = {w.path.name: {"counts": w.counts, "live_time_s": w.live_time_s,
+                              "accumulations": w.accumulations} for w in spectra}  # fmt: skip
+    source = _source(recording, survey)
+    if source is not None:
+        metrics["source_estimate_m"] = [source[0], source[1]]
+        metrics["source_estimate_from"] = source[2]
+        if truth is not None and result is not None:
+            true_sources = truth.field.source_positions(float(_present(result).t_s[-1]))
+            if len(true_sources):
+                d = np.hypot(*(true_sources - np.array(source[:2])).T)
+                metrics["source_estimate_error_m"] = float(d.min())
+    metrics["products_skipped"] = writer.skipped
+    writer.attempt(
+        "report.html",
+        lambda: _write_report(out_dir, recording, survey, result, truth, metrics, source),
+    )
+    metrics["products_skipped"] = writer.skipped
+    from services.sim.output import write_metrics
+
+    write_metrics(out_dir / "metrics.json", metrics)
+    listing = sorted(str(p.relative_to(out_dir)) for p in out_dir.rglob("*") if p.is_file())
+    (out_dir / "products.json").write_text(json.dumps(listing, indent=2) + "\n")
     return metrics
+
+
+class _Skip(Exception):
+    """A product that does not apply to this mission (logged as skipped, not as a failure)."""
+
+
+class _Writer:
+    """Runs each product, so that one that fails is logged and skipped, not fatal to the rest."""
+
+    def __init__(self) -> None:
+        self.skipped: dict[str, str] = {}
+
+    def attempt(self, name: str, make: Callable[[], Any]) -> Any:
+        try:
+            return make()
+        except _Skip as why:
+            log.info("product skipped", extra={"fields": {"product": name, "reason": str(why)}})
+            self.skipped[name] = str(why)
+            return None
+        except Exception as error:  # a product bug or bad data must not lose the others
+            log.exception("product failed", extra={"fields": {"product": name}})
+            self.skipped[name] = f"{type(error).__name__}: {error}"
+            return None
+
+
+@dataclass(frozen=True)
+class _Truth:
+    """The simulated scenario and its field (only with --scenario)."""
+
+    scenario: Any
+    field: Any
+
+    @classmethod
+    def load(cls, path: Path) -> _Truth:
+        from services.sim.scenario import build_field, load_scenario
+
+        scenario, base_dir = load_scenario(path)
+        return cls(scenario, build_field(scenario, base_dir))
+
+
+def write_track(path: Path, result: SimResult) -> None:
+    from services.sim.output import write_track as write
+
+    write(path, result)
+
+
+def _track_metrics(result: SimResult, truth: _Truth | None, recording: Recording) -> dict[str, Any]:
+    from services.sim.metrics import path_lengths_m
+    from services.sim.output import compute_metrics
+
+    if truth is None:
+        return {"path_length_m": [float(v) for v in path_lengths_m(result.members_m)]}
+    present = _present(result)
+    metrics = compute_metrics(truth.scenario, truth.field, present)
+    metrics.pop("sim_wall_s", None)
+    metrics.pop("realtime_factor", None)
+    metrics["duration_s"] = float(present.t_s[-1])
+    return metrics
+
+
+def _write_truth_plot(out_dir: Path, truth: _Truth, result: SimResult) -> None:
+    from services.sim.output import write_plot
+
+    write_plot(out_dir / "plot.png", truth.scenario, truth.field, result, "radswarm demo (mesh)")
 
 
 def _present(result: SimResult) -> SimResult:
@@ -93,8 +257,144 @@ def _present(result: SimResult) -> SimResult:
     )
 
 
-def _source_estimate(recording: Recording) -> tuple[float, float] | None:
+def _true_contour(truth: _Truth, survey: Survey, result: SimResult | None) -> list[np.ndarray]:
+    """The scenario's contour at the mission's level, on the map's grid, at the mission's end."""
+    from services.sim.metrics import contour_lines
+
+    if survey.level_cps is None:
+        return []
+    t_end = float(_present(result).t_s[-1]) if result is not None else 0.0
+    gx, gy = np.meshgrid(survey.rate.east_m, survey.rate.north_m)
+    z = truth.field.rate_cps(gx, gy, t_end)
+    return contour_lines(survey.rate.east_m, survey.rate.north_m, z, survey.level_cps)
+
+
+def _map_metrics(survey: Survey, truth: _Truth | None, result: SimResult | None) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "n_measurements": survey.rate.n_measurements,
+        "cell_m": survey.rate.cell_m,
+        "mapped_area_m2": float(np.isfinite(survey.rate.rate_cps).sum()) * survey.rate.cell_m**2,
+        "contour_lines": len(survey.lines_enu),
+        "contour_length_m": float(
+            sum(np.hypot(*np.diff(ln, axis=0).T).sum() for ln in survey.lines_enu)
+        ),
+    }
+    if truth is not None and survey.lines_enu:
+        from services.sim.metrics import distance_to_polylines
+
+        true_lines = _true_contour(truth, survey, result)
+        if true_lines:
+            d = distance_to_polylines(np.concatenate(survey.lines_enu), true_lines)
+            out["contour_vs_truth_rmse_m"] = float(np.sqrt(np.mean(d**2)))
+            out["contour_vs_truth_max_m"] = float(d.max())
+    return out
+
+
+def _write_contour(out_dir: Path, survey: Survey) -> None:
+    from services.ground_station.geo_out import contour_kml
+
+    if survey.geojson is None:
+        raise _Skip("the mission has no contour level (contour_cps = 0)")
+    (out_dir / "contour.geojson").write_text(json.dumps(survey.geojson) + "\n", encoding="utf-8")
+    name = f"radswarm {survey.properties['mission_id']}: {survey.level_cps:g} cps contour"
+    (out_dir / "contour.kml").write_bytes(contour_kml(survey.lonlat, survey.properties, name))
+
+
+def _write_geotiff(out_dir: Path, survey: Survey, writer: _Writer) -> None:
+    from services.ground_station.geo_out import rasterio_available, write_geotiff
+
+    if not rasterio_available():
+        log.info("map.tif skipped", extra={"fields": {"reason": "rasterio is not installed"}})
+        writer.skipped["map.tif"] = "rasterio is not installed (pip install radswarm[geo])"
+        return
+    tags = {k: v for k, v in survey.properties.items() if v is not None}
+    write_geotiff(out_dir / "map.tif", survey.datum, survey.rate, tags)
+
+
+def _source(recording: Recording, survey: Survey | None) -> tuple[float, float, str] | None:
+    """The brain's last source estimate, else the map's maximum."""
     for state in reversed(recording.swarm):
         if state.source is not None:
-            return (state.source.east_m, state.source.north_m)
+            return (state.source.east_m, state.source.north_m, "swarm state")
+    if survey is not None and np.isfinite(survey.rate.rate_cps).any():
+        east, north, _ = survey.rate.peak()
+        return (east, north, "map maximum")
     return None
+
+
+def _mission_rows(mission: Mission | None) -> list[tuple[str, Any]]:
+    if mission is None:
+        return [("mission", "not recorded")]
+    return [
+        ("mission", mission.mission_id),
+        ("fleet", mission.fleet_id),
+        ("mode", mission.mode),
+        ("contour level (cps)", mission.contour_cps or None),
+        ("rate followed", mission.roi),
+        ("altitude (m)", mission.altitude_m),
+        (
+            "datum (lat, lon, h)",
+            [mission.datum_lat_deg, mission.datum_lon_deg, mission.datum_alt_m],
+        ),
+    ]
+
+
+def _write_report(
+    out_dir: Path,
+    recording: Recording,
+    survey: Survey | None,
+    result: SimResult | None,
+    truth: _Truth | None,
+    metrics: dict[str, Any],
+    source: tuple[float, float, str] | None,
+) -> None:
+    from services.ground_station.report import MapFigure, report_html, write_map_png
+
+    map_png = None
+    note = ""
+    if survey is not None:
+        tracks = {}
+        if result is not None:
+            tracks = {u: result.members_m[:, k] for k, u in enumerate(result.ids)}
+        true_lines = _true_contour(truth, survey, result) if truth is not None else []
+        sources = None
+        if truth is not None:
+            t_end = float(_present(result).t_s[-1]) if result is not None else 0.0
+            sources = truth.field.source_positions(t_end)
+        figure = MapFigure(
+            rate=survey.rate,
+            tracks=tracks,
+            estimated_contour=survey.lines_enu,
+            true_contour=true_lines,
+            level_cps=survey.level_cps,
+            source_m=(source[0], source[1]) if source else None,
+            source_label=f"source estimate ({source[2]})" if source else "",
+            true_sources_m=sources,
+            title=f"{survey.properties['mission_id']}: estimated {survey.rate.roi} rate",
+        )
+        write_map_png(out_dir / "map.png", figure)
+        map_png = "map.png"
+        note = (
+            f"Estimated from {survey.rate.n_measurements} {FOLLOWED_KIND} fused measurements "
+            f"({survey.rate.roi} rate), {survey.rate.cell_m:.2f} m cells; red: the estimated "
+            "contour"
+            + ("; white dashed: the true (simulated) contour" if true_lines else "")
+            + (f"; ×: source estimate from the {source[2]}" if source else "")
+            + "."
+        )
+    mission = recording.mission
+    files = sorted(
+        str(p.relative_to(out_dir))
+        for p in out_dir.rglob("*")
+        if p.is_file() and p.name != "report.html"
+    )
+    page = report_html(
+        title=f"radswarm mission {mission.mission_id if mission else ''}".strip(),
+        mission_rows=_mission_rows(mission),
+        map_png=map_png,
+        map_note=note,
+        recording=recording,
+        metrics=metrics,
+        files=[*files, "metrics.json"] if "metrics.json" not in files else files,
+    )
+    (out_dir / "report.html").write_text(page, encoding="utf-8")

@@ -2,7 +2,9 @@
 
 Pure: messages go in with `add`; `missing_ranges` says, per UAS, which `seq` ranges of the
 fused stream have not arrived (gaps between received seqs, and the tail up to the newest seq a
-drone reports), so the service can fetch them from the drones' history queryables.
+drone reports), so the service can fetch them from the drones' history queryables. Spectra are
+kept as the latest message and as a per-sensor running sum over the mission (`spectrum_sums`,
+see `spectrum_sum.py`), for the mission's N42 files.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 from collections import defaultdict
 from dataclasses import dataclass, field
 
+from services.ground_station.spectrum_sum import SpectrumSum
 from shared.messages import (
     FusedMeasurement,
     Message,
@@ -33,6 +36,9 @@ class Recording:
     fixes: dict[str, list[NavFix]] = field(default_factory=lambda: defaultdict(list))
     fused: dict[str, dict[int, FusedMeasurement]] = field(default_factory=lambda: defaultdict(dict))
     spectra: dict[SensorKey, Spectrum] = field(default_factory=dict)
+    """The latest spectrum message per sensor."""
+    spectrum_sums: dict[SensorKey, SpectrumSum] = field(default_factory=dict)
+    """Every sensor's spectra summed over the mission."""
     peaks: dict[SensorKey, PeakReport] = field(default_factory=dict)
     psd: dict[SensorKey, PsdSummary] = field(default_factory=dict)
     swarm: list[SwarmState] = field(default_factory=list)
@@ -51,7 +57,9 @@ class Recording:
         elif isinstance(message, NavFix):
             self.fixes[message.uas_id].append(message)
         elif isinstance(message, Spectrum):
-            self.spectra[(message.uas_id, message.sensor_id)] = message
+            key = (message.uas_id, message.sensor_id)
+            self.spectra[key] = message
+            self.spectrum_sums.setdefault(key, SpectrumSum()).add(message)
         elif isinstance(message, PeakReport):
             self.peaks[(message.uas_id, message.sensor_id)] = message
         elif isinstance(message, PsdSummary):

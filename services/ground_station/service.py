@@ -4,7 +4,8 @@ It serves the mission (`rs/{f}/mission`), records every stream of the fleet into
 `mission.mcap`, and keeps the fused measurements complete: every few seconds, and once more at
 the end, it asks each drone's fusion service for its newest `seq` (`?last`) and fetches every
 missing range from the history queryable (`?seq_lo=A;seq_hi=B`), so that a link outage loses
-nothing. On SIGTERM it does the final fill, closes the recording and writes the products.
+nothing. On SIGTERM it does the final fill, logs the contour estimated from the measurements
+(`/contour`, foxglove.GeoJSON), closes the recording and writes the products.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from services.ground_station.mcap_log import McapLog
-from services.ground_station.products import ProductOptions, write_products
+from services.ground_station.products import ProductOptions, map_survey, write_products
 from services.ground_station.recording import Recording
 from shared import keys
 from shared.mesh.bridge import LivelinessWatch, Subscription
@@ -146,12 +147,20 @@ class GroundStation:
             await self.finish()
 
     async def finish(self) -> None:
+        """Final gap fill, the estimated contour into the MCAP, close it, write the products."""
+        survey = None
         try:
             await self.fill_gaps()
+            try:
+                survey = map_survey(self.recording, self.products.map)
+            except Exception:  # the products below must still be written; they retry and report
+                log.exception("contour estimate failed")
+            if survey is not None and survey.geojson is not None:
+                self.log.geojson("/contour", time.time_ns(), survey.geojson)
         finally:
             self.log.close()
         lost = self.recording.lost(self.first_seq)
-        write_products(self.recording, self.out_dir, self.products, lost=lost)
+        write_products(self.recording, self.out_dir, self.products, lost=lost, survey=survey)
         log.info(
             "mission products written",
             extra={"fields": {"out": str(self.out_dir), "fused_lost": lost}},

@@ -1,0 +1,235 @@
+"""The mission report: `map.png` (estimated map, tracks, contours, source) and `report.html`.
+
+The HTML is one self-contained file: inline CSS, no script, no CDN, the map referenced as the
+relative `map.png` beside it, so the output directory can be copied or mailed as it is. The
+tables come straight from the recording (latest PeakReport and PsdSummary per sensor, CLYC
+neutron rates of the fused measurements) and from the mission's metrics.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from services.ground_station.maps import RateMap, is_sensor_kind
+from services.ground_station.recording import Recording
+
+
+@dataclass(frozen=True)
+class MapFigure:
+    """What map.png shows besides the estimated map."""
+
+    rate: RateMap
+    tracks: dict[str, np.ndarray] = field(default_factory=dict)
+    """Per UAS, (k, 2) east/north positions (NaN breaks the line)."""
+    estimated_contour: Sequence[np.ndarray] = ()
+    true_contour: Sequence[np.ndarray] = ()
+    level_cps: float | None = None
+    source_m: tuple[float, float] | None = None
+    source_label: str = ""
+    true_sources_m: np.ndarray | None = None
+    title: str = ""
+
+
+def write_map_png(path: Path, figure: MapFigure) -> None:
+    """The estimated rate map (log colour) with tracks, contours and the source estimate."""
+    # Figure + Agg canvas directly: importing pyplot would double the plotting cost.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.colors import LogNorm
+    from matplotlib.figure import Figure
+
+    rate = figure.rate
+    fig = Figure(figsize=(7.5, 6), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    z = rate.rate_cps
+    finite = z[np.isfinite(z) & (z > 0)]
+    if finite.size:
+        vmin = max(float(np.percentile(finite, 1)), 1e-3)
+        vmax = max(float(finite.max()), vmin * 10)
+        half = rate.cell_m / 2
+        extent = (
+            rate.east_m[0] - half,
+            rate.east_m[-1] + half,
+            rate.north_m[0] - half,
+            rate.north_m[-1] + half,
+        )
+        mesh = ax.imshow(
+            np.ma.masked_invalid(np.maximum(z, vmin)),
+            origin="lower",
+            extent=extent,
+            norm=LogNorm(vmin=vmin, vmax=vmax),
+            cmap="viridis",
+            interpolation="nearest",
+        )
+        fig.colorbar(mesh, ax=ax, label=f"estimated {rate.roi} rate (cps)")
+    for k, line in enumerate(figure.true_contour):
+        ax.plot(line[:, 0], line[:, 1], "w--", lw=1.5, label="true contour" if k == 0 else None)
+    for k, line in enumerate(figure.estimated_contour):
+        label = f"estimated {figure.level_cps:g} cps contour" if k == 0 else None
+        ax.plot(line[:, 0], line[:, 1], "r-", lw=2, label=label)
+    for uas, xy in sorted(figure.tracks.items()):
+        ax.plot(xy[:, 0], xy[:, 1], lw=0.6, alpha=0.8, label=uas)
+    if figure.true_sources_m is not None and len(figure.true_sources_m):
+        src = np.asarray(figure.true_sources_m)
+        ax.plot(src[:, 0], src[:, 1], "m*", ms=13, label="true source")
+    if figure.source_m is not None:
+        ax.plot(*figure.source_m, "rx", ms=11, mew=2.5, label=figure.source_label or "source")
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.set_aspect("equal")
+    ax.set_xlim(rate.east_m[0], rate.east_m[-1])
+    ax.set_ylim(rate.north_m[0], rate.north_m[-1])
+    ax.set_title(figure.title, fontsize=9)
+    ax.legend(loc="upper right", fontsize=7)
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.08, top=0.95)
+    fig.savefig(path)
+
+
+CSS = """
+body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 60em; color: #222; }
+h1 { font-size: 1.5em; } h2 { font-size: 1.15em; margin-top: 1.6em; border-bottom: 1px solid #ccc; }
+table { border-collapse: collapse; margin: 0.5em 0; font-size: 0.9em; }
+th, td { border: 1px solid #ccc; padding: 0.2em 0.6em; text-align: left; }
+th { background: #f0f0f0; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
+.note { color: #666; font-size: 0.9em; } img { max-width: 100%; border: 1px solid #ccc; }
+"""
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return "–"
+        return f"{value:.4g}"
+    if isinstance(value, list | tuple):
+        return ", ".join(_fmt(v) for v in value)
+    return str(value)
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = []
+    for row in rows:
+        cells = []
+        for v in row:
+            cls = ' class="num"' if isinstance(v, int | float) and not isinstance(v, bool) else ""
+            cells.append(f"<td{cls}>{html.escape(_fmt(v))}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f"<table><tr>{head}</tr>{''.join(body)}</table>"
+
+
+def peaks_section(recording: Recording) -> str:
+    """Peaks and nuclides per sensor, from the latest PeakReport of each."""
+    if not recording.peaks:
+        return "<p class='note'>No peak report was recorded.</p>"
+    parts = []
+    for (uas, sensor), report in sorted(recording.peaks.items()):
+        parts.append(
+            f"<h3>{html.escape(uas)} / {html.escape(sensor)}</h3>"
+            f"<p class='note'>latest window: {report.live_time_s:.1f} s live, "
+            f"{report.real_time_s:.1f} s real</p>"
+        )
+        nuclides = [
+            (n.name, n.category, round(n.confidence, 3), [round(e, 1) for e in n.lines_keV])
+            for n in report.nuclides
+        ]
+        parts.append(
+            _table(["nuclide", "category", "confidence", "lines (keV)"], nuclides)
+            if nuclides
+            else "<p>No nuclide identified.</p>"
+        )
+        peaks = [
+            (p.energy_keV, p.fwhm_keV, p.net_area, p.net_area_unc, p.significance)
+            for p in report.peaks
+        ]
+        parts.append(
+            _table(["energy (keV)", "FWHM (keV)", "net area", "± (1σ)", "significance"], peaks)
+            if peaks
+            else "<p>No peak found.</p>"
+        )
+    return "".join(parts)
+
+
+def neutron_section(recording: Recording) -> str:
+    """CLYC neutron rates (fused measurements: mean, max) and the latest PSD state."""
+    rows = []
+    fused = {
+        (m.uas_id, m.sensor_id) for per_uas in recording.fused.values() for m in per_uas.values()
+    }
+    sensors = sorted(k for k in fused | set(recording.psd) if is_sensor_kind(k[1], "clyc"))
+    if not sensors:
+        return "<p class='note'>No CLYC data was recorded.</p>"
+    for key in sensors:
+        rates = np.array(
+            [
+                m.neutron_rate_cps
+                for m in recording.fused.get(key[0], {}).values()
+                if m.sensor_id == key[1]
+            ]
+        )
+        psd = recording.psd.get(key)
+        rows.append(
+            (
+                key[0],
+                key[1],
+                len(rates),
+                float(rates.mean()) if rates.size else None,
+                float(rates.max()) if rates.size else None,
+                psd.fom if psd else None,
+                psd.fom_unc if psd else None,
+                psd.neutrons if psd else None,
+                psd.gammas if psd else None,
+            )
+        )
+    header = ["UAS", "sensor", "windows", "mean n (cps)", "max n (cps)", "PSD FOM", "FOM ±",
+              "neutrons", "gammas"]  # fmt: skip
+    return _table(header, rows)
+
+
+def metrics_section(metrics: dict[str, Any]) -> str:
+    rows = [(k, v) for k, v in metrics.items() if not isinstance(v, dict)]
+    nested = "".join(
+        f"<h3>{html.escape(k)}</h3>" + _table(["", ""], list(v.items()))
+        for k, v in metrics.items()
+        if isinstance(v, dict)
+    )
+    return _table(["metric", "value"], rows) + nested
+
+
+def report_html(
+    *,
+    title: str,
+    mission_rows: Sequence[tuple[str, Any]],
+    map_png: str | None,
+    map_note: str,
+    recording: Recording,
+    metrics: dict[str, Any],
+    files: Sequence[str],
+) -> str:
+    """The report page (a string of self-contained HTML)."""
+    figure = (
+        f'<img src="{html.escape(map_png)}" alt="estimated rate map">'
+        if map_png
+        else "<p class='note'>No map: no usable measurement was recorded.</p>"
+    )
+    listing = "".join(f'<li><a href="{html.escape(f)}">{html.escape(f)}</a></li>' for f in files)
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>{CSS}</style></head><body>
+<h1>{html.escape(title)}</h1>
+<section id="mission"><h2>Mission</h2>{_table(["", ""], mission_rows)}</section>
+<section id="map"><h2>Map</h2>{figure}<p class="note">{html.escape(map_note)}</p></section>
+<section id="peaks"><h2>Peaks and nuclides</h2>{peaks_section(recording)}</section>
+<section id="neutrons"><h2>Neutrons</h2>{neutron_section(recording)}</section>
+<section id="metrics"><h2>Mission numbers</h2>{metrics_section(metrics)}</section>
+<section id="files"><h2>Files</h2><ul>{listing}</ul></section>
+</body></html>
+"""
