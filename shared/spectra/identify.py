@@ -57,7 +57,7 @@ class NuclideMatch:
     def to_dict(self) -> dict[str, object]:
         return {
             "name": self.name,
-            "confidence": round(self.confidence, 3),
+            "confidence": round(self.confidence, 2),
             "lines_keV": list(self.lines_keV),
             "category": self.category,
             "norm": self.is_norm,
@@ -304,6 +304,6 @@ def identify(
                 peaks_keV=tuple(round(float(pe[i]), 2) for i in np.unique(mp_safe[use])),
             )
         )
-    # By confidence; at equal (rounded) confidence a source before the NORM background.
-    accepted.sort(key=lambda m: (-round(m.confidence, 3), m.is_norm))
+    # By confidence as reported (two decimals); at equal confidence a source before NORM.
+    accepted.sort(key=lambda m: (-round(m.confidence, 2), m.is_norm))
     return Identification(accepted, out_labels)
