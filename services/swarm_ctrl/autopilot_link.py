@@ -167,6 +167,13 @@ class AutopilotLink:
         """Return to launch and land there (RTL mode)."""
         await self.set_mode("RTL")
 
+    async def hold_mode(self) -> str:
+        """Leave the vehicle holding on its own, without us: LOITER (ArduPilot: position hold
+        that an RC pilot can take over with the sticks) or HOLD (PX4); returns the mode."""
+        name = "LOITER" if self.flavour == "ardupilot" else "HOLD"
+        await self.set_mode(name)
+        return name
+
     # --- frames -------------------------------------------------------------------------------
 
     async def establish_frame(self, samples: int = 10, timeout_s: float = 5.0) -> FrameMap:
@@ -258,7 +265,12 @@ class AutopilotLink:
         return "stopped"
 
     async def start_flight(self, altitude_m: float, climb_timeout_s: float = 30.0) -> None:
-        """Mode, arm and take off to the mission altitude (height above the fleet datum)."""
+        """Mode, arm and take off to the mission altitude (height above the fleet datum).
+
+        A new flight: the planner forgets the last flight's command and a pending abort is
+        cleared (a later `request_abort` still lands this one)."""
+        self._abort = None
+        self.planner.new_flight()
         if self.frame is None:
             await self.establish_frame()
         assert self.frame is not None

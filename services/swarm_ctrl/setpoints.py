@@ -84,6 +84,12 @@ class SetpointPlanner:
             **{f"rejected_{r}": 0 for r in REJECT_REASONS},
         }
 
+    def new_flight(self) -> None:
+        """Forget the last command and hold point before a new takeoff (an abort command of the
+        last flight must not land the next one); replay protection (seq per brain) is kept."""
+        self.latest = None
+        self._hold = None
+
     # --- gate -------------------------------------------------------------------------------
 
     def offer(self, cmd: SwarmCommand, now_ns: int) -> str | None:

@@ -221,7 +221,9 @@ async def test_fusion_service_fixes_fused_restart_history_and_rtk_loss(
             if h.service == "fusion" and "RTK lost" in h.detail:
                 break
         assert h.status == "degraded" and "RTK lost: fix rtk_float" in h.detail
-        assert h.counters["nav:fixes"] > 0 and h.counters["store:appended"] >= 5
+        # the source's, engine's and store's counters are in health (copied every 0.5 s)
+        assert h.counters["nav:fixes"] > 0 and h.counters["engine:fixes"] > 0
+        assert h.counters["store:appended"] >= 1
 
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(10) == 0

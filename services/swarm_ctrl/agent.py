@@ -1,0 +1,339 @@
+"""The per-UAS agent service: mission and swarm commands in, MAVLink setpoints out.
+
+`radswarm agent --uas U [--fleet F] --autopilot URL [--router E]` (flags:
+`services/commands/agent.py`), one per drone:
+
+1. waits for the mission (`MissionWatch`: datum, altitude, geofence, speeds, `on_abort`);
+2. opens the autopilot link (`--autopilot`, a MAVLink connection string, e.g.
+   `udpout:127.0.0.1:5762`) and, at the first HEARTBEAT, declares `rs/{f}/uas/{u}/alive`;
+3. while the mission mode is `seek` or `contour`: establishes the frame (EKF origin in fleet
+   ENU), GUIDED/OFFBOARD, arms, takes off to `mission.altitude_m`, then streams setpoints at
+   20 Hz from `rs/{f}/swarm/cmd` (`SwarmCommand`, plain subscription) through the
+   `SetpointPlanner` (stale / replayed / impossible / no-slot commands are rejected and
+   counted, setpoints clamped to the geofence). Without a fresh command for 1 s the setpoint is
+   where the vehicle is (zero velocity), and health says "holding: no swarm command for N s";
+4. mission `hold`: the stream goes on with the position where the hold began (so PX4's
+   offboard failsafe never trips and `seek` resumes at once); mission `abort` (or a swarm
+   command with mode `abort`): LAND or RTL per `mission.on_abort`. After touchdown it waits
+   for a later mission to fly again;
+5. SIGTERM/SIGINT: the stream stops and, if the vehicle is armed in GUIDED/OFFBOARD, it is put
+   in LOITER (ArduPilot) / HOLD (PX4). Why that and not LAND: a service restart (an update, a
+   crash loop of systemd) must not bring the swarm down in the middle of a field, and an
+   ArduPilot GUIDED vehicle left without setpoints stops its velocity feed-forward after 3 s
+   but keeps no explicit hold; LOITER holds position by the autopilot itself and an RC pilot can
+   take over with the sticks. LAND or RTL in progress is left alone (already safe).
+
+Mission updates while flying (geofence, speed, abort action) are applied to the planner at
+once; the datum is fixed for the process (a new one is reported in health).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import logging
+import time
+from collections.abc import Awaitable
+
+from services.fusion.mavlink_source import MavlinkSource
+from services.swarm_ctrl.autopilot_link import AutopilotError, AutopilotLink
+from services.swarm_ctrl.setpoints import Setpoint, SetpointPlanner
+from shared import keys
+from shared.clock import SystemClock
+from shared.geo import Datum
+from shared.log import setup_logging
+from shared.mesh.bridge import Subscription
+from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, serve
+from shared.messages import HealthStatus, Mission, SwarmCommand
+from shared.mission import MissionWatch
+
+log = logging.getLogger(__name__)
+
+FLY_MODES = ("seek", "contour")
+SETPOINT_RATE_HZ = 20.0
+HEARTBEAT_LOST_S = 3.0
+HOLD_AFTER_S = 1.0
+MISSION_POLL_S = 0.2
+SAFE_MODE_TIMEOUT_S = 4.0
+COUNTER_SYNC_S = 0.5
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the agent until SIGTERM/SIGINT; exit code 0 on a clean stop."""
+    setup_logging("agent", args.uas, args.log_level)
+    identity = ServiceIdentity("agent", args.fleet, args.uas)
+    return asyncio.run(serve(identity, Agent(args).run, router=args.router))
+
+
+class Agent:
+    """The wiring of one UAS: mission → flight phases; swarm commands → planner → autopilot."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.fleet: str = args.fleet
+        self.uas: str = args.uas
+        self.phase = "waiting for the mission"
+        self.error = ""
+        self.datum_note = ""
+        self.link: AutopilotLink | None = None
+        self.last_command_mono: float | None = None
+        self.flight_start_mono = 0.0
+        self.in_control = False
+        """True from takeoff until LAND/RTL is commanded: the vehicle flies on our setpoints."""
+        self._synced: dict[str, int] = {}
+
+    # --- lifecycle ------------------------------------------------------------------------------
+
+    async def run(self, rt: ServiceRuntime) -> None:
+        """The service's main coroutine (see the module docstring)."""
+        rt.add_health_check(self.health)
+        watch = MissionWatch(rt, self.fleet)
+        mission = await watch.current()
+        datum = Datum(mission.datum_lat_deg, mission.datum_lon_deg, mission.datum_alt_m)
+        clock = SystemClock()
+        source = MavlinkSource(self.args.autopilot, self.uas, datum, clock, keep_fixes=False)
+        planner = SetpointPlanner(
+            self.uas,
+            mission.geofence,
+            max_speed_mps=mission.max_speed_mps,
+            hold_after_ns=round(HOLD_AFTER_S * 1e9),
+            mission_id=mission.mission_id,
+            on_abort=mission.on_abort,
+        )
+        link = AutopilotLink(source, planner, datum, clock, rate_hz=SETPOINT_RATE_HZ)
+        self.link = link
+        await source.start()
+        try:
+            self.phase = "connecting to the autopilot"
+            while True:
+                try:
+                    flavour = await link.connect(timeout_s=5.0)
+                    break
+                except TimeoutError as error:
+                    log.warning(str(error))
+            rt.declare_token(keys.uas_alive(self.fleet, self.uas))
+            log.info("autopilot link up", extra={"fields": {"flavour": flavour}})
+            commands = rt.subscribe(keys.swarm_cmd(self.fleet), SwarmCommand)
+            async with asyncio.TaskGroup() as group:
+                group.create_task(watch.follow())
+                group.create_task(self.feed(link, commands))
+                group.create_task(self.sync_counters(rt, link))
+                group.create_task(self.fly(link, watch, datum))
+        finally:
+            await self.make_safe(link)
+            await source.stop()
+
+    async def make_safe(self, link: AutopilotLink) -> None:
+        """On the way out: an armed vehicle under our control is left in LOITER / HOLD."""
+        st = link.source.state
+        ours = st.armed and st.mode in ("GUIDED", "OFFBOARD")
+        # the HEARTBEAT that says "armed" comes at 1 Hz: trust our own phase as well
+        if st.heartbeat_ns is None or not (ours or self.in_control):
+            return
+        try:
+            mode = await asyncio.wait_for(link.hold_mode(), SAFE_MODE_TIMEOUT_S)
+            log.info("left the vehicle holding", extra={"fields": {"mode": mode}})
+        except (AutopilotError, TimeoutError) as error:
+            fields = {"reason": str(error)}
+            log.error("could not put the vehicle in a hold mode", extra={"fields": fields})
+
+    # --- commands -------------------------------------------------------------------------------
+
+    async def feed(self, link: AutopilotLink, commands: Subscription[SwarmCommand]) -> None:
+        """Offer every swarm command to the planner (rejections are counted by it)."""
+        async for received in commands:
+            reason = link.offer(received.message)
+            if reason is None:
+                self.last_command_mono = time.monotonic()
+            else:
+                log.debug(
+                    "swarm command rejected",
+                    extra={"fields": {"seq": received.message.seq, "reason": reason}},
+                )
+
+    # --- flight phases --------------------------------------------------------------------------
+
+    async def fly(self, link: AutopilotLink, watch: MissionWatch, datum: Datum) -> None:
+        """Ground → takeoff → airborne → landing → ground, driven by the mission mode."""
+        seen = 0
+        while True:
+            mission = await self._flying_mission(watch)
+            self.apply(link, mission, datum)
+            if mission.t_ns <= seen:  # a mission we already flew (or failed) to the end
+                await self._next_mission(watch, seen)
+                continue
+            self.phase = "taking off"
+            self.flight_start_mono = time.monotonic()
+            self.in_control = True
+            takeoff = asyncio.ensure_future(link.start_flight(mission.altitude_m))
+            try:
+                interrupted = await self._until_mode_leaves(watch, takeoff, (*FLY_MODES, "hold"))
+            except AutopilotError as error:
+                self.in_control = False
+                self.error = f"takeoff failed: {error}"
+                log.error(self.error)
+                seen = watch.mission.t_ns if watch.mission else mission.t_ns
+                self.phase = "on the ground"
+                continue
+            self.error = ""
+            if interrupted:
+                current = watch.mission
+                assert current is not None
+                link.request_abort(current.on_abort)
+                action = await link.stream()
+            else:
+                action = await self.airborne(link, watch, datum)
+            self.in_control = False
+            seen = watch.mission.t_ns if watch.mission else mission.t_ns
+            self.phase = "landing" if action == "land" else "returning to launch"
+            log.info("flight ends", extra={"fields": {"action": action}})
+            while link.source.state.armed:
+                await asyncio.sleep(0.1)
+            self.phase = "on the ground"
+
+    async def airborne(self, link: AutopilotLink, watch: MissionWatch, datum: Datum) -> str:
+        """Stream until an abort; mission `hold` holds where the vehicle is. Returns land/rtl."""
+        stop = asyncio.Event()
+        stream = asyncio.ensure_future(link.stream(stop))
+        holding: asyncio.Future[None] | None = None
+        try:
+            while True:
+                mission = watch.mission
+                assert mission is not None
+                self.apply(link, mission, datum)
+                if mission.mode == "abort":
+                    if holding is not None:
+                        holding.cancel()
+                        stream = asyncio.ensure_future(link.stream())
+                    link.request_abort(mission.on_abort)
+                    return await stream
+                if mission.mode == "hold" and holding is None:
+                    stop.set()
+                    await stream
+                    holding = asyncio.ensure_future(self.hold_here(link))
+                    self.phase = "holding: mission hold"
+                elif mission.mode in FLY_MODES and holding is not None:
+                    holding.cancel()
+                    holding = None
+                    stop = asyncio.Event()
+                    stream = asyncio.ensure_future(link.stream(stop))
+                if holding is None:
+                    self.phase = "flying"
+                changed = asyncio.ensure_future(self._next_mission(watch, mission.t_ns))
+                waits = {changed, stream if holding is None else holding}
+                done, _ = await asyncio.wait(waits, return_when=asyncio.FIRST_COMPLETED)
+                if holding is not None and holding in done:
+                    holding.result()  # the hold stream failed: raise it
+                if changed not in done:
+                    changed.cancel()
+                    return stream.result()  # an abort from the swarm command stream
+        finally:
+            for task in (stream, holding):
+                if task is not None and not task.done():
+                    task.cancel()
+                    with contextlib.suppress(asyncio.CancelledError):
+                        await task
+
+    async def hold_here(self, link: AutopilotLink) -> None:
+        """Stream the position where the hold began, zero velocity (mission `hold`)."""
+        pos = link.position_enu() or (0.0, 0.0, 0.0)
+        hold = Setpoint(*pos, hold=True, reason="mission_hold")
+        while True:
+            link.send_setpoint(hold)
+            await asyncio.sleep(1.0 / link.rate_hz)
+
+    def apply(self, link: AutopilotLink, mission: Mission, datum: Datum) -> None:
+        """Mission parameters that may change in flight go to the planner at once."""
+        planner = link.planner
+        planner.geofence = mission.geofence
+        planner.max_speed_mps = mission.max_speed_mps
+        planner.mission_id = mission.mission_id
+        planner.on_abort = mission.on_abort
+        new = (mission.datum_lat_deg, mission.datum_lon_deg, mission.datum_alt_m)
+        running = (datum.lat_deg, datum.lon_deg, datum.alt_m)
+        self.datum_note = "" if new == running else f"mission datum {new}: restart to apply"
+
+    async def _flying_mission(self, watch: MissionWatch) -> Mission:
+        """The current mission once its mode is `seek` or `contour` (on the ground meanwhile)."""
+        while True:
+            mission = watch.mission
+            if mission is not None and mission.mode in FLY_MODES:
+                return mission
+            self.phase = "on the ground"
+            await self._next_mission(watch, mission.t_ns if mission else 0)
+
+    async def _next_mission(self, watch: MissionWatch, after_t_ns: int) -> Mission:
+        """Wait for a mission newer than `after_t_ns` (polled too: no change is ever missed)."""
+        while watch.mission is None or watch.mission.t_ns <= after_t_ns:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(watch.changed(), MISSION_POLL_S)
+        return watch.mission
+
+    async def _until_mode_leaves(
+        self, watch: MissionWatch, work: Awaitable[None], modes: tuple[str, ...]
+    ) -> bool:
+        """Run `work`; True (and `work` cancelled) if the mission mode leaves `modes` first."""
+        task = asyncio.ensure_future(work)
+        try:
+            while not task.done():
+                mission = watch.mission
+                if mission is not None and mission.mode not in modes:
+                    return True
+                await asyncio.wait({task}, timeout=MISSION_POLL_S)
+            task.result()
+            return False
+        finally:
+            if not task.done():
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task
+
+    # --- health ---------------------------------------------------------------------------------
+
+    def health(self) -> tuple[HealthStatus, str]:
+        """Degraded without autopilot heartbeat, while holding for lack of commands, on errors."""
+        link = self.link
+        details = [self.phase]
+        status: HealthStatus = "ok"
+        if link is not None:
+            st = link.source.state
+            if st.heartbeat_ns is not None:
+                silent_s = (link.clock.time_ns() - st.heartbeat_ns) * 1e-9
+                if silent_s > HEARTBEAT_LOST_S:
+                    status = "degraded"
+                    details.append(f"no autopilot heartbeat for {silent_s:.1f} s")
+            elif self.phase == "connecting to the autopilot":
+                status = "degraded"
+                details.append(f"no autopilot heartbeat on {self.args.autopilot}")
+            sp = link.last_setpoint
+            if self.phase == "flying" and sp is not None and sp.hold:
+                status = "degraded"
+                since = self.last_command_mono
+                if since is None or since < self.flight_start_mono:
+                    since = self.flight_start_mono
+                details[0] = f"holding: no swarm command for {time.monotonic() - since:.1f} s"
+        if self.error:
+            status = "degraded"
+            details.append(self.error)
+        if self.datum_note:
+            status = "degraded"
+            details.append(self.datum_note)
+        return status, "; ".join(details)
+
+    async def sync_counters(self, rt: ServiceRuntime, link: AutopilotLink) -> None:
+        """Copy planner, link and MAVLink counters into the runtime (as deltas)."""
+        while True:
+            groups = (
+                ("planner", link.planner.counters),
+                ("link", link.counters),
+                ("nav", link.source.counters),
+            )
+            for prefix, counters in groups:
+                for name, value in counters.items():
+                    key = f"{prefix}:{name}"
+                    delta = value - self._synced.get(key, 0)
+                    if delta > 0:
+                        rt.count(key, delta)
+                    self._synced[key] = value
+            await asyncio.sleep(COUNTER_SYNC_S)
