@@ -16,12 +16,21 @@ parse of the same bytes alone. Pre-built bytes are replayed as fast as possible 
 no sockets), so this is the work of the service, not its waiting. live_nav_cpu: the real path
 for --live-seconds (emulator in a subprocess → UDP → asyncio MavlinkSource with TIMESYNC →
 engine → store, two 10 Hz sensors), this process's CPU seconds per wall second.
+
+fuse_mesh_latency: the service as it runs — `radswarm fusion` in its own process, fed by an
+emulator over UDP, a router in this process: a CountBatch published here → the service geotags,
+stores and publishes it → its FusedMeasurement received here, one batch at a time. Anchor: the
+same round trip through an echo process (the same runtime subscription bridge and publisher,
+no fusion), measured in the same run; `fusion_adds_p50_ms` = the difference of the medians,
+the number the issue bounds (≤ 2 ms from a batch's arrival to its fused publish).
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
+import socket
 import sqlite3
 import statistics
 import tempfile
@@ -189,7 +198,6 @@ _EMULATOR = (
 
 async def _live(seconds: float, tmp: Path) -> dict:
     """The real path: emulator in another process → UDP → asyncio MavlinkSource → engine."""
-    import asyncio
     import subprocess
     import sys
 
@@ -265,21 +273,142 @@ async def _live(seconds: float, tmp: Path) -> dict:
     }
 
 
+_ECHO = """
+import asyncio, sys, zenoh
+from shared.mesh.profiles import client_config
+from shared.mesh.runtime import ServiceIdentity, ServiceRuntime
+from shared.messages import CountBatch
+
+async def main():
+    loop = asyncio.get_running_loop()
+    session = zenoh.open(client_config(sys.argv[1]))
+    rt = ServiceRuntime(ServiceIdentity("echo", "bench"), session, loop)
+    out = rt.publisher("bench/echo/out", CountBatch)
+    sub = rt.subscribe("bench/echo/in", CountBatch)
+    print("ready", flush=True)
+    try:
+        async for received in sub:
+            out.put(received.message)
+    finally:
+        rt.close()
+
+asyncio.run(main())
+"""
+
+
+async def _round_trips(put, received: asyncio.Queue, n: int, match) -> list[float]:
+    """Publish one batch at a time and wait for its answer: round-trip ms each."""
+    out: list[float] = []
+    for k in range(n):
+        t0 = time.perf_counter_ns()
+        put(k)
+        while True:
+            message = await asyncio.wait_for(received.get(), 5.0)
+            if match(message, k):
+                break
+        out.append((time.perf_counter_ns() - t0) / 1e6)
+        await asyncio.sleep(0.01)
+    return out
+
+
+async def _mesh(n: int, tmp: Path) -> dict:
+    """`radswarm fusion` as a process: batch publish → fused received, against an echo hop."""
+    import subprocess
+    import sys
+
+    import zenoh
+
+    from shared import keys
+    from shared.mesh.profiles import client_config, router_locators, test_router_config
+    from shared.mesh.runtime import ServiceIdentity, ServiceRuntime
+    from shared.messages import FusedMeasurement
+
+    loop = asyncio.get_running_loop()
+    router_session = zenoh.open(test_router_config())
+    router = router_locators(router_session)[0]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:  # a free UDP port
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    emu = AutopilotEmulator(
+        1, (DATUM.lat_deg, DATUM.lon_deg, DATUM.alt_m), outs=[("127.0.0.1", port)]
+    )
+    await emu.start()
+    rt = ServiceRuntime(ServiceIdentity("bench", "bench"), zenoh.open(client_config(router)), loop)
+    datum = f"{DATUM.lat_deg},{DATUM.lon_deg},{DATUM.alt_m}"
+    fusion = subprocess.Popen(
+        [sys.executable, "-m", "services", "fusion", "--uas", "uas1", "--fleet", "bench",
+         "--nav", f"udpin:127.0.0.1:{port}", "--router", router, "--store", str(tmp / "mesh.db"),
+         "--datum", datum, "--log-level", "warning"],
+        stdout=subprocess.DEVNULL,
+    )  # fmt: skip
+    echo = subprocess.Popen(
+        [sys.executable, "-c", _ECHO, router], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        fixes = rt.subscribe(keys.nav_fix("bench", "uas1"), NavFix)
+        await fixes.get(timeout_s=20.0)
+        assert echo.stdout is not None and echo.stdout.readline().strip() == "ready"
+        counts = rt.publisher(keys.sensor_counts("bench", "uas1", "czt-A1"), CountBatch)
+        echo_out = rt.publisher("bench/echo/in", CountBatch)
+        fused_q: asyncio.Queue = asyncio.Queue()
+        echo_q: asyncio.Queue = asyncio.Queue()
+
+        async def pump(sub, queue: asyncio.Queue) -> None:
+            async for received in sub:
+                queue.put_nowait(received.message)
+
+        fused_sub = rt.subscribe(keys.fused("bench", "uas1"), FusedMeasurement)
+        echo_sub = rt.subscribe("bench/echo/out", CountBatch)
+        pumps = [
+            asyncio.create_task(pump(fused_sub, fused_q)),
+            asyncio.create_task(pump(echo_sub, echo_q)),
+        ]
+        await asyncio.sleep(0.5)  # declarations reach the router
+
+        def put_fusion(k: int) -> None:
+            counts.put(batch("czt-A1", k, time.time_ns() - 300_000_000))
+
+        def put_echo(k: int) -> None:
+            echo_out.put(batch("czt-A1", k, time.time_ns()))
+
+        fused_ms = await _round_trips(put_fusion, fused_q, n, lambda m, k: m.batch_seq == k)
+        echo_ms = await _round_trips(put_echo, echo_q, n, lambda m, k: m.seq == k)
+        for task in pumps:
+            task.cancel()
+    finally:
+        for proc in (fusion, echo):
+            proc.terminate()
+            proc.wait(10)
+        rt.close()
+        router_session.close()
+        await emu.stop()
+    p50, anchor = statistics.median(fused_ms), statistics.median(echo_ms)
+    return {
+        "fuse_mesh_latency_p50_ms": round(p50, 3),
+        "fuse_mesh_latency_p99_ms": round(sorted(fused_ms)[int(0.99 * n)], 3),
+        "anchor_echo_round_trip_p50_ms": round(anchor, 3),
+        "ratio_mesh_to_echo": round(p50 / anchor, 2),
+        "fusion_adds_p50_ms": round(p50 - anchor, 3),
+        "mesh_samples": n,
+    }
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--samples", type=int, default=5000, help="batches (>= 2000)")
     ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds for nav_cpu")
     ap.add_argument("--live-seconds", type=float, default=5.0, help="0 skips the live run")
+    ap.add_argument("--mesh-samples", type=int, default=300, help="0 skips the mesh run")
     args = ap.parse_args()
     if args.samples < 2000:
         ap.error("--samples must be at least 2000 (the range query reads 1000 rows)")
     with tempfile.TemporaryDirectory() as d:
         result = {**bench_latency(args.samples, Path(d)), **bench_cpu(args.seconds, Path(d))}
         if args.live_seconds > 0:
-            import asyncio
-
             result.update(asyncio.run(_live(args.live_seconds, Path(d))))
+        if args.mesh_samples > 0:
+            result.update(asyncio.run(_mesh(args.mesh_samples, Path(d))))
     if args.json:
         print(json.dumps(result))
     else:
