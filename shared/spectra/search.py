@@ -27,6 +27,7 @@ _FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
 # Allowed odd box widths: roughly geometric so a 4096-channel spectrum has few bands.
 _WIDTHS = np.array([1, 3, 5, 7, 9, 11, 13, 15, 17, 21, 25, 29, 33, 39, 45, 51, 59, 67, 77, 87])
 _WIDTHS = np.concatenate([_WIDTHS, (_WIDTHS[-1] * 1.15 ** np.arange(1, 30)).astype(int) | 1])
+_WIDTHS_F = _WIDTHS.astype(float)  # searchsorted on a float array of the same dtype is fast
 
 
 @dataclass(frozen=True)
@@ -64,15 +65,22 @@ def mariscotti(
     """
     n = counts.size
     want = np.maximum(w_factor * fwhm_ch, 1.0)
-    w_idx = np.clip(np.searchsorted(_WIDTHS, want), 0, _WIDTHS.size - 1)
-    # Round to the nearer allowed width, not always up.
-    lower = np.maximum(w_idx - 1, 0)
-    pick_lower = (want - _WIDTHS[lower]) < (_WIDTHS[w_idx] - want)
-    w_idx = np.where(pick_lower, lower, w_idx)
-    widths = _WIDTHS[w_idx]
-    breaks = np.flatnonzero(np.diff(w_idx)) + 1
-    starts = np.concatenate(([0], breaks))
-    stops = np.concatenate((breaks, [n]))
+    # Each channel takes the nearest allowed width: the band edges are where the wanted width
+    # crosses the midpoints between allowed ones. FWHM(E) almost always rises with channel,
+    # so a search of 50 midpoints in the channels replaces one of 4096 channels in the widths.
+    mids = 0.5 * (_WIDTHS_F[1:] + _WIDTHS_F[:-1])
+    if np.all(want[1:] >= want[:-1]):
+        cut = np.searchsorted(want, mids, side="right")  # first channel above each midpoint
+        edges = np.unique(np.concatenate(([0], cut, [n])))
+        starts, stops = edges[:-1], edges[1:]
+        band_w = _WIDTHS[np.searchsorted(cut, starts, side="right")]
+        widths = np.repeat(band_w, stops - starts)
+    else:
+        w_idx = np.searchsorted(mids, want, side="right")
+        widths = _WIDTHS[w_idx]
+        breaks = np.flatnonzero(np.diff(w_idx)) + 1
+        starts = np.concatenate(([0], breaks))
+        stops = np.concatenate((breaks, [n]))
     half_max = (3 + z * (int(widths.max()) - 1)) // 2
     padded = np.concatenate((np.full(half_max, counts[0]), counts, np.full(half_max, counts[-1])))
     s = np.empty(n)
@@ -201,15 +209,20 @@ def search_channels(
 
 
 def _window_max(s: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """max(s[lo:hi]) per row, clipped to the array (−inf where the window is empty)."""
+    """max(s[lo:hi]) per row, clipped to the array (−inf where the window is empty).
+
+    One ``np.maximum.reduceat`` over interleaved (lo, hi) pairs: the even results are the
+    window maxima (reduceat reduces a[i:j] when i < j).
+    """
     n = s.size
     lo = np.clip(lo, 0, n)
     hi = np.clip(hi, 0, n)
-    out = np.full(lo.size, -np.inf)
-    for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
-        if b > a:
-            out[i] = s[a:b].max()
-    return out
+    padded = np.append(s, -np.inf)  # so that hi == n is a valid index
+    pairs = np.empty(2 * lo.size, dtype=np.intp)
+    pairs[0::2] = lo
+    pairs[1::2] = hi
+    out = np.maximum.reduceat(padded, pairs)[0::2]
+    return np.where(hi > lo, out, -np.inf)
 
 
 def _empty() -> Candidates:
