@@ -71,6 +71,15 @@ def service_name(pid: int) -> str | None:
     return name
 
 
+def cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds a live process has used so far."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def rss_mb(pid: int) -> float | None:
     try:
         fields = Path(f"/proc/{pid}/statm").read_text().split()
@@ -118,6 +127,7 @@ def main() -> int:
     demo = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, text=True)
     peak: dict[str, float] = {}
     samples: dict[str, list[float]] = {}
+    cpu_by_pid: dict[int, tuple[str, float]] = {}
     steady_after = started + 20.0
     while demo.poll() is None:
         for pid in descendants(demo.pid):
@@ -125,6 +135,9 @@ def main() -> int:
             if name is None or rss is None:
                 continue
             peak[name] = max(peak.get(name, 0.0), rss)
+            used = cpu_s(pid)
+            if used is not None:
+                cpu_by_pid[pid] = (name, used)
             if time.monotonic() > steady_after:
                 samples.setdefault(name, []).append(rss)
         time.sleep(0.5)
@@ -136,6 +149,9 @@ def main() -> int:
     metrics_path = out / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
     cores = os.cpu_count() or 1
+    cpu_by_service: dict[str, float] = {}
+    for name, used in cpu_by_pid.values():
+        cpu_by_service[name] = cpu_by_service.get(name, 0.0) + used
     onboard = {n: v for n, v in peak.items() if "@" in n or n == "router-drone"}
     result = {
         "wall_s": wall,
@@ -143,7 +159,8 @@ def main() -> int:
         "cores": cores,
         "cpu_cores": cpu / wall,
         "cpu_fraction": cpu / (wall * cores),
-        "processes": len(peak),
+        "processes": len(cpu_by_pid),
+        "cpu_cores_by_service": {n: v / wall for n, v in sorted(cpu_by_service.items())},
         "rss_mb_peak": dict(sorted(peak.items())),
         "rss_mb_median_steady": {n: statistics.median(v) for n, v in sorted(samples.items())},
         "onboard_rss_mb_max": max(onboard.values()) if onboard else None,
