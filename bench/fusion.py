@@ -296,19 +296,21 @@ asyncio.run(main())
 """
 
 
-async def _round_trips(put, received: asyncio.Queue, n: int, match) -> list[float]:
-    """Publish one batch at a time and wait for its answer: round-trip ms each."""
-    out: list[float] = []
-    for k in range(n):
-        t0 = time.perf_counter_ns()
-        put(k)
-        while True:
-            message = await asyncio.wait_for(received.get(), 5.0)
-            if match(message, k):
-                break
-        out.append((time.perf_counter_ns() - t0) / 1e6)
-        await asyncio.sleep(0.01)
-    return out
+async def _round_trip(put, received: asyncio.Queue, k: int, match) -> float:
+    """Publish batch `k` and wait for its answer: the round trip in ms."""
+    t0 = time.perf_counter_ns()
+    put(k)
+    while not match(await asyncio.wait_for(received.get(), 5.0), k):
+        pass
+    return (time.perf_counter_ns() - t0) / 1e6
+
+
+def _is_fused_of(m: object, k: int) -> bool:
+    return getattr(m, "batch_seq", -1) == k
+
+
+def _is_echo_of(m: object, k: int) -> bool:
+    return getattr(m, "seq", -1) == k
 
 
 async def _mesh(n: int, tmp: Path) -> dict:
@@ -371,8 +373,14 @@ async def _mesh(n: int, tmp: Path) -> dict:
         def put_echo(k: int) -> None:
             echo_out.put(batch("czt-A1", k, time.time_ns()))
 
-        fused_ms = await _round_trips(put_fusion, fused_q, n, lambda m, k: m.batch_seq == k)
-        echo_ms = await _round_trips(put_echo, echo_q, n, lambda m, k: m.seq == k)
+        # interleaved, one of each per step: load changes on this shared machine hit both
+        fused_ms, echo_ms = [], []
+        for k in range(n):
+            fused_ms.append(
+                await _round_trip(put_fusion, fused_q, k, lambda m, k: m.batch_seq == k)
+            )
+            echo_ms.append(await _round_trip(put_echo, echo_q, k, lambda m, k: m.seq == k))
+            await asyncio.sleep(0.01)
         for task in pumps:
             task.cancel()
     finally:
