@@ -13,8 +13,10 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from services.ground_station.mcap_log import McapLog
 from services.ground_station.products import ProductOptions, map_survey, write_products
@@ -51,6 +53,10 @@ class GroundStation:
     products: ProductOptions
     recording: Recording = field(default_factory=Recording)
     first_seq: dict[str, int] = field(default_factory=dict)
+    observers: list[Callable[[str, Message], None]] = field(default_factory=list)
+    """Called with every message recorded (not with duplicates): the live dashboard."""
+    liveliness_observers: list[Callable[[str, bool], None]] = field(default_factory=list)
+    """Called with every liveliness change under the fleet (key, alive)."""
 
     def __post_init__(self) -> None:
         self.fleet = self.mission.fleet_id
@@ -64,6 +70,16 @@ class GroundStation:
             self.first_seq[message.uas_id] = message.seq
         if self.recording.add(message):
             self.log.message(key, message, time.time_ns())
+            for observer in self.observers:
+                self._notify(observer, key, message)
+
+    def _notify(self, observer: Callable[[str, Any], None], key: str, value: Any) -> None:
+        """An observer's failure is logged and counted; recording goes on."""
+        try:
+            observer(key, value)
+        except Exception:  # an observer (the dashboard) must never stop the recorder
+            self.runtime.count("observer_errors")
+            log.exception("observer failed", extra={"fields": {"key": key}})
 
     def _streams(self) -> list[Subscription]:
         f, any_ = self.fleet, keys.ANY
@@ -89,6 +105,8 @@ class GroundStation:
         async for change in watch:
             self.log.event(time.time_ns(), {"key": change.key, "alive": change.alive})
             log.info("liveliness", extra={"fields": {"key": change.key, "alive": change.alive}})
+            for observer in self.liveliness_observers:
+                self._notify(observer, change.key, change.alive)
 
     async def fill_gaps(self) -> int:
         """Fetch what is missing from every drone's fused history; returns how many arrived."""
