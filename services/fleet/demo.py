@@ -214,19 +214,7 @@ class Demo:
 
     async def shutdown(self) -> None:
         """Stop in the order that loses nothing (see the module docstring)."""
-        names = [c.name for c in self.group.children]
-        stages = [
-            [n for n in names if n == "brain"],
-            [n for n in names if n.endswith("-agent")],
-            [n for n in names if "-sensor-" in n],
-            ["ground-station"],
-            [n for n in names if n.endswith("-fusion")],
-            ["world"],
-            [n for n in names if n.startswith("router-uas")],
-            ["router-ground"],
-        ]
-        for stage in stages:
-            await self.group.stop(stage, timeout_s=60.0 if stage == ["ground-station"] else 10.0)
+        await self.group.shutdown()
         for proxy in self.proxies.values():
             await proxy.stop()
 

@@ -19,6 +19,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 STOP_TIMEOUT_S = 10.0
+SHUTDOWN_ORDER: tuple[tuple[str, float], ...] = (
+    ("brain", 10.0),  # no new commands: agents hold
+    ("-agent", 10.0),
+    ("-sensor-", 10.0),  # no new measurements
+    ("ground-station", 60.0),  # final gap fill from fusion's history, then the products
+    ("-fusion", 10.0),
+    ("world", 10.0),
+    ("router-uas", 10.0),
+    ("router-ground", 10.0),
+)
+"""Child-name markers in stop order, with how long each stage may take."""
 
 
 @dataclass
@@ -116,11 +127,15 @@ class ProcessGroup:
         """Children that exited on their own."""
         return [c for c in self.children if c.process is not None and not c.alive()]
 
-    async def stop_all(self, *, keep_last: int = 0, timeout_s: float = STOP_TIMEOUT_S) -> None:
-        """Stop children newest first (services before routers), all but the first `keep_last`."""
-        for child in reversed(self.children[keep_last:]):
-            await child.stop(timeout_s)
-
     async def stop(self, names: list[str], timeout_s: float = STOP_TIMEOUT_S) -> None:
         """Stop the named children concurrently."""
         await asyncio.gather(*(c.stop(timeout_s) for c in self.children if c.name in names))
+
+    async def shutdown(self) -> None:
+        """Stop everything in the order that loses nothing (see `SHUTDOWN_ORDER`)."""
+        names = [c.name for c in self.children]
+        for marker, timeout_s in SHUTDOWN_ORDER:
+            stage = [n for n in names if marker in n]
+            if stage:
+                await self.stop(stage, timeout_s)
+        await self.stop(names)  # anything not named by a stage (none today)
