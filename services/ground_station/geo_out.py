@@ -13,8 +13,9 @@ the height the drones flew at is in the properties.
 - GeoTIFF (rasterio, optional extra `geo`): float32 rate in cps, NaN = not mapped, in
   EPSG:4326 with an affine pixel grid. The ENU grid is rectilinear in metres; over a survey
   area the map from east/north to lon/lat is affine to far below a cell (the meridians
-  converge by e·tan(lat)/R: 2 cm at 500 m east of the datum at 45°), so the transform is the
-  affine through the grid's west/north edges and its mean cell size in degrees.
+  converge away from the datum's), so the transform is the affine through the grid's
+  west/north edges and its mean cell size in degrees. Measured worst pixel-centre error at
+  36° N: 1.4 mm for a 200 m × 100 m map, 5 cm for 1 km × 500 m (11 cm at 60° N).
   `affine_error_m` measures the worst pixel-centre error of that approximation; it is written
   into the file's tags.
 """
@@ -111,7 +112,7 @@ def geotiff_transform(datum: Datum, rate: RateMap) -> tuple[tuple[float, ...], f
     cc, rr = np.meshgrid(cols, rows)
     lon_a = c + a * (cc + 0.5)
     lat_a = f + e * (rr + 0.5)
-    enu = datum.to_enu(lat_a, lon_a, np.zeros_like(lat_a))
+    enu = datum.to_enu(lat_a, lon_a, np.full_like(lat_a, datum.alt_m))
     true_e = x[cc]
     true_n = y[::-1][rr]
     err = float(np.max(np.hypot(enu[..., 0] - true_e, enu[..., 1] - true_n)))

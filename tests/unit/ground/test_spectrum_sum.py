@@ -14,9 +14,15 @@ S_NS = 1_000_000_000
 
 def _cumulative(start_ns: int, seconds: float, level: int, seq: int) -> Spectrum:
     return Spectrum(
-        t_ns=start_ns, seq=seq, uas_id="uas0", sensor_id="clyc-B2", real_time_s=seconds,
-        live_time_s=seconds * 0.9, counts=[level] * N_CHANNELS, energy_cal_keV=[0.0, 2.0],
-    )  # fmt: skip
+        t_ns=start_ns,
+        seq=seq,
+        uas_id="uas0",
+        sensor_id="clyc-B2",
+        real_time_s=seconds,
+        live_time_s=seconds * 0.9,
+        counts=[level] * N_CHANNELS,
+        energy_cal_keV=[0.0, 2.0],
+    )
 
 
 def test_periods_are_summed_counts_and_times() -> None:
