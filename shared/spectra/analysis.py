@@ -148,6 +148,58 @@ def _clean_peaks(
     return [p for p in peaks if p.multiplet == 1 and p.chi2_per_dof < 4.0]
 
 
+def residual_pass(
+    counts: np.ndarray,
+    cand: Candidates,
+    peaks: list[FittedPeak],
+    calibration: EnergyCalibration,
+    fwhm_ch: np.ndarray,
+    threshold: float,
+    min_significance: float,
+    free_width: bool,
+) -> list[FittedPeak]:
+    """Look again where the fit is poor: a weak peak on the shoulder of a strong one.
+
+    The Mariscotti lobes of two peaks 1.5–2 FWHM apart merge when one is much weaker, so
+    the search sees one. Where a region fits badly (χ²/dof > 2), search the residual
+    spectrum (fitted Gaussians subtracted, variance still that of the counts) and refit with
+    the new candidates. Costs nothing when every region fits.
+    """
+    bad = [p for p in peaks if p.chi2_per_dof > 2.0]
+    if not bad:
+        return peaks
+    n = counts.size
+    model = np.zeros(n)
+    for p in peaks:
+        sigma = p.fwhm_ch / 2.3548
+        lo, hi = (
+            max(int(p.centroid_ch - 4 * p.fwhm_ch), 0),
+            min(int(p.centroid_ch + 4 * p.fwhm_ch) + 1, n),
+        )
+        xs = np.arange(lo, hi)
+        model[lo:hi] += p.height * np.exp(-0.5 * ((xs - p.centroid_ch) / sigma) ** 2)
+    extra = search_channels(counts - model, fwhm_ch, threshold=threshold, variance=counts)
+    old = cand.centroid_ch
+    keep = []
+    for i, c in enumerate(extra.centroid_ch):
+        in_bad = any(abs(c - p.centroid_ch) <= 2.5 * p.fwhm_ch for p in bad)
+        is_new = old.size == 0 or np.min(np.abs(old - c)) > 0.5 * extra.fwhm_ch[i]
+        if in_bad and is_new:
+            keep.append(i)
+    if not keep:
+        return peaks
+    k = np.array(keep)
+    merged = Candidates(
+        np.concatenate((cand.index, extra.index[k])),
+        np.concatenate((cand.centroid_ch, extra.centroid_ch[k])),
+        np.concatenate((cand.significance, extra.significance[k])),
+        np.concatenate((cand.fwhm_ch, extra.fwhm_ch[k])),
+    )
+    return fit_peaks(
+        counts, merged, calibration, min_significance=min_significance, free_width=free_width
+    )
+
+
 def analyze(
     spectrum: Spectrum,
     detector: str | DetectorPreset | None = None,
@@ -187,6 +239,7 @@ def analyze(
     cand = search_channels(counts, fwhm_ch, threshold=threshold)
     free = res_src in ("estimated", "file") or explicit is None
     peaks = fit_peaks(counts, cand, cal, min_significance=min_significance, free_width=free)
+    peaks = residual_pass(counts, cand, peaks, cal, fwhm_ch, threshold, min_significance, free)
     floor_ch = search_floor(counts, fwhm_ch)
     ident: Identification = identify(
         peaks,

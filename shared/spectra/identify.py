@@ -219,16 +219,22 @@ def identify(
         close = np.bincount(flat, (ln_r * closeness)[usable], n_nuc * n_pk).reshape(n_nuc, n_pk)
         den = (r_np * r_np / pu2).sum(axis=1)
         a = (r_np * (resid / pu2)).sum(axis=1) / np.maximum(den, 1e-300)
+        # Peaks made only of x-rays agree within ×10, not ×4: tabulated yields and a generic
+        # low-energy efficiency (housings, encapsulation) are too rough for more.
+        g_use = usable & ~is_x
+        flat_g = ln_nuc[g_use] * n_pk + mp_safe[g_use]
+        r_g = np.bincount(flat_g, ln_r[g_use], n_nuc * n_pk).reshape(n_nuc, n_pk)
+        window = np.where((r_np > 0) & (r_g == 0), 10.0, 4.0)
         pred = a[:, None] * r_np
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = resid / pred
         agree = np.where(pred > 0, np.minimum(ratio, 1.0 / np.maximum(ratio, 1e-12)), 0.0)
-        full = np.minimum(4.0 * agree, 1.0)
+        full = np.minimum(window * agree, 1.0)
         credit = (r_np * full).sum(axis=1)
         # Share of the credit kept when centroid offsets count: used to rank rivals only.
         near_share = (close * full).sum(axis=1) / np.maximum(credit, 1e-300)
-        # Peaks the hypothesis really accounts for (area within ×4 of a·r): ordering weight.
-        n_peaks = (agree >= 0.25).sum(axis=1)
+        # Peaks the hypothesis really accounts for (area within the window of a·r): ordering.
+        n_peaks = (window * agree >= 1.0).sum(axis=1)
         # A line near a peak it is not matched to may hide in it only if that peak could
         # hold the area the hypothesis predicts for the line.
         hidden = near & (pa[mp_near] >= 0.5 * a[ln_nuc] * ln_r)

@@ -57,11 +57,17 @@ def _kernel(z: int, w: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def mariscotti(
-    counts: np.ndarray, fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6
+    counts: np.ndarray,
+    fwhm_ch: np.ndarray,
+    z: int = 5,
+    w_factor: float = 0.6,
+    variance: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Smoothed second difference S, its standard deviation F and the box width per channel.
 
-    ``fwhm_ch`` is the expected FWHM in channels at every channel.
+    ``fwhm_ch`` is the expected FWHM in channels at every channel. ``variance`` is the
+    per-channel variance when it is not the counts themselves (a residual spectrum: the
+    fitted peaks subtracted, the Poisson variance still that of the measured counts).
     """
     n = counts.size
     want = np.maximum(w_factor * fwhm_ch, 1.0)
@@ -83,14 +89,20 @@ def mariscotti(
         stops = np.concatenate((breaks, [n]))
     half_max = (3 + z * (int(widths.max()) - 1)) // 2
     padded = np.concatenate((np.full(half_max, counts[0]), counts, np.full(half_max, counts[-1])))
+    if variance is None:
+        padded_var = padded
+    else:
+        padded_var = np.concatenate(
+            (np.full(half_max, variance[0]), variance, np.full(half_max, variance[-1]))
+        )
     s = np.empty(n)
     var = np.empty(n)
     for lo, hi in zip(starts, stops, strict=True):
         k, k2 = _kernel(z, int(widths[lo]))
         h = (k.size - 1) // 2
-        seg = padded[lo + half_max - h : hi + half_max + h]
-        s[lo:hi] = np.convolve(seg, k, mode="valid")
-        var[lo:hi] = np.convolve(seg, k2, mode="valid")
+        a, b = lo + half_max - h, hi + half_max + h
+        s[lo:hi] = np.convolve(padded[a:b], k, mode="valid")
+        var[lo:hi] = np.convolve(padded_var[a:b], k2, mode="valid")
     return s, np.sqrt(np.maximum(var, 1e-12)), widths
 
 
@@ -145,6 +157,7 @@ def search_channels(
     lopsided_other: float = 0.3,
     side_lobe_max: float = 0.65,
     allow_doublet_lobes: bool = True,
+    variance: np.ndarray | None = None,
 ) -> Candidates:
     """Find peaks in ``counts`` given the FWHM in channels at every channel.
 
@@ -156,13 +169,14 @@ def search_channels(
     antisymmetric, so its one side lobe is as deep as its negative lobe, while a Gaussian's
     are 0.46 of it). ``allow_doublet_lobes`` keeps a lopsided lobe whose other side lobe is
     still clearly positive (two close peaks); off, only clean singlets pass (used when
-    estimating the resolution). ``lobe_width_max`` bounds the negative lobe width
+    estimating the resolution). ``variance`` as for ``mariscotti``.
+    ``lobe_width_max`` bounds the negative lobe width
     in units of the width a single Gaussian of the expected FWHM gives.
     """
     counts = np.asarray(counts, dtype=float)
     fwhm_ch = np.broadcast_to(np.asarray(fwhm_ch, dtype=float), counts.shape)
     n = counts.size
-    s, f, widths = mariscotti(counts, fwhm_ch, z, w_factor)
+    s, f, widths = mariscotti(counts, fwhm_ch, z, w_factor, variance)
     neg = s < 0.0
     # Local minima of S that pass the significance threshold.
     interior = np.zeros(n, dtype=bool)
@@ -195,7 +209,7 @@ def search_channels(
         ok &= ~(lopsided & (np.minimum(cs_left, cs_right) < lopsided_other * depth))
     else:
         ok &= ~lopsided
-    ok &= cand >= search_floor(counts, fwhm_ch, min_channel)
+    ok &= cand >= search_floor(counts if variance is None else variance, fwhm_ch, min_channel)
     ok &= (cand > 2) & (cand < n - 3)
     cand = cand[ok]
     if cand.size == 0:

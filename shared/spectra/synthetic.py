@@ -68,8 +68,8 @@ def nuclide_lines(
 def norm_background(
     k40_area: float, ra226_area: float, th232_area: float, efficiency, min_intensity: float = 0.01
 ) -> list[Line]:
-    """Lines of K-40 and the Ra-226 and Th-232 chains, the strongest line of each with the
-    given area; ``efficiency(E)`` ranks the others.
+    """Lines of K-40 and the Ra-226 and Th-232 chains; the strongest line of each by
+    intensity × ``efficiency(E)`` gets the given area, the others follow.
     """
     out: list[Line] = []
     for name, area in (("K40", k40_area), ("Ra226", ra226_area), ("Th232", th232_area)):
