@@ -34,3 +34,59 @@ def positive_int(value: str) -> int:
     if number < 1:
         raise argparse.ArgumentTypeError(f"{value!r} must be at least 1")
     return number
+
+
+class _SetEnv(argparse.Action):
+    """Store the value and export it to this process's environment, where the service runtime
+    (`shared.mesh.secure.service_config_factory`) and any child process find it."""
+
+    def __init__(self, *args: object, env: str, **kwargs: object) -> None:
+        self.env = env
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:  # type: ignore[no-untyped-def]
+        import os
+
+        os.environ[self.env] = str(values)
+        setattr(namespace, self.dest, values)
+
+
+def pki_identity(value: str) -> str:
+    """argparse type for `--identity ROLE-ID` (e.g. drone-u1, brain-b1, ground-gs)."""
+    from shared.mesh.secure import parse_identity
+    from shared.pki import PkiError
+
+    try:
+        parse_identity(value)
+    except PkiError as error:
+        raise argparse.ArgumentTypeError(str(error)) from error
+    return value
+
+
+def pki_dir(value: str) -> str:
+    """argparse type for `--pki DIR`: an existing directory holding the fleet's `ca.pem`."""
+    from pathlib import Path
+
+    if not (Path(value) / "ca.pem").is_file():
+        raise argparse.ArgumentTypeError(f"{value!r} is not a PKI directory (no ca.pem in it)")
+    return value
+
+
+def add_pki_arguments(parser: argparse.ArgumentParser) -> None:
+    """`--pki DIR [--identity ROLE-ID]`: connect in the secure profile (docs/security.md).
+
+    The flags set RADSWARM_PKI / RADSWARM_IDENTITY, the one place the service runtime looks;
+    an onboard service (with --uas) defaults to the identity drone-{uas}.
+    """
+    from shared.mesh.secure import ENV_IDENTITY, ENV_PKI
+
+    group = parser.add_argument_group("secure mesh")
+    group.add_argument(
+        "--pki", type=pki_dir, action=_SetEnv, env=ENV_PKI, metavar="DIR",
+        help=f"PKI directory: connect over mutual TLS (also ${ENV_PKI}); --router is tls/…",
+    )  # fmt: skip
+    group.add_argument(
+        "--identity", type=pki_identity, action=_SetEnv, env=ENV_IDENTITY, metavar="ROLE-ID",
+        help=f"certificate to use, e.g. ground-gs, brain-b1 (also ${ENV_IDENTITY}; default "
+        "drone-{uas} for onboard services)",
+    )  # fmt: skip

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from services.commands._args import endpoint, identifier
+from services.commands._args import add_pki_arguments, endpoint, identifier
 
 
 def autopilot_connection(text: str) -> str:
@@ -44,6 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="MAVLink connection string of the autopilot, e.g. udpout:127.0.0.1:5762",
     )  # fmt: skip
     parser.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
+    add_pki_arguments(parser)
     parser.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
     parser.set_defaults(handler=_run)
 

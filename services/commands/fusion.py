@@ -10,7 +10,7 @@ import argparse
 import math
 from pathlib import Path
 
-from services.commands._args import endpoint, identifier
+from services.commands._args import add_pki_arguments, endpoint, identifier
 
 
 def parse_datum(text: str) -> tuple[float, float, float]:
@@ -72,6 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="navigation source connection string, e.g. udpin:0.0.0.0:14550",
     )  # fmt: skip
     parser.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
+    add_pki_arguments(parser)
     parser.add_argument(
         "--store", type=Path, metavar="PATH",
         help="sqlite store of fused measurements (default ./fused-{uas}.sqlite, or "

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from services.commands._args import endpoint
+from services.commands._args import endpoint, identifier
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -14,7 +14,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Run a Zenoh router until SIGTERM/SIGINT. A ground router only listens; a drone "
             "router listens on loopback for its services and --connect's to the ground router. "
-            "Use port 0 to let the OS choose; the bound endpoints are logged at start."
+            "Use port 0 to let the OS choose; the bound endpoints are logged at start. With "
+            "--pki the router runs the secure profile: tls/ endpoints only, mutual TLS with the "
+            "fleet CA and access control by certificate (docs/security.md)."
         ),
     )
     parser.add_argument(
@@ -22,7 +24,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="append",
         type=endpoint,
         metavar="ENDPOINT",
-        help="endpoint to listen on, repeatable (default tcp/127.0.0.1:7447)",
+        help="endpoint to listen on, repeatable (default tcp/127.0.0.1:7447, with --pki "
+        "tls/127.0.0.1:7447)",
     )
     parser.add_argument(
         "--connect",
@@ -32,16 +35,48 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="ENDPOINT",
         help="router to dial (a drone router dials the ground router), repeatable",
     )
+    secure = parser.add_argument_group("secure profile")
+    secure.add_argument("--pki", metavar="DIR", help="PKI directory (radswarm pki init/issue)")
+    secure.add_argument("--role", choices=["ground", "drone"], help="this router's role")
+    secure.add_argument("--id", type=identifier, metavar="ID", help="its id (certificate ROLE-ID)")
+    secure.add_argument("--fleet", type=identifier, metavar="F", help="the fleet it serves")
     parser.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
     parser.set_defaults(handler=main)
 
 
 def main(args: argparse.Namespace) -> int:
     import asyncio
+    import datetime as dt
+    import sys
 
     from shared.log import setup_logging
-    from shared.mesh.profiles import DEFAULT_ROUTER
     from shared.mesh.router import run_router
 
     setup_logging("router", level=args.log_level)
-    return asyncio.run(run_router(args.listen or [DEFAULT_ROUTER], args.connect))
+    secure_flags = {"--role": args.role, "--id": args.id, "--fleet": args.fleet}
+    if args.pki is None:
+        given = [flag for flag, value in secure_flags.items() if value is not None]
+        if given:
+            print(f"radswarm router: {', '.join(given)} need --pki DIR", file=sys.stderr)
+            return 2
+        from shared.mesh.profiles import DEFAULT_ROUTER
+
+        return asyncio.run(run_router(args.listen or [DEFAULT_ROUTER], args.connect))
+
+    from shared.mesh.secure import secure_router_config
+    from shared.pki import PkiError
+
+    missing = [flag for flag, value in secure_flags.items() if value is None]
+    if missing:
+        print(f"radswarm router: --pki needs {', '.join(missing)}", file=sys.stderr)
+        return 2
+    listen = args.listen or ["tls/127.0.0.1:7447"]
+    try:
+        config = secure_router_config(
+            args.pki, args.role, args.id, args.fleet, listen, args.connect,
+            now=dt.datetime.now(dt.UTC),
+        )  # fmt: skip
+    except PkiError as error:
+        print(f"radswarm router: {error}", file=sys.stderr)
+        return 2
+    return asyncio.run(run_router(listen, args.connect, config=config))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-from services.commands._args import endpoint, identifier
+from services.commands._args import add_pki_arguments, endpoint, identifier
 
 SENSOR_SERVICES: dict[str, str] = {
     "clyc": "services.sensor_clyc.service",
@@ -33,6 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         sub.add_argument("--uas", required=True, type=identifier, metavar="ID")
         sub.add_argument("--fleet", default="default", type=identifier, metavar="F")
         sub.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
+        add_pki_arguments(sub)
         sub.add_argument(
             "--devices",
             metavar="DIR",

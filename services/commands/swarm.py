@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from services.commands._args import endpoint, identifier
+from services.commands._args import add_pki_arguments, endpoint, identifier
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -21,6 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--fleet", required=True, type=identifier, metavar="F")
     parser.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
+    add_pki_arguments(parser)
     parser.add_argument("--id", default="brain", type=identifier, help="this brain's id")
     parser.add_argument("--estimator", default="lsq", choices=["circle", "lsq", "kalman"])
     parser.add_argument("--sensor", default="czt", choices=["czt", "clyc"],

@@ -36,9 +36,11 @@ from shared.mesh.bridge import (
     TypedPublisher,
 )
 from shared.mesh.codec import Codec, DecodeError
-from shared.mesh.profiles import DEFAULT_ROUTER, client_config
+from shared.mesh.profiles import DEFAULT_ROUTER
+from shared.mesh.secure import service_config_factory
 from shared.mesh.systemd import Notifier
 from shared.messages import Health, HealthStatus, Message
+from shared.pki import PkiError
 
 T = TypeVar("T", bound=Message)
 
@@ -388,11 +390,15 @@ async def serve(
     The service's `main(runtime)` runs with the health loop in one TaskGroup; SIGTERM or SIGINT
     cancels them. The session is always closed before returning.
     """
+    try:
+        factory = config_factory or service_config_factory(router, uas=identity.uas)
+    except PkiError as error:  # a bad --pki/--identity: say so, no traceback
+        log.error("cannot use the PKI identity", extra={"fields": {"reason": str(error)}})
+        return 2
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(signum, stop.set)
-    factory = config_factory or (lambda: client_config(router))
     try:
         session = await open_session(factory, stop)
         if session is None:
