@@ -77,13 +77,13 @@ def default_store_path(uas: str, environ: dict[str, str] | None = None) -> Path:
 
 def main(args: argparse.Namespace) -> int:
     """Run the service until SIGTERM/SIGINT; 0 on a clean stop, 2 when the store is unusable."""
-    setup_logging("fusion", args.uas, args.log_level)
     path = args.store or default_store_path(args.uas)
     try:
         store = FusedStore(path, max_rows=MAX_REPLIES)
     except (StoreError, OSError) as error:
         print(f"radswarm fusion: {error}", file=sys.stderr)
         return 2
+    setup_logging("fusion", args.uas, args.log_level)
     try:
         service = FusionService(args, store)
         identity = ServiceIdentity("fusion", args.fleet, args.uas)

@@ -91,6 +91,11 @@ class AutopilotLink:
         fix = self.source.decoder.last_fix
         return None if fix is None else (fix.east_m, fix.north_m, fix.up_m)
 
+    def airborne(self, min_height_m: float = 0.5) -> bool:
+        """Armed and above its EKF origin by `min_height_m`: flying, not standing."""
+        st = self.source.state
+        return st.armed and st.local_ned_m is not None and -st.local_ned_m[2] > min_height_m
+
     def offer(self, cmd: SwarmCommand) -> str | None:
         """Hand a swarm command to the planner; returns the rejection reason or None."""
         self.counters["commands_offered"] += 1
@@ -267,6 +272,10 @@ class AutopilotLink:
     async def start_flight(self, altitude_m: float, climb_timeout_s: float = 30.0) -> None:
         """Mode, arm and take off to the mission altitude (height above the fleet datum).
 
+        ArduPilot already airborne and armed (an agent restart left it in LOITER): GUIDED only,
+        and the stream takes over from where it is. PX4 resumes the same way by its OFFBOARD
+        sequence (arming an armed vehicle is accepted).
+
         A new flight: the planner forgets the last flight's command and a pending abort is
         cleared (a later `request_abort` still lands this one)."""
         self._abort = None
@@ -278,6 +287,8 @@ class AutopilotLink:
         self.planner.default_up_m = altitude_m  # hold there until the first swarm command
         if self.flavour == "ardupilot":
             await self.set_mode("GUIDED")
+            if self.airborne():
+                return  # resumed in flight (e.g. the agent restarted with it in LOITER)
             await self.arm()
             await self.takeoff(altitude_m - origin_up)
             loop = asyncio.get_running_loop()

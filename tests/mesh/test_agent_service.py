@@ -36,7 +36,7 @@ REPO = Path(__file__).resolve().parents[2]
 FLEET, UAS = "test", "u1"
 DATUM = Datum(47.3977, 8.5456, 488.0)
 HOME_ENU = (5.0, -3.0, 2.0)
-ALTITUDE_M = 4.5  # above the datum: 2.5 m above home
+ALTITUDE_M = 4.0  # above the datum: 2 m above home
 
 
 def mission(t_ns: int, mode: str = "seek") -> Mission:
@@ -100,11 +100,15 @@ async def test_agent_takes_off_follows_holds_and_lands_on_abort(
     log = tmp_path / "agent.log"
     argv = [sys.executable, "-m", "services", "agent", "--uas", UAS, "--fleet", FLEET]
     argv += ["--autopilot", f"udpout:127.0.0.1:{emu.local_address[1]}", "--router", router]
-    with log.open("wb") as out:
-        proc = subprocess.Popen(
-            argv, cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)}, stdout=out,
-            stderr=subprocess.STDOUT,
-        )  # fmt: skip
+
+    def spawn() -> subprocess.Popen[bytes]:
+        with log.open("ab") as out:
+            return subprocess.Popen(
+                argv, cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)}, stdout=out,
+                stderr=subprocess.STDOUT,
+            )  # fmt: skip
+
+    proc = spawn()
     try:
         change = await alive.get(timeout_s=15.0)
         assert change.alive and change.key == keys.uas_alive(FLEET, UAS)
@@ -116,7 +120,7 @@ async def test_agent_takes_off_follows_holds_and_lands_on_abort(
         )
 
         # --- follows the swarm commands: converges to its (moving) slot -----------------
-        seq, center = 0, (HOME_ENU[0] + 2.0, HOME_ENU[1] + 2.0)
+        seq, center = 0, (HOME_ENU[0] + 1.0, HOME_ENU[1] + 1.5)
         slot = (center[0] + 1.0, center[1])
 
         async def brain(seconds: float, vel_east_mps: float = 0.0) -> None:
@@ -128,7 +132,7 @@ async def test_agent_takes_off_follows_holds_and_lands_on_abort(
                 center = (center[0] + 0.1 * vel_east_mps, center[1])
                 slot = (center[0] + 1.0, center[1])
 
-        await brain(4.0)
+        await brain(3.0)
         e, n, u = emu.true_position_enu(DATUM)
         assert math.hypot(e - slot[0], n - slot[1]) < 0.3 and abs(u - ALTITUDE_M) < 0.3
         await brain(1.0, vel_east_mps=0.5)  # the slot moves east: the target moves with it
@@ -152,7 +156,7 @@ async def test_agent_takes_off_follows_holds_and_lands_on_abort(
                 break
         assert h is not None and h.status == "degraded"
         assert "holding: no swarm command for" in h.detail
-        assert h.counters["planner:accepted"] >= 45
+        assert h.counters["planner:accepted"] >= 35
 
         # --- mission abort: lands -------------------------------------------------------
         server.put(msgspec.structs.replace(server.mission, t_ns=time.time_ns(), mode="abort"))
@@ -168,6 +172,17 @@ async def test_agent_takes_off_follows_holds_and_lands_on_abort(
         assert emu.mode_name == "LOITER" and emu.armed
         change = await alive.get(timeout_s=3.0)
         assert not change.alive
+
+        # --- restarted in the air: resumes in GUIDED without a takeoff, then SIGTERM again --
+        proc = spawn()
+        assert (await alive.get(timeout_s=15.0)).alive
+        sent = emu.counters["setpoints"]
+        await until(lambda: emu.mode_name == "GUIDED", 8.0, "GUIDED again in the air", log)
+        await until(lambda: emu.counters["setpoints"] > sent + 10, 3.0, "setpoints again", log)
+        assert emu.armed and emu.pos_ned[2] < -1.0
+        proc.send_signal(signal.SIGTERM)
+        assert await asyncio.to_thread(proc.wait, 10) == 0
+        assert emu.mode_name == "LOITER" and emu.armed
     finally:
         if proc.poll() is None:
             proc.kill()

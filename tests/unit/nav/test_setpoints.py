@@ -153,3 +153,15 @@ def test_before_the_first_command_hold_at_the_takeoff_altitude() -> None:
     p.offer(cmd(), T)
     stale = p.setpoint(T + 2_000_000_000, (5.0, 5.0, 14.0))
     assert stale.up_m == 14.0  # once commanded, a stale hold is where it is
+
+
+def test_new_flight_forgets_the_abort_but_keeps_replay_protection() -> None:
+    p = planner()
+    assert p.offer(cmd(seq=5, mode="abort", slots=[]), T) is None
+    assert p.setpoint(T, (0.0, 0.0, 5.0)).abort == "land"
+    p.new_flight()
+    p.default_up_m = 8.0
+    sp = p.setpoint(T, (1.0, 2.0, 0.5))
+    assert sp.abort is None and sp.hold and (sp.east_m, sp.north_m, sp.up_m) == (1.0, 2.0, 8.0)
+    assert p.offer(cmd(seq=5), T) == "replay"
+    assert p.offer(cmd(seq=6), T) is None
