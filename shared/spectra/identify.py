@@ -107,11 +107,15 @@ def _label_peaks(
     avail = np.ones(n_pk, dtype=bool)
     idx = np.arange(n_pk)
     # Escape peaks: a much larger peak one x-ray energy above.
-    for d in preset.escape_keV:
-        j, dist = _nearest(pe, pe + d)
-        hit = (dist <= _tolerance(resolution, pe + d, rel)) & (pa[j] >= 3.0 * pa) & (j != idx)
-        for i in np.flatnonzero(hit):
-            labels[i] = f"escape ({d:g} keV below {pe[j[i]]:.1f})"
+    if preset.escape_keV:
+        d = np.array(preset.escape_keV)
+        target = (pe[:, None] + d[None, :]).ravel()
+        j, dist = _nearest(pe, target)
+        src = np.repeat(idx, d.size)
+        hit = (dist <= _tolerance(resolution, target, rel)) & (pa[j] >= 3.0 * pa[src])
+        for h in np.flatnonzero(hit & (j != src)):
+            i = int(src[h])
+            labels[i] = f"escape ({d[h % d.size]:g} keV below {pe[j[h]]:.1f})"
             avail[i] = False
     # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since a
     # weak real line (e.g. Bi-214 609 keV under Ba-133's 303 + 303) can sit there too.
@@ -281,6 +285,9 @@ def identify(
     scored_resid = resid.copy()  # the residual areas (conf, a, usable) were computed from
     accepted: list[NuclideMatch] = []
     for n in cand:
+        # Claims only take area away, so a hypothesis already below the threshold stays there.
+        if conf[n] < min_confidence:
+            continue
         use = usable & (ln_nuc == n)
         # Rescore only when a peak this nuclide uses lost area since the last scoring.
         if (resid != scored_resid)[mp_safe[use]].any():

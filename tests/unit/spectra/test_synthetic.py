@@ -118,3 +118,15 @@ def test_fwhm_override_scales_the_preset() -> None:
     result = analyze(sp, "clyc", fwhm_662_keV=12.6)
     assert result.resolution_source == "fwhm_662"
     assert abs(float(result.resolution.fwhm_keV(662.0)) - 12.6) < 1e-9
+
+
+def test_cdte_escape_peak_is_labelled_and_not_a_nuclide() -> None:
+    rng = np.random.default_rng(12)
+    lines = [Line(122.1, 30000.0), Line(122.1 - 27.5, 1500.0), Line(122.1 - 23.2, 900.0)]
+    sp = synthesize(rng, lines, calibration=CAL, resolution=CZT)
+    result = analyze(sp, "czt")
+    pairs = zip(result.peaks, result.peak_labels, strict=True)
+    labels = {round(p.energy_keV): lab for p, lab in pairs}
+    escapes = [e for e, lab in labels.items() if lab and lab.startswith("escape")]
+    assert any(abs(e - 94.6) < 2 for e in escapes), labels
+    assert [n.name for n in result.nuclides][:1] == ["Co57"]
