@@ -127,7 +127,7 @@ def spiral_recording(
             rec.add(
                 FusedMeasurement(
                     t_ns=t_ns + WINDOW_NS // 2,
-                    seq=2 * i,
+                    seq=2 * i if clyc else i,
                     uas_id=uas,
                     sensor_id="czt-A1",
                     batch_seq=i,
