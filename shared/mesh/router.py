@@ -1,7 +1,9 @@
 """A Zenoh router in a Python process (no zenohd ships with the wheel, nor from Debian).
 
 A session opened with `mode: "router"` routes for its clients and its router peers; this module
-runs one until SIGTERM/SIGINT and always closes it.
+runs one until SIGTERM/SIGINT and always closes it. Under systemd (`Type=notify`) it sends
+READY=1 once it listens, and WATCHDOG=1 only while its own admin space answers a query: a
+router whose Zenoh runtime has wedged stops feeding the watchdog and is restarted.
 """
 
 from __future__ import annotations
@@ -14,8 +16,12 @@ from collections.abc import Sequence
 import zenoh
 
 from shared.mesh.profiles import router_config, router_locators
+from shared.mesh.systemd import Notifier
 
 log = logging.getLogger(__name__)
+
+SELF_CHECK_TIMEOUT_S = 3.0
+"""Longer than the admin query's own 2 s timeout, so a slow answer is not a miss."""
 
 
 def open_router(
@@ -27,9 +33,17 @@ def open_router(
 
 
 async def run_router(
-    listen: Sequence[str], connect: Sequence[str] = (), config: zenoh.Config | None = None
+    listen: Sequence[str],
+    connect: Sequence[str] = (),
+    notifier: Notifier | None = None,
+    config: zenoh.Config | None = None,
 ) -> int:
-    """Run a router until SIGTERM/SIGINT; logs the bound endpoints first (one JSON line)."""
+    """Run a router until SIGTERM/SIGINT; logs the bound endpoints first (one JSON line).
+
+    `notifier` (default: from the environment) gets READY=1 after the endpoints are known and
+    WATCHDOG=1 after every successful self-check while systemd asks for a watchdog.
+    """
+    notifier = notifier or Notifier()
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for signum in (signal.SIGTERM, signal.SIGINT):
@@ -51,8 +65,32 @@ async def run_router(
                 }
             },
         )
-        await stop.wait()
+        notifier.ready(f"router up on {', '.join(locators)}")
+        watchdog = asyncio.create_task(_feed_watchdog(session, notifier))
+        try:
+            await stop.wait()
+        finally:
+            watchdog.cancel()
         log.info("router stopping")
+        notifier.stopping()
         return 0
     finally:
         session.close()
+        notifier.close()
+
+
+async def _feed_watchdog(session: zenoh.Session, notifier: Notifier) -> None:
+    """WATCHDOG=1 every third of the watchdog interval, each after the admin space answered."""
+    if not notifier.watchdog_interval_s:
+        return
+    period_s = notifier.watchdog_interval_s / 3
+    while True:
+        try:
+            await asyncio.wait_for(
+                asyncio.to_thread(router_locators, session), SELF_CHECK_TIMEOUT_S
+            )
+        except (TimeoutError, RuntimeError, zenoh.ZError) as error:
+            log.warning("router self-check failed", extra={"fields": {"reason": repr(error)}})
+        else:
+            notifier.watchdog()
+        await asyncio.sleep(period_s)
