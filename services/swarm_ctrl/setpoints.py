@@ -9,9 +9,12 @@ velocity feed-forward is exact for the formation's motion:
 
 Then it is clamped to the mission `Geofence` (velocity components that push outwards are
 zeroed). Without a fresh command for `hold_after_ns` (1 s) the UAS holds: the setpoint is the
-position where the hold began, zero velocity. Commands are gated first: stale, from the future,
-replayed (seq not increasing for a brain), physically impossible (speed beyond the vehicle's
-limit, altitude outside the fence) or without a slot for us are rejected with a counted reason.
+position where the hold began, zero velocity. Commands are gated first: for another mission,
+stale, from the future, replayed, physically impossible (a non-finite number, speed
+beyond the vehicle's limit, altitude above the fence) or without a slot for us are rejected
+with a counted reason (replay: `seq` not increasing for a brain; forging a command needs a
+brain's certificate, see docs/security.md). Every clamped setpoint is counted (`clamped`, in
+the agent's health) and the start of each clamping episode is logged as a warning.
 
 Frames (see docs/navigation.md): everything here is fleet ENU about the mission datum, `up`
 above the datum. The autopilot flies local NED about its EKF origin; `FrameMap` converts.
@@ -19,6 +22,7 @@ above the datum. The autopilot flies local NED about its EKF origin; `FrameMap` 
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -26,6 +30,8 @@ import numpy as np
 
 from shared.geo import Datum
 from shared.messages import AbortAction, Geofence, SwarmCommand
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -79,8 +85,10 @@ class SetpointPlanner:
         """Height to hold at before the first command (the mission altitude after takeoff)."""
         self._last_seq: dict[str, int] = {}
         self._hold: tuple[float, float, float] | None = None
+        self._clamping = False
         self.counters: dict[str, int] = {
             "accepted": 0,
+            "clamped": 0,
             **{f"rejected_{r}": 0 for r in REJECT_REASONS},
         }
 
@@ -120,6 +128,8 @@ class SetpointPlanner:
             return "replay"  # a second brain's older command: not a failover
         if cmd.mode == "abort":
             return None
+        if not _finite(cmd):
+            return "impossible"
         slot = _slot(cmd, self.uas_id)
         if slot is None:
             return "no_slot"
@@ -156,7 +166,15 @@ class SetpointPlanner:
         u = min(max(sp.up_m, self.min_up_m), f.max_up_m)
         ve, vn, vu = sp.vel_east_mps, sp.vel_north_mps, sp.vel_up_mps
         if (e, n, u) == (sp.east_m, sp.north_m, sp.up_m):
+            self._clamping = False
             return sp
+        self.counters["clamped"] += 1
+        if not self._clamping:
+            self._clamping = True
+            log.warning(
+                "setpoint clamped to the geofence",
+                extra={"fields": {"wanted": [sp.east_m, sp.north_m, sp.up_m], "sent": [e, n, u]}},
+            )
         if e != sp.east_m:
             ve = 0.0
         if n != sp.north_m:
@@ -164,6 +182,23 @@ class SetpointPlanner:
         if u != sp.up_m:
             vu = 0.0
         return Setpoint(e, n, u, ve, vn, vu, sp.hold, sp.abort, sp.reason, clamped=True)
+
+
+def _finite(cmd: SwarmCommand) -> bool:
+    """Every number of the command is finite (a decoded command is range-checked already; one
+    built in code is not)."""
+    numbers = [
+        cmd.center_east_m,
+        cmd.center_north_m,
+        cmd.altitude_m,
+        cmd.vel_east_mps,
+        cmd.vel_north_mps,
+        cmd.spin_rate_radps,
+        cmd.valid_for_s,
+    ]
+    for s in cmd.slots:
+        numbers += [s.east_m, s.north_m]
+    return all(math.isfinite(x) for x in numbers)
 
 
 def _slot(cmd: SwarmCommand, uas_id: str) -> tuple[float, float] | None:
