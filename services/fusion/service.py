@@ -112,6 +112,7 @@ class FusionService:
 
     async def run(self, rt: ServiceRuntime) -> None:
         """The service's main coroutine (see the module docstring)."""
+        rt.add_health_check(self.health)
         watch = None
         if self.args.datum is not None:
             datum = Datum(*self.args.datum)
@@ -139,7 +140,6 @@ class FusionService:
         clock = SystemClock()
         source = open_source(self.args.nav, self.uas, datum, clock)
         self.started_mono = time.monotonic()
-        rt.add_health_check(self.health)
         log.info(
             "fusion running",
             extra={"fields": {"datum": str(datum), "store": str(self.store.path), "seq": next_seq}},
@@ -228,6 +228,8 @@ class FusionService:
 
     def health(self) -> tuple[HealthStatus, str]:
         """Degraded without a fix for > 1 s, without RTK fixed, after store errors."""
+        if self.engine is None:
+            return "ok", "waiting for the mission (datum)"
         now = time.monotonic()
         problems: list[str] = []
         since = self.last_fix_mono if self.last_fix_mono is not None else self.started_mono
