@@ -120,12 +120,26 @@ def currie_limits(
     *,
     live_time_s: float | None = None,
     roi_fwhm: float = 1.2,
+    roi_keV: tuple[float, float] | None = None,
     alpha: float = 0.05,
     beta: float = 0.05,
 ) -> CurrieResult:
-    """Decision threshold and detection limit for a peak at ``energy_keV``."""
+    """Decision threshold and detection limit for a peak at ``energy_keV``.
+
+    The ROI is ``roi_fwhm``·FWHM wide and centred on the energy, or exactly ``roi_keV``
+    (lo, hi) when given (then ``energy_keV`` only labels the result). Usage for "is there
+    Cs-137 here, else what is L_D": ``currie_limits(sp.counts, analysis.calibration, 661.7,
+    float(analysis.resolution.fwhm_keV(661.7)), live_time_s=sp.live_time_s)``.
+    """
     if not (np.isfinite(energy_keV) and np.isfinite(fwhm_keV) and fwhm_keV > 0):
         raise ValueError(f"need a finite energy and positive FWHM, got {energy_keV}, {fwhm_keV}")
+    label_keV = energy_keV
+    if roi_keV is not None:
+        lo_keV, hi_keV = (float(v) for v in roi_keV)
+        if not (np.isfinite(lo_keV) and np.isfinite(hi_keV) and hi_keV > lo_keV):
+            raise ValueError(f"ROI must be finite with hi > lo, got {roi_keV}")
+        energy_keV = 0.5 * (lo_keV + hi_keV)
+        roi_fwhm = (hi_keV - lo_keV) / fwhm_keV
     r = currie_arrays(
         counts,
         calibration,
@@ -139,7 +153,7 @@ def currie_limits(
     ld_area = float(r["L_D_area"][0])
     cps = ld_area / live_time_s if live_time_s else float("nan")
     return CurrieResult(
-        energy_keV=float(energy_keV),
+        energy_keV=float(label_keV),
         roi_keV=(round(float(edges[0]), 3), round(float(edges[1]), 3)),
         gross_counts=float(r["gross"][0]),
         background_counts=float(r["background"][0]),

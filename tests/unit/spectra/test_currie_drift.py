@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from shared.spectra import EnergyCalibration, GainDriftTracker, currie_limits, estimate_gain
 from shared.spectra.presets import get_preset
@@ -52,3 +53,19 @@ def test_tracker_accumulates_until_lines_show() -> None:
     assert results[0] is None and results[-1] is not None
     assert abs(results[-1].gain - 1.0) < 0.01
     assert tracker.live_time_s <= 60.0 + 5.0
+
+
+def test_currie_explicit_roi_and_bad_input() -> None:
+    cal = EnergyCalibration.linear(1.0)
+    counts = np.full(2000, 100.0)
+    r = currie_limits(counts, cal, 661.7, 12.0, roi_keV=(650.0, 674.0), live_time_s=10.0)
+    assert r.roi_keV == (650.0, 674.0)
+    assert r.gross_counts == 2400.0 and abs(r.net_counts) < 1e-9 and not r.detected
+    # Paired background: sigma0 = sqrt(B (1 + n_roi / n_side)), L_D = k^2 + 2 k sigma0.
+    sigma0 = np.sqrt(2400.0 * (1.0 + 24.0 / 36.0))
+    assert abs(r.detection_limit - (1.6449**2 + 2 * 1.6449 * sigma0)) < 0.05
+    assert abs(r.detection_limit_cps - r.detection_limit_area / 10.0) < 1e-9
+    with pytest.raises(ValueError):
+        currie_limits(counts, cal, 661.7, -1.0)
+    with pytest.raises(ValueError):
+        currie_limits(counts, cal, 661.7, 12.0, roi_keV=(700.0, 650.0))
