@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from services.commands._args import positive_int
+from services.ground_station.dashboard.address import DEFAULT_DEMO_HTTP, http_address
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -28,6 +29,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, metavar="K", help="default: the scenario's seed")
     parser.add_argument("--fleet", default="demo", metavar="F")
     parser.add_argument("--no-live", action="store_true", help="plain progress lines, no table")
+    parser.add_argument(
+        "--http", type=http_address, default=http_address(DEFAULT_DEMO_HTTP), metavar="HOST:PORT",
+        help=f"serve the live dashboard here (default {DEFAULT_DEMO_HTTP}; port 0: any free "
+        "port; 'off': none); the URL is printed",
+    )  # fmt: skip
     parser.set_defaults(handler=main)
 
 
@@ -36,6 +42,7 @@ def main(args: argparse.Namespace) -> int:
     import sys
 
     from services.fleet.demo import DemoOptions, run_demo
+    from services.ground_station.dashboard.server import DashboardBindError, check_bindable
     from services.sim.scenario import ScenarioError
     from shared.ids import InvalidIdError, validate_id
 
@@ -52,8 +59,11 @@ def main(args: argparse.Namespace) -> int:
             seed=args.seed,
             fleet=args.fleet,
             live=not args.no_live,
+            http=args.http,
         )
+        if args.http is not None:
+            check_bindable(*args.http)  # before starting any process
         return asyncio.run(run_demo(options))
-    except (ScenarioError, InvalidIdError) as error:
+    except (ScenarioError, InvalidIdError, DashboardBindError) as error:
         print(f"radswarm demo: {error}", file=sys.stderr)
         return 2

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from services.commands._args import add_pki_arguments, endpoint, identifier
+from services.ground_station.dashboard.address import http_address
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -31,6 +32,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a mission.toml value")  # fmt: skip
+    parser.add_argument(
+        "--http", type=http_address, metavar="HOST:PORT",
+        help="serve the live dashboard here (port 0: any free port; the URL is logged as "
+        "'dashboard up'); default: no dashboard",
+    )  # fmt: skip
     parser.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
     parser.set_defaults(handler=main)
 
@@ -62,7 +68,21 @@ def main(args: argparse.Namespace) -> int:
 
     async def run(runtime: ServiceRuntime) -> None:
         station = GroundStation(runtime, mission, args.out, ProductOptions(args.scenario))
-        await station.run()
+        if args.http is None:
+            await station.run()
+            return
+        from services.ground_station.dashboard.server import serve_dashboard
 
+        async with serve_dashboard(station, *args.http):
+            await station.run()
+
+    if args.http is not None:
+        from services.ground_station.dashboard.server import DashboardBindError, check_bindable
+
+        try:  # fail before joining the mesh, with the flag named
+            check_bindable(*args.http)
+        except DashboardBindError as error:
+            print(f"radswarm ground: {error}", file=sys.stderr)
+            return 2
     identity = ServiceIdentity("ground-station", args.fleet)
     return asyncio.run(serve(identity, run, router=args.router))

@@ -56,6 +56,8 @@ class DemoOptions:
     seed: int | None
     fleet: str = "demo"
     live: bool = True
+    http: tuple[str, int] | None = None
+    """Where the ground station serves the dashboard (host, port 0 = any); None: no dashboard."""
 
 
 def default_scenario_path() -> Path:
@@ -70,6 +72,7 @@ class Demo:
     scenario_path: Path
     failed: bool = False
     ground_endpoint: str = ""
+    dashboard_url: str = ""
 
     def __post_init__(self) -> None:
         self.out = self.options.out_dir
@@ -120,14 +123,13 @@ class Demo:
         mission = mission_from_scenario(self.scenario, datum, fleet, f"demo-{int(time.time())}")
         mission_path = self.run_dir / "mission.toml"
         write_mission(mission_path, mission)
-        self.group.start(
-            "ground-station",
-            radswarm(
-                "ground", "--fleet", fleet, "--router", ground_endpoint,
-                "--mission", str(mission_path), "--out", str(self.out),
-                "--scenario", str(self.scenario_path),
-            ),
-        )  # fmt: skip
+        ground_args = ["ground", "--fleet", fleet, "--router", ground_endpoint,
+                       "--mission", str(mission_path), "--out", str(self.out),
+                       "--scenario", str(self.scenario_path)]  # fmt: skip
+        if self.options.http is not None:
+            host, port = self.options.http
+            ground_args += ["--http", f"[{host}]:{port}" if ":" in host else f"{host}:{port}"]
+        ground = self.group.start("ground-station", radswarm(*ground_args))
         self.group.start("brain", radswarm("swarm", "--fleet", fleet, "--router", ground_endpoint))
         for drone in manifest.drones:
             uas = drone.uas_id
@@ -154,6 +156,9 @@ class Demo:
                     "agent", *common, "--autopilot", f"udpout:127.0.0.1:{drone.autopilot_port}"
                 ),
             )
+        if self.options.http is not None:  # the bound URL (port 0 too), from its log line
+            record = await ground.wait_for_log("dashboard up", timeout_s=30.0)
+            self.dashboard_url = str(record.get("url", ""))
         self.ground_endpoint = ground_endpoint
         self.started_monotonic = time.monotonic()
 
@@ -293,6 +298,8 @@ async def run_demo(options: DemoOptions) -> int:
             f"radswarm demo: {len(demo.proxies)} drones up; logs in {demo.out / 'logs'}",
             flush=True,
         )
+        if demo.dashboard_url:
+            print(f"radswarm demo: dashboard at {demo.dashboard_url}", flush=True)
         await demo.follow()
     finally:
         print("radswarm demo: stopping the fleet (the ground station writes the products)…")

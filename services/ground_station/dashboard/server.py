@@ -63,7 +63,7 @@ class DashboardBindError(RuntimeError):
     """The dashboard's address cannot be bound (in use, not local, no permission)."""
 
 
-@dataclass
+@dataclass(eq=False)  # identity: clients live in a set
 class _Client:
     """One WebSocket client: one pending snapshot slot and its own sender task."""
 

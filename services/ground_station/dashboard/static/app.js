@@ -1,0 +1,416 @@
+// radswarm ground-station dashboard: plain JavaScript and canvas, no libraries, no network
+// beyond this server. The server pushes the whole state snapshot over /ws (docs/dashboard.md);
+// this script only draws it: the map in local ENU metres, the drone table with alarms, the
+// spectra, and the product links.
+"use strict";
+
+const COLORS = ["#4fc3f7", "#ffb74d", "#ba68c8", "#81c784", "#f06292", "#fff176", "#4db6ac",
+  "#e57373", "#9575cd", "#a1887f"];
+const ALARM_WARN = new Set(["rtk_lost", "low_battery", "service_unhealthy"]);
+
+let state = null;
+let updates = 0;
+let dirty = true;
+const view = { cx: 0, cy: 0, scale: 6, fitted: false };  // scale: px per metre
+const spectrumDrawn = new Map();  // sensor key -> t_ns drawn
+
+const $ = (id) => document.getElementById(id);
+const colorOf = (uasId) => {
+  const ids = state ? state.uas.map((u) => u.id) : [];
+  const k = Math.max(0, ids.indexOf(uasId));
+  return COLORS[k % COLORS.length];
+};
+const esc = (text) => String(text).replace(/[&<>"']/g,
+  (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]);
+const fmtRate = (cps) => (cps === null || cps === undefined ? "–"
+  : cps >= 100 ? cps.toFixed(0) : cps >= 1 ? cps.toFixed(1) : cps.toFixed(3));
+
+// --- connection ----------------------------------------------------------------------------
+
+function connect() {
+  const proto = location.protocol === "https:" ? "wss:" : "ws:";
+  const ws = new WebSocket(`${proto}//${location.host}/ws`);
+  ws.onopen = () => { $("conn").textContent = "live"; $("conn").className = "conn up"; };
+  ws.onmessage = (event) => {
+    state = JSON.parse(event.data);
+    updates += 1;
+    dirty = true;
+    render();
+  };
+  ws.onclose = () => {
+    $("conn").textContent = "disconnected: retrying";
+    $("conn").className = "conn down";
+    setTimeout(connect, 1000);
+  };
+}
+
+// --- header, table, alarms -----------------------------------------------------------------
+
+function render() {
+  $("fleet").textContent = `fleet ${state.fleet}`;
+  const m = state.mission;
+  $("mission").textContent = m
+    ? `mission ${m.mission_id}: ${m.mode}` + (m.contour_cps > 0 ? `, contour ${m.contour_cps} cps (${m.roi})` : "")
+    : "no mission";
+  const s = state.swarm.state;
+  $("swarm").textContent = s
+    ? `swarm ${s.mode}: T_avg ${fmtRate(s.t_avg_cps)} cps, e_s ${s.error_cps.toFixed(0)} cps, `
+      + `heading ${(s.heading_rad * 180 / Math.PI).toFixed(0)}°`
+      + (s.on_contour ? ", on contour" : "") + `, ${s.members.length} members`
+    : "swarm: waiting for the brain";
+  $("dose-note").textContent = state.dose_calibration
+    ? "" : "no dose calibration: rates in counts per second";
+  renderAlarms();
+  renderTable();
+  renderSpectra();
+  const server = state.server || {};
+  $("status").textContent = `updates ${updates}, revision ${state.revision}, `
+    + `${state.heat_map.cells.length} heat cells, contour from ${state.contour.n_measurements} `
+    + `windows; clients ${server.clients}, dropped ${server.dropped}`;
+  $("status").dataset.updates = String(updates);
+}
+
+function renderAlarms() {
+  const rows = [];
+  for (const u of state.uas) {
+    for (const a of u.alarms) {
+      const cls = ALARM_WARN.has(a.kind) ? "alarm warn" : "alarm";
+      rows.push(`<div class="${cls}" data-uas="${esc(u.id)}" data-kind="${esc(a.kind)}">`
+        + `${esc(u.id)}: ${esc(a.text)}</div>`);
+    }
+  }
+  $("alarms").innerHTML = rows.join("");
+}
+
+function renderTable() {
+  const rows = state.uas.map((u) => {
+    const linkCls = u.link === "up" ? "ok" : "bad";
+    const age = u.last_message_age_s === null ? "–" : `${u.last_message_age_s.toFixed(1)} s`;
+    const fixCls = u.fix === "rtk_fixed" ? "ok" : u.fix === "rtk_float" ? "warn" : "bad";
+    const bat = u.battery === null ? "?" : `${(u.battery.fraction * 100).toFixed(0)} %`;
+    const batCls = u.battery !== null && u.battery.fraction < 0.2 ? "bad" : "";
+    const sensors = u.sensors.map((s) => {
+      const r = s.rates_cps;
+      let text = `${esc(s.id)}: ${s.plugged ? "plugged" : "UNPLUGGED"}`;
+      if (s.plugged && r) {
+        text += ` · ${fmtRate(r.gross)} cps`;
+        if (s.kind === "clyc") text += ` · n ${fmtRate(r.neutron)} cps`;
+        if (s.psd) text += ` · FOM ${s.psd.fom.toFixed(2)}`;
+      }
+      const cls = s.plugged ? "sensor" : "sensor unplugged";
+      return `<div class="${cls}" data-sensor="${esc(s.id)}" data-plugged="${s.plugged}">${text}</div>`;
+    }).join("");
+    const alarmed = u.alarms.length ? " alarmed" : "";
+    return `<tr class="uas${alarmed}" data-uas="${esc(u.id)}">`
+      + `<td><span class="swatch" style="background:${colorOf(u.id)}"></span>${esc(u.id)}</td>`
+      + `<td class="${linkCls}">${esc(u.link)}</td><td>${age}</td>`
+      + `<td class="${fixCls}">${esc(u.fix)}</td><td class="${batCls}">${bat}</td>`
+      + `<td>${esc(u.mode)}${u.armed ? " armed" : ""}</td><td>${sensors || "none"}</td></tr>`;
+  });
+  $("drones").tBodies[0].innerHTML = rows.join("");
+}
+
+// --- spectra -------------------------------------------------------------------------------
+
+function renderSpectra() {
+  const box = $("spectra");
+  for (const u of state.uas) {
+    for (const s of u.sensors) {
+      const key = `${u.id}/${s.id}`;
+      let card = box.querySelector(`[data-key="${CSS.escape(key)}"]`);
+      if (!card) {
+        card = document.createElement("div");
+        card.className = "spectrum";
+        card.dataset.key = key;
+        card.innerHTML = `<div class="title"><b>${esc(key)}</b><span class="info"></span></div>`
+          + `<canvas></canvas><div class="nuclides"></div>`;
+        box.appendChild(card);
+      }
+      const r = s.rates_cps;
+      let info = s.plugged ? "" : "unplugged · ";
+      if (r) info += `${fmtRate(r.gross)} cps`;
+      if (s.kind === "clyc" && r) info += ` · neutron ${fmtRate(r.neutron)} cps`;
+      if (s.psd) info += ` · PSD FOM ${s.psd.fom.toFixed(2)} ± ${s.psd.fom_unc.toFixed(2)}`;
+      card.querySelector(".info").textContent = info;
+      const nuclides = (s.nuclides || []).map((n) => `${n.name} (${(n.confidence * 100).toFixed(0)} %)`);
+      card.querySelector(".nuclides").textContent = nuclides.length
+        ? `identified: ${nuclides.join(", ")}` : (s.peaks ? "no nuclide identified" : "no peak report yet");
+      const stamp = s.spectrum ? `${s.spectrum.t_ns}/${(s.peaks || []).length}` : "none";
+      if (spectrumDrawn.get(key) !== stamp) {
+        spectrumDrawn.set(key, stamp);
+        drawSpectrum(card.querySelector("canvas"), s);
+      }
+    }
+  }
+}
+
+function drawSpectrum(canvas, sensor) {
+  const dpr = window.devicePixelRatio || 1;
+  const w = canvas.clientWidth, h = canvas.clientHeight;
+  canvas.width = w * dpr; canvas.height = h * dpr;
+  const g = canvas.getContext("2d");
+  g.scale(dpr, dpr);
+  g.fillStyle = "#0a0e12"; g.fillRect(0, 0, w, h);
+  const sp = sensor.spectrum;
+  g.fillStyle = "#8b98a5"; g.font = "11px system-ui";
+  if (!sp) { g.fillText("no spectrum yet", 8, 16); return; }
+  const edges = sp.edges_keV || sp.edges_ch;
+  const unit = sp.edges_keV ? "keV" : "channel";
+  const x0 = edges[0], x1 = edges[edges.length - 1];
+  const peak = Math.max(1, ...sp.counts);
+  const L = 30, R = 6, T = 6, B = 18;
+  const sx = (x) => L + (x - x0) / (x1 - x0) * (w - L - R);
+  const sy = (c) => h - B - Math.log10(1 + c) / Math.log10(1 + peak) * (h - T - B);
+  g.strokeStyle = "#2c3844"; g.lineWidth = 1;
+  for (let d = 1; d <= peak; d *= 10) {  // decades
+    g.beginPath(); g.moveTo(L, sy(d)); g.lineTo(w - R, sy(d)); g.stroke();
+    g.fillText(d >= 1000 ? `1e${Math.round(Math.log10(d))}` : String(d), 2, sy(d) + 4);
+  }
+  g.strokeStyle = "#4fc3f7"; g.beginPath();
+  sp.counts.forEach((c, i) => {
+    const xa = sx(edges[i]), xb = sx(edges[i + 1]), y = sy(c);
+    if (i === 0) g.moveTo(xa, y); else g.lineTo(xa, y);
+    g.lineTo(xb, y);
+  });
+  g.stroke();
+  g.fillStyle = "#8b98a5";
+  g.fillText(`${x0.toFixed(0)}`, L, h - 4);
+  g.fillText(`${x1.toFixed(0)} ${unit}`, w - R - 60, h - 4);
+  g.fillText(`live ${sp.live_time_s.toFixed(1)} s`, w / 2 - 24, h - 4);
+  if (sp.edges_keV && sensor.peaks) {
+    g.strokeStyle = "#ffb347"; g.fillStyle = "#ffb347";
+    for (const p of sensor.peaks) {
+      const x = sx(p.energy_keV);
+      g.beginPath(); g.moveTo(x, T); g.lineTo(x, h - B); g.stroke();
+      g.fillText(`${p.energy_keV.toFixed(0)}`, x + 2, T + 10);
+    }
+  }
+}
+
+// --- map -----------------------------------------------------------------------------------
+
+const canvas = $("map");
+const ctx = canvas.getContext("2d");
+const toScreen = (e, n) => [canvas.clientWidth / 2 + (e - view.cx) * view.scale,
+  canvas.clientHeight / 2 - (n - view.cy) * view.scale];
+const toWorld = (x, y) => [view.cx + (x - canvas.clientWidth / 2) / view.scale,
+  view.cy - (y - canvas.clientHeight / 2) / view.scale];
+
+function heatColor(t) {  // t in [0, 1]: dark blue -> cyan -> yellow -> red
+  const stops = [[20, 30, 120], [0, 170, 200], [250, 230, 60], [230, 40, 30]];
+  const x = Math.min(0.9999, Math.max(0, t)) * (stops.length - 1);
+  const k = Math.floor(x), f = x - k;
+  const c = stops[k].map((v, i) => Math.round(v + (stops[k + 1][i] - v) * f));
+  return `rgba(${c[0]},${c[1]},${c[2]},0.75)`;
+}
+
+function fit() {
+  if (!state) return;
+  const pts = [];
+  const fence = state.mission && state.mission.geofence;
+  for (const u of state.uas) {
+    if (u.position) pts.push([u.position.east_m, u.position.north_m]);
+    for (const p of u.trail_m) pts.push(p);
+  }
+  if (!pts.length && fence) {
+    pts.push([fence.min_east_m, fence.min_north_m], [fence.max_east_m, fence.max_north_m]);
+  }
+  if (!pts.length) return;
+  const es = pts.map((p) => p[0]), ns = pts.map((p) => p[1]);
+  const [e0, e1, n0, n1] = [Math.min(...es), Math.max(...es), Math.min(...ns), Math.max(...ns)];
+  view.cx = (e0 + e1) / 2; view.cy = (n0 + n1) / 2;
+  const span = Math.max(e1 - e0, n1 - n0, 20) * 1.4;
+  view.scale = Math.min(canvas.clientWidth, canvas.clientHeight) / span;
+  view.fitted = true;
+  dirty = true;
+}
+
+function niceStep(metres) {
+  const p = Math.pow(10, Math.floor(Math.log10(metres)));
+  for (const m of [1, 2, 5, 10]) if (m * p >= metres) return m * p;
+  return 10 * p;
+}
+
+function drawMap() {
+  const dpr = window.devicePixelRatio || 1;
+  const w = canvas.clientWidth, h = canvas.clientHeight;
+  if (canvas.width !== Math.round(w * dpr) || canvas.height !== Math.round(h * dpr)) {
+    canvas.width = Math.round(w * dpr); canvas.height = Math.round(h * dpr);
+  }
+  ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+  ctx.fillStyle = "#0a0e12"; ctx.fillRect(0, 0, w, h);
+  if (!state) return;
+  if (!view.fitted) fit();
+  // grid
+  const step = niceStep(80 / view.scale);
+  const [wl, wt] = toWorld(0, 0), [wr, wb] = toWorld(w, h);
+  ctx.strokeStyle = "#18222c"; ctx.lineWidth = 1; ctx.fillStyle = "#4a5866"; ctx.font = "10px system-ui";
+  for (let e = Math.ceil(wl / step) * step; e <= wr; e += step) {
+    const [x] = toScreen(e, 0);
+    ctx.beginPath(); ctx.moveTo(x, 0); ctx.lineTo(x, h); ctx.stroke();
+    ctx.fillText(`${e.toFixed(0)}`, x + 2, h - 4);
+  }
+  for (let n = Math.ceil(wb / step) * step; n <= wt; n += step) {
+    const [, y] = toScreen(0, n);
+    ctx.beginPath(); ctx.moveTo(0, y); ctx.lineTo(w, y); ctx.stroke();
+    ctx.fillText(`${n.toFixed(0)}`, 2, y - 2);
+  }
+  // heat map of measured rates (log colour scale)
+  const heat = state.heat_map;
+  if (heat.cells.length) {
+    const rates = heat.cells.map((c) => c[2]).filter((r) => r > 0);
+    const lo = Math.log10(Math.max(1e-3, Math.min(...rates)));
+    const hi = Math.log10(Math.max(...rates));
+    const size = heat.cell_m * view.scale;
+    for (const [e, n, r] of heat.cells) {
+      const [x, y] = toScreen(e, n);
+      if (x < -size || y < -size || x > w + size || y > h + size) continue;
+      const t = hi > lo ? (Math.log10(Math.max(r, 1e-3)) - lo) / (hi - lo) : 0.5;
+      ctx.fillStyle = heatColor(t);
+      ctx.fillRect(x - size / 2, y - size / 2, size + 0.5, size + 0.5);
+    }
+    legendHeat(Math.pow(10, lo), Math.pow(10, hi), heat);
+  } else {
+    legendHeat(null, null, heat);
+  }
+  // geofence
+  const fence = state.mission && state.mission.geofence;
+  if (fence) {
+    const [x0, y0] = toScreen(fence.min_east_m, fence.max_north_m);
+    const [x1, y1] = toScreen(fence.max_east_m, fence.min_north_m);
+    ctx.setLineDash([6, 4]); ctx.strokeStyle = "#ff5c5c"; ctx.lineWidth = 1.5;
+    ctx.strokeRect(x0, y0, x1 - x0, y1 - y0); ctx.setLineDash([]);
+    ctx.fillStyle = "#ff5c5c"; ctx.fillText("geofence", x0 + 4, y0 + 12);
+  }
+  // estimated contour
+  ctx.strokeStyle = "#ffffff"; ctx.lineWidth = 2;
+  for (const line of state.contour.lines_m) {
+    ctx.beginPath();
+    line.forEach(([e, n], i) => { const [x, y] = toScreen(e, n); if (i) ctx.lineTo(x, y); else ctx.moveTo(x, y); });
+    ctx.stroke();
+  }
+  if (state.contour.lines_m.length && state.contour.level_cps) {
+    const [e, n] = state.contour.lines_m[0][0];
+    const [x, y] = toScreen(e, n);
+    ctx.fillStyle = "#ffffff"; ctx.font = "11px system-ui";
+    ctx.fillText(`${state.contour.level_cps} cps (estimated)`, x + 4, y - 4);
+  }
+  // trails and drones
+  for (const u of state.uas) {
+    const color = colorOf(u.id);
+    ctx.strokeStyle = color; ctx.globalAlpha = 0.6; ctx.lineWidth = 1.2;
+    ctx.beginPath();
+    u.trail_m.forEach(([e, n], i) => { const [x, y] = toScreen(e, n); if (i) ctx.lineTo(x, y); else ctx.moveTo(x, y); });
+    ctx.stroke(); ctx.globalAlpha = 1;
+    if (!u.position) continue;
+    const [x, y] = toScreen(u.position.east_m, u.position.north_m);
+    const yaw = u.position.yaw_rad;  // from north, clockwise
+    ctx.fillStyle = color; ctx.strokeStyle = u.alarms.length ? "#ff5c5c" : "#0a0e12";
+    ctx.lineWidth = u.alarms.length ? 3 : 1.5;
+    ctx.beginPath(); ctx.arc(x, y, 6, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+    ctx.strokeStyle = color; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.moveTo(x, y); ctx.lineTo(x + 12 * Math.sin(yaw), y - 12 * Math.cos(yaw)); ctx.stroke();
+    ctx.fillStyle = u.link === "up" ? "#dde4ea" : "#ff5c5c"; ctx.font = "11px system-ui";
+    ctx.fillText(u.link === "up" ? u.id : `${u.id} LINK LOST`, x + 8, y - 8);
+  }
+  // formation centre and heading
+  const cmd = state.swarm.command, st = state.swarm.state;
+  if (cmd) {
+    const [x, y] = toScreen(cmd.center_m[0], cmd.center_m[1]);
+    ctx.strokeStyle = "#ffffff"; ctx.lineWidth = 1.5;
+    ctx.beginPath(); ctx.moveTo(x - 7, y); ctx.lineTo(x + 7, y); ctx.moveTo(x, y - 7); ctx.lineTo(x, y + 7); ctx.stroke();
+    ctx.beginPath(); ctx.arc(x, y, cmd.radius_m * view.scale, 0, 2 * Math.PI);
+    ctx.setLineDash([2, 3]); ctx.stroke(); ctx.setLineDash([]);
+    const heading = st ? st.heading_rad : cmd.heading_rad;  // ENU angle from east, CCW
+    const hx = x + 30 * Math.cos(heading), hy = y - 30 * Math.sin(heading);
+    ctx.strokeStyle = "#5fd38d"; ctx.lineWidth = 2.5;
+    ctx.beginPath(); ctx.moveTo(x, y); ctx.lineTo(hx, hy); ctx.stroke();
+    const a = Math.atan2(hy - y, hx - x);
+    ctx.beginPath(); ctx.moveTo(hx, hy);
+    ctx.lineTo(hx - 8 * Math.cos(a - 0.4), hy - 8 * Math.sin(a - 0.4));
+    ctx.lineTo(hx - 8 * Math.cos(a + 0.4), hy - 8 * Math.sin(a + 0.4)); ctx.closePath();
+    ctx.fillStyle = "#5fd38d"; ctx.fill();
+  }
+  // source estimate
+  if (st && st.source) {
+    const [x, y] = toScreen(st.source.east_m, st.source.north_m);
+    ctx.strokeStyle = "#ff4dd2"; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.moveTo(x - 6, y - 6); ctx.lineTo(x + 6, y + 6); ctx.moveTo(x + 6, y - 6); ctx.lineTo(x - 6, y + 6); ctx.stroke();
+    ctx.beginPath(); ctx.arc(x, y, Math.max(3, st.source.unc_m * view.scale), 0, 2 * Math.PI); ctx.stroke();
+    ctx.fillStyle = "#ff4dd2"; ctx.fillText("source estimate", x + 8, y + 14);
+  }
+  // scale bar
+  const bar = niceStep(100 / view.scale);
+  const px = bar * view.scale;
+  ctx.strokeStyle = "#dde4ea"; ctx.lineWidth = 2; ctx.fillStyle = "#dde4ea";
+  ctx.beginPath(); ctx.moveTo(w - 20 - px, h - 20); ctx.lineTo(w - 20, h - 20);
+  ctx.moveTo(w - 20 - px, h - 25); ctx.lineTo(w - 20 - px, h - 15);
+  ctx.moveTo(w - 20, h - 25); ctx.lineTo(w - 20, h - 15); ctx.stroke();
+  ctx.fillText(`${bar} m`, w - 20 - px / 2 - 10, h - 28);
+  ctx.fillText("E →  N ↑ (local ENU about the fleet datum)", 10, 40);
+}
+
+function legendHeat(lo, hi, heat) {
+  const range = lo === null ? "no measurement yet"
+    : `${fmtRate(lo)} – ${fmtRate(hi)} cps`;
+  $("legend").innerHTML =
+    `<div><i style="background:linear-gradient(90deg,${heatColor(0)},${heatColor(0.5)},${heatColor(1)});width:40px;height:8px"></i>`
+    + `measured ${esc(heat.kind)} ${esc(heat.roi)}: ${range}</div>`
+    + `<div><i style="background:#fff"></i>estimated contour</div>`
+    + `<div><i style="background:#5fd38d"></i>formation centre, heading</div>`
+    + `<div><i style="background:#ff4dd2"></i>source estimate</div>`
+    + `<div><i style="background:#ff5c5c"></i>geofence</div>`;
+}
+
+// --- interaction ---------------------------------------------------------------------------
+
+let drag = null;
+canvas.addEventListener("mousedown", (ev) => { drag = [ev.clientX, ev.clientY, view.cx, view.cy]; });
+window.addEventListener("mouseup", () => { drag = null; });
+canvas.addEventListener("mousemove", (ev) => {
+  const rect = canvas.getBoundingClientRect();
+  const [e, n] = toWorld(ev.clientX - rect.left, ev.clientY - rect.top);
+  $("cursor").textContent = `E ${e.toFixed(1)} m, N ${n.toFixed(1)} m`;
+  if (!drag) return;
+  view.cx = drag[2] - (ev.clientX - drag[0]) / view.scale;
+  view.cy = drag[3] + (ev.clientY - drag[1]) / view.scale;
+  dirty = true;
+});
+canvas.addEventListener("wheel", (ev) => {
+  ev.preventDefault();
+  const rect = canvas.getBoundingClientRect();
+  const [e, n] = toWorld(ev.clientX - rect.left, ev.clientY - rect.top);
+  view.scale = Math.min(400, Math.max(0.05, view.scale * Math.exp(-ev.deltaY * 0.0015)));
+  const [e2, n2] = toWorld(ev.clientX - rect.left, ev.clientY - rect.top);
+  view.cx += e - e2; view.cy += n - n2;
+  dirty = true;
+}, { passive: false });
+$("fit").addEventListener("click", fit);
+window.addEventListener("resize", () => { dirty = true; spectrumDrawn.clear(); });
+
+function frame() {
+  if (dirty) { dirty = false; drawMap(); }
+  requestAnimationFrame(frame);
+}
+
+// --- products ------------------------------------------------------------------------------
+
+async function refreshProducts() {
+  try {
+    const response = await fetch("/products/");
+    if (!response.ok) throw new Error(`HTTP ${response.status}`);
+    const items = await response.json();
+    $("products").querySelector("ul").innerHTML = items.length
+      ? items.map((p) => `<li><a href="${esc(p.url)}" download>${esc(p.name)}</a> `
+        + `<span class="note">${(p.bytes / 1024).toFixed(0)} kB</span></li>`).join("")
+      : "<li class=\"note\">none yet (written when the mission ends)</li>";
+  } catch (error) {
+    $("products").querySelector("ul").innerHTML =
+      `<li class="note">product list unavailable: ${esc(error.message)}</li>`;
+  }
+}
+
+connect();
+requestAnimationFrame(frame);
+refreshProducts();
+setInterval(refreshProducts, 5000);
