@@ -133,12 +133,10 @@ def fit_channels(
     pk_mask = np.zeros((r, k))
     c = np.zeros((r, k))
     sig = np.ones((r, k))
-    members = np.full((r, k), -1)
     for gi, (_, _, g) in enumerate(groups):
         pk_mask[gi, : len(g)] = 1.0
         c[gi, : len(g)] = c0[g]
         sig[gi, : len(g)] = f0[g] / _FWHM_PER_SIGMA
-        members[gi, : len(g)] = g
     x0 = 0.5 * (los + his - 1).astype(float)
     xr = x - x0[:, None]
     c_lo = c - sig * _FWHM_PER_SIGMA

@@ -95,7 +95,7 @@ PRESETS: dict[str, DetectorPreset] = {
 
 _KIND_HINTS = (
     ("hpge", "hpge"),
-    ("ge", "hpge"),
+    ("germanium", "hpge"),
     ("czt", "czt"),
     ("cdznte", "czt"),
     ("clyc", "clyc"),
