@@ -10,6 +10,17 @@ floor of every service's memory) — the ratio says what a service costs above t
 
 `cpu_fraction` is CPU-seconds over wall-seconds × cores (1.0 = the whole machine busy);
 `cpu_cores` is the same without dividing by the core count.
+
+`real_time` says whether the fleet kept real time, from the mission recording (`mission.mcap`,
+what the ground station received), over the steady part (after the first `--warmup` seconds,
+before the last 5 s): per drone the nav-fix rate (the autopilot streams 20 Hz), the fused rate,
+the delivery latency at the ground (receive time − message time: p50, p95, and its drift, the
+median of the last quarter minus that of the first — a growing lag shows as a positive drift),
+the swarm command rate (the controller ticks at 10 Hz), and every service's event-loop lag from
+its `Health` messages (`loop_lag_ms`, the worst stall of its loop in each health period).
+`keeps_real_time` is true when every drone's fixes arrive at ≥ 90 % of 20 Hz, the commands at
+≥ 90 % of 10 Hz, no latency drifts by more than 0.25 s and no service's p95 loop lag exceeds
+100 ms.
 """
 
 from __future__ import annotations
@@ -108,12 +119,104 @@ def anchor_rss_mb() -> float:
     return value
 
 
+NAV_RATE_HZ = 20.0
+CMD_RATE_HZ = 10.0
+RATE_FLOOR = 0.9
+MAX_DRIFT_S = 0.25
+MAX_LOOP_LAG_MS = 100.0
+
+
+def _pct(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+
+
+def _stream(stamps: list[tuple[int, int]], span_s: float) -> dict[str, float]:
+    """Rate and delivery latency of one stream from (message t_ns, receive log_time) pairs."""
+    latency = [(log - t) / 1e9 for t, log in stamps]
+    quarter = max(1, len(latency) // 4)
+    return {
+        "rate_hz": len(stamps) / span_s,
+        "latency_p50_s": _pct(latency, 0.5),
+        "latency_p95_s": _pct(latency, 0.95),
+        "latency_drift_s": statistics.median(latency[-quarter:])
+        - statistics.median(latency[:quarter]),
+    }
+
+
+def real_time(mcap_path: Path, warmup_s: float) -> dict:
+    """Whether the fleet kept real time, from what the ground station recorded (see above)."""
+    from mcap.reader import make_reader
+
+    streams: dict[str, list[tuple[int, int]]] = {}
+    lags: dict[str, list[float]] = {}
+    with mcap_path.open("rb") as handle:
+        messages = [
+            (channel.topic, message.log_time, message.data)
+            for _, channel, message in make_reader(handle).iter_messages()
+            if channel.topic.startswith("rs/")
+        ]
+    if not messages:
+        return {"error": f"{mcap_path}: no mesh messages recorded"}
+    t_first = min(log for _, log, _ in messages)
+    t_last = max(log for _, log, _ in messages)
+    lo, hi = t_first + warmup_s * 1e9, t_last - 5e9
+    span_s = (hi - lo) / 1e9
+    if span_s <= 0:
+        return {"error": f"recording of {(t_last - t_first) / 1e9:.0f} s: shorter than warm-up"}
+    for topic, log_time, data in messages:
+        if not lo <= log_time < hi:
+            continue
+        parts = topic.split("/")
+        if topic.endswith("/health"):
+            body = json.loads(data)
+            name = body["service"] + (f"@{body['uas_id']}" if body["uas_id"] else "")
+            lags.setdefault(name, []).append(body["loop_lag_ms"])
+        elif topic.endswith("/nav/fix") or topic.endswith("/fused") or topic.endswith("swarm/cmd"):
+            kind = "cmd" if parts[-1] == "cmd" else f"{parts[-1]}@{parts[3]}"
+            if kind.startswith("fix@"):
+                kind = f"nav_fix@{parts[3]}"
+            t_ns = json.loads(data)["t_ns"]
+            streams.setdefault(kind, []).append((t_ns, log_time))
+    by_stream = {name: _stream(v, span_s) for name, v in sorted(streams.items())}
+    loop_lag = {
+        name: {"p95_ms": _pct(v, 0.95), "max_ms": max(v)} for name, v in sorted(lags.items())
+    }
+    fixes = {n: s for n, s in by_stream.items() if n.startswith("nav_fix@")}
+    worst_fix_hz = min((s["rate_hz"] for s in fixes.values()), default=0.0)
+    cmd_hz = by_stream.get("cmd", {}).get("rate_hz", 0.0)
+    worst_drift = max((s["latency_drift_s"] for s in by_stream.values()), default=0.0)
+    worst_lag = max((v["p95_ms"] for v in loop_lag.values()), default=0.0)
+    return {
+        "steady_span_s": span_s,
+        "keeps_real_time": worst_fix_hz >= RATE_FLOOR * NAV_RATE_HZ
+        and cmd_hz >= RATE_FLOOR * CMD_RATE_HZ
+        and worst_drift <= MAX_DRIFT_S
+        and worst_lag <= MAX_LOOP_LAG_MS,
+        "nav_fix_hz_min": worst_fix_hz,
+        "nav_fix_hz_expected": NAV_RATE_HZ,
+        "swarm_cmd_hz": cmd_hz,
+        "swarm_cmd_hz_expected": CMD_RATE_HZ,
+        "latency_drift_s_max": worst_drift,
+        "latency_p95_s_max": max((s["latency_p95_s"] for s in by_stream.values()), default=0.0),
+        "loop_lag_p95_ms_max": worst_lag,
+        "loop_lag_p95_ms_max_service": max(loop_lag, key=lambda n: loop_lag[n]["p95_ms"])
+        if loop_lag
+        else None,
+        "streams": by_stream,
+        "loop_lag_ms": loop_lag,
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--drones", type=int)
     parser.add_argument("--duration", type=float)
     parser.add_argument("--scenario", type=Path)
+    parser.add_argument(
+        "--warmup", type=float, default=20.0, help="seconds of start-up left out of real_time"
+    )
     args = parser.parse_args()
     anchor = anchor_rss_mb()
     out = Path(tempfile.mkdtemp(prefix="radswarm-bench-fleet-"))
@@ -170,6 +273,9 @@ def main() -> int:
         "contour_rel_rmse": metrics.get("contour_rel_rmse"),
         "time_to_contour_s": metrics.get("time_to_contour_s"),
         "fused_lost": metrics.get("fused_lost"),
+        "real_time": real_time(out / "mission.mcap", args.warmup)
+        if (out / "mission.mcap").exists()
+        else {"error": "no mission.mcap"},
         "out": str(out),
     }
     if args.json:

@@ -112,6 +112,7 @@ class AutopilotEmulator:
         self._land_xy: np.ndarray | None = None
         self._boot_ns = self.clock.time_ns()
         self._t_s = 0.0
+        self._to_datum: dict[Datum, tuple[tuple[float, float, float], ...]] = {}
         self._transport: asyncio.DatagramTransport | None = None
         self._task: asyncio.Task | None = None
         self.peers: set[tuple[str, int]] = set()
@@ -135,11 +136,31 @@ class AutopilotEmulator:
 
     def true_position_enu(self, datum: Datum | None = None) -> tuple[float, float, float]:
         """True antenna position in ENU about `datum` (default: home)."""
-        n, e, d = self.pos_ned
+        n, e, d = self.pos_ned.tolist()
         if datum is None or datum == self.home:
-            return float(e), float(n), float(-d)
-        out = datum.to_enu(*self.true_position_geodetic())
-        return float(out[0]), float(out[1]), float(out[2])
+            return e, n, -d
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2), (o0, o1, o2) = self._home_to(datum)
+        u = -d
+        return (
+            a0 * e + a1 * n + a2 * u + o0,
+            b0 * e + b1 * n + b2 * u + o1,
+            c0 * e + c1 * n + c2 * u + o2,
+        )
+
+    def _home_to(self, datum: Datum) -> tuple[tuple[float, float, float], ...]:
+        """Rows of the rigid map home-ENU → `datum`-ENU, and its offset (cached per datum).
+
+        Why: both frames are Cartesian and tied to ECEF, so the map is exactly affine; the world
+        asks 10 times a second per drone, and the geodetic round trip costs ~60 µs a call.
+        """
+        cached = self._to_datum.get(datum)
+        if cached is None:
+            unit = np.vstack([np.zeros(3), np.eye(3)])
+            out = datum.ecef_to_enu(self.home.enu_to_ecef(unit))
+            columns = out[1:] - out[0]
+            cached = (*(tuple(row) for row in columns.T.tolist()), tuple(out[0].tolist()))
+            self._to_datum[datum] = cached
+        return cached
 
     @property
     def mode_name(self) -> str:
@@ -187,25 +208,34 @@ class AutopilotEmulator:
             self.vel_ff = np.zeros(3)
             if self.pos_target is None:
                 self.pos_target = self.pos_ned.copy()
+        # Scalar floats, not 3-vectors: numpy's per-call overhead on 3 elements made this loop
+        # (5 sub-steps per 20 Hz tick per drone) the costliest part of the autopilot.
         w = lim.omega_radps
-        acc = 2.0 * w * (self.vel_ff - self.vel_ned)
+        a_max = lim.max_accel_mps2
+        pn, pe, pd = self.pos_ned.tolist()
+        vn, ve, vd = self.vel_ned.tolist()
+        fn, fe, fd = self.vel_ff.tolist()
+        an, ae, ad = 2.0 * w * (fn - vn), 2.0 * w * (fe - ve), 2.0 * w * (fd - vd)
         if self.pos_target is not None:
-            acc += w * w * (self.pos_target - self.pos_ned)
-        h = np.hypot(acc[0], acc[1])
-        if h > lim.max_accel_mps2:
-            acc[:2] *= lim.max_accel_mps2 / h
-        acc[2] = np.clip(acc[2], -lim.max_accel_mps2, lim.max_accel_mps2)
-        self.vel_ned += acc * dt
-        hv = np.hypot(self.vel_ned[0], self.vel_ned[1])
+            tn, te, td = self.pos_target.tolist()
+            an, ae, ad = an + w * w * (tn - pn), ae + w * w * (te - pe), ad + w * w * (td - pd)
+        h = math.hypot(an, ae)
+        if h > a_max:
+            an, ae = an * (a_max / h), ae * (a_max / h)
+        ad = min(max(ad, -a_max), a_max)
+        vn, ve, vd = vn + an * dt, ve + ae * dt, vd + ad * dt
+        hv = math.hypot(vn, ve)
         if hv > lim.max_speed_mps:
-            self.vel_ned[:2] *= lim.max_speed_mps / hv
-        self.vel_ned[2] = np.clip(self.vel_ned[2], -lim.max_climb_mps, lim.max_descent_mps)
-        self.pos_ned += self.vel_ned * dt
-        if self.pos_ned[2] > 0.0:  # the ground
-            self.pos_ned[2] = 0.0
-            self.vel_ned[2] = min(self.vel_ned[2], 0.0)
+            vn, ve = vn * (lim.max_speed_mps / hv), ve * (lim.max_speed_mps / hv)
+        vd = min(max(vd, -lim.max_climb_mps), lim.max_descent_mps)
+        pn, pe, pd = pn + vn * dt, pe + ve * dt, pd + vd * dt
+        if pd > 0.0:  # the ground
+            pd = 0.0
+            vd = min(vd, 0.0)
+        self.pos_ned[:] = (pn, pe, pd)
+        self.vel_ned[:] = (vn, ve, vd)
         if hv > 0.2:
-            self.yaw_rad = math.atan2(self.vel_ned[1], self.vel_ned[0])
+            self.yaw_rad = math.atan2(ve, vn)
 
     def _mode_logic(self) -> None:
         if self.mode == MODES["LAND"]:
@@ -354,12 +384,20 @@ class AutopilotEmulator:
     def telemetry(self, tick: int) -> None:
         """The 20 Hz stream, and the 1 Hz messages every `rate_hz` ticks."""
         boot_ms = self.boot_ns() // 1_000_000
-        n, e, d = self.pos_ned
-        vn, ve, vd = self.vel_ned
-        lat, lon, alt = self.true_position_geodetic()
+        n, e, d = self.pos_ned.tolist()
+        vn, ve, vd = self.vel_ned.tolist()
+        points = [[e, n, -d]]
+        if self.gps != "lost":
+            _, h_rms, v_sigma = GPS_MODELS[self.gps]
+            sigma = [h_rms / math.sqrt(2), h_rms / math.sqrt(2), v_sigma]
+            noise = (self.rng.normal(0.0, 1.0, 3) * sigma).tolist()
+            points.append([e + noise[0], n + noise[1], -d + noise[2]])
+        # truth and the noisy GPS fix in one conversion: it is the costliest call of the tick
+        lats, lons, alts = (values.tolist() for values in self.home.from_enu(points))
+        lat, lon, alt = lats[0], lons[0], alts[0]
         msl_mm = round((alt - self.geoid_undulation_m) * 1000)
         hdg = round(math.degrees(self.yaw_rad) % 360 * 100)
-        self._gps_raw(boot_ms)
+        self._gps_raw(boot_ms, (lats[-1], lons[-1], alts[-1]))
         self.send(
             self.mav.global_position_int_encode(
                 boot_ms,
@@ -378,7 +416,8 @@ class AutopilotEmulator:
         if tick % max(1, round(self.rate_hz)) == 0:
             self._slow(boot_ms)
 
-    def _gps_raw(self, boot_ms: int) -> None:
+    def _gps_raw(self, boot_ms: int, noisy: tuple[float, float, float]) -> None:
+        """GPS_RAW_INT at the `noisy` geodetic position (the truth plus the fix's noise)."""
         fix_type, h_rms, v_sigma = GPS_MODELS[self.gps]
         if self.gps == "lost":
             self.send(
@@ -387,10 +426,8 @@ class AutopilotEmulator:
                 )
             )
             return
-        n, e, d = self.pos_ned
-        noise = self.rng.normal(0.0, 1.0, 3) * [h_rms / math.sqrt(2), h_rms / math.sqrt(2), v_sigma]
-        lat, lon, alt = self.home.from_enu([e + noise[0], n + noise[1], -d + noise[2]])
-        vn, ve, _ = self.vel_ned
+        lat, lon, alt = noisy
+        vn, ve, _ = self.vel_ned.tolist()
         speed = math.hypot(vn, ve)
         cog = math.degrees(math.atan2(ve, vn)) % 360
         sats = {6: 24, 5: 20, 3: 12}[fix_type]
@@ -461,6 +498,7 @@ class AutopilotEmulator:
         loop = asyncio.get_running_loop()
         period = 1.0 / self.rate_hz
         t_last = loop.time()
+        due = t_last
         tick = 0
         while True:
             now = loop.time()
@@ -468,7 +506,13 @@ class AutopilotEmulator:
             t_last = now
             self.telemetry(tick)
             tick += 1
-            await asyncio.sleep(max(0.0, t_last + period - loop.time()))
+            # Absolute deadlines: sleeping `period` after each tick lost the tick's own time and
+            # the loop's wake-up latency every time (17.4 Hz measured in the 3-drone demo).
+            # A tick late by more than a period is not made up in a burst: the stream resumes.
+            due += period
+            if due < now:
+                due = now + period
+            await asyncio.sleep(max(0.0, due - loop.time()))
 
     async def stop(self) -> None:
         if self._task is not None:

@@ -39,6 +39,15 @@ from shared.messages import Geofence, Mission
 log = logging.getLogger(__name__)
 
 TICK_S = 0.1
+GR1_TICK_S = 0.02
+"""The emulated GR1s' report tick in the world (the emulator's own default is 5 ms).
+
+Why 20 ms: every tick costs a thread wake-up and a Poisson draw whatever the rate; at field
+rates most 5 ms ticks carry no event at all. 20 ms (50 reports/s at most per device batch)
+is still far finer than the services' 100 ms count batches."""
+CLYC_STEP_NS = 50_000_000
+"""The emulated eMorphos generate events in steps of at least 50 ms (`min_advance_ns`)."""
+CLYC_POLL_S = 0.05
 DEFAULT_DATUM = (36.0, -115.0, 700.0)
 """An arbitrary desert datum (lat, lon, ellipsoidal height) for the emulated fleet."""
 
@@ -101,7 +110,8 @@ class ClycUnit:
     def plug(self) -> None:
         if self.pty is not None:
             return
-        self.pty = PtyEmorpho(EmulatedEmorpho(serial=self.serial, seed=self.seed))
+        device = EmulatedEmorpho(serial=self.serial, seed=self.seed, min_advance_ns=CLYC_STEP_NS)
+        self.pty = PtyEmorpho(device, poll_s=CLYC_POLL_S)
         self.pty.set_rates(*self.rates)
         self.pty.start()
         write_descriptor(
@@ -179,7 +189,10 @@ class World:
                 seed=self.seed * 100 + k,
             )
             czt = EmulatedGR1(
-                f"GR1A-{k + 1:04d}", device_dir=device_dir, seed=self.seed * 100 + 10 + k
+                f"GR1A-{k + 1:04d}",
+                device_dir=device_dir,
+                seed=self.seed * 100 + 10 + k,
+                tick_s=GR1_TICK_S,
             )
             clyc = ClycUnit(f"EMO-{k + 1:04d}", device_dir, seed=self.seed * 100 + 20 + k)
             manifest = DroneManifest(

@@ -47,6 +47,7 @@ class EmulatedEmorpho:
         report_gain: bool = True,
         max_buffer_age_ns: int = 200_000_000,
         fifo_buffers: int = 256,
+        min_advance_ns: int = 0,
     ) -> None:
         self.model = model or ClycModel()
         self._rng = np.random.default_rng(seed)
@@ -54,6 +55,15 @@ class EmulatedEmorpho:
         self._gamma_cps = 0.0
         self._neutron_cps = 0.0
         self.max_buffer_age_ns = int(max_buffer_age_ns)
+        if min_advance_ns < 0:
+            raise ValueError(f"min_advance_ns must be >= 0, got {min_advance_ns}")
+        self.min_advance_ns = int(min_advance_ns)
+        """Generate events in steps of at least this much device time (0: at every call).
+
+        Why: the driver polls the status register every 10 ms and each generation step has a
+        fixed numpy cost of ~0.2 ms whatever the number of events; the world sets 50 ms. The
+        Poisson process is memoryless, so coarser steps change no statistics — only how
+        stale the FIFO and the statistics registers may be (by less than one step)."""
         self._fifo: deque[bytes] = deque(maxlen=fifo_buffers)
         self.lost_buffers = 0
         self.errors = 0
@@ -110,11 +120,12 @@ class EmulatedEmorpho:
         with self._lock:
             self._advance(now_ns)
 
-    def _advance(self, now_ns: int) -> None:
+    def _advance(self, now_ns: int, *, force: bool = False) -> None:
         if self._source is None:
             return
         t_rel = float(now_ns - self._t0_ns)
-        if t_rel > self._source.t_now_ns:
+        due = t_rel - self._source.t_now_ns >= self.min_advance_ns
+        if t_rel > self._source.t_now_ns and (due or force):
             ev = self._source.advance(t_rel, self._gamma_cps, self._neutron_cps)
             if len(ev):
                 if self._pending_since_ns is None:
@@ -152,7 +163,7 @@ class EmulatedEmorpho:
         self._source = EventSource(self.model, self._rng)
 
     def _stop(self, now_ns: int) -> None:
-        self._advance(now_ns)
+        self._advance(now_ns, force=True)
         self._close_partial()
         self._run_ns += now_ns - self._run_start_ns
         self._source = None
@@ -169,8 +180,9 @@ class EmulatedEmorpho:
     # -- protocol --------------------------------------------------------------------
     def handle(self, req: p.Request, now_ns: int) -> bytes:
         """Answer one request at time `now_ns` with the reply frame bytes."""
-        with self._lock:
-            self._advance(now_ns)
+        exact = req.cmd is not p.CmdType.FPGA_READ or req.address == p.Address.MA_STATISTICS
+        with self._lock:  # writes (start, stop, clear) and statistics see every event to now
+            self._advance(now_ns, force=exact)
             return self._handle(req, now_ns)
 
     def _reply(self, req: p.Request, status: p.Status, words: bytes | tuple = ()) -> bytes:

@@ -227,6 +227,9 @@ class EventSource:
         if t_ns.size:
             self._t_live = float(t_ns[-1]) + tau
         self._t_now = max(self._t_now, float(t_end_ns))
+        if not t_ns.size:  # the draws below would take no random numbers: skip their cost
+            empty = np.empty(0, dtype=np.uint16)
+            return Events(empty, empty, empty, t_ns, np.empty(0, dtype=bool))
         is_neutron = self.rng.random(t_ns.size) < (
             neutron_cps / (gamma_cps + neutron_cps) if rate > 0 else 0.0
         )

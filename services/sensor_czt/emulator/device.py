@@ -172,6 +172,8 @@ class GR1Device:
         times, channels = self._sampler.sample(dt_s)
         times = times + self._t_s
         self._t_s += dt_s
+        if not times.size:  # most ticks at field rates: skip the per-array numpy overhead
+            return []
         above = channels >= self.lld_channel
         self.counters.below_lld += int(channels.size - np.count_nonzero(above))
         times, channels = times[above], channels[above]
