@@ -209,13 +209,18 @@ class ServiceRuntime:
     ) -> list[Received[T]]:
         """Query `selector` and decode the replies; bad replies are counted, not raised.
 
-        The blocking reply iteration runs in a worker thread so the event loop keeps going.
+        Every reply is kept (consolidation NONE): a history queryable answers many samples on
+        one key, and Zenoh's default consolidation would keep only the newest of them. The
+        blocking reply iteration runs in a worker thread so the event loop keeps going.
         """
         codec = Codec(message_type)
 
         def collect() -> list[Received[T]]:
             results: list[Received[T]] = []
-            for reply in self.session.get(selector, timeout=timeout_s):
+            replies = self.session.get(
+                selector, timeout=timeout_s, consolidation=zenoh.ConsolidationMode.NONE
+            )
+            for reply in replies:
                 if reply.ok is None:
                     self.counters["query_error_replies"] += 1
                     continue

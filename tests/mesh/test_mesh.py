@@ -177,6 +177,10 @@ async def test_queryable_answers_and_survives_a_failing_handler(router: str) -> 
     async def answer(query: zenoh.Query) -> None:
         if query.parameters.get("fail") is not None:
             raise ValueError("asked to fail")
+        if query.parameters.get("many") is not None:  # like a history: many samples, one key
+            for seq in range(5):
+                query.reply(str(query.key_expr), encode(msgspec.structs.replace(fix, seq=seq)))
+            return
         query.reply(str(query.key_expr), encode(fix))
 
     try:
@@ -187,6 +191,8 @@ async def test_queryable_answers_and_survives_a_failing_handler(router: str) -> 
         assert client.counters["query_error_replies"] == 1
         assert server.counters["query_errors"] == 1
         assert [r.message for r in await client.get("rs/test/uas/*/nav/fix", NavFix)] == [fix]
+        many = await client.get("rs/test/uas/u1/nav/fix?many", NavFix)
+        assert [r.message.seq for r in many] == [0, 1, 2, 3, 4], "every reply is kept"
     finally:
         client.close()
         server.close()
