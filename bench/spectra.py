@@ -4,9 +4,10 @@
 seeded: Cs-137 and Co-60 sources on K-40/U/Th background at GR1 resolution (1.9 % at
 662 keV), 0.75 keV/channel. Reported: the median of `analyze` (search + fit + ID) with the
 detector preset given (`analyze_ms_p50`), the stages separately, peak memory by
-tracemalloc, and an anchor measured in the same run — one np.convolve of the spectrum with
-a 49-tap kernel, the kind of work the search does per band — with the ratio to it, so runs
-on different machines compare. If becquerel (LBNL) is importable, its PeakFinder runs on the
+tracemalloc, and an anchor timed in the same run, interleaved with `analyze` so both see the
+same load — 100 small numpy operations on spectrum-sized arrays, the kind of work (and
+per-call overhead) the analysis does — with the ratio to it, so runs on different or busy
+machines compare. If becquerel (LBNL) is importable, its PeakFinder runs on the
 same spectrum and its time and the ratio are printed; this project does not install it
 (24 packages, numba and pandas among them), so by default the JSON says it is absent.
 """
@@ -49,6 +50,31 @@ def _median_ms(fn, n: int) -> float:
     return statistics.median(times)
 
 
+def _interleaved_ms(fn, anchor, n: int) -> tuple[list[float], list[float]]:
+    """Time ``fn`` and ``anchor`` alternately, so both see the same machine load."""
+    t_fn, t_anchor = [], []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        t1 = time.perf_counter()
+        anchor()
+        t2 = time.perf_counter()
+        t_fn.append((t1 - t0) * 1e3)
+        t_anchor.append((t2 - t1) * 1e3)
+    return t_fn, t_anchor
+
+
+def _anchor_ops(counts: np.ndarray) -> None:
+    """A fixed mix of 100 small numpy operations on spectrum-sized arrays: the kind of work
+    (and per-call overhead) the analysis does, as a yardstick for this machine right now."""
+    a = counts
+    for _ in range(25):
+        b = a * 0.5
+        c = np.maximum(b, 1.0)
+        d = np.convolve(c[:512], np.ones(9), mode="valid")
+        a = a + d.sum() * 0.0
+
+
 def _becquerel_ms(counts: np.ndarray, fwhm_662_ch: float, repeat: int) -> dict[str, object]:
     try:
         import becquerel as bq
@@ -75,7 +101,11 @@ def main() -> None:
     sp, preset = bench_spectrum()
     cal, res, counts = sp.calibration, preset.resolution, sp.counts
     result = analyze(sp, preset)  # warm caches
-    ms = _median_ms(lambda: analyze(sp, preset), args.repeat)
+    t_an, t_anchor = _interleaved_ms(
+        lambda: analyze(sp, preset), lambda: _anchor_ops(counts), args.repeat
+    )
+    ms = statistics.median(t_an)
+    anchor = statistics.median(t_anchor)
     fwhm_ch = fwhm_channels(sp.n_channels, cal, res)
     cand = search_channels(counts, fwhm_ch)
     peaks = fit_peaks(counts, cand, cal, min_significance=3.5, free_width=False)
@@ -93,15 +123,15 @@ def main() -> None:
     analyze(sp, preset)
     _, peak_bytes = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    kernel = np.ones(49) / 49.0
-    anchor = _median_ms(lambda: np.convolve(counts, kernel, mode="same"), args.repeat)
     out: dict[str, object] = {
         "n_channels": sp.n_channels,
         "analyze_ms_p50": round(ms, 3),
+        "analyze_ms_min": round(min(t_an), 3),
         **{k: round(v, 3) for k, v in stages.items()},
         "peak_memory_MB": round(peak_bytes / 2**20, 3),
-        "anchor_convolve49_ms_p50": round(anchor, 4),
-        "ratio_analyze_to_anchor": round(ms / anchor, 1),
+        "anchor_100ops_ms_p50": round(anchor, 4),
+        "anchor_100ops_ms_min": round(min(t_anchor), 4),
+        "ratio_analyze_to_anchor": round(ms / anchor, 2),
         "n_peaks": len(result.peaks),
         "nuclides": [n.name for n in result.nuclides],
         "repeat": args.repeat,
