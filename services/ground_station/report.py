@@ -45,7 +45,7 @@ def write_map_png(path: Path, figure: MapFigure) -> None:
     from matplotlib.figure import Figure
 
     rate = figure.rate
-    fig = Figure(figsize=(7.5, 6), dpi=100)
+    fig = Figure(figsize=(7.5, 6.8), dpi=100)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     z = rate.rate_cps
@@ -87,8 +87,9 @@ def write_map_png(path: Path, figure: MapFigure) -> None:
     ax.set_xlim(rate.east_m[0], rate.east_m[-1])
     ax.set_ylim(rate.north_m[0], rate.north_m[-1])
     ax.set_title(figure.title, fontsize=9)
-    ax.legend(loc="upper right", fontsize=7)
-    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.08, top=0.95)
+    # below the axes: inside, it would hide part of the map wherever it went
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=4, fontsize=7, facecolor="0.8")
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.2, top=0.95)
     fig.savefig(path)
 
 
@@ -111,6 +112,8 @@ def _fmt(value: Any) -> str:
         return f"{value:.4g}"
     if isinstance(value, list | tuple):
         return ", ".join(_fmt(v) for v in value)
+    if isinstance(value, dict):
+        return "; ".join(f"{k} {_fmt(v)}" for k, v in value.items()) or "–"
     return str(value)
 
 
@@ -197,7 +200,7 @@ def neutron_section(recording: Recording) -> str:
 def metrics_section(metrics: dict[str, Any]) -> str:
     rows = [(k, v) for k, v in metrics.items() if not isinstance(v, dict)]
     nested = "".join(
-        f"<h3>{html.escape(k)}</h3>" + _table(["", ""], list(v.items()))
+        f"<h3>{html.escape(k)}</h3>" + _table([k, "value"], list(v.items()))
         for k, v in metrics.items()
         if isinstance(v, dict)
     )
@@ -225,7 +228,7 @@ def report_html(
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
 <style>{CSS}</style></head><body>
 <h1>{html.escape(title)}</h1>
-<section id="mission"><h2>Mission</h2>{_table(["", ""], mission_rows)}</section>
+<section id="mission"><h2>Mission</h2>{_table(["parameter", "value"], mission_rows)}</section>
 <section id="map"><h2>Map</h2>{figure}<p class="note">{html.escape(map_note)}</p></section>
 <section id="peaks"><h2>Peaks and nuclides</h2>{peaks_section(recording)}</section>
 <section id="neutrons"><h2>Neutrons</h2>{neutron_section(recording)}</section>
