@@ -126,7 +126,10 @@ def write_products(
     except ValueError as error:
         log.warning("no track", extra={"fields": {"reason": str(error)}})
         writer.skipped["track.csv"] = str(error)
-    truth = _Truth.load(options.scenario_path) if options.scenario_path else None
+    truth = None
+    if options.scenario_path is not None:
+        path = options.scenario_path
+        truth = writer.attempt("scenario (plot.png, scores)", lambda: _Truth.load(path))
     if result is not None:
         write_track(out_dir / "track.csv", result)
         metrics["t0_ns"] = t0_ns
@@ -189,7 +192,7 @@ class _Writer:
         try:
             return make()
         except _Skip as why:
-            log.info("product skipped", extra={"fields": {"product": name, "reason": str(why)}})
+            log.warning("product skipped", extra={"fields": {"product": name, "reason": str(why)}})
             self.skipped[name] = str(why)
             return None
         except Exception as error:  # a product bug or bad data must not lose the others
@@ -207,10 +210,13 @@ class _Truth:
 
     @classmethod
     def load(cls, path: Path) -> _Truth:
-        from services.sim.scenario import build_field, load_scenario
+        from services.sim.scenario import ScenarioError, build_field, load_scenario
 
-        scenario, base_dir = load_scenario(path)
-        return cls(scenario, build_field(scenario, base_dir))
+        try:
+            scenario, base_dir = load_scenario(path)
+            return cls(scenario, build_field(scenario, base_dir))
+        except ScenarioError as error:
+            raise _Skip(str(error)) from error
 
 
 def write_track(path: Path, result: SimResult) -> None:

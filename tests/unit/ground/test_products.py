@@ -229,3 +229,15 @@ def test_without_rasterio_the_geotiff_is_skipped(
     assert "rasterio" in metrics["products_skipped"]["map.tif"]
     assert not (tmp_path / "map.tif").exists()
     assert (tmp_path / "contour.geojson").exists()
+
+
+def test_a_bad_scenario_skips_only_the_scores(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("duration_s = [\n")
+    rec = spiral_recording(duration_s=20.0, clyc=False, spectra=False)
+    metrics = write_products(rec, tmp_path / "out", ProductOptions(bad), lost=0)
+    (reason,) = [v for k, v in metrics["products_skipped"].items() if k.startswith("scenario")]
+    assert "bad.toml" in reason
+    assert not (tmp_path / "out" / "plot.png").exists()
+    assert (tmp_path / "out" / "contour.geojson").exists()
+    assert (tmp_path / "out" / "report.html").exists()
