@@ -230,30 +230,31 @@ def _edge_like(
     subtracted from the shoulders first, so a neighbour does not pass for a step.
     """
     n = counts.size
+    p = centroid.size
     cum = np.concatenate(([0.0], np.cumsum(counts)))
     sigma = fwhm / _FWHM_PER_SIGMA
-    others = 1.0 - np.eye(centroid.size)
-
-    def mean(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        a = np.clip(np.rint(a), 0, n - 1).astype(int)
-        b = np.clip(np.rint(b), a + 1, n).astype(int)
-        k = b - a
-        total = cum[b] - cum[a]
-        # Mean over [a, b) of every other fitted Gaussian (closed form).
-        za = (a[:, None] - 0.5 - centroid[None, :]) / (np.sqrt(2.0) * sigma[None, :])
-        zb = (b[:, None] - 0.5 - centroid[None, :]) / (np.sqrt(2.0) * sigma[None, :])
-        area = height[None, :] * sigma[None, :] * np.sqrt(np.pi / 2.0) * (erf(zb) - erf(za))
-        return (total - (area * others).sum(axis=1)) / k, np.sqrt(np.maximum(total, 1.0)) / k
-
-    l2, sl2 = mean(centroid - 4.5 * fwhm, centroid - 3.0 * fwhm)
-    l1, sl1 = mean(centroid - 3.0 * fwhm, centroid - 1.5 * fwhm)
-    r1, sr1 = mean(centroid + 1.5 * fwhm, centroid + 3.0 * fwhm)
-    r2, sr2 = mean(centroid + 3.0 * fwhm, centroid + 4.5 * fwhm)
+    # The four windows of every peak at once, rows (window, peak): −4.5…−3, −3…−1.5,
+    # +1.5…+3, +3…+4.5 FWHM.
+    starts = np.array([-4.5, -3.0, 1.5, 3.0])[:, None] * fwhm[None, :] + centroid[None, :]
+    lo = np.clip(np.rint(starts), 0, n - 1).astype(int)
+    hi = np.clip(np.rint(starts + 1.5 * fwhm[None, :]), lo + 1, n).astype(int)
+    total = cum[hi] - cum[lo]
+    width = hi - lo
+    # Mean over each window of every other fitted Gaussian (closed form), subtracted.
+    scale = np.sqrt(2.0) * sigma
+    za = (lo[:, :, None] - 0.5 - centroid) / scale
+    zb = (hi[:, :, None] - 0.5 - centroid) / scale
+    area = (height * sigma * np.sqrt(np.pi / 2.0)) * (erf(zb) - erf(za))
+    area[:, np.arange(p), np.arange(p)] = 0.0
+    mean = (total - area.sum(axis=2)) / width
+    var = np.maximum(total, 1.0) / width**2
+    l2, l1, r1, r2 = mean
+    v2, v1, w1, w2 = var
     # On a straight (or gently curved) continuum the step across the peak is three times the
     # steps beside it (window centres 4.5 and 1.5 FWHM apart); across an edge the plateaus
     # beside it are flat and the whole step is excess.
     excess = np.abs(l1 - r1) - 1.5 * (np.abs(l2 - l1) + np.abs(r1 - r2))
-    noise = np.sqrt(sl1**2 + sr1**2 + 2.25 * (sl2**2 + sl1**2 + sr1**2 + sr2**2))
+    noise = np.sqrt(v1 + w1 + 2.25 * (v2 + v1 + w1 + w2))
     return (excess > 1.0 * height) & (excess > 5.0 * noise)
 
 

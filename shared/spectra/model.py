@@ -48,6 +48,8 @@ class EnergyCalibration:
         if len(coeffs) < 2 or coeffs[1] <= 0.0:
             raise ValueError(f"energy calibration needs a positive linear gain: {coeffs}")
         object.__setattr__(self, "coeffs", coeffs)
+        # Derivative coefficients, computed once: slope() runs in every fit.
+        object.__setattr__(self, "_deriv", tuple(np.polynomial.polynomial.polyder(coeffs)))
 
     @classmethod
     def linear(cls, gain_keV_per_ch: float, offset_keV: float = 0.0) -> EnergyCalibration:
@@ -64,8 +66,7 @@ class EnergyCalibration:
     def slope(self, x: np.ndarray | float) -> np.ndarray:
         """dE/dx (keV per channel) at ``x``."""
         xx = np.asarray(x, dtype=float)
-        deriv = np.polynomial.polynomial.polyder(self.coeffs)
-        s = np.polynomial.polynomial.polyval(xx, deriv)
+        s = np.polynomial.polynomial.polyval(xx, self._deriv)
         if self.deviation_pairs:
             e = np.polynomial.polynomial.polyval(xx, self.coeffs)
             s = s * (1.0 + _deviation(self.deviation_pairs, e, 1))
