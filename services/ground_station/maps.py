@@ -61,7 +61,7 @@ class MapOptions:
     def __post_init__(self) -> None:
         sizes = (self.pool_m, self.bandwidth_m, self.mask_radius_m, self.min_cell_m, self.floor_cps)
         if not all(v > 0 for v in sizes) or self.ridge < 0:
-            raise ValueError(f"map bandwidth, mask radius and cell size must be > 0: {self}")
+            raise ValueError(f"map kernels, mask, cell and floor must be > 0, ridge >= 0: {self}")
         if self.max_cells < 8:
             raise ValueError(f"a map needs at least 8 cells a side, got {self.max_cells}")
 
@@ -182,7 +182,9 @@ def rate_map(data: Samples, options: MapOptions | None = None) -> RateMap:
     far_m = distance_transform_edt(_deposit(local, w, shape) <= 0.0) * cell
     keep = (far_m <= opts.mask_radius_m) & (s0 > 1e-9 * float(w.sum())) & (np.abs(det) > 0)
     rate = np.full(shape, np.nan)
-    rate[keep] = np.exp(num[keep] / det[keep])
+    # never beyond the pooled rates measured: a local-linear fit extrapolates where one side is
+    # unsampled (the unvisited spot over a source), and cells with few points are ill-posed
+    rate[keep] = np.exp(np.clip(num[keep] / det[keep], z.min(), z.max()))
     x = lo[0] + cell * np.arange(nx)
     y = lo[1] + cell * np.arange(ny)
     return RateMap(x, y, rate, cell, data.roi, len(data))

@@ -133,7 +133,7 @@ def write_products(
     if result is not None:
         write_track(out_dir / "track.csv", result)
         metrics["t0_ns"] = t0_ns
-        metrics = {**_track_metrics(result, truth, recording), **metrics}
+        metrics = {**_track_metrics(result, truth), **metrics}
         if truth is not None:
             writer.attempt("plot.png", lambda: _write_truth_plot(out_dir, truth, result))
     if survey is None:
@@ -141,7 +141,7 @@ def write_products(
     if survey is None:
         writer.skipped.setdefault("map", "no usable measurement (see log)")
     else:
-        metrics["map"] = _map_metrics(survey, truth, result)
+        metrics["map"] = writer.attempt("map metrics", lambda: _map_metrics(survey, truth, result))
         writer.attempt("contour", lambda: _write_contour(out_dir, survey))
         writer.attempt("map.tif", lambda: _write_geotiff(out_dir, survey, writer))
     mission_id = recording.mission.mission_id if recording.mission else "unknown"
@@ -225,7 +225,7 @@ def write_track(path: Path, result: SimResult) -> None:
     write(path, result)
 
 
-def _track_metrics(result: SimResult, truth: _Truth | None, recording: Recording) -> dict[str, Any]:
+def _track_metrics(result: SimResult, truth: _Truth | None) -> dict[str, Any]:
     from services.sim.metrics import path_lengths_m
     from services.sim.output import compute_metrics
 

@@ -281,6 +281,7 @@ class DashboardState:
     def _uas(self, d: DroneView, now_ns: int) -> dict[str, Any]:
         age_s = _age_s(d.last_message_ns, now_ns)
         fix = d.fix
+        sensors = [d.sensors[s] for s in sorted(d.sensors)]
         rates = {
             s.kind: round(s.counts.gross_rate_cps, 3)
             for s in d.sensors.values()
@@ -310,7 +311,8 @@ class DashboardState:
             "mode": fix.mode if fix else "",
             "armed": fix.armed if fix else False,
             "trail_m": [[round(e, 2), round(n, 2)] for e, n in d.trail],
-            "sensors": [_sensor(d.sensors[s], now_ns) for s in sorted(d.sensors)],
+            "sensors": [_sensor(s, now_ns) for s in sensors if s.plugged],
+            "unplugged_sensors": [_sensor(s, now_ns) for s in sensors if not s.plugged],
             "rates": rates,
             "fused": d.fused,
             "alarms": self.alarms(d, now_ns),

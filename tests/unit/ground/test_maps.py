@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -65,3 +67,19 @@ def test_zero_count_windows_and_empty_input() -> None:
         rate_map(empty)
     with pytest.raises(ValueError, match="level"):
         contour_enu(m, 0.0)
+
+
+def test_a_wide_area_gives_coarse_cells_and_a_bounded_map() -> None:
+    rng = np.random.default_rng(3)
+    east = np.concatenate([np.linspace(0, 50, 200), np.linspace(5000, 5050, 200)])
+    north = np.zeros(400)
+    counts = rng.poisson(np.where(east < 100, 5.0, 50.0)).astype(float)
+    data = Samples(east, north, counts, np.full(400, 0.1), "gross")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow, no division by zero
+        m = rate_map(data)
+    assert m.cell_m == pytest.approx((5050 + 8) / 400)
+    mapped = m.rate_cps[np.isfinite(m.rate_cps)]
+    assert mapped.size > 0
+    assert mapped.min() >= MapOptions().floor_cps
+    assert mapped.max() <= (counts / 0.1).max()

@@ -89,9 +89,9 @@ function renderTable() {
     const fixCls = u.fix === "rtk_fixed" ? "ok" : u.fix === "rtk_float" ? "warn" : "bad";
     const bat = u.battery === null ? "?" : `${(u.battery.fraction * 100).toFixed(0)} %`;
     const batCls = u.battery !== null && u.battery.fraction < 0.2 ? "bad" : "";
-    const sensors = u.sensors.map((s) => {
+    const sensors = u.sensors.concat(u.unplugged_sensors).map((s) => {
       const r = s.rates_cps;
-      let text = `${esc(s.id)}: ${s.plugged ? "plugged" : "UNPLUGGED"}`;
+      let text = `${esc(s.id)}${s.plugged ? "" : " UNPLUGGED"}`;
       if (s.plugged && r) {
         text += ` · ${fmtRate(r.gross)} cps`;
         if (s.kind === "clyc") text += ` · n ${fmtRate(r.neutron)} cps`;
@@ -115,7 +115,7 @@ function renderTable() {
 function renderSpectra() {
   const box = $("spectra");
   for (const u of state.uas) {
-    for (const s of u.sensors) {
+    for (const s of u.sensors.concat(u.unplugged_sensors)) {
       const key = `${u.id}/${s.id}`;
       let card = box.querySelector(`[data-key="${CSS.escape(key)}"]`);
       if (!card) {
@@ -127,9 +127,9 @@ function renderSpectra() {
         box.appendChild(card);
       }
       const r = s.rates_cps;
-      let info = s.plugged ? "" : "unplugged · ";
-      if (r) info += `${fmtRate(r.gross)} cps`;
-      if (s.kind === "clyc" && r) info += ` · neutron ${fmtRate(r.neutron)} cps`;
+      let info = s.plugged ? "" : "UNPLUGGED";
+      if (r && s.plugged) info += `${fmtRate(r.gross)} cps`;
+      if (s.kind === "clyc" && r && s.plugged) info += ` · neutron ${fmtRate(r.neutron)} cps`;
       if (s.psd) info += ` · PSD FOM ${s.psd.fom.toFixed(2)} ± ${s.psd.fom_unc.toFixed(2)}`;
       card.querySelector(".info").textContent = info;
       const nuclides = (s.nuclides || []).map((n) => `${n.name} (${(n.confidence * 100).toFixed(0)} %)`);
@@ -179,10 +179,14 @@ function drawSpectrum(canvas, sensor) {
   g.fillText(`live ${sp.live_time_s.toFixed(1)} s`, w / 2 - 24, h - 4);
   if (sp.edges_keV && sensor.peaks) {
     g.strokeStyle = "#ffb347"; g.fillStyle = "#ffb347";
-    for (const p of sensor.peaks) {
+    let lastLabel = -Infinity;
+    for (const p of [...sensor.peaks].sort((a, b) => a.energy_keV - b.energy_keV)) {
       const x = sx(p.energy_keV);
       g.beginPath(); g.moveTo(x, T); g.lineTo(x, h - B); g.stroke();
-      g.fillText(`${p.energy_keV.toFixed(0)}`, x + 2, T + 10);
+      if (x - lastLabel >= 28) {  // labels never overlap; every peak keeps its line
+        g.fillText(`${p.energy_keV.toFixed(0)}`, x + 2, T + 10);
+        lastLabel = x;
+      }
     }
   }
 }
@@ -204,7 +208,7 @@ function heatColor(t) {  // t in [0, 1]: dark blue -> cyan -> yellow -> red
   return `rgba(${c[0]},${c[1]},${c[2]},0.75)`;
 }
 
-function fit() {
+function fit(withFence = false) {
   if (!state) return;
   const pts = [];
   const fence = state.mission && state.mission.geofence;
@@ -212,7 +216,7 @@ function fit() {
     if (u.position) pts.push([u.position.east_m, u.position.north_m]);
     for (const p of u.trail_m) pts.push(p);
   }
-  if (!pts.length && fence) {
+  if ((withFence || !pts.length) && fence) {
     pts.push([fence.min_east_m, fence.min_north_m], [fence.max_east_m, fence.max_north_m]);
   }
   if (!pts.length) return;
@@ -223,6 +227,14 @@ function fit() {
   view.scale = Math.min(canvas.clientWidth, canvas.clientHeight) / span;
   view.fitted = true;
   dirty = true;
+}
+
+function fleetInView(w, h) {  // every drone inside the middle 80 % of the map
+  return state.uas.every((u) => {
+    if (!u.position) return true;
+    const [x, y] = toScreen(u.position.east_m, u.position.north_m);
+    return x > 0.1 * w && x < 0.9 * w && y > 0.1 * h && y < 0.9 * h;
+  });
 }
 
 function niceStep(metres) {
@@ -240,7 +252,7 @@ function drawMap() {
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   ctx.fillStyle = "#0a0e12"; ctx.fillRect(0, 0, w, h);
   if (!state) return;
-  if (!view.fitted) fit();
+  if (!view.fitted || ($("follow").checked && !fleetInView(w, h))) fit();
   // grid
   const step = niceStep(80 / view.scale);
   const [wl, wt] = toWorld(0, 0), [wr, wb] = toWorld(w, h);
@@ -350,6 +362,12 @@ function drawMap() {
   ctx.fillText("E →  N ↑ (local ENU about the fleet datum)", 10, 40);
 }
 
+function fenceText() {
+  const f = state.mission && state.mission.geofence;
+  return f ? ` E ${f.min_east_m.toFixed(0)}…${f.max_east_m.toFixed(0)} m, `
+    + `N ${f.min_north_m.toFixed(0)}…${f.max_north_m.toFixed(0)} m, up ≤ ${f.max_up_m.toFixed(0)} m` : "";
+}
+
 function legendHeat(lo, hi, heat) {
   const range = lo === null ? "no measurement yet"
     : `${fmtRate(lo)} – ${fmtRate(hi)} cps`;
@@ -359,13 +377,16 @@ function legendHeat(lo, hi, heat) {
     + `<div><i style="background:#fff"></i>estimated contour</div>`
     + `<div><i style="background:#5fd38d"></i>formation centre, heading</div>`
     + `<div><i style="background:#ff4dd2"></i>source estimate</div>`
-    + `<div><i style="background:#ff5c5c"></i>geofence</div>`;
+    + `<div><i style="background:#ff5c5c"></i>geofence${fenceText()}</div>`;
 }
 
 // --- interaction ---------------------------------------------------------------------------
 
 let drag = null;
-canvas.addEventListener("mousedown", (ev) => { drag = [ev.clientX, ev.clientY, view.cx, view.cy]; });
+canvas.addEventListener("mousedown", (ev) => {
+  drag = [ev.clientX, ev.clientY, view.cx, view.cy];
+  $("follow").checked = false;
+});
 window.addEventListener("mouseup", () => { drag = null; });
 canvas.addEventListener("mousemove", (ev) => {
   const rect = canvas.getBoundingClientRect();
@@ -378,6 +399,7 @@ canvas.addEventListener("mousemove", (ev) => {
 });
 canvas.addEventListener("wheel", (ev) => {
   ev.preventDefault();
+  $("follow").checked = false;
   const rect = canvas.getBoundingClientRect();
   const [e, n] = toWorld(ev.clientX - rect.left, ev.clientY - rect.top);
   view.scale = Math.min(400, Math.max(0.05, view.scale * Math.exp(-ev.deltaY * 0.0015)));
@@ -385,7 +407,8 @@ canvas.addEventListener("wheel", (ev) => {
   view.cx += e - e2; view.cy += n - n2;
   dirty = true;
 }, { passive: false });
-$("fit").addEventListener("click", fit);
+$("fit").addEventListener("click", () => fit(false));
+$("fit-fence").addEventListener("click", () => { $("follow").checked = false; fit(true); });
 window.addEventListener("resize", () => { dirty = true; spectrumDrawn.clear(); });
 
 function frame() {
