@@ -236,11 +236,11 @@ def analyze(
         est = estimate_resolution(counts, cal)
         res, res_src = (est, "estimated") if est else (preset.resolution, f"preset {preset.name}")
     fwhm_ch = fwhm_channels(counts.size, cal, res)
-    cand = search_channels(counts, fwhm_ch, threshold=threshold)
+    floor_ch = search_floor(counts, fwhm_ch)
+    cand = search_channels(counts, fwhm_ch, threshold=threshold, floor=floor_ch)
     free = res_src in ("estimated", "file") or explicit is None
     peaks = fit_peaks(counts, cand, cal, min_significance=min_significance, free_width=free)
     peaks = residual_pass(counts, cand, peaks, cal, fwhm_ch, threshold, min_significance, free)
-    floor_ch = search_floor(counts, fwhm_ch)
     ident: Identification = identify(
         peaks,
         counts,

@@ -215,20 +215,30 @@ def identify(
     is_x = ln_kind == "x"
     pu2 = pu * pu
 
+    # Response of each nuclide on each peak through its matched lines, independent of what
+    # has been claimed; score() masks the peaks still available.
+    def per_peak(weights: np.ndarray) -> np.ndarray:
+        sel_m = matched
+        flat = ln_nuc[sel_m] * n_pk + mp_safe[sel_m]
+        return np.bincount(flat, weights[sel_m], n_nuc * n_pk).reshape(n_nuc, n_pk)
+
+    r_all = per_peak(ln_r)
+    close_all = per_peak(ln_r * closeness)
+    gamma_all = per_peak(np.where(is_x, 0.0, ln_r))
+    n_g_all = per_peak(is_g.astype(float))
+    n_x_all = per_peak(is_x.astype(float))
+
     def score(resid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        usable = matched & (avail & (resid >= 2.0 * pu))[mp_safe]
-        neutral = matched & ~usable
-        flat = ln_nuc[usable] * n_pk + mp_safe[usable]
-        r_np = np.bincount(flat, ln_r[usable], n_nuc * n_pk).reshape(n_nuc, n_pk)
-        close = np.bincount(flat, (ln_r * closeness)[usable], n_nuc * n_pk).reshape(n_nuc, n_pk)
+        good = avail & (resid >= 2.0 * pu)
+        usable = matched & good[mp_safe]
+        gp = good.astype(float)
+        r_np = r_all * gp
+        close = close_all * gp
         den = (r_np * r_np / pu2).sum(axis=1)
         a = (r_np * (resid / pu2)).sum(axis=1) / np.maximum(den, 1e-300)
         # Peaks made only of x-rays agree within ×10, not ×4: tabulated yields and a generic
         # low-energy efficiency (housings, encapsulation) are too rough for more.
-        g_use = usable & ~is_x
-        flat_g = ln_nuc[g_use] * n_pk + mp_safe[g_use]
-        r_g = np.bincount(flat_g, ln_r[g_use], n_nuc * n_pk).reshape(n_nuc, n_pk)
-        window = np.where((r_np > 0) & (r_g == 0), 10.0, 4.0)
+        window = np.where((r_np > 0) & (gamma_all * gp == 0), 10.0, 4.0)
         pred = a[:, None] * r_np
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = resid / pred
@@ -245,17 +255,15 @@ def identify(
         missing = ~(matched | hidden)
         # Full penalty once the expected area reaches the detection limit, none below half.
         ramp = np.minimum(np.maximum(2.0 * a[ln_nuc] * ln_r / np.maximum(ld, 1.0) - 1.0, 0.0), 1.0)
-        m_sum = np.bincount(
-            ln_nuc, np.where(missing & ~neutral, ln_r * miss_weight * ramp, 0.0), n_nuc
-        )
+        m_sum = np.bincount(ln_nuc, np.where(missing, ln_r * miss_weight * ramp, 0.0), n_nuc)
         total = r_np.sum(axis=1) + m_sum
         explained = credit / np.maximum(total, 1e-300)
         # Evidence counts only the part of each peak the hypothesis accounts for.
         shown = np.minimum(pred, resid)
         s2 = (shown * shown / pu2).sum(axis=1)
         evidence = 1.0 - np.exp(-s2 / 36.0)
-        n_g = np.bincount(ln_nuc[usable & is_g], minlength=n_nuc)
-        n_x = np.bincount(ln_nuc[usable & is_x], minlength=n_nuc)
+        n_g = n_g_all @ gp
+        n_x = n_x_all @ gp
         # 511 keV alone is also pair production and cosmic background: only a very strong one
         # lends weight to a beta+ emitter.
         f_ann = 0.2 + 0.3 * np.minimum(np.maximum((np.sqrt(s2) - 20.0) / 40.0, 0.0), 1.0)

@@ -158,6 +158,7 @@ def search_channels(
     side_lobe_max: float = 0.65,
     allow_doublet_lobes: bool = True,
     variance: np.ndarray | None = None,
+    floor: int | None = None,
 ) -> Candidates:
     """Find peaks in ``counts`` given the FWHM in channels at every channel.
 
@@ -169,7 +170,8 @@ def search_channels(
     antisymmetric, so its one side lobe is as deep as its negative lobe, while a Gaussian's
     are 0.46 of it). ``allow_doublet_lobes`` keeps a lopsided lobe whose other side lobe is
     still clearly positive (two close peaks); off, only clean singlets pass (used when
-    estimating the resolution). ``variance`` as for ``mariscotti``.
+    estimating the resolution). ``variance`` as for ``mariscotti``. ``floor`` is the
+    ``search_floor`` when the caller has it already.
     ``lobe_width_max`` bounds the negative lobe width
     in units of the width a single Gaussian of the expected FWHM gives.
     """
@@ -209,7 +211,9 @@ def search_channels(
         ok &= ~(lopsided & (np.minimum(cs_left, cs_right) < lopsided_other * depth))
     else:
         ok &= ~lopsided
-    ok &= cand >= search_floor(counts if variance is None else variance, fwhm_ch, min_channel)
+    if floor is None:
+        floor = search_floor(counts if variance is None else variance, fwhm_ch, min_channel)
+    ok &= cand >= floor
     ok &= (cand > 2) & (cand < n - 3)
     cand = cand[ok]
     if cand.size == 0:
