@@ -18,8 +18,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Serve the mission from --mission, record every stream of the fleet into "
             "DIR/mission.mcap, fill gaps from the drones' fused history, and on SIGTERM "
-            "write the mission products into --out (track.csv, measurements.csv, "
-            "metrics.json, plot.png, …)."
+            "write the mission products into --out: track.csv, measurements.csv, "
+            "metrics.json, contour.geojson, contour.kml, map.tif (with rasterio), "
+            "spectra/*.n42, report.html with map.png, plot.png (docs/fleet.md)."
         ),
     )
     parser.add_argument("--fleet", default="default", type=identifier, metavar="F")
