@@ -8,6 +8,14 @@ heading, radius, spin phase and rate, a slot per member) and `swarm/state`.
 A member's reading is used for the estimate only while it is fresh (≤ `FRESH_S`), RTK-fixed or
 -float and not flagged stale; otherwise the member stays in formation but out of the estimate
 ("RTK lost on one drone: its measurements are not used for control, the formation holds").
+
+Replicas: several brains (`--id brain-a`, `--id brain-b`) may run at once; exactly one is
+active, chosen by `LeaderElection` over liveliness tokens (`services/swarm_ctrl/election.py`:
+candidates `rs/{f}/swarm/candidate/{id}`, the active one holds `rs/{f}/swarm/leader/{id}`).
+Only the active replica publishes. A standby runs the same controller on the same readings
+without publishing, and adopts the active one's commanded centre and velocity from
+`swarm/cmd`, so at a takeover the formation continues from where it is (re-spaced from the
+members' positions) instead of restarting.
 """
 
 from __future__ import annotations
@@ -21,6 +29,7 @@ import msgspec
 
 from services.swarm_ctrl.config import ControllerConfig
 from services.swarm_ctrl.controller import SwarmController
+from services.swarm_ctrl.election import LeaderElection, candidate_key, leader_key, parse_token
 from services.swarm_ctrl.types import MemberReading, Mode, SwarmDecision
 from shared import keys
 from shared.mesh.bridge import LivelinessWatch, Subscription, TypedPublisher
@@ -41,6 +50,8 @@ log = logging.getLogger(__name__)
 FRESH_S = 2.0
 USABLE_FIXES = ("rtk_fixed", "rtk_float")
 COMMAND_VALID_S = 1.0
+ELECTION_SETTLE_S = 1.0
+"""A replica decides after this long: the liveliness history has reached it by then."""
 
 
 def controller_config(
@@ -105,6 +116,8 @@ class Brain:
         self.controller: SwarmController | None = None
         self.mission: Mission | None = None
         self.last_decision: SwarmDecision | None = None
+        self.election = LeaderElection(self.brain_id, settle_s=ELECTION_SETTLE_S)
+        self.adopted = 0
         self._t0 = time.monotonic()
 
     def now_s(self) -> float:
@@ -140,6 +153,20 @@ class Brain:
             for uas, (m, received) in sorted(self.latest.items())
             if uas in self.members
         ]
+
+    def on_command(self, command: SwarmCommand) -> None:
+        """A standby follows the active replica's centre, so a takeover continues from it."""
+        if command.brain_id == self.brain_id or self.election.active:
+            return
+        if self.controller is None or self.mission is None:
+            return
+        if command.mission_id != self.mission.mission_id:
+            return
+        self.controller.adopt(
+            (command.center_east_m, command.center_north_m),
+            (command.vel_east_mps, command.vel_north_mps),
+        )
+        self.adopted += 1
 
     def tick(self) -> SwarmDecision | None:
         """One control step, or None while no member has reported yet."""
@@ -210,13 +237,23 @@ class Brain:
         self.apply_mission(await watch.current())
         fused = rt.subscribe(keys.fused(self.fleet, keys.ANY), FusedMeasurement, maxsize=4096)
         agents = rt.watch_liveliness(keys.uas_alive(self.fleet, keys.ANY))
+        others = rt.subscribe(keys.swarm_cmd(self.fleet), SwarmCommand)
+        replicas = [
+            rt.watch_liveliness(candidate_key(self.fleet, keys.ANY)),
+            rt.watch_liveliness(leader_key(self.fleet, keys.ANY)),
+        ]
         commands = rt.publisher(keys.swarm_cmd(self.fleet), SwarmCommand)
         states = rt.publisher(keys.swarm_state(self.fleet), SwarmState)
         rt.add_health_check(self.health)
+        rt.declare_token(candidate_key(self.fleet, self.brain_id))
+        self.election.start(self.now_s())
         async with asyncio.TaskGroup() as group:
             group.create_task(self._follow_mission(watch))
             group.create_task(self._take_fused(fused))
             group.create_task(self._track_members(agents))
+            group.create_task(self._follow_commands(others))
+            for replica_watch in replicas:
+                group.create_task(self._track_replicas(replica_watch))
             group.create_task(self._control(commands, states))
 
     async def _follow_mission(self, watch: MissionWatch) -> None:
@@ -237,14 +274,49 @@ class Brain:
             (self.members.add if change.alive else self.members.discard)(uas)
             log.info("member", extra={"fields": {"uas": uas, "alive": change.alive}})
 
+    async def _follow_commands(self, commands: Subscription[SwarmCommand]) -> None:
+        async for received in commands:
+            self.on_command(received.message)
+
+    async def _track_replicas(self, replicas: LivelinessWatch) -> None:
+        async for change in replicas:
+            token = parse_token(self.fleet, change.key)
+            if token is None:
+                continue
+            self.election.on_token(token[0], token[1], change.alive)
+            log.info(
+                "replica",
+                extra={"fields": {"kind": token[0], "id": token[1], "alive": change.alive}},
+            )
+
+    def _elect(self) -> bool:
+        """Run the election; declare or withdraw our leader token on a change."""
+        was = self.election.active
+        active = self.election.decide(self.now_s())
+        if active != was:
+            token = leader_key(self.fleet, self.brain_id)
+            if active:
+                if self.controller is not None:
+                    self.controller.respace()  # the formation continues from where it is
+                self.runtime.declare_token(token)
+            else:
+                self.runtime.undeclare_token(token)
+            self.runtime.count("leader_changes")
+            log.info(
+                "leader" if active else "standby",
+                extra={"fields": {"id": self.brain_id, "others": sorted(self.election.leaders)}},
+            )
+        return active
+
     async def _control(
         self, commands: TypedPublisher[SwarmCommand], states: TypedPublisher[SwarmState]
     ) -> None:
         period = 1.0 / self.rate_hz
         next_tick = time.monotonic()
         while True:
-            decision = self.tick()
-            if decision is not None:
+            active = self._elect()
+            decision = self.tick()  # a standby ticks too (warm filters), without publishing
+            if decision is not None and active:
                 t_ns = time.time_ns()
                 commands.put(self.command(decision, commands.next_seq(), t_ns))
                 states.put(self.state(decision, states.next_seq(), t_ns))
@@ -254,11 +326,14 @@ class Brain:
     def health(self) -> tuple[HealthStatus, str]:
         if self.mission is None:
             return "starting", "waiting for the mission"
+        role = "active" if self.election.active else f"standby (leader {self.election.leader()})"
         d = self.last_decision
+        if not self.election.active:
+            return "ok", role
         if d is None:
             return "ok", f"waiting for members ({len(self.members)} agents up)"
         status: HealthStatus = "ok" if d.n_usable >= 3 or d.mode == "hold" else "degraded"
         return status, (
-            f"{d.mode}/{d.phase}: {d.n_usable} usable of {len(self.members)} members, "
+            f"{role}: {d.mode}/{d.phase}: {d.n_usable} usable of {len(self.members)} members, "
             f"T_avg {d.t_avg_cps:.0f} cps"
         )

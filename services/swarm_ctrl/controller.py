@@ -99,6 +99,18 @@ class SwarmController:
         self._source = None
         self.phase = "start"
 
+    def adopt(self, center_m: tuple[float, float], velocity_mps: tuple[float, float]) -> None:
+        """Take another replica's centre and velocity (a standby brain follows the active one,
+        so that on a takeover the swarm's centre continues instead of jumping)."""
+        if all(math.isfinite(v) for v in (*center_m, *velocity_mps)):
+            self.center_m = center_m
+            self.velocity_mps = velocity_mps
+
+    def respace(self) -> None:
+        """Re-assign the slots from the members' positions at the next step (a takeover: the
+        slots this replica computed in the shadow need not be where the members are)."""
+        self._formation.order = ()
+
     # --- the tick ---------------------------------------------------------------------------
 
     def step(self, t_s: float, readings: Sequence[MemberReading]) -> SwarmDecision:

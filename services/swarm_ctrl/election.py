@@ -1,0 +1,103 @@
+"""Which brain replica is active: a leader election over Zenoh liveliness tokens.
+
+Every replica declares a *candidate* token `rs/{f}/swarm/candidate/{id}` and watches the
+candidate and *leader* tokens of the fleet; the active replica also holds
+`rs/{f}/swarm/leader/{id}`. The rule, evaluated by every replica on every tick:
+
+- a replica decides nothing until it has *settled* (`settle_s` after it declared its
+  candidacy and began to watch): by then the liveliness history has shown it every token that
+  exists, so a replica starting next to a running leader never mistakes itself for the only one;
+- a standby takes over when no other replica holds a leader token and its id is the lowest
+  among the live candidates (so two standbys never both take over);
+- an active replica steps down when another leader token with a lower id exists (only a race
+  of simultaneous starts can produce that; the lower id wins deterministically);
+- a leader is never pre-empted otherwise: a replica that restarts with a lower id stays
+  standby while another one leads, so a restart does not interrupt the commands.
+
+Liveliness tokens vanish when their session ends — at once for a killed process (its TCP
+connection closes), within the Zenoh lease for a frozen one — so the standby takes over one
+tick after the leader's token goes. Pure: tokens and time come in as arguments.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from shared import keys
+from shared.ids import validate_id
+
+TokenKind = Literal["candidate", "leader"]
+
+
+def candidate_key(fleet: keys.IdOrAny, brain_id: keys.IdOrAny) -> str:
+    """`rs/{f}/swarm/candidate/{id}`: a brain replica is up (active or standby)."""
+    return f"{keys.fleet_prefix(fleet)}/swarm/candidate/{_id(brain_id)}"
+
+
+def leader_key(fleet: keys.IdOrAny, brain_id: keys.IdOrAny) -> str:
+    """`rs/{f}/swarm/leader/{id}`: held by the active brain replica only."""
+    return f"{keys.swarm_leader(fleet)}/{_id(brain_id)}"
+
+
+def _id(value: keys.IdOrAny) -> str:
+    return "*" if isinstance(value, type(keys.ANY)) else validate_id(value, "brain id")
+
+
+def parse_token(fleet: str, key: str) -> tuple[TokenKind, str] | None:
+    """(kind, brain id) of a candidate or leader token of `fleet`; None for any other key."""
+    prefix = keys.fleet_prefix(fleet) + "/swarm/"
+    if not key.startswith(prefix):
+        return None
+    parts = key[len(prefix) :].split("/")
+    if len(parts) != 2 or parts[0] not in ("candidate", "leader"):
+        return None
+    kind: TokenKind = "candidate" if parts[0] == "candidate" else "leader"
+    return kind, parts[1]
+
+
+@dataclass
+class LeaderElection:
+    """One replica's view of the election (see the module docstring for the rule)."""
+
+    my_id: str
+    settle_s: float = 1.0
+    started_s: float | None = None
+    candidates: set[str] = field(default_factory=set)
+    leaders: set[str] = field(default_factory=set)
+    active: bool = False
+    changes: int = 0
+
+    def start(self, now_s: float) -> None:
+        """Candidacy declared and tokens watched from `now_s` on."""
+        self.started_s = now_s
+
+    def on_token(self, kind: TokenKind, brain_id: str, alive: bool) -> None:
+        """A candidate or leader token appeared or vanished (our own ones included)."""
+        held = self.candidates if kind == "candidate" else self.leaders
+        (held.add if alive else held.discard)(brain_id)
+
+    def other_leaders(self) -> set[str]:
+        return self.leaders - {self.my_id}
+
+    def decide(self, now_s: float) -> bool:
+        """Whether this replica is active now; updates `active` (and counts `changes`)."""
+        if self.started_s is None or now_s - self.started_s < self.settle_s:
+            return self.active
+        others = self.other_leaders()
+        if self.active:
+            want = not any(other < self.my_id for other in others)
+        else:
+            live = self.candidates | {self.my_id}
+            want = not others and self.my_id == min(live)
+        if want != self.active:
+            self.active = want
+            self.changes += 1
+        return self.active
+
+    def leader(self) -> str | None:
+        """Who leads, as far as this replica knows (itself, the lowest other leader, or None)."""
+        if self.active:
+            return self.my_id
+        others = self.other_leaders()
+        return min(others) if others else None
