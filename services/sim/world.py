@@ -9,6 +9,11 @@ downstream knows it is simulated.
 The world writes `world.json` (the manifest: per drone its UDP ports and device directory) for
 the orchestrator, and `truth.csv` (true positions and field rates at 10 Hz) for the mission
 metrics. Scenario `[[plug_events]]` unplug and replug sensors at given times.
+
+Faults at run time (the chaos tests): the world polls `run_dir/faults.json`, written
+atomically by whoever injects them, e.g. `{"uas1": {"gps": "lost", "czt": "unplugged"}}`:
+per drone `gps` (`rtk_fixed`, `rtk_float`, `3d`, `lost`: the autopilot emulator's `set_gps`),
+`czt` and `clyc` (`plugged`, `unplugged`). A bad file is logged and ignored.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import socket
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import msgspec
 
@@ -140,6 +146,17 @@ class ClycUnit:
             self.pty.set_rates(gamma_cps, neutron_cps)
 
 
+class DroneFaults(msgspec.Struct, forbid_unknown_fields=True):
+    """Injected faults of one drone (`faults.json`); None leaves that part as it is."""
+
+    gps: Literal["rtk_fixed", "rtk_float", "3d", "lost"] | None = None
+    czt: Literal["plugged", "unplugged"] | None = None
+    clyc: Literal["plugged", "unplugged"] | None = None
+
+
+FAULTS_FILE = "faults.json"
+
+
 @dataclass
 class WorldDrone:
     index: int
@@ -167,6 +184,7 @@ class World:
         self._pending_events: list[PlugEventSpec] = sorted(
             self.scenario.plug_events, key=lambda e: e.t_s
         )
+        self._faults_mtime: int | None = None
         bad = [e for e in self._pending_events if e.uas >= self.n_drones]
         if bad:
             raise ValueError(f"plug event for UAS index {bad[0].uas}: only {self.n_drones} drones")
@@ -230,6 +248,36 @@ class World:
             truth.append((east, north, up, gamma, neutron))
         return truth
 
+    def apply_faults(self) -> None:
+        """Apply `faults.json` when it changed (see the module docstring)."""
+        path = self.run_dir / FAULTS_FILE
+        try:
+            mtime = path.stat().st_mtime_ns
+        except FileNotFoundError:
+            return
+        if mtime == self._faults_mtime:
+            return
+        self._faults_mtime = mtime
+        try:
+            faults = msgspec.json.decode(path.read_bytes(), type=dict[str, DroneFaults])
+        except (OSError, msgspec.DecodeError, msgspec.ValidationError) as error:
+            log.error(
+                "bad faults file", extra={"fields": {"path": str(path), "reason": str(error)}}
+            )
+            return
+        by_id = {d.uas_id: d for d in self.drones}
+        for uas, fault in faults.items():
+            drone = by_id.get(uas)
+            if drone is None:
+                log.error("faults file names an unknown drone", extra={"fields": {"uas": uas}})
+                continue
+            if fault.gps is not None:
+                drone.autopilot.set_gps(fault.gps)
+            for unit, state in ((drone.czt, fault.czt), (drone.clyc, fault.clyc)):
+                if state is not None:
+                    (unit.plug if state == "plugged" else unit.unplug)()
+            log.info("faults applied", extra={"fields": {"uas": uas, **msgspec.to_builtins(fault)}})
+
     def apply_plug_events(self, t_s: float) -> None:
         while self._pending_events and self._pending_events[0].t_s <= t_s:
             event = self._pending_events.pop(0)
@@ -264,6 +312,7 @@ class World:
                 while not stop.is_set():
                     t_s = loop.time() - start
                     self.apply_plug_events(t_s)
+                    self.apply_faults()
                     row: list[float | int] = [round(t_s, 3), time.time_ns()]
                     for values in self.update_devices(t_s):
                         row += [round(v, 4) for v in values]
