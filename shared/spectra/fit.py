@@ -95,7 +95,7 @@ def fit_channels(
     fwhm_ch: np.ndarray,
     significance: np.ndarray | None = None,
     *,
-    iterations: int = 2,
+    iterations: int = 1,
     window_fwhm: float = 2.2,
     k_max: int = 6,
     width_bounds: tuple[float, float] = (0.5, 2.0),

@@ -37,12 +37,6 @@ def test_mn56_first() -> None:
     assert _names("specutils_Mn56_DetX_Shielded_HPGe.n42")[0] == "Mn56"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known gap: with its self-made calibration the D3S Ba-133 blob (276-384 keV) is "
-    "as well explained by I-131's 364.5 keV; Ba-133's deciding 81 keV line lies in the LLD "
-    "hump the search must skip. Passes or fails with small scoring changes.",
-)
 def test_csi_cs_ba_gives_both() -> None:
     assert {"Cs137", "Ba133"} <= set(_names("becquerel_SGM102432_D3S_CsI_Ba133_Cs137.spe"))
 
