@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 
 def endpoint(value: str) -> str:
@@ -90,3 +91,33 @@ def add_pki_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"certificate to use, e.g. ground-gs, brain-b1 (also ${ENV_IDENTITY}; default "
         "drone-{uas} for onboard services)",
     )  # fmt: skip
+
+
+def seconds(value: str) -> float:
+    """argparse type for a duration in (0, 3600] s."""
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a number of seconds") from None
+    if not (math.isfinite(number) and 0.0 < number <= 3600.0):
+        raise argparse.ArgumentTypeError(f"{value!r} must be in (0, 3600] s")
+    return number
+
+
+def roi(text: str) -> tuple[str, float]:
+    """argparse type for `NAME:KEV` (an ROI of KEV ± 1.5 FWHM); the name is an id."""
+    from shared.ids import InvalidIdError, validate_id
+
+    name, sep, kev_text = text.rpartition(":")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"ROI {text!r} must be NAME:KEV, e.g. cs137_662:661.66")
+    try:
+        validate_id(name, "ROI name")
+        energy_keV = float(kev_text)
+    except InvalidIdError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"ROI {text!r}: {kev_text!r} is not keV") from None
+    if not (math.isfinite(energy_keV) and 0.0 < energy_keV <= 10_000.0):
+        raise argparse.ArgumentTypeError(f"ROI {text!r}: energy must be in (0, 10000] keV")
+    return name, energy_keV

@@ -19,15 +19,7 @@ import math
 import sys
 from pathlib import Path
 
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError as error:
-        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from error
-    if not (math.isfinite(value) and 0.0 < value <= 3600.0):
-        raise argparse.ArgumentTypeError(f"must be in (0, 3600] s: {text!r}")
-    return value
+from services.commands._args import roi, seconds
 
 
 def _kev_per_bin(text: str) -> float:
@@ -38,25 +30,6 @@ def _kev_per_bin(text: str) -> float:
     if not (math.isfinite(value) and 0.0 < value <= 100.0):
         raise argparse.ArgumentTypeError(f"keV per MCA bin must be in (0, 100]: {text!r}")
     return value
-
-
-def _roi(text: str) -> tuple[str, float]:
-    """argparse type for `NAME:KEV` (the ROI is KEV ± 1.5 FWHM); the name is an id."""
-    from shared.ids import InvalidIdError, validate_id
-
-    name, sep, kev_text = text.rpartition(":")
-    if not sep or not name:
-        raise argparse.ArgumentTypeError(f"ROI {text!r} must be NAME:KEV, e.g. cs137_662:661.66")
-    try:
-        validate_id(name, "ROI name")
-        energy_keV = float(kev_text)
-    except InvalidIdError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"ROI {text!r}: {kev_text!r} is not keV") from None
-    if not (math.isfinite(energy_keV) and 0.0 < energy_keV <= 10_000.0):
-        raise argparse.ArgumentTypeError(f"ROI {text!r}: energy must be in (0, 10000] keV")
-    return name, energy_keV
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -74,25 +47,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="append the raw 2048-byte list-mode buffers, exactly as read, to PATH",
     )
     parser.add_argument(
-        "--window-s", type=_seconds, default=0.1, metavar="S", help="count window (0.1 s)"
+        "--window-s", type=seconds, default=0.1, metavar="S", help="count window (0.1 s)"
     )
     parser.add_argument(
         "--spectrum-period-s",
-        type=_seconds,
+        type=seconds,
         default=5.0,
         metavar="S",
         help="period of spectrum and PSD messages (5 s)",
     )
     parser.add_argument(
         "--peaks-window-s",
-        type=_seconds,
+        type=seconds,
         default=30.0,
         metavar="S",
         help="sliding window of the peak analysis, in steps of the spectrum period (30 s)",
     )
     parser.add_argument(
         "--roi",
-        type=_roi,
+        type=roi,
         action="append",
         metavar="NAME:KEV",
         help="gamma region of interest KEV ± 1.5 FWHM, repeatable; replaces the default set "

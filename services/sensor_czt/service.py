@@ -12,19 +12,10 @@ Only argparse at the top: `radswarm --help` imports this module to list the kind
 from __future__ import annotations
 
 import argparse
-import math
+
+from services.commands._args import roi, seconds
 
 ROI_HALF_WIDTH_FWHM = 1.5
-
-
-def _positive_seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
-    if not (math.isfinite(value) and 0.0 < value <= 3600.0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be in (0, 3600] s")
-    return value
 
 
 def _byte(text: str) -> int:
@@ -51,41 +42,22 @@ def _channel(text: str) -> int:
     return value
 
 
-def parse_roi(text: str) -> tuple[str, float]:
-    """argparse type for `NAME:KEV` (the ROI is KEV ± 1.5 FWHM); the name is an id."""
-    from shared.ids import InvalidIdError, validate_id
-
-    name, sep, kev_text = text.rpartition(":")
-    if not sep or not name:
-        raise argparse.ArgumentTypeError(f"ROI {text!r} must be NAME:KEV, e.g. cs137_662:661.66")
-    try:
-        validate_id(name, "ROI name")
-        energy_keV = float(kev_text)
-    except InvalidIdError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"ROI {text!r}: {kev_text!r} is not keV") from None
-    if not (math.isfinite(energy_keV) and 0.0 < energy_keV <= 10_000.0):
-        raise argparse.ArgumentTypeError(f"ROI {text!r}: energy must be in (0, 10000] keV")
-    return name, energy_keV
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The CZT-specific flags of `radswarm sensor czt`."""
     parser.add_argument(
-        "--window-s", type=_positive_seconds, default=0.1, metavar="S",
+        "--window-s", type=seconds, default=0.1, metavar="S",
         help="count batch window (default 0.1 s: 10 Hz counts)",
     )  # fmt: skip
     parser.add_argument(
-        "--spectrum-period-s", type=_positive_seconds, default=5.0, metavar="S",
+        "--spectrum-period-s", type=seconds, default=5.0, metavar="S",
         help="publish the spectrum of each period of this length (default 5 s)",
     )  # fmt: skip
     parser.add_argument(
-        "--peaks-window-s", type=_positive_seconds, default=30.0, metavar="S",
+        "--peaks-window-s", type=seconds, default=30.0, metavar="S",
         help="sliding window of the peak search, in whole spectrum periods (default 30 s)",
     )  # fmt: skip
     parser.add_argument(
-        "--roi", type=parse_roi, action="append", metavar="NAME:KEV",
+        "--roi", type=roi, action="append", metavar="NAME:KEV",
         help="region of interest KEV ± 1.5 FWHM, repeatable; replaces the default set "
         "(am241_60, cs137_662:661.66, co60_1173, co60_1332, k40_1461)",
     )  # fmt: skip
