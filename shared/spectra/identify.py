@@ -1,26 +1,29 @@
 """Isotope identification from fitted peaks against the packaged line table.
 
 For every nuclide, lines inside the usable energy range get an expected relative response
-r = intensity × efficiency(E) (the detector preset's curve). A fitted peak within tolerance of
-a line is a match. From the matched peaks a least-squares activity scale a (net counts per
-unit response) follows; a line that was *not* seen although a·r exceeds the Currie detection
-limit at its energy is a *missed* line and costs the nuclide its share of the response
-(fully once a·r reaches the limit; x-rays and lines below 80 keV, which encapsulations
-absorb, cost nothing or little). The confidence in [0, 1] is
+r = intensity × efficiency(E) (the detector preset's curve; x-rays × 0.3). A fitted peak within
+tolerance of a line (half a FWHM plus the calibration error) is a match. From the matched peaks
+a least-squares activity scale a (net counts per unit response) follows; a line that was *not*
+seen although a·r exceeds the Currie detection limit at its energy is a *missed* line and costs
+the nuclide its share of the response (fully once a·r reaches the limit; x-rays never and lines
+below 80 keV little, since encapsulations absorb them), unless a neighbouring peak big enough to
+hold it could hide it. The confidence in [0, 1] is
 
     explained² × evidence × kind factor,
 
-with explained = matched response (discounted when a peak's area disagrees with a·r by more
-than ×4) over matched + missed response, evidence = 1 − exp(−(S/6)²) for the combined
-significance S of the matched peaks, and the kind factor down-weighting nuclides seen only
-through 511 keV (any β+ emitter or pair production) or only through x-rays.
+with explained = matched response (full credit when a peak's area is within ×4 of a·r, ×10 for
+peaks made only of x-rays) over matched + missed response, evidence = 1 − exp(−S²/36) for the
+significance S of the part of the peaks the hypothesis accounts for, and the kind factor
+down-weighting nuclides seen only through 511 keV (any β+ emitter, pair production) or x-rays.
 
-Peaks are explained greedily: NORM hypotheses (K-40, Ra-226 and Th-232 chains) first, then
-the rest by confidence; an accepted nuclide subtracts its expected area a·r from each peak it
-uses, so background alone never leaves area for a threat nuclide, while a real source on top
-of background still does. Before that, CdTe (or other crystal) x-ray escape peaks, random and
-cascade sum peaks are labelled and withheld from matching; 511 keV and environmental lines
-(Pb x-rays, Ge(n,n')) are labelled.
+Peaks are explained greedily: convincing NORM hypotheses first (K-40; the Ra-226 and Th-232
+chains only when they account for two peaks), then the rest ranked by confidence × peaks
+accounted for × how closely the centroids sit on the lines. An accepted nuclide claims the area
+it predicts from each peak it uses (the whole peak when within ×4), so background alone leaves
+no area for a threat nuclide while a real source on top of background still does; a source seen
+only on peaks that strong NORM lines explain just as well is halved. Before that, CdTe (or other
+crystal) x-ray escape peaks are labelled and withheld; sum peaks, 511 keV and environmental lines
+(Pb x-rays, Ge(n,n') for HPGe) are labelled.
 """
 
 from __future__ import annotations
