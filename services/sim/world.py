@@ -31,6 +31,7 @@ import msgspec
 
 from services.sensor_clyc.driver import USB_PID, USB_VID
 from services.sensor_clyc.emulator.device import EmulatedEmorpho
+from services.sensor_clyc.emulator.model import ClycModel
 from services.sensor_clyc.emulator.pty_device import PtyEmorpho
 from services.sensor_czt.emulator import EmulatedGR1
 from services.sim.autopilot import AutopilotEmulator
@@ -45,6 +46,9 @@ from shared.messages import Geofence, Mission
 log = logging.getLogger(__name__)
 
 TICK_S = 0.1
+CLYC_SCENE = ClycModel(lines=((661.657, 0.9), (1460.82, 0.1)))
+"""What the CLYCs see: the scenario's Cs-137 and the K-40 of the ground (the emulator's default
+line list also has Co-60, which this scene does not contain)."""
 GR1_TICK_S = 0.02
 """The emulated GR1s' report tick in the world (the emulator's own default is 5 ms).
 
@@ -116,7 +120,9 @@ class ClycUnit:
     def plug(self) -> None:
         if self.pty is not None:
             return
-        device = EmulatedEmorpho(serial=self.serial, seed=self.seed, min_advance_ns=CLYC_STEP_NS)
+        device = EmulatedEmorpho(
+            CLYC_SCENE, serial=self.serial, seed=self.seed, min_advance_ns=CLYC_STEP_NS
+        )
         self.pty = PtyEmorpho(device, poll_s=CLYC_POLL_S)
         self.pty.set_rates(*self.rates)
         self.pty.start()
