@@ -67,7 +67,10 @@ for name in $configs; do
 done
 
 echo "== 4. enable the $role units"
-systemctl daemon-reload
+booted=""
+[ -d /run/systemd/system ] && booted=yes  # not while installing into an image or a chroot
+[ -n "$booted" ] && systemctl daemon-reload
+[ -n "$booted" ] || now=""
 if [ "$role" = drone ]; then
   enable="radswarm-router.service radswarm-fusion.service radswarm-agent.service"
   for kind in $sensors; do enable="$enable radswarm-sensor@$kind.service"; done
