@@ -85,7 +85,8 @@ def test_unplugged_sensor_is_an_alarm_and_its_rate_leaves_the_rates() -> None:
     u1 = uas(state.snapshot(T0_NS + S // 2), "uas1")
     assert kinds(u1) == ["sensor_unplugged"]
     assert u1["alarms"][0]["text"] == f"{CZT} unplugged"
-    assert next(s for s in u1["sensors"] if s["id"] == CZT)["plugged"] is False
+    assert [s["id"] for s in u1["sensors"]] == [CLYC]  # as the mesh's liveliness says
+    assert [(s["id"], s["plugged"]) for s in u1["unplugged_sensors"]] == [(CZT, False)]
     assert u1["rates"] == {"clyc": 900.0}
     state.on_liveliness(keys.sensor_token(FLEET, "uas1", CZT), True, T0_NS + S)
     assert kinds(uas(state.snapshot(T0_NS + S), "uas1")) == []
@@ -169,8 +170,9 @@ def test_spectrum_rebinned_keeps_counts_and_energies() -> None:
     view = rebin_spectrum(message)
     assert len(view["counts"]) == SPECTRUM_BINS_MAX
     assert sum(view["counts"]) == sum(message.counts)
-    assert len(view["edges_keV"]) == SPECTRUM_BINS_MAX + 1
-    assert view["edges_keV"][1] == 8 * 0.75 and view["edges_keV"][-1] == 4096 * 0.75
+    assert view["bin_channels"] == 4096 // SPECTRUM_BINS_MAX and view["channels"] == 4096
+    assert view["counts"][1] == sum(message.counts[8:16])
+    assert view["energy_cal_keV"] == [0.0, 0.75]
     _, small = fx.spectrum("uas0", CZT, n_channels=100)
     assert rebin_spectrum(small)["counts"] == list(small.counts)
 
@@ -218,3 +220,19 @@ def test_live_contour_estimate_finds_the_true_circle() -> None:
     assert max(abs(d - radius) for d in distances) < 0.05 * radius
     assert estimate_contour(measurements[:5], "gross", level) == []  # too few windows
     assert estimate_contour(measurements, "gross", 0.0) == []  # seek mission: no level
+
+
+def test_rates_are_live_time_weighted_over_the_last_batches() -> None:
+    """A window without live time (no dead-time counters) does not pull the rate to zero."""
+    state = DashboardState(FLEET)
+    state.on_liveliness(keys.sensor_token(FLEET, "uas0", CLYC), True, T0_NS)
+    key, good = fx.counts("uas0", CLYC, 2000.0, neutron_cps=1.0)
+    state.on_message(key, good, T0_NS)
+    empty = msgspec.structs.replace(good, live_time_s=0.0, gross_rate_cps=0.0, gross_counts=0)
+    state.on_message(key, empty, T0_NS)
+    slow = msgspec.structs.replace(good, live_time_s=0.3, gross_rate_cps=1000.0)
+    state.on_message(key, slow, T0_NS)
+    u0 = uas(state.snapshot(T0_NS), "uas0")
+    assert u0["rates"]["clyc"] == pytest.approx((2000.0 * 0.1 + 1000.0 * 0.3) / 0.4)
+    assert u0["sensors"][0]["rates_cps"]["neutron"] == pytest.approx(1.0)
+    assert u0["sensors"][0]["rates_cps"]["batches"] == 3

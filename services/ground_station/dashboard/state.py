@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -49,6 +50,9 @@ HEAT_CELL_M = 1.0
 HEAT_CELLS_MAX = 20_000
 SPECTRUM_BINS_MAX = 512
 CONTOUR_MEASUREMENTS_MAX = 200_000
+RATE_BATCHES = 10
+"""Rates shown are over a sensor's last 10 count batches (1 s at 10 Hz), weighted by live time:
+one window's rate flickers (a CLYC window without dead-time counters has no live time)."""
 FOLLOWED_KIND = "czt"
 """The sensor kind whose rate the swarm follows and the heat map shows (the brain's T_m)."""
 
@@ -61,7 +65,8 @@ class SensorView:
     plugged: bool = False
     unplugged_ns: int | None = None
     last_counts_ns: int | None = None
-    counts: CountBatch | None = None
+    counts: deque[CountBatch] = field(default_factory=lambda: deque(maxlen=RATE_BATCHES))
+    """The newest count batches."""
     spectrum: dict[str, Any] | None = None
     """The latest spectrum, rebinned once on arrival (`rebin_spectrum`)."""
     peaks: PeakReport | None = None
@@ -148,7 +153,8 @@ class DashboardState:
                 drone.last_trail_ns = now_ns
         elif isinstance(message, CountBatch):
             sensor = drone.sensor(message.sensor_id)
-            sensor.counts, sensor.last_counts_ns = message, now_ns
+            sensor.counts.append(message)
+            sensor.last_counts_ns = now_ns
         elif isinstance(message, Spectrum):
             drone.sensor(message.sensor_id).spectrum = rebin_spectrum(message)
         elif isinstance(message, PeakReport):
@@ -283,9 +289,9 @@ class DashboardState:
         fix = d.fix
         sensors = [d.sensors[s] for s in sorted(d.sensors)]
         rates = {
-            s.kind: round(s.counts.gross_rate_cps, 3)
+            s.kind: round(_weighted(s.counts, lambda c: c.gross_rate_cps), 3)
             for s in d.sensors.values()
-            if s.plugged and s.counts is not None
+            if s.plugged and s.counts
         }
         return {
             "id": d.uas_id,
@@ -376,6 +382,23 @@ def _swarm(cmd: SwarmCommand | None, state: SwarmState | None) -> dict[str, Any]
     return out
 
 
+def _weighted(batches: deque[CountBatch], rate: Callable[[CountBatch], float]) -> float:
+    """Live-time weighted mean of a rate over batches: Σ r·t / Σ t (= Σ counts / Σ t)."""
+    live = sum(b.live_time_s for b in batches)
+    return sum(rate(b) * b.live_time_s for b in batches) / live if live > 0.0 else 0.0
+
+
+def _roi_rates(batches: deque[CountBatch]) -> dict[str, float]:
+    """Per ROI, Σ counts / Σ live time over the batches that carry it."""
+    totals: dict[str, list[float]] = {}
+    for b in batches:
+        for r in b.rois:
+            held = totals.setdefault(r.name, [0.0, 0.0])
+            held[0] += r.rate_cps * b.live_time_s
+            held[1] += b.live_time_s
+    return {n: round(c / t, 3) if t > 0.0 else 0.0 for n, (c, t) in sorted(totals.items())}
+
+
 def _sensor(s: SensorView, now_ns: int) -> dict[str, Any]:
     c = s.counts
     out: dict[str, Any] = {
@@ -386,12 +409,14 @@ def _sensor(s: SensorView, now_ns: int) -> dict[str, Any]:
         if s.last_counts_ns is None
         else round(_age_s(s.last_counts_ns, now_ns) or 0.0, 3),
         "rates_cps": None
-        if c is None
+        if not c
         else {
-            "gross": round(c.gross_rate_cps, 3),
-            "gamma": round(c.gamma_rate_cps, 3),
-            "neutron": round(c.neutron_rate_cps, 4),
-            "rois": {r.name: round(r.rate_cps, 3) for r in c.rois},
+            "gross": round(_weighted(c, lambda b: b.gross_rate_cps), 3),
+            "gamma": round(_weighted(c, lambda b: b.gamma_rate_cps), 3),
+            "neutron": round(_weighted(c, lambda b: b.neutron_rate_cps), 4),
+            "rois": _roi_rates(c),
+            "batches": len(c),
+            "live_time_s": round(sum(b.live_time_s for b in c), 4),
         },
         "dose_calibration": None,
         "spectrum": s.spectrum,
@@ -426,27 +451,22 @@ def _sensor(s: SensorView, now_ns: int) -> dict[str, Any]:
 
 
 def rebin_spectrum(spectrum: Spectrum, max_bins: int = SPECTRUM_BINS_MAX) -> dict[str, Any]:
-    """The spectrum summed into at most `max_bins` bins, with each bin's lower edge in keV.
+    """The spectrum summed into at most `max_bins` bins of `bin_channels` channels each.
 
     The browser draws it on a log scale; 512 bins are finer than the screen and keep a 4096
-    channel CZT spectrum from making the snapshot 8× larger. Edges are given in keV when the
-    spectrum carries an energy calibration (else `edges_keV` is None and `edges_ch` is used).
+    channel CZT spectrum from making the snapshot 8× larger. Bin k starts at channel
+    k·bin_channels; its energy is the polynomial `energy_cal_keV` (E(ch) = Σ c_k ch^k) of
+    that, computed by the page (an empty calibration: the axis is in channels).
     """
     counts = spectrum.counts
     n = len(counts)
     factor = max(1, math.ceil(n / max_bins))
-    binned = [sum(counts[i : i + factor]) for i in range(0, n, factor)]
-    edges_ch = [i for i in range(0, n, factor)] + [n]
-    cal = spectrum.energy_cal_keV
-    edges_keV = (
-        [round(sum(c * ch**k for k, c in enumerate(cal)), 2) for ch in edges_ch] if cal else None
-    )
     return {
         "t_ns": spectrum.t_ns,
         "live_time_s": round(spectrum.live_time_s, 3),
         "real_time_s": round(spectrum.real_time_s, 3),
         "channels": n,
-        "counts": binned,
-        "edges_ch": edges_ch,
-        "edges_keV": edges_keV,
+        "bin_channels": factor,
+        "counts": [sum(counts[i : i + factor]) for i in range(0, n, factor)],
+        "energy_cal_keV": list(spectrum.energy_cal_keV),
     }

@@ -94,7 +94,7 @@ function renderTable() {
       let text = `${esc(s.id)}${s.plugged ? "" : " UNPLUGGED"}`;
       if (s.plugged && r) {
         text += ` · ${fmtRate(r.gross)} cps`;
-        if (s.kind === "clyc") text += ` · n ${fmtRate(r.neutron)} cps`;
+        if (s.kind === "clyc") text += ` · n ${fmtRate(r.neutron)}`;
         if (s.psd) text += ` · FOM ${s.psd.fom.toFixed(2)}`;
       }
       const cls = s.plugged ? "sensor" : "sensor unplugged";
@@ -105,7 +105,8 @@ function renderTable() {
       + `<td><span class="swatch" style="background:${colorOf(u.id)}"></span>${esc(u.id)}</td>`
       + `<td class="${linkCls}">${esc(u.link)}</td><td>${age}</td>`
       + `<td class="${fixCls}">${esc(u.fix)}</td><td class="${batCls}">${bat}</td>`
-      + `<td>${esc(u.mode)}${u.armed ? " armed" : ""}</td><td>${sensors || "none"}</td></tr>`;
+      + `<td>${esc(u.mode)}${u.armed ? " armed" : ""}</td>`
+      + `<td class="sensors">${sensors || "none"}</td></tr>`;
   });
   $("drones").tBodies[0].innerHTML = rows.join("");
 }
@@ -154,8 +155,14 @@ function drawSpectrum(canvas, sensor) {
   const sp = sensor.spectrum;
   g.fillStyle = "#8b98a5"; g.font = "11px system-ui";
   if (!sp) { g.fillText("no spectrum yet", 8, 16); return; }
-  const edges = sp.edges_keV || sp.edges_ch;
-  const unit = sp.edges_keV ? "keV" : "channel";
+  const cal = sp.energy_cal_keV;
+  const energy = (ch) => cal.reduce((sum, c, k) => sum + c * Math.pow(ch, k), 0);
+  const edges = [];
+  for (let k = 0; k <= sp.counts.length; k += 1) {
+    const ch = Math.min(k * sp.bin_channels, sp.channels);
+    edges.push(cal.length ? energy(ch) : ch);
+  }
+  const unit = cal.length ? "keV" : "channel";
   const x0 = edges[0], x1 = edges[edges.length - 1];
   const peak = Math.max(1, ...sp.counts);
   const L = 30, R = 6, T = 6, B = 18;
@@ -177,7 +184,7 @@ function drawSpectrum(canvas, sensor) {
   g.fillText(`${x0.toFixed(0)}`, L, h - 4);
   g.fillText(`${x1.toFixed(0)} ${unit}`, w - R - 60, h - 4);
   g.fillText(`live ${sp.live_time_s.toFixed(1)} s`, w / 2 - 24, h - 4);
-  if (sp.edges_keV && sensor.peaks) {
+  if (cal.length && sensor.peaks) {
     g.strokeStyle = "#ffb347"; g.fillStyle = "#ffb347";
     let lastLabel = -Infinity;
     for (const p of [...sensor.peaks].sort((a, b) => a.energy_keV - b.energy_keV)) {
