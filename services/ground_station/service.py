@@ -61,7 +61,7 @@ class GroundStation:
     def __post_init__(self) -> None:
         self.fleet = self.mission.fleet_id
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.log = McapLog(self.out_dir / "mission.mcap")
+        self.log = McapLog(_keep_previous(self.out_dir / "mission.mcap"))
         self.recording.add(self.mission)
 
     def record(self, key: str, message: Message) -> None:
@@ -187,3 +187,15 @@ class GroundStation:
     def _health(self) -> tuple[str, str]:
         held = sum(len(v) for v in self.recording.fused.values())
         return "ok", f"recording: {held} fused, {self.log.messages} messages"
+
+
+def _keep_previous(path: Path) -> Path:
+    """A restarted ground station (a crash, SIGKILL, systemd) must not overwrite what it had
+    recorded: an existing recording is moved aside to `mission.1.mcap`, `mission.2.mcap`, …"""
+    if path.exists() and path.stat().st_size > 0:
+        k = 1
+        while (aside := path.with_suffix(f".{k}{path.suffix}")).exists():
+            k += 1
+        path.replace(aside)
+        log.warning("previous recording kept", extra={"fields": {"moved_to": str(aside)}})
+    return path

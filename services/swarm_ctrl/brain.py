@@ -54,6 +54,15 @@ ELECTION_SETTLE_S = 1.0
 """A replica decides after this long: the liveliness history has reached it by then."""
 
 
+def first_command_seq(t_ns: int) -> int:
+    """The first `seq` of a brain's commands: the wall clock in ms, so that a restarted brain
+    (same id) continues above the seqs it used before — the agents reject a command whose seq
+    does not increase for its brain (replay protection), and a brain restarted from 0 would be
+    ignored for good. At ≤ 100 Hz the seqs advance slower than the clock's ms, so this holds
+    as long as the ground's clock does not step back by more than the brain's uptime."""
+    return t_ns // 1_000_000
+
+
 def controller_config(
     mission: Mission, estimator: str, overrides: dict[str, object]
 ) -> ControllerConfig:
@@ -242,8 +251,9 @@ class Brain:
             rt.watch_liveliness(candidate_key(self.fleet, keys.ANY)),
             rt.watch_liveliness(leader_key(self.fleet, keys.ANY)),
         ]
-        commands = rt.publisher(keys.swarm_cmd(self.fleet), SwarmCommand)
-        states = rt.publisher(keys.swarm_state(self.fleet), SwarmState)
+        first = first_command_seq(time.time_ns())
+        commands = rt.publisher(keys.swarm_cmd(self.fleet), SwarmCommand, first_seq=first)
+        states = rt.publisher(keys.swarm_state(self.fleet), SwarmState, first_seq=first)
         rt.add_health_check(self.health)
         rt.declare_token(candidate_key(self.fleet, self.brain_id))
         self.election.start(self.now_s())

@@ -78,3 +78,11 @@ def test_keys_round_trip() -> None:
     assert parse_token("f1", "rs/f2/swarm/leader/b2") is None
     with pytest.raises(ValueError):
         leader_key("f1", "bad/id")
+
+
+def test_a_restarted_brain_continues_its_seqs() -> None:
+    from services.swarm_ctrl.brain import first_command_seq
+
+    t0 = 1_800_000_000 * 10**9
+    before = first_command_seq(t0) + 100 * 60  # one minute of commands at the 100 Hz maximum
+    assert first_command_seq(t0 + 61 * 10**9) > before
