@@ -30,6 +30,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--fleet", default="demo", metavar="F")
     parser.add_argument("--no-live", action="store_true", help="plain progress lines, no table")
     parser.add_argument(
+        "--secure", action="store_true",
+        help="every link over mutual TLS with access control, from a fresh fleet PKI in "
+        "OUT/run/pki (docs/security.md)",
+    )  # fmt: skip
+    parser.add_argument(
         "--http", type=http_address, default=http_address(DEFAULT_DEMO_HTTP), metavar="HOST:PORT",
         help=f"serve the live dashboard here (default {DEFAULT_DEMO_HTTP}; port 0: any free "
         "port; 'off': none); the URL is printed",
@@ -60,6 +65,7 @@ def main(args: argparse.Namespace) -> int:
             fleet=args.fleet,
             live=not args.no_live,
             http=args.http,
+            secure=args.secure,
         )
         if args.http is not None:
             check_bindable(*args.http)  # before starting any process

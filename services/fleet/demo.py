@@ -27,6 +27,7 @@ from pathlib import Path
 import zenoh
 
 from services.fleet.processes import Child, ProcessGroup, radswarm
+from services.fleet.secure_demo import BRAIN, GROUND_ROUTER, GROUND_STATION, DemoPki
 from services.fleet.view import FleetView
 from services.sim.field import Field
 from services.sim.scenario import Scenario, build_field, load_scenario
@@ -57,6 +58,8 @@ class DemoOptions:
     fleet: str = "demo"
     live: bool = True
     http: tuple[str, int] | None = None
+    secure: bool = False
+    """Run every link over mutual TLS with access control (a fresh PKI in the run directory)."""
     """Where the ground station serves the dashboard (host, port 0 = any); None: no dashboard."""
 
 
@@ -72,6 +75,7 @@ class Demo:
     scenario_path: Path
     failed: bool = False
     ground_endpoint: str = ""
+    pki: DemoPki | None = None
     dashboard_url: str = ""
 
     def __post_init__(self) -> None:
@@ -84,11 +88,25 @@ class Demo:
         self.started_monotonic = 0.0
 
     @property
+    def scheme(self) -> str:
+        return "tls" if self.options.secure else "tcp"
+
+    def pki_args(self, kind: str, role: str, ident: str) -> list[str]:
+        """`--pki ...` flags for a router (`kind="router"`) or a service; none when not secure."""
+        if self.pki is None:
+            return []
+        if kind == "router":
+            return self.pki.router_args(role, ident)
+        return self.pki.service_args(role, ident)
+
+    @property
     def duration_s(self) -> float:
         return self.options.duration_s or self.scenario.duration_s
 
-    async def start_router(self, name: str, connect: list[str]) -> tuple[Child, str]:
-        args = ["router", "--listen", "tcp/127.0.0.1:0"]
+    async def start_router(
+        self, name: str, connect: list[str], pki_args: list[str] | None = None
+    ) -> tuple[Child, str]:
+        args = ["router", "--listen", f"{self.scheme}/127.0.0.1:0", *(pki_args or [])]
         for endpoint in connect:
             args += ["--connect", endpoint]
         child = self.group.start(name, radswarm(*args))
@@ -111,7 +129,11 @@ class Demo:
     async def start(self) -> None:
         fleet, n = self.options.fleet, self.options.drones or self.scenario.swarm.n_uas
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        _, ground_endpoint = await self.start_router("router-ground", [])
+        if self.options.secure:  # the world names its drones uas0..uas{n-1}
+            self.pki = DemoPki.create(self.run_dir, fleet, [f"uas{k}" for k in range(n)])
+        _, ground_endpoint = await self.start_router(
+            "router-ground", [], self.pki_args("router", *GROUND_ROUTER)
+        )
         ground_port = int(ground_endpoint.rsplit(":", 1)[1])
         world_args = ["sim", "world", "--scenario", str(self.scenario_path)]
         world_args += ["--run-dir", str(self.run_dir), "--drones", str(n)]
@@ -125,19 +147,27 @@ class Demo:
         write_mission(mission_path, mission)
         ground_args = ["ground", "--fleet", fleet, "--router", ground_endpoint,
                        "--mission", str(mission_path), "--out", str(self.out),
-                       "--scenario", str(self.scenario_path)]  # fmt: skip
+                       "--scenario", str(self.scenario_path),
+                       *self.pki_args("service", *GROUND_STATION)]  # fmt: skip
         if self.options.http is not None:
             host, port = self.options.http
             ground_args += ["--http", f"[{host}]:{port}" if ":" in host else f"{host}:{port}"]
         ground = self.group.start("ground-station", radswarm(*ground_args))
-        self.group.start("brain", radswarm("swarm", "--fleet", fleet, "--router", ground_endpoint))
+        brain_args = ["swarm", "--fleet", fleet, "--router", ground_endpoint]
+        self.group.start("brain", radswarm(*brain_args, *self.pki_args("service", *BRAIN)))
         for drone in manifest.drones:
             uas = drone.uas_id
             proxy = LinkProxy("127.0.0.1", ground_port)
             await proxy.start()
             self.proxies[uas] = proxy
-            _, endpoint = await self.start_router(f"router-{uas}", [proxy.endpoint])
+            if self.pki is not None:
+                self.pki.check_drone(uas)
+            upstream = proxy.endpoint.replace("tcp/", f"{self.scheme}/", 1)  # TLS through it
+            _, endpoint = await self.start_router(
+                f"router-{uas}", [upstream], self.pki_args("router", "drone", uas)
+            )
             common = ["--uas", uas, "--fleet", fleet, "--router", endpoint]
+            common += self.pki_args("service", "drone", uas)
             for kind in ("czt", "clyc"):
                 self.group.start(
                     f"{uas}-sensor-{kind}",
@@ -164,7 +194,12 @@ class Demo:
 
     async def follow(self) -> None:
         """Feed the live view from the mesh until stopped or the mission's time is up."""
-        session = await asyncio.to_thread(zenoh.open, client_config(self.ground_endpoint))
+        config = (
+            self.pki.view_config(self.ground_endpoint)
+            if self.pki is not None
+            else client_config(self.ground_endpoint)
+        )
+        session = await asyncio.to_thread(zenoh.open, config)
         loop = asyncio.get_running_loop()
 
         def on_sample(sample: zenoh.Sample) -> None:
