@@ -97,3 +97,19 @@ def test_router_verb_flag_errors(capsys: pytest.CaptureFixture[str], tmp_path: P
     args = ["router", "--pki", str(tmp_path), "--role", "ground", "--id", "g0", "--fleet", "f"]
     assert cli(args) == 2
     assert "ca.pem not found" in capsys.readouterr().err
+
+
+def test_the_demo_pki_has_every_identity_of_the_run(tmp_path: Path) -> None:
+    from services.fleet.secure_demo import DemoPki
+
+    demo = DemoPki.create(tmp_path, "demo", ["uas0", "uas1"])
+    now = dt.datetime.now(dt.UTC)
+    ids = pki.fleet_identities(demo.pki_dir, now=now)
+    assert ("drone", "uas1") in ids and ("brain", "brain") in ids and ("ground", "gs") in ids
+    acl = access_control("demo", ids, router_role="ground", router_id="g0")
+    assert {"drone-uas0", "ground-view", "brain-brain"} <= {s["id"] for s in acl["subjects"]}
+    demo.check_drone("uas1")
+    with pytest.raises(RuntimeError, match="no certificate for drone 'uas2'"):
+        demo.check_drone("uas2")
+    assert demo.service_args("drone", "uas0")[-1] == "drone-uas0"
+    assert demo.router_args("ground", "g0")[-4:] == ["--id", "g0", "--fleet", "demo"]
