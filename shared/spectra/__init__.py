@@ -1,4 +1,4 @@
-"""Onboard gamma-spectrum analysis: pure numpy/scipy, no I/O in the algorithms.
+"""Onboard gamma-spectrum analysis: pure numpy (no scipy: memory), no I/O in the algorithms.
 
 The stable API the sensor services and the CLI use::
 

@@ -16,9 +16,9 @@ from functools import lru_cache
 from statistics import NormalDist
 
 import numpy as np
-from scipy.special import erf
 
 from shared.spectra.model import EnergyCalibration
+from shared.spectra.special import erf
 
 __all__ = ["CurrieResult", "currie_arrays", "currie_limits"]
 

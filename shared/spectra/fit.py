@@ -18,10 +18,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import erf
 
 from shared.spectra.model import EnergyCalibration
 from shared.spectra.search import Candidates
+from shared.spectra.special import erf
 
 __all__ = ["FittedPeak", "fit_channels", "fit_peaks"]
 

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 __all__ = ["EnergyCalibration", "ResolutionModel", "Spectrum"]
 
@@ -112,11 +111,37 @@ class EnergyCalibration:
 
 
 @lru_cache(maxsize=64)
-def _deviation_spline(pairs: tuple[tuple[float, float], ...]) -> CubicSpline | None:
-    if len(pairs) < 2:
-        return None
-    e, d = zip(*pairs, strict=True)
-    return CubicSpline(np.array(e), np.array(d), bc_type="natural", extrapolate=False)
+def _deviation_spline(pairs: tuple[tuple[float, float], ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Knots and per-interval coefficients (a, b, c, d) of the natural cubic spline.
+
+    On interval i, S(e) = a + b·t + c·t² + d·t³ with t = e − e_i. The second derivatives
+    M_i solve the usual tridiagonal system with M_0 = M_n = 0 (natural ends); a dense solve
+    is fine for the handful of pairs a calibration has, and the result is cached. Written in
+    numpy rather than with ``scipy.interpolate.CubicSpline`` (same spline) because that
+    import costs an onboard service ~50 MB of memory.
+    """
+    e = np.array([p[0] for p in pairs])
+    d = np.array([p[1] for p in pairs])
+    h = np.diff(e)
+    slope = np.diff(d) / h
+    n = e.size
+    m2 = np.zeros(n)
+    if n > 2:
+        a = np.zeros((n - 2, n - 2))
+        i = np.arange(n - 2)
+        a[i, i] = 2.0 * (h[:-1] + h[1:])
+        a[i[1:], i[:-1]] = h[1:-1]
+        a[i[:-1], i[1:]] = h[1:-1]
+        m2[1:-1] = np.linalg.solve(a, 6.0 * np.diff(slope))
+    coef = np.stack(
+        [
+            d[:-1],
+            slope - h * (2.0 * m2[:-1] + m2[1:]) / 6.0,
+            0.5 * m2[:-1],
+            np.diff(m2) / (6.0 * h),
+        ]
+    )
+    return e, coef
 
 
 def _deviation(pairs: tuple[tuple[float, float], ...], e: np.ndarray, nu: int) -> np.ndarray:
@@ -125,14 +150,18 @@ def _deviation(pairs: tuple[tuple[float, float], ...], e: np.ndarray, nu: int) -
     A natural cubic spline through the pairs, as SpecUtils does; outside the pairs the end
     offset holds (derivative 0).
     """
-    spline = _deviation_spline(pairs)
-    if spline is None:
+    if len(pairs) < 2:
         return np.full(np.shape(e), pairs[0][1] if nu == 0 else 0.0)
-    inside = spline(e, nu)
+    knots, coef = _deviation_spline(pairs)
+    e = np.asarray(e, dtype=float)
+    i = np.clip(np.searchsorted(knots, e, side="right") - 1, 0, knots.size - 2)
+    t = e - knots[i]
+    a, b, c, d = coef[:, i]
+    inside = (e >= knots[0]) & (e <= knots[-1])
     if nu == 1:
-        return np.nan_to_num(inside, nan=0.0)
-    ends = np.where(np.asarray(e) < pairs[0][0], pairs[0][1], pairs[-1][1])
-    return np.where(np.isnan(inside), ends, inside)
+        return np.where(inside, b + t * (2.0 * c + 3.0 * t * d), 0.0)
+    ends = np.where(e < knots[0], pairs[0][1], pairs[-1][1])
+    return np.where(inside, a + t * (b + t * (c + t * d)), ends)
 
 
 @dataclass(frozen=True)

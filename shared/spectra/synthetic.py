@@ -12,9 +12,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import erf, erfc
 
 from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
+from shared.spectra.special import erf, erfc
 
 __all__ = [
     "Line",
