@@ -38,13 +38,14 @@ from typing import Any
 import zenoh
 
 from services.fleet.demo import Demo, DemoOptions, default_scenario_path
-from services.fleet.processes import Child, radswarm
+from services.fleet.processes import Child, ProcessGroup, radswarm
 from services.sim.scenario import load_scenario
 from services.sim.world import WorldManifest
 from shared import keys
 from shared.mesh.codec import ANY_DECODER, DecodeError
 from shared.mesh.profiles import client_config
 from shared.messages import CountBatch, FusedMeasurement, Health, SwarmCommand
+from tests.chaos.netns import NetnsLink
 
 FLEET = "chaos"
 BRAINS = ("brain", "brain-b")
@@ -65,16 +66,44 @@ class _PatientDemo(Demo):
     ) -> WorldManifest:
         return await super().wait_for_world(world, timeout_s)
 
-    async def start_router(self, name: str, connect: list[str]) -> tuple[Child, str]:
-        args = ["router", "--listen", "tcp/127.0.0.1:0"]
-        for endpoint in connect:
-            args += ["--connect", endpoint]
-        child = self.group.start(name, radswarm(*args))
-        record = await child.wait_for_log("router up", timeout_s=START_TIMEOUT_S)
-        listen = record.get("listen")
-        if not isinstance(listen, list) or not listen:
-            raise RuntimeError(f"{name} did not report its endpoint")
-        return child, str(listen[0])
+
+class _PatientChild(Child):
+    async def wait_for_log(
+        self, predicate: str, timeout_s: float = START_TIMEOUT_S
+    ) -> dict[str, object]:
+        return await super().wait_for_log(predicate, max(timeout_s, START_TIMEOUT_S))
+
+
+@dataclass
+class _ChaosGroup(ProcessGroup):
+    """The demo's process group with patient children and, with a namespace link
+    (tests/chaos/netns.py), the routers moved onto it: the ground router listens on the root
+    end of the veth, every drone router runs inside the namespace and dials the ground across
+    it (not through a proxy)."""
+
+    netns: NetnsLink | None = None
+
+    def start(self, name: str, argv: list[str]) -> Child:
+        if self.netns is not None and name.startswith("router-"):
+            argv = self._on_netns(name, argv)
+        child = _PatientChild(name, argv, self.log_dir / f"{name}.log")
+        child.start()
+        self.children.append(child)
+        return child
+
+    def _on_netns(self, name: str, argv: list[str]) -> list[str]:
+        assert self.netns is not None
+        out = list(argv)
+        listen = out.index("--listen") + 1
+        if name == "router-ground":
+            out[listen] = f"tcp/{self.netns.root_ip}:0"
+            return out
+        ground = next(c for c in self.children if c.name == "router-ground")
+        port = int(_router_endpoint(ground).rsplit(":", 1)[1])
+        self.netns.ground_port = port
+        out[listen] = f"tcp/{self.netns.ns_ip}:0"
+        out[out.index("--connect") + 1] = f"tcp/{self.netns.root_ip}:{port}"
+        return [*self.netns.prefix(), *out]
 
 
 def now_ns() -> int:
@@ -201,7 +230,9 @@ def seconds(t0_ns: int, t1_ns: int | None) -> float | None:
 class ChaosFleet:
     """The demo fleet (N drones, two brain replicas), its observers, and the fault levers."""
 
-    def __init__(self, out_dir: Path, drones: int = 4, seed: int = 1) -> None:
+    def __init__(
+        self, out_dir: Path, drones: int = 4, seed: int = 1, netns: NetnsLink | None = None
+    ) -> None:
         scenario_path = default_scenario_path()
         scenario, _ = load_scenario(scenario_path)
         options = DemoOptions(
@@ -214,6 +245,7 @@ class ChaosFleet:
             live=False,
         )
         self.demo = _PatientDemo(options, scenario, scenario_path)
+        self.demo.group = _ChaosGroup(self.demo.out / "logs", netns=netns)
         self.uas = [f"uas{k}" for k in range(drones)]
         self.ground: Observer | None = None
         self.drone: dict[str, Observer] = {}
@@ -247,15 +279,17 @@ class ChaosFleet:
             self.drone[uas] = observer
         self.started_ns = now_ns()
 
-    async def wait_flying(self, timeout_s: float = 90.0) -> None:
-        """Until every drone is airborne and moving on the brain's commands."""
+    async def wait_flying(self, timeout_s: float = 90.0, moving: bool = True) -> None:
+        """Until every drone's agent flies on the brain's commands (its latest health says
+        so) and, with `moving`, every drone moves (a lone drone sees no gradient: it hovers)."""
+
+        def on_commands(uas: str) -> bool:
+            health = self.drone[uas].health_of("agent", uas)
+            return bool(health) and health[-1][1].detail.startswith("flying")
 
         def ready() -> bool:
-            flying = all(
-                any(h.detail.startswith("flying") for _, h in self.drone[u].health_of("agent", u))
-                for u in self.uas
-            )
-            return flying and self.all_moving()
+            flying = all(on_commands(u) for u in self.uas)
+            return flying and (not moving or self.all_moving())
 
         if await wait_until(ready, timeout_s) is None:
             raise TimeoutError(f"the fleet is not flying after {timeout_s} s: see {self.out}/logs")
@@ -834,3 +868,57 @@ def never_two(fleet: ChaosFleet) -> list[str]:
         if not killed:
             problems.append(f"{old} → {new} at {first} without {old} being killed")
     return problems
+
+
+async def netns_loss(
+    fleet: ChaosFleet, link: NetnsLink, percent: int, lossy_s: float
+) -> FaultResult:
+    """Random packet loss on the drone↔ground path (nftables), then healed.
+
+    detect_s: None (nothing needs to notice: TCP retransmits); recover_s: heal → the first live
+    fused sample at the ground; delivered_live: the share of the drone's fused measurements of
+    the lossy period that reached the ground while it lasted (before any gap fill).
+    """
+    assert fleet.ground is not None
+    uas = fleet.uas[0]
+    lo = fleet.fused_seq(uas) + 1
+    t0 = now_ns()
+    link.loss(percent)
+    await asyncio.sleep(lossy_s)
+    t1 = now_ns()
+    link.heal()
+    hi = fleet.fused_seq(uas)
+    await wait_until(lambda: fleet.ground.first_fused(uas, t1) is not None, 20.0)
+    live = {m.seq for t, m in list(fleet.ground.fused) if t0 <= t <= t1 and m.uas_id == uas}
+    return FaultResult(
+        f"netns random loss {percent} % for {lossy_s:g} s ({uas})",
+        detect_s=None,
+        recover_s=seconds(t1, fleet.ground.first_fused(uas, t1)),
+        windows={uas: (lo, hi)},
+        extra={"delivered_live": len(live & set(range(lo, hi + 1))) / max(1, hi - lo + 1)},
+    )
+
+
+async def netns_fade(fleet: ChaosFleet, link: NetnsLink, fade_s: float) -> FaultResult:
+    """Every packet of the drone↔ground path dropped (nftables) for `fade_s`, then healed.
+
+    detect_s: fade → the drone side sees the ground station's token vanish (the lease);
+    recover_s: heal → the first live fused sample at the ground.
+    """
+    assert fleet.ground is not None
+    uas = fleet.uas[0]
+    token = keys.ground_service_token(FLEET, "ground-station")
+    lo = fleet.fused_seq(uas) + 1
+    t0 = now_ns()
+    link.fade()
+    await asyncio.sleep(fade_s)
+    t1 = now_ns()
+    link.heal()
+    hi = fleet.fused_seq(uas)
+    await wait_until(lambda: fleet.ground.first_fused(uas, t1) is not None, 30.0)
+    return FaultResult(
+        f"netns silent fade {fade_s:g} s ({uas})",
+        detect_s=seconds(t0, fleet.drone[uas].token_change(token, False, t0)),
+        recover_s=seconds(t1, fleet.ground.first_fused(uas, t1)),
+        windows={uas: (lo, hi)},
+    )
