@@ -187,7 +187,7 @@ class Demo:
                 ),
             )
         if self.options.http is not None:  # the bound URL (port 0 too), from its log line
-            record = await ground.wait_for_log("dashboard up", timeout_s=30.0)
+            record = await ground.wait_for_log("dashboard up", timeout_s=60.0)
             self.dashboard_url = str(record.get("url", ""))
         self.ground_endpoint = ground_endpoint
         self.started_monotonic = time.monotonic()

@@ -94,8 +94,7 @@ function renderTable() {
       let text = `${esc(s.id)}${s.plugged ? "" : " UNPLUGGED"}`;
       if (s.plugged && r) {
         text += ` · ${fmtRate(r.gross)} cps`;
-        if (s.kind === "clyc") text += ` · n ${fmtRate(r.neutron)}`;
-        if (s.psd) text += ` · FOM ${s.psd.fom.toFixed(2)}`;
+        if (s.kind === "clyc") text += ` · n ${fmtRate(r.neutron)} cps`;
       }
       const cls = s.plugged ? "sensor" : "sensor unplugged";
       return `<div class="${cls}" data-sensor="${esc(s.id)}" data-plugged="${s.plugged}">${text}</div>`;
