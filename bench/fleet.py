@@ -18,6 +18,13 @@ the delivery latency at the ground (receive time − message time: p50, p95, and
 median of the last quarter minus that of the first — a growing lag shows as a positive drift),
 the swarm command rate (the controller ticks at 10 Hz), and every service's event-loop lag from
 its `Health` messages (`loop_lag_ms`, the worst stall of its loop in each health period).
+`--world-only` runs just the world (autopilots and device emulators, no services, in this
+process, list mode started on every eMorpho, the drones holding on the default scenario's 500 cps
+contour) and reports the
+CPU of its thread kinds from /proc/self/task and the autopilots' tick rate, against an anchor
+measured in the same run: N bare asyncio tasks ticking at 20 Hz (the autopilots' scheduling
+floor).
+
 `keeps_real_time` is true when every drone's fixes arrive at ≥ 90 % of 20 Hz, the commands at
 ≥ 90 % of 10 Hz, no latency drifts by more than 0.25 s and no service's p95 loop lag exceeds
 100 ms.
@@ -97,6 +104,18 @@ def rss_mb(pid: int) -> float | None:
     except OSError:
         return None
     return int(fields[1]) * PAGE_KB / 1024
+
+
+def pss_mb(pid: int) -> float | None:
+    """Proportional set size: shared pages (libraries, Zenoh's shared-memory pool) split
+    between the processes that map them, so it adds up across services where RSS does not."""
+    try:
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+            if line.startswith("Pss:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        return None
+    return None
 
 
 def anchor_rss_mb() -> float:
@@ -208,6 +227,117 @@ def real_time(mcap_path: Path, warmup_s: float) -> dict:
     }
 
 
+def _thread_cpu_s() -> dict[str, float]:
+    """CPU seconds of this process's threads, summed by kind (the name before any device id)."""
+    import threading
+
+    ticks = os.sysconf("SC_CLK_TCK")
+    out: dict[str, float] = {}
+    for thread in threading.enumerate():
+        try:
+            stat = Path(f"/proc/self/task/{thread.native_id}/stat").read_text()
+        except OSError:
+            continue
+        fields = stat.rsplit(")", 1)[1].split()
+        kind = thread.name.split(" ")[0].split("-GR1")[0]
+        out[kind] = out.get(kind, 0.0) + (int(fields[11]) + int(fields[12])) / ticks
+    return out
+
+
+async def _bare_ticks(n: int, duration_s: float) -> float:
+    """Anchor: CPU cores of n asyncio tasks that only wake at 20 Hz (absolute deadlines)."""
+    import asyncio
+
+    async def tick() -> None:
+        loop = asyncio.get_running_loop()
+        due = loop.time()
+        while True:
+            due += 0.05
+            await asyncio.sleep(max(0.0, due - loop.time()))
+
+    tasks = [asyncio.create_task(tick()) for _ in range(n)]
+    cpu0, t0 = time.process_time(), time.monotonic()
+    await asyncio.sleep(duration_s)
+    cpu, wall = time.process_time() - cpu0, time.monotonic() - t0
+    for task in tasks:
+        task.cancel()
+    await asyncio.gather(*tasks, return_exceptions=True)
+    return cpu / wall
+
+
+def world_only(n_drones: int, duration_s: float) -> dict:
+    """CPU of the world alone (see the module docstring), per thread kind, with its anchor."""
+    import asyncio
+
+    import numpy as np
+
+    from services.fleet.demo import default_scenario_path
+    from services.sensor_clyc import protocol
+    from services.sim.scenario import build_field, load_scenario
+    from services.sim.world import World
+
+    scenario, base_dir = load_scenario(default_scenario_path())
+    world = World(
+        scenario, build_field(scenario, base_dir), Path(tempfile.mkdtemp()), n_drones, seed=1
+    )
+    world.build()
+
+    def fly() -> None:
+        for drone in world.drones:
+            pilot = drone.autopilot
+            pilot.mode, pilot.armed = 4, True  # GUIDED, armed: as the agent leaves them
+            pilot.pos_target = np.array([13.0, 13.0, -10.0])  # on the 500 cps contour
+            pilot.last_setpoint_s = 1e9  # no guided timeout in this bench
+            assert drone.clyc.pty is not None
+            device = drone.clyc.pty.device
+            device.handle(
+                protocol.Request(
+                    protocol.CmdType.FPGA_WRITE,
+                    protocol.Address.MA_ACTIONS,
+                    0,
+                    4,
+                    (0, 0, protocol.AR2_LM_RUN, 0),
+                ),
+                time.monotonic_ns(),
+            )
+
+    async def run() -> dict:
+        anchor = await _bare_ticks(n_drones, 5.0)
+        stop = asyncio.Event()
+        task = asyncio.create_task(world.run(stop))
+        await asyncio.sleep(0.5)
+        fly()
+        await asyncio.sleep(2.0)
+        ticks0 = [d.autopilot.counters["tx_messages"] for d in world.drones]
+        cpu0, t0 = _thread_cpu_s(), time.monotonic()
+        await asyncio.sleep(duration_s)
+        cpu1, wall = _thread_cpu_s(), time.monotonic() - t0
+        sent = [
+            d.autopilot.counters["tx_messages"] - k
+            for d, k in zip(world.drones, ticks0, strict=True)
+        ]
+        stop.set()
+        await task
+        by_kind = {k: (v - cpu0.get(k, 0.0)) / wall for k, v in sorted(cpu1.items())}
+        total = sum(by_kind.values())
+        rate_hz = world.drones[0].autopilot.rate_hz
+        per_second = 4 + 4 / rate_hz  # messages per tick: 4 at 20 Hz, 4 more once a second
+        return {
+            "mode": "world-only",
+            "drones": n_drones,
+            "wall_s": wall,
+            "cpu_cores": total,
+            "cpu_cores_per_drone": total / n_drones,
+            "cpu_cores_by_thread": by_kind,
+            "autopilot_tick_hz_min": min(sent) / wall / per_second,
+            "autopilot_tick_hz_expected": rate_hz,
+            "anchor_bare_20hz_tasks_cores": anchor,
+            "ratio_to_anchor": total / anchor if anchor > 0 else None,
+        }
+
+    return asyncio.run(run())
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
@@ -217,7 +347,14 @@ def main() -> int:
     parser.add_argument(
         "--warmup", type=float, default=20.0, help="seconds of start-up left out of real_time"
     )
+    parser.add_argument(
+        "--world-only", action="store_true", help="the world alone, in this process (see above)"
+    )
     args = parser.parse_args()
+    if args.world_only:
+        result = world_only(args.drones or 10, args.duration or 20.0)
+        print(json.dumps(result) if args.json else json.dumps(result, indent=2))
+        return 0
     anchor = anchor_rss_mb()
     out = Path(tempfile.mkdtemp(prefix="radswarm-bench-fleet-"))
     argv = [sys.executable, "-m", "services", "demo", "--out", str(out), "--no-live"]
@@ -229,6 +366,7 @@ def main() -> int:
     started = time.monotonic()
     demo = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, text=True)
     peak: dict[str, float] = {}
+    pss_peak: dict[str, float] = {}
     samples: dict[str, list[float]] = {}
     cpu_by_pid: dict[int, tuple[str, float]] = {}
     steady_after = started + 20.0
@@ -238,6 +376,9 @@ def main() -> int:
             if name is None or rss is None:
                 continue
             peak[name] = max(peak.get(name, 0.0), rss)
+            pss = pss_mb(pid)
+            if pss is not None:
+                pss_peak[name] = max(pss_peak.get(name, 0.0), pss)
             used = cpu_s(pid)
             if used is not None:
                 cpu_by_pid[pid] = (name, used)
@@ -265,8 +406,12 @@ def main() -> int:
         "processes": len(cpu_by_pid),
         "cpu_cores_by_service": {n: v / wall for n, v in sorted(cpu_by_service.items())},
         "rss_mb_peak": dict(sorted(peak.items())),
+        "pss_mb_peak": dict(sorted(pss_peak.items())),
         "rss_mb_median_steady": {n: statistics.median(v) for n, v in sorted(samples.items())},
         "onboard_rss_mb_max": max(onboard.values()) if onboard else None,
+        "onboard_pss_mb_max": max(
+            (v for n, v in pss_peak.items() if "@" in n or n == "router-drone"), default=None
+        ),
         "anchor_idle_session_rss_mb": anchor,
         "onboard_rss_ratio_to_anchor": (max(onboard.values()) / anchor) if onboard else None,
         "demo_exit_code": demo.returncode,
