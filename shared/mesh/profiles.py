@@ -14,6 +14,9 @@ Settings and why:
   ends of every link set it.
 - `connect/retry` with a 100 ms initial period: reconnect ~0.4 s after a link heals.
 - timestamping on: routers stamp samples; acquisition time still travels in the payload.
+- shared memory off: it needs `mlock()` (refused under systemd-nspawn's and many hardened
+  seccomp filters) and is useless between DynamicUser services (different UIDs, 0600
+  segments), and crashed processes leave segments behind in /dev/shm.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ def _base(mode: str) -> zenoh.Config:
     config.insert_json5("transport/link/tx/lease", str(LEASE_MS))
     config.insert_json5("transport/link/tx/keep_alive", str(KEEP_ALIVE))
     config.insert_json5("connect/retry", json.dumps(RETRY))
+    config.insert_json5("transport/shared_memory/enabled", "false")
     return config
 
 

@@ -10,8 +10,8 @@ lifecycle, so that every service shuts down the same, tested way:
 - on the way out, tokens, queryables, subscribers and publishers are undeclared, then the
   session is closed, always (a session with callbacks hangs the process at exit otherwise);
 - a `Health` message is published every period (rates, counters, drops, decode errors and the
-  event loop's lag), and systemd is told READY=1 after the first healthy cycle and WATCHDOG=1
-  only while the service's own health checks pass.
+  event loop's lag), and systemd is told READY=1 after the first cycle that is ok or
+  degraded and WATCHDOG=1 on every cycle that is not failed (the service's own checks).
 """
 
 from __future__ import annotations
@@ -308,7 +308,13 @@ class ServiceRuntime:
         )
 
     async def health_loop(self) -> None:
-        """Publish health each period; READY after the first healthy one; WATCHDOG while ok."""
+        """Publish health each period; tell systemd READY and feed the watchdog.
+
+        READY=1 after the first cycle that is `ok` or `degraded` (up and doing its job, perhaps
+        short of an input); WATCHDOG=1 on every cycle that is not `failed`. A degraded service
+        (fusion without a fix, an agent without its autopilot) is not restarted: a restart
+        cannot bring the missing input back, and it would lose the service's state.
+        """
         publisher = self.publisher(self.identity.health_key, Health)
         period = self.health_period_s
         if self.notifier.watchdog_interval_s:
@@ -318,12 +324,12 @@ class ServiceRuntime:
             while True:
                 message = self.health_message(publisher.next_seq())
                 publisher.put(message)
-                if message.status == "ok":
+                if message.status in ("ok", "degraded"):
                     if not self._ready_sent:
-                        self.notifier.ready(f"{self.identity.name} healthy")
+                        self.notifier.ready(f"{self.identity.name} {message.status}")
                         self._ready_sent = True
                     self.notifier.watchdog()
-                elif message.status in ("degraded", "failed"):
+                if message.status in ("degraded", "failed"):
                     log.warning(
                         "unhealthy",
                         extra={"fields": {"status": message.status, "detail": message.detail}},
