@@ -4,7 +4,9 @@
 seeded: Cs-137 and Co-60 sources on K-40/U/Th background at GR1 resolution (1.9 % at
 662 keV), 0.75 keV/channel. Reported: the median of `analyze` (search + fit + ID) with the
 detector preset given (`analyze_ms_p50`), the stages separately, peak memory by
-tracemalloc, and an anchor timed in the same run, interleaved with `analyze` so both see the
+tracemalloc, resident memory of fresh interpreters (`import shared.spectra`, one `analyze`,
+the sensor services' driver modules; anchor: `import numpy` alone, and the ratio), and an
+anchor timed in the same run, interleaved with `analyze` so both see the
 same load — 100 small numpy operations on spectrum-sized arrays, the kind of work (and
 per-call overhead) the analysis does — with the ratio to it, so runs on different or busy
 machines compare. If becquerel (LBNL) is importable, its PeakFinder runs on the
@@ -17,8 +19,12 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 
@@ -73,6 +79,68 @@ def _anchor_ops(counts: np.ndarray) -> None:
         c = np.maximum(b, 1.0)
         d = np.convolve(c[:512], np.ones(9), mode="valid")
         a = a + d.sum() * 0.0
+
+
+# Run in a fresh interpreter: prints resident memory (MB) now, from /proc/self/statm, and the
+# peak (VmHWM of /proc/self/status; not ru_maxrss, which Linux carries over from the forking
+# parent across exec), after importing the modules named and optionally one `analyze` of the
+# counts in a .npy file (the onboard path: counts in, calibration and preset known).
+_RSS_CHILD = """
+import os, sys
+def rss():
+    with open("/proc/self/statm") as f:
+        now = int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    with open("/proc/self/status") as f:
+        hwm = next(int(ln.split()[1]) for ln in f if ln.startswith("VmHWM:")) / 1024
+    return now, hwm
+import importlib, json
+for name in sys.argv[2:]:
+    importlib.import_module(name)
+out = {"import": rss()}
+if sys.argv[1]:
+    import numpy as np
+    from shared.spectra import EnergyCalibration, Spectrum, analyze, get_preset
+    counts = np.load(sys.argv[1])
+    spectrum = Spectrum(counts, 600.0, 600.0, calibration=EnergyCalibration.linear(0.75))
+    analyze(spectrum, get_preset("czt"))
+    out["analyze"] = rss()
+print(json.dumps(out))
+"""
+
+
+def _child_rss(modules: list[str], counts_npy: str = "") -> dict[str, tuple[float, float]]:
+    """(resident MB, peak resident MB) of a fresh interpreter after importing ``modules``."""
+    out = subprocess.run(
+        [sys.executable, "-c", _RSS_CHILD, counts_npy, *modules],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
+    return json.loads(out.stdout)
+
+
+def memory(counts: np.ndarray) -> dict[str, object]:
+    """Resident memory of fresh interpreters: numpy alone (the anchor), `shared.spectra`,
+    one `analyze`, and the two onboard sensor services' driver modules (what they import)."""
+    base = _child_rss(["numpy"])["import"]
+    with tempfile.TemporaryDirectory() as tmp:
+        npy = str(Path(tmp) / "counts.npy")
+        np.save(npy, counts)
+        spectra = _child_rss(["numpy", "shared.spectra"], npy)
+    czt = _child_rss(["services.sensor_czt.driver"])["import"]
+    clyc = _child_rss(["services.sensor_clyc.sensor"])["import"]
+    imp, ana = spectra["import"], spectra["analyze"]
+    return {
+        "numpy_rss_mb": round(base[0], 1),
+        "import_rss_mb": round(imp[0], 1),
+        "analyze_rss_mb": round(ana[0], 1),
+        "analyze_maxrss_mb": round(ana[1], 1),
+        "ratio_import_rss_to_numpy": round(imp[0] / base[0], 2),
+        "ratio_analyze_rss_to_numpy": round(ana[0] / base[0], 2),
+        "czt_driver_import_rss_mb": round(czt[0], 1),
+        "clyc_sensor_import_rss_mb": round(clyc[0], 1),
+    }
 
 
 def _becquerel_ms(counts: np.ndarray, fwhm_662_ch: float, repeat: int) -> dict[str, object]:
@@ -136,6 +204,7 @@ def main() -> None:
         "nuclides": [n.name for n in result.nuclides],
         "repeat": args.repeat,
     }
+    out.update(memory(counts))
     fwhm_662_ch = float(res.fwhm_keV(661.7)) / 0.75
     bq = _becquerel_ms(counts, fwhm_662_ch, max(3, args.repeat // 100))
     out.update(bq)

@@ -11,6 +11,7 @@ costs a few array operations.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from statistics import NormalDist
@@ -18,7 +19,6 @@ from statistics import NormalDist
 import numpy as np
 
 from shared.spectra.model import EnergyCalibration
-from shared.spectra.special import erf
 
 __all__ = ["CurrieResult", "currie_arrays", "currie_limits"]
 
@@ -97,7 +97,7 @@ def currie_arrays(
     sigma0 = np.sqrt(np.maximum(bkg, 0.0) * (1.0 + n_roi / n_sides))
     l_c = k_a * sigma0
     l_d = k_b**2 + (k_a + k_b) * sigma0  # = k² + 2·L_C when k_α = k_β
-    frac = erf(0.5 * roi_fwhm * np.sqrt(np.log(2.0)))  # Gaussian fraction inside the ROI
+    frac = math.erf(0.5 * roi_fwhm * math.sqrt(math.log(2.0)))  # Gaussian fraction in the ROI
     net = gross - bkg
     return {
         "lo": lo,

@@ -153,7 +153,7 @@ def fit_channels(
     g = np.exp(-0.5 * ((xk - c[:, :, None]) / sig[:, :, None]) ** 2) * pk_mask[:, :, None]
     jac[:, 3 : 3 + k, :] = g
     wgt = m / np.maximum(_box3(y), 1.0)
-    lin = np.r_[0, 1, 3 : 3 + k]
+    lin = np.array([0, 1, *range(3, 3 + k)])
     params_lin = _solve(jac[:, lin, :], y, wgt, ridge=1e-9)
     b1, b2, h = params_lin[:, 0], params_lin[:, 1], np.maximum(params_lin[:, 2:], 0.0) * pk_mask
     # 2) Levenberg–Marquardt on (B1, B2, s, h_k, c_k). The Jacobian of the last pass also
@@ -236,15 +236,16 @@ def _edge_like(
     # The four windows of every peak at once, rows (window, peak): −4.5…−3, −3…−1.5,
     # +1.5…+3, +3…+4.5 FWHM.
     starts = np.array([-4.5, -3.0, 1.5, 3.0])[:, None] * fwhm[None, :] + centroid[None, :]
-    lo = np.clip(np.rint(starts), 0, n - 1).astype(int)
-    hi = np.clip(np.rint(starts + 1.5 * fwhm[None, :]), lo + 1, n).astype(int)
+    lo = np.minimum(np.maximum(np.rint(starts), 0), n - 1).astype(int)
+    hi = np.minimum(np.maximum(np.rint(starts + 1.5 * fwhm[None, :]), lo + 1), n).astype(int)
     total = cum[hi] - cum[lo]
     width = hi - lo
     # Mean over each window of every other fitted Gaussian (closed form), subtracted.
     scale = np.sqrt(2.0) * sigma
-    za = (lo[:, :, None] - 0.5 - centroid) / scale
-    zb = (hi[:, :, None] - 0.5 - centroid) / scale
-    area = (height * sigma * np.sqrt(np.pi / 2.0)) * (erf(zb) - erf(za))
+    # erf of both window ends in one call (lo, hi stacked): a numpy erf costs per call.
+    ends = np.stack((lo, hi))[:, :, :, None] - 0.5
+    ea, eb = erf((ends - centroid) / scale)
+    area = (height * sigma * np.sqrt(np.pi / 2.0)) * (eb - ea)
     area[:, np.arange(p), np.arange(p)] = 0.0
     mean = (total - area.sum(axis=2)) / width
     var = np.maximum(total, 1.0) / width**2

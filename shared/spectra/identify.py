@@ -77,7 +77,7 @@ def _nearest(sorted_e: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarra
     """Index of the nearest element of ``sorted_e`` to each ``e`` and the distance."""
     if sorted_e.size == 0:
         return np.full(e.shape, -1), np.full(e.shape, np.inf)
-    i = np.clip(np.searchsorted(sorted_e, e), 1, max(sorted_e.size - 1, 1))
+    i = np.minimum(np.maximum(np.searchsorted(sorted_e, e), 1), max(sorted_e.size - 1, 1))
     if sorted_e.size == 1:
         i = np.zeros(e.shape, dtype=int)
         return i, np.abs(sorted_e[i] - e)
@@ -243,8 +243,7 @@ def identify(
         # low-energy efficiency (housings, encapsulation) are too rough for more.
         window = np.where((r_np > 0) & (gamma_all * gp == 0), 10.0, 4.0)
         pred = a[:, None] * r_np
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = resid / pred
+        ratio = np.divide(resid, pred, out=np.zeros_like(pred), where=pred > 0)
         agree = np.where(pred > 0, np.minimum(ratio, 1.0 / np.maximum(ratio, 1e-12)), 0.0)
         full = np.minimum(window * agree, 1.0)
         credit = (r_np * full).sum(axis=1)
@@ -325,7 +324,7 @@ def identify(
                 category=lib.category[n],
                 confidence=c_n,
                 lines_keV=tuple(float(e) for e in np.sort(ln_e[use])),
-                peaks_keV=tuple(round(float(pe[i]), 2) for i in np.unique(mp_safe[use])),
+                peaks_keV=tuple(round(float(pe[i]), 2) for i in sorted(set(mp_safe[use].tolist()))),
             )
         )
     # By confidence as reported (two decimals); at equal confidence a source before NORM.

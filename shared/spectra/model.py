@@ -48,7 +48,7 @@ class EnergyCalibration:
             raise ValueError(f"energy calibration needs a positive linear gain: {coeffs}")
         object.__setattr__(self, "coeffs", coeffs)
         # Derivative coefficients, computed once: slope() runs in every fit.
-        object.__setattr__(self, "_deriv", tuple(np.polynomial.polynomial.polyder(coeffs)))
+        object.__setattr__(self, "_deriv", tuple(float(k) * c for k, c in enumerate(coeffs) if k))
 
     @classmethod
     def linear(cls, gain_keV_per_ch: float, offset_keV: float = 0.0) -> EnergyCalibration:
@@ -57,7 +57,7 @@ class EnergyCalibration:
 
     def energy(self, x: np.ndarray | float) -> np.ndarray:
         """Energy (keV) at channel-edge coordinate ``x``."""
-        e = np.polynomial.polynomial.polyval(np.asarray(x, dtype=float), self.coeffs)
+        e = _horner(np.asarray(x, dtype=float), self.coeffs)
         if self.deviation_pairs:
             e = e + _deviation(self.deviation_pairs, e, 0)
         return e
@@ -65,9 +65,9 @@ class EnergyCalibration:
     def slope(self, x: np.ndarray | float) -> np.ndarray:
         """dE/dx (keV per channel) at ``x``."""
         xx = np.asarray(x, dtype=float)
-        s = np.polynomial.polynomial.polyval(xx, self._deriv)
+        s = _horner(xx, self._deriv)
         if self.deviation_pairs:
-            e = np.polynomial.polynomial.polyval(xx, self.coeffs)
+            e = _horner(xx, self.coeffs)
             s = s * (1.0 + _deviation(self.deviation_pairs, e, 1))
         return s
 
@@ -108,6 +108,15 @@ class EnergyCalibration:
     def is_monotonic(self, n_channels: int) -> bool:
         """True when energy strictly increases across all channel edges."""
         return bool(np.all(np.diff(self.edges_keV(n_channels)) > 0))
+
+
+def _horner(x: np.ndarray, coeffs: tuple[float, ...]) -> np.ndarray:
+    """Σ c_k x^k, the same operations as numpy's ``polyval`` without its per-call overhead
+    (the calibration is evaluated several times in every analysis)."""
+    y = coeffs[-1] + x * 0.0
+    for c in coeffs[-2::-1]:
+        y = c + y * x
+    return y
 
 
 @lru_cache(maxsize=64)
@@ -154,7 +163,7 @@ def _deviation(pairs: tuple[tuple[float, float], ...], e: np.ndarray, nu: int) -
         return np.full(np.shape(e), pairs[0][1] if nu == 0 else 0.0)
     knots, coef = _deviation_spline(pairs)
     e = np.asarray(e, dtype=float)
-    i = np.clip(np.searchsorted(knots, e, side="right") - 1, 0, knots.size - 2)
+    i = np.minimum(np.maximum(np.searchsorted(knots, e, side="right") - 1, 0), knots.size - 2)
     t = e - knots[i]
     a, b, c, d = coef[:, i]
     inside = (e >= knots[0]) & (e <= knots[-1])

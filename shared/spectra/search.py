@@ -77,7 +77,8 @@ def mariscotti(
     mids = 0.5 * (_WIDTHS_F[1:] + _WIDTHS_F[:-1])
     if np.all(want[1:] >= want[:-1]):
         cut = np.searchsorted(want, mids, side="right")  # first channel above each midpoint
-        edges = np.unique(np.concatenate(([0], cut, [n])))
+        edges = np.concatenate(([0], cut, [n]))  # sorted: drop repeats (empty bands)
+        edges = edges[np.concatenate(([True], edges[1:] != edges[:-1]))]
         starts, stops = edges[:-1], edges[1:]
         band_w = _WIDTHS[np.searchsorted(cut, starts, side="right")]
         widths = np.repeat(band_w, stops - starts)
@@ -222,7 +223,7 @@ def search_channels(
     sm, s0, sp = s[cand - 1], s[cand], s[cand + 1]
     denom = sm - 2.0 * s0 + sp
     delta = np.where(denom > 0, 0.5 * (sm - sp) / np.where(denom > 0, denom, 1.0), 0.0)
-    centroid = cand + np.clip(delta, -0.5, 0.5)
+    centroid = cand + np.minimum(np.maximum(delta, -0.5), 0.5)
     return Candidates(cand, centroid, -s[cand] / f[cand], fwhm_ch[cand].copy())
 
 
@@ -233,8 +234,8 @@ def _window_max(s: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     window maxima (reduceat reduces a[i:j] when i < j).
     """
     n = s.size
-    lo = np.clip(lo, 0, n)
-    hi = np.clip(hi, 0, n)
+    lo = np.minimum(np.maximum(lo, 0), n)
+    hi = np.minimum(np.maximum(hi, 0), n)
     padded = np.append(s, -np.inf)  # so that hi == n is a valid index
     pairs = np.empty(2 * lo.size, dtype=np.intp)
     pairs[0::2] = lo
