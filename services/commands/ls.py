@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from services.commands._args import endpoint, identifier
+from services.commands._args import add_pki_arguments, endpoint, identifier
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -20,6 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     parser.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
+    add_pki_arguments(parser)
     parser.add_argument("--fleet", type=identifier, metavar="F", help="only this fleet")
     parser.add_argument("--timeout", type=float, default=2.0, metavar="S", help="query timeout")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -34,12 +35,13 @@ def main(args: argparse.Namespace) -> int:
 
     from shared import keys
     from shared.mesh.inventory import build_inventory
-    from shared.mesh.profiles import client_config
+    from shared.mesh.secure import service_config_factory
+    from shared.pki import PkiError
 
     selector = keys.fleet_all(args.fleet) if args.fleet else f"{keys.ROOT}/**"
     try:
-        session = zenoh.open(client_config(args.router))
-    except zenoh.ZError as error:
+        session = zenoh.open(service_config_factory(args.router)())
+    except (zenoh.ZError, PkiError) as error:
         print(f"radswarm ls: cannot reach router {args.router}: {error}", file=sys.stderr)
         return 2
     try:

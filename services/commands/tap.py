@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from services.commands._args import endpoint, positive_int
+from services.commands._args import add_pki_arguments, endpoint, positive_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -21,6 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("keyexpr", metavar="KEYEXPR")
     parser.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
+    add_pki_arguments(parser)
     parser.add_argument("--count", type=positive_int, metavar="N", help="stop after N samples")
     parser.add_argument(
         "--timeout", type=float, metavar="S", help="stop after S seconds (exit 0 either way)"
@@ -38,7 +39,8 @@ def main(args: argparse.Namespace) -> int:
     import zenoh
 
     from shared.mesh.codec import ANY_DECODER, DecodeError
-    from shared.mesh.profiles import client_config
+    from shared.mesh.secure import service_config_factory
+    from shared.pki import PkiError
 
     try:
         key_expr = zenoh.KeyExpr(args.keyexpr)
@@ -46,8 +48,8 @@ def main(args: argparse.Namespace) -> int:
         print(f"radswarm tap: invalid key expression {args.keyexpr!r}: {error}", file=sys.stderr)
         return 2
     try:
-        session = zenoh.open(client_config(args.router))
-    except zenoh.ZError as error:
+        session = zenoh.open(service_config_factory(args.router)())
+    except (zenoh.ZError, PkiError) as error:
         print(f"radswarm tap: cannot reach router {args.router}: {error}", file=sys.stderr)
         return 2
     lines: queue.Queue[str] = queue.Queue()
