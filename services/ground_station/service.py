@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import msgspec
+
 from services.ground_station.mcap_log import McapLog
 from services.ground_station.products import ProductOptions, map_survey, write_products
 from services.ground_station.recording import Recording
@@ -42,6 +44,7 @@ from shared.mission import MissionServer
 log = logging.getLogger(__name__)
 
 GAP_FILL_PERIOD_S = 5.0
+FIRST_SEQ_FILE = "fused_first_seq.json"
 HISTORY_PAGE = 1000
 
 
@@ -63,15 +66,31 @@ class GroundStation:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.log = McapLog(_keep_previous(self.out_dir / "mission.mcap"))
         self.recording.add(self.mission)
+        self.first_seq_path = self.out_dir / FIRST_SEQ_FILE
+        self.first_seq.update(_load_first_seq(self.first_seq_path, self.mission.mission_id))
 
     def record(self, key: str, message: Message) -> None:
         """Keep and log one message (duplicates of fused measurements are dropped)."""
         if isinstance(message, FusedMeasurement) and message.uas_id not in self.first_seq:
             self.first_seq[message.uas_id] = message.seq
+            self._save_first_seq()
         if self.recording.add(message):
             self.log.message(key, message, time.time_ns())
             for observer in self.observers:
                 self._notify(observer, key, message)
+
+    def _save_first_seq(self) -> None:
+        """Persist where each drone's recording starts: a restarted station (SIGKILL, systemd)
+        then refills everything from there, not only from what it hears first after the
+        restart (which would leave what the killed one had not yet written out missing)."""
+        tmp = self.first_seq_path.with_suffix(".tmp")
+        try:
+            saved = FirstSeqs(self.mission.mission_id, self.first_seq)
+            tmp.write_bytes(msgspec.json.encode(saved))
+            tmp.replace(self.first_seq_path)
+        except OSError as error:
+            self.runtime.count("first_seq_save_errors")
+            log.error("cannot save first seqs", extra={"fields": {"reason": str(error)}})
 
     def _notify(self, observer: Callable[[str, Any], None], key: str, value: Any) -> None:
         """An observer's failure is logged and counted; recording goes on."""
@@ -141,7 +160,9 @@ class GroundStation:
         )
         for reply in replies:
             self.recording.note_newest(reply.message.uas_id, reply.message.seq)
-            self.first_seq.setdefault(reply.message.uas_id, 0)
+            if reply.message.uas_id not in self.first_seq:
+                self.first_seq[reply.message.uas_id] = 0
+                self._save_first_seq()
         return {r.message.uas_id for r in replies}
 
     async def _gap_loop(self) -> None:
@@ -199,3 +220,23 @@ def _keep_previous(path: Path) -> Path:
         path.replace(aside)
         log.warning("previous recording kept", extra={"fields": {"moved_to": str(aside)}})
     return path
+
+
+class FirstSeqs(msgspec.Struct, forbid_unknown_fields=True):
+    """`fused_first_seq.json`: where each drone's recording of a mission starts."""
+
+    mission_id: str
+    first_seq: dict[str, int]
+
+
+def _load_first_seq(path: Path, mission_id: str) -> dict[str, int]:
+    """The first seqs a previous run of this station saved for this mission (else none)."""
+    if not path.exists():
+        return {}
+    try:
+        saved = msgspec.json.decode(path.read_bytes(), type=FirstSeqs)
+    except (OSError, msgspec.DecodeError) as error:
+        fields = {"path": str(path), "reason": str(error)}
+        log.error("ignoring bad first seqs", extra={"fields": fields})
+        return {}
+    return saved.first_seq if saved.mission_id == mission_id else {}

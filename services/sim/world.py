@@ -117,6 +117,10 @@ class ClycUnit:
     def descriptor_name(self) -> str:
         return f"clyc-{self.serial}"
 
+    @property
+    def plugged(self) -> bool:
+        return self.pty is not None
+
     def plug(self) -> None:
         if self.pty is not None:
             return
@@ -279,8 +283,13 @@ class World:
                 continue
             if fault.gps is not None:
                 drone.autopilot.set_gps(fault.gps)
-            for unit, state in ((drone.czt, fault.czt), (drone.clyc, fault.clyc)):
-                if state is not None:
+            for name, unit, state in (
+                ("czt", drone.czt, fault.czt),
+                ("clyc", drone.clyc, fault.clyc),
+            ):
+                if state is not None and (state == "plugged") != unit.plugged:
+                    fields = {"uas": uas, "sensor": name, "state": state}
+                    log.info("fault injected", extra={"fields": fields})  # the instant, before
                     (unit.plug if state == "plugged" else unit.unplug)()
             log.info("faults applied", extra={"fields": {"uas": uas, **msgspec.to_builtins(fault)}})
 

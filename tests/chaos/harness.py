@@ -557,8 +557,8 @@ async def sensor_replug(
 ) -> FaultResult:
     """Unplug a sensor in the world, replug it after `out_s`.
 
-    detect_s: unplug (the world's log line) → the sensor's token vanishes at the drone router;
-    recover_s: replug (the world's log line) → the first count batch of the new plug session
+    detect_s: unplug (the world's log line just before it) → the sensor's token vanishes at
+    the drone router; recover_s: replug (likewise) → the first count batch of the new session
     at the drone router (streaming again); same_process: the sensor service never restarted.
     """
     observer = fleet.drone[uas]
@@ -569,7 +569,7 @@ async def sensor_replug(
     t0 = now_ns()
     fleet.set_faults(uas, **{sensor: "unplugged"})
     await wait_until(lambda: observer.token_change(token, False, t0) is not None, 10.0)
-    t_unplug = fleet.world_log_time("faults applied", t0, uas=uas, **{sensor: "unplugged"})
+    t_unplug = fleet.world_log_time("fault injected", t0, uas=uas, sensor=sensor, state="unplugged")
     t_gone = observer.token_change(token, False, t0)
     await asyncio.sleep(out_s)
     t1 = now_ns()
@@ -586,7 +586,7 @@ async def sensor_replug(
         )
 
     await wait_until(lambda: first_batch() is not None, 10.0)
-    t_plug = fleet.world_log_time("faults applied", t1, uas=uas, **{sensor: "plugged"})
+    t_plug = fleet.world_log_time("fault injected", t1, uas=uas, sensor=sensor, state="plugged")
     t_token = observer.token_change(token, True, t1)
     return FaultResult(
         f"{sensor} unplug + replug ({uas})",
@@ -823,16 +823,25 @@ async def ground_station_restart(fleet: ChaosFleet, down_s: float = 1.0) -> Faul
 
 
 def ground_fused(out: Path) -> dict[str, set[int]]:
-    """Every fused seq the ground station recorded, per drone (all its MCAP files)."""
-    from mcap.reader import make_reader
+    """Every fused seq the ground station recorded, per drone (all its MCAP files; the one a
+    SIGKILLed station left is read up to where it was cut off)."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
 
     held: dict[str, set[int]] = {}
     for path in sorted(out.glob("mission*.mcap")):
+        fused_channels: set[int] = set()
         with path.open("rb") as handle:
-            for _, channel, message in make_reader(handle).iter_messages():
-                if channel.topic.endswith("/fused"):
-                    data = json.loads(message.data)
-                    held.setdefault(data["uas_id"], set()).add(int(data["seq"]))
+            try:
+                for record in StreamReader(handle).records:
+                    if isinstance(record, Channel) and record.topic.endswith("/fused"):
+                        fused_channels.add(record.id)
+                    elif isinstance(record, Message) and record.channel_id in fused_channels:
+                        data = json.loads(record.data)
+                        held.setdefault(data["uas_id"], set()).add(int(data["seq"]))
+            except (McapError, EOFError) as error:  # a recording cut off by SIGKILL
+                print(f"{path.name}: read up to its cut-off ({type(error).__name__})")
     return held
 
 
