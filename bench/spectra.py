@@ -4,20 +4,24 @@
 seeded: Cs-137 and Co-60 sources on K-40/U/Th background at GR1 resolution (1.9 % at
 662 keV), 0.75 keV/channel. Reported: the median of `analyze` (search + fit + ID) with the
 detector preset given (`analyze_ms_p50`), the stages separately, peak memory by
-tracemalloc, resident memory of fresh interpreters (`import shared.spectra`, one `analyze`,
-the sensor services' driver modules; anchor: `import numpy` alone, and the ratio), and an
-anchor timed in the same run, interleaved with `analyze` so both see the
+tracemalloc, and an anchor timed in the same run, interleaved with `analyze` so both see the
 same load — 100 small numpy operations on spectrum-sized arrays, the kind of work (and
 per-call overhead) the analysis does — with the ratio to it, so runs on different or busy
-machines compare. If becquerel (LBNL) is importable, its PeakFinder runs on the
-same spectrum and its time and the ratio are printed; this project does not install it
-(24 packages, numba and pandas among them), so by default the JSON says it is absent.
+machines compare. The same medians in CPU time of this thread (`*_cpu_*`) leave out the time
+other jobs take on a loaded machine; the 1-minute load average says how loaded it was.
+Resident memory is measured in fresh interpreters: after `import shared.spectra`, after one
+`analyze`, and after importing the two sensor services' driver modules, with `import numpy`
+alone as the anchor and the ratios to it. If becquerel (LBNL) is importable, its PeakFinder
+runs on the same spectrum and its time and the ratio are printed; this project does not
+install it (24 packages, numba and pandas among them), so by default the JSON says it is
+absent.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -56,15 +60,19 @@ def _median_ms(fn, n: int) -> float:
     return statistics.median(times)
 
 
-def _interleaved_ms(fn, anchor, n: int) -> tuple[list[float], list[float]]:
-    """Time ``fn`` and ``anchor`` alternately, so both see the same machine load."""
+def _interleaved_ms(fn, anchor, n: int, clock=time.perf_counter) -> tuple[list, list]:
+    """Time ``fn`` and ``anchor`` alternately, so both see the same machine load.
+
+    ``clock`` is wall time by default; ``time.thread_time`` (CPU time of this thread) leaves
+    out the time the scheduler gives other jobs, which dominates on a loaded shared machine.
+    """
     t_fn, t_anchor = [], []
     for _ in range(n):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        t1 = time.perf_counter()
+        t1 = clock()
         anchor()
-        t2 = time.perf_counter()
+        t2 = clock()
         t_fn.append((t1 - t0) * 1e3)
         t_anchor.append((t2 - t1) * 1e3)
     return t_fn, t_anchor
@@ -174,6 +182,10 @@ def main() -> None:
     )
     ms = statistics.median(t_an)
     anchor = statistics.median(t_anchor)
+    c_an, c_anchor = _interleaved_ms(
+        lambda: analyze(sp, preset), lambda: _anchor_ops(counts), args.repeat, time.thread_time
+    )
+    cpu_ms, cpu_anchor = statistics.median(c_an), statistics.median(c_anchor)
     fwhm_ch = fwhm_channels(sp.n_channels, cal, res)
     cand = search_channels(counts, fwhm_ch)
     peaks = fit_peaks(counts, cand, cal, min_significance=3.5, free_width=False)
@@ -200,6 +212,10 @@ def main() -> None:
         "anchor_100ops_ms_p50": round(anchor, 4),
         "anchor_100ops_ms_min": round(min(t_anchor), 4),
         "ratio_analyze_to_anchor": round(ms / anchor, 2),
+        "analyze_cpu_ms_p50": round(cpu_ms, 3),
+        "anchor_100ops_cpu_ms_p50": round(cpu_anchor, 4),
+        "ratio_analyze_to_anchor_cpu": round(cpu_ms / cpu_anchor, 2),
+        "load_avg_1min": round(os.getloadavg()[0], 1),
         "n_peaks": len(result.peaks),
         "nuclides": [n.name for n in result.nuclides],
         "repeat": args.repeat,
