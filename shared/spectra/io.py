@@ -188,6 +188,8 @@ def _parse_xml(path: Path, data: bytes) -> ET.Element:
         raise SpectrumFileError(path, "XML with DOCTYPE/ENTITY declarations is refused")
     try:
         return ET.fromstring(data)
+    except LookupError as exc:  # <?xml encoding="..."?> names an encoding Python lacks
+        raise SpectrumFileError(path, f"XML declares an unknown encoding ({exc})") from None
     except ET.ParseError as exc:
         fixed = _declare_prefixes(data) if "unbound prefix" in str(exc) else None
         if fixed is None:

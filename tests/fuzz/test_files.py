@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from services.fusion.align import FusionConfig
@@ -115,6 +115,7 @@ def test_spectrum_readers(workdir: Path, name: str) -> None:
 
     @fuzz_settings
     @given(st.one_of(mutated(seed, max_ops=8), st.binary(max_size=200)))
+    @example(b"<?xml version='1.0' encoding='ttf-8'?>")  # found by a long run: LookupError
     def run(data: bytes) -> None:
         path = _write(workdir, f"fuzz-{name}", data)
         try:
