@@ -102,8 +102,9 @@ def mariscotti(
         k, k2 = _kernel(z, int(widths[lo]))
         h = (k.size - 1) // 2
         a, b = lo + half_max - h, hi + half_max + h
-        s[lo:hi] = np.convolve(padded[a:b], k, mode="valid")
-        var[lo:hi] = np.convolve(padded_var[a:b], k2, mode="valid")
+        # The kernels are symmetric, so correlate (less per-call overhead) = convolve.
+        s[lo:hi] = np.correlate(padded[a:b], k, mode="valid")
+        var[lo:hi] = np.correlate(padded_var[a:b], k2, mode="valid")
     return s, np.sqrt(np.maximum(var, 1e-12)), widths
 
 
@@ -177,7 +178,9 @@ def search_channels(
     in units of the width a single Gaussian of the expected FWHM gives.
     """
     counts = np.asarray(counts, dtype=float)
-    fwhm_ch = np.broadcast_to(np.asarray(fwhm_ch, dtype=float), counts.shape)
+    fwhm_ch = np.asarray(fwhm_ch, dtype=float)
+    if fwhm_ch.shape != counts.shape:
+        fwhm_ch = np.broadcast_to(fwhm_ch, counts.shape)
     n = counts.size
     s, f, widths = mariscotti(counts, fwhm_ch, z, w_factor, variance)
     neg = s < 0.0
