@@ -7,17 +7,23 @@ A `DashboardState` is filled as after several minutes of a 10-drone mission: ful
   count batches and fused measurements per sensor), against the anchor `Recording.add` of the
   same messages (what the station already does with every one of them);
 - push: ms to build and encode the snapshot the WebSocket sends, against the anchor stdlib
-  `json.dumps` of the same snapshot; and the share of one core it takes at 5 Hz.
+  `json.dumps` of the same snapshot; and the share of one core it takes at 5 Hz;
+- with `--browser` (needs /usr/bin/chromium and playwright): the page served by a real
+  `DashboardServer` with that state, in headless Chromium: ms to update the table and texts,
+  to redraw all 20 spectra, to redraw the map, against the anchor `JSON.parse` of the snapshot
+  in the same page; and the share of the 200 ms between pushes an update takes.
 
-    python bench/dashboard.py [--json] [--repeat N]
+    python bench/dashboard.py [--json] [--repeat N] [--browser]
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import statistics
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -78,11 +84,60 @@ def median_s(fn, repeat: int) -> float:
     return statistics.median(times)
 
 
+BROWSER_JS = """(n) => {
+  const saved = JSON.stringify(state);
+  const median = (fn) => {
+    const ts = [];
+    for (let i = 0; i < n; i++) {
+      const t = performance.now();
+      fn();
+      ts.push(performance.now() - t);
+    }
+    ts.sort((a, b) => a - b);
+    return ts[ts.length >> 1];
+  };
+  const parse = median(() => JSON.parse(saved));
+  const spectra = median(() => { spectrumDrawn.clear(); render(); });
+  const table = median(() => render());
+  const map = median(() => drawMap());
+  return {anchor_json_parse_ms: parse, update_ms: table, spectra_redraw_ms: spectra,
+          map_redraw_ms: map, update_and_map_share_of_200ms: (table + map) / 200,
+          ratio_update_and_map_to_parse: (table + map) / parse};
+}"""
+
+
+def browser_timings(state: DashboardState, repeat: int) -> dict[str, float]:
+    """The page's own costs for this state, in headless Debian Chromium."""
+    from playwright.sync_api import sync_playwright
+
+    ready, holder = threading.Event(), {}
+
+    async def serve() -> None:
+        server = DashboardServer(state, Path("."), "127.0.0.1", 0, clock_ns=lambda: T0)
+        holder["url"] = await server.start()
+        ready.set()
+        await asyncio.Event().wait()
+
+    threading.Thread(target=lambda: asyncio.run(serve()), daemon=True).start()
+    ready.wait(30)
+    args = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+            "--disable-component-update", "--disable-sync"]  # fmt: skip
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=args)
+        page = browser.new_page(viewport={"width": 1600, "height": 1100})
+        page.goto(holder["url"])
+        page.wait_for_function("state !== null", timeout=60_000)
+        timings = page.evaluate(BROWSER_JS, repeat)
+        browser.close()
+    return timings
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--repeat", type=int, default=25)
     parser.add_argument("--seconds", type=int, default=180, help="mission seconds to pre-fill")
+    parser.add_argument("--browser", action="store_true", help="also time the page in Chromium")
     args = parser.parse_args()
 
     state = filled_state(args.seconds)
@@ -116,10 +171,13 @@ def main() -> int:
         "heat_cells": len(snapshot["heat_map"]["cells"]),
         "median_of": args.repeat,
     }
+    if args.browser:
+        result["browser"] = browser_timings(state, args.repeat)
     if args.json:
         print(json.dumps(result))
     else:
-        for name, value in result.items():
+        browser = result.pop("browser", {})
+        for name, value in {**result, **browser}.items():
             print(f"{name:40s} {value:.4g}" if isinstance(value, float) else f"{name:40s} {value}")
     return 0
 

@@ -154,8 +154,12 @@ class DashboardServer:
     async def _push_loop(self) -> None:
         """Encode the snapshot once and offer it to every client, when it changed."""
         pushed_revision, pushed_ns = -1, 0
-        while True:
-            await asyncio.sleep(1.0 / PUSH_HZ)
+        loop = asyncio.get_running_loop()
+        period_s = 1.0 / PUSH_HZ
+        tick = loop.time()
+        while True:  # a fixed schedule: the work of one push does not lower the rate
+            tick = max(tick + period_s, loop.time() - period_s)
+            await asyncio.sleep(max(0.0, tick - loop.time()))
             now = self.clock_ns()
             moved = self.state.revision != pushed_revision
             if not self.clients or not (moved or now - pushed_ns >= KEEPALIVE_S * 1e9):

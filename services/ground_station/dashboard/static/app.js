@@ -11,6 +11,7 @@ const ALARM_WARN = new Set(["rtk_lost", "low_battery", "service_unhealthy"]);
 let state = null;
 let updates = 0;
 let dirty = true;
+let stale = false;
 const view = { cx: 0, cy: 0, scale: 6, fitted: false };  // scale: px per metre
 const spectrumDrawn = new Map();  // sensor key -> t_ns drawn
 
@@ -35,7 +36,7 @@ function connect() {
     state = JSON.parse(event.data);
     updates += 1;
     dirty = true;
-    render();
+    stale = true;  // drawn at the next animation frame: a slow tab coalesces updates
   };
   ws.onclose = () => {
     $("conn").textContent = "disconnected: retrying";
@@ -214,6 +215,8 @@ function heatColor(t) {  // t in [0, 1]: dark blue -> cyan -> yellow -> red
   return `rgba(${c[0]},${c[1]},${c[2]},0.75)`;
 }
 
+const PALETTE = Array.from({ length: 64 }, (_, k) => heatColor((k + 0.5) / 64));
+
 function fit(withFence = false) {
   if (!state) return;
   const pts = [];
@@ -284,7 +287,7 @@ function drawMap() {
       const [x, y] = toScreen(e, n);
       if (x < -size || y < -size || x > w + size || y > h + size) continue;
       const t = hi > lo ? (Math.log10(Math.max(r, 1e-3)) - lo) / (hi - lo) : 0.5;
-      ctx.fillStyle = heatColor(t);
+      ctx.fillStyle = PALETTE[Math.min(PALETTE.length - 1, Math.max(0, Math.floor(t * PALETTE.length)))];
       ctx.fillRect(x - size / 2, y - size / 2, size + 0.5, size + 0.5);
     }
     legendHeat(Math.pow(10, lo), Math.pow(10, hi), heat);
@@ -418,6 +421,7 @@ $("fit-fence").addEventListener("click", () => { $("follow").checked = false; fi
 window.addEventListener("resize", () => { dirty = true; spectrumDrawn.clear(); });
 
 function frame() {
+  if (stale) { stale = false; render(); }
   if (dirty) { dirty = false; drawMap(); }
   requestAnimationFrame(frame);
 }
