@@ -358,6 +358,7 @@ def main() -> int:
     anchor = anchor_rss_mb()
     out = Path(tempfile.mkdtemp(prefix="radswarm-bench-fleet-"))
     argv = [sys.executable, "-m", "services", "demo", "--out", str(out), "--no-live"]
+    argv += ["--http", "127.0.0.1:0"]  # the dashboard on a free port: others may hold 8080
     for flag, value in (("--drones", args.drones), ("--duration", args.duration),
                         ("--scenario", args.scenario)):  # fmt: skip
         if value is not None:
@@ -369,6 +370,7 @@ def main() -> int:
     pss_peak: dict[str, float] = {}
     samples: dict[str, list[float]] = {}
     cpu_by_pid: dict[int, tuple[str, float]] = {}
+    seen: dict[int, tuple[float, float]] = {}
     steady_after = started + 20.0
     while demo.poll() is None:
         for pid in descendants(demo.pid):
@@ -382,6 +384,8 @@ def main() -> int:
             used = cpu_s(pid)
             if used is not None:
                 cpu_by_pid[pid] = (name, used)
+                now = time.monotonic()
+                seen[pid] = (seen.get(pid, (now, now))[0], now)
             if time.monotonic() > steady_after:
                 samples.setdefault(name, []).append(rss)
         time.sleep(0.5)
@@ -394,8 +398,10 @@ def main() -> int:
     metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
     cores = os.cpu_count() or 1
     cpu_by_service: dict[str, float] = {}
-    for name, used in cpu_by_pid.values():
+    alive_s: dict[str, float] = {}
+    for pid, (name, used) in cpu_by_pid.items():
         cpu_by_service[name] = cpu_by_service.get(name, 0.0) + used
+        alive_s[name] = max(alive_s.get(name, 0.0), seen[pid][1] - seen[pid][0])
     onboard = {n: v for n, v in peak.items() if "@" in n or n == "router-drone"}
     result = {
         "wall_s": wall,
@@ -405,6 +411,9 @@ def main() -> int:
         "cpu_fraction": cpu / (wall * cores),
         "processes": len(cpu_by_pid),
         "cpu_cores_by_service": {n: v / wall for n, v in sorted(cpu_by_service.items())},
+        "cpu_cores_by_service_while_running": {
+            n: v / alive_s[n] for n, v in sorted(cpu_by_service.items()) if alive_s[n] > 0
+        },
         "rss_mb_peak": dict(sorted(peak.items())),
         "pss_mb_peak": dict(sorted(pss_peak.items())),
         "rss_mb_median_steady": {n: statistics.median(v) for n, v in sorted(samples.items())},
