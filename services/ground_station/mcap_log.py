@@ -50,6 +50,7 @@ GEOJSON_SCHEMA: dict[str, Any] = {
     "properties": {"geojson": {"type": "string"}},
 }
 COVARIANCE_DIAGONAL_KNOWN = 2
+_JSON = msgspec.json.Encoder()
 
 
 def _ns_stamp(t_ns: int) -> dict[str, int]:
@@ -100,11 +101,12 @@ class McapLog:
             self._channels[topic] = self._writer.register_channel(topic, "json", schema_id)
         return self._channels[topic]
 
-    def _write(self, channel: int, t_ns: int, log_ns: int, data: dict[str, Any]) -> None:
+    def _write(self, channel: int, t_ns: int, log_ns: int, data: object) -> None:
+        """Append one JSON message (msgspec encodes Structs and builtins alike, fast)."""
         sequence = self._sequence.get(channel, 0)
         self._sequence[channel] = sequence + 1
         self._writer.add_message(
-            channel, log_time=log_ns, data=json.dumps(data).encode(), publish_time=t_ns,
+            channel, log_time=log_ns, data=_JSON.encode(data), publish_time=t_ns,
             sequence=sequence,
         )  # fmt: skip
         self.messages += 1
@@ -113,7 +115,7 @@ class McapLog:
         """Record a mesh message on the channel of its key (log time = when it was received)."""
         name = type(message).__name__
         channel = self._channel(key, name, {})
-        self._write(channel, message.t_ns, log_ns, msgspec.to_builtins(message))
+        self._write(channel, message.t_ns, log_ns, message)
         if isinstance(message, NavFix):
             fix_channel = self._channel(
                 f"/{message.uas_id}/location", "foxglove.LocationFix", LOCATION_FIX_SCHEMA

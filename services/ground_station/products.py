@@ -233,6 +233,7 @@ def _track_metrics(result: SimResult, truth: _Truth | None) -> dict[str, Any]:
         return {"path_length_m": [float(v) for v in path_lengths_m(result.members_m)]}
     present = _present(result)
     metrics = compute_metrics(truth.scenario, truth.field, present)
+    metrics["n_uas"] = len(present.ids)  # the drones recorded, not the scenario's default
     metrics.pop("sim_wall_s", None)
     metrics.pop("realtime_factor", None)
     metrics["duration_s"] = float(present.t_s[-1])
