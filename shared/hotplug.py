@@ -10,7 +10,7 @@ not matter (DESIGN §1: real and emulated meet at the same boundary).
   its ids are remembered from its `add` (or taken from the udev properties).
 * `DirectorySource`: the world process writes one small JSON descriptor per plugged emulated
   device into a directory (write to a dot-temp file, then rename: readers never see half a
-  file) and deletes it on unplug. The source polls the directory every 10 ms, so an unplug is
+  file) and deletes it on unplug. The source polls the directory every 20 ms, so an unplug is
   seen well within 100 ms. Bad descriptors are counted, logged once, and skipped.
 
 Both: `async for event in source.events(): ...`.
@@ -32,7 +32,7 @@ log = logging.getLogger(__name__)
 
 Action = Literal["add", "remove"]
 DESCRIPTOR_SUFFIX = ".json"
-DEFAULT_POLL_S = 0.01
+DEFAULT_POLL_S = 0.02
 
 
 class DeviceEvent(msgspec.Struct, frozen=True, kw_only=True):
