@@ -223,6 +223,18 @@ def _round(value: float | None) -> float | None:
     return None if value is None else round(value, 3)
 
 
+def agent_holding_at(observer: Observer, uas: str, after_ns: int) -> int | None:
+    """When the agent first reported (health, 1 Hz) that it holds for lack of swarm commands."""
+    return next(
+        (
+            h.t_ns
+            for _, h in observer.health_of("agent", uas, after_ns)
+            if h.detail.startswith("holding: no swarm command")
+        ),
+        None,
+    )
+
+
 def seconds(t0_ns: int, t1_ns: int | None) -> float | None:
     return None if t1_ns is None else (t1_ns - t0_ns) * 1e-9
 
@@ -422,7 +434,8 @@ async def link_outage(fleet: ChaosFleet, uas: str, mode: str, outage_s: float) -
     """Cut or fade one drone's link for `outage_s`, then heal it.
 
     detect_s: fault → the drone side sees the ground station's token vanish (its lease);
-    hold_s: fault → the drone's true speed falls below `MOVING_MPS` (its agent holds);
+    agent_hold_s: fault → the agent's health reports that it holds (1 Hz health);
+    hold_s: fault → the drone's true speed falls below `MOVING_MPS` (it has stopped);
     recover_s: heal → the first live fused sample of the drone at the ground;
     resume_s: heal → the agent's health says it flies on swarm commands again (1 Hz health);
     moving_again_s: heal → the drone's true speed is above `MOVING_MPS` again.
@@ -458,6 +471,7 @@ async def link_outage(fleet: ChaosFleet, uas: str, mode: str, outage_s: float) -
         recover_s=seconds(t_heal, fleet.ground.first_fused(uas, t_heal) if back else None),
         windows={uas: (lo, hi)},
         extra={
+            "agent_hold_s": seconds(t_fault, agent_holding_at(observer, uas, t_fault)),
             "hold_s": seconds(t_fault, fleet.stopped_at(uas, t_fault)),
             "resume_s": seconds(t_heal, flying()),
             "moving_again_s": seconds(t_heal, fleet.moving_at(uas, t_heal) if moving else None),
@@ -760,10 +774,11 @@ async def brain_failover(fleet: ChaosFleet) -> FaultResult:
     )
 
 
-async def brains_lost(fleet: ChaosFleet, out_s: float = 4.0) -> FaultResult:
+async def brains_lost(fleet: ChaosFleet, out_s: float = 6.0) -> FaultResult:
     """Every brain replica SIGKILLed: the agents hold; restarted, the mission continues.
 
-    detect_s: kill → the slowest drone's true speed below `MOVING_MPS` (all hold);
+    detect_s: kill → the last agent reports that it holds (health);
+    stopped_s: kill → the slowest drone's true speed below `MOVING_MPS`;
     recover_s: restart → the first command again.
     """
     assert fleet.ground is not None
@@ -772,6 +787,7 @@ async def brains_lost(fleet: ChaosFleet, out_s: float = 4.0) -> FaultResult:
         await fleet.kill(brain)
     await asyncio.sleep(out_s)
     stopped = [fleet.stopped_at(u, t_kill) for u in fleet.uas]
+    holding = [agent_holding_at(fleet.drone[u], u, t_kill) for u in fleet.uas]
     t_restart = now_ns()
     for brain in BRAINS:
         fleet.restart(brain)
@@ -781,10 +797,11 @@ async def brains_lost(fleet: ChaosFleet, out_s: float = 4.0) -> FaultResult:
     )
     return FaultResult(
         "every brain replica SIGKILL",
-        detect_s=None if None in stopped else seconds(t_kill, max(s for s in stopped if s)),
+        detect_s=None if None in holding else seconds(t_kill, max(h for h in holding if h)),
         recover_s=seconds(t_restart, fleet.ground.first_command(t_restart)),
         extra={
-            "all_held": None not in stopped,
+            "stopped_s": None if None in stopped else seconds(t_kill, max(s for s in stopped if s)),
+            "all_held": None not in stopped and None not in holding,
             "moving_again_s": seconds(t_restart, moving),
             "brains": sorted(
                 {c.brain_id for t, c in list(fleet.ground.commands) if t >= t_restart}

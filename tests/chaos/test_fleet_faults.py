@@ -28,8 +28,10 @@ pytestmark = [
 
 LEASE_S = 1.0
 HOLD_AFTER_S = 1.0
-BRAKING_S = 1.5
-"""The emulated vehicle's stop from formation speed, plus a 10 Hz truth row and load."""
+HEALTH_PERIOD_S = 1.0
+STOP_S = 5.0
+"""Fault → the vehicle's true speed below 0.3 m/s: 1 s without commands, then braking from up
+to 2 m/s — and the world (the emulated autopilots) itself starved on a loaded machine."""
 RESTART_S = 40.0
 """A Python service process starting on a loaded 2-core machine (imports, session, device)."""
 
@@ -50,8 +52,11 @@ async def test_link_outage(
     await fleet.wait_flying(60)
     r = _keep(results, await harness.link_outage(fleet, uas, mode, outage_s))
     assert r.detect_s is not None and r.detect_s <= 2 * LEASE_S, "the drone notices in its lease"
-    hold = r.extra["hold_s"]
-    assert hold is not None and hold <= HOLD_AFTER_S + BRAKING_S, "the agent holds"
+    agent_hold = r.extra["agent_hold_s"]
+    assert agent_hold is not None and agent_hold <= HOLD_AFTER_S + HEALTH_PERIOD_S + 0.5, (
+        "the agent holds 1 s after the last command (seen in its 1 Hz health)"
+    )
+    assert r.extra["hold_s"] is not None and r.extra["hold_s"] <= STOP_S, "the drone stops"
     assert r.recover_s is not None and r.recover_s <= 5.0, "fused flows to the ground again"
     assert r.extra["resume_s"] is not None and r.extra["resume_s"] <= 5.0, "the agent resumes"
     assert r.windows[uas][1] - r.windows[uas][0] > 5 * outage_s, "fused went on meanwhile"
@@ -120,7 +125,8 @@ async def test_every_brain_lost(fleet: ChaosFleet, results: list[FaultResult]) -
     await fleet.wait_flying(60)
     r = _keep(results, await harness.brains_lost(fleet))
     assert r.extra["all_held"], "every agent holds without swarm commands"
-    assert r.detect_s is not None and r.detect_s <= HOLD_AFTER_S + BRAKING_S
+    assert r.detect_s is not None and r.detect_s <= HOLD_AFTER_S + HEALTH_PERIOD_S + 0.5
+    assert r.extra["stopped_s"] is not None and r.extra["stopped_s"] <= STOP_S
     assert r.recover_s is not None and r.recover_s <= RESTART_S
     assert len(r.extra["brains"]) == 1, "one active replica after the restart"
     assert r.extra["moving_again_s"] is not None
