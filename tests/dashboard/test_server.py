@@ -141,3 +141,32 @@ def test_bad_http_address(text: str) -> None:
     with pytest.raises(ValueError):
         parse_http_address(text)
     assert http_address("off") is None
+
+
+async def test_a_stalled_client_does_not_hold_up_the_others(
+    server: DashboardServer, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A client whose socket never drains: the others keep their updates, it is closed."""
+    import asyncio
+
+    from services.ground_station.dashboard import server as server_module
+
+    monkeypatch.setattr(server_module, "SEND_TIMEOUT_S", 0.5)
+    never = asyncio.Event()
+
+    async def stalled_send(_text: str) -> None:
+        await never.wait()
+
+    async with aiohttp.ClientSession() as http, http.ws_connect(server.url + "ws") as slow_ws:
+        await slow_ws.receive(timeout=5)  # the first snapshot went out before the stall
+        (stalled,) = server.clients
+        monkeypatch.setattr(stalled.ws, "send_str", stalled_send)
+        async with http.ws_connect(server.url + "ws") as ws:
+            received = 0
+            for seq in range(1, 9):
+                server.observe_message(*fx.fix("uas0", float(seq), 0.0, seq=seq))
+                json.loads((await ws.receive(timeout=5)).data)
+                received += 1
+            assert received == 8
+            assert stalled not in server.clients  # closed after SEND_TIMEOUT_S
+            assert stalled.ws.closed
