@@ -7,7 +7,8 @@ device and announces what it is; the framework then declares the liveliness toke
 driver streams. When the device disappears (a `remove` event, or a read that fails) the session
 ends and everything is withdrawn at once — the token first, so that the mesh sees the unplug
 within milliseconds. Replugging the same or another unit starts a new session: no restart, no
-configuration. A driver error ends only its own session; it is counted and logged.
+configuration. A driver error ends only its own session; it is counted and logged, and if the
+device is still plugged it is opened again after a back-off.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from shared.messages import CountBatch, HealthStatus, PeakReport, PsdSummary, Se
 log = logging.getLogger(__name__)
 
 STALE_AFTER_S = 5.0
+REOPEN_FIRST_S = 1.0
+REOPEN_MAX_S = 30.0
 
 
 class Plug:
@@ -159,6 +162,10 @@ class HotSwap:
     driver: SensorDriver
     sessions: dict[str, asyncio.Task[None]] = field(default_factory=dict)
     plugs: dict[str, Plug] = field(default_factory=dict)
+    present: dict[str, DeviceEvent] = field(default_factory=dict)
+    """Devices the source says are plugged (a session may have ended while one stays)."""
+    _reopen_delay_s: dict[str, float] = field(default_factory=dict)
+    _reopens: set[asyncio.Task[None]] = field(default_factory=set)
 
     async def run(self) -> None:
         """Follow device events forever; each plug session runs as its own task."""
@@ -168,11 +175,17 @@ class HotSwap:
                 if not self.driver.accepts(event):
                     continue
                 device = event.key or event.devnode
-                if event.action == "add" and device not in self.sessions:
-                    self._start(device, event)
+                if event.action == "add":
+                    self.present[device] = event
+                    self._reopen_delay_s.pop(device, None)
+                    if device not in self.sessions:
+                        self._start(device, event)
                 elif event.action == "remove":
+                    self.present.pop(device, None)
                     await self._stop(device)
         finally:
+            for task in list(self._reopens):
+                task.cancel()
             for device in list(self.sessions):
                 await self._stop(device)
 
@@ -205,6 +218,26 @@ class HotSwap:
             plug.withdraw()
             self.sessions.pop(device, None)
             self.plugs.pop(device, None)
+            if device in self.present and not asyncio.current_task().cancelling():
+                self._schedule_reopen(device)
+
+    def _schedule_reopen(self, device: str) -> None:
+        """The session ended but the device is still plugged (a read timed out, the unit
+        reset): open it again after a back-off (1 s, doubling to 30 s), counted."""
+        delay = self._reopen_delay_s.get(device, REOPEN_FIRST_S)
+        self._reopen_delay_s[device] = min(delay * 2, REOPEN_MAX_S)
+
+        async def reopen() -> None:
+            await asyncio.sleep(delay)
+            event = self.present.get(device)
+            if event is not None and device not in self.sessions:
+                self.runtime.count("sensor_reopens")
+                log.info("reopening a device still plugged", extra={"fields": {"device": device}})
+                self._start(device, event)
+
+        task = asyncio.create_task(reopen(), name=f"reopen:{device}")
+        self._reopens.add(task)
+        task.add_done_callback(self._reopens.discard)
 
     def health(self) -> tuple[HealthStatus, str]:
         """ok while every plugged sensor delivers data; degraded when one has gone quiet."""

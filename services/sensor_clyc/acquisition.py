@@ -26,7 +26,7 @@ from services.sensor_clyc.recorder import ListModeRecorder
 
 log = logging.getLogger(__name__)
 
-DEFAULT_TIMEOUT_S = 0.5
+DEFAULT_TIMEOUT_S = 2.0
 """Driver transaction timeout: a live eMorpho answers in milliseconds."""
 
 

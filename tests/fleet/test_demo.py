@@ -21,7 +21,7 @@ def demo_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess
     out = tmp_path_factory.mktemp("demo")
     result = subprocess.run(
         [sys.executable, "-m", "services", "demo", "--duration", "50", "--out", str(out),
-         "--no-live"],
+         "--no-live", "--http", "127.0.0.1:0"],
         cwd=REPO, capture_output=True, text=True, timeout=280,
     )  # fmt: skip
     return out, result

@@ -104,3 +104,44 @@ async def test_plug_unplug_replug(router: str, tmp_path: Path) -> None:
         await asyncio.gather(runner, return_exceptions=True)
         service.close()
         observer.close()
+
+
+class FlakyDriver(FakeDriver):
+    """Fails its first session after announcing (a read timeout), then streams."""
+
+    async def serve(self, plug: Plug) -> None:
+        if self.sessions == 0:
+            self.sessions += 1
+            plug.announce(
+                SensorInfo(
+                    t_ns=time.time_ns(), seq=0, uas_id=plug.uas, sensor_id="czt-F1", kind="czt",
+                    model="GR1-A", serial="F1", n_channels=4096,
+                )
+            )  # fmt: skip
+            raise TimeoutError("no reply header within 0.5 s")
+        await super().serve(plug)
+
+
+async def test_a_failed_session_of_a_plugged_device_is_reopened(
+    router: str, tmp_path: Path
+) -> None:
+    loop = asyncio.get_running_loop()
+    service = ServiceRuntime(
+        ServiceIdentity("sensor-czt", "test", "u1"), zenoh.open(client_config(router)), loop
+    )
+    driver = FlakyDriver()
+    hotswap = HotSwap(service, "test", "u1", DirectorySource(tmp_path), driver)
+    runner = asyncio.create_task(hotswap.run())
+    try:
+        tokens = service.watch_liveliness(keys.sensor_token("test", "u1", keys.ANY))
+        write_descriptor(tmp_path, "gr1", _descriptor("F1"))
+        assert (await tokens.get(timeout_s=5)).alive
+        assert not (await tokens.get(timeout_s=5)).alive, "the failed session withdraws"
+        assert (await tokens.get(timeout_s=5)).alive, "and the device, still plugged, reopens"
+        assert service.counters["sensor_session_errors"] == 1
+        assert service.counters["sensor_reopens"] == 1
+        assert driver.sessions == 2
+    finally:
+        runner.cancel()
+        await asyncio.gather(runner, return_exceptions=True)
+        service.close()
