@@ -16,14 +16,14 @@ peaks made only of x-rays) over matched + missed response, evidence = 1 − exp(
 significance S of the part of the peaks the hypothesis accounts for, and the kind factor
 down-weighting nuclides seen only through 511 keV (any β+ emitter, pair production) or x-rays.
 
-Peaks are explained greedily: convincing NORM hypotheses first (K-40; the Ra-226 and Th-232
-chains only when they account for two peaks), then the rest ranked by confidence × peaks
-accounted for × how closely the centroids sit on the lines. An accepted nuclide claims the area
-it predicts from each peak it uses (the whole peak when within ×4), so background alone leaves
-no area for a threat nuclide while a real source on top of background still does; a source seen
-only on peaks that strong NORM lines explain just as well is halved. Before that, CdTe (or other
-crystal) x-ray escape peaks are labelled and withheld; sum peaks, 511 keV and environmental lines
-(Pb x-rays, Ge(n,n') for HPGe) are labelled.
+Peaks are explained greedily: convincing NORM hypotheses first (reportable confidence; K-40,
+the Ra-226 and Th-232 chains only when they account for two peaks), then the rest ranked by
+confidence × peaks accounted for × how closely the centroids sit on the lines. An accepted
+nuclide claims the area it predicts from each peak it uses (the whole peak when within ×4), so
+background alone leaves no area for a threat nuclide while a real source on top of background
+still does; a source seen only on peaks that strong NORM lines explain just as well is halved.
+Before that, CdTe (or other crystal) x-ray escape peaks are labelled and withheld; sum peaks,
+511 keV and environmental lines (Pb x-rays, Ge(n,n') for HPGe) are labelled.
 """
 
 from __future__ import annotations
@@ -283,6 +283,9 @@ def identify(
     cand = [int(i) for i in np.argsort(-rank) if conf[i] >= 0.5 * min_confidence]
     # Background first, but only a convincing one: a chain that should show several strong
     # lines must account for at least two peaks, or one line of it could take a source's peak.
+    # Any reportable confidence will do: a chain at 0.45 (one strong line lost in a neighbour
+    # at scintillator resolution) that waits its turn loses Pb-214 352 keV to I-131 and
+    # Bi-214 1120 keV to Zn-65, and a background spectrum alarms.
     r_max = np.zeros(n_nuc)
     np.maximum.at(r_max, ln_nuc, ln_r)
     strong_line = ln_r >= 0.3 * r_max[ln_nuc]
@@ -290,7 +293,7 @@ def identify(
     norm_peak = np.zeros(n_pk, dtype=bool)
     norm_peak[mp_safe[matched & strong_line & is_norm[ln_nuc]]] = True
     need = np.minimum(n_strong, 2) - 0.5
-    first = [i for i in cand if is_norm[i] and conf[i] >= 0.5 and weight[i] >= need[i]]
+    first = [i for i in cand if is_norm[i] and conf[i] >= min_confidence and weight[i] >= need[i]]
     cand = first + [i for i in cand if i not in first]
     scored_resid = resid.copy()  # the residual areas (conf, a, usable) were computed from
     accepted: list[NuclideMatch] = []

@@ -85,3 +85,18 @@ def test_background_alone_is_no_threat(detector: str) -> None:
         reported_norm += any(n.name == "K40" for n in nuclides)
     assert not threats
     assert reported_norm >= 10
+
+
+def test_weak_radium_chain_claims_its_peaks_before_a_threat_can() -> None:
+    """CLYC background whose U chain shows Pb-214 352 and Bi-214 609/1120 keV but stays
+    below 0.5 confidence (its 295 keV line is lost next to 352): the chain still accounts for
+    two peaks, so it goes first and leaves no I-131 (364 keV) or Zn-65 (1115 keV) to report.
+    Before, 4 of these 20 spectra alarmed."""
+    preset, cal, n_ch = _setup("clyc")
+    threats = []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        lines = norm_background(959.0, 685.0, 474.0, preset.efficiency)
+        sp = synthesize(rng, lines, n_channels=n_ch, calibration=cal, resolution=preset.resolution)
+        threats += [(seed, n.name) for n in analyze(sp, "clyc").nuclides if not n.is_norm]
+    assert not threats, threats
