@@ -12,9 +12,9 @@ each fault that are not in the ground station's recording (mission*.mcap).
 Output (`--json`): a JSON list, one object per fault, with at least `fault`, `detect_s`
 (fault → first sign of it where it matters), `recover_s` (repair → service again) and `lost`,
 plus what else the fault measured (see each function's docstring in the harness). Anchor:
-`anchor_start_s`, the median of three starts of a bare `python -m services --help` on this
-machine during the run (the floor of any process restart), and `recover_per_anchor` =
-`recover_s / anchor_start_s` for the faults that restart a process.
+`anchor_start_s`, the median of three fresh interpreters importing zenoh, numpy, scipy and
+msgspec on this machine during the run (the floor of any service restart), and
+`recover_per_anchor` = `recover_s / anchor_start_s` for the faults that restart a process.
 """
 
 from __future__ import annotations
@@ -39,13 +39,17 @@ from tests.chaos.netns import NetnsLink, NetnsUnavailable  # noqa: E402
 RESTARTS = ("SIGKILL", "restart")
 
 
+ANCHOR_IMPORTS = "import zenoh, numpy, scipy.optimize, msgspec"
+"""What every service process pays before it does anything."""
+
+
 def anchor_start_s() -> float:
-    """Median wall time of three bare `python -m services --help` runs."""
+    """Median wall time of three fresh interpreters importing `ANCHOR_IMPORTS`."""
     times = []
     for _ in range(3):
         t = time.perf_counter()
         subprocess.run(
-            [sys.executable, "-m", "services", "--help"],
+            [sys.executable, "-c", ANCHOR_IMPORTS],
             cwd=REPO,
             capture_output=True,
             check=True,
@@ -144,7 +148,7 @@ def main() -> int:
                 f"{row['fault']:<48} detect {row['detect_s']!s:>6} s  "
                 f"recover {row['recover_s']!s:>6} s  lost {row['lost']}"
             )
-        print(f"(anchor: a bare python -m services start takes {anchor:.2f} s; logs in {out})")
+        print(f"(anchor: a fresh interpreter's service imports take {anchor:.2f} s; logs: {out})")
     return 0 if all(r.lost == 0 for r in results) else 1
 
 

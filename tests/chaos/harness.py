@@ -28,6 +28,7 @@ import json
 import math
 import re
 import signal
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -858,7 +859,9 @@ def ground_fused(out: Path) -> dict[str, set[int]]:
                         data = json.loads(record.data)
                         held.setdefault(data["uas_id"], set()).add(int(data["seq"]))
             except (McapError, EOFError) as error:  # a recording cut off by SIGKILL
-                print(f"{path.name}: read up to its cut-off ({type(error).__name__})")
+                print(
+                    f"{path.name}: read up to its cut-off ({type(error).__name__})", file=sys.stderr
+                )
     return held
 
 
