@@ -5,57 +5,84 @@ brain; per drone its router, sensor services, fusion and agent — with the endp
 the fleet file names. It runs until SIGTERM/SIGINT, then stops in the order that loses nothing
 (commands, sensors, ground station, fusion, routers). A child that dies is reported and the
 fleet is stopped (under systemd, deploy/ restarts units one by one instead).
+
+With the fleet file's `pki` (the default profile) every router gets `--pki DIR --role ROLE
+--id ID --fleet F` and every service `--pki DIR --identity ROLE-ID`: ground-{ground.id} for
+the ground router and station, brain-{ground.brain_id}, drone-{uas} for a drone's router and
+onboard services (the identities of docs/security.md).
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import datetime as dt
 import signal
 import sys
 from pathlib import Path
 
-from services.fleet.fleetfile import DroneSpec, FleetFile, local_endpoint
+from services.fleet.fleetfile import DroneSpec, FleetFile, local_endpoint, missing_certificates
 from services.fleet.processes import ProcessGroup, radswarm
+
+
+class _Pki:
+    """The secure-profile flags of one fleet file (none for an insecure one)."""
+
+    def __init__(self, fleet: FleetFile, base: Path) -> None:
+        self.fleet = fleet.fleet
+        self.dir = str(base / fleet.pki) if fleet.pki else ""
+
+    def router(self, role: str, ident: str) -> list[str]:
+        if not self.dir:
+            return []
+        return ["--pki", self.dir, "--role", role, "--id", ident, "--fleet", self.fleet]
+
+    def service(self, role: str, ident: str) -> list[str]:
+        return ["--pki", self.dir, "--identity", f"{role}-{ident}"] if self.dir else []
 
 
 def plan(fleet: FleetFile, base: Path, only: str | None) -> list[tuple[str, list[str]]]:
     """(name, argv) of every process of the selected part, in start order."""
     procs: list[tuple[str, list[str]]] = []
     f = fleet.fleet
+    pki = _Pki(fleet, base)
+    g = fleet.ground
     if only in (None, "ground"):
         args = ["router"]
-        for endpoint in fleet.ground.listen:
+        for endpoint in g.listen or []:
             args += ["--listen", endpoint]
-        procs.append(("router-ground", radswarm(*args)))
-        ground = local_endpoint(fleet.ground.listen)
-        if fleet.ground.ground_station:
+        procs.append(("router-ground", radswarm(*args, *pki.router("ground", g.id))))
+        ground = local_endpoint(g.listen)
+        if g.ground_station:
             mission = str(base / fleet.mission)
-            out = str(base / fleet.ground.out)
+            out = str(base / g.out)
             procs.append(
                 ("ground-station", radswarm("ground", "--fleet", f, "--router", ground,
-                                            "--mission", mission, "--out", out))
+                                            "--mission", mission, "--out", out,
+                                            *pki.service("ground", g.id)))
             )  # fmt: skip
-        if fleet.ground.brain:
+        if g.brain:
             procs.append(
-                ("brain", radswarm("swarm", "--fleet", f, "--router", ground,
-                                   "--estimator", fleet.ground.estimator))
+                ("brain", radswarm("swarm", "--fleet", f, "--router", ground, "--id", g.brain_id,
+                                   "--estimator", g.estimator,
+                                   *pki.service("brain", g.brain_id)))
             )  # fmt: skip
     for drone in fleet.drones:
         if only in (None, drone.uas):
-            procs += _drone(f, drone, base)
+            procs += _drone(f, drone, base, pki)
     if only not in (None, "ground") and not any(d.uas == only for d in fleet.drones):
         raise ValueError(f"--only {only!r}: not 'ground' nor a UAS of the fleet file")
     return procs
 
 
-def _drone(fleet: str, drone: DroneSpec, base: Path) -> list[tuple[str, list[str]]]:
+def _drone(fleet: str, drone: DroneSpec, base: Path, pki: _Pki) -> list[tuple[str, list[str]]]:
     uas = drone.uas
     args = ["router", "--connect", drone.ground]
-    for endpoint in drone.listen:
+    for endpoint in drone.listen or []:
         args += ["--listen", endpoint]
-    procs = [(f"router-{uas}", radswarm(*args))]
-    common = ["--uas", uas, "--fleet", fleet, "--router", local_endpoint(drone.listen)]
+    procs = [(f"router-{uas}", radswarm(*args, *pki.router("drone", uas)))]
+    common = ["--uas", uas, "--fleet", fleet, "--router", local_endpoint(drone.listen),
+              *pki.service("drone", uas)]  # fmt: skip
     for kind in drone.sensors:
         devices = [] if drone.devices == "udev" else ["--devices", str(base / drone.devices)]
         procs.append((f"{uas}-sensor-{kind}", radswarm("sensor", kind, *common, *devices)))
@@ -65,6 +92,13 @@ def _drone(fleet: str, drone: DroneSpec, base: Path) -> list[tuple[str, list[str
 
 
 async def run_fleet(fleet: FleetFile, base: Path, only: str | None, log_dir: Path) -> int:
+    """Start the part, wait for a signal or a dead child, stop it; the exit code (2: a
+    certificate the part needs is missing or unusable, nothing was started)."""
+    problems = missing_certificates(fleet, base, only, now=dt.datetime.now(dt.UTC))
+    if problems:
+        print("radswarm fleet up: certificates missing or unusable, nothing started:",
+              *(f"  {problem}" for problem in problems), sep="\n", file=sys.stderr)  # fmt: skip
+        return 2
     group = ProcessGroup(log_dir)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
