@@ -7,6 +7,11 @@ its ordinary verb. So a unit never repeats a setting, the verbs keep one set of 
 config value is checked twice: here (errors name the file and field) and by the verb's own
 argparse types. (`radswarm fleet up FLEET.toml`, services/fleet/fleetfile.py, is the other
 way to start a fleet: one file for every host, processes instead of units.)
+
+The secure profile is the default (docs/security.md): `[security] pki` (default
+`/etc/radswarm/pki`) gives the router `--pki --role --id --fleet` and every service `--pki
+--identity`, and every endpoint must be tls/. `[security] insecure = true` runs the plain tcp/
+mesh instead; it has to be written down, a config never falls back to it by omission.
 """
 
 from __future__ import annotations
@@ -26,8 +31,21 @@ ExtraArgs = Annotated[
     list[Annotated[str, msgspec.Meta(max_length=1024)]], msgspec.Meta(max_length=64)
 ]
 
-DRONE_ROUTER = "tcp/127.0.0.1:7447"
-"""Where a drone's services dial their own router (loopback: nothing else listens there)."""
+ROUTER_PORT = 7447
+DEFAULT_PKI = "/etc/radswarm/pki"
+
+
+def _scheme(insecure: bool) -> str:
+    return "tcp" if insecure else "tls"
+
+
+class SecuritySection(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, frozen=True):
+    """`[security]`: the fleet PKI directory, or the explicit choice of the insecure mesh."""
+
+    pki: Annotated[str, msgspec.Meta(min_length=1, max_length=512)] = DEFAULT_PKI
+    """ca.pem, this machine's certificates and keys, the certificates its router admits."""
+    insecure: bool = False
+    """True: plain tcp/ links, no authentication (lab benches, tests); `pki` is then unused."""
 
 
 class _Section(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, frozen=True):
@@ -38,7 +56,8 @@ class _Section(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, frozen=
 class RouterSection(_Section, frozen=True):
     """`[router]`: where the router listens and which routers it dials."""
 
-    listen: list[Endpoint] = msgspec.field(default_factory=lambda: [DRONE_ROUTER])
+    listen: list[Endpoint] | None = None
+    """Default: {tls|tcp}/127.0.0.1:7447 on a drone, /0.0.0.0:7447 on the ground."""
     connect: list[Endpoint] = msgspec.field(default_factory=list)
     """A drone router dials the ground router here (its radio-link address)."""
 
@@ -70,6 +89,7 @@ class DroneConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, froz
 
     fleet: Id
     uas: Id
+    security: SecuritySection = msgspec.field(default_factory=SecuritySection)
     router: RouterSection = msgspec.field(default_factory=RouterSection)
     sensor: dict[Literal["czt", "clyc"], SensorSection] = msgspec.field(
         default_factory=lambda: {"czt": SensorSection(), "clyc": SensorSection()}
@@ -78,9 +98,17 @@ class DroneConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, froz
     agent: AgentSection
 
     @property
+    def router_listen(self) -> list[str]:
+        """Where the drone router listens (loopback: only its own services dial it)."""
+        if self.router.listen is not None:
+            return self.router.listen
+        return [f"{_scheme(self.security.insecure)}/127.0.0.1:{ROUTER_PORT}"]
+
+    @property
     def service_router(self) -> str:
         """The endpoint the drone's services dial: the router's first listen endpoint."""
-        return self.router.listen[0] if self.router.listen else DRONE_ROUTER
+        listen = self.router_listen
+        return listen[0] if listen else f"{_scheme(self.security.insecure)}/127.0.0.1:{ROUTER_PORT}"
 
 
 class BrainSection(_Section, frozen=True):
@@ -104,13 +132,28 @@ class GroundConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, fro
     """`/etc/radswarm/ground.toml`: the ground computer (router, brain, ground station)."""
 
     fleet: Id
-    router: RouterSection = msgspec.field(
-        default_factory=lambda: RouterSection(listen=["tcp/0.0.0.0:7447"])
-    )
-    service_router: Endpoint = DRONE_ROUTER
-    """The endpoint the ground services dial (the ground router, on the same machine)."""
+    id: Id = "gs"
+    """The ground identity (certificate ground-{id}): the ground router and ground station."""
+    security: SecuritySection = msgspec.field(default_factory=SecuritySection)
+    router: RouterSection = msgspec.field(default_factory=RouterSection)
+    services_dial: Endpoint | None = msgspec.field(default=None, name="service_router")
+    """`service_router`: where the ground services dial the ground router (same machine);
+    default {tls|tcp}/127.0.0.1:7447."""
     brain: BrainSection = msgspec.field(default_factory=BrainSection)
     ground_station: GroundStationSection = msgspec.field(default_factory=GroundStationSection)
+
+    @property
+    def router_listen(self) -> list[str]:
+        """Where the ground router listens: every interface, the drones dial in by radio."""
+        if self.router.listen is not None:
+            return self.router.listen
+        return [f"{_scheme(self.security.insecure)}/0.0.0.0:{ROUTER_PORT}"]
+
+    @property
+    def service_router(self) -> str:
+        if self.services_dial is not None:
+            return self.services_dial
+        return f"{_scheme(self.security.insecure)}/127.0.0.1:{ROUTER_PORT}"
 
 
 DRONE_SERVICES = ("router", "sensor-czt", "sensor-clyc", "fusion", "agent")
@@ -121,12 +164,40 @@ SERVICES = DRONE_SERVICES + GROUND_SERVICES
 def load_node_config(
     service: str, path: str | Path, overrides: tuple[str, ...] = ()
 ) -> DroneConfig | GroundConfig:
-    """Load the config file a service's unit names (drone.toml or ground.toml)."""
+    """Load the config file a service's unit names (drone.toml or ground.toml) and check its
+    endpoints against its profile (errors name the file and the field)."""
+    config: DroneConfig | GroundConfig
     if service in DRONE_SERVICES:
-        return load_config(DroneConfig, path, overrides)
-    if service in GROUND_SERVICES:
-        return load_config(GroundConfig, path, overrides)
-    raise ConfigError(f"unknown service {service!r} (one of {', '.join(SERVICES)})")
+        config = load_config(DroneConfig, path, overrides)
+    elif service in GROUND_SERVICES:
+        config = load_config(GroundConfig, path, overrides)
+    else:
+        raise ConfigError(f"unknown service {service!r} (one of {', '.join(SERVICES)})")
+    try:
+        check_endpoints(config)
+    except ConfigError as error:
+        raise ConfigError(f"{path}: {error}") from error
+    return config
+
+
+def check_endpoints(config: DroneConfig | GroundConfig) -> None:
+    """Every endpoint uses the profile's protocol: tls/ (secure, the default) or tcp/ (only
+    with `[security] insecure = true`). A tcp/ endpoint in a secure config would be refused
+    by the router anyway, later and less clearly; a tls/ one without certificates cannot work.
+    """
+    scheme = _scheme(config.security.insecure)
+    fields = [("router.listen", config.router_listen), ("router.connect", config.router.connect)]
+    if isinstance(config, GroundConfig):
+        fields.append(("service_router", [config.service_router]))
+    for field, endpoints in fields:
+        for endpoint in endpoints:
+            if endpoint.startswith(f"{scheme}/"):
+                continue
+            if scheme == "tls":
+                why = "the secure profile uses tls/ only (or set [security] insecure = true)"
+            else:
+                why = "[security] insecure = true has no certificates: use tcp/"
+            raise ConfigError(f"{field}: {endpoint!r}: {why}")
 
 
 def service_argv(
@@ -137,24 +208,34 @@ def service_argv(
     `state_directory` is systemd's `$STATE_DIRECTORY` (first entry): default place of the
     ground station's products (fusion finds its own store there by itself).
     """
+    check_endpoints(config)
     if isinstance(config, DroneConfig):
         return _drone_argv(service, config)
     return _ground_argv(service, config, state_directory)
 
 
-def _router_argv(section: RouterSection) -> list[str]:
+def _router_argv(config: DroneConfig | GroundConfig, role: str, ident: str) -> list[str]:
     argv = ["router"]
-    for endpoint in section.listen:
+    for endpoint in config.router_listen:
         argv += ["--listen", endpoint]
-    for endpoint in section.connect:
+    for endpoint in config.router.connect:
         argv += ["--connect", endpoint]
-    return [*argv, *section.args]
+    sec = config.security
+    if not sec.insecure:
+        argv += ["--pki", sec.pki, "--role", role, "--id", ident, "--fleet", config.fleet]
+    return [*argv, *config.router.args]
+
+
+def _identity(security: SecuritySection, role: str, ident: str) -> list[str]:
+    """A service's `--pki DIR --identity ROLE-ID` (none in the insecure profile)."""
+    return [] if security.insecure else ["--pki", security.pki, "--identity", f"{role}-{ident}"]
 
 
 def _drone_argv(service: str, config: DroneConfig) -> list[str]:
     if service == "router":
-        return _router_argv(config.router)
-    common = ["--uas", config.uas, "--fleet", config.fleet, "--router", config.service_router]
+        return _router_argv(config, "drone", config.uas)
+    common = ["--uas", config.uas, "--fleet", config.fleet, "--router", config.service_router,
+              *_identity(config.security, "drone", config.uas)]  # fmt: skip
     if service.startswith("sensor-"):
         kind = service.removeprefix("sensor-")
         section = config.sensor.get(kind)  # type: ignore[call-overload]
@@ -173,16 +254,18 @@ def _drone_argv(service: str, config: DroneConfig) -> list[str]:
 
 def _ground_argv(service: str, config: GroundConfig, state_directory: str) -> list[str]:
     if service == "ground-router":
-        return _router_argv(config.router)
+        return _router_argv(config, "ground", config.id)
     common = ["--fleet", config.fleet, "--router", config.service_router]
     if service == "brain":
         b = config.brain
         argv = ["swarm", *common, "--id", b.id, "--estimator", b.estimator, "--sensor", b.sensor]
+        argv += _identity(config.security, "brain", b.id)
         return [*argv, "--rate-hz", repr(b.rate_hz), *b.args]
     if service == "ground-station":
         g = config.ground_station
         out = g.out or (f"{state_directory}/products" if state_directory else "")
         if not out:
             raise ConfigError("[ground_station] out is not set and there is no $STATE_DIRECTORY")
-        return ["ground", *common, "--mission", g.mission, "--out", out, *g.args]
+        argv = ["ground", *common, "--mission", g.mission, "--out", out]
+        return [*argv, *_identity(config.security, "ground", config.id), *g.args]
     raise ConfigError(f"{service!r} is not a ground service (one of {', '.join(GROUND_SERVICES)})")

@@ -36,6 +36,9 @@ CA_VALID_DAYS: Final = 3650
 LEAF_VALID_DAYS: Final = 365
 _SAN_DNS: Final = ("localhost",)
 _SAN_IP: Final = ("127.0.0.1",)
+_KEY_FORBIDDEN: Final = 0o037
+"""A key may be read by its group (0640: the deployed units read it through the dedicated
+`radswarm` group, systemd's DynamicUser owns no file), never written by it, nothing for others."""
 
 
 class PkiError(ValueError):
@@ -355,7 +358,7 @@ def _read_ca_cert(root: Path) -> object:
 def load_identity(pki_dir: str | Path, role: str, identity: str, *, now: dt.datetime) -> Identity:
     """The identity's files, checked before Zenoh sees them (whose errors are less clear):
     the CA, certificate and key exist; the certificate names `{role}-{id}`, comes from the CA
-    and is valid now; the key is not readable by group or others."""
+    and is valid now; the key is readable by no one but its owner and group."""
     from cryptography.x509.oid import NameOID
 
     cn = common_name(role, identity)
@@ -372,8 +375,11 @@ def load_identity(pki_dir: str | Path, role: str, identity: str, *, now: dt.date
     if names != [cn]:
         raise PkiError(f"{result.cert_path}: common name {names} is not [{cn!r}]")
     mode = stat.S_IMODE(result.key_path.stat().st_mode)
-    if mode & 0o077:
-        raise PkiError(f"{result.key_path}: permissions {mode:04o} expose the key (chmod 600)")
+    if mode & _KEY_FORBIDDEN:
+        raise PkiError(
+            f"{result.key_path}: permissions {mode:04o} expose the key (chmod 600, or 640 with "
+            "a group of its own, e.g. root:radswarm for the systemd units)"
+        )
     return result
 
 

@@ -94,9 +94,12 @@ def test_load_identity_checks_before_zenoh_does(tmp_path: Path) -> None:
         pki.load_identity(tmp_path, "drone", "u2", now=NOW)
     with pytest.raises(pki.PkiError, match="not valid now"):
         pki.load_identity(tmp_path, "drone", "u1", now=NOW + dt.timedelta(days=31))
-    ident.key_path.chmod(0o644)
-    with pytest.raises(pki.PkiError, match="expose the key"):
-        pki.load_identity(tmp_path, "drone", "u1", now=NOW)
+    for exposed in (0o644, 0o604, 0o660, 0o650):  # others read, group write or execute
+        ident.key_path.chmod(exposed)
+        with pytest.raises(pki.PkiError, match="expose the key"):
+            pki.load_identity(tmp_path, "drone", "u1", now=NOW)
+    ident.key_path.chmod(0o640)  # root:radswarm under systemd (docs/deploy.md)
+    assert pki.load_identity(tmp_path, "drone", "u1", now=NOW) == ident
     ident.key_path.chmod(0o600)
     # a certificate renamed to pose as another identity
     (tmp_path / "drone-u9.pem").write_bytes(ident.cert_path.read_bytes())
