@@ -14,7 +14,8 @@ Resident memory is measured in fresh interpreters: after `import shared.spectra`
 alone as the anchor and the ratios to it. If becquerel (LBNL) is importable, its PeakFinder
 runs on the same spectrum and its time and the ratio are printed; this project does not
 install it (24 packages, numba and pandas among them), so by default the JSON says it is
-absent.
+absent. `--id-sweep czt clyc nai` instead prints identification sweeps (false threats on
+background, first-threat recall on sources; see `id_sweep`).
 """
 
 from __future__ import annotations
@@ -169,11 +170,104 @@ def _becquerel_ms(counts: np.ndarray, fwhm_662_ch: float, repeat: int) -> dict[s
     return {"becquerel_find_peaks_ms_p50": round(_median_ms(run, repeat), 3)}
 
 
+SWEEP_SOURCES = [
+    "Am241",
+    "Ba133",
+    "Co57",
+    "Co60",
+    "Cs137",
+    "Cs134",
+    "Eu152",
+    "Eu154",
+    "Ir192",
+    "Na22",
+    "Mn54",
+    "Y88",
+    "Se75",
+    "I131",
+    "I123",
+    "Tc99m",
+    "Ga67",
+    "In111",
+    "Lu177",
+    "Ho166m",
+    "Sr85",
+    "Zn65",
+    "Ag110m",
+    "Sb125",
+    "Mo99",
+    "Na24",
+    "Hg203",
+    "Cr51",
+    "Co58",
+    "U235",
+    "Np237",
+    "Ra226",
+    "Th232",
+]
+
+
+def id_sweep(detectors: list[str], seed: int) -> dict[str, object]:
+    """Identification quality on synthetic spectra (4096 channels, 0.75 keV/ch, the preset's
+    resolution): background only (30 spectra, K/U/Th areas drawn in 100–3000/80–2000/50–1500)
+    and each source of ``SWEEP_SOURCES`` 4× on background (the source's strongest line 800–
+    20000 counts). A background spectrum fails when any non-NORM nuclide is reported; a source
+    spectrum when its nuclide is not the first threat (for Ra226/Th232: the first chain)."""
+    from shared.spectra.synthetic import norm_background, nuclide_lines, synthesize
+
+    cal = EnergyCalibration.linear(0.75)
+    out: dict[str, object] = {}
+    for det in detectors:
+        preset = get_preset(det)
+        rng = np.random.default_rng(seed)
+        false = []
+        for k in range(30):
+            areas = rng.uniform(100, 3000), rng.uniform(80, 2000), rng.uniform(50, 1500)
+            lines = norm_background(*(float(a) for a in areas), preset.efficiency)
+            sp = synthesize(rng, lines, calibration=cal, resolution=preset.resolution)
+            threats = [n.name for n in analyze(sp, det).nuclides if not n.is_norm]
+            if threats:
+                false.append([k, threats])
+        rng = np.random.default_rng(seed + 1)
+        wrong = []
+        for src in SWEEP_SOURCES:
+            for _ in range(4):
+                lines = nuclide_lines(src, float(rng.uniform(800, 20000)), preset.efficiency)
+                lines += norm_background(300.0, 200.0, 120.0, preset.efficiency)
+                sp = synthesize(rng, lines, calibration=cal, resolution=preset.resolution)
+                nuc = analyze(sp, det).nuclides
+                chains = [n.name for n in nuc if n.name in ("Ra226", "Th232")]
+                names = [n.name for n in nuc if not n.is_norm]
+                if src in ("Ra226", "Th232") and chains:
+                    names = chains
+                if not names or names[0] != src:
+                    wrong.append([src, names[:2]])
+        n_src = 4 * len(SWEEP_SOURCES)
+        out[det] = {
+            "background_false_threat": f"{len(false)}/30",
+            "source_first_correct": f"{n_src - len(wrong)}/{n_src}",
+            "false": false,
+            "wrong": wrong,
+        }
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--repeat", type=int, default=300, help="timed runs per measurement")
+    ap.add_argument(
+        "--id-sweep",
+        nargs="+",
+        metavar="DETECTOR",
+        help="instead: identification sweeps (background false threats, source recall)",
+    )
+    ap.add_argument("--seed", type=int, default=11, help="seed of --id-sweep")
     args = ap.parse_args()
+    if args.id_sweep:
+        sweep = id_sweep(args.id_sweep, args.seed)
+        print(json.dumps(sweep) if args.json else json.dumps(sweep, indent=2))
+        return
     sp, preset = bench_spectrum()
     cal, res, counts = sp.calibration, preset.resolution, sp.counts
     result = analyze(sp, preset)  # warm caches
