@@ -22,7 +22,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import brentq
 
 CLOCK_NS = 25
 """One ADC clock at the eMorpho's 40 MHz sampling rate."""
@@ -96,6 +95,10 @@ class TimelineUnwrapper:
             return None
         if m < 1e-5:  # gaps ≪ T: e^(-λT) is 0 to double precision, 1/x ≈ m
             return 1.0 / (m * ROLLOVER_CLOCKS)
+        # scipy is imported here, not at module top: the onboard service must stay small
+        # (scipy.optimize alone is ~40 MB resident) and this path only runs at low rates.
+        from scipy.optimize import brentq
+
         x = brentq(lambda v: _folded_mean(v) - m, 1e-9, 1e6, xtol=1e-14, rtol=1e-12)
         return x / ROLLOVER_CLOCKS
 
