@@ -2,10 +2,13 @@
 # Install radswarm on a drone's companion computer or on the ground computer (Debian 12 /
 # Ubuntu 22.04+, aarch64 or x86_64), as docs/deploy.md describes step by step:
 #   a venv in /opt/radswarm, the systemd units, the udev rules and the radswarm group, the
-#   configs in /etc/radswarm (never overwritten), then the units of the role enabled.
+#   configs in /etc/radswarm (never overwritten), the fleet PKI in /etc/radswarm/pki, then the
+#   units of the role enabled.
 #
-# usage: sudo deploy/install.sh drone|ground [--wheelhouse DIR] [--sensors "czt clyc"] [--now]
+# usage: sudo deploy/install.sh drone|ground [--wheelhouse DIR] [--pki DIR] [--sensors LIST] [--now]
 #   --wheelhouse DIR  install offline from wheels built beforehand (pip wheel -w DIR .)
+#   --pki DIR         this host's PKI files (ca.pem, its certificates and keys, the certificates
+#                     its router admits; never ca.key), copied to /etc/radswarm/pki
 #   --sensors LIST    the sensor instances to enable on a drone (default: "czt clyc")
 #   --now             also start the role's target (default: enabled, started at next boot)
 set -euo pipefail
@@ -13,12 +16,13 @@ set -euo pipefail
 role=${1:-}
 case "$role" in
   drone | ground) shift ;;
-  *) echo "usage: $0 drone|ground [--wheelhouse DIR] [--sensors LIST] [--now]" >&2; exit 2 ;;
+  *) echo "usage: $0 drone|ground [--wheelhouse DIR] [--pki DIR] [--sensors LIST] [--now]" >&2; exit 2 ;;
 esac
-wheelhouse="" sensors="czt clyc" now=""
+wheelhouse="" pki="" sensors="czt clyc" now=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --wheelhouse) wheelhouse=$2; shift 2 ;;
+    --pki) pki=$2; shift 2 ;;
     --sensors) sensors=$2; shift 2 ;;
     --now) now=--now; shift ;;
     *) echo "$0: unknown option $1" >&2; exit 2 ;;
@@ -66,7 +70,22 @@ for name in $configs; do
   fi
 done
 
-echo "== 4. enable the $role units"
+echo "== 4. the fleet PKI in /etc/radswarm/pki (root:radswarm; keys 0640, the units join radswarm)"
+install -d -m 0750 -o root -g radswarm /etc/radswarm/pki
+if [ -n "$pki" ]; then
+  [ -e "$pki/ca.key" ] && { echo "$0: $pki/ca.key: the CA key stays on the operator's machine" >&2; exit 2; }
+  [ -f "$pki/ca.pem" ] || { echo "$0: $pki/ca.pem not found (radswarm pki init)" >&2; exit 2; }
+  for file in "$pki"/*.pem; do install -m 0644 -o root -g radswarm "$file" /etc/radswarm/pki/; done
+  for file in "$pki"/*.key; do
+    [ -e "$file" ] && install -m 0640 -o root -g radswarm "$file" /etc/radswarm/pki/
+  done
+  echo "   $(find /etc/radswarm/pki -type f | wc -l) files installed"
+elif [ ! -f /etc/radswarm/pki/ca.pem ]; then
+  echo "   /etc/radswarm/pki is empty: copy this host's certificates and keys there (docs/deploy.md)"
+  echo "   or set [security] insecure = true; until then the services exit 2 naming the file"
+fi
+
+echo "== 5. enable the $role units"
 booted=""
 [ -d /run/systemd/system ] && booted=yes  # not while installing into an image or a chroot
 [ -n "$booted" ] && systemctl daemon-reload

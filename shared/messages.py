@@ -368,6 +368,13 @@ class Mission(Message, tag="mission", kw_only=True):
             raise ValueError("a contour mission needs contour_cps > 0")
         if self.spin_min_radps > self.spin_max_radps:
             raise ValueError("spin_min_radps must not exceed spin_max_radps")
+        if self.altitude_m > self.geofence.max_up_m:
+            # the agent clamps every setpoint into the fence: such a mission could never
+            # reach its altitude, so it is refused where it is written, not discovered in flight
+            raise ValueError(
+                f"altitude_m {self.altitude_m} exceeds the geofence's max_up_m "
+                f"{self.geofence.max_up_m}"
+            )
 
 
 ALL_MESSAGES: tuple[type[Message], ...] = (

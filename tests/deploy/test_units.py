@@ -5,7 +5,8 @@
 /opt/radswarm/bin/radswarm, whose existence verify checks); any line on stderr fails, because
 verify only *warns* on unknown keys. `systemd-analyze security --offline=true` scores each
 service's exposure (0 = locked down, 10 = unprotected); we require at most
-`MAX_EXPOSURE` (measured: 1.3 for router, fusion, brain, ground station; 1.5 for the sensors,
+`MAX_EXPOSURE` (measured: 1.5 for router, fusion, brain, ground station, which join the radswarm
+group for the PKI keys; 1.5 for the sensors,
 which need their device class, their group and AF_NETLINK; 1.7 for the agent, which may open
 serial ports).
 """

@@ -94,6 +94,14 @@ def test_geofence_and_mission_cross_field_rules() -> None:
     }
     with pytest.raises(msgspec.ValidationError, match="contour_cps"):
         msgspec.convert(mission, Mission)
+    mission["contour_cps"] = 50.0
+    fence = mission["geofence"]
+    assert isinstance(fence, dict)
+    fence["max_up_m"] = 10.0  # the altitude may equal the ceiling ...
+    assert msgspec.convert(mission, Mission).altitude_m == 10.0
+    fence["max_up_m"] = 9.5  # ... but never exceed it
+    with pytest.raises(msgspec.ValidationError, match=r"altitude_m 10\.0 exceeds .* max_up_m 9\.5"):
+        msgspec.convert(mission, Mission)
 
 
 def test_json_schema_covers_every_message() -> None:
