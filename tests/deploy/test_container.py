@@ -3,7 +3,9 @@
 What it shows (DESIGN §7): deploy/install.sh installs the project (a venv in /opt/radswarm
 from a wheelhouse, the units, rules, group and config) into a minimal Debian rootfs; booted,
 the router, the CZT sensor service (on an emulator device directory), fusion and the agent
-reach READY (`ActiveState=active` with their STATUS= text); a SIGKILLed router gets a new
+reach READY (`ActiveState=active` with their STATUS= text) in the default secure profile
+(install.sh --pki puts a fleet PKI in /etc/radswarm/pki, keys root:radswarm 0640, which the
+DynamicUser units read through SupplementaryGroups=radswarm); a SIGKILLed router gets a new
 main process within 3 s (RestartSec=1); a SIGSTOPped router stops feeding its watchdog and
 systemd kills and restarts it.
 
@@ -48,7 +50,7 @@ DRONE_TOML = """\
 fleet = "ct"
 uas = "u1"
 [router]
-listen = ["tcp/127.0.0.1:7447"]
+listen = ["tls/127.0.0.1:7447"]
 connect = []
 [sensor.czt]
 devices = "/var/lib/radswarm-emu/devices"
@@ -182,17 +184,35 @@ class Container:
         return self.run("journalctl", "-b", "-u", f"{unit}.service", "--no-pager", "-n", "30")
 
 
+def _drone_pki(tmp: Path) -> Path:
+    """What the operator copies to drone u1: ca.pem and drone-u1 (the CA key stays here)."""
+    import datetime as dt
+
+    from shared import pki
+
+    now = dt.datetime.now(dt.UTC)
+    pki.init_ca(tmp / "ca", "ct", now=now)
+    ident = pki.issue(tmp / "ca", "drone", "u1", now=now)
+    host = tmp / "pki-u1"
+    host.mkdir()
+    for path in (ident.ca_path, ident.cert_path, ident.key_path):
+        shutil.copy2(path, host / path.name)
+    return host
+
+
 @pytest.fixture(scope="module")
 def container(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Container]:
     _preconditions()
     base = _base_rootfs()
     tmp = tmp_path_factory.mktemp("container")
     house = _wheelhouse(tmp)
+    host_pki = _drone_pki(tmp)
     root = tmp / "root"
     subprocess.run(["cp", "-a", "--reflink=auto", str(base), str(root)], check=True)
     install = subprocess.run(
         _nspawn(root, f"--bind-ro={REPO}:/src", f"--bind-ro={house}:/wheels",
-                "/src/deploy/install.sh", "drone", "--wheelhouse", "/wheels", "--sensors", "czt"),
+                f"--bind-ro={host_pki}:/pki", "/src/deploy/install.sh", "drone",
+                "--wheelhouse", "/wheels", "--pki", "/pki", "--sensors", "czt"),
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert install.returncode == 0, install.stdout + install.stderr
@@ -231,10 +251,12 @@ def container(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Container]:
 def test_units_reach_ready(container: Container) -> None:
     """READY=1 from each service (after its first healthy cycle) made the unit active."""
     router = container.wait_active("radswarm-router")
-    assert router["StatusText"] == "router up on tcp/127.0.0.1:7447", router
-    assert container.wait_active("radswarm-sensor@czt")["StatusText"] == "sensor-czt healthy"
-    assert container.wait_active("radswarm-fusion")["StatusText"] == "fusion healthy"
-    assert container.wait_active("radswarm-agent")["StatusText"] == "agent healthy"
+    assert router["StatusText"] == "router up on tls/127.0.0.1:7447", router
+    # READY=1 comes with the first health that is ok or degraded (fusion has no nav fix and the
+    # agent no autopilot here, which is degraded, not failed: shared/mesh/runtime.py)
+    for unit, name in (("sensor@czt", "sensor-czt"), ("fusion", "fusion"), ("agent", "agent")):
+        status = container.wait_active(f"radswarm-{unit}")["StatusText"]
+        assert status in (f"{name} ok", f"{name} degraded"), status
 
 
 def test_sigkill_restarts_within_3_s(container: Container) -> None:
