@@ -19,7 +19,8 @@ passing the `ANY` sentinel instead of an id (for subscriptions and liveliness qu
     rs/{f}/ground/health                      ground service health    pub/sub
     rs/{f}/swarm/cmd                          formation command        pub/sub
     rs/{f}/swarm/state                        T_avg, gradient, mode    pub/sub
-    rs/{f}/swarm/leader                       active brain replica     liveliness token
+    rs/{f}/swarm/candidate/{b}                a brain replica is up    liveliness token
+    rs/{f}/swarm/leader/{b}                   the active brain replica liveliness token
     rs/{f}/mission                            mission parameters       put + queryable
 """
 
@@ -147,9 +148,14 @@ def swarm_state(fleet: IdOrAny) -> str:
     return f"{fleet_prefix(fleet)}/swarm/state"
 
 
-def swarm_leader(fleet: IdOrAny) -> str:
-    """Liveliness token held by the active brain replica."""
-    return f"{fleet_prefix(fleet)}/swarm/leader"
+def swarm_candidate(fleet: IdOrAny, brain: IdOrAny) -> str:
+    """Liveliness token of a brain replica that is up (active or standby)."""
+    return f"{fleet_prefix(fleet)}/swarm/candidate/{_chunk(brain, 'brain id')}"
+
+
+def swarm_leader(fleet: IdOrAny, brain: IdOrAny) -> str:
+    """Liveliness token held by the active brain replica only."""
+    return f"{fleet_prefix(fleet)}/swarm/leader/{_chunk(brain, 'brain id')}"
 
 
 def mission(fleet: IdOrAny) -> str:
@@ -171,6 +177,7 @@ KeyKind = Literal[
     "ground_health",
     "swarm_cmd",
     "swarm_state",
+    "swarm_candidate",
     "swarm_leader",
     "mission",
 ]
@@ -195,7 +202,6 @@ class UnknownKeyError(ValueError):
 _FLEET_KEYS: Final[dict[tuple[str, ...], KeyKind]] = {
     ("swarm", "cmd"): "swarm_cmd",
     ("swarm", "state"): "swarm_state",
-    ("swarm", "leader"): "swarm_leader",
     ("mission",): "mission",
     ("ground", "health"): "ground_health",
 }
@@ -219,6 +225,9 @@ def parse_key(key: str) -> ParsedKey:
             return ParsedKey(_FLEET_KEYS[rest], fleet)
         if len(rest) == 3 and rest[:2] == ("ground", "svc"):
             return ParsedKey("ground_service", fleet, service=validate_id(rest[2], "service"))
+        if len(rest) == 3 and rest[0] == "swarm" and rest[1] in ("candidate", "leader"):
+            kind: KeyKind = "swarm_candidate" if rest[1] == "candidate" else "swarm_leader"
+            return ParsedKey(kind, fleet, service=validate_id(rest[2], "brain id"))
         if rest[0] == "uas" and len(rest) >= 3:
             return _parse_uas_key(fleet, validate_id(rest[1], "UAS id"), rest[2:], key)
     except InvalidIdError as error:

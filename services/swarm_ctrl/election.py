@@ -25,35 +25,24 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from shared import keys
-from shared.ids import validate_id
 
 TokenKind = Literal["candidate", "leader"]
 
 
-def candidate_key(fleet: keys.IdOrAny, brain_id: keys.IdOrAny) -> str:
-    """`rs/{f}/swarm/candidate/{id}`: a brain replica is up (active or standby)."""
-    return f"{keys.fleet_prefix(fleet)}/swarm/candidate/{_id(brain_id)}"
-
-
-def leader_key(fleet: keys.IdOrAny, brain_id: keys.IdOrAny) -> str:
-    """`rs/{f}/swarm/leader/{id}`: held by the active brain replica only."""
-    return f"{keys.swarm_leader(fleet)}/{_id(brain_id)}"
-
-
-def _id(value: keys.IdOrAny) -> str:
-    return "*" if isinstance(value, type(keys.ANY)) else validate_id(value, "brain id")
+candidate_key = keys.swarm_candidate
+leader_key = keys.swarm_leader
 
 
 def parse_token(fleet: str, key: str) -> tuple[TokenKind, str] | None:
     """(kind, brain id) of a candidate or leader token of `fleet`; None for any other key."""
-    prefix = keys.fleet_prefix(fleet) + "/swarm/"
-    if not key.startswith(prefix):
+    try:
+        parsed = keys.parse_key(key)
+    except keys.UnknownKeyError:
         return None
-    parts = key[len(prefix) :].split("/")
-    if len(parts) != 2 or parts[0] not in ("candidate", "leader"):
+    if parsed.fleet != fleet or parsed.kind not in ("swarm_candidate", "swarm_leader"):
         return None
-    kind: TokenKind = "candidate" if parts[0] == "candidate" else "leader"
-    return kind, parts[1]
+    kind: TokenKind = "candidate" if parsed.kind == "swarm_candidate" else "leader"
+    return kind, parsed.service
 
 
 @dataclass

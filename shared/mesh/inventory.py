@@ -26,7 +26,8 @@ class FleetEntry:
 
     uas: dict[str, UasEntry] = field(default_factory=dict)
     ground_services: set[str] = field(default_factory=set)
-    leader: bool = False
+    leader: str = ""
+    """The active brain replica's id (from its leader token), empty when none leads."""
 
 
 @dataclass
@@ -39,7 +40,7 @@ class Inventory:
         out: list[str] = []
         for fleet_id in sorted(self.fleets):
             fleet = self.fleets[fleet_id]
-            out.append(f"fleet   {fleet_id}" + ("  leader" if fleet.leader else ""))
+            out.append(f"fleet   {fleet_id}" + (f"  leader {fleet.leader}" if fleet.leader else ""))
             out.extend(
                 f"svc     {fleet_id}/ground/{name}" for name in sorted(fleet.ground_services)
             )
@@ -55,7 +56,7 @@ class Inventory:
         return {
             "fleets": {
                 fleet_id: {
-                    "leader": fleet.leader,
+                    "leader": fleet.leader or None,
                     "ground_services": sorted(fleet.ground_services),
                     "uas": {
                         uas_id: {
@@ -85,7 +86,9 @@ def build_inventory(token_keys: list[str]) -> Inventory:
         if parsed.kind == "ground_service":
             fleet.ground_services.add(parsed.service)
         elif parsed.kind == "swarm_leader":
-            fleet.leader = True
+            fleet.leader = parsed.service
+        elif parsed.kind == "swarm_candidate":
+            continue  # a replica's presence; its ground service token lists it already
         elif parsed.kind in ("uas_alive", "service", "sensor"):
             entry = fleet.uas.setdefault(parsed.uas, UasEntry())
             if parsed.kind == "uas_alive":

@@ -17,7 +17,8 @@ the router's PKI directory: a certificate removed there loses every right at the
 
     identity       may write (put, delete, tokens, queryables, replies)   may read
     drone-{u}      rs/{f}/uas/{u}/**                                       own, swarm/**, mission
-    brain-{b}      swarm/cmd, swarm/state, swarm/leader, ground health/svc  rs/{f}/**
+    brain-{b}      swarm/cmd, swarm/state, swarm/leader/*, swarm/candidate/*,
+                   ground health/svc                                        rs/{f}/**
     ground-{g}     mission, ground health/svc                              rs/{f}/**
 
 Routers relay: on a *drone* router the upstream ground router's link carries the brain's
@@ -80,7 +81,7 @@ def _with_adv(prefixes: Sequence[str]) -> list[str]:
 def _write_keys(fleet: str, role: Role, ident: str, *, relay: bool) -> list[str]:
     f = f"rs/{fleet}"
     ground_own = [f"{f}/ground/health", f"{f}/ground/svc/*"]
-    swarm = [f"{f}/swarm/cmd", f"{f}/swarm/state", f"{f}/swarm/leader"]
+    swarm = [f"{f}/swarm/cmd", f"{f}/swarm/state", f"{f}/swarm/leader/*", f"{f}/swarm/candidate/*"]
     if role == "drone":
         return _with_adv([f"{f}/uas/{ident}/**"])
     if role == "brain":

@@ -754,7 +754,7 @@ async def brain_failover(fleet: ChaosFleet) -> FaultResult:
     t_takeover = ground.first_command(t_kill, standby)
     await asyncio.sleep(1.0)
     t_restart = fleet.restart(active)
-    token = f"{keys.swarm_leader(FLEET)}/{active}"
+    token = keys.swarm_leader(FLEET, active)
     candidate = f"{keys.fleet_prefix(FLEET)}/swarm/candidate/{active}"
     await wait_until(lambda: ground.token_change(candidate, True, t_restart) is not None, 30.0)
     t_back = ground.token_change(candidate, True, t_restart) or now_ns()

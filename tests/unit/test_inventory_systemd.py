@@ -16,12 +16,13 @@ def test_inventory_lines() -> None:
             "rs/f1/uas/u1/alive",
             "rs/f1/uas/u1/sensor/czt-9",
             "rs/f1/ground/svc/brain",
-            "rs/f1/swarm/leader",
+            "rs/f1/swarm/leader/brain-a",
+            "rs/f1/swarm/candidate/brain-a",
             "rs/f1/something/else",
         ]
     )
     assert inventory.lines() == [
-        "fleet   f1  leader",
+        "fleet   f1  leader brain-a",
         "svc     f1/ground/brain",
         "uas     f1/u1  alive",
         "sensor  f1/u1/czt-9",

@@ -60,6 +60,8 @@ def test_sensor_id_from_hardware_serial() -> None:
         ("rs/f1/ground/svc/brain", keys.ParsedKey("ground_service", "f1", service="brain")),
         ("rs/f1/swarm/cmd", keys.ParsedKey("swarm_cmd", "f1")),
         ("rs/f1/mission", keys.ParsedKey("mission", "f1")),
+        ("rs/f1/swarm/leader/b1", keys.ParsedKey("swarm_leader", "f1", service="b1")),
+        ("rs/f1/swarm/candidate/b2", keys.ParsedKey("swarm_candidate", "f1", service="b2")),
     ],
 )
 def test_parse_back(key: str, expected: keys.ParsedKey) -> None:
