@@ -168,7 +168,7 @@ def missing_certificates(
             load_identity(base / fleet.pki, role, ident, now=now)
         except PkiError as error:
             problems.append(str(error))
-    return problems
+    return list(dict.fromkeys(problems))  # a missing ca.pem once, not once per identity
 
 
 def local_endpoint(listen: list[str] | None) -> str:

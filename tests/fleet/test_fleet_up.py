@@ -140,6 +140,12 @@ def test_missing_certificates_are_listed_before_anything_starts(tmp_path: Path) 
     assert len(problems) == 2
     assert "brain-brain.pem not found" in problems[0] and "drone-uas0.key" in problems[1]
     assert missing_certificates(fleet, base, "ground", now=now) == problems[:1]
+    ca = tmp_path / "pki" / "ca.pem"
+    ca_pem = ca.read_bytes()
+    ca.unlink()  # said once, not once per identity
+    assert [p.endswith("radswarm PKI directory?)") for p in
+            missing_certificates(fleet, base, None, now=now)] == [True]  # fmt: skip
+    ca.write_bytes(ca_pem)
     result = subprocess.run(
         [sys.executable, "-m", "services", "fleet", "up", str(path), "--logs",
          str(tmp_path / "logs")],
