@@ -108,7 +108,6 @@ class FusionService:
         self.store_errors = 0
         self.last_store_error_mono: float | None = None
         self.datum_mismatch = ""
-        self._synced: dict[str, int] = {}
 
     async def run(self, rt: ServiceRuntime) -> None:
         """The service's main coroutine (see the module docstring)."""
@@ -256,9 +255,4 @@ class FusionService:
             ("store", self.store.counters),
         )
         for prefix, counters in groups:
-            for name, value in counters.items():
-                key = f"{prefix}:{name}"
-                delta = value - self._synced.get(key, 0)
-                if delta > 0:
-                    rt.count(key, delta)
-                self._synced[key] = value
+            rt.mirror_counters(prefix, counters)

@@ -81,7 +81,6 @@ class Agent:
         self.flight_start_mono = 0.0
         self.in_control = False
         """True from takeoff until LAND/RTL is commanded: the vehicle flies on our setpoints."""
-        self._synced: dict[str, int] = {}
 
     # --- lifecycle ------------------------------------------------------------------------------
 
@@ -330,10 +329,5 @@ class Agent:
                 ("nav", link.source.counters),
             )
             for prefix, counters in groups:
-                for name, value in counters.items():
-                    key = f"{prefix}:{name}"
-                    delta = value - self._synced.get(key, 0)
-                    if delta > 0:
-                        rt.count(key, delta)
-                    self._synced[key] = value
+                rt.mirror_counters(prefix, counters)
             await asyncio.sleep(COUNTER_SYNC_S)

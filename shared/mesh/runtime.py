@@ -21,7 +21,7 @@ import logging
 import signal
 import time
 from collections import Counter
-from collections.abc import Awaitable, Callable, Sequence
+from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TypeVar
 
@@ -125,6 +125,7 @@ class ServiceRuntime:
     _lag: _LagMeter = field(default_factory=_LagMeter)
     _ready_sent: bool = False
     _last_counts: dict[str, int] = field(default_factory=dict)
+    _mirrored: dict[str, int] = field(default_factory=dict)
     _last_health_t: float = field(default_factory=time.monotonic)
 
     # --- declarations ------------------------------------------------------------------------
@@ -241,6 +242,19 @@ class ServiceRuntime:
     def add_health_check(self, check: HealthCheck) -> None:
         """Add a check the health loop runs each period; the worst status wins."""
         self._checks.append(check)
+
+    def mirror_counters(self, prefix: str, counters: Mapping[str, int]) -> None:
+        """Copy a component's own monotonic counters into health as `prefix:name`.
+
+        Components (a navigation source, a store, a planner) keep plain dicts; the service
+        mirrors them periodically, adding only what grew since the last call.
+        """
+        for name, value in counters.items():
+            key = f"{prefix}:{name}"
+            delta = value - self._mirrored.get(key, 0)
+            if delta > 0:
+                self.counters[key] += delta
+            self._mirrored[key] = value
 
     def count(self, name: str, n: int = 1) -> None:
         """Add to a monotonic counter reported in health (and turned into a rate)."""
