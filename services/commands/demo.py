@@ -35,9 +35,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "OUT/run/pki (docs/security.md)",
     )  # fmt: skip
     parser.add_argument(
-        "--http", type=http_address, default=http_address(DEFAULT_DEMO_HTTP), metavar="HOST:PORT",
-        help=f"serve the live dashboard here (default {DEFAULT_DEMO_HTTP}; port 0: any free "
-        "port; 'off': none); the URL is printed",
+        "--http", type=http_address, default=argparse.SUPPRESS, metavar="HOST:PORT",
+        help=f"serve the live dashboard here (default {DEFAULT_DEMO_HTTP}, or a free port when "
+        "that one is taken; port 0: any free port; 'off': none); the URL is printed",
     )  # fmt: skip
     parser.set_defaults(handler=main)
 
@@ -56,6 +56,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     try:
         validate_id(args.fleet, "--fleet")
+        http = _default_http() if not hasattr(args, "http") else args.http
         options = DemoOptions(
             scenario=args.scenario,
             drones=args.drones,
@@ -64,12 +65,33 @@ def main(args: argparse.Namespace) -> int:
             seed=args.seed,
             fleet=args.fleet,
             live=not args.no_live,
-            http=args.http,
+            http=http,
             secure=args.secure,
         )
-        if args.http is not None:
-            check_bindable(*args.http)  # before starting any process
+        if http is not None:
+            check_bindable(*http)  # before starting any process
         return asyncio.run(run_demo(options))
     except (ScenarioError, InvalidIdError, DashboardBindError) as error:
         print(f"radswarm demo: {error}", file=sys.stderr)
         return 2
+
+
+def _default_http() -> tuple[str, int] | None:
+    """The default dashboard address; a free port when the default one is taken, so that the
+    first `radswarm demo` on a machine never fails because something else holds 8080."""
+    import sys
+
+    from services.ground_station.dashboard.server import DashboardBindError, check_bindable
+
+    host_port = http_address(DEFAULT_DEMO_HTTP)
+    assert host_port is not None
+    try:
+        check_bindable(*host_port)
+    except DashboardBindError:
+        print(
+            f"radswarm demo: {DEFAULT_DEMO_HTTP} is taken; the dashboard gets a free port "
+            "(its URL follows; choose one with --http HOST:PORT)",
+            file=sys.stderr,
+        )
+        return host_port[0], 0
+    return host_port
