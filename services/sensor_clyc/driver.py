@@ -85,7 +85,7 @@ class EmorphoDriver:
         port: str,
         *,
         timeout_s: float = 1.0,
-        poll_interval_s: float = 0.01,
+        poll_interval_s: float = 0.05,
         recorder: ListModeRecorder | None = None,
     ) -> None:
         self.port = port
