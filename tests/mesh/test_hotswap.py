@@ -129,19 +129,24 @@ async def test_a_failed_session_of_a_plugged_device_is_reopened(
     service = ServiceRuntime(
         ServiceIdentity("sensor-czt", "test", "u1"), zenoh.open(client_config(router)), loop
     )
+    observer = ServiceRuntime(
+        ServiceIdentity("observer", "test"), zenoh.open(client_config(router)), loop
+    )
     driver = FlakyDriver()
     hotswap = HotSwap(service, "test", "u1", DirectorySource(tmp_path), driver)
     runner = asyncio.create_task(hotswap.run())
     try:
-        tokens = service.watch_liveliness(keys.sensor_token("test", "u1", keys.ANY))
+        tokens = observer.watch_liveliness(keys.sensor_token("test", "u1", keys.ANY))
+        await asyncio.sleep(0.3)  # let the watch's history query finish before the first plug
         write_descriptor(tmp_path, "gr1", _descriptor("F1"))
         assert (await tokens.get(timeout_s=5)).alive
         assert not (await tokens.get(timeout_s=5)).alive, "the failed session withdraws"
         assert (await tokens.get(timeout_s=5)).alive, "and the device, still plugged, reopens"
         assert service.counters["sensor_session_errors"] == 1
-        assert service.counters["sensor_reopens"] == 1
+        assert service.counters["sensor_reopens"] == 1, dict(service.counters)
         assert driver.sessions == 2
     finally:
         runner.cancel()
         await asyncio.gather(runner, return_exceptions=True)
         service.close()
+        observer.close()
