@@ -17,7 +17,6 @@ import asyncio
 import json
 import os
 import signal
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -25,6 +24,7 @@ import time
 from pathlib import Path
 
 import zenoh
+from hotplug_anchor import ms, token_anchor
 
 from services.sensor_clyc.driver import USB_PID, USB_VID
 from services.sensor_clyc.emulator import EmulatedEmorpho, PtyEmorpho
@@ -37,37 +37,6 @@ from shared.messages import CountBatch
 REPO = Path(__file__).resolve().parents[1]
 FLEET, UAS, SERIAL = "bench", "u1", "B1"
 SID = f"clyc-{SERIAL}"
-
-
-def _ms(samples: list[float]) -> dict[str, float]:
-    return {
-        "p50": round(statistics.median(samples) * 1e3, 2),
-        "max": round(max(samples) * 1e3, 2),
-    }
-
-
-async def _anchor(observer: ServiceRuntime, router: str, n: int) -> tuple[list, list]:
-    """Declare → seen and undeclare → seen latencies of a bare token through the router."""
-    other = zenoh.open(client_config(router))
-    key = f"rs/{FLEET}/uas/{UAS}/sensor/anchor"
-    watch = observer.watch_liveliness(key)
-    up, down = [], []
-    try:
-        await asyncio.sleep(0.3)
-        for _ in range(n):
-            start = time.perf_counter()
-            token = other.liveliness().declare_token(key)
-            assert (await watch.get(timeout_s=5)).alive
-            up.append(time.perf_counter() - start)
-            await asyncio.sleep(0.1)
-            start = time.perf_counter()
-            token.undeclare()
-            assert not (await watch.get(timeout_s=5)).alive
-            down.append(time.perf_counter() - start)
-            await asyncio.sleep(0.1)
-    finally:
-        other.close()
-    return up, down
 
 
 async def _run(plugs: int) -> dict[str, object]:
@@ -119,15 +88,17 @@ async def _run(plugs: int) -> dict[str, object]:
                 await asyncio.sleep(0.3)
                 while counts.pending():
                     await counts.get(timeout_s=1)
-            anchor_up, anchor_down = await _anchor(observer, router, plugs)
+            anchor_up, anchor_down = await token_anchor(
+                observer, router, f"rs/{FLEET}/uas/{UAS}/sensor/anchor", plugs
+            )
         finally:
             service.send_signal(signal.SIGTERM)
             code = service.wait(timeout=10)
             observer.close()
             router_session.close()
             log.close()
-    token_ms, counts_ms, gone_ms = _ms(to_token), _ms(to_counts), _ms(to_gone)
-    up_ms, down_ms = _ms(anchor_up), _ms(anchor_down)
+    token_ms, counts_ms, gone_ms = ms(to_token), ms(to_counts), ms(to_gone)
+    up_ms, down_ms = ms(anchor_up), ms(anchor_down)
     return {
         "bench": "clyc_hotplug",
         "plugs": plugs,

@@ -19,7 +19,6 @@ import asyncio
 import json
 import os
 import signal
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -27,6 +26,7 @@ import time
 from pathlib import Path
 
 import zenoh
+from hotplug_anchor import ms, token_anchor
 
 from services.sensor_czt.emulator import EmulatedGR1
 from services.sim.gamma_response import GammaLine
@@ -40,37 +40,6 @@ REPO = Path(__file__).resolve().parents[1]
 FLEET, UAS, SERIAL = "bench", "u1", "B1"
 SID = f"czt-{SERIAL}"
 STREAM_S = 6.0
-
-
-def _ms(samples: list[float]) -> dict[str, float]:
-    return {
-        "p50": round(statistics.median(samples) * 1e3, 2),
-        "max": round(max(samples) * 1e3, 2),
-    }
-
-
-async def _anchor(observer: ServiceRuntime, router: str, n: int) -> tuple[list, list]:
-    """Declare → seen and undeclare → seen latencies of a bare token through the router."""
-    other = zenoh.open(client_config(router))
-    key = f"rs/{FLEET}/uas/{UAS}/sensor/anchor"
-    watch = observer.watch_liveliness(key)
-    up, down = [], []
-    try:
-        await asyncio.sleep(0.3)
-        for _ in range(n):
-            start = time.perf_counter()
-            token = other.liveliness().declare_token(key)
-            assert (await watch.get(timeout_s=5)).alive
-            up.append(time.perf_counter() - start)
-            await asyncio.sleep(0.1)
-            start = time.perf_counter()
-            token.undeclare()
-            assert not (await watch.get(timeout_s=5)).alive
-            down.append(time.perf_counter() - start)
-            await asyncio.sleep(0.1)
-    finally:
-        other.close()
-    return up, down
 
 
 async def _latest_health(health: Subscription, after_t_ns: int) -> Health:
@@ -161,7 +130,9 @@ async def _run(plugs: int, rate_cps: float, stream_cps: float) -> dict[str, obje
                 while counts.pending():
                     await counts.get(timeout_s=1)
             stream = await _stream(observer, emu, stream_cps)
-            anchor_up, anchor_down = await _anchor(observer, router, plugs)
+            anchor_up, anchor_down = await token_anchor(
+                observer, router, f"rs/{FLEET}/uas/{UAS}/sensor/anchor", plugs
+            )
         finally:
             emu.unplug()
             service.send_signal(signal.SIGTERM)
@@ -169,14 +140,14 @@ async def _run(plugs: int, rate_cps: float, stream_cps: float) -> dict[str, obje
             observer.close()
             router_session.close()
             log.close()
-    counts_ms, gone_ms = _ms(to_counts), _ms(to_gone)
-    up_ms, down_ms = _ms(anchor_up), _ms(anchor_down)
+    counts_ms, gone_ms = ms(to_counts), ms(to_gone)
+    up_ms, down_ms = ms(anchor_up), ms(anchor_down)
     return {
         "bench": "czt_service",
         "plugs": plugs,
         "rate_cps": rate_cps,
         "window_s": 0.1,
-        "plug_to_token_ms_p50": _ms(to_token)["p50"],
+        "plug_to_token_ms_p50": ms(to_token)["p50"],
         "plug_to_counts_ms_p50": counts_ms["p50"],
         "plug_to_counts_ms_max": counts_ms["max"],
         "unplug_to_token_gone_ms_p50": gone_ms["p50"],
