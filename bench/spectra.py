@@ -39,7 +39,7 @@ from shared.spectra.fit import fit_peaks
 from shared.spectra.identify import identify
 from shared.spectra.presets import get_preset
 from shared.spectra.search import search_channels
-from shared.spectra.synthetic import Line, norm_background, synthesize
+from shared.spectra.synthetic import SOURCE_NUCLIDES, Line, norm_background, synthesize
 
 
 def bench_spectrum():
@@ -170,41 +170,7 @@ def _becquerel_ms(counts: np.ndarray, fwhm_662_ch: float, repeat: int) -> dict[s
     return {"becquerel_find_peaks_ms_p50": round(_median_ms(run, repeat), 3)}
 
 
-SWEEP_SOURCES = [
-    "Am241",
-    "Ba133",
-    "Co57",
-    "Co60",
-    "Cs137",
-    "Cs134",
-    "Eu152",
-    "Eu154",
-    "Ir192",
-    "Na22",
-    "Mn54",
-    "Y88",
-    "Se75",
-    "I131",
-    "I123",
-    "Tc99m",
-    "Ga67",
-    "In111",
-    "Lu177",
-    "Ho166m",
-    "Sr85",
-    "Zn65",
-    "Ag110m",
-    "Sb125",
-    "Mo99",
-    "Na24",
-    "Hg203",
-    "Cr51",
-    "Co58",
-    "U235",
-    "Np237",
-    "Ra226",
-    "Th232",
-]
+SWEEP_SOURCES = [*SOURCE_NUCLIDES, "Ra226", "Th232"]
 
 
 def id_sweep(detectors: list[str], seed: int) -> dict[str, object]:

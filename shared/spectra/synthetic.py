@@ -37,6 +37,43 @@ class Line:
     area: float
 
 
+SOURCE_NUCLIDES: tuple[str, ...] = (
+    "Am241",
+    "Ba133",
+    "Co57",
+    "Co60",
+    "Cs137",
+    "Cs134",
+    "Eu152",
+    "Eu154",
+    "Ir192",
+    "Na22",
+    "Mn54",
+    "Y88",
+    "Se75",
+    "I131",
+    "I123",
+    "Tc99m",
+    "Ga67",
+    "In111",
+    "Lu177",
+    "Ho166m",
+    "Sr85",
+    "Zn65",
+    "Ag110m",
+    "Sb125",
+    "Mo99",
+    "Na24",
+    "Hg203",
+    "Cr51",
+    "Co58",
+    "U235",
+    "Np237",
+)
+"""Field, medical, industrial and special nuclides the identification sweeps use as sources
+(the test of identification quality and `bench/spectra.py --id-sweep` draw from one list)."""
+
+
 def compton_edge_keV(energy_keV: float) -> float:
     """Maximum energy deposited by one Compton scatter."""
     return energy_keV * (1.0 - 1.0 / (1.0 + 2.0 * energy_keV / _ME_KEV))

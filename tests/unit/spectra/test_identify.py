@@ -11,41 +11,14 @@ import pytest
 
 from shared.spectra import EnergyCalibration, analyze
 from shared.spectra.presets import get_preset
-from shared.spectra.synthetic import norm_background, nuclide_lines, synthesize
+from shared.spectra.synthetic import (
+    SOURCE_NUCLIDES,
+    norm_background,
+    nuclide_lines,
+    synthesize,
+)
 
-SOURCES = [
-    "Am241",
-    "Ba133",
-    "Co57",
-    "Co60",
-    "Cs137",
-    "Cs134",
-    "Eu152",
-    "Eu154",
-    "Ir192",
-    "Na22",
-    "Mn54",
-    "Y88",
-    "Se75",
-    "I131",
-    "I123",
-    "Tc99m",
-    "Ga67",
-    "In111",
-    "Lu177",
-    "Ho166m",
-    "Sr85",
-    "Zn65",
-    "Ag110m",
-    "Sb125",
-    "Mo99",
-    "Na24",
-    "Hg203",
-    "Cr51",
-    "Co58",
-    "U235",
-    "Np237",
-]
+SOURCES = SOURCE_NUCLIDES
 
 
 def _setup(detector: str):
