@@ -93,6 +93,18 @@ def add_pki_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def add_onboard_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags every onboard service takes: `--uas`, `--fleet`, `--router` (its drone's
+    router), the secure-mesh flags and `--log-level`."""
+    from shared.mesh.profiles import DEFAULT_ROUTER
+
+    parser.add_argument("--uas", required=True, type=identifier, metavar="ID")
+    parser.add_argument("--fleet", default="default", type=identifier, metavar="F")
+    parser.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
+    add_pki_arguments(parser)
+    parser.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
+
+
 def seconds(value: str) -> float:
     """argparse type for a duration in (0, 3600] s."""
     try:

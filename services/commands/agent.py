@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from services.commands._args import add_pki_arguments, endpoint, identifier
+from services.commands._args import add_onboard_arguments
 
 
 def autopilot_connection(text: str) -> str:
@@ -25,7 +25,6 @@ def autopilot_connection(text: str) -> str:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from shared.mesh.profiles import DEFAULT_ROUTER
 
     parser = subparsers.add_parser(
         "agent",
@@ -37,15 +36,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "or return on abort; leave the vehicle in LOITER/HOLD on SIGTERM."
         ),
     )
-    parser.add_argument("--uas", required=True, type=identifier, metavar="ID")
-    parser.add_argument("--fleet", default="default", type=identifier, metavar="F")
     parser.add_argument(
         "--autopilot", required=True, type=autopilot_connection, metavar="URL",
         help="MAVLink connection string of the autopilot, e.g. udpout:127.0.0.1:5762",
     )  # fmt: skip
-    parser.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
-    add_pki_arguments(parser)
-    parser.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
+    add_onboard_arguments(parser)
     parser.set_defaults(handler=_run)
 
 

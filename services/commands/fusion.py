@@ -10,7 +10,7 @@ import argparse
 import math
 from pathlib import Path
 
-from services.commands._args import add_pki_arguments, endpoint, identifier
+from services.commands._args import add_onboard_arguments
 
 
 def parse_datum(text: str) -> tuple[float, float, float]:
@@ -53,7 +53,6 @@ def max_gap_seconds(text: str) -> float:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from shared.mesh.profiles import DEFAULT_ROUTER
 
     parser = subparsers.add_parser(
         "fusion",
@@ -65,14 +64,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "history queryable (?seq_lo=N;seq_hi=M half-open, ?last)."
         ),
     )
-    parser.add_argument("--uas", required=True, type=identifier, metavar="ID")
-    parser.add_argument("--fleet", default="default", type=identifier, metavar="F")
     parser.add_argument(
         "--nav", required=True, type=nav_connection, metavar="URL",
         help="navigation source connection string, e.g. udpin:0.0.0.0:14550",
     )  # fmt: skip
-    parser.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
-    add_pki_arguments(parser)
     parser.add_argument(
         "--store", type=Path, metavar="PATH",
         help="sqlite store of fused measurements (default ./fused-{uas}.sqlite, or "
@@ -86,7 +81,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--max-gap-s", type=max_gap_seconds, default=0.25, metavar="S",
         help="bracketing fixes further apart than this make a measurement stale (default 0.25)",
     )  # fmt: skip
-    parser.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
+    add_onboard_arguments(parser)
     parser.set_defaults(handler=_run)
 
 

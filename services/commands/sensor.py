@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-from services.commands._args import add_pki_arguments, endpoint, identifier
+from services.commands._args import add_onboard_arguments
 
 SENSOR_SERVICES: dict[str, str] = {
     "clyc": "services.sensor_clyc.service",
@@ -15,7 +15,6 @@ SENSOR_SERVICES: dict[str, str] = {
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from shared.mesh.profiles import DEFAULT_ROUTER
 
     parser = subparsers.add_parser(
         "sensor",
@@ -30,15 +29,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     for kind, module_name in sorted(SENSOR_SERVICES.items()):
         module = importlib.import_module(module_name)
         sub = kinds.add_parser(kind, help=(module.__doc__ or "").strip().splitlines()[0])
-        sub.add_argument("--uas", required=True, type=identifier, metavar="ID")
-        sub.add_argument("--fleet", default="default", type=identifier, metavar="F")
-        sub.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
-        add_pki_arguments(sub)
         sub.add_argument(
             "--devices",
             metavar="DIR",
             help="watch the emulator's device directory instead of udev",
         )
-        sub.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
+        add_onboard_arguments(sub)
         module.add_arguments(sub)
         sub.set_defaults(handler=module.main)
