@@ -218,7 +218,13 @@ async def test_fusion_service_fixes_fused_restart_history_and_rtk_loss(
         deadline = time.monotonic() + 4.0
         while time.monotonic() < deadline:
             h = (await health_sub.get(timeout_s=3.0)).message
-            if h.service == "fusion" and "RTK lost" in h.detail:
+            # the counters are copied every 0.5 s and health goes out every 1 s: wait for the
+            # health message that reports both the RTK loss and the appends made under it
+            if (
+                h.service == "fusion"
+                and "RTK lost" in h.detail
+                and h.counters.get("store:appended", 0) >= 1
+            ):
                 break
         assert h.status == "degraded" and "RTK lost: fix rtk_float" in h.detail
         # the source's, engine's and store's counters are in health (copied every 0.5 s)
