@@ -8,6 +8,7 @@ estimate from the spectrum's clear peaks (see ``estimate_resolution``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -17,7 +18,7 @@ from shared.spectra.identify import Identification, NuclideMatch, identify
 from shared.spectra.library import LineLibrary
 from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
 from shared.spectra.presets import DetectorPreset, get_preset, preset_for_kind
-from shared.spectra.search import Candidates, search_channels, search_floor
+from shared.spectra.search import BandPlan, Candidates, band_plan, search_channels, search_floor
 
 __all__ = ["Analysis", "analyze", "estimate_resolution", "fwhm_channels", "search_peaks"]
 
@@ -64,6 +65,15 @@ def fwhm_channels(
     x = np.arange(n_channels) + 0.5
     slope = np.maximum(calibration.slope(x), 1e-9)
     return resolution.fwhm_keV(calibration.energy(x)) / slope
+
+
+@lru_cache(maxsize=16)
+def _band_plan(
+    n_channels: int, calibration: EnergyCalibration, resolution: ResolutionModel
+) -> BandPlan:
+    """The search's bands and kernels for one calibration and resolution, built once: onboard
+    they stay the same from one spectrum to the next (≈ 0.13 MB each)."""
+    return band_plan(fwhm_channels(n_channels, calibration, resolution))
 
 
 def search_peaks(
@@ -138,11 +148,9 @@ def estimate_resolution(
 def _clean_peaks(
     counts: np.ndarray, calibration: EnergyCalibration, model: ResolutionModel
 ) -> list[FittedPeak]:
+    plan = _band_plan(counts.size, calibration, model)
     cand = search_channels(
-        counts,
-        fwhm_channels(counts.size, calibration, model),
-        threshold=4.0,
-        allow_doublet_lobes=False,
+        counts, plan.fwhm_ch, threshold=4.0, allow_doublet_lobes=False, plan=plan
     )
     peaks = fit_peaks(counts, cand, calibration, min_significance=8.0)
     return [p for p in peaks if p.multiplet == 1 and p.chi2_per_dof < 4.0]
@@ -153,7 +161,7 @@ def residual_pass(
     cand: Candidates,
     peaks: list[FittedPeak],
     calibration: EnergyCalibration,
-    fwhm_ch: np.ndarray,
+    plan: BandPlan,
     threshold: float,
     min_significance: float,
     free_width: bool,
@@ -178,7 +186,9 @@ def residual_pass(
         )
         xs = np.arange(lo, hi)
         model[lo:hi] += p.height * np.exp(-0.5 * ((xs - p.centroid_ch) / sigma) ** 2)
-    extra = search_channels(counts - model, fwhm_ch, threshold=threshold, variance=counts)
+    extra = search_channels(
+        counts - model, plan.fwhm_ch, threshold=threshold, variance=counts, plan=plan
+    )
     old = cand.centroid_ch
     keep = []
     for i, c in enumerate(extra.centroid_ch):
@@ -235,12 +245,12 @@ def analyze(
     else:
         est = estimate_resolution(counts, cal)
         res, res_src = (est, "estimated") if est else (preset.resolution, f"preset {preset.name}")
-    fwhm_ch = fwhm_channels(counts.size, cal, res)
-    floor_ch = search_floor(counts, fwhm_ch)
-    cand = search_channels(counts, fwhm_ch, threshold=threshold, floor=floor_ch)
+    plan = _band_plan(counts.size, cal, res)
+    floor_ch = search_floor(counts, plan.fwhm_ch)
+    cand = search_channels(counts, plan.fwhm_ch, threshold=threshold, floor=floor_ch, plan=plan)
     free = res_src in ("estimated", "file") or explicit is None
     peaks = fit_peaks(counts, cand, cal, min_significance=min_significance, free_width=free)
-    peaks = residual_pass(counts, cand, peaks, cal, fwhm_ch, threshold, min_significance, free)
+    peaks = residual_pass(counts, cand, peaks, cal, plan, threshold, min_significance, free)
     ident: Identification = identify(
         peaks,
         counts,

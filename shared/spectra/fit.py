@@ -21,12 +21,12 @@ import numpy as np
 
 from shared.spectra.model import EnergyCalibration
 from shared.spectra.search import Candidates
-from shared.spectra.special import erf
 
-__all__ = ["FittedPeak", "fit_channels", "fit_peaks"]
+__all__ = ["FittedPeak", "cumulative", "fit_channels", "fit_peaks", "fit_peaks_cum"]
 
 _FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
 _SQRT_2PI = np.sqrt(2.0 * np.pi)
+_SQRT_PI_2 = math.sqrt(math.pi) / 2.0  # h·σ·√(π/2)·Δerf = h·(√2σ)·(√π/2)·Δerf
 
 
 @dataclass(frozen=True)
@@ -218,9 +218,13 @@ def fit_channels(
     }
 
 
+_EDGE_STARTS = np.array([-4.5, -3.0, 1.5, 3.0])[:, None]  # window starts, FWHM from centroid
+_ERF_SAT = 6.0  # erf(±x) rounds to ±1 for |x| ≥ 6 (math.erf and special.erf alike)
+
+
 def _edge_like(
-    counts: np.ndarray, centroid: np.ndarray, fwhm: np.ndarray, height: np.ndarray
-) -> np.ndarray:
+    cum: np.ndarray, centroid: np.ndarray, fwhm: np.ndarray, height: np.ndarray
+) -> list[bool]:
     """True where a "peak" is the top corner of a step (a Compton or LLD edge).
 
     The shoulders 1.5–3 FWHM either side of a real peak sit on the same smooth continuum,
@@ -228,35 +232,55 @@ def _edge_like(
     step is not explained by that slope and is larger than the height the Gaussian fit makes
     up for the corner (1.8–2.8× in synthetic CZT spectra). The other fitted peaks are
     subtracted from the shoulders first, so a neighbour does not pass for a step.
+
+    ``cum`` is the cumulative sum of the counts with a leading 0. The window sums are one
+    vectorized gather; the rest is per peak in plain floats (a few peaks: cheaper than
+    numpy's per-call cost), and a neighbour's Gaussian enters a peak's windows only when it
+    reaches them (elsewhere its erf difference is exactly 0).
     """
-    n = counts.size
+    n = cum.size - 1
     p = centroid.size
-    cum = np.concatenate(([0.0], np.cumsum(counts)))
-    sigma = fwhm / _FWHM_PER_SIGMA
+    if p == 0:
+        return []
     # The four windows of every peak at once, rows (window, peak): −4.5…−3, −3…−1.5,
     # +1.5…+3, +3…+4.5 FWHM.
-    starts = np.array([-4.5, -3.0, 1.5, 3.0])[:, None] * fwhm[None, :] + centroid[None, :]
-    lo = np.minimum(np.maximum(np.rint(starts), 0), n - 1).astype(int)
-    hi = np.minimum(np.maximum(np.rint(starts + 1.5 * fwhm[None, :]), lo + 1), n).astype(int)
-    total = cum[hi] - cum[lo]
-    width = hi - lo
-    # Mean over each window of every other fitted Gaussian (closed form), subtracted.
-    scale = np.sqrt(2.0) * sigma
-    # erf of both window ends in one call (lo, hi stacked): a numpy erf costs per call.
-    ends = np.stack((lo, hi))[:, :, :, None] - 0.5
-    ea, eb = erf((ends - centroid) / scale)
-    area = (height * sigma * np.sqrt(np.pi / 2.0)) * (eb - ea)
-    area[:, np.arange(p), np.arange(p)] = 0.0
-    mean = (total - area.sum(axis=2)) / width
-    var = np.maximum(total, 1.0) / width**2
-    l2, l1, r1, r2 = mean
-    v2, v1, w1, w2 = var
-    # On a straight (or gently curved) continuum the step across the peak is three times the
-    # steps beside it (window centres 4.5 and 1.5 FWHM apart); across an edge the plateaus
-    # beside it are flat and the whole step is excess.
-    excess = np.abs(l1 - r1) - 1.5 * (np.abs(l2 - l1) + np.abs(r1 - r2))
-    noise = np.sqrt(v1 + w1 + 2.25 * (v2 + v1 + w1 + w2))
-    return (excess > 1.0 * height) & (excess > 5.0 * noise)
+    starts = _EDGE_STARTS * fwhm + centroid
+    lo = np.minimum(np.maximum(np.rint(starts), 0), n - 1)
+    hi = np.minimum(np.maximum(np.rint(starts + 1.5 * fwhm), lo + 1), n)
+    total = (cum[hi.astype(int)] - cum[lo.astype(int)]).tolist()
+    lo_l, hi_l = lo.tolist(), hi.tolist()
+    c, h = centroid.tolist(), height.tolist()
+    scale = (fwhm * (math.sqrt(2.0) / _FWHM_PER_SIGMA)).tolist()  # √2·σ
+    out = []
+    for i in range(p):
+        # Neighbours whose Gaussian reaches any of the four windows of peak i.
+        a_i, b_i = lo_l[0][i] - 0.5, hi_l[3][i] - 0.5
+        near = [
+            j
+            for j in range(p)
+            if j != i and c[j] + _ERF_SAT * scale[j] > a_i and c[j] - _ERF_SAT * scale[j] < b_i
+        ]
+        mean, var = [], []
+        for w in range(4):
+            lo_w, hi_w = lo_l[w][i], hi_l[w][i]
+            inside = total[w][i]
+            for j in near:
+                # Mean of Gaussian j over the window (closed form), as counts.
+                ea = math.erf((lo_w - 0.5 - c[j]) / scale[j])
+                eb = math.erf((hi_w - 0.5 - c[j]) / scale[j])
+                inside -= h[j] * scale[j] * _SQRT_PI_2 * (eb - ea)
+            width = hi_w - lo_w
+            mean.append(inside / width)
+            var.append(max(total[w][i], 1.0) / (width * width))
+        l2, l1, r1, r2 = mean
+        v2, v1, w1, w2 = var
+        # On a straight (or gently curved) continuum the step across the peak is three times
+        # the steps beside it (window centres 4.5 and 1.5 FWHM apart); across an edge the
+        # plateaus beside it are flat and the whole step is excess.
+        excess = abs(l1 - r1) - 1.5 * (abs(l2 - l1) + abs(r1 - r2))
+        noise = math.sqrt(v1 + w1 + 2.25 * (v2 + v1 + w1 + w2))
+        out.append(excess > 1.0 * h[i] and excess > 5.0 * noise)
+    return out
 
 
 def _box3(y: np.ndarray) -> np.ndarray:
@@ -300,6 +324,35 @@ def fit_peaks(
     otherwise it is held within ±10 % (useful when the resolution is well known and the
     statistics are poor).
     """
+    counts = np.asarray(counts, dtype=float)
+    return fit_peaks_cum(
+        counts,
+        cumulative(counts),
+        candidates,
+        calibration,
+        min_significance=min_significance,
+        free_width=free_width,
+    )
+
+
+def cumulative(counts: np.ndarray) -> np.ndarray:
+    """Running sum of the counts with a leading 0: window sums as two lookups."""
+    cum = np.empty(counts.size + 1)
+    cum[0] = 0.0
+    np.cumsum(counts, out=cum[1:])
+    return cum
+
+
+def fit_peaks_cum(
+    counts: np.ndarray,
+    cum: np.ndarray,
+    candidates: Candidates,
+    calibration: EnergyCalibration,
+    *,
+    min_significance: float = 3.0,
+    free_width: bool = True,
+) -> list[FittedPeak]:
+    """``fit_peaks`` with the ``cumulative`` counts already at hand (``analyze`` shares it)."""
     bounds = (0.5, 2.0) if free_width else (0.9, 1.1)
     res = fit_channels(
         counts,
@@ -308,30 +361,48 @@ def fit_peaks(
         candidates.significance,
         width_bounds=bounds,
     )
-    cen = res["centroid"]
-    area, unc = res["area"], res["area_unc"]
-    good = (cen >= 0.0) & (cen < counts.size) & (area > 0.0) & (unc > 0.0)
-    good &= area >= min_significance * np.where(unc > 0.0, unc, np.inf)
-    good &= ~_edge_like(counts, cen, res["fwhm"], res["height"])
-    x = cen[good] + 0.5
-    energy = calibration.energy(x)
-    slope = calibration.slope(x)
+    edge = _edge_like(cum, res["centroid"], res["fwhm"], res["height"])
+    n = counts.size
+    keep = []
+    rows = zip(
+        res["centroid"].tolist(),
+        res["centroid_unc"].tolist(),
+        res["fwhm"].tolist(),
+        res["area"].tolist(),
+        res["area_unc"].tolist(),
+        res["height"].tolist(),
+        res["background"].tolist(),
+        res["chi2"].tolist(),
+        res["multiplet"].tolist(),
+        edge,
+        strict=True,
+    )
+    for row in rows:
+        cen, area, unc, edge_like = row[0], row[3], row[4], row[9]
+        significant = area > 0.0 and unc > 0.0 and area >= min_significance * unc
+        if 0.0 <= cen < n and significant and not edge_like:
+            keep.append(row)
+    if not keep:
+        return []
+    x = np.array([row[0] for row in keep]) + 0.5
+    energy = calibration.energy(x).tolist()
+    slope = calibration.slope(x).tolist()
     out = [
         FittedPeak(
-            energy_keV=float(energy[j]),
-            energy_unc_keV=float(res["centroid_unc"][i] * slope[j]),
-            fwhm_keV=float(res["fwhm"][i] * slope[j]),
-            net_area=float(area[i]),
-            net_area_unc=float(unc[i]),
-            significance=float(area[i] / unc[i]),
-            centroid_ch=float(cen[i]),
-            fwhm_ch=float(res["fwhm"][i]),
-            height=float(res["height"][i]),
-            background_per_ch=float(res["background"][i]),
-            chi2_per_dof=float(res["chi2"][i]),
-            multiplet=int(res["multiplet"][i]),
+            energy_keV=e,
+            energy_unc_keV=row[1] * g,
+            fwhm_keV=row[2] * g,
+            net_area=row[3],
+            net_area_unc=row[4],
+            significance=row[3] / row[4],
+            centroid_ch=row[0],
+            fwhm_ch=row[2],
+            height=row[5],
+            background_per_ch=row[6],
+            chi2_per_dof=row[7],
+            multiplet=row[8],
         )
-        for j, i in enumerate(np.flatnonzero(good))
+        for row, e, g in zip(keep, energy, slope, strict=True)
     ]
     out.sort(key=lambda p: p.energy_keV)
     return out

@@ -21,7 +21,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["Candidates", "mariscotti", "search_channels", "search_floor"]
+__all__ = ["BandPlan", "Candidates", "band_plan", "mariscotti", "search_channels", "search_floor"]
 
 _FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
 # Allowed odd box widths: roughly geometric so a 4096-channel spectrum has few bands.
@@ -56,20 +56,28 @@ def _kernel(z: int, w: int) -> tuple[np.ndarray, np.ndarray]:
     return k, k2
 
 
-def mariscotti(
-    counts: np.ndarray,
-    fwhm_ch: np.ndarray,
-    z: int = 5,
-    w_factor: float = 0.6,
-    variance: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Smoothed second difference S, its standard deviation F and the box width per channel.
+@dataclass(frozen=True)
+class BandPlan:
+    """How the search convolves a spectrum of one FWHM(channel) curve: bands of channels with
+    one box width each, their kernels, and the per-channel lobe width a Gaussian gives.
 
-    ``fwhm_ch`` is the expected FWHM in channels at every channel. ``variance`` is the
-    per-channel variance when it is not the counts themselves (a residual spectrum: the
-    fitted peaks subtracted, the Poisson variance still that of the measured counts).
+    It depends only on the FWHM per channel (the calibration and resolution), not on the
+    counts, so ``analyze`` builds it once per calibration and resolution and reuses it.
     """
-    n = counts.size
+
+    fwhm_ch: np.ndarray  # read-only
+    widths: np.ndarray  # box width per channel (read-only)
+    z: int
+    half_max: int  # padding each side: half the longest kernel
+    bands: tuple[tuple[int, int, int, int, np.ndarray, np.ndarray], ...]  # lo, hi, a, b, C, C²
+    expected_w: np.ndarray  # negative-lobe width of a Gaussian of the expected FWHM
+    span: np.ndarray  # side-lobe search window per channel (int)
+
+
+def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPlan:
+    """Bands, kernels and lobe widths for the expected FWHM (channels) at every channel."""
+    fwhm_ch = np.array(fwhm_ch, dtype=float)
+    n = fwhm_ch.size
     want = np.maximum(w_factor * fwhm_ch, 1.0)
     # Each channel takes the nearest allowed width: the band edges are where the wanted width
     # crosses the midpoints between allowed ones. FWHM(E) almost always rises with channel,
@@ -89,23 +97,66 @@ def mariscotti(
         starts = np.concatenate(([0], breaks))
         stops = np.concatenate((breaks, [n]))
     half_max = (3 + z * (int(widths.max()) - 1)) // 2
-    padded = np.concatenate((np.full(half_max, counts[0]), counts, np.full(half_max, counts[-1])))
-    if variance is None:
-        padded_var = padded
-    else:
-        padded_var = np.concatenate(
-            (np.full(half_max, variance[0]), variance, np.full(half_max, variance[-1]))
-        )
-    s = np.empty(n)
-    var = np.empty(n)
-    for lo, hi in zip(starts, stops, strict=True):
+    bands = []
+    for lo, hi in zip(starts.tolist(), stops.tolist(), strict=True):
         k, k2 = _kernel(z, int(widths[lo]))
         h = (k.size - 1) // 2
-        a, b = lo + half_max - h, hi + half_max + h
+        bands.append((lo, hi, lo + half_max - h, hi + half_max + h, k, k2))
+    sigma = fwhm_ch / _FWHM_PER_SIGMA
+    w = widths.astype(float)
+    expected_w = 2.0 * np.sqrt(sigma**2 + z * (w**2 - 1.0) / 12.0 + 1.0 / 6.0)
+    span = np.maximum(np.ceil(expected_w).astype(int), 2)
+    for a in (fwhm_ch, widths, expected_w, span):
+        a.setflags(write=False)
+    return BandPlan(fwhm_ch, widths, z, half_max, tuple(bands), expected_w, span)
+
+
+def _padded(values: np.ndarray, half: int) -> np.ndarray:
+    """``values`` with its end values repeated ``half`` times on either side."""
+    n = values.size
+    out = np.empty(n + 2 * half)
+    out[:half] = values[0]
+    out[half : half + n] = values
+    out[half + n :] = values[-1]
+    return out
+
+
+def mariscotti(
+    counts: np.ndarray,
+    fwhm_ch: np.ndarray,
+    z: int = 5,
+    w_factor: float = 0.6,
+    variance: np.ndarray | None = None,
+    plan: BandPlan | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Smoothed second difference S, its standard deviation F and the box width per channel.
+
+    ``fwhm_ch`` is the expected FWHM in channels at every channel. ``variance`` is the
+    per-channel variance when it is not the counts themselves (a residual spectrum: the
+    fitted peaks subtracted, the Poisson variance still that of the measured counts).
+    ``plan`` is ``band_plan(fwhm_ch, z, w_factor)`` when the caller has it already.
+    """
+    if plan is None:
+        plan = band_plan(fwhm_ch, z, w_factor)
+    s, var = _convolve(counts, variance, plan)
+    return s, np.sqrt(np.maximum(var, 1e-12)), plan.widths
+
+
+def _convolve(
+    counts: np.ndarray, variance: np.ndarray | None, plan: BandPlan
+) -> tuple[np.ndarray, np.ndarray]:
+    """S and its variance Σ C² N (unfloored), band by band."""
+    n = counts.size
+    padded = _padded(counts, plan.half_max)
+    padded_var = padded if variance is None else _padded(variance, plan.half_max)
+    s = np.empty(n)
+    var = np.empty(n)
+    correlate = np.correlate
+    for lo, hi, a, b, k, k2 in plan.bands:
         # The kernels are symmetric, so correlate (less per-call overhead) = convolve.
-        s[lo:hi] = np.correlate(padded[a:b], k, mode="valid")
-        var[lo:hi] = np.correlate(padded_var[a:b], k2, mode="valid")
-    return s, np.sqrt(np.maximum(var, 1e-12)), widths
+        s[lo:hi] = correlate(padded[a:b], k, "valid")
+        var[lo:hi] = correlate(padded_var[a:b], k2, "valid")
+    return s, var
 
 
 def _first_live_channel(counts: np.ndarray) -> int:
@@ -161,6 +212,7 @@ def search_channels(
     allow_doublet_lobes: bool = True,
     variance: np.ndarray | None = None,
     floor: int | None = None,
+    plan: BandPlan | None = None,
 ) -> Candidates:
     """Find peaks in ``counts`` given the FWHM in channels at every channel.
 
@@ -173,78 +225,83 @@ def search_channels(
     are 0.46 of it). ``allow_doublet_lobes`` keeps a lopsided lobe whose other side lobe is
     still clearly positive (two close peaks); off, only clean singlets pass (used when
     estimating the resolution). ``variance`` as for ``mariscotti``. ``floor`` is the
-    ``search_floor`` when the caller has it already.
-    ``lobe_width_max`` bounds the negative lobe width
-    in units of the width a single Gaussian of the expected FWHM gives.
+    ``search_floor`` when the caller has it already, ``plan`` the ``band_plan`` of ``fwhm_ch``
+    (then ``fwhm_ch``, ``z`` and ``w_factor`` are taken from it). ``lobe_width_max`` bounds
+    the negative lobe width in units of the width a single Gaussian of the expected FWHM gives.
     """
     counts = np.asarray(counts, dtype=float)
-    fwhm_ch = np.asarray(fwhm_ch, dtype=float)
-    if fwhm_ch.shape != counts.shape:
-        fwhm_ch = np.broadcast_to(fwhm_ch, counts.shape)
+    if plan is None:
+        fwhm_ch = np.asarray(fwhm_ch, dtype=float)
+        if fwhm_ch.shape != counts.shape:
+            fwhm_ch = np.broadcast_to(fwhm_ch, counts.shape)
+        plan = band_plan(fwhm_ch, z, w_factor)
     n = counts.size
-    s, f, widths = mariscotti(counts, fwhm_ch, z, w_factor, variance)
+    s, var = _convolve(counts, variance, plan)
     neg = s < 0.0
-    # Local minima of S that pass the significance threshold.
-    interior = np.zeros(n, dtype=bool)
-    interior[1:-1] = (s[1:-1] <= s[:-2]) & (s[1:-1] < s[2:])
-    cand = np.flatnonzero(interior & (s < -threshold * f))
+    # Local minima of S below zero, then (F only where needed) those below −f·F.
+    mid = s[1:-1]
+    minima = np.flatnonzero(neg[1:-1] & (mid <= s[:-2]) & (mid < s[2:])) + 1
+    f_min = np.sqrt(np.maximum(var[minima], 1e-12))
+    hit = s[minima] < -threshold * f_min
+    cand = minima[hit]
     if cand.size == 0:
         return _empty()
-    # Negative-lobe bounds for each candidate: the nearest sign changes.
-    edges = np.flatnonzero(np.diff(neg.astype(np.int8)) != 0) + 1  # first index of a run
-    run_starts = np.concatenate(([0], edges))
-    run_idx = np.searchsorted(run_starts, cand, side="right") - 1
-    lobe_lo = run_starts[run_idx]
-    lobe_hi = np.concatenate((edges, [n]))[run_idx]  # exclusive
-    lobe_w = (lobe_hi - lobe_lo).astype(float)
-    sigma = fwhm_ch[cand] / _FWHM_PER_SIGMA
-    w = widths[cand].astype(float)
-    expected_w = 2.0 * np.sqrt(sigma**2 + z * (w**2 - 1.0) / 12.0 + 1.0 / 6.0)
-    ok = lobe_w <= lobe_width_max * expected_w + 2.0
-    # Side lobes: the largest S within one expected lobe width outside the negative lobe.
-    span = np.maximum(np.ceil(expected_w).astype(int), 2)
-    cs_left = _window_max(s, lobe_lo - span, lobe_lo)
-    cs_right = _window_max(s, lobe_hi, lobe_hi + span)
+    noise = f_min[hit]
     depth = -s[cand]
-    noise = f[cand]
-    ok &= np.minimum(cs_left, cs_right) >= side_lobe_min * depth - noise
+    # Negative-lobe bounds for each candidate: the nearest sign changes.
+    edges = np.flatnonzero(neg[1:] != neg[:-1]) + 1  # first index of a run
+    bounds = np.concatenate(([0], edges, [n]))
+    run = np.searchsorted(edges, cand, side="right")
+    lobe_lo, lobe_hi = bounds[run], bounds[run + 1]  # hi exclusive
+    expected_w = plan.expected_w[cand]
+    ok = lobe_hi - lobe_lo <= lobe_width_max * expected_w + 2.0
+    # Side lobes: the largest S within one expected lobe width outside the negative lobe.
+    span = plan.span[cand]
+    cs_left, cs_right = _side_maxima(s, lobe_lo, lobe_hi, span)
+    low_side = np.minimum(cs_left, cs_right)
+    ok &= low_side >= side_lobe_min * depth - noise
     # An edge is one-sided: a deep lobe on one side, little on the other. Two close peaks
     # also give one large side lobe (theirs add up between them) but keep the outer one.
     lopsided = np.maximum(cs_left, cs_right) > side_lobe_max * depth + noise
     if allow_doublet_lobes:
-        ok &= ~(lopsided & (np.minimum(cs_left, cs_right) < lopsided_other * depth))
-    else:
-        ok &= ~lopsided
+        lopsided &= low_side < lopsided_other * depth
+    ok &= ~lopsided
     if floor is None:
-        floor = search_floor(counts if variance is None else variance, fwhm_ch, min_channel)
-    ok &= cand >= floor
-    ok &= (cand > 2) & (cand < n - 3)
+        floor = search_floor(counts if variance is None else variance, plan.fwhm_ch, min_channel)
+    ok &= (cand >= max(floor, 3)) & (cand < n - 3)
     cand = cand[ok]
     if cand.size == 0:
         return _empty()
     # Parabolic refinement of the minimum.
-    sm, s0, sp = s[cand - 1], s[cand], s[cand + 1]
+    sm, s0, sp = s[cand - 1], -depth[ok], s[cand + 1]
     denom = sm - 2.0 * s0 + sp
     delta = np.where(denom > 0, 0.5 * (sm - sp) / np.where(denom > 0, denom, 1.0), 0.0)
     centroid = cand + np.minimum(np.maximum(delta, -0.5), 0.5)
-    return Candidates(cand, centroid, -s[cand] / f[cand], fwhm_ch[cand].copy())
+    return Candidates(cand, centroid, depth[ok] / noise[ok], plan.fwhm_ch[cand])
 
 
-def _window_max(s: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """max(s[lo:hi]) per row, clipped to the array (−inf where the window is empty).
+def _side_maxima(
+    s: np.ndarray, lobe_lo: np.ndarray, lobe_hi: np.ndarray, span: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """max(S) in [lo − span, lo) and in [hi, hi + span) per lobe, clipped to the array
+    (−inf where a window is empty).
 
-    One ``np.maximum.reduceat`` over interleaved (lo, hi) pairs: the even results are the
-    window maxima (reduceat reduces a[i:j] when i < j).
+    One ``np.maximum.reduceat`` over the interleaved window bounds (left lo, left hi, right
+    lo, right hi, …): results 0 and 2 of every four are the two maxima (reduceat reduces
+    a[i:j] when i < j; the other two are spans between windows, unused).
     """
     n = s.size
-    lo = np.minimum(np.maximum(lo, 0), n)
-    hi = np.minimum(np.maximum(hi, 0), n)
-    padded = np.append(s, -np.inf)  # so that hi == n is a valid index
-    pairs = np.empty(2 * lo.size, dtype=np.intp)
-    pairs[0::2] = lo
-    pairs[1::2] = hi
-    out = np.maximum.reduceat(padded, pairs)[0::2]
-    return np.where(hi > lo, out, -np.inf)
+    idx = np.empty((lobe_lo.size, 4), dtype=np.intp)
+    idx[:, 0] = lobe_lo - span
+    idx[:, 1] = lobe_lo
+    idx[:, 2] = lobe_hi
+    idx[:, 3] = lobe_hi + span
+    np.minimum(np.maximum(idx, 0, out=idx), n, out=idx)
+    padded = np.append(s, -np.inf)  # so that an index of n is valid
+    out = np.maximum.reduceat(padded, idx.ravel()).reshape(-1, 4)
+    empty_l = idx[:, 1] <= idx[:, 0]
+    empty_r = idx[:, 3] <= idx[:, 2]
+    return np.where(empty_l, -np.inf, out[:, 0]), np.where(empty_r, -np.inf, out[:, 2])
 
 
 def _empty() -> Candidates:
