@@ -13,7 +13,7 @@ from functools import lru_cache
 import numpy as np
 
 from shared.spectra.autocal import auto_calibrate
-from shared.spectra.fit import FittedPeak, fit_peaks
+from shared.spectra.fit import FittedPeak, cumulative, fit_peaks, fit_peaks_cum
 from shared.spectra.identify import Identification, NuclideMatch, identify
 from shared.spectra.library import LineLibrary
 from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
@@ -158,6 +158,7 @@ def _clean_peaks(
 
 def residual_pass(
     counts: np.ndarray,
+    cum: np.ndarray,
     cand: Candidates,
     peaks: list[FittedPeak],
     calibration: EnergyCalibration,
@@ -205,8 +206,8 @@ def residual_pass(
         np.concatenate((cand.significance, extra.significance[k])),
         np.concatenate((cand.fwhm_ch, extra.fwhm_ch[k])),
     )
-    return fit_peaks(
-        counts, merged, calibration, min_significance=min_significance, free_width=free_width
+    return fit_peaks_cum(
+        counts, cum, merged, calibration, min_significance=min_significance, free_width=free_width
     )
 
 
@@ -249,8 +250,11 @@ def analyze(
     floor_ch = search_floor(counts, plan.fwhm_ch)
     cand = search_channels(counts, plan.fwhm_ch, threshold=threshold, floor=floor_ch, plan=plan)
     free = res_src in ("estimated", "file") or explicit is None
-    peaks = fit_peaks(counts, cand, cal, min_significance=min_significance, free_width=free)
-    peaks = residual_pass(counts, cand, peaks, cal, plan, threshold, min_significance, free)
+    cum = cumulative(counts)
+    peaks = fit_peaks_cum(
+        counts, cum, cand, cal, min_significance=min_significance, free_width=free
+    )
+    peaks = residual_pass(counts, cum, cand, peaks, cal, plan, threshold, min_significance, free)
     ident: Identification = identify(
         peaks,
         counts,
@@ -261,6 +265,7 @@ def analyze(
         calibration_tolerance=cal_tol,
         min_confidence=min_confidence,
         energy_min_keV=max(20.0, float(cal.energy(float(floor_ch)))),
+        cumulative_counts=cum,
     )
     return Analysis(
         live_time_s=spectrum.live_time_s,

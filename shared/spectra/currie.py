@@ -20,7 +20,7 @@ import numpy as np
 
 from shared.spectra.model import EnergyCalibration
 
-__all__ = ["CurrieResult", "currie_arrays", "currie_limits"]
+__all__ = ["CurrieResult", "currie_arrays", "currie_geometry", "currie_ld_area", "currie_limits"]
 
 
 @dataclass(frozen=True)
@@ -61,6 +61,66 @@ def _k(p: float) -> float:
     return NormalDist().inv_cdf(1.0 - p)
 
 
+def currie_geometry(
+    calibration: EnergyCalibration,
+    n_channels: int,
+    energy_keV: np.ndarray,
+    fwhm_keV: np.ndarray,
+    *,
+    roi_fwhm: float = 1.2,
+    side_fwhm: float = 1.5,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The channel windows of the Currie limits at many energies, without the counts.
+
+    Returns ``roi`` (4, m) ints — ROI lo, left side-window lo, ROI hi (exclusive), right
+    side-window hi — and per energy the ROI width ``n_roi``, the side windows' total width
+    ``n_sides`` and 1 + n_roi/n_sides, as floats. They depend on the calibration and the
+    resolution only, so identification computes them once per detector setup.
+    """
+    n = n_channels
+    e = np.atleast_1d(np.asarray(energy_keV, dtype=float))
+    f = np.broadcast_to(np.asarray(fwhm_keV, dtype=float), e.shape)
+    half = 0.5 * roi_fwhm * f
+    x_lo = calibration.channel(e - half, n)
+    x_hi = calibration.channel(e + half, n)
+    lo = np.minimum(np.maximum(np.rint(x_lo), 0), n - 1).astype(int)
+    hi = np.minimum(np.maximum(np.rint(x_hi), lo + 1), n).astype(int)
+    per_keV = (x_hi - x_lo) / np.maximum(2.0 * half, 1e-12)  # channels per keV there
+    n_side = np.maximum(np.rint(side_fwhm * f * per_keV), 1).astype(int)
+    l_lo = np.maximum(lo - n_side, 0)
+    r_hi = np.minimum(hi + n_side, n)
+    n_sides = np.maximum((lo - l_lo) + (r_hi - hi), 1).astype(float)
+    n_roi = (hi - lo).astype(float)
+    return np.stack((lo, l_lo, hi, r_hi)), n_roi, n_sides, 1.0 + n_roi / n_sides
+
+
+def currie_ld_area(
+    cum: np.ndarray,
+    roi: np.ndarray,
+    n_roi: np.ndarray,
+    n_sides: np.ndarray,
+    one_plus: np.ndarray,
+    *,
+    roi_fwhm: float = 1.2,
+    alpha: float = 0.05,
+    beta: float = 0.05,
+) -> np.ndarray:
+    """Detection limit L_D as a full-peak area for windows from ``currie_geometry``;
+    ``cum`` is the running sum of the counts with a leading 0."""
+    at = cum[roi]
+    sides = (at[0] - at[1]) + (at[3] - at[2])
+    bkg = sides * n_roi / n_sides
+    k_a, k_b = _k(alpha), _k(beta)
+    sigma0 = np.sqrt(np.maximum(bkg, 0.0) * one_plus)
+    return (k_b**2 + (k_a + k_b) * sigma0) / _roi_fraction(roi_fwhm)
+
+
+@lru_cache(maxsize=16)
+def _roi_fraction(roi_fwhm: float) -> float:
+    """Fraction of a Gaussian's area within ±roi_fwhm/2 FWHM of its centre."""
+    return math.erf(0.5 * roi_fwhm * math.sqrt(math.log(2.0)))
+
+
 def currie_arrays(
     counts: np.ndarray,
     calibration: EnergyCalibration,
@@ -74,30 +134,18 @@ def currie_arrays(
 ) -> dict[str, np.ndarray]:
     """Vectorized Currie limits at many energies (ROI width ``roi_fwhm``·FWHM, centred)."""
     counts = np.asarray(counts, dtype=float)
-    n = counts.size
-    e = np.atleast_1d(np.asarray(energy_keV, dtype=float))
-    f = np.broadcast_to(np.asarray(fwhm_keV, dtype=float), e.shape)
+    roi, n_roi, n_sides, one_plus = currie_geometry(
+        calibration, counts.size, energy_keV, fwhm_keV, roi_fwhm=roi_fwhm, side_fwhm=side_fwhm
+    )
+    lo, l_lo, hi, r_hi = roi
     cum = np.concatenate(([0.0], np.cumsum(counts)))
-    half = 0.5 * roi_fwhm * f
-    x_lo = calibration.channel(e - half, n)
-    x_hi = calibration.channel(e + half, n)
-    lo = np.minimum(np.maximum(np.rint(x_lo), 0), n - 1).astype(int)
-    hi = np.minimum(np.maximum(np.rint(x_hi), lo + 1), n).astype(int)
-    per_keV = (x_hi - x_lo) / np.maximum(2.0 * half, 1e-12)  # channels per keV there
-    n_side = np.maximum(np.rint(side_fwhm * f * per_keV), 1).astype(int)
-    l_lo, l_hi = np.maximum(lo - n_side, 0), lo
-    r_lo, r_hi = hi, np.minimum(hi + n_side, n)
-    n_l, n_r = l_hi - l_lo, r_hi - r_lo
-    sides = (cum[l_hi] - cum[l_lo]) + (cum[r_hi] - cum[r_lo])
-    n_sides = np.maximum(n_l + n_r, 1)
-    n_roi = hi - lo
+    sides = (cum[lo] - cum[l_lo]) + (cum[r_hi] - cum[hi])
     gross = cum[hi] - cum[lo]
     bkg = sides * n_roi / n_sides
     k_a, k_b = _k(alpha), _k(beta)
-    sigma0 = np.sqrt(np.maximum(bkg, 0.0) * (1.0 + n_roi / n_sides))
+    sigma0 = np.sqrt(np.maximum(bkg, 0.0) * one_plus)
     l_c = k_a * sigma0
     l_d = k_b**2 + (k_a + k_b) * sigma0  # = k² + 2·L_C when k_α = k_β
-    frac = math.erf(0.5 * roi_fwhm * math.sqrt(math.log(2.0)))  # Gaussian fraction in the ROI
     net = gross - bkg
     return {
         "lo": lo,
@@ -108,7 +156,7 @@ def currie_arrays(
         "net_unc": np.sqrt(np.maximum(gross, 0.0) + bkg * n_roi / n_sides),
         "L_C": l_c,
         "L_D": l_d,
-        "L_D_area": l_d / frac,
+        "L_D_area": l_d / _roi_fraction(roi_fwhm),
     }
 
 

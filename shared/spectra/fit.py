@@ -130,13 +130,12 @@ def fit_channels(
     m = (x < his[:, None]).astype(float)
     x = np.minimum(x, counts.size - 1).astype(float)
     y = counts[x.astype(int)] * m
-    pk_mask = np.zeros((r, k))
-    c = np.zeros((r, k))
-    sig = np.ones((r, k))
-    for gi, (_, _, g) in enumerate(groups):
-        pk_mask[gi, : len(g)] = 1.0
-        c[gi, : len(g)] = c0[g]
-        sig[gi, : len(g)] = f0[g] / _FWHM_PER_SIGMA
+    # Peak tables (region, slot) built as lists: one array each instead of a slice per region.
+    c0_l, f0_l = c0.tolist(), f0.tolist()
+    pk_mask = np.array([[1.0] * len(g) + [0.0] * (k - len(g)) for _, _, g in groups])
+    c = np.array([[c0_l[i] for i in g] + [0.0] * (k - len(g)) for _, _, g in groups])
+    sig = np.array([[f0_l[i] for i in g] + [_FWHM_PER_SIGMA] * (k - len(g)) for _, _, g in groups])
+    sig /= _FWHM_PER_SIGMA
     x0 = 0.5 * (los + his - 1).astype(float)
     xr = x - x0[:, None]
     c_lo = c - sig * _FWHM_PER_SIGMA

@@ -28,13 +28,16 @@ Before that, CdTe (or other crystal) x-ray escape peaks are labelled and withhel
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
-from shared.spectra.currie import currie_arrays
+from shared.spectra.currie import currie_geometry, currie_ld_area
 from shared.spectra.fit import FittedPeak
+from shared.spectra.fit import cumulative as fit_cumulative
 from shared.spectra.library import NORM_CATEGORIES, LineLibrary, load_library
 from shared.spectra.model import EnergyCalibration, ResolutionModel
 from shared.spectra.presets import DetectorPreset
@@ -77,13 +80,16 @@ def _nearest(sorted_e: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarra
     """Index of the nearest element of ``sorted_e`` to each ``e`` and the distance."""
     if sorted_e.size == 0:
         return np.full(e.shape, -1), np.full(e.shape, np.inf)
-    i = np.minimum(np.maximum(np.searchsorted(sorted_e, e), 1), max(sorted_e.size - 1, 1))
     if sorted_e.size == 1:
         i = np.zeros(e.shape, dtype=int)
         return i, np.abs(sorted_e[i] - e)
-    left, right = sorted_e[i - 1], sorted_e[i]
-    pick = np.where(np.abs(e - left) <= np.abs(right - e), i - 1, i)
-    return pick, np.abs(sorted_e[pick] - e)
+    i = np.searchsorted(sorted_e, e)
+    np.minimum(np.maximum(i, 1, out=i), sorted_e.size - 1, out=i)
+    d_left = e - sorted_e[i - 1]
+    d_right = sorted_e[i] - e
+    left = np.abs(d_left) <= np.abs(d_right)
+    i -= left
+    return i, np.abs(np.where(left, d_left, d_right))
 
 
 def _tolerance(
@@ -92,6 +98,15 @@ def _tolerance(
     """Match window: half a FWHM plus the calibration error, at most 1.5 FWHM."""
     f = resolution.fwhm_keV(e)
     return np.minimum(0.5 * f + rel * e, 1.5 * f) + 2.0 * extra
+
+
+@lru_cache(maxsize=64)
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (i ≤ j) of n items (cached: ``np.triu_indices`` costs ~15 µs a call)."""
+    i, j = np.triu_indices(n)
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
 
 
 def _label_peaks(
@@ -108,36 +123,123 @@ def _label_peaks(
     n_pk = pe.size
     labels: list[str | None] = [None] * n_pk
     avail = np.ones(n_pk, dtype=bool)
-    idx = np.arange(n_pk)
     # Escape peaks: a much larger peak one x-ray energy above.
     if preset.escape_keV:
         d = np.array(preset.escape_keV)
         target = (pe[:, None] + d[None, :]).ravel()
         j, dist = _nearest(pe, target)
-        src = np.repeat(idx, d.size)
+        src = np.repeat(np.arange(n_pk), d.size)
         hit = (dist <= _tolerance(resolution, target, rel)) & (pa[j] >= 3.0 * pa[src])
-        for h in np.flatnonzero(hit & (j != src)):
-            i = int(src[h])
-            labels[i] = f"escape ({d[h % d.size]:g} keV below {pe[j[h]]:.1f})"
-            avail[i] = False
+        hit &= j != src
+        if hit.any():
+            for h in np.flatnonzero(hit).tolist():
+                i = int(src[h])
+                labels[i] = f"escape ({d[h % d.size]:g} keV below {pe[j[h]]:.1f})"
+                avail[i] = False
     # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since a
     # weak real line (e.g. Bi-214 609 keV under Ba-133's 303 + 303) can sit there too.
     strong = np.flatnonzero(psig >= 10.0)
     if strong.size:
-        ia, ib = np.triu_indices(strong.size)
+        ia, ib = _pairs(strong.size)
         sa, sb = strong[ia], strong[ib]
         es = pe[sa] + pe[sb]
         j, dist = _nearest(pe, es)
         hit = dist <= _tolerance(resolution, es, rel)
         hit &= (j != sa) & (j != sb) & (pa[j] < 0.05 * np.minimum(pa[sa], pa[sb])) & avail[j]
-        for h in np.flatnonzero(hit):
-            labels[j[h]] = f"sum ({pe[sa[h]]:.1f} + {pe[sb[h]]:.1f})?"
+        if hit.any():
+            for h in np.flatnonzero(hit).tolist():
+                labels[j[h]] = f"sum ({pe[sa[h]]:.1f} + {pe[sb[h]]:.1f})?"
     j, dist = _nearest(lib.background_keV, pe)
-    for i in np.flatnonzero(dist <= tol_pk):
-        hpge_only = "(HPGe)" in lib.background_label[j[i]]
-        if labels[i] is None and (preset.name == "hpge" or not hpge_only):
-            labels[i] = lib.background_label[j[i]]
+    close = dist <= tol_pk
+    if close.any():
+        for i in np.flatnonzero(close).tolist():
+            hpge_only = "(HPGe)" in lib.background_label[j[i]]
+            if labels[i] is None and (preset.name == "hpge" or not hpge_only):
+                labels[i] = lib.background_label[j[i]]
     return labels, avail
+
+
+@dataclass(frozen=True)
+class _LineTable:
+    """Everything about the library's lines that depends only on the detector, calibration
+    and channel count, not on the spectrum: built once per setup (onboard it never changes).
+
+    ``rows`` stacks the per-line floats so that selecting lines is one indexing operation.
+    """
+
+    energy: np.ndarray  # all lines (keV)
+    nuclide: np.ndarray  # index into lib.names
+    not_annihilation: np.ndarray  # kind != "a"
+    tol0: np.ndarray  # match window without the centroid-uncertainty term
+    below_top: np.ndarray  # E ≤ the last usable energy
+    rows: np.ndarray  # (_R_*, n_lines) floats, see the _R_ indices
+    roi: np.ndarray  # (4, n_lines) ints: Currie ROI lo, side-window lo, ROI hi, side-window hi
+    e_lo_keV: float  # lowest usable energy before the search floor is applied
+    tol_511: float  # match window at 511 keV without the uncertainty term
+    grouped: bool  # each nuclide's lines are contiguous (as parse_library makes them)
+
+
+_R_E, _R_F, _R_R, _R_MISS, _R_X, _R_G, _R_TOL0, _R_ROI, _R_SIDES, _R_ONE_PLUS = range(10)
+_TABLES: OrderedDict[tuple, tuple[LineLibrary, _LineTable]] = OrderedDict()
+
+
+def _line_table(
+    lib: LineLibrary,
+    preset: DetectorPreset,
+    resolution: ResolutionModel,
+    calibration: EnergyCalibration,
+    n_ch: int,
+    rel: float,
+) -> _LineTable:
+    """The cached ``_LineTable`` (a library is keyed by identity and kept alive with it)."""
+    key = (id(lib), preset, resolution, calibration, n_ch, rel)
+    hit = _TABLES.get(key)
+    if hit is not None and hit[0] is lib:
+        _TABLES.move_to_end(key)
+        return hit[1]
+    table = _build_line_table(lib, preset, resolution, calibration, n_ch, rel)
+    _TABLES[key] = (lib, table)
+    while len(_TABLES) > 16:
+        _TABLES.popitem(last=False)
+    return table
+
+
+def _build_line_table(
+    lib: LineLibrary,
+    preset: DetectorPreset,
+    resolution: ResolutionModel,
+    calibration: EnergyCalibration,
+    n_ch: int,
+    rel: float,
+) -> _LineTable:
+    e = lib.line_energy_keV
+    kind = lib.line_kind
+    f = resolution.fwhm_keV(e)
+    is_x = kind == "x"
+    # X-rays are weighted down: housings and shields absorb them, so their yield is unreliable.
+    r = lib.line_intensity * preset.efficiency(e) * np.where(is_x, 0.3, 1.0)
+    # Missing x-rays prove nothing (encapsulation, housings and the LLD eat them), and
+    # missing low-energy gammas little: they are evidence when seen, penalties only weakly.
+    miss = np.where(is_x, 0.0, np.where(e < 80.0, 0.3, 1.0))
+    roi, n_roi, n_sides, one_plus = currie_geometry(calibration, n_ch, e, f)
+    is_g = (kind == "g").astype(float)
+    tol0 = _tolerance(resolution, e, rel)
+    rows = np.stack((e, f, r, miss, is_x.astype(float), is_g, tol0, n_roi, n_sides, one_plus))
+    rows.setflags(write=False)
+    e_lo = float(calibration.energy(0.0)) + 2.0 * float(resolution.fwhm_keV(50))
+    e_hi = float(calibration.energy(float(n_ch))) - float(resolution.fwhm_keV(3000.0))
+    return _LineTable(
+        energy=e,
+        nuclide=lib.line_nuclide,
+        not_annihilation=kind != "a",
+        tol0=rows[_R_TOL0],
+        below_top=e <= e_hi,
+        rows=rows,
+        roi=roi,
+        e_lo_keV=e_lo,
+        tol_511=float(_tolerance(resolution, np.array([511.0]), rel)[0]),
+        grouped=bool(np.all(np.diff(lib.line_nuclide) >= 0)),
+    )
 
 
 def identify(
@@ -151,11 +253,13 @@ def identify(
     calibration_tolerance: float = 0.0015,
     min_confidence: float = 0.4,
     energy_min_keV: float = 20.0,
+    cumulative_counts: np.ndarray | None = None,
 ) -> Identification:
     """Identify nuclides in fitted ``peaks`` of the spectrum ``counts``.
 
     ``calibration_tolerance`` is the relative energy error to allow on top of half a FWHM
-    (larger when the calibration was estimated).
+    (larger when the calibration was estimated). ``cumulative_counts`` is
+    ``fit.cumulative(counts)`` when the caller has it already.
     """
     lib = library or load_library()
     rel = calibration_tolerance
@@ -163,12 +267,16 @@ def identify(
     n_pk = len(peaks)
     if n_pk == 0:
         return Identification([], [])
-    order = np.argsort([p.energy_keV for p in peaks])
-    pe = np.array([peaks[i].energy_keV for i in order])
-    pa = np.array([peaks[i].net_area for i in order])
-    pu = np.array([max(peaks[i].net_area_unc, 1e-9) for i in order])
-    pe_unc = np.array([peaks[i].energy_unc_keV for i in order])
-    psig = np.array([peaks[i].significance for i in order])
+    table = _line_table(lib, preset, resolution, calibration, n_ch, rel)
+    order = sorted(range(n_pk), key=lambda i: peaks[i].energy_keV)
+    pk = np.array(
+        [
+            (p.energy_keV, p.net_area, p.net_area_unc, p.energy_unc_keV, p.significance)
+            for p in (peaks[i] for i in order)
+        ]
+    ).T
+    pe, pa, pe_unc, psig = pk[0], pk[1], pk[3], pk[4]
+    pu = np.maximum(pk[2], 1e-9)
     tol_pk = _tolerance(resolution, pe, rel, pe_unc)
     labels, avail = _label_peaks(pe, pa, psig, tol_pk, resolution, preset, lib, rel)
     out_labels: list[str | None] = [None] * n_pk
@@ -177,87 +285,81 @@ def identify(
 
     # Lines in the usable range (above the LLD knee, below the last channel) of nuclides
     # with at least one line on a peak: the others cannot score.
-    e_lo = max(
-        energy_min_keV, float(calibration.energy(0.0)) + 2.0 * float(resolution.fwhm_keV(50))
-    )
-    e_hi = float(calibration.energy(float(n_ch))) - float(resolution.fwhm_keV(3000.0))
-    ln_e_all = lib.line_energy_keV
-    in_range = (ln_e_all >= e_lo) & (ln_e_all <= e_hi)
-    mp_all, dist_all = _nearest(pe, ln_e_all)
-    matched_all = in_range & (dist_all <= _tolerance(resolution, ln_e_all, rel, pe_unc[mp_all]))
+    in_range = (table.energy >= max(energy_min_keV, table.e_lo_keV)) & table.below_top
+    mp_all, dist_all = _nearest(pe, table.energy)
+    matched_all = in_range & (dist_all <= table.tol0 + 2.0 * pe_unc[mp_all])
     # A peak at 511 keV is annihilation radiation: a gamma line may use it only when the
     # centroid sits closer to that line than to 511 (Sr-85's 514 keV at CZT resolution).
-    ann_peak = np.abs(pe - 511.0) <= _tolerance(resolution, np.full(n_pk, 511.0), rel, pe_unc)
-    closer = dist_all < np.abs(pe[mp_all] - 511.0)
-    matched_all &= ~(ann_peak[mp_all] & (lib.line_kind != "a") & ~closer)
+    off_511 = np.abs(pe - 511.0)
+    ann_peak = off_511 <= table.tol_511 + 2.0 * pe_unc
+    closer = dist_all < off_511[mp_all]
+    matched_all &= ~(ann_peak[mp_all] & table.not_annihilation & ~closer)
     n_nuc = len(lib.names)
-    live = np.bincount(lib.line_nuclide[matched_all], minlength=n_nuc) > 0
-    sel = in_range & live[lib.line_nuclide]
-    if not sel.any():
+    live = np.bincount(table.nuclide[matched_all], minlength=n_nuc) > 0
+    sel = np.flatnonzero(in_range & live[table.nuclide])
+    if sel.size == 0:
         return Identification([], out_labels)
-    ln_e = ln_e_all[sel]
-    ln_nuc = lib.line_nuclide[sel]
-    ln_kind = lib.line_kind[sel]
-    ln_f = resolution.fwhm_keV(ln_e)
-    # X-rays are weighted down: housings and shields absorb them, so their yield is unreliable.
-    ln_r = lib.line_intensity[sel] * preset.efficiency(ln_e) * np.where(ln_kind == "x", 0.3, 1.0)
-    ld = currie_arrays(counts, calibration, ln_e, ln_f)["L_D_area"]
-    # Missing x-rays prove nothing (encapsulation, housings and the LLD eat them), and
-    # missing low-energy gammas little: they are evidence when seen, penalties only weakly.
-    miss_weight = np.where(ln_kind == "x", 0.0, np.where(ln_e < 80.0, 0.3, 1.0))
+    rows = table.rows[:, sel]
+    ln_e, ln_f, ln_r, miss_weight = rows[_R_E], rows[_R_F], rows[_R_R], rows[_R_MISS]
+    is_x, is_g = rows[_R_X] > 0, rows[_R_G]
+    ln_nuc = table.nuclide[sel]
+    cum = fit_cumulative(counts) if cumulative_counts is None else cumulative_counts
+    ld = currie_ld_area(cum, table.roi[:, sel], rows[_R_ROI], rows[_R_SIDES], rows[_R_ONE_PLUS])
     matched = matched_all[sel]
-    near = dist_all[sel] <= 1.5 * ln_f
+    dist = dist_all[sel]
+    near = dist <= 1.5 * ln_f
     mp_near = mp_all[sel]
-    mp_safe = np.where(matched, mp_all[sel], 0)
+    mp_safe = np.where(matched, mp_near, 0)
     # How well the centroid sits on the line: a Gaussian factor with the match window as 1σ,
     # so of two candidate lines the nearer one earns more credit. Not for x-ray groups: their
     # tabulated energy is a mean over an unresolved Kα1/Kα2 pair.
-    window = _tolerance(resolution, ln_e, rel, pe_unc[mp_safe])
-    closeness = np.where(ln_kind == "x", 1.0, np.exp(-0.5 * (dist_all[sel] / window) ** 2))
-    is_g = ln_kind == "g"
-    is_x = ln_kind == "x"
+    window = rows[_R_TOL0] + 2.0 * pe_unc[mp_safe]
+    closeness = np.where(is_x, 1.0, np.exp(-0.5 * (dist / window) ** 2))
     pu2 = pu * pu
 
     # Response of each nuclide on each peak through its matched lines, independent of what
-    # has been claimed; score() masks the peaks still available.
-    def per_peak(weights: np.ndarray) -> np.ndarray:
-        sel_m = matched
-        flat = ln_nuc[sel_m] * n_pk + mp_safe[sel_m]
-        return np.bincount(flat, weights[sel_m], n_nuc * n_pk).reshape(n_nuc, n_pk)
-
-    r_all = per_peak(ln_r)
-    close_all = per_peak(ln_r * closeness)
-    gamma_all = per_peak(np.where(is_x, 0.0, ln_r))
-    n_g_all = per_peak(is_g.astype(float))
-    n_x_all = per_peak(is_x.astype(float))
+    # has been claimed; score() masks the peaks still available. Five weightings in one
+    # bincount: response, response × closeness, gamma response, gamma and x-ray line counts.
+    cells = n_nuc * n_pk
+    flat = ln_nuc[matched] * n_pk + mp_safe[matched]
+    weights = np.stack((ln_r, ln_r * closeness, np.where(is_x, 0.0, ln_r), is_g, rows[_R_X]))
+    per_peak = np.bincount(
+        (flat + _OFFSETS5 * cells).ravel(), weights[:, matched].ravel(), 5 * cells
+    ).reshape(5, n_nuc, n_pk)
+    r_all, close_all, gamma_all, n_g_all, n_x_all = per_peak
+    pa_near = pa[mp_near]
+    a_r_unit = 2.0 * ln_r / np.maximum(ld, 1.0)  # ramp slope per unit activity scale
+    missable = ~matched
+    miss_r = ln_r * miss_weight
 
     def score(resid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         good = avail & (resid >= 2.0 * pu)
         usable = matched & good[mp_safe]
         gp = good.astype(float)
         r_np = r_all * gp
-        close = close_all * gp
         den = (r_np * r_np / pu2).sum(axis=1)
         a = (r_np * (resid / pu2)).sum(axis=1) / np.maximum(den, 1e-300)
         # Peaks made only of x-rays agree within ×10, not ×4: tabulated yields and a generic
         # low-energy efficiency (housings, encapsulation) are too rough for more.
         window = np.where((r_np > 0) & (gamma_all * gp == 0), 10.0, 4.0)
         pred = a[:, None] * r_np
-        ratio = np.divide(resid, pred, out=np.zeros_like(pred), where=pred > 0)
-        agree = np.where(pred > 0, np.minimum(ratio, 1.0 / np.maximum(ratio, 1e-12)), 0.0)
-        full = np.minimum(window * agree, 1.0)
+        has = pred > 0
+        ratio = np.divide(resid, pred, out=np.zeros_like(pred), where=has)
+        agree = np.where(has, np.minimum(ratio, 1.0 / np.maximum(ratio, 1e-12)), 0.0)
+        wa = window * agree
+        full = np.minimum(wa, 1.0)
         credit = (r_np * full).sum(axis=1)
         # Share of the credit kept when centroid offsets count: used to rank rivals only.
-        near_share = (close * full).sum(axis=1) / np.maximum(credit, 1e-300)
+        near_share = (close_all * gp * full).sum(axis=1) / np.maximum(credit, 1e-300)
         # Peaks the hypothesis really accounts for (area within the window of a·r): ordering.
-        n_peaks = (window * agree >= 1.0).sum(axis=1)
+        n_peaks = (wa >= 1.0).sum(axis=1)
         # A line near a peak it is not matched to may hide in it only if that peak could
         # hold the area the hypothesis predicts for the line.
-        hidden = near & (pa[mp_near] >= 0.5 * a[ln_nuc] * ln_r)
-        missing = ~(matched | hidden)
+        a_ln = a[ln_nuc]
+        missing = missable & ~(near & (pa_near >= 0.5 * a_ln * ln_r))
         # Full penalty once the expected area reaches the detection limit, none below half.
-        ramp = np.minimum(np.maximum(2.0 * a[ln_nuc] * ln_r / np.maximum(ld, 1.0) - 1.0, 0.0), 1.0)
-        m_sum = np.bincount(ln_nuc, np.where(missing, ln_r * miss_weight * ramp, 0.0), n_nuc)
+        ramp = np.minimum(np.maximum(a_ln * a_r_unit - 1.0, 0.0), 1.0)
+        m_sum = np.bincount(ln_nuc, np.where(missing, miss_r * ramp, 0.0), n_nuc)
         total = r_np.sum(axis=1) + m_sum
         explained = credit / np.maximum(total, 1e-300)
         # Evidence counts only the part of each peak the hypothesis accounts for.
@@ -280,56 +382,71 @@ def identify(
     # 81 keV peak before Xe-133 (that peak alone) can.
     # weight = peaks accounted for × how closely their centroids sit on the lines.
     rank = conf * (1.0 + 0.25 * weight)
-    cand = [int(i) for i in np.argsort(-rank) if conf[i] >= 0.5 * min_confidence]
+    conf_l = conf.tolist()
+    cand = [i for i in np.argsort(-rank).tolist() if conf_l[i] >= 0.5 * min_confidence]
     # Background first, but only a convincing one: a chain that should show several strong
     # lines must account for at least two peaks, or one line of it could take a source's peak.
     # Any reportable confidence will do: a chain at 0.45 (one strong line lost in a neighbour
     # at scintillator resolution) that waits its turn loses Pb-214 352 keV to I-131 and
     # Bi-214 1120 keV to Zn-65, and a background spectrum alarms.
     r_max = np.zeros(n_nuc)
-    np.maximum.at(r_max, ln_nuc, ln_r)
+    if table.grouped:  # each nuclide's lines are contiguous: the maxima are one reduceat
+        starts = np.flatnonzero(np.concatenate(([True], ln_nuc[1:] != ln_nuc[:-1])))
+        r_max[ln_nuc[starts]] = np.maximum.reduceat(ln_r, starts)
+    else:
+        np.maximum.at(r_max, ln_nuc, ln_r)
     strong_line = ln_r >= 0.3 * r_max[ln_nuc]
     n_strong = np.bincount(ln_nuc[strong_line], minlength=n_nuc)
     norm_peak = np.zeros(n_pk, dtype=bool)
     norm_peak[mp_safe[matched & strong_line & is_norm[ln_nuc]]] = True
-    need = np.minimum(n_strong, 2) - 0.5
-    first = [i for i in cand if is_norm[i] and conf[i] >= min_confidence and weight[i] >= need[i]]
+    need = (np.minimum(n_strong, 2) - 0.5).tolist()
+    weight_l = weight.tolist()
+    norm_l = is_norm.tolist()
+    first = [
+        i for i in cand if norm_l[i] and conf_l[i] >= min_confidence and weight_l[i] >= need[i]
+    ]
     cand = first + [i for i in cand if i not in first]
-    scored_resid = resid.copy()  # the residual areas (conf, a, usable) were computed from
+    scored_resid = resid  # the residual areas (conf, a, usable) were computed from
     accepted: list[NuclideMatch] = []
     for n in cand:
         # Claims only take area away, so a hypothesis already below the threshold stays there.
-        if conf[n] < min_confidence:
+        if conf_l[n] < min_confidence:
             continue
         use = usable & (ln_nuc == n)
         # Rescore only when a peak this nuclide uses lost area since the last scoring.
-        if (resid != scored_resid)[mp_safe[use]].any():
+        if resid is not scored_resid and (resid != scored_resid)[mp_safe[use]].any():
             conf, a, usable, _ = score(resid)
-            scored_resid = resid.copy()
+            conf_l = conf.tolist()
+            scored_resid = resid
             use = usable & (ln_nuc == n)
-        c_n = float(conf[n])
+        c_n = conf_l[n]
         # A source seen only on peaks that strong NORM lines explain just as well is half
         # as credible: background alone must not make a threat.
-        if not is_norm[n] and use.any() and norm_peak[mp_safe[use]].all():
+        used_peaks = mp_safe[use]
+        if not norm_l[n] and used_peaks.size and norm_peak[used_peaks].all():
             c_n *= 0.5
         if c_n < min_confidence:
             continue
         # Claim the peaks: a peak whose area agrees with a·r (within the ×4 the crude
         # efficiency allows) is fully explained; a larger one keeps the excess.
-        r_p = np.bincount(mp_safe[use], ln_r[use], n_pk)
+        r_p = np.bincount(used_peaks, ln_r[use], n_pk)
         pred = a[n] * r_p
         claimed = (r_p > 0) & (resid <= 4.0 * pred)
         resid = np.where(claimed, 0.0, np.maximum(resid - pred, 0.0))
+        pe_used = pe[sorted(set(used_peaks.tolist()))].tolist()
         accepted.append(
             NuclideMatch(
                 name=lib.names[n],
                 display=lib.display[n],
                 category=lib.category[n],
                 confidence=c_n,
-                lines_keV=tuple(float(e) for e in np.sort(ln_e[use])),
-                peaks_keV=tuple(round(float(pe[i]), 2) for i in sorted(set(mp_safe[use].tolist()))),
+                lines_keV=tuple(np.sort(ln_e[use]).tolist()),
+                peaks_keV=tuple(round(e, 2) for e in pe_used),
             )
         )
     # By confidence as reported (two decimals); at equal confidence a source before NORM.
     accepted.sort(key=lambda m: (-round(m.confidence, 2), m.is_norm))
     return Identification(accepted, out_labels)
+
+
+_OFFSETS5 = np.arange(5)[:, None]
