@@ -34,11 +34,11 @@ from pathlib import Path
 import numpy as np
 
 from shared.spectra import EnergyCalibration, analyze
-from shared.spectra.analysis import fwhm_channels
-from shared.spectra.fit import fit_peaks
+from shared.spectra.analysis import band_plan_for
+from shared.spectra.fit import cumulative, fit_peaks_cum
 from shared.spectra.identify import identify
 from shared.spectra.presets import get_preset
-from shared.spectra.search import search_channels
+from shared.spectra.search import search_channels, search_floor
 from shared.spectra.synthetic import SOURCE_NUCLIDES, Line, norm_background, synthesize
 
 
@@ -246,17 +246,33 @@ def main() -> None:
         lambda: analyze(sp, preset), lambda: _anchor_ops(counts), args.repeat, time.thread_time
     )
     cpu_ms, cpu_anchor = statistics.median(c_an), statistics.median(c_anchor)
-    fwhm_ch = fwhm_channels(sp.n_channels, cal, res)
-    cand = search_channels(counts, fwhm_ch)
-    peaks = fit_peaks(counts, cand, cal, min_significance=3.5, free_width=False)
+    # The stages as `analyze` runs them: the search plan and line tables cached per setup,
+    # the cumulative counts shared by the fit and the identification.
+    plan = band_plan_for(sp.n_channels, cal, res)
+    floor = search_floor(counts, plan.fwhm_ch)
+    e_min = max(20.0, float(cal.energy(float(floor))))
+
+    def search():
+        return search_channels(
+            counts, plan.fwhm_ch, floor=search_floor(counts, plan.fwhm_ch), plan=plan
+        )
+
+    cand = search()
+    cum = cumulative(counts)
+    peaks = fit_peaks_cum(counts, cum, cand, cal, min_significance=3.5, free_width=False)
     stages = {
-        "search_ms_p50": _median_ms(lambda: search_channels(counts, fwhm_ch), args.repeat),
+        "search_ms_p50": _median_ms(search, args.repeat),
         "fit_ms_p50": _median_ms(
-            lambda: fit_peaks(counts, cand, cal, min_significance=3.5, free_width=False),
+            lambda: fit_peaks_cum(
+                counts, cumulative(counts), cand, cal, min_significance=3.5, free_width=False
+            ),
             args.repeat,
         ),
         "identify_ms_p50": _median_ms(
-            lambda: identify(peaks, counts, cal, res, preset), args.repeat
+            lambda: identify(
+                peaks, counts, cal, res, preset, energy_min_keV=e_min, cumulative_counts=cum
+            ),
+            args.repeat,
         ),
     }
     tracemalloc.start()

@@ -20,7 +20,14 @@ from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
 from shared.spectra.presets import DetectorPreset, get_preset, preset_for_kind
 from shared.spectra.search import BandPlan, Candidates, band_plan, search_channels, search_floor
 
-__all__ = ["Analysis", "analyze", "estimate_resolution", "fwhm_channels", "search_peaks"]
+__all__ = [
+    "Analysis",
+    "analyze",
+    "band_plan_for",
+    "estimate_resolution",
+    "fwhm_channels",
+    "search_peaks",
+]
 
 _TRIAL_REL_662 = (0.0015, 0.003, 0.006, 0.012, 0.02, 0.035, 0.06, 0.09)
 
@@ -68,7 +75,7 @@ def fwhm_channels(
 
 
 @lru_cache(maxsize=16)
-def _band_plan(
+def band_plan_for(
     n_channels: int, calibration: EnergyCalibration, resolution: ResolutionModel
 ) -> BandPlan:
     """The search's bands and kernels for one calibration and resolution, built once: onboard
@@ -87,9 +94,8 @@ def search_peaks(
     res = resolution or spectrum.resolution
     if cal is None or res is None:
         raise ValueError("search_peaks needs a calibrated spectrum and a resolution model")
-    return search_channels(
-        spectrum.counts, fwhm_channels(spectrum.n_channels, cal, res), threshold=threshold
-    )
+    plan = band_plan_for(spectrum.n_channels, cal, res)
+    return search_channels(spectrum.counts, plan.fwhm_ch, threshold=threshold, plan=plan)
 
 
 def _trial_model(rel_662: float) -> ResolutionModel:
@@ -148,7 +154,7 @@ def estimate_resolution(
 def _clean_peaks(
     counts: np.ndarray, calibration: EnergyCalibration, model: ResolutionModel
 ) -> list[FittedPeak]:
-    plan = _band_plan(counts.size, calibration, model)
+    plan = band_plan_for(counts.size, calibration, model)
     cand = search_channels(
         counts, plan.fwhm_ch, threshold=4.0, allow_doublet_lobes=False, plan=plan
     )
@@ -246,7 +252,7 @@ def analyze(
     else:
         est = estimate_resolution(counts, cal)
         res, res_src = (est, "estimated") if est else (preset.resolution, f"preset {preset.name}")
-    plan = _band_plan(counts.size, cal, res)
+    plan = band_plan_for(counts.size, cal, res)
     floor_ch = search_floor(counts, plan.fwhm_ch)
     cand = search_channels(counts, plan.fwhm_ch, threshold=threshold, floor=floor_ch, plan=plan)
     free = res_src in ("estimated", "file") or explicit is None

@@ -122,54 +122,54 @@ def fit_channels(
     r = len(groups)
     k = max(len(g) for _, _, g in groups)
     length = max(hi - lo for lo, hi, _ in groups)
+    n = counts.size
     # Padded arrays: x (channel), y (counts), m (mask), peak tables.
-    offs = np.arange(length)
-    los = np.array([lo for lo, _, _ in groups])
-    his = np.array([hi for _, hi, _ in groups])
-    x = los[:, None] + offs[None, :]
-    m = (x < his[:, None]).astype(float)
-    x = np.minimum(x, counts.size - 1).astype(float)
-    y = counts[x.astype(int)] * m
+    los, his = np.array([(lo, hi) for lo, hi, _ in groups]).T
+    xi = los[:, None] + np.arange(length)
+    m = (xi < his[:, None]).astype(float)
+    np.minimum(xi, n - 1, out=xi)
+    y = counts[xi] * m
+    x = xi.astype(float)
     # Peak tables (region, slot) built as lists: one array each instead of a slice per region.
     c0_l, f0_l = c0.tolist(), f0.tolist()
     pk_mask = np.array([[1.0] * len(g) + [0.0] * (k - len(g)) for _, _, g in groups])
     c = np.array([[c0_l[i] for i in g] + [0.0] * (k - len(g)) for _, _, g in groups])
     sig = np.array([[f0_l[i] for i in g] + [_FWHM_PER_SIGMA] * (k - len(g)) for _, _, g in groups])
     sig /= _FWHM_PER_SIGMA
-    x0 = 0.5 * (los + his - 1).astype(float)
+    x0 = 0.5 * (los + his - 1)
     xr = x - x0[:, None]
     c_lo = c - sig * _FWHM_PER_SIGMA
     c_hi = c + sig * _FWHM_PER_SIGMA
     s = np.ones(r)
     # Layout (region, peak, channel) and a Jacobian (region, parameter, channel): the long
-    # channel axis innermost keeps numpy's broadcasting loops fast.
+    # channel axis innermost keeps numpy's broadcasting loops fast. Parameters in the order
+    # B1, B2, h_1…h_k, s, c_1…c_k, so the linear ones are a contiguous slice.
     p = 3 + 2 * k
+    i_s = 2 + k
     jac = np.empty((r, p, length))
     jac[:, 0, :] = 1.0
     jac[:, 1, :] = xr
     xk = x[:, None, :]
+    mask3 = pk_mask[:, :, None]
     # 1) Linear solve for B1, B2, h_k at fixed centroids and widths.
-    g = np.exp(-0.5 * ((xk - c[:, :, None]) / sig[:, :, None]) ** 2) * pk_mask[:, :, None]
-    jac[:, 3 : 3 + k, :] = g
-    wgt = m / np.maximum(_box3(y), 1.0)
-    lin = np.array([0, 1, *range(3, 3 + k)])
-    params_lin = _solve(jac[:, lin, :], y, wgt, ridge=1e-9)
+    jac[:, 2:i_s, :] = np.exp(-0.5 * ((xk - c[:, :, None]) / sig[:, :, None]) ** 2) * mask3
+    params_lin = _solve(jac[:, :i_s, :], y, m / np.maximum(_box3(y), 1.0), ridge=1e-9)
     b1, b2, h = params_lin[:, 0], params_lin[:, 1], np.maximum(params_lin[:, 2:], 0.0) * pk_mask
-    # 2) Levenberg–Marquardt on (B1, B2, s, h_k, c_k). The Jacobian of the last pass also
+    # 2) Levenberg–Marquardt on (B1, B2, h_k, s, c_k). The Jacobian of the last pass also
     # gives the covariance (one step from convergence, well within its own uncertainty).
     lo_s, hi_s = width_bounds
     eye = np.eye(p)
     for it in range(iterations + 1):
         ss = s[:, None] * sig  # (r, k)
         d = (xk - c[:, :, None]) / ss[:, :, None]
-        g = np.exp(-0.5 * d * d) * pk_mask[:, :, None]
+        g = np.exp(-0.5 * d * d) * mask3
         hg = h[:, :, None] * g
         mu = b1[:, None] + b2[:, None] * xr + hg.sum(axis=1)
         wgt = m / np.maximum(mu, 1.0)
         hgd = hg * d
-        jac[:, 2, :] = (hgd * d).sum(axis=1) / s[:, None]
-        jac[:, 3 : 3 + k, :] = g
-        jac[:, 3 + k :, :] = hgd / ss[:, :, None]
+        jac[:, 2:i_s, :] = g
+        jac[:, i_s, :] = (hgd * d).sum(axis=1) / s[:, None]
+        jac[:, i_s + 1 :, :] = hgd / ss[:, :, None]
         jw = jac * wgt[:, None, :]
         jtj = np.matmul(jw, jac.transpose(0, 2, 1))
         if it == iterations:
@@ -179,41 +179,42 @@ def fit_channels(
         step = np.linalg.solve(jtj + (1e-3 * diag[:, :, None] + 1e-9) * eye, jtr)[:, :, 0]
         b1 = b1 + step[:, 0]
         b2 = b2 + step[:, 1]
-        s = np.minimum(np.maximum(s + step[:, 2], lo_s), hi_s)
-        h = np.maximum(h + step[:, 3 : 3 + k], 0.0) * pk_mask
-        c = np.minimum(np.maximum(c + step[:, 3 + k :], c_lo), c_hi)
+        h = np.maximum(h + step[:, 2:i_s], 0.0) * pk_mask
+        s = np.minimum(np.maximum(s + step[:, i_s], lo_s), hi_s)
+        c = np.minimum(np.maximum(c + step[:, i_s + 1 :], c_lo), c_hi)
     # Unused peak slots have all-zero columns: give them a unit diagonal so the inverse exists.
-    dead = np.concatenate([np.zeros((r, 3)), 1.0 - pk_mask, 1.0 - pk_mask], axis=1)
     # A peak fitted to zero height has no centroid/width information; a tiny ridge keeps
     # the inverse finite (that peak is then dropped for its zero area).
-    ridge = 1e-9 * (np.diagonal(jtj, axis1=1, axis2=2) + 1.0)
-    cov = np.linalg.inv(jtj + (dead + ridge)[:, :, None] * np.eye(p))
+    unused = 1.0 - pk_mask
+    fill = np.zeros((r, p))
+    fill[:, 2:i_s] = unused
+    fill[:, i_s + 1 :] = unused
+    fill += 1e-9 * (np.diagonal(jtj, axis1=1, axis2=2) + 1.0)
+    cov = np.linalg.inv(jtj + fill[:, :, None] * eye)
     n_par = 3 + 2 * pk_mask.sum(axis=1)
     dof = np.maximum(m.sum(axis=1) - n_par, 1.0)
     chi2 = (((y - mu) ** 2) * wgt).sum(axis=1) / dof
-    cov *= np.maximum(chi2, 1.0)[:, None, None]
-    ih = 3 + np.arange(k)
-    ic = 3 + k + np.arange(k)
-    var_h = cov[:, ih, ih]
-    var_s = cov[:, 2, 2][:, None]
-    cov_hs = cov[:, ih, 2]
+    cov_diag = np.diagonal(cov, axis1=1, axis2=2) * np.maximum(chi2, 1.0)[:, None]
+    var_h = cov_diag[:, 2:i_s]
+    var_s = cov_diag[:, i_s : i_s + 1]
+    cov_hs = cov[:, 2:i_s, i_s] * np.maximum(chi2, 1.0)[:, None]
     area = _SQRT_2PI * h * ss
     da_dh = _SQRT_2PI * ss
     da_ds = _SQRT_2PI * h * sig
     var_a = da_dh**2 * var_h + da_ds**2 * var_s + 2.0 * da_dh * da_ds * cov_hs
     bg_at = b1[:, None] + b2[:, None] * (c - x0[:, None])
     sel = pk_mask > 0
-    mult = np.repeat(pk_mask.sum(axis=1, keepdims=True), k, axis=1)
+    n_in = pk_mask.sum(axis=1)
     return {
         "centroid": c[sel],
-        "centroid_unc": np.sqrt(np.maximum(cov[:, ic, ic], 0.0))[sel],
+        "centroid_unc": np.sqrt(np.maximum(cov_diag[:, i_s + 1 :], 0.0))[sel],
         "fwhm": (ss * _FWHM_PER_SIGMA)[sel],
         "area": area[sel],
         "area_unc": np.sqrt(np.maximum(var_a, 0.0))[sel],
         "height": h[sel],
         "background": bg_at[sel],
-        "chi2": np.repeat(chi2[:, None], k, axis=1)[sel],
-        "multiplet": mult[sel].astype(int),
+        "chi2": np.broadcast_to(chi2[:, None], (r, k))[sel],
+        "multiplet": np.broadcast_to(n_in[:, None], (r, k))[sel].astype(int),
     }
 
 
