@@ -12,7 +12,10 @@ from __future__ import annotations
 import re
 
 ID_MAX_LENGTH = 64
-ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,63}$"
+ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,63}(?![\s\S])"
+"""The id rule as one regex, for msgspec `Meta` and the JSON Schema. It ends with "no character
+follows" rather than `$`, because Python's `$` also matches before a trailing newline
+(`"u1\\n"` would pass); the lookahead means end of string in Python and ECMA-262 alike."""
 _ID_RE = re.compile(ID_PATTERN)
 
 

@@ -14,16 +14,25 @@ renamed: unknown fields from newer publishers are ignored, so old receivers keep
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from collections.abc import Callable
+from operator import attrgetter
+from typing import Annotated, Any, Literal, get_args, get_origin, get_type_hints
 
 import msgspec
 from msgspec import Meta
 
-from shared.ids import ID_MAX_LENGTH, ID_PATTERN
+from shared.ids import ID_MAX_LENGTH, ID_PATTERN, validate_id
 
 # --- constrained scalar types: units are in the field names, ranges are physical ----------
 
-Id = Annotated[str, Meta(pattern=ID_PATTERN, max_length=ID_MAX_LENGTH)]
+Id = Annotated[
+    str,
+    Meta(min_length=1, max_length=ID_MAX_LENGTH, extra_json_schema={"pattern": ID_PATTERN}),
+]
+"""A fleet, UAS, sensor or brain id. Its characters are checked by `_check_ids` (from each
+struct's `__post_init__`, which msgspec runs on decode too) against a cache of ids already seen,
+not by a `Meta(pattern)`: a stream carries the same few ids in every message, and two regex
+calls per message were 60 % of decoding a CountBatch. The JSON Schema still states the rule."""
 TimeNs = Annotated[int, Meta(ge=0, le=2**63 - 1, description="integer ns, fleet timebase")]
 Seq = Annotated[int, Meta(ge=0, le=2**63 - 1)]
 NonNegative = Annotated[float, Meta(ge=0.0, le=1e18)]
@@ -61,6 +70,35 @@ class Message(msgspec.Struct, kw_only=True, tag_field="schema", frozen=True, gc=
     version: SchemaVersion = 1
     t_ns: TimeNs
     seq: Seq
+
+    def __post_init__(self) -> None:
+        # Inlined hot path of `_check_ids` (a Python call fewer per decoded message).
+        getter = _SCALAR_ID_GETTERS.get(type(self))
+        if getter is None or not _VALID_IDS.issuperset(getter(self)):
+            _check_ids(self)
+
+
+_ID_FIELDS: dict[type, tuple[str, ...]] = {}
+"""Per struct type, the names of its `Id` (or list-of-`Id`) fields; filled at the module's end."""
+_SCALAR_ID_GETTERS: dict[type, Callable[[Any], tuple[str, ...]]] = {}
+"""For types whose ids are all plain strings: a C getter of the ids as a tuple (the hot path)."""
+_VALID_IDS: set[str] = set()
+_VALID_IDS_MAX = 4096
+"""Bounded, so that a peer sending ever new ids cannot grow it without limit."""
+
+
+def _check_ids(struct: msgspec.Struct) -> None:
+    """Raise `InvalidIdError` (msgspec reports it as a ValidationError) for a bad id field,
+    and remember the good ones: `Message.__post_init__` skips this call when a C getter of the
+    ids and one `issuperset` show that they were all seen before (the hot path)."""
+    for name in _ID_FIELDS.get(type(struct), ()):
+        value = getattr(struct, name)
+        for item in (value,) if isinstance(value, str) else value:
+            if item not in _VALID_IDS:
+                validate_id(item, name)
+                if len(_VALID_IDS) >= _VALID_IDS_MAX:
+                    _VALID_IDS.clear()
+                _VALID_IDS.add(item)
 
 
 # --- sensors ---------------------------------------------------------------------------------
@@ -269,6 +307,8 @@ class Slot(msgspec.Struct, frozen=True, gc=False):
     east_m: LocalM
     north_m: LocalM
 
+    __post_init__ = Message.__post_init__
+
 
 class SwarmCommand(Message, tag="swarm_cmd", kw_only=True):
     """The formation command the brain publishes at 10 Hz; agents derive their setpoints.
@@ -405,6 +445,29 @@ AnyMessage = (
     | SwarmState
     | Mission
 )
+
+
+def _hint(struct_type: type[msgspec.Struct], name: str) -> Any:
+    """A field's type, without the `Annotated` of a container (`list[Id]` under its length)."""
+    hint = get_type_hints(struct_type, include_extras=True)[name]
+    return get_args(hint)[0] if get_origin(hint) is Annotated and hint != Id else hint
+
+
+def _id_field_names(struct_type: type[msgspec.Struct]) -> tuple[str, ...]:
+    return tuple(
+        field.name
+        for field in msgspec.structs.fields(struct_type)
+        if (hint := _hint(struct_type, field.name)) == Id
+        or (get_origin(hint) is list and get_args(hint)[0] == Id)
+    )
+
+
+for _struct_type in (*ALL_MESSAGES, Slot):
+    _ID_FIELDS[_struct_type] = _names = _id_field_names(_struct_type)
+    if _names and all(get_origin(_hint(_struct_type, n)) is not list for n in _names):
+        # attrgetter of one name returns the value itself, of two or more a tuple: ask for the
+        # single name twice so that every getter returns a tuple.
+        _SCALAR_ID_GETTERS[_struct_type] = attrgetter(*(_names if len(_names) > 1 else _names * 2))
 
 
 def schema_name(message_type: type[Message]) -> str:

@@ -48,6 +48,10 @@ def _strings(info: mi.StrType) -> st.SearchStrategy[str]:
 def strategy_for(info: mi.Type) -> st.SearchStrategy[Any]:
     """A strategy of builtin values (dicts, lists, scalars) valid for a msgspec type."""
     if isinstance(info, mi.Metadata):
+        # A rule checked in `__post_init__` (ids) is stated for tools in the JSON Schema only.
+        pattern = (info.extra_json_schema or {}).get("pattern")
+        if pattern is not None and isinstance(info.type, mi.StrType):
+            return _strings(msgspec.structs.replace(info.type, pattern=pattern))
         return strategy_for(info.type)
     if isinstance(info, mi.FloatType):
         return _floats(info)

@@ -3,14 +3,27 @@
 from __future__ import annotations
 
 import json
+import re
 
 import msgspec
+import msgspec.inspect as mi
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from shared.ids import ID_PATTERN
 from shared.mesh.codec import ANY_DECODER, Codec, encode
-from shared.messages import ALL_MESSAGES, CountBatch, Geofence, Message, Mission, json_schemas
+from shared.messages import (
+    _ID_FIELDS,
+    ALL_MESSAGES,
+    CountBatch,
+    Geofence,
+    Message,
+    Mission,
+    Slot,
+    SwarmState,
+    json_schemas,
+)
 from tests.strategies import messages
 
 
@@ -43,7 +56,8 @@ def _count_batch(**changes: object) -> dict[str, object]:
     [
         ({"seq": -1}, "$.seq"),
         ({"t_ns": "soon"}, "$.t_ns"),
-        ({"uas_id": "uas/*"}, "$.uas_id"),
+        ({"uas_id": "uas/*"}, "uas_id 'uas/*'"),
+        ({"uas_id": "uas1\n"}, "uas_id 'uas1\\n'"),
         ({"uas_id": ""}, "$.uas_id"),
         ({"gross_rate_cps": float("nan")}, "$.gross_rate_cps"),
         ({"live_time_s": float("inf")}, "$.live_time_s"),
@@ -53,7 +67,7 @@ def _count_batch(**changes: object) -> dict[str, object]:
 )
 def test_bad_fields_are_rejected_with_their_path(changes: dict[str, object], path: str) -> None:
     payload = msgspec.msgpack.encode(_count_batch(**changes))
-    with pytest.raises(msgspec.ValidationError, match=path.replace("[", r"\[").replace("$", r"\$")):
+    with pytest.raises(msgspec.ValidationError, match=re.escape(path)):
         Codec(CountBatch).decode(payload)
 
 
@@ -111,3 +125,53 @@ def test_json_schema_covers_every_message() -> None:
     }
     assert schema["$defs"]["CountBatch"]["properties"]["seq"]["minimum"] == 0
     json.dumps(schema)
+
+
+def _id_fields_in_schema() -> dict[type, set[str]]:
+    """Every struct reachable from the wire schema, with the fields whose type is an `Id`."""
+    found: dict[type, set[str]] = {}
+
+    def is_id(info: mi.Type) -> bool:
+        if isinstance(info, mi.ListType):
+            return is_id(info.item_type)
+        if isinstance(info, mi.Metadata):
+            return (info.extra_json_schema or {}).get("pattern") == ID_PATTERN or is_id(info.type)
+        return False
+
+    def walk(info: mi.Type) -> None:
+        if isinstance(info, mi.Metadata):
+            walk(info.type)
+        elif isinstance(info, mi.ListType | mi.UnionType):
+            for inner in [info.item_type] if isinstance(info, mi.ListType) else info.types:
+                walk(inner)
+        elif isinstance(info, mi.StructType) and info.cls not in found:
+            found[info.cls] = {f.name for f in info.fields if is_id(f.type)}
+            for field in info.fields:
+                walk(field.type)
+
+    for info in mi.multi_type_info(ALL_MESSAGES):
+        walk(info)
+    return found
+
+
+def test_every_id_field_is_checked_on_decode() -> None:
+    """A struct with an id field but no `__post_init__` check would let `uas/*` through."""
+    for struct_type, names in _id_fields_in_schema().items():
+        if names:
+            assert set(_ID_FIELDS.get(struct_type, ())) == names, struct_type.__name__
+            assert "__post_init__" in vars(struct_type) or issubclass(struct_type, Message)
+
+
+def test_bad_ids_in_lists_and_nested_structs_are_rejected() -> None:
+    state = msgspec.to_builtins(
+        SwarmState(
+            t_ns=1, seq=0, brain_id="b1", mode="seek", members=["u1", "u2"], t_avg_cps=1.0,
+            grad_east_cps_per_m=0.0, grad_north_cps_per_m=0.0, theta_h_rad=0.0, heading_rad=0.0,
+            error_cps=0.0, r_c=0.0, spin_rate_radps=0.0,
+        )
+    )  # fmt: skip
+    state["members"] = ["u1", "u2/**"]
+    with pytest.raises(msgspec.ValidationError, match=re.escape("members 'u2/**'")):
+        Codec(SwarmState).decode(msgspec.msgpack.encode(state))
+    with pytest.raises(ValueError, match=re.escape("uas_id 'u#1'")):
+        Slot(uas_id="u#1", index=0, east_m=0.0, north_m=0.0)
