@@ -124,10 +124,7 @@ async def collect(sub, n: int, timeout_s: float) -> list:
 
 
 def drain(sub) -> list:
-    out = []
-    while sub.pending():
-        out.append(sub._items.popleft().message)
-    return out
+    return [received.message for received in sub.drain()]
 
 
 async def test_fusion_service_fixes_fused_restart_history_and_rtk_loss(
