@@ -1,11 +1,12 @@
 """Mesh benchmark: raw zenoh-python against radswarm's typed pub/sub, in one run.
 
 Two processes talk through a Python router (this process): first raw zenoh-python (bytes in
-callbacks) as the anchor, then radswarm's typed path (msgspec encode, decode on the Zenoh
-thread, asyncio hop). Measures throughput (messages received per second by the sink) and
-ping-pong round trip time, with a 230-byte CountBatch as the message.
+callbacks) as the anchor, then radswarm's typed path as services use it (msgspec encode; the
+payload queued by the Zenoh callback, decoded and validated by the subscriber's async iterator
+on the service's uvloop event loop). Measures throughput (messages received per second by the
+sink) and ping-pong round trip time, with a 266-byte CountBatch as the message.
 
-    python bench/mesh.py [--json] [--messages N] [--pings N]
+    python bench/mesh.py [--json] [--messages N] [--pings N] [--repeats N]
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import zenoh
 
 from shared.mesh.codec import encode
 from shared.mesh.profiles import client_config, router_locators, test_router_config
-from shared.mesh.runtime import ServiceIdentity, ServiceRuntime
+from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop
 from shared.messages import CountBatch
 
 REPO = Path(__file__).resolve().parents[1]
@@ -278,11 +279,11 @@ def _run_role(role: list[str]) -> int:
     elif name == "raw-echo":
         raw_echo(endpoint)
     elif name == "typed-sink":
-        asyncio.run(typed_sink(endpoint))
+        run_event_loop(typed_sink(endpoint))
     elif name == "typed-source":
-        asyncio.run(typed_source(endpoint, int(rest[0])))
+        run_event_loop(typed_source(endpoint, int(rest[0])))
     elif name == "typed-echo":
-        asyncio.run(typed_echo(endpoint))
+        run_event_loop(typed_echo(endpoint))
     else:
         raise SystemExit(f"unknown role {name}")
     return 0

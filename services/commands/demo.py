@@ -43,13 +43,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    import asyncio
     import sys
 
     from services.fleet.demo import DemoOptions, run_demo
     from services.ground_station.dashboard.server import DashboardBindError, check_bindable
     from services.sim.scenario import ScenarioError
     from shared.ids import InvalidIdError, validate_id
+    from shared.mesh.runtime import run_event_loop
 
     if args.duration is not None and not 0 < args.duration <= 86400:
         print("radswarm demo: --duration must be in (0, 86400] s", file=sys.stderr)
@@ -70,7 +70,7 @@ def main(args: argparse.Namespace) -> int:
         )
         if http is not None:
             check_bindable(*http)  # before starting any process
-        return asyncio.run(run_demo(options))
+        return run_event_loop(run_demo(options))
     except (ScenarioError, InvalidIdError, DashboardBindError) as error:
         print(f"radswarm demo: {error}", file=sys.stderr)
         return 2

@@ -30,12 +30,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    import asyncio
     import sys
 
     from services.fleet.fleetfile import load_fleet
     from services.fleet.up import plan, run_fleet
     from shared.config import ConfigError
+    from shared.mesh.runtime import run_event_loop
 
     try:
         fleet, base = load_fleet(args.fleet_file)
@@ -43,4 +43,4 @@ def main(args: argparse.Namespace) -> int:
     except (ConfigError, ValueError) as error:
         print(f"radswarm fleet up: {error}", file=sys.stderr)
         return 2
-    return asyncio.run(run_fleet(fleet, base, args.only, args.logs))
+    return run_event_loop(run_fleet(fleet, base, args.only, args.logs))

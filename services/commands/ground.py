@@ -43,14 +43,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    import asyncio
     import sys
 
     from services.ground_station.products import ProductOptions
     from services.ground_station.service import GroundStation
     from shared.config import ConfigError
     from shared.log import setup_logging
-    from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, serve
+    from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
     from shared.mission import load_mission
 
     setup_logging("ground-station", level=args.log_level)
@@ -86,4 +85,4 @@ def main(args: argparse.Namespace) -> int:
             print(f"radswarm ground: {error}", file=sys.stderr)
             return 2
     identity = ServiceIdentity("ground-station", args.fleet)
-    return asyncio.run(serve(identity, run, router=args.router))
+    return run_event_loop(serve(identity, run, router=args.router))

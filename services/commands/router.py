@@ -45,12 +45,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    import asyncio
     import datetime as dt
     import sys
 
     from shared.log import setup_logging
     from shared.mesh.router import run_router
+    from shared.mesh.runtime import run_event_loop
 
     setup_logging("router", level=args.log_level)
     secure_flags = {"--role": args.role, "--id": args.id, "--fleet": args.fleet}
@@ -61,7 +61,7 @@ def main(args: argparse.Namespace) -> int:
             return 2
         from shared.mesh.profiles import DEFAULT_ROUTER
 
-        return asyncio.run(run_router(args.listen or [DEFAULT_ROUTER], args.connect))
+        return run_event_loop(run_router(args.listen or [DEFAULT_ROUTER], args.connect))
 
     from shared.mesh.secure import secure_router_config
     from shared.pki import PkiError
@@ -79,4 +79,4 @@ def main(args: argparse.Namespace) -> int:
     except PkiError as error:
         print(f"radswarm router: {error}", file=sys.stderr)
         return 2
-    return asyncio.run(run_router(listen, args.connect, config=config))
+    return run_event_loop(run_router(listen, args.connect, config=config))

@@ -34,13 +34,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    import asyncio
     import sys
 
     from services.swarm_ctrl.brain import Brain
     from shared.config import ConfigError, apply_overrides
     from shared.log import setup_logging
-    from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, serve
+    from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
 
     setup_logging("brain", level=args.log_level)
     if not 0.5 <= args.rate_hz <= 100:
@@ -58,4 +57,4 @@ def main(args: argparse.Namespace) -> int:
         )
         await brain.run()
 
-    return asyncio.run(serve(ServiceIdentity(args.id, args.fleet), run, router=args.router))
+    return run_event_loop(serve(ServiceIdentity(args.id, args.fleet), run, router=args.router))

@@ -55,7 +55,7 @@ from shared.clock import SystemClock
 from shared.geo import Datum
 from shared.log import setup_logging
 from shared.mesh.codec import encode
-from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, serve
+from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
 from shared.messages import CountBatch, FusedMeasurement, HealthStatus, NavFix
 from shared.mission import MissionWatch
 
@@ -87,7 +87,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         service = FusionService(args, store)
         identity = ServiceIdentity("fusion", args.fleet, args.uas)
-        return asyncio.run(serve(identity, service.run, router=args.router))
+        return run_event_loop(serve(identity, service.run, router=args.router))
     finally:
         store.close()
 

@@ -75,14 +75,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run the service until SIGTERM/SIGINT; 0 on a clean stop, 1 on failure, 2 on bad args."""
-    import asyncio
 
     from services.sensor_clyc.pipeline import DEFAULT_ROI_LINES_KEV, PipelineConfig
     from services.sensor_clyc.sensor import ClycServiceConfig, EmorphoSensor
     from shared.hotplug import DirectorySource, HotplugSource, UdevSource
     from shared.hotswap import HotSwap
     from shared.log import setup_logging
-    from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, serve
+    from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
 
     try:
         pipeline = PipelineConfig(
@@ -109,4 +108,4 @@ def main(args: argparse.Namespace) -> int:
         await HotSwap(runtime, args.fleet, args.uas, source, driver).run()
 
     identity = ServiceIdentity("sensor-clyc", args.fleet, args.uas)
-    return asyncio.run(serve(identity, run, router=args.router))
+    return run_event_loop(serve(identity, run, router=args.router))

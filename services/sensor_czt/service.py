@@ -94,14 +94,13 @@ def build_config(args: argparse.Namespace):  # -> DriverConfig (import kept insi
 
 def main(args: argparse.Namespace) -> int:
     """Run the service until SIGTERM/SIGINT; exit code 0 on a clean stop, 2 on bad flags."""
-    import asyncio
     import sys
 
     from services.sensor_czt.driver import GR1Driver
     from shared.hotplug import DirectorySource, UdevSource
     from shared.hotswap import HotSwap
     from shared.log import setup_logging
-    from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, serve
+    from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
 
     try:
         config = build_config(args)
@@ -116,4 +115,4 @@ def main(args: argparse.Namespace) -> int:
         await HotSwap(runtime, args.fleet, args.uas, source, driver).run()
 
     identity = ServiceIdentity("sensor-czt", args.fleet, args.uas)
-    return asyncio.run(serve(identity, run, router=args.router))
+    return run_event_loop(serve(identity, run, router=args.router))

@@ -141,8 +141,10 @@ def main(args: argparse.Namespace) -> int:
     if not 0 < args.rate_hz <= 400:
         print(f"sim autopilot: --rate-hz {args.rate_hz} must be in (0, 400]", file=sys.stderr)
         return 2
+    from shared.mesh.runtime import run_event_loop
+
     try:
-        return asyncio.run(_run(args))
+        return run_event_loop(_run(args))
     except OSError as exc:
         print(f"sim autopilot: cannot open a socket: {exc}", file=sys.stderr)
         return 2

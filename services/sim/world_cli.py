@@ -44,6 +44,7 @@ def main(args: argparse.Namespace) -> int:
     from services.sim.world import World
     from shared.geo import Datum
     from shared.log import setup_logging
+    from shared.mesh.runtime import run_event_loop
 
     setup_logging("world", level=args.log_level)
     try:
@@ -64,7 +65,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"radswarm sim world: {error}", file=sys.stderr)
         return 2
     world.build()
-    return asyncio.run(_run(world))
+    return run_event_loop(_run(world))
 
 
 async def _run(world: object) -> int:

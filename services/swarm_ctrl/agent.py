@@ -44,7 +44,7 @@ from shared.clock import SystemClock
 from shared.geo import Datum
 from shared.log import setup_logging
 from shared.mesh.bridge import Subscription
-from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, serve
+from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
 from shared.messages import HealthStatus, Mission, SwarmCommand
 from shared.mission import MissionWatch
 
@@ -63,7 +63,7 @@ def main(args: argparse.Namespace) -> int:
     """Run the agent until SIGTERM/SIGINT; exit code 0 on a clean stop."""
     setup_logging("agent", args.uas, args.log_level)
     identity = ServiceIdentity("agent", args.fleet, args.uas)
-    return asyncio.run(serve(identity, Agent(args).run, router=args.router))
+    return run_event_loop(serve(identity, Agent(args).run, router=args.router))
 
 
 class Agent:
