@@ -10,8 +10,12 @@ not matter (DESIGN §1: real and emulated meet at the same boundary).
   its ids are remembered from its `add` (or taken from the udev properties).
 * `DirectorySource`: the world process writes one small JSON descriptor per plugged emulated
   device into a directory (write to a dot-temp file, then rename: readers never see half a
-  file) and deletes it on unplug. The source polls the directory every 20 ms, so an unplug is
-  seen well within 100 ms. Bad descriptors are counted, logged once, and skipped.
+  file) and deletes it on unplug. The source rescans the directory when Linux inotify says it
+  changed (a plug or unplug is seen within a loop iteration, and an idle directory costs no
+  wake-ups: a 20 ms poll was ~10 % of an idle sensor service's CPU); where inotify is not to
+  be had (another OS, the per-user instance limit reached) or the directory does not exist
+  yet, it polls every 20 ms instead, so an unplug is still seen well within 100 ms. Bad
+  descriptors are counted, logged once, and skipped.
 
 Both: `async for event in source.events(): ...`.
 """
@@ -19,6 +23,8 @@ Both: `async for event in source.events(): ...`.
 from __future__ import annotations
 
 import asyncio
+import ctypes
+import errno
 import fnmatch
 import logging
 import os
@@ -119,6 +125,112 @@ def remove_descriptor(device_dir: str | Path, name: str) -> None:
     (Path(device_dir) / f"{_check_name(name)}{DESCRIPTOR_SUFFIX}").unlink(missing_ok=True)
 
 
+_IN_MODIFY = 0x2
+_IN_ATTRIB = 0x4
+_IN_CLOSE_WRITE = 0x8
+_IN_MOVED_FROM = 0x40
+_IN_MOVED_TO = 0x80
+_IN_CREATE = 0x100
+_IN_DELETE = 0x200
+_IN_DELETE_SELF = 0x400
+_IN_MOVE_SELF = 0x800
+_IN_IGNORED = 0x8000
+_IN_ONLYDIR = 0x01000000
+_WATCH_MASK = (
+    _IN_MODIFY
+    | _IN_ATTRIB
+    | _IN_CLOSE_WRITE
+    | _IN_MOVED_FROM
+    | _IN_MOVED_TO
+    | _IN_CREATE
+    | _IN_DELETE
+    | _IN_DELETE_SELF
+    | _IN_MOVE_SELF
+    | _IN_ONLYDIR
+)
+_WATCH_GONE = _IN_DELETE_SELF | _IN_MOVE_SELF | _IN_IGNORED
+_EVENT_HEADER = 16
+"""struct inotify_event: int wd; uint32_t mask, cookie, len; then `len` bytes of name."""
+_READ_BYTES = 65536
+
+
+def _libc() -> ctypes.CDLL | None:
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+    except OSError:
+        return None
+    if not (hasattr(libc, "inotify_init1") and hasattr(libc, "inotify_add_watch")):
+        return None  # not Linux
+    return libc
+
+
+class DirectoryWatch:
+    """A Linux inotify watch on one directory (libc through ctypes): readable when it changed.
+
+    Only says *that* something changed; the caller rescans. The watch reports itself `gone`
+    once the directory was deleted or moved away.
+    """
+
+    _libc = _libc()
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+        self.gone = False
+
+    @classmethod
+    def open(cls, directory: Path) -> DirectoryWatch | None:
+        """A watch on `directory`; None if it does not exist (yet).
+
+        Raises `OSError` where inotify cannot be had (not Linux, the per-user instance or
+        watch limit reached, no permission).
+        """
+        libc = cls._libc
+        if libc is None:
+            raise OSError(errno.ENOSYS, "inotify is Linux only")
+        fd = libc.inotify_init1(os.O_NONBLOCK | os.O_CLOEXEC)
+        if fd < 0:
+            err = ctypes.get_errno()
+            raise OSError(err, f"inotify_init1: {os.strerror(err)}")
+        if libc.inotify_add_watch(fd, os.fsencode(directory), _WATCH_MASK) < 0:
+            err = ctypes.get_errno()
+            os.close(fd)
+            if err in (errno.ENOENT, errno.ENOTDIR):
+                return None
+            raise OSError(err, f"inotify_add_watch {directory}: {os.strerror(err)}")
+        return cls(fd)
+
+    def drain(self) -> None:
+        """Read every pending event; notes whether the directory itself went away."""
+        while True:
+            try:
+                data = os.read(self.fd, _READ_BYTES)
+            except BlockingIOError:
+                return
+            offset = 0
+            while offset + _EVENT_HEADER <= len(data):
+                mask = int.from_bytes(data[offset + 4 : offset + 8], "little")
+                name_len = int.from_bytes(data[offset + 12 : offset + 16], "little")
+                if mask & _WATCH_GONE:
+                    self.gone = True
+                offset += _EVENT_HEADER + name_len
+
+    async def changed(self) -> None:
+        """Wait until the directory changed, then consume the events."""
+        loop = asyncio.get_running_loop()
+        ready = loop.create_future()
+        loop.add_reader(self.fd, lambda: ready.done() or ready.set_result(None))
+        try:
+            await ready
+        finally:
+            loop.remove_reader(self.fd)
+        self.drain()
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+
 class DirectorySource:
     """Device events from descriptor files appearing in and vanishing from a directory."""
 
@@ -130,6 +242,8 @@ class DirectorySource:
         self.rejected: dict[str, int] = {}
         """Descriptor file name → times it was found invalid."""
         self._known: dict[str, tuple[tuple[int, int, int], DeviceEvent | None]] = {}
+        self._watchable = DirectoryWatch._libc is not None
+        """False once inotify failed for a reason other than a missing directory: poll."""
 
     def _scan(self) -> dict[str, tuple[int, int, int]]:
         found: dict[str, tuple[int, int, int]] = {}
@@ -194,10 +308,37 @@ class DirectorySource:
         return out
 
     async def events(self) -> AsyncIterator[DeviceEvent]:
-        while True:
-            for event in self.poll():
-                yield event
-            await asyncio.sleep(self.poll_s)
+        """Scan, then wait for a change (inotify) or `poll_s` (no watch), and so on.
+
+        The watch is set up before each scan, so a change during the scan or while the
+        consumer handles its events is still pending when the wait starts: nothing is missed.
+        """
+        watch: DirectoryWatch | None = None
+        try:
+            while True:
+                if watch is not None and watch.gone:
+                    watch.close()
+                    watch = None
+                if watch is None and self._watchable:
+                    try:
+                        watch = DirectoryWatch.open(self.device_dir)
+                    except OSError as exc:
+                        self._watchable = False
+                        log.warning(
+                            "no inotify watch on %s (%s): polling it every %s s",
+                            self.device_dir,
+                            exc,
+                            self.poll_s,
+                        )
+                for event in self.poll():
+                    yield event
+                if watch is None:
+                    await asyncio.sleep(self.poll_s)
+                else:
+                    await watch.changed()
+        finally:
+            if watch is not None:
+                watch.close()
 
 
 # --- udev source -----------------------------------------------------------------------------

@@ -4,12 +4,18 @@
 synchronous ioctls or socket round trips), announces the unit, then runs two tasks on the
 event loop until the device is gone:
 
-- the reader: `GR1.stream()` → `Accumulator.add` → `plug.counts` for every closed window;
-  every rejected report or slot is counted in health (`czt_<reason>`);
+- the reader: a `loop.add_reader` callback that reads every pending report as soon as the
+  device has one (hidraw keeps only 64), stamps the read with the host time and stages the
+  raw bytes. Decoding waits until the window of the staged reads is over (the first read in a
+  later window, or the ticker): then the window's reports are decoded in one numpy call and
+  added to the `Accumulator` at once, and every closed window goes to `plug.counts`. The
+  counts are the same as decoding read by read (events are binned by their read's time, and
+  all staged reads share a window), but numpy's fixed cost is paid once per window instead
+  of once per read (a read holds one or two reports at field rates), and a read costs no
+  task switch. Every rejected report or slot is counted in health (`czt_<reason>`);
 - the ticker: closes windows on time when no events come (an empty window is a measurement,
   too), publishes the spectrum every `period_windows` windows, and hands closed periods to the
-  `PeakAnalyzer` in a worker thread. The reader never waits for the analysis: hidraw keeps
-  only 64 reports.
+  `PeakAnalyzer` in a worker thread. The reader never waits for the analysis.
 
 `DeviceGone` ends the session normally (the framework withdraws the token); any other error
 ends it with an error the framework counts.
@@ -34,7 +40,6 @@ from services.sensor_czt.gr1 import (
     NOMINAL_ENERGY_CAL_KEV,
     NOMINAL_FWHM_MODEL_KEV,
     DeviceGone,
-    EventBatch,
     GR1Settings,
 )
 from services.sensor_czt.hid import ReportError
@@ -233,43 +238,88 @@ class _Session:
         )
         self.pending: list[Chunk] = []
         self.analysis: asyncio.Task[None] | None = None
+        self._staged: list[bytes] = []
+        """Raw reports read in one count window and not decoded yet."""
+        self._staged_t_ns = 0
+        """Host time of the latest staged read."""
+        self._staged_window = 0
+        """Index of the staged reads' window, counted from the accumulator's open window."""
         self._late_events = 0
         self._skipped_windows = 0
         self._rejected_corrections = 0
 
     async def run(self) -> None:
-        reader = asyncio.create_task(self._read(), name=f"read:{self.sensor_id}")
+        loop = asyncio.get_running_loop()
+        reader: asyncio.Future[None] = loop.create_future()
+        fd = self.gr1.fileno()
+        loop.add_reader(fd, self._on_readable, reader)
         ticker = asyncio.create_task(self._tick(), name=f"tick:{self.sensor_id}")
         try:
             done, _ = await asyncio.wait({reader, ticker}, return_when=asyncio.FIRST_COMPLETED)
         finally:
-            tasks = [reader, ticker, *([self.analysis] if self.analysis else [])]
+            loop.remove_reader(fd)
+            tasks = [ticker, *([self.analysis] if self.analysis else [])]
             for task in tasks:
                 task.cancel()
+            reader.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)
+        self._add_staged()  # count what was read before the end (its window never closes)
         for task in done:
             task.result()  # a driver error ends the session as an error
 
     # --- reader ------------------------------------------------------------------------------
 
-    async def _read(self) -> None:
+    def _on_readable(self, reader: asyncio.Future[None]) -> None:
+        """Loop callback: stage every pending report; the device's end ends `reader`."""
+        if reader.done():
+            return
+        t_ns = self.clock_ns()
         try:
-            async for batch in self.gr1.stream():
-                self._on_batch(batch)
+            reports = self.gr1.read_reports()
         except DeviceGone as gone:
             _log_gone(self.plug.event.devnode, gone)
+            reader.set_result(None)
+            return
+        except Exception as error:  # a driver error ends the session as an error
+            reader.set_exception(error)
+            return
+        if reports:
+            self._on_reports(t_ns, reports)
 
-    def _on_batch(self, batch: EventBatch) -> None:
-        counters = batch.events.counters
+    def _window_index(self, t_ns: int) -> int:
+        return (t_ns - self.acc.window_start_ns) // self.acc.window_ns
+
+    def _on_reports(self, t_ns: int, reports: list[bytes]) -> None:
+        """Stage reports read at `t_ns`; a read in a later window first adds the staged ones."""
+        self.plug.data_arrived()
+        if self._staged and self._window_index(t_ns) != self._staged_window:
+            self._add_staged()
+        if not self._staged:
+            self._publish(self.acc.flush(t_ns))  # windows over before this read, as `add` would
+            self._staged_window = self._window_index(t_ns)
+        self._staged.extend(reports)
+        self._staged_t_ns = t_ns
+
+    def _add_staged(self) -> None:
+        """Decode the staged reports at once and add them to their window."""
+        if not self._staged:
+            return
+        reports, self._staged = self._staged, []
+        decoded = self.gr1.decode(reports)
+        counters = decoded.counters
         runtime = self.plug.runtime
-        runtime.count("czt_reports", batch.reports)
+        runtime.count("czt_reports", len(reports))
         runtime.count("czt_events", counters.events)
         for reason in REJECT_REASONS:
             n = getattr(counters, reason)
             if n:
                 runtime.count(f"czt_{reason}", n)
-        self.plug.data_arrived()
-        self._publish(self.acc.add(batch.events.channels, batch.t_ns, counters.rejected))
+        self._publish(self.acc.add(decoded.channels, self._staged_t_ns, counters.rejected))
+
+    def _close_windows(self, now: int) -> None:
+        """Add what is staged, then publish every window that ended by `now`."""
+        self._add_staged()
+        self._publish(self.acc.flush(now))
 
     def _publish(self, batches: list) -> None:
         assert self.plug.counts is not None
@@ -294,7 +344,7 @@ class _Session:
             to_end_ns = acc.window_start_ns + acc.window_ns - self.clock_ns()
             await asyncio.sleep(min(max(0, to_end_ns), acc.window_ns) * 1e-9 + TICK_SLACK_S)
             now = self.clock_ns()
-            self._publish(acc.flush(now))
+            self._close_windows(now)
             if acc.seq >= next_period_seq:
                 self._close_period(now)
                 while next_period_seq <= acc.seq:

@@ -225,12 +225,28 @@ class GR1:
 
     # --- events --------------------------------------------------------------------------
 
-    def read_events(self, max_reports: int = 4096) -> tuple[proto.DecodedEvents, int]:
-        """Decode every pending input report; (events, number of reports read)."""
-        reports = self.transport.read_reports(max_reports)
+    def fileno(self) -> int:
+        """Readable when input reports are pending (for `loop.add_reader`)."""
+        return self.transport.fileno()
+
+    def read_reports(self, max_reports: int = 4096) -> list[bytes]:
+        """Every pending input report, undecoded; raises `DeviceGone` when the device vanished.
+
+        For readers that decode many reads at once (`decode`): numpy's fixed cost per call is
+        most of the price of decoding the one or two reports a read holds at field rates.
+        """
+        return self.transport.read_reports(max_reports)
+
+    def decode(self, reports: list[bytes]) -> proto.DecodedEvents:
+        """Decode reports from `read_reports` (any number of reads joined), counted in totals."""
         decoded = proto.decode_reports(reports)
         self.counters.add(decoded.counters)
-        return decoded, len(reports)
+        return decoded
+
+    def read_events(self, max_reports: int = 4096) -> tuple[proto.DecodedEvents, int]:
+        """Decode every pending input report; (events, number of reports read)."""
+        reports = self.read_reports(max_reports)
+        return self.decode(reports), len(reports)
 
     async def stream(self) -> AsyncIterator[EventBatch]:
         """Event batches as reports arrive; raises `DeviceGone` when the device vanishes."""

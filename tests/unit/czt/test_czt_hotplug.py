@@ -17,6 +17,7 @@ from shared.hotplug import (
     DeviceDescriptor,
     DeviceEvent,
     DirectorySource,
+    DirectoryWatch,
     UdevSource,
     event_from_udev,
     matches,
@@ -108,6 +109,87 @@ async def test_emulator_plug_and_unplug_arrive_through_the_async_source(short_di
         emu.unplug()
         await events.aclose()
     assert (removed.action, removed.serial) == ("remove", "GR1A-77")
+
+
+class CountingSource(DirectorySource):
+    """Counts its directory scans."""
+
+    scans = 0
+
+    def _scan(self) -> dict[str, tuple[int, int, int]]:
+        self.scans += 1
+        return super()._scan()
+
+
+async def test_an_idle_watched_directory_is_not_rescanned(tmp_path: Path) -> None:
+    source = CountingSource(tmp_path, poll_s=0.005)
+    events = source.events()
+    write_descriptor(tmp_path, "czt-A", _desc("A"))
+    try:
+        async with asyncio.timeout(2.0):
+            assert (await anext(events)).action == "add"
+        following = asyncio.ensure_future(anext(events))
+        await asyncio.sleep(0.2)  # 40 polls' worth
+        assert source.scans == 1  # inotify: nothing changed, nothing scanned
+        remove_descriptor(tmp_path, "czt-A")
+        async with asyncio.timeout(2.0):
+            removed = await following
+    finally:
+        await events.aclose()
+    assert (removed.action, removed.serial) == ("remove", "A")
+    assert source.scans == 2
+
+
+async def test_a_directory_created_later_then_replaced_is_followed(tmp_path: Path) -> None:
+    directory = tmp_path / "later"
+    source = CountingSource(directory, poll_s=0.005)
+    events = source.events()
+    try:
+        async with asyncio.timeout(2.0):
+            pending = asyncio.ensure_future(anext(events))
+            await asyncio.sleep(0.05)
+            assert source.scans > 2  # no directory, no watch: polled
+            write_descriptor(directory, "czt-A", _desc("A"))
+            assert (await pending).action == "add"
+            following = asyncio.ensure_future(anext(events))
+            scans = source.scans
+            await asyncio.sleep(0.1)
+            assert source.scans == scans  # watched from its creation on
+            for path in directory.iterdir():
+                path.unlink()
+            directory.rmdir()
+            assert (await following).action == "remove"
+            write_descriptor(directory, "czt-B", _desc("B"))
+            added = await anext(events)
+    finally:
+        await events.aclose()
+    assert (added.action, added.serial) == ("add", "B")
+
+
+async def test_without_inotify_the_directory_is_polled(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    def refuse(directory: Path) -> None:
+        raise OSError(24, "inotify_init1: Too many open files")
+
+    monkeypatch.setattr(DirectoryWatch, "open", staticmethod(refuse))
+    source = CountingSource(tmp_path, poll_s=0.005)
+    events = source.events()
+    try:
+        async with asyncio.timeout(2.0):
+            pending = asyncio.ensure_future(anext(events))
+            await asyncio.sleep(0.05)
+            write_descriptor(tmp_path, "czt-A", _desc("A"))
+            assert (await pending).action == "add"
+            following = asyncio.ensure_future(anext(events))
+            await asyncio.sleep(0.05)
+            remove_descriptor(tmp_path, "czt-A")
+            assert (await following).action == "remove"
+    finally:
+        await events.aclose()
+    assert source.scans > 4
+    warnings = [r for r in caplog.records if "no inotify watch" in r.getMessage()]
+    assert len(warnings) == 1
 
 
 # --- udev mapping ----------------------------------------------------------------------------

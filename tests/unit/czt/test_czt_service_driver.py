@@ -15,7 +15,7 @@ from services.commands._args import roi as parse_roi
 from services.sensor_czt import gr1_protocol as proto
 from services.sensor_czt.driver import DriverConfig, GR1Driver, _Session
 from services.sensor_czt.emulator import EmulatedGR1
-from services.sensor_czt.gr1 import GR1, EventBatch
+from services.sensor_czt.gr1 import GR1
 from services.sensor_czt.hid import ReportError
 from services.sensor_czt.service import add_arguments, build_config
 from services.sim.gamma_response import GammaLine
@@ -73,6 +73,13 @@ class FakePlug:
 
     def data_arrived(self) -> None:
         self.data += 1
+
+
+class DecodingGR1:
+    """What a session uses of `GR1` when reads are fed to it by hand: decoding."""
+
+    def decode(self, reports: list[bytes]) -> proto.DecodedEvents:
+        return proto.decode_reports(reports)
 
 
 def _event(devnode: str = "/dev/hidraw0", **overrides) -> DeviceEvent:
@@ -147,14 +154,13 @@ def test_rejected_reports_are_counted_and_reach_the_batch() -> None:
         t_ns=0, seq=0, uas_id="u1", sensor_id="czt-GR1A-7", kind="czt", model="GR1-A",
         serial="GR1A-7", n_channels=4096,
     )  # fmt: skip
-    session = _Session(plug, None, DriverConfig(), clock.time_ns)  # type: ignore[arg-type]
+    session = _Session(plug, DecodingGR1(), DriverConfig(), clock.time_ns)  # type: ignore[arg-type]
     good = proto.encode_events(np.array([100, 883, 883]))
     bad_id = bytes([0x05]) + good[0][1:]
-    decoded = proto.decode_reports([*good, good[0][:10], bad_id])
     clock.advance(50_000_000)
-    session._on_batch(EventBatch(t_ns=clock.time_ns(), events=decoded, reports=3))
+    session._on_reports(clock.time_ns(), [*good, good[0][:10], bad_id])
     clock.advance(100_000_000)
-    session._publish(session.acc.flush(clock.time_ns()))
+    session._close_windows(clock.time_ns())
     counters = plug.runtime.counters
     assert (counters["czt_wrong_length"], counters["czt_wrong_report_id"]) == (1, 1)
     assert counters["czt_events"] == 3
@@ -231,3 +237,56 @@ async def test_a_device_gone_before_open_ends_the_session_quietly(short_dir: Pat
     plug = FakePlug(_event(str(short_dir / "unplugged.sock")))
     await GR1Driver(DriverConfig()).serve(plug)  # type: ignore[arg-type]
     assert plug.info is None and not plug.counts.messages
+
+
+def _info() -> SensorInfo:
+    return SensorInfo(
+        t_ns=0, seq=0, uas_id="u1", sensor_id="czt-GR1A-7", kind="czt", model="GR1-A",
+        serial="GR1A-7", n_channels=4096,
+    )  # fmt: skip
+
+
+def test_staged_reads_give_the_counts_of_decoding_read_by_read() -> None:
+    """Reads staged per window and decoded at once = each read decoded and added on arrival.
+
+    Reads at random times (several per window, windows without any, one just after a window's
+    end before the ticker, one stamped before the open window after a clock step back), with
+    wrong-ID and truncated reports among them; the ticker closes windows at random moments.
+    """
+    rng = np.random.default_rng(3)
+    start_ns = 10_000_000_000
+    clock = ManualClock(start_ns)
+    plug = FakePlug(_event())
+    plug.info = _info()
+    session = _Session(plug, DecodingGR1(), DriverConfig(), clock.time_ns)  # type: ignore[arg-type]
+    ref_plug = FakePlug(_event())
+    ref_plug.info = _info()
+    reference = _Session(ref_plug, None, DriverConfig(), clock.time_ns)  # type: ignore[arg-type]
+    ref_batches: list[CountBatch] = []
+    t_ns = start_ns
+    for step in range(400):
+        t_ns += int(rng.integers(1_000_000, 60_000_000))
+        if step == 200:
+            t_ns -= 150_000_000  # the host clock stepped back
+        channels = rng.integers(0, 4096, size=int(rng.integers(1, 70)))
+        reports = proto.encode_events(channels)
+        if step % 37 == 0:
+            reports.append(bytes([0x05]) + reports[0][1:])
+        if step % 53 == 0:
+            reports.append(reports[0][:10])
+        clock.set(t_ns)
+        if rng.random() < 0.3:
+            session._close_windows(t_ns)
+            ref_batches += reference.acc.flush(t_ns)
+        session._on_reports(t_ns, reports)
+        decoded = proto.decode_reports(reports)
+        ref_batches += reference.acc.add(decoded.channels, t_ns, decoded.counters.rejected)
+    t_ns += 300_000_000
+    session._close_windows(t_ns)
+    ref_batches += reference.acc.flush(t_ns)
+    got: list[CountBatch] = plug.counts.messages
+    assert len(got) == len(ref_batches) > 30
+    assert got == ref_batches
+    assert session.acc.late_events == reference.acc.late_events > 0
+    assert np.array_equal(session.acc.histogram, reference.acc.histogram)
+    assert plug.data == 400
