@@ -20,7 +20,6 @@ import math
 from typing import Literal
 
 import msgspec
-import numpy as np
 
 from shared.geo import Datum
 from shared.messages import CountBatch, FixQuality, FusedMeasurement, NavFix
@@ -221,14 +220,14 @@ class FusionEngine:
             w = 0.0
             stale = True
             flags.append("no_later_fix")
-        p0 = np.array([f0.east_m, f0.north_m, f0.up_m])
-        p1 = np.array([f1.east_m, f1.north_m, f1.up_m])
-        pos = p0 + w * (p1 - p0)
+        # plain floats, not numpy 3-vectors: numpy's fixed cost per call was most of a fuse
+        de, dn, du = f1.east_m - f0.east_m, f1.north_m - f0.north_m, f1.up_m - f0.up_m
+        pos = (f0.east_m + w * de, f0.north_m + w * dn, f0.up_m + w * du)
         v0 = (f0.vel_east_mps, f0.vel_north_mps, f0.vel_up_mps)
         v1 = (f1.vel_east_mps, f1.vel_north_mps, f1.vel_up_mps)
         speed = max(math.hypot(*v0), math.hypot(*v1))
         if f1.t_ns > f0.t_ns:
-            speed = max(speed, float(np.linalg.norm(p1 - p0)) / ((f1.t_ns - f0.t_ns) * 1e-9))
+            speed = max(speed, math.hypot(de, dn, du) / ((f1.t_ns - f0.t_ns) * 1e-9))
         h_acc = max(f0.h_acc_m, f1.h_acc_m)
         v_acc = max(f0.v_acc_m, f1.v_acc_m)
         t_unc_s = self._time_unc_ns(f0) * 1e-9
@@ -248,7 +247,7 @@ class FusionEngine:
             flags.append("no_rtk")
         if self.config.batch_clock == "companion" and f0.clock_offset_unc_ns == 0:
             flags.append("clock_unsynced")
-        lat, lon, alt = self.datum.from_enu(pos)
+        lat, lon, alt = self.datum.from_enu_xyz(*pos)
         m = FusedMeasurement(
             t_ns=max(mid, 0),
             seq=self.next_seq,
@@ -262,12 +261,12 @@ class FusionEngine:
             rois=batch.rois,
             neutron_counts=batch.neutron_counts,
             neutron_rate_cps=batch.neutron_rate_cps,
-            lat_deg=float(lat),
-            lon_deg=float(lon),
-            alt_m=float(alt),
-            east_m=float(pos[0]),
-            north_m=float(pos[1]),
-            up_m=float(pos[2]),
+            lat_deg=lat,
+            lon_deg=lon,
+            alt_m=alt,
+            east_m=pos[0],
+            north_m=pos[1],
+            up_m=pos[2],
             pos_unc_m=unc,
             fix=quality,
             stale=stale,

@@ -1,7 +1,7 @@
 """MAVLink telemetry → `NavFix`: a pure decoder (bytes and arrival times in, fixes out).
 
-It parses with pymavlink's generated MAVLink 2 codec in robust mode (garbage and CRC errors come
-back as `BAD_DATA`, counted, never raised) and keeps the vehicle state the fix needs.
+It decodes with pymavlink's generated MAVLink 2 codec (garbage and CRC errors are counted,
+never raised) and keeps the vehicle state the fix needs.
 
 Time: a fix's epoch is GPS_RAW_INT.time_usec. ArduPilot stamps it in autopilot boot time; it is
 mapped to the fleet timebase (GPS UTC) with SYSTEM_TIME's `time_unix_usec − time_boot_ms`
@@ -10,6 +10,16 @@ companion clock is tied to boot time with TIMESYNC: we send tc1=0, ts1=companion
 tc1 is the autopilot's ns at about the midpoint, so offset = tc1 − (ts1 + t_recv)/2 with error
 ≤ RTT/2, and the sample with the smallest RTT of a window wins (NTP's minimum filter).
 `NavFix.clock_offset_ns` = fleet − companion; `clock_offset_unc_ns` its bound.
+
+Framing is ours, decoding pymavlink's: the decoder splits the bytes into MAVLink 1/2 frames by
+their headers and peeks each frame's message id and system id there, so a frame of a type this
+decoder does not use (`messages`), or from another system, is skipped without being decoded
+(counted `skipped`); only the frames used go through pymavlink's `decode` (CRC, unpacking).
+Why: an autopilot streams ~80 messages a second and pymavlink's per-frame parse and decode were
+the largest cost of both fusion and the agent. A skipped frame must end where the next frame
+starts (or at the end of a datagram); otherwise its length is not trusted (a false start in
+garbage) and it is decoded, so its CRC decides, and after a bad frame the scan resumes at its
+second byte: a false start marker can never swallow the good frames after it.
 """
 
 from __future__ import annotations
@@ -17,6 +27,7 @@ from __future__ import annotations
 import math
 import struct
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from pymavlink import mavutil
@@ -53,6 +64,44 @@ SYSTIME_UNC_NS = 1_000_000
 CLOCK_JUMP_NS = 5_000_000
 TIMESYNC_WINDOW = 16
 _PARSE_ERRORS = (mav2.MAVError, struct.error, ValueError, IndexError, TypeError)
+_MAGIC_V1, _MAGIC_V2 = mav2.PROTOCOL_MARKER_V1, mav2.PROTOCOL_MARKER_V2
+_MAGICS = (_MAGIC_V1, _MAGIC_V2)
+
+HANDLED_MESSAGES = (
+    "HEARTBEAT",
+    "SYS_STATUS",
+    "SYSTEM_TIME",
+    "GPS_RAW_INT",
+    "ATTITUDE",
+    "GLOBAL_POSITION_INT",
+    "LOCAL_POSITION_NED",
+    "TIMESYNC",
+    "BATTERY_STATUS",
+    "COMMAND_ACK",
+)
+"""Every message type the decoder acts on (the default `messages`)."""
+NAV_MESSAGES = (
+    "HEARTBEAT",
+    "SYS_STATUS",
+    "SYSTEM_TIME",
+    "GPS_RAW_INT",
+    "ATTITUDE",
+    "GLOBAL_POSITION_INT",
+    "TIMESYNC",
+    "BATTERY_STATUS",
+)
+"""What a `NavFix` is made of (fusion): no LOCAL_POSITION_NED, no COMMAND_ACK."""
+CONTROL_MESSAGES = (
+    "HEARTBEAT",
+    "SYSTEM_TIME",
+    "GPS_RAW_INT",
+    "LOCAL_POSITION_NED",
+    "TIMESYNC",
+    "COMMAND_ACK",
+)
+"""What the agent flies by: mode/arming, time, the fix (to tie the EKF frame to the fleet's),
+the EKF's local position, command answers. Its fixes then carry GPS_RAW_INT's velocity and
+no yaw or battery (nobody publishes them)."""
 
 
 def mode_name(autopilot: int, vehicle_type: int, base_mode: int, custom_mode: int) -> str:
@@ -131,14 +180,22 @@ class MavlinkNavDecoder:
         geoid_undulation_m: float = 0.0,
         source_system: int = 255,
         source_component: int = 191,
+        messages: Iterable[str] = HANDLED_MESSAGES,
     ) -> None:
+        unknown = sorted(set(messages) - set(HANDLED_MESSAGES))
+        if unknown:
+            raise ValueError(f"mavlink decoder: no handler for {unknown}")
+        self.messages = frozenset(messages)
+        self._wanted = frozenset(getattr(mav2, f"MAVLINK_MSG_ID_{m}") for m in self.messages)
+        self._handlers = {m: getattr(self, f"_on_{m.lower()}") for m in self.messages}
+        self._rx = bytearray()
+        """A stream link's bytes after the last complete frame (the start of the next one)."""
         self.uas_id = uas_id
         self.datum = datum
         self.geoid_undulation_m = geoid_undulation_m
         self.state = VehicleState(system_id=target_system)
         self.timesync = TimeSync()
         self.mav = mav2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
-        self.mav.robust_parsing = True
         self.unix_minus_boot_ns: int | None = None
         self._last_boot_ms: int | None = None
         self._boot_ms_by_type: dict[str, int] = {}
@@ -151,6 +208,7 @@ class MavlinkNavDecoder:
             k: 0
             for k in (
                 "messages",
+                "skipped",
                 "bad_data",
                 "crc_errors",
                 "parse_errors",
@@ -193,47 +251,87 @@ class MavlinkNavDecoder:
         datagrams, so a partial frame left at the end is garbage, dropped (counted), and
         cannot swallow the next datagram's good messages.
         """
-        try:
-            msgs = self._parse(data)
-        except _PARSE_ERRORS:
-            self.counters["parse_errors"] += 1
-            self.mav.buf, self.mav.buf_index = bytearray(), 0
-            return []
-        if packet and self.mav.buf_len() > 0:
-            self.counters["truncated_bytes"] += self.mav.buf_len()
-            self.mav.buf, self.mav.buf_index = bytearray(), 0
-            self.mav.expected_length = mav2.HEADER_LEN_V1 + 2
         out: list[NavFix] = []
-        for msg in msgs:
+        for msg in self._parse(data, packet):
             fix = self.handle(msg, now_ns)
             if fix is not None:
                 out.append(fix)
         return out
 
-    def _parse(self, data: bytes) -> list[mav2.MAVLink_message]:
-        """pymavlink's parser plus a resync: after a bad frame, rescan from its second byte.
-
-        A false start marker in garbage makes the parser swallow up to 280 following bytes as
-        one bogus frame, good messages included; rescanning them recovers those messages.
-        """
-        mav = self.mav
+    def _parse(self, data: bytes, packet: bool) -> list[mav2.MAVLink_message]:
+        """The decoded messages of the used types in `data` (after a stream's carried bytes)."""
+        if self._rx:
+            self._rx += data
+            buf: bytes | bytearray = self._rx
+        else:
+            buf = data
+        counters = self.counters
+        wanted = self._wanted
+        system_id = self.state.system_id
         out: list[mav2.MAVLink_message] = []
-        m = mav.parse_char(data)
-        while m is not None:
-            out.append(m)
-            if m.get_type() == "BAD_DATA" and m.reason != "Bad prefix" and len(m.data) > 1:
-                rest = mav.buf[mav.buf_index :]
-                mav.buf, mav.buf_index = bytearray(m.data[1:]) + rest, 0
-            m = mav.parse_char(b"")
+        i, size = 0, len(buf)
+        while i < size:
+            magic = buf[i]
+            if magic not in _MAGICS:  # garbage: skip to the next start marker
+                j = min((k for k in (buf.find(b"\xfd", i), buf.find(b"\xfe", i)) if k >= 0),
+                        default=size)  # fmt: skip
+                counters["bad_data"] += 1
+                i = j
+                continue
+            if size - i < 3:
+                break
+            if magic == _MAGIC_V2:
+                flags = buf[i + 2]
+                end = i + buf[i + 1] + 12 + (13 if flags & mav2.MAVLINK_IFLAG_SIGNED else 0)
+                if end > size:
+                    break
+                msgid = buf[i + 7] | buf[i + 8] << 8 | buf[i + 9] << 16
+                sysid = buf[i + 5]
+            else:
+                end = i + buf[i + 1] + 8
+                if end > size:
+                    break
+                msgid, sysid = buf[i + 5], buf[i + 3]
+            # before the vehicle's first HEARTBEAT everything is decoded (`handle` sorts it)
+            skip = system_id is not None and (sysid != system_id or msgid not in wanted)
+            if skip and (end == size or buf[end] in _MAGICS):
+                reason = "other_system" if sysid != system_id else "skipped"
+                counters[reason] += 1
+                i = end
+                continue
+            msg = self._decode(buf, i, end)
+            if msg is None:
+                i += 1  # a bad frame: rescan from its second byte
+                continue
+            out.append(msg)
+            i = end
+        if i >= size:
+            self._rx = bytearray()
+        elif packet:
+            counters["truncated_bytes"] += size - i
+            self._rx = bytearray()
+        else:
+            self._rx = bytearray(buf[i:])
         return out
+
+    def _decode(self, buf: bytes | bytearray, start: int, end: int) -> mav2.MAVLink_message | None:
+        """pymavlink's decode of one frame (CRC, payload); None for a bad one (counted)."""
+        frame = bytearray(buf[start:end])
+        try:
+            if frame[0] == _MAGIC_V2 and frame[2] & ~mav2.MAVLINK_IFLAG_SIGNED:
+                raise mav2.MAVError(f"invalid incompat_flags 0x{frame[2]:x}")
+            return self.mav.decode(frame)
+        except _PARSE_ERRORS as error:
+            self.counters["bad_data"] += 1
+            if "CRC" in str(error).upper():
+                self.counters["crc_errors"] += 1
+            return None
 
     def handle(self, msg: mav2.MAVLink_message, now_ns: int) -> NavFix | None:
         """Update the state with one decoded message; returns a fix for a new GPS epoch."""
         kind = msg.get_type()
-        if kind == "BAD_DATA":
+        if kind in ("BAD_DATA", "UNKNOWN"):
             self.counters["bad_data"] += 1
-            if "CRC" in str(getattr(msg, "reason", "")).upper():
-                self.counters["crc_errors"] += 1
             return None
         self.counters["messages"] += 1
         st = self.state
@@ -249,8 +347,9 @@ class MavlinkNavDecoder:
         if src != st.system_id:
             self.counters["other_system"] += 1
             return None
-        handler = getattr(self, f"_on_{kind.lower()}", None)
+        handler = self._handlers.get(kind)
         if handler is None:
+            self.counters["skipped"] += 1
             return None
         return handler(msg, now_ns)
 
@@ -405,7 +504,7 @@ class MavlinkNavDecoder:
         if not -1000.0 <= alt <= 100_000.0:
             self.counters["invalid_fixes"] += 1
             return None
-        e, n, u = (float(c) for c in self.datum.to_enu(lat, lon, alt))
+        e, n, u = self.datum.to_enu_xyz(lat, lon, alt)
         h_acc = getattr(msg, "h_acc", 0) / 1000.0 or DEFAULT_ACC_M[quality]
         v_acc = getattr(msg, "v_acc", 0) / 1000.0 or 1.5 * DEFAULT_ACC_M[quality]
         st = self.state

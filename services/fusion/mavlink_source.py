@@ -14,11 +14,11 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Iterable
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from services.fusion.mavlink_nav import MavlinkNavDecoder, VehicleState
+from services.fusion.mavlink_nav import HANDLED_MESSAGES, MavlinkNavDecoder, VehicleState
 from services.fusion.transport import Endpoint, open_link, parse_connection
 from shared.clock import Clock
 from shared.geo import Datum
@@ -43,14 +43,21 @@ class MavlinkSource:
         reconnect_s: float = 1.0,
         queue: int = 256,
         keep_fixes: bool = True,
+        messages: Iterable[str] = HANDLED_MESSAGES,
     ) -> None:
         self.endpoint = parse_connection(connection) if isinstance(connection, str) else connection
         if self.endpoint.protocol != "mavlink":
             raise ValueError(f"{self.endpoint}: not a MAVLink connection (use SbpSource)")
         self.clock = clock
         self.decoder = MavlinkNavDecoder(
-            uas_id, datum, target_system=target_system, geoid_undulation_m=geoid_undulation_m
+            uas_id,
+            datum,
+            target_system=target_system,
+            geoid_undulation_m=geoid_undulation_m,
+            messages=messages,
         )
+        """Decodes only `messages` (`NAV_MESSAGES` for fusion, `CONTROL_MESSAGES` for the
+        agent; the default: everything it handles, for a process that does both)."""
         self.timesync_period_s = timesync_period_s
         self.reconnect_s = reconnect_s
         self._fixes: asyncio.Queue[NavFix] = asyncio.Queue(queue)

@@ -137,7 +137,7 @@ class FusionService:
         rt.queryable(self.key, self.answer_history)
         batches = rt.subscribe(keys.sensor_counts(self.fleet, self.uas, keys.ANY), CountBatch)
         clock = SystemClock()
-        source = open_source(self.args.nav, self.uas, datum, clock)
+        source = open_source(self.args.nav, self.uas, datum, clock, nav_only=True)
         self.started_mono = time.monotonic()
         log.info(
             "fusion running",

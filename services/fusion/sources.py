@@ -12,6 +12,7 @@ import contextlib
 import logging
 from collections.abc import AsyncIterator
 
+from services.fusion.mavlink_nav import NAV_MESSAGES
 from services.fusion.mavlink_source import MavlinkSource
 from services.fusion.sbp_nav import SbpNavDecoder
 from services.fusion.transport import Endpoint, open_link, parse_connection
@@ -103,10 +104,21 @@ class SbpSource:
 
 
 def open_source(
-    connection: str, uas_id: str, datum: Datum, clock: Clock, **kwargs: object
+    connection: str,
+    uas_id: str,
+    datum: Datum,
+    clock: Clock,
+    *,
+    nav_only: bool = False,
+    **kwargs: object,
 ) -> MavlinkSource | SbpSource:
-    """The source a connection string names (not yet started)."""
+    """The source a connection string names (not yet started).
+
+    `nav_only`: a MAVLink source decodes only what a `NavFix` needs (`NAV_MESSAGES`), for a
+    process that does not also command the autopilot (fusion)."""
     ep = parse_connection(connection)
     if ep.protocol == "sbp":
         return SbpSource(ep, uas_id, datum, clock, **kwargs)  # type: ignore[arg-type]
+    if nav_only:
+        kwargs["messages"] = NAV_MESSAGES
     return MavlinkSource(ep, uas_id, datum, clock, **kwargs)  # type: ignore[arg-type]

@@ -9,7 +9,10 @@ MAV_FRAME_LOCAL_NED with the position/velocity type-mask bits (GUIDED only, arme
 stops where it is), GPS_RAW_INT with RTK noise and h/v accuracy, GLOBAL_POSITION_INT and
 LOCAL_POSITION_NED at 20 Hz, ATTITUDE, SYS_STATUS and BATTERY_STATUS with a draining battery,
 SYSTEM_TIME and TIMESYNC answers. Telemetry goes to every `--out` endpoint and to every peer
-that sent us a valid message (as MAVProxy/ArduPilot's UDP server ports do).
+that sent us a valid message (as MAVProxy/ArduPilot's UDP server ports do). The messages of one
+20 Hz tick go out as one datagram (MAVLink frames back to back, as a UART buffer flushed per
+scheduler loop sends them): a quarter of the datagrams, so a quarter of the wake-ups in every
+receiver; receivers must and do handle one message per datagram as well (MAVProxy, PX4).
 
 Dynamics: a double integrator with speed and acceleration limits, tracked by a critically
 damped PD position loop with velocity feed-forward — the same model the fast simulator uses.
@@ -116,6 +119,8 @@ class AutopilotEmulator:
         self._transport: asyncio.DatagramTransport | None = None
         self._task: asyncio.Task | None = None
         self.peers: set[tuple[str, int]] = set()
+        self._tick_frames: list[bytes] | None = None
+        """While a telemetry tick is being built: its packed frames, sent as one datagram."""
         self.counters = {
             "rx_messages": 0,
             "rx_bad_data": 0,
@@ -125,6 +130,7 @@ class AutopilotEmulator:
             "setpoint_timeouts": 0,
             "timesync_answers": 0,
             "tx_messages": 0,
+            "tx_datagrams": 0,
         }
 
     # --- the world's view -------------------------------------------------------------------
@@ -373,16 +379,35 @@ class AutopilotEmulator:
     # --- MAVLink out --------------------------------------------------------------------------
 
     def send(self, msg: mav2.MAVLink_message) -> None:
+        """Pack one message and send it (or add it to the tick's datagram while one is built)."""
         if self.silent or self._transport is None:
             return
         data = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         self.counters["tx_messages"] += 1
+        if self._tick_frames is not None:
+            self._tick_frames.append(data)
+        else:
+            self._sendto_all(data)
+
+    def _sendto_all(self, data: bytes) -> None:
+        assert self._transport is not None
+        self.counters["tx_datagrams"] += 1
         for peer in set(self.outs) | self.peers:
             self._transport.sendto(data, peer)
 
     def telemetry(self, tick: int) -> None:
-        """The 20 Hz stream, and the 1 Hz messages every `rate_hz` ticks."""
+        """One tick of the stream as one datagram: the 20 Hz messages, and the 1 Hz ones every
+        `rate_hz` ticks."""
+        self._tick_frames = []
+        try:
+            self._telemetry(tick)
+        finally:
+            frames, self._tick_frames = self._tick_frames, None
+            if frames and self._transport is not None:
+                self._sendto_all(b"".join(frames))
+
+    def _telemetry(self, tick: int) -> None:
         boot_ms = self.boot_ns() // 1_000_000
         n, e, d = self.pos_ned.tolist()
         vn, ve, vd = self.vel_ned.tolist()

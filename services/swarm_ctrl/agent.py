@@ -36,6 +36,7 @@ import logging
 import time
 from collections.abc import Awaitable
 
+from services.fusion.mavlink_nav import CONTROL_MESSAGES
 from services.fusion.mavlink_source import MavlinkSource
 from services.swarm_ctrl.autopilot_link import AutopilotError, AutopilotLink
 from services.swarm_ctrl.setpoints import Setpoint, SetpointPlanner
@@ -91,7 +92,14 @@ class Agent:
         mission = await watch.current()
         datum = Datum(mission.datum_lat_deg, mission.datum_lon_deg, mission.datum_alt_m)
         clock = SystemClock()
-        source = MavlinkSource(self.args.autopilot, self.uas, datum, clock, keep_fixes=False)
+        source = MavlinkSource(
+            self.args.autopilot,
+            self.uas,
+            datum,
+            clock,
+            keep_fixes=False,
+            messages=CONTROL_MESSAGES,
+        )
         planner = SetpointPlanner(
             self.uas,
             mission.geofence,

@@ -26,9 +26,7 @@ import logging
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
-from shared.geo import Datum
+from shared.geo import Datum, RigidEnuMap
 from shared.messages import AbortAction, Geofence, SwarmCommand
 
 log = logging.getLogger(__name__)
@@ -233,28 +231,28 @@ def advance_slot(cmd: SwarmCommand, uas_id: str, now_ns: int) -> Setpoint:
 class FrameMap:
     """Fleet ENU (mission datum) ↔ the autopilot's local NED (about its EKF origin), exact.
 
-    The two tangent planes differ by a rotation of (distance between origins)/R, so positions
-    go through geodetic coordinates and velocities through the two ENU rotation matrices.
+    The two tangent planes differ by a rotation of (distance between origins)/R plus an
+    offset: both directions are `RigidEnuMap`s built once (nine multiplications a point; the
+    geodetic round trip per point it replaces cost ~60 µs at 20 Hz each way).
     """
 
     def __init__(self, fleet: Datum, origin: Datum) -> None:
         self.fleet = fleet
         self.origin = origin
-        # rotation from fleet ENU to origin ENU: R_origin · R_fleet^T
-        self._rot = origin._rot @ fleet._rot.T
+        self._to_origin = RigidEnuMap(fleet, origin)
+        self._to_fleet = RigidEnuMap(origin, fleet)
 
     def fleet_to_ned(self, enu: tuple[float, float, float]) -> tuple[float, float, float]:
-        e, n, u = self.origin.ecef_to_enu(self.fleet.enu_to_ecef(enu))
-        return float(n), float(e), float(-u)
+        e, n, u = self._to_origin.apply(*enu)
+        return n, e, -u
 
     def ned_to_fleet(self, ned: tuple[float, float, float]) -> tuple[float, float, float]:
         n, e, d = ned
-        out = self.fleet.ecef_to_enu(self.origin.enu_to_ecef([e, n, -d]))
-        return float(out[0]), float(out[1]), float(out[2])
+        return self._to_fleet.apply(e, n, -d)
 
     def vel_fleet_to_ned(self, v_enu: tuple[float, float, float]) -> tuple[float, float, float]:
-        e, n, u = self._rot @ np.asarray(v_enu, dtype=float)
-        return float(n), float(e), float(-u)
+        e, n, u = self._to_origin.rotate(*v_enu)
+        return n, e, -u
 
     @classmethod
     def from_offset(cls, fleet: Datum, origin_enu: tuple[float, float, float]) -> FrameMap:

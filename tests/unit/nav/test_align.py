@@ -32,7 +32,10 @@ def test_interpolation_error_below_1cm_at_2mps_with_synced_clocks() -> None:
         truth, _ = circle_enu((m.t_ns - T0_NS) * 1e-9)
         errors.append(math.dist((m.east_m, m.north_m, m.up_m), truth))
         lat, lon, alt = DATUM.from_enu([m.east_m, m.north_m, m.up_m])
-        assert (m.lat_deg, m.lon_deg, m.alt_m) == pytest.approx((lat, lon, alt), abs=1e-9)
+        # the engine converts in floats (`from_enu_xyz`), this reference with arrays: the two
+        # agree to a few ulp of the ECEF coordinates (1 ulp of 6.4e6 m = 0.9 nm)
+        assert (m.lat_deg, m.lon_deg) == pytest.approx((lat, lon), abs=1e-9)
+        assert m.alt_m == pytest.approx(float(alt), abs=1e-8)
     assert max(errors) <= 0.01
     assert np.median(errors) < 0.001  # a·Δt²/8 = 0.6 mm at 2 m/s² centripetal
 
