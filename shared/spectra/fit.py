@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -58,35 +59,50 @@ class FittedPeak:
         }
 
 
-def _group(centroids: np.ndarray, fwhm: np.ndarray, half_fwhm: float, n: int, k_max: int):
-    """Group peaks whose fit windows overlap; returns a list of (lo, hi, member indices)."""
-    lo_edge = (centroids - half_fwhm * fwhm).tolist()
-    hi_edge = (centroids + half_fwhm * fwhm).tolist()
-    groups: list[tuple[float, float, list[int]]] = []
-    for i in np.argsort(centroids).tolist():
-        if groups and lo_edge[i] <= groups[-1][1] and len(groups[-1][2]) < k_max:
-            lo, hi, members = groups[-1]
-            members.append(i)
-            groups[-1] = (min(lo, lo_edge[i]), max(hi, hi_edge[i]), members)
+def _regions(
+    c0: np.ndarray,
+    f0: np.ndarray,
+    rank: np.ndarray,
+    window_fwhm: float,
+    n: int,
+    k_max: int,
+    min_sep: float,
+) -> list[tuple[int, int, list[float], list[float]]]:
+    """Fit regions: (lo, hi, centroids, FWHMs) of peaks whose windows overlap.
+
+    Candidates closer than ``min_sep``·FWHM are one peak first (the higher ``rank`` kept).
+    Plain Python: a spectrum has tens of candidates, where numpy's per-call cost dominates.
+    """
+    cl, fl = c0.tolist(), f0.tolist()
+    sep = [min_sep * f for f in fl]
+    keep: list[int] = []
+    for i in np.argsort(-rank).tolist():
+        ci = cl[i]
+        if all(abs(ci - cl[j]) >= sep[j] for j in keep):
+            keep.append(i)
+    keep.sort(key=cl.__getitem__)
+    groups: list[list] = []  # [lo edge, hi edge, members]
+    for i in keep:
+        lo_e, hi_e = cl[i] - window_fwhm * fl[i], cl[i] + window_fwhm * fl[i]
+        last = groups[-1] if groups else None
+        if last is not None and lo_e <= last[1] and len(last[2]) < k_max:
+            last[0], last[1] = min(last[0], lo_e), max(last[1], hi_e)
+            last[2].append(i)
         else:
-            groups.append((lo_edge[i], hi_edge[i], [i]))
+            groups.append([lo_e, hi_e, [i]])
     out = []
     for lo_f, hi_f, members in groups:
         lo, hi = max(math.floor(lo_f), 0), min(math.ceil(hi_f) + 1, n)
         if hi - lo >= 5:
-            out.append((lo, hi, members))
+            out.append((lo, hi, [cl[i] for i in members], [fl[i] for i in members]))
     return out
 
 
-def _dedupe(c: np.ndarray, sig: np.ndarray, fwhm: np.ndarray, min_sep: float) -> np.ndarray:
-    """Indices of candidates kept after merging those closer than min_sep·FWHM."""
-    cl, fl = c.tolist(), (min_sep * fwhm).tolist()
-    keep: list[int] = []
-    for i in np.argsort(-sig).tolist():
-        if all(abs(cl[i] - cl[j]) >= fl[j] for j in keep):
-            keep.append(i)
-    keep.sort(key=lambda i: cl[i])
-    return np.array(keep, dtype=int)
+@lru_cache(maxsize=32)
+def _eye(p: int) -> np.ndarray:
+    eye = np.eye(p)
+    eye.setflags(write=False)
+    return eye
 
 
 def fit_channels(
@@ -108,33 +124,76 @@ def fit_channels(
     area, area_unc, height, background (per channel under the peak), chi2 (per dof of its
     region), multiplet size.
     """
+    fit = _fit(
+        counts,
+        centroid_ch,
+        fwhm_ch,
+        significance,
+        iterations=iterations,
+        window_fwhm=window_fwhm,
+        k_max=k_max,
+        width_bounds=width_bounds,
+        min_separation_fwhm=min_separation_fwhm,
+    )
+    if fit is None:
+        return _empty_result()
+    sel = fit["mask"] > 0
+    out = {key: fit[key][sel] for key in _KEYS}
+    out["multiplet"] = out["multiplet"].astype(int)
+    return out
+
+
+_KEYS = (
+    "centroid",
+    "centroid_unc",
+    "fwhm",
+    "area",
+    "area_unc",
+    "height",
+    "background",
+    "chi2",
+    "multiplet",
+)
+
+
+def _fit(
+    counts: np.ndarray,
+    centroid_ch: np.ndarray,
+    fwhm_ch: np.ndarray,
+    significance: np.ndarray | None,
+    *,
+    iterations: int,
+    window_fwhm: float,
+    k_max: int,
+    width_bounds: tuple[float, float],
+    min_separation_fwhm: float,
+) -> dict[str, np.ndarray] | None:
+    """``fit_channels`` as (region, slot) arrays plus the slot ``mask``; None if no region."""
     counts = np.asarray(counts, dtype=float)
     c0 = np.asarray(centroid_ch, dtype=float)
     f0 = np.asarray(fwhm_ch, dtype=float)
     if c0.size == 0:
-        return _empty_result()
+        return None
     rank = np.ones_like(c0) if significance is None else np.asarray(significance, dtype=float)
-    keep = _dedupe(c0, rank, f0, min_separation_fwhm)
-    c0, f0 = c0[keep], f0[keep]
-    groups = _group(c0, f0, window_fwhm, counts.size, k_max)
-    if not groups:
-        return _empty_result()
-    r = len(groups)
-    k = max(len(g) for _, _, g in groups)
-    length = max(hi - lo for lo, hi, _ in groups)
     n = counts.size
+    groups = _regions(c0, f0, rank, window_fwhm, n, k_max, min_separation_fwhm)
+    if not groups:
+        return None
+    r = len(groups)
+    k = max(len(g[2]) for g in groups)
+    length = max(g[1] - g[0] for g in groups)
     # Padded arrays: x (channel), y (counts), m (mask), peak tables.
-    los, his = np.array([(lo, hi) for lo, hi, _ in groups]).T
+    los, his = np.array([g[:2] for g in groups]).T
     xi = los[:, None] + np.arange(length)
     m = (xi < his[:, None]).astype(float)
     np.minimum(xi, n - 1, out=xi)
     y = counts[xi] * m
     x = xi.astype(float)
     # Peak tables (region, slot) built as lists: one array each instead of a slice per region.
-    c0_l, f0_l = c0.tolist(), f0.tolist()
-    pk_mask = np.array([[1.0] * len(g) + [0.0] * (k - len(g)) for _, _, g in groups])
-    c = np.array([[c0_l[i] for i in g] + [0.0] * (k - len(g)) for _, _, g in groups])
-    sig = np.array([[f0_l[i] for i in g] + [_FWHM_PER_SIGMA] * (k - len(g)) for _, _, g in groups])
+    pad = [[0.0] * (k - j) for j in range(k + 1)]
+    pk_mask = np.array([[1.0] * len(g[2]) + pad[len(g[2])] for g in groups])
+    c = np.array([g[2] + pad[len(g[2])] for g in groups])
+    sig = np.array([g[3] + [_FWHM_PER_SIGMA] * (k - len(g[3])) for g in groups])
     sig /= _FWHM_PER_SIGMA
     x0 = 0.5 * (los + his - 1)
     xr = x - x0[:, None]
@@ -151,23 +210,33 @@ def fit_channels(
     jac[:, 1, :] = xr
     xk = x[:, None, :]
     mask3 = pk_mask[:, :, None]
-    # 1) Linear solve for B1, B2, h_k at fixed centroids and widths.
-    jac[:, 2:i_s, :] = np.exp(-0.5 * ((xk - c[:, :, None]) / sig[:, :, None]) ** 2) * mask3
-    params_lin = _solve(jac[:, :i_s, :], y, m / np.maximum(_box3(y), 1.0), ridge=1e-9)
+    # 1) Linear solve for B1, B2, h_k at fixed centroids and widths (s = 1). Its Gaussians
+    # are those of the first Levenberg–Marquardt pass, which reuses them.
+    d = (xk - c[:, :, None]) / sig[:, :, None]
+    g = np.exp(-0.5 * d * d) * mask3
+    jac[:, 2:i_s, :] = g
+    lin = jac[:, :i_s, :]
+    aw = lin * (m / np.maximum(_box3(y), 1.0))[:, None, :]
+    ata = np.matmul(aw, lin.transpose(0, 2, 1))
+    scale = np.maximum(np.diagonal(ata, axis1=1, axis2=2), 1e-12)
+    ata += (1e-9 * scale[:, :, None] + 1e-12) * _eye(i_s)
+    params_lin = np.linalg.solve(ata, np.matmul(aw, y[:, :, None]))[:, :, 0]
     b1, b2, h = params_lin[:, 0], params_lin[:, 1], np.maximum(params_lin[:, 2:], 0.0) * pk_mask
     # 2) Levenberg–Marquardt on (B1, B2, h_k, s, c_k). The Jacobian of the last pass also
     # gives the covariance (one step from convergence, well within its own uncertainty).
     lo_s, hi_s = width_bounds
-    eye = np.eye(p)
+    eye = _eye(p)
+    ss = sig
     for it in range(iterations + 1):
-        ss = s[:, None] * sig  # (r, k)
-        d = (xk - c[:, :, None]) / ss[:, :, None]
-        g = np.exp(-0.5 * d * d) * mask3
+        if it:
+            ss = s[:, None] * sig  # (r, k)
+            d = (xk - c[:, :, None]) / ss[:, :, None]
+            g = np.exp(-0.5 * d * d) * mask3
+            jac[:, 2:i_s, :] = g
         hg = h[:, :, None] * g
         mu = b1[:, None] + b2[:, None] * xr + hg.sum(axis=1)
         wgt = m / np.maximum(mu, 1.0)
         hgd = hg * d
-        jac[:, 2:i_s, :] = g
         jac[:, i_s, :] = (hgd * d).sum(axis=1) / s[:, None]
         jac[:, i_s + 1 :, :] = hgd / ss[:, :, None]
         jw = jac * wgt[:, None, :]
@@ -186,35 +255,33 @@ def fit_channels(
     # A peak fitted to zero height has no centroid/width information; a tiny ridge keeps
     # the inverse finite (that peak is then dropped for its zero area).
     unused = 1.0 - pk_mask
-    fill = np.zeros((r, p))
-    fill[:, 2:i_s] = unused
-    fill[:, i_s + 1 :] = unused
-    fill += 1e-9 * (np.diagonal(jtj, axis1=1, axis2=2) + 1.0)
+    fill = 1e-9 * (np.diagonal(jtj, axis1=1, axis2=2) + 1.0)
+    fill[:, 2:i_s] += unused
+    fill[:, i_s + 1 :] += unused
     cov = np.linalg.inv(jtj + fill[:, :, None] * eye)
-    n_par = 3 + 2 * pk_mask.sum(axis=1)
-    dof = np.maximum(m.sum(axis=1) - n_par, 1.0)
+    n_in = pk_mask.sum(axis=1)
+    dof = np.maximum(m.sum(axis=1) - (3 + 2 * n_in), 1.0)
     chi2 = (((y - mu) ** 2) * wgt).sum(axis=1) / dof
-    cov_diag = np.diagonal(cov, axis1=1, axis2=2) * np.maximum(chi2, 1.0)[:, None]
+    inflate = np.maximum(chi2, 1.0)[:, None]
+    cov_diag = np.diagonal(cov, axis1=1, axis2=2) * inflate
     var_h = cov_diag[:, 2:i_s]
     var_s = cov_diag[:, i_s : i_s + 1]
-    cov_hs = cov[:, 2:i_s, i_s] * np.maximum(chi2, 1.0)[:, None]
-    area = _SQRT_2PI * h * ss
+    cov_hs = cov[:, 2:i_s, i_s] * inflate
     da_dh = _SQRT_2PI * ss
     da_ds = _SQRT_2PI * h * sig
     var_a = da_dh**2 * var_h + da_ds**2 * var_s + 2.0 * da_dh * da_ds * cov_hs
-    bg_at = b1[:, None] + b2[:, None] * (c - x0[:, None])
-    sel = pk_mask > 0
-    n_in = pk_mask.sum(axis=1)
+    shape = (r, k)
     return {
-        "centroid": c[sel],
-        "centroid_unc": np.sqrt(np.maximum(cov_diag[:, i_s + 1 :], 0.0))[sel],
-        "fwhm": (ss * _FWHM_PER_SIGMA)[sel],
-        "area": area[sel],
-        "area_unc": np.sqrt(np.maximum(var_a, 0.0))[sel],
-        "height": h[sel],
-        "background": bg_at[sel],
-        "chi2": np.broadcast_to(chi2[:, None], (r, k))[sel],
-        "multiplet": np.broadcast_to(n_in[:, None], (r, k))[sel].astype(int),
+        "mask": pk_mask,
+        "centroid": c,
+        "centroid_unc": np.sqrt(np.maximum(cov_diag[:, i_s + 1 :], 0.0)),
+        "fwhm": ss * _FWHM_PER_SIGMA,
+        "area": _SQRT_2PI * h * ss,
+        "area_unc": np.sqrt(np.maximum(var_a, 0.0)),
+        "height": h,
+        "background": b1[:, None] + b2[:, None] * (c - x0[:, None]),
+        "chi2": np.broadcast_to(chi2[:, None], shape),
+        "multiplet": np.broadcast_to(n_in[:, None], shape),
     }
 
 
@@ -291,17 +358,6 @@ def _box3(y: np.ndarray) -> np.ndarray:
     return out
 
 
-def _solve(a: np.ndarray, y: np.ndarray, w: np.ndarray, ridge: float) -> np.ndarray:
-    """Batched weighted linear least squares aᵀ·p ≈ y, ``a`` as (region, parameter, channel)."""
-    aw = a * w[:, None, :]
-    ata = np.matmul(aw, a.transpose(0, 2, 1))
-    aty = np.matmul(aw, y[:, :, None])
-    scale = np.maximum(np.diagonal(ata, axis1=1, axis2=2), 1e-12)
-    eye = np.eye(a.shape[1])
-    ata = ata + (ridge * scale[:, :, None] + 1e-12) * eye
-    return np.linalg.solve(ata, aty)[:, :, 0]
-
-
 def _empty_result() -> dict[str, np.ndarray]:
     e = np.empty(0)
     keys = ("centroid", "centroid_unc", "fwhm", "area", "area_unc", "height", "background", "chi2")
@@ -354,33 +410,31 @@ def fit_peaks_cum(
 ) -> list[FittedPeak]:
     """``fit_peaks`` with the ``cumulative`` counts already at hand (``analyze`` shares it)."""
     bounds = (0.5, 2.0) if free_width else (0.9, 1.1)
-    res = fit_channels(
+    fit = _fit(
         counts,
         candidates.centroid_ch,
         candidates.fwhm_ch,
         candidates.significance,
+        iterations=1,
+        window_fwhm=2.2,
+        k_max=6,
         width_bounds=bounds,
+        min_separation_fwhm=0.55,
     )
-    edge = _edge_like(cum, res["centroid"], res["fwhm"], res["height"])
+    if fit is None:
+        return []
+    # The used slots, row by row, as plain floats (a few peaks: no per-peak numpy calls).
+    n_used = fit["mask"].sum(axis=1).astype(int).tolist()
+    cols = [fit[key].tolist() for key in _KEYS]
+    rows = [tuple(col[gi][j] for col in cols) for gi, n_g in enumerate(n_used) for j in range(n_g)]
+    cen, fwhm, height = (np.array([row[i] for row in rows]) for i in (0, 2, 5))
+    edge = _edge_like(cum, cen, fwhm, height)
     n = counts.size
     keep = []
-    rows = zip(
-        res["centroid"].tolist(),
-        res["centroid_unc"].tolist(),
-        res["fwhm"].tolist(),
-        res["area"].tolist(),
-        res["area_unc"].tolist(),
-        res["height"].tolist(),
-        res["background"].tolist(),
-        res["chi2"].tolist(),
-        res["multiplet"].tolist(),
-        edge,
-        strict=True,
-    )
-    for row in rows:
-        cen, area, unc, edge_like = row[0], row[3], row[4], row[9]
+    for row, edge_like in zip(rows, edge, strict=True):
+        cen_i, area, unc = row[0], row[3], row[4]
         significant = area > 0.0 and unc > 0.0 and area >= min_significance * unc
-        if 0.0 <= cen < n and significant and not edge_like:
+        if 0.0 <= cen_i < n and significant and not edge_like:
             keep.append(row)
     if not keep:
         return []
@@ -400,7 +454,7 @@ def fit_peaks_cum(
             height=row[5],
             background_per_ch=row[6],
             chi2_per_dof=row[7],
-            multiplet=row[8],
+            multiplet=int(row[8]),
         )
         for row, e, g in zip(keep, energy, slope, strict=True)
     ]

@@ -28,6 +28,8 @@ Before that, CdTe (or other crystal) x-ray escape peaks are labelled and withhel
 
 from __future__ import annotations
 
+import math
+from bisect import bisect_left
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -119,22 +121,25 @@ def _label_peaks(
     lib: LineLibrary,
     rel: float,
 ) -> tuple[list[str | None], np.ndarray]:
-    """Escape, sum and environmental labels; escape peaks are withheld from matching."""
+    """Escape, sum and environmental labels; escape peaks are withheld from matching.
+
+    Per peak in plain floats (bisect on the sorted peak energies): a spectrum has a few
+    tens of peaks at most, and numpy's per-call cost would dominate. Sum peaks (pairs of
+    strong peaks, which grow quadratically) stay vectorized.
+    """
     n_pk = pe.size
     labels: list[str | None] = [None] * n_pk
     avail = np.ones(n_pk, dtype=bool)
+    e_l, a_l = pe.tolist(), pa.tolist()
     # Escape peaks: a much larger peak one x-ray energy above.
-    if preset.escape_keV:
-        d = np.array(preset.escape_keV)
-        target = (pe[:, None] + d[None, :]).ravel()
-        j, dist = _nearest(pe, target)
-        src = np.repeat(np.arange(n_pk), d.size)
-        hit = (dist <= _tolerance(resolution, target, rel)) & (pa[j] >= 3.0 * pa[src])
-        hit &= j != src
-        if hit.any():
-            for h in np.flatnonzero(hit).tolist():
-                i = int(src[h])
-                labels[i] = f"escape ({d[h % d.size]:g} keV below {pe[j[h]]:.1f})"
+    for i in range(n_pk):
+        for d in preset.escape_keV:
+            target = e_l[i] + d
+            j, dist = _nearest_one(e_l, target)
+            f = _fwhm(resolution, target)
+            tol = min(0.5 * f + rel * target, 1.5 * f)
+            if dist <= tol and a_l[j] >= 3.0 * a_l[i] and j != i:
+                labels[i] = f"escape ({d:g} keV below {e_l[j]:.1f})"
                 avail[i] = False
     # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since a
     # weak real line (e.g. Bi-214 609 keV under Ba-133's 303 + 303) can sit there too.
@@ -149,14 +154,30 @@ def _label_peaks(
         if hit.any():
             for h in np.flatnonzero(hit).tolist():
                 labels[j[h]] = f"sum ({pe[sa[h]]:.1f} + {pe[sb[h]]:.1f})?"
-    j, dist = _nearest(lib.background_keV, pe)
-    close = dist <= tol_pk
-    if close.any():
-        for i in np.flatnonzero(close).tolist():
-            hpge_only = "(HPGe)" in lib.background_label[j[i]]
-            if labels[i] is None and (preset.name == "hpge" or not hpge_only):
-                labels[i] = lib.background_label[j[i]]
+    bg = lib.background_keV.tolist()
+    if bg:
+        for i, tol in enumerate(tol_pk.tolist()):
+            j, dist = _nearest_one(bg, e_l[i])
+            if dist <= tol and labels[i] is None:
+                hpge_only = "HPGe" in lib.background_label[j]  # Ge(n,n'), Ge activation
+                if preset.name == "hpge" or not hpge_only:
+                    labels[i] = lib.background_label[j]
     return labels, avail
+
+
+def _nearest_one(sorted_e: list[float], e: float) -> tuple[int, float]:
+    """``_nearest`` for one energy in a sorted (non-empty) list: index and distance."""
+    if len(sorted_e) == 1:
+        return 0, abs(sorted_e[0] - e)
+    i = min(max(bisect_left(sorted_e, e), 1), len(sorted_e) - 1)
+    d_left, d_right = abs(e - sorted_e[i - 1]), abs(sorted_e[i] - e)
+    return (i - 1, d_left) if d_left <= d_right else (i, d_right)
+
+
+def _fwhm(resolution: ResolutionModel, e: float) -> float:
+    """``resolution.fwhm_keV`` for one energy, in floats."""
+    var = resolution.a_keV2 + resolution.b_keV * e + resolution.c * e * e
+    return math.sqrt(max(var, 1e-6))
 
 
 @dataclass(frozen=True)

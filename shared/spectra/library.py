@@ -83,7 +83,8 @@ def parse_library(doc: dict) -> LineLibrary:
             inten.append(float(ln[1]) / 100.0)
             emitter.append(str(ln[2]))
             kind.append(ln[3])
-    bg = doc.get("background_lines", {}).get("lines", [])
+    # Sorted by energy: identification finds the nearest one by bisection.
+    bg = sorted(doc.get("background_lines", {}).get("lines", []), key=lambda b: float(b[0]))
     return LineLibrary(
         names=tuple(names),
         display=tuple(display),

@@ -72,6 +72,8 @@ class BandPlan:
     bands: tuple[tuple[int, int, int, int, np.ndarray, np.ndarray], ...]  # lo, hi, a, b, C, C²
     expected_w: np.ndarray  # negative-lobe width of a Gaussian of the expected FWHM
     span: np.ndarray  # side-lobe search window per channel (int)
+    band_of: np.ndarray  # band index per channel
+    k2_rows: np.ndarray  # (band, longest kernel) C² of each band, centred, zero-padded
 
 
 def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPlan:
@@ -98,17 +100,21 @@ def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPla
         stops = np.concatenate((breaks, [n]))
     half_max = (3 + z * (int(widths.max()) - 1)) // 2
     bands = []
-    for lo, hi in zip(starts.tolist(), stops.tolist(), strict=True):
+    band_of = np.empty(n, dtype=np.intp)
+    k2_rows = np.zeros((starts.size, 2 * half_max + 1))
+    for i, (lo, hi) in enumerate(zip(starts.tolist(), stops.tolist(), strict=True)):
         k, k2 = _kernel(z, int(widths[lo]))
         h = (k.size - 1) // 2
         bands.append((lo, hi, lo + half_max - h, hi + half_max + h, k, k2))
+        band_of[lo:hi] = i
+        k2_rows[i, half_max - h : half_max + h + 1] = k2
     sigma = fwhm_ch / _FWHM_PER_SIGMA
     w = widths.astype(float)
     expected_w = 2.0 * np.sqrt(sigma**2 + z * (w**2 - 1.0) / 12.0 + 1.0 / 6.0)
     span = np.maximum(np.ceil(expected_w).astype(int), 2)
-    for a in (fwhm_ch, widths, expected_w, span):
+    for a in (fwhm_ch, widths, expected_w, span, band_of, k2_rows):
         a.setflags(write=False)
-    return BandPlan(fwhm_ch, widths, z, half_max, tuple(bands), expected_w, span)
+    return BandPlan(fwhm_ch, widths, z, half_max, tuple(bands), expected_w, span, band_of, k2_rows)
 
 
 def _padded(values: np.ndarray, half: int) -> np.ndarray:
@@ -145,18 +151,33 @@ def mariscotti(
 def _convolve(
     counts: np.ndarray, variance: np.ndarray | None, plan: BandPlan
 ) -> tuple[np.ndarray, np.ndarray]:
-    """S and its variance Σ C² N (unfloored), band by band."""
-    n = counts.size
-    padded = _padded(counts, plan.half_max)
+    """S and its variance Σ C² N (unfloored) at every channel, band by band."""
+    s, padded = _second_difference(counts, plan)
     padded_var = padded if variance is None else _padded(variance, plan.half_max)
-    s = np.empty(n)
-    var = np.empty(n)
+    var = np.empty(counts.size)
+    for lo, hi, a, b, _, k2 in plan.bands:
+        var[lo:hi] = np.correlate(padded_var[a:b], k2, "valid")
+    return s, var
+
+
+def _second_difference(counts: np.ndarray, plan: BandPlan) -> tuple[np.ndarray, np.ndarray]:
+    """S at every channel, band by band, and the padded counts it was computed from."""
+    padded = _padded(counts, plan.half_max)
+    s = np.empty(counts.size)
     correlate = np.correlate
-    for lo, hi, a, b, k, k2 in plan.bands:
+    for lo, hi, a, b, k, _ in plan.bands:
         # The kernels are symmetric, so correlate (less per-call overhead) = convolve.
         s[lo:hi] = correlate(padded[a:b], k, "valid")
-        var[lo:hi] = correlate(padded_var[a:b], k2, "valid")
-    return s, var
+    return s, padded
+
+
+def _variance_at(padded_var: np.ndarray, channels: np.ndarray, plan: BandPlan) -> np.ndarray:
+    """Σ C² N at a few channels only: one window per channel (a strided view, gathered)
+    against its band's C². The search needs F only at the local minima of S (a tenth of
+    the channels), so this replaces half the convolution work."""
+    width = plan.k2_rows.shape[1]
+    windows = np.lib.stride_tricks.sliding_window_view(padded_var, width)[channels]
+    return np.einsum("ij,ij->i", windows, plan.k2_rows[plan.band_of[channels]])
 
 
 def _first_live_channel(counts: np.ndarray) -> int:
@@ -236,12 +257,13 @@ def search_channels(
             fwhm_ch = np.broadcast_to(fwhm_ch, counts.shape)
         plan = band_plan(fwhm_ch, z, w_factor)
     n = counts.size
-    s, var = _convolve(counts, variance, plan)
+    s, padded = _second_difference(counts, plan)
     neg = s < 0.0
     # Local minima of S below zero, then (F only where needed) those below −f·F.
     mid = s[1:-1]
     minima = np.flatnonzero(neg[1:-1] & (mid <= s[:-2]) & (mid < s[2:])) + 1
-    f_min = np.sqrt(np.maximum(var[minima], 1e-12))
+    padded_var = padded if variance is None else _padded(variance, plan.half_max)
+    f_min = np.sqrt(np.maximum(_variance_at(padded_var, minima, plan), 1e-12))
     hit = s[minima] < -threshold * f_min
     cand = minima[hit]
     if cand.size == 0:

@@ -13,6 +13,7 @@ from shared.spectra import EnergyCalibration, analyze
 from shared.spectra.presets import get_preset
 from shared.spectra.synthetic import (
     SOURCE_NUCLIDES,
+    Line,
     norm_background,
     nuclide_lines,
     synthesize,
@@ -73,3 +74,21 @@ def test_weak_radium_chain_claims_its_peaks_before_a_threat_can() -> None:
         sp = synthesize(rng, lines, n_channels=n_ch, calibration=cal, resolution=preset.resolution)
         threats += [(seed, n.name) for n in analyze(sp, "clyc").nuclides if not n.is_norm]
     assert not threats, threats
+
+
+def test_environmental_labels_use_the_nearest_background_line() -> None:
+    # 511 keV is the first entry of the JSON table and 803 keV Pb-206(n,n') the tenth: the
+    # nearest background line must be found wherever it sits in the table, and the HPGe-only
+    # lines (Ge activation at 139.7 keV) must not label a CZT peak (Tc-99m's 140.5 keV).
+    preset, cal, n_ch = _setup("czt")
+    rng = np.random.default_rng(5)
+    lines = [Line(140.5, 20000.0), Line(511.0, 8000.0), Line(803.1, 6000.0)]
+    lines += norm_background(300.0, 200.0, 120.0, preset.efficiency)
+    sp = synthesize(rng, lines, n_channels=n_ch, calibration=cal, resolution=preset.resolution)
+    result = analyze(sp, "czt")
+    pairs = zip(result.peaks, result.peak_labels, strict=True)
+    by_energy = {round(p.energy_keV): label for p, label in pairs}
+    near = {e: next(v for k, v in by_energy.items() if abs(k - e) <= 3) for e in (140, 511, 803)}
+    assert near[511] is not None and near[511].startswith("annihilation")
+    assert near[803] == "Pb-206(n,n')"
+    assert near[140] is None or "HPGe" not in near[140]
