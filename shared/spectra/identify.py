@@ -336,7 +336,6 @@ def identify(
     # tabulated energy is a mean over an unresolved Kα1/Kα2 pair.
     window = rows[_R_TOL0] + 2.0 * pe_unc[mp_safe]
     closeness = np.where(is_x, 1.0, np.exp(-0.5 * (dist / window) ** 2))
-    pu2 = pu * pu
 
     # Response of each nuclide on each peak through its matched lines, independent of what
     # has been claimed; score() masks the peaks still available. Five weightings in one
@@ -347,22 +346,40 @@ def identify(
     per_peak = np.bincount(
         (flat + _OFFSETS5 * cells).ravel(), weights[:, matched].ravel(), 5 * cells
     ).reshape(5, n_nuc, n_pk)
-    r_all, close_all, gamma_all, n_g_all, n_x_all = per_peak
+    r_all, close_all, gamma_all = per_peak[0], per_peak[1], per_peak[2]
+    kinds_all = per_peak[3:]  # gamma and x-ray line counts per (nuclide, peak)
     pa_near = pa[mp_near]
     a_r_unit = 2.0 * ln_r / np.maximum(ld, 1.0)  # ramp slope per unit activity scale
     missable = ~matched
     miss_r = ln_r * miss_weight
+    inv_pu2 = 1.0 / (pu * pu)
+    # With every peak available (the first scoring, as a rule) the masked tables are these.
+    x_only_all = np.where((r_all > 0) & (gamma_all == 0), 10.0, 4.0)
+    r_sum_all = r_all.sum(axis=1)
+    kinds_sum_all = kinds_all.sum(axis=2)
 
     def score(resid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         good = avail & (resid >= 2.0 * pu)
         usable = matched & good[mp_safe]
-        gp = good.astype(float)
-        r_np = r_all * gp
-        den = (r_np * r_np / pu2).sum(axis=1)
-        a = (r_np * (resid / pu2)).sum(axis=1) / np.maximum(den, 1e-300)
-        # Peaks made only of x-rays agree within ×10, not ×4: tabulated yields and a generic
-        # low-energy efficiency (housings, encapsulation) are too rough for more.
-        window = np.where((r_np > 0) & (gamma_all * gp == 0), 10.0, 4.0)
+        if good.all():
+            r_np, close, window, r_sum, kinds = (
+                r_all,
+                close_all,
+                x_only_all,
+                r_sum_all,
+                kinds_sum_all,
+            )
+        else:
+            gp = good.astype(float)
+            r_np = r_all * gp
+            close = close_all * gp
+            # Peaks made only of x-rays agree within ×10, not ×4: tabulated yields and a
+            # generic low-energy efficiency (housings, encapsulation) are too rough for more.
+            window = np.where((r_np > 0) & (gamma_all * gp == 0), 10.0, 4.0)
+            r_sum = r_np @ gp
+            kinds = kinds_all @ gp
+        den = (r_np * r_np) @ inv_pu2
+        a = (r_np @ (resid * inv_pu2)) / np.maximum(den, 1e-300)
         pred = a[:, None] * r_np
         has = pred > 0
         ratio = np.divide(resid, pred, out=np.zeros_like(pred), where=has)
@@ -371,7 +388,7 @@ def identify(
         full = np.minimum(wa, 1.0)
         credit = (r_np * full).sum(axis=1)
         # Share of the credit kept when centroid offsets count: used to rank rivals only.
-        near_share = (close_all * gp * full).sum(axis=1) / np.maximum(credit, 1e-300)
+        near_share = (close * full).sum(axis=1) / np.maximum(credit, 1e-300)
         # Peaks the hypothesis really accounts for (area within the window of a·r): ordering.
         n_peaks = (wa >= 1.0).sum(axis=1)
         # A line near a peak it is not matched to may hide in it only if that peak could
@@ -381,18 +398,15 @@ def identify(
         # Full penalty once the expected area reaches the detection limit, none below half.
         ramp = np.minimum(np.maximum(a_ln * a_r_unit - 1.0, 0.0), 1.0)
         m_sum = np.bincount(ln_nuc, np.where(missing, miss_r * ramp, 0.0), n_nuc)
-        total = r_np.sum(axis=1) + m_sum
-        explained = credit / np.maximum(total, 1e-300)
+        explained = credit / np.maximum(r_sum + m_sum, 1e-300)
         # Evidence counts only the part of each peak the hypothesis accounts for.
         shown = np.minimum(pred, resid)
-        s2 = (shown * shown / pu2).sum(axis=1)
+        s2 = (shown * shown) @ inv_pu2
         evidence = 1.0 - np.exp(-s2 / 36.0)
-        n_g = n_g_all @ gp
-        n_x = n_x_all @ gp
         # 511 keV alone is also pair production and cosmic background: only a very strong one
         # lends weight to a beta+ emitter.
         f_ann = 0.2 + 0.3 * np.minimum(np.maximum((np.sqrt(s2) - 20.0) / 40.0, 0.0), 1.0)
-        factor = np.where(n_g > 0, 1.0, np.where(n_x > 0, 0.5, f_ann))
+        factor = np.where(kinds[0] > 0, 1.0, np.where(kinds[1] > 0, 0.5, f_ann))
         conf = explained * explained * evidence * factor
         return conf, a, usable, n_peaks * near_share
 
@@ -427,42 +441,54 @@ def identify(
         i for i in cand if norm_l[i] and conf_l[i] >= min_confidence and weight_l[i] >= need[i]
     ]
     cand = first + [i for i in cand if i not in first]
-    scored_resid = resid  # the residual areas (conf, a, usable) were computed from
+    # The greedy claims in plain floats: a few nuclides and peaks, where numpy's per-call
+    # cost would dominate. Lines of each nuclide (indices into the selected lines):
+    lines_of: dict[int, list[int]] = {}
+    for li, nuc in enumerate(ln_nuc.tolist()):
+        lines_of.setdefault(nuc, []).append(li)
+    mp_l, ln_r_l, ln_e_l = mp_safe.tolist(), ln_r.tolist(), ln_e.tolist()
+    norm_peak_l, pe_l = norm_peak.tolist(), pe.tolist()
+    usable_l, a_l = usable.tolist(), a.tolist()
+    resid_l = resid.tolist()
+    scored_l = resid_l  # the residual areas (conf, a, usable) were computed from
     accepted: list[NuclideMatch] = []
     for n in cand:
         # Claims only take area away, so a hypothesis already below the threshold stays there.
         if conf_l[n] < min_confidence:
             continue
-        use = usable & (ln_nuc == n)
+        use = [li for li in lines_of[n] if usable_l[li]]
         # Rescore only when a peak this nuclide uses lost area since the last scoring.
-        if resid is not scored_resid and (resid != scored_resid)[mp_safe[use]].any():
-            conf, a, usable, _ = score(resid)
-            conf_l = conf.tolist()
-            scored_resid = resid
-            use = usable & (ln_nuc == n)
+        if resid_l is not scored_l and any(resid_l[mp_l[li]] != scored_l[mp_l[li]] for li in use):
+            conf, a, usable, _ = score(np.array(resid_l))
+            conf_l, usable_l, a_l = conf.tolist(), usable.tolist(), a.tolist()
+            scored_l = resid_l
+            use = [li for li in lines_of[n] if usable_l[li]]
         c_n = conf_l[n]
         # A source seen only on peaks that strong NORM lines explain just as well is half
         # as credible: background alone must not make a threat.
-        used_peaks = mp_safe[use]
-        if not norm_l[n] and used_peaks.size and norm_peak[used_peaks].all():
+        used_peaks = [mp_l[li] for li in use]
+        if not norm_l[n] and used_peaks and all(norm_peak_l[i] for i in used_peaks):
             c_n *= 0.5
         if c_n < min_confidence:
             continue
         # Claim the peaks: a peak whose area agrees with a·r (within the ×4 the crude
         # efficiency allows) is fully explained; a larger one keeps the excess.
-        r_p = np.bincount(used_peaks, ln_r[use], n_pk)
-        pred = a[n] * r_p
-        claimed = (r_p > 0) & (resid <= 4.0 * pred)
-        resid = np.where(claimed, 0.0, np.maximum(resid - pred, 0.0))
-        pe_used = pe[sorted(set(used_peaks.tolist()))].tolist()
+        r_p: dict[int, float] = {}
+        for li, i in zip(use, used_peaks, strict=True):
+            r_p[i] = r_p.get(i, 0.0) + ln_r_l[li]
+        resid_l = list(resid_l)
+        for i, r_i in r_p.items():
+            pred = a_l[n] * r_i
+            claimed = r_i > 0 and resid_l[i] <= 4.0 * pred
+            resid_l[i] = 0.0 if claimed else max(resid_l[i] - pred, 0.0)
         accepted.append(
             NuclideMatch(
                 name=lib.names[n],
                 display=lib.display[n],
                 category=lib.category[n],
                 confidence=c_n,
-                lines_keV=tuple(np.sort(ln_e[use]).tolist()),
-                peaks_keV=tuple(round(e, 2) for e in pe_used),
+                lines_keV=tuple(sorted(ln_e_l[li] for li in use)),
+                peaks_keV=tuple(round(pe_l[i], 2) for i in sorted(set(used_peaks))),
             )
         )
     # By confidence as reported (two decimals); at equal confidence a source before NORM.
