@@ -4,7 +4,8 @@ Two processes talk through a Python router (this process): first raw zenoh-pytho
 callbacks) as the anchor, then radswarm's typed path as services use it (msgspec encode; the
 payload queued by the Zenoh callback, decoded and validated by the subscriber's async iterator
 on the service's uvloop event loop). Measures throughput (messages received per second by the
-sink) and ping-pong round trip time, with a 266-byte CountBatch as the message.
+sink) and ping-pong round trip time, with a 266-byte CountBatch as the message. Raw and typed
+runs alternate (throughput run by run, round trips ping by ping) so both see the same load.
 
     python bench/mesh.py [--json] [--messages N] [--pings N] [--repeats N]
 """
@@ -32,8 +33,8 @@ from shared.messages import CountBatch
 
 REPO = Path(__file__).resolve().parents[1]
 DATA_KEY = "bench/data"
-PING_KEY = "bench/ping"
-PONG_KEY = "bench/pong"
+PING_KEY = "bench/ping/{kind}"
+PONG_KEY = "bench/pong/{kind}"
 END_SEQ = 2**62
 
 
@@ -93,8 +94,10 @@ def raw_source(endpoint: str, count: int) -> None:
 
 def raw_echo(endpoint: str) -> None:
     session = zenoh.open(client_config(endpoint))
-    pub = session.declare_publisher(PONG_KEY, express=True)
-    sub = session.declare_subscriber(PING_KEY, lambda s: pub.put(s.payload.to_bytes()))
+    pub = session.declare_publisher(PONG_KEY.format(kind="raw"), express=True)
+    sub = session.declare_subscriber(
+        PING_KEY.format(kind="raw"), lambda s: pub.put(s.payload.to_bytes())
+    )
     print("ready", flush=True)
     sys.stdin.read()
     sub.undeclare()
@@ -138,14 +141,17 @@ def _with_seq(message: CountBatch, seq: int) -> CountBatch:
 
 async def typed_echo(endpoint: str) -> None:
     runtime = _runtime(endpoint, "echo")
-    subscription = runtime.subscribe(PING_KEY, CountBatch)
-    publisher = runtime.publisher(PONG_KEY, CountBatch)
+    subscription = runtime.subscribe(PING_KEY.format(kind="typed"), CountBatch)
+    publisher = runtime.publisher(PONG_KEY.format(kind="typed"), CountBatch)
     print("ready", flush=True)
-    reader = asyncio.create_task(asyncio.to_thread(sys.stdin.read))
-    async for received in subscription:
-        if reader.done():
-            break
-        publisher.put(received.message)
+
+    async def echo() -> None:
+        async for received in subscription:
+            publisher.put(received.message)
+
+    echoing = asyncio.create_task(echo())
+    await asyncio.to_thread(sys.stdin.read)  # closed by the coordinator after the last ping
+    echoing.cancel()
     runtime.close()
 
 
@@ -187,10 +193,14 @@ def throughput(endpoint: str, kind: str, count: int) -> float:
     return result["received"] / max(result["elapsed_s"], 1e-9)
 
 
-def round_trips(endpoint: str, kind: str, pings: int) -> list[float]:
-    """Ping-pong from this process; the echo peer is raw or typed."""
-    echo = _spawn(f"{kind}-echo", endpoint)
-    _wait_ready(echo)
+def round_trips(endpoint: str, pings: int) -> dict[str, list[float]]:
+    """Ping-pong from this process to a raw and a typed echo peer, alternating ping by ping,
+    so that both see the same load (on a busy machine, two runs one after the other differ by
+    more than the typed path adds)."""
+    kinds = ("raw", "typed")
+    echoes = [_spawn(f"{kind}-echo", endpoint) for kind in kinds]
+    for echo in echoes:
+        _wait_ready(echo)
     session = zenoh.open(client_config(endpoint))
     arrived: list[float] = []
     event = threading.Event()
@@ -200,27 +210,31 @@ def round_trips(endpoint: str, kind: str, pings: int) -> list[float]:
         arrived.append(time.perf_counter())
         event.set()
 
-    sub = session.declare_subscriber(PONG_KEY, on_pong)
-    pub = session.declare_publisher(PING_KEY, express=True)
+    subs = [session.declare_subscriber(PONG_KEY.format(kind=k), on_pong) for k in kinds]
+    pubs = {k: session.declare_publisher(PING_KEY.format(kind=k), express=True) for k in kinds}
     time.sleep(0.5)
-    rtts: list[float] = []
-    for seq in range(pings + 50):
+    rtts: dict[str, list[float]] = {kind: [] for kind in kinds}
+    for seq in range(2 * (pings + 50)):
+        kind = kinds[seq % 2]
         event.clear()
         start = time.perf_counter()
-        pub.put(encode(sample_message(seq)))
-        if event.wait(2.0) and seq >= 50:  # the first 50 warm up
-            rtts.append(arrived[-1] - start)
+        pubs[kind].put(encode(sample_message(seq)))
+        if event.wait(2.0) and seq >= 100:  # the first 50 of each warm up
+            rtts[kind].append(arrived[-1] - start)
         time.sleep(0.0005)
-    sub.undeclare()
-    pub.undeclare()
+    for sub in subs:
+        sub.undeclare()
+    for pub in pubs.values():
+        pub.undeclare()
     session.close()
-    assert echo.stdin is not None
-    echo.stdin.close()
-    try:
-        echo.wait(timeout=5)
-    except subprocess.TimeoutExpired:
-        echo.kill()
-        echo.wait()
+    for echo in echoes:
+        assert echo.stdin is not None
+        echo.stdin.close()
+        try:
+            echo.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            echo.kill()
+            echo.wait()
     return rtts
 
 
@@ -242,10 +256,13 @@ def main() -> int:
     router = zenoh.open(test_router_config())
     endpoint = router_locators(router)[0]
     try:
-        raw = [throughput(endpoint, "raw", args.messages) for _ in range(args.repeats)]
-        typed = [throughput(endpoint, "typed", args.messages) for _ in range(args.repeats)]
-        raw_rtt = round_trips(endpoint, "raw", args.pings)
-        typed_rtt = round_trips(endpoint, "typed", args.pings)
+        raw: list[float] = []
+        typed: list[float] = []
+        for _ in range(args.repeats):  # interleaved, so that both see the same load
+            raw.append(throughput(endpoint, "raw", args.messages))
+            typed.append(throughput(endpoint, "typed", args.messages))
+        rtts = round_trips(endpoint, args.pings)
+        raw_rtt, typed_rtt = rtts["raw"], rtts["typed"]
     finally:
         router.close()
     result = {

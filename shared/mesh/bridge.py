@@ -106,7 +106,8 @@ class Subscription(Generic[T]):
     The Zenoh thread appends (key, payload) to a deque (thread-safe for append/popleft); it wakes
     the event loop with `call_soon_threadsafe` only when the consumer has found the queue
     empty since the last wake-up, so a burst of samples costs one wake-up, not one each.
-    When `maxsize` items wait, the oldest is dropped and counted.
+    When `maxsize` items wait, the oldest is dropped (by the deque itself, `maxlen`) and
+    counted: `dropped` is what arrived but was neither taken nor is waiting.
     """
 
     def __init__(
@@ -121,12 +122,12 @@ class Subscription(Generic[T]):
     ) -> None:
         self.key_expr = key_expr
         self.received = 0
-        self.dropped = 0
         self.decode_errors = 0
-        self._codec = Codec(message_type)
+        self._taken = 0
+        self._discarded = 0
+        self._decode_payload = Codec(message_type).decode
         self._loop = loop
-        self._maxsize = maxsize
-        self._items: deque[tuple[str, bytes]] = deque()
+        self._items: deque[tuple[str, bytes]] = deque(maxlen=maxsize)
         self._wake_pending = False
         self._waiter: asyncio.Future[None] | None = None
         self._last_error_log = 0.0
@@ -154,14 +155,7 @@ class Subscription(Generic[T]):
         one more sample queued in Zenoh's receive path (measured: decoding here halved
         `bench/mesh.py` throughput, decoding in `__anext__` costs the same CPU but no hand-off).
         """
-        item = (self._fixed_key or str(sample.key_expr), sample.payload.to_bytes())
-        if len(self._items) >= self._maxsize:
-            try:
-                self._items.popleft()
-                self.dropped += 1
-            except IndexError:
-                pass  # the consumer took it meanwhile: nothing to drop
-        self._items.append(item)
+        self._items.append((self._fixed_key or str(sample.key_expr), sample.payload.to_bytes()))
         self.received += 1
         if not self._wake_pending:
             self._wake_pending = True
@@ -169,10 +163,20 @@ class Subscription(Generic[T]):
                 self._loop.call_soon_threadsafe(self._wake)
             except RuntimeError:
                 # The loop is closed: the service is shutting down and nobody will read this.
-                self.dropped += len(self._items)
+                self._discarded += len(self._items)
                 self._items.clear()
 
-    def _log_decode_error(self, key: str, error: Exception) -> None:
+    @property
+    def dropped(self) -> int:
+        """Samples that arrived but were dropped (oldest first from a full queue, or discarded
+        after the loop closed). Read on the loop; a sample being appended right now may make
+        it lag by one for an instant, never count a sample that was delivered."""
+        return max(0, self.received - self._taken - len(self._items))
+
+    def _count_decode_error(self, key: str, error: Exception) -> None:
+        """A payload that does not decode: counted, and logged with its key and reason
+        (the first three, then at most one every few seconds)."""
+        self.decode_errors += 1
         now = time.monotonic()
         if now - self._last_error_log >= _LOG_EVERY_S or self.decode_errors <= 3:
             self._last_error_log = now
@@ -212,28 +216,24 @@ class Subscription(Generic[T]):
                 finally:
                     self._waiter = None
                 continue
-            received = self._decode(key, payload)
-            if received is not None:
-                return received
+            self._taken += 1
+            try:
+                return Received(key, self._decode_payload(payload))
+            except DecodeError as error:
+                self._count_decode_error(key, error)
 
     def drain(self) -> list[Received[T]]:
         """Every message waiting now, decoded, without waiting for more (for a consumer that
         handles a burst at once). Bad payloads are counted and logged as in iteration."""
         out: list[Received[T]] = []
         while self._items:
-            received = self._decode(*self._items.popleft())
-            if received is not None:
-                out.append(received)
+            key, payload = self._items.popleft()
+            self._taken += 1
+            try:
+                out.append(Received(key, self._decode_payload(payload)))
+            except DecodeError as error:
+                self._count_decode_error(key, error)
         return out
-
-    def _decode(self, key: str, payload: bytes) -> Received[T] | None:
-        """The decoded sample, or None for a bad payload (counted and logged)."""
-        try:
-            return Received(key, self._codec.decode(payload))
-        except DecodeError as error:
-            self.decode_errors += 1
-            self._log_decode_error(key, error)
-            return None
 
     async def get(self, timeout_s: float | None = None) -> Received[T]:
         """The next message, or `TimeoutError` after `timeout_s`."""

@@ -7,6 +7,7 @@ like `radswarm tap` that do not know the type in advance.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Generic, TypeVar
 
 import msgspec
@@ -27,15 +28,15 @@ def encode(message: Message) -> bytes:
 
 
 class Codec(Generic[T]):
-    """Encode and decode one message type."""
+    """Decode one message type: `decode(payload)` validates and returns the message, or raises
+    one of `DecodeError` with the field path. It is the msgspec decoder's own bound method
+    (no Python frame in between: it runs once per received sample)."""
 
     def __init__(self, message_type: type[T]) -> None:
         self.message_type = message_type
-        self._decoder = msgspec.msgpack.Decoder(message_type)
-
-    def decode(self, payload: bytes | bytearray | memoryview) -> T:
-        """Decode and validate; raises one of `DecodeError` with the field path."""
-        return self._decoder.decode(payload)
+        self.decode: Callable[[bytes | bytearray | memoryview], T] = msgspec.msgpack.Decoder(
+            message_type
+        ).decode
 
 
 ANY_DECODER: msgspec.msgpack.Decoder[AnyMessage] = msgspec.msgpack.Decoder(AnyMessage)
