@@ -7,10 +7,10 @@ list mode, then loops: read every buffer the device has ready, and once per coun
 the statistics counters and hand the window's raw buffers over (`Chunk`). It reports through a
 `post` callback (the service wraps `loop.call_soon_threadsafe`), always ending with `Ended`.
 
-`stop()` never blocks: the thread notices within one poll (10 ms) or one transaction (≤ the
-driver timeout), stops list mode if the device is still there, and closes the port. The
-service does not wait for it, so an unplug is withdrawn from the mesh at once; a new session
-on the same device node joins the old thread first (the port is opened exclusively).
+`stop()` never blocks: the thread notices at once between requests, else after the request
+under way (≤ the driver timeout), stops list mode if the device is still there, and closes
+the port. The service does not wait for it, so an unplug is withdrawn from the mesh at once;
+a new session on the same device node joins the old thread first (the port is opened exclusively).
 """
 
 from __future__ import annotations
@@ -124,29 +124,38 @@ class Acquisition:
             self._emit(ended)
 
     def _loop(self, drv: EmorphoDriver) -> None:
-        deadline = time.monotonic() + self.window_s
+        """Per count window: poll for buffers every `poll_interval_s`, then at the window's
+        end drain the finished buffers and read the statistics.
+
+        One status read per poll and none twice at the same moment: at a window's end the
+        drain's status read is the poll (reading the status again right before and after the
+        statistics, as `read_buffer(timeout)` per window did, was 2 of 5 requests a window).
+        """
+        window_end = time.monotonic() + self.window_s
         pending: list[bytes] = []
         record_error = ""
-        while not self._stop.is_set():
-            raw = drv.read_buffer(timeout_s=max(0.0, deadline - time.monotonic()))
-            if raw is not None:
-                pending.append(raw)
-                record_error = self._record(raw) or record_error
+        while True:
+            wait_s = min(drv.poll_interval_s, window_end - time.monotonic())
+            if self._stop.wait(max(0.0, wait_s)):
+                return
             now = time.monotonic()
-            if now < deadline:
-                continue
+            at_end = now >= window_end
+            # Mid-window, reading stops at the window's end; at the end, after a window's
+            # worth of back-to-back reads (the reader is not keeping up).
+            limit = now + self.window_s if at_end else window_end
             backlog = False
-            drain_end = now + self.window_s
             while (raw := drv.read_buffer(timeout_s=0.0)) is not None:
                 pending.append(raw)
                 record_error = self._record(raw) or record_error
-                if time.monotonic() > drain_end:
-                    backlog = True
+                if time.monotonic() > limit:
+                    backlog = at_end
                     break
+            if not at_end:
+                continue
             stats = drv.read_statistics()
             self._emit(Chunk(pending, stats, time.time_ns(), record_error, backlog))
             pending, record_error = [], ""
-            deadline = max(deadline + self.window_s, time.monotonic())
+            window_end = max(window_end + self.window_s, time.monotonic())
 
     def _record(self, raw: bytes) -> str:
         """Append the buffer to the capture; on failure stop recording and say why."""

@@ -211,9 +211,13 @@ def locate_neutron_peak(hist: np.ndarray) -> NeutronPeak | None:
     first = int(np.argmax(ok))
     sigma = sigma[np.where(below >= 0, below, first)]
     thr_band = np.ceil((mu + _NEUTRON_SIGMAS * sigma) / R_WIDTH).astype(int)
-    thr_row = np.minimum(np.repeat(thr_band, _BAND_ROWS), R_BINS)
-    above = np.concatenate([hist[:, ::-1].cumsum(axis=1)[:, ::-1], np.zeros((E_ROWS, 1))], axis=1)
-    like = above[np.arange(E_ROWS), thr_row].astype(float)
+    # Neutron-like events per row: the row's counts at R bins ≥ its band's threshold. One
+    # slice sum per band reads each cell at most once (a reversed cumulative sum over the whole
+    # histogram, the obvious vector form, was 3/4 of the estimate's time).
+    like = np.empty(E_ROWS)
+    for band, thr in enumerate(np.minimum(thr_band, R_BINS).tolist()):
+        rows_of_band = slice(band * _BAND_ROWS, (band + 1) * _BAND_ROWS)
+        like[rows_of_band] = hist[rows_of_band, thr:].sum(axis=1)
     like[:_LOW_ROWS_SKIPPED] = 0.0
     if like.sum() < _MIN_EVENTS:
         return None

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import queue
+from collections import Counter
 from pathlib import Path
 
+from services.sensor_clyc import protocol as p
 from services.sensor_clyc.acquisition import Acquisition, Chunk, Ended, Item, Opened
 from services.sensor_clyc.driver import USB_PID, USB_VID
 from services.sensor_clyc.emulator import EmulatedEmorpho, PtyEmorpho
@@ -104,3 +106,36 @@ def test_recording_failure_stops_recording_not_streaming() -> None:
     errors = [c.record_error for c in chunks if c.record_error]
     assert len(errors) == 1 and "/dev/full" in errors[0]
     assert sum(len(c.buffers) for c in chunks) > len(chunks)  # buffers kept coming
+
+
+class CountingEmorpho(EmulatedEmorpho):
+    """Counts the requests it answers, per block address."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.requests: Counter[int] = Counter()
+
+    def handle(self, req: p.Request, now_ns: int) -> bytes:
+        self.requests[req.address] += 1
+        return super().handle(req, now_ns)
+
+
+def test_an_idle_window_costs_a_mid_window_poll_an_end_poll_and_the_statistics() -> None:
+    """Without buffers: ≤ 3 requests a window (it was 5: the status was read again right
+    before and after the statistics)."""
+    items: queue.Queue[Item] = queue.Queue()
+    device = CountingEmorpho(serial="EMU-9", seed=2)
+    with PtyEmorpho(device) as emu:
+        acq = Acquisition(emu.path, 0.1, items.put)
+        acq.start()
+        assert isinstance(items.get(timeout=5), Opened)
+        before = Counter(device.requests)
+        chunks = _chunks(items, 8)
+        during = Counter(device.requests)
+        during.subtract(before)
+        acq.stop()
+        assert _until_ended(items) == Ended()
+    assert all(not c.buffers for c in chunks)
+    assert during[p.Address.MA_STATISTICS] in (8, 9)
+    assert during[p.Address.MA_RESULTS] <= 3 * 8 + 3  # status polls: 2 a window, 3 if early
+    assert {a for a, n in during.items() if n} <= {p.Address.MA_STATISTICS, p.Address.MA_RESULTS}
