@@ -135,10 +135,9 @@ def fit_channels(
         width_bounds=width_bounds,
         min_separation_fwhm=min_separation_fwhm,
     )
-    if fit is None:
+    if not fit:
         return _empty_result()
-    sel = fit["mask"] > 0
-    out = {key: fit[key][sel] for key in _KEYS}
+    out = dict(zip(_KEYS, np.array(fit).T, strict=True))
     out["multiplet"] = out["multiplet"].astype(int)
     return out
 
@@ -167,18 +166,18 @@ def _fit(
     k_max: int,
     width_bounds: tuple[float, float],
     min_separation_fwhm: float,
-) -> dict[str, np.ndarray] | None:
-    """``fit_channels`` as (region, slot) arrays plus the slot ``mask``; None if no region."""
+) -> list[tuple[float, ...]]:
+    """``fit_channels`` as one row per peak (values in the order of ``_KEYS``), by region."""
     counts = np.asarray(counts, dtype=float)
     c0 = np.asarray(centroid_ch, dtype=float)
     f0 = np.asarray(fwhm_ch, dtype=float)
     if c0.size == 0:
-        return None
+        return []
     rank = np.ones_like(c0) if significance is None else np.asarray(significance, dtype=float)
     n = counts.size
     groups = _regions(c0, f0, rank, window_fwhm, n, k_max, min_separation_fwhm)
     if not groups:
-        return None
+        return []
     r = len(groups)
     k = max(len(g[2]) for g in groups)
     length = max(g[1] - g[0] for g in groups)
@@ -259,30 +258,39 @@ def _fit(
     fill[:, 2:i_s] += unused
     fill[:, i_s + 1 :] += unused
     cov = np.linalg.inv(jtj + fill[:, :, None] * eye)
-    n_in = pk_mask.sum(axis=1)
-    dof = np.maximum(m.sum(axis=1) - (3 + 2 * n_in), 1.0)
+    dof = np.maximum(m.sum(axis=1) - (3 + 2 * pk_mask.sum(axis=1)), 1.0)
     chi2 = (((y - mu) ** 2) * wgt).sum(axis=1) / dof
-    inflate = np.maximum(chi2, 1.0)[:, None]
-    cov_diag = np.diagonal(cov, axis1=1, axis2=2) * inflate
-    var_h = cov_diag[:, 2:i_s]
-    var_s = cov_diag[:, i_s : i_s + 1]
-    cov_hs = cov[:, 2:i_s, i_s] * inflate
-    da_dh = _SQRT_2PI * ss
-    da_ds = _SQRT_2PI * h * sig
-    var_a = da_dh**2 * var_h + da_ds**2 * var_s + 2.0 * da_dh * da_ds * cov_hs
-    shape = (r, k)
-    return {
-        "mask": pk_mask,
-        "centroid": c,
-        "centroid_unc": np.sqrt(np.maximum(cov_diag[:, i_s + 1 :], 0.0)),
-        "fwhm": ss * _FWHM_PER_SIGMA,
-        "area": _SQRT_2PI * h * ss,
-        "area_unc": np.sqrt(np.maximum(var_a, 0.0)),
-        "height": h,
-        "background": b1[:, None] + b2[:, None] * (c - x0[:, None]),
-        "chi2": np.broadcast_to(chi2[:, None], shape),
-        "multiplet": np.broadcast_to(n_in[:, None], shape),
-    }
+    # Per used slot in plain floats (the same operations as array code, a few peaks).
+    chi2_l, inflate_l = chi2.tolist(), np.maximum(chi2, 1.0).tolist()
+    cov_d, cov_hs = np.diagonal(cov, axis1=1, axis2=2).tolist(), cov[:, 2:i_s, i_s].tolist()
+    c_l, h_l, ss_l, sig_l = c.tolist(), h.tolist(), ss.tolist(), sig.tolist()
+    b1_l, b2_l, x0_l = b1.tolist(), b2.tolist(), x0.tolist()
+    rows = []
+    for gi, group in enumerate(groups):
+        n_g, inflate, dg = len(group[2]), inflate_l[gi], cov_d[gi]
+        var_s = dg[i_s] * inflate
+        for j in range(n_g):
+            hh, sw, sg, cc = h_l[gi][j], ss_l[gi][j], sig_l[gi][j], c_l[gi][j]
+            da_dh = _SQRT_2PI * sw
+            da_ds = _SQRT_2PI * hh * sg
+            cov_ha = cov_hs[gi][j] * inflate
+            var_a = (
+                da_dh**2 * (dg[2 + j] * inflate) + da_ds**2 * var_s + 2.0 * da_dh * da_ds * cov_ha
+            )
+            rows.append(
+                (
+                    cc,
+                    math.sqrt(max(dg[i_s + 1 + j] * inflate, 0.0)),
+                    sw * _FWHM_PER_SIGMA,
+                    _SQRT_2PI * hh * sw,
+                    math.sqrt(max(var_a, 0.0)),
+                    hh,
+                    b1_l[gi] + b2_l[gi] * (cc - x0_l[gi]),
+                    chi2_l[gi],
+                    n_g,
+                )
+            )
+    return rows
 
 
 _EDGE_STARTS = np.array([-4.5, -3.0, 1.5, 3.0])[:, None]  # window starts, FWHM from centroid
@@ -410,7 +418,7 @@ def fit_peaks_cum(
 ) -> list[FittedPeak]:
     """``fit_peaks`` with the ``cumulative`` counts already at hand (``analyze`` shares it)."""
     bounds = (0.5, 2.0) if free_width else (0.9, 1.1)
-    fit = _fit(
+    rows = _fit(
         counts,
         candidates.centroid_ch,
         candidates.fwhm_ch,
@@ -421,12 +429,8 @@ def fit_peaks_cum(
         width_bounds=bounds,
         min_separation_fwhm=0.55,
     )
-    if fit is None:
+    if not rows:
         return []
-    # The used slots, row by row, as plain floats (a few peaks: no per-peak numpy calls).
-    n_used = fit["mask"].sum(axis=1).astype(int).tolist()
-    cols = [fit[key].tolist() for key in _KEYS]
-    rows = [tuple(col[gi][j] for col in cols) for gi, n_g in enumerate(n_used) for j in range(n_g)]
     cen, fwhm, height = (np.array([row[i] for row in rows]) for i in (0, 2, 5))
     edge = _edge_like(cum, cen, fwhm, height)
     n = counts.size
