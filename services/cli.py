@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 from collections.abc import Sequence
 
 from services import commands
+from shared.lifeline import die_with_parent
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `radswarm` console script; returns the process exit code."""
+    die_with_parent(os.environ)
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

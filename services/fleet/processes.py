@@ -18,6 +18,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from shared.lifeline import child_environment
+
 STOP_TIMEOUT_S = 10.0
 SHUTDOWN_ORDER: tuple[tuple[str, float], ...] = (
     ("brain", 10.0),  # no new commands: agents hold
@@ -50,7 +52,7 @@ class Child:
                 stdin=subprocess.DEVNULL,
                 stdout=log,
                 stderr=subprocess.STDOUT,
-                env={**os.environ, **(env or {})},
+                env={**os.environ, **child_environment(), **(env or {})},
                 start_new_session=True,  # Ctrl-C reaches the orchestrator, which stops us in order
             )
         self.started_monotonic = time.monotonic()
