@@ -95,12 +95,7 @@ class TimelineUnwrapper:
             return None
         if m < 1e-5:  # gaps ≪ T: e^(-λT) is 0 to double precision, 1/x ≈ m
             return 1.0 / (m * ROLLOVER_CLOCKS)
-        # scipy is imported here, not at module top: the onboard service must stay small
-        # (scipy.optimize alone is ~40 MB resident) and this path only runs at low rates.
-        from scipy.optimize import brentq
-
-        x = brentq(lambda v: _folded_mean(v) - m, 1e-9, 1e6, xtol=1e-14, rtol=1e-12)
-        return x / ROLLOVER_CLOCKS
+        return _solve_folded_mean(m) / ROLLOVER_CLOCKS
 
     def hidden_rollovers(self) -> float:
         """Expected number of rollovers no gap showed: n_gaps / (e^(λT) − 1)."""
@@ -139,6 +134,24 @@ class TimelineUnwrapper:
             return False
         unc = self.duration_unc_clocks()
         return unc is None or unc > max_rel_unc * self.duration_clocks()
+
+
+def _solve_folded_mean(m: float) -> float:
+    """The x in [1e-9, 1e6] with `_folded_mean(x) == m`, by bisection on log x.
+
+    Not scipy's brentq: importing scipy.optimize costs the onboard service ~14 MB resident
+    (it pushed sensor-clyc over its 80 MB budget whenever a low-rate window took this path).
+    `_folded_mean` is decreasing, so bisection always converges; 64 halvings of the log
+    interval reach a relative width of 1e-17, finer than the float itself.
+    """
+    lo, hi = math.log(1e-9), math.log(1e6)
+    for _ in range(64):
+        mid = 0.5 * (lo + hi)
+        if _folded_mean(math.exp(mid)) > m:
+            lo = mid  # the mean is still too large: x is larger
+        else:
+            hi = mid
+    return math.exp(0.5 * (lo + hi))
 
 
 def _folded_mean(x: float) -> float:

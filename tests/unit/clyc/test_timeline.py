@@ -12,6 +12,8 @@ from services.sensor_clyc.timeline import (
     CLOCK_NS,
     ROLLOVER_CLOCKS,
     TimelineUnwrapper,
+    _folded_mean,
+    _solve_folded_mean,
     live_time_s,
 )
 
@@ -90,3 +92,9 @@ def test_low_rate_duration_comes_with_its_uncertainty() -> None:
 def test_live_time_is_real_minus_dead_per_trigger() -> None:
     assert live_time_s(2.0, 100_000, 3000) == pytest.approx(1.7)
     assert live_time_s(0.1, 10**9, 3000) == 0.0
+
+
+@pytest.mark.parametrize("x", [1e-2, 0.1, 1.0, 7.5, 42.0, 900.0, 5e5])
+def test_folded_mean_inverts_exactly(x: float) -> None:
+    """The rate solver (bisection, no scipy onboard) inverts the folded-gap mean."""
+    assert _solve_folded_mean(_folded_mean(x)) == pytest.approx(x, rel=1e-9)
