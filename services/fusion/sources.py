@@ -14,7 +14,6 @@ from collections.abc import AsyncIterator
 
 from services.fusion.mavlink_nav import NAV_MESSAGES
 from services.fusion.mavlink_source import MavlinkSource
-from services.fusion.sbp_nav import SbpNavDecoder
 from services.fusion.transport import Endpoint, open_link, parse_connection
 from shared.clock import Clock
 from shared.geo import Datum
@@ -40,6 +39,10 @@ class SbpSource:
         if self.endpoint.protocol != "sbp":
             raise ValueError(f"{self.endpoint}: not an SBP connection (prefix sbp+)")
         self.clock = clock
+        # Imported here: Swift's `sbp` package is ~14 MB resident, and a drone flying with a
+        # MAVLink autopilot never needs it (the onboard budget is 80 MB per service).
+        from services.fusion.sbp_nav import SbpNavDecoder
+
         self.decoder = SbpNavDecoder(uas_id, datum)
         self.reconnect_s = reconnect_s
         self._fixes: asyncio.Queue[NavFix] = asyncio.Queue(queue)
