@@ -198,7 +198,7 @@ def _fit(
     xr = x - x0[:, None]
     c_lo = c - sig * _FWHM_PER_SIGMA
     c_hi = c + sig * _FWHM_PER_SIGMA
-    s = np.ones(r)
+    s = np.full(r, 1.0)
     # Layout (region, peak, channel) and a Jacobian (region, parameter, channel): the long
     # channel axis innermost keeps numpy's broadcasting loops fast. Parameters in the order
     # B1, B2, h_1…h_k, s, c_1…c_k, so the linear ones are a contiguous slice.
@@ -217,7 +217,7 @@ def _fit(
     lin = jac[:, :i_s, :]
     aw = lin * (m / np.maximum(_box3(y), 1.0))[:, None, :]
     ata = np.matmul(aw, lin.transpose(0, 2, 1))
-    scale = np.maximum(np.diagonal(ata, axis1=1, axis2=2), 1e-12)
+    scale = np.maximum(ata.diagonal(axis1=1, axis2=2), 1e-12)
     ata += (1e-9 * scale[:, :, None] + 1e-12) * _eye(i_s)
     params_lin = np.linalg.solve(ata, np.matmul(aw, y[:, :, None]))[:, :, 0]
     b1, b2, h = params_lin[:, 0], params_lin[:, 1], np.maximum(params_lin[:, 2:], 0.0) * pk_mask
@@ -243,7 +243,7 @@ def _fit(
         if it == iterations:
             break
         jtr = np.matmul(jw, ((y - mu) * m)[:, :, None])
-        diag = np.diagonal(jtj, axis1=1, axis2=2)
+        diag = jtj.diagonal(axis1=1, axis2=2)
         step = np.linalg.solve(jtj + (1e-3 * diag[:, :, None] + 1e-9) * eye, jtr)[:, :, 0]
         b1 = b1 + step[:, 0]
         b2 = b2 + step[:, 1]
@@ -254,7 +254,7 @@ def _fit(
     # A peak fitted to zero height has no centroid/width information; a tiny ridge keeps
     # the inverse finite (that peak is then dropped for its zero area).
     unused = 1.0 - pk_mask
-    fill = 1e-9 * (np.diagonal(jtj, axis1=1, axis2=2) + 1.0)
+    fill = 1e-9 * (jtj.diagonal(axis1=1, axis2=2) + 1.0)
     fill[:, 2:i_s] += unused
     fill[:, i_s + 1 :] += unused
     cov = np.linalg.inv(jtj + fill[:, :, None] * eye)
@@ -262,7 +262,7 @@ def _fit(
     chi2 = (((y - mu) ** 2) * wgt).sum(axis=1) / dof
     # Per used slot in plain floats (the same operations as array code, a few peaks).
     chi2_l, inflate_l = chi2.tolist(), np.maximum(chi2, 1.0).tolist()
-    cov_d, cov_hs = np.diagonal(cov, axis1=1, axis2=2).tolist(), cov[:, 2:i_s, i_s].tolist()
+    cov_d, cov_hs = cov.diagonal(axis1=1, axis2=2).tolist(), cov[:, 2:i_s, i_s].tolist()
     c_l, h_l, ss_l, sig_l = c.tolist(), h.tolist(), ss.tolist(), sig.tolist()
     b1_l, b2_l, x0_l = b1.tolist(), b2.tolist(), x0.tolist()
     rows = []

@@ -143,7 +143,7 @@ def _label_peaks(
                 avail[i] = False
     # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since a
     # weak real line (e.g. Bi-214 609 keV under Ba-133's 303 + 303) can sit there too.
-    strong = np.flatnonzero(psig >= 10.0)
+    strong = (psig >= 10.0).nonzero()[0]
     if strong.size:
         ia, ib = _pairs(strong.size)
         sa, sb = strong[ia], strong[ib]
@@ -317,7 +317,7 @@ def identify(
     matched_all &= ~(ann_peak[mp_all] & table.not_annihilation & ~closer)
     n_nuc = len(lib.names)
     live = np.bincount(table.nuclide[matched_all], minlength=n_nuc) > 0
-    sel = np.flatnonzero(in_range & live[table.nuclide])
+    sel = (in_range & live[table.nuclide]).nonzero()[0]
     if sel.size == 0:
         return Identification([], out_labels)
     rows = table.rows[:, sel]
@@ -342,7 +342,7 @@ def identify(
     # bincount: response, response × closeness, gamma response, gamma and x-ray line counts.
     cells = n_nuc * n_pk
     flat = ln_nuc[matched] * n_pk + mp_safe[matched]
-    weights = np.stack((ln_r, ln_r * closeness, np.where(is_x, 0.0, ln_r), is_g, rows[_R_X]))
+    weights = np.array((ln_r, ln_r * closeness, np.where(is_x, 0.0, ln_r), is_g, rows[_R_X]))
     per_peak = np.bincount(
         (flat + _OFFSETS5 * cells).ravel(), weights[:, matched].ravel(), 5 * cells
     ).reshape(5, n_nuc, n_pk)

@@ -28,6 +28,7 @@ _FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
 _WIDTHS = np.array([1, 3, 5, 7, 9, 11, 13, 15, 17, 21, 25, 29, 33, 39, 45, 51, 59, 67, 77, 87])
 _WIDTHS = np.concatenate([_WIDTHS, (_WIDTHS[-1] * 1.15 ** np.arange(1, 30)).astype(int) | 1])
 _WIDTHS_F = _WIDTHS.astype(float)  # searchsorted on a float array of the same dtype is fast
+_MINUS_INF = np.array([-np.inf])
 
 
 @dataclass(frozen=True)
@@ -176,15 +177,18 @@ def _variance_at(padded_var: np.ndarray, channels: np.ndarray, plan: BandPlan) -
     against its band's C². The search needs F only at the local minima of S (a tenth of
     the channels), so this replaces half the convolution work."""
     width = plan.k2_rows.shape[1]
-    windows = np.lib.stride_tricks.sliding_window_view(padded_var, width)[channels]
-    return np.einsum("ij,ij->i", windows, plan.k2_rows[plan.band_of[channels]])
+    step = padded_var.strides[0]
+    # The read-only strided view sliding_window_view makes, without its ~10 µs of checks.
+    view = np.ndarray((padded_var.size - width + 1, width), float, padded_var, 0, (step, step))
+    view.flags.writeable = False
+    return np.einsum("ij,ij->i", view[channels], plan.k2_rows[plan.band_of[channels]])
 
 
 def _first_live_channel(counts: np.ndarray) -> int:
     """First channel of the first run of three non-empty channels (the LLD cut-off)."""
     nz = counts > 0
     run = nz[:-2] & nz[1:-1] & nz[2:]
-    hits = np.flatnonzero(run)
+    hits = run.nonzero()[0]
     return int(hits[0]) if hits.size else 0
 
 
@@ -200,7 +204,7 @@ def _lld_hump_top(counts: np.ndarray, first: int, fwhm: float) -> int:
     if seg.size <= w:
         return first
     sm = np.convolve(seg, np.ones(w) / w, mode="valid")
-    falling = np.flatnonzero(np.diff(sm) < 0)
+    falling = (sm[1:] < sm[:-1]).nonzero()[0]
     return first + (int(falling[0]) if falling.size else 0) + w // 2
 
 
@@ -261,7 +265,7 @@ def search_channels(
     neg = s < 0.0
     # Local minima of S below zero, then (F only where needed) those below −f·F.
     mid = s[1:-1]
-    minima = np.flatnonzero(neg[1:-1] & (mid <= s[:-2]) & (mid < s[2:])) + 1
+    minima = (neg[1:-1] & (mid <= s[:-2]) & (mid < s[2:])).nonzero()[0] + 1
     padded_var = padded if variance is None else _padded(variance, plan.half_max)
     f_min = np.sqrt(np.maximum(_variance_at(padded_var, minima, plan), 1e-12))
     hit = s[minima] < -threshold * f_min
@@ -271,7 +275,7 @@ def search_channels(
     noise = f_min[hit]
     depth = -s[cand]
     # Negative-lobe bounds for each candidate: the nearest sign changes.
-    edges = np.flatnonzero(neg[1:] != neg[:-1]) + 1  # first index of a run
+    edges = (neg[1:] != neg[:-1]).nonzero()[0] + 1  # first index of a run
     bounds = np.concatenate(([0], edges, [n]))
     run = np.searchsorted(edges, cand, side="right")
     lobe_lo, lobe_hi = bounds[run], bounds[run + 1]  # hi exclusive
@@ -319,7 +323,7 @@ def _side_maxima(
     idx[:, 2] = lobe_hi
     idx[:, 3] = lobe_hi + span
     np.minimum(np.maximum(idx, 0, out=idx), n, out=idx)
-    padded = np.append(s, -np.inf)  # so that an index of n is valid
+    padded = np.concatenate((s, _MINUS_INF))  # so that an index of n is valid
     out = np.maximum.reduceat(padded, idx.ravel()).reshape(-1, 4)
     empty_l = idx[:, 1] <= idx[:, 0]
     empty_r = idx[:, 3] <= idx[:, 2]
