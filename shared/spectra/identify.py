@@ -115,7 +115,7 @@ def _label_peaks(
     pe: np.ndarray,
     pa: np.ndarray,
     psig: np.ndarray,
-    tol_pk: np.ndarray,
+    pe_unc: np.ndarray,
     resolution: ResolutionModel,
     preset: DetectorPreset,
     lib: LineLibrary,
@@ -136,9 +136,10 @@ def _label_peaks(
         for d in preset.escape_keV:
             target = e_l[i] + d
             j, dist = _nearest_one(e_l, target)
+            if j == i or a_l[j] < 3.0 * a_l[i]:
+                continue
             f = _fwhm(resolution, target)
-            tol = min(0.5 * f + rel * target, 1.5 * f)
-            if dist <= tol and a_l[j] >= 3.0 * a_l[i] and j != i:
+            if dist <= min(0.5 * f + rel * target, 1.5 * f):
                 labels[i] = f"escape ({d:g} keV below {e_l[j]:.1f})"
                 avail[i] = False
     # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since a
@@ -152,12 +153,14 @@ def _label_peaks(
         hit = dist <= _tolerance(resolution, es, rel)
         hit &= (j != sa) & (j != sb) & (pa[j] < 0.05 * np.minimum(pa[sa], pa[sb])) & avail[j]
         if hit.any():
-            for h in np.flatnonzero(hit).tolist():
+            for h in hit.nonzero()[0].tolist():
                 labels[j[h]] = f"sum ({pe[sa[h]]:.1f} + {pe[sb[h]]:.1f})?"
     bg = lib.background_keV.tolist()
     if bg:
-        for i, tol in enumerate(tol_pk.tolist()):
+        for i, unc in enumerate(pe_unc.tolist()):
             j, dist = _nearest_one(bg, e_l[i])
+            f = _fwhm(resolution, e_l[i])
+            tol = min(0.5 * f + rel * e_l[i], 1.5 * f) + 2.0 * unc
             if dist <= tol and labels[i] is None:
                 hpge_only = "HPGe" in lib.background_label[j]  # Ge(n,n'), Ge activation
                 if preset.name == "hpge" or not hpge_only:
@@ -298,8 +301,7 @@ def identify(
     ).T
     pe, pa, pe_unc, psig = pk[0], pk[1], pk[3], pk[4]
     pu = np.maximum(pk[2], 1e-9)
-    tol_pk = _tolerance(resolution, pe, rel, pe_unc)
-    labels, avail = _label_peaks(pe, pa, psig, tol_pk, resolution, preset, lib, rel)
+    labels, avail = _label_peaks(pe, pa, psig, pe_unc, resolution, preset, lib, rel)
     out_labels: list[str | None] = [None] * n_pk
     for k, i in enumerate(order):
         out_labels[i] = labels[k]
@@ -313,8 +315,9 @@ def identify(
     # centroid sits closer to that line than to 511 (Sr-85's 514 keV at CZT resolution).
     off_511 = np.abs(pe - 511.0)
     ann_peak = off_511 <= table.tol_511 + 2.0 * pe_unc
-    closer = dist_all < off_511[mp_all]
-    matched_all &= ~(ann_peak[mp_all] & table.not_annihilation & ~closer)
+    if ann_peak.any():
+        closer = dist_all < off_511[mp_all]
+        matched_all &= ~(ann_peak[mp_all] & table.not_annihilation & ~closer)
     n_nuc = len(lib.names)
     live = np.bincount(table.nuclide[matched_all], minlength=n_nuc) > 0
     sel = (in_range & live[table.nuclide]).nonzero()[0]
