@@ -11,20 +11,25 @@ tc1 is the autopilot's ns at about the midpoint, so offset = tc1 − (ts1 + t_re
 ≤ RTT/2, and the sample with the smallest RTT of a window wins (NTP's minimum filter).
 `NavFix.clock_offset_ns` = fleet − companion; `clock_offset_unc_ns` its bound.
 
-Framing is ours, decoding pymavlink's: the decoder splits the bytes into MAVLink 1/2 frames by
-their headers and peeks each frame's message id and system id there, so a frame of a type this
-decoder does not use (`messages`), or from another system, is skipped without being decoded
-(counted `skipped`); only the frames used go through pymavlink's `decode` (CRC, unpacking).
-Why: an autopilot streams ~80 messages a second and pymavlink's per-frame parse and decode were
-the largest cost of both fusion and the agent. A skipped frame must end where the next frame
-starts (or at the end of a datagram); otherwise its length is not trusted (a false start in
-garbage) and it is decoded, so its CRC decides, and after a bad frame the scan resumes at its
-second byte: a false start marker can never swallow the good frames after it.
+Framing and decoding are ours, the message definitions pymavlink's: the decoder splits the
+bytes into MAVLink 1/2 frames by their headers and peeks each frame's message id and system id
+there, so a frame of a type this decoder does not use (`messages`), or from another system, is
+skipped without being decoded (counted `skipped`, `other_system`). A frame used is checked (X.25
+CRC with the type's CRC_EXTRA, by `binascii.crc_hqx` over bit-reversed bytes) and its payload
+unpacked with pymavlink's struct for the type into a named tuple (`Fields`); types
+with array fields (BATTERY_STATUS, 1 Hz) go through pymavlink's own `decode`. Why: an autopilot
+streams ~80 messages a second, and pymavlink's per-byte parse and per-message objects were the
+largest cost of fusion and of the agent. A skipped frame must end where the next frame starts
+(or at the end of a datagram); otherwise its length is not trusted (a false start in garbage)
+and it is decoded, so its CRC decides, and after a bad frame the scan resumes at its second
+byte: a false start marker can never swallow the good frames after it.
 """
 
 from __future__ import annotations
 
+import binascii
 import math
+import operator
 import struct
 from collections import deque
 from collections.abc import Iterable
@@ -66,6 +71,67 @@ TIMESYNC_WINDOW = 16
 _PARSE_ERRORS = (mav2.MAVError, struct.error, ValueError, IndexError, TypeError)
 _MAGIC_V1, _MAGIC_V2 = mav2.PROTOCOL_MARKER_V1, mav2.PROTOCOL_MARKER_V2
 _MAGICS = (_MAGIC_V1, _MAGIC_V2)
+
+_SIGNED = mav2.MAVLINK_IFLAG_SIGNED
+_REV8 = bytes(int(f"{b:08b}"[::-1], 2) for b in range(256))
+"""Each byte bit-reversed: MAVLink's CRC (CRC-16/MCRF4XX) is CRC-CCITT with reflected bits."""
+
+
+def x25_crc(data: bytes) -> int:
+    """MAVLink's X.25 checksum (CRC-16/MCRF4XX: poly 0x1021 reflected, init 0xFFFF), in C.
+
+    A reflected CRC equals the bit reversal of the plain CRC over bit-reversed bytes, and
+    `binascii.crc_hqx` is the plain CRC-CCITT: 0.5 µs where pymavlink's table loop takes 2.
+    """
+    c = binascii.crc_hqx(data.translate(_REV8), 0xFFFF)
+    return _REV8[c & 0xFF] << 8 | _REV8[c >> 8]
+
+
+class Fields(tuple):
+    """A decoded message: a named tuple of its fields in wire order plus the sender's system
+    id, with the two pymavlink accessors the handlers use. One subclass per type (`fields_class`)
+    so making one is a single C call (a dict of attributes per message was the costliest step)."""
+
+    __slots__ = ()
+    kind = ""
+
+    def get_type(self) -> str:
+        return self.kind
+
+    def get_srcSystem(self) -> int:
+        return self[-1]
+
+
+def fields_class(kind: str, names: Iterable[str], orders: Iterable[int]) -> type[Fields]:
+    """The `Fields` subclass of a message type; `orders[i]` is the wire position of `names[i]`."""
+    names, orders = list(names), list(orders)
+    wire = [""] * len(names)
+    for name, position in zip(names, orders, strict=True):
+        wire[position] = name
+    attrs: dict[str, object] = {"__slots__": (), "kind": kind}
+    for position, name in enumerate(wire):
+        attrs[name] = property(operator.itemgetter(position), doc=f"{kind}.{name}")
+    return type(f"{kind.title().replace('_', '')}Fields", (Fields,), attrs)
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """How to check and unpack one message type (from pymavlink's generated class)."""
+
+    kind: str
+    crc_extra: bytes
+    unpacker: struct.Struct
+    make: type[Fields]
+    simple: bool
+    """No array fields: unpacked here; else pymavlink's decode does it."""
+
+    @classmethod
+    def of(cls, kind: str) -> _Layout:
+        c = mav2.mavlink_map[getattr(mav2, f"MAVLINK_MSG_ID_{kind}")]
+        simple = all(n == 1 for n in c.lengths) and "char" not in c.fieldtypes
+        make = fields_class(kind, c.fieldnames, c.orders)
+        return cls(kind, bytes((c.crc_extra,)), c.unpacker, make, simple)
+
 
 HANDLED_MESSAGES = (
     "HEARTBEAT",
@@ -186,7 +252,10 @@ class MavlinkNavDecoder:
         if unknown:
             raise ValueError(f"mavlink decoder: no handler for {unknown}")
         self.messages = frozenset(messages)
-        self._wanted = frozenset(getattr(mav2, f"MAVLINK_MSG_ID_{m}") for m in self.messages)
+        self._layouts = {getattr(mav2, f"MAVLINK_MSG_ID_{m}"): _Layout.of(m) for m in self.messages}
+        self._all_layouts = {
+            getattr(mav2, f"MAVLINK_MSG_ID_{m}"): _Layout.of(m) for m in HANDLED_MESSAGES
+        }
         self._handlers = {m: getattr(self, f"_on_{m.lower()}") for m in self.messages}
         self._rx = bytearray()
         """A stream link's bytes after the last complete frame (the start of the next one)."""
@@ -266,9 +335,9 @@ class MavlinkNavDecoder:
         else:
             buf = data
         counters = self.counters
-        wanted = self._wanted
+        wanted = self._layouts
         system_id = self.state.system_id
-        out: list[mav2.MAVLink_message] = []
+        out: list[mav2.MAVLink_message | Fields] = []
         i, size = 0, len(buf)
         while i < size:
             magic = buf[i]
@@ -299,7 +368,7 @@ class MavlinkNavDecoder:
                 counters[reason] += 1
                 i = end
                 continue
-            msg = self._decode(buf, i, end)
+            msg = self._decode(buf, i, end, msgid, sysid)
             if msg is None:
                 i += 1  # a bad frame: rescan from its second byte
                 continue
@@ -314,12 +383,36 @@ class MavlinkNavDecoder:
             self._rx = bytearray(buf[i:])
         return out
 
-    def _decode(self, buf: bytes | bytearray, start: int, end: int) -> mav2.MAVLink_message | None:
+    def _decode(
+        self, buf: bytes | bytearray, start: int, end: int, msgid: int, sysid: int
+    ) -> mav2.MAVLink_message | Fields | None:
+        """One frame's message (CRC checked); None for a bad frame (counted)."""
+        layout = self._all_layouts.get(msgid)
+        v2 = buf[start] == _MAGIC_V2
+        if v2 and buf[start + 2] & ~_SIGNED:
+            self.counters["bad_data"] += 1  # incompatibility flags we do not know
+            return None
+        if layout is None or not layout.simple:
+            return self._pymavlink_decode(buf, start, end)
+        crc_at = start + (10 if v2 else 6) + buf[start + 1]
+        if buf[crc_at] | buf[crc_at + 1] << 8 != x25_crc(
+            buf[start + 1 : crc_at] + layout.crc_extra
+        ):
+            self.counters["bad_data"] += 1
+            self.counters["crc_errors"] += 1
+            return None
+        payload = buf[crc_at - buf[start + 1] : crc_at]
+        size = layout.unpacker.size
+        if len(payload) < size:  # MAVLink 2 trims trailing zeros; MAVLink 1 has no extensions
+            payload = bytes(payload) + bytes(size - len(payload))
+        return layout.make((*layout.unpacker.unpack(payload[:size]), sysid))
+
+    def _pymavlink_decode(
+        self, buf: bytes | bytearray, start: int, end: int
+    ) -> mav2.MAVLink_message | None:
         """pymavlink's decode of one frame (CRC, payload); None for a bad one (counted)."""
         frame = bytearray(buf[start:end])
         try:
-            if frame[0] == _MAGIC_V2 and frame[2] & ~mav2.MAVLINK_IFLAG_SIGNED:
-                raise mav2.MAVError(f"invalid incompat_flags 0x{frame[2]:x}")
             return self.mav.decode(frame)
         except _PARSE_ERRORS as error:
             self.counters["bad_data"] += 1
@@ -327,7 +420,7 @@ class MavlinkNavDecoder:
                 self.counters["crc_errors"] += 1
             return None
 
-    def handle(self, msg: mav2.MAVLink_message, now_ns: int) -> NavFix | None:
+    def handle(self, msg: mav2.MAVLink_message | Fields, now_ns: int) -> NavFix | None:
         """Update the state with one decoded message; returns a fix for a new GPS epoch."""
         kind = msg.get_type()
         if kind in ("BAD_DATA", "UNKNOWN"):

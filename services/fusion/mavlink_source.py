@@ -14,12 +14,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from collections.abc import AsyncIterator, Iterable
+from collections.abc import AsyncIterator, Callable, Iterable
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from services.fusion.mavlink_nav import HANDLED_MESSAGES, MavlinkNavDecoder, VehicleState
-from services.fusion.transport import Endpoint, open_link, parse_connection
+from services.fusion.transport import Endpoint, UdpLink, open_link, parse_connection
 from shared.clock import Clock
 from shared.geo import Datum
 from shared.messages import NavFix
@@ -63,6 +63,9 @@ class MavlinkSource:
         self._fixes: asyncio.Queue[NavFix] = asyncio.Queue(queue)
         self.keep_fixes = keep_fixes
         """False when nobody iterates `fixes()` (an agent-only process): nothing is queued."""
+        self.on_fix: Callable[[NavFix], None] | None = None
+        """Set, each fix is handed to it as it is decoded instead of being queued for
+        `fixes()` (fusion: no queue and no task switch per fix). It must not block."""
         self._link = None
         self._tasks: list[asyncio.Task] = []
         self._heartbeat = asyncio.Event()
@@ -76,9 +79,15 @@ class MavlinkSource:
             return
         self._link = await open_link(self.endpoint)
         self._tasks = [
-            asyncio.create_task(self._reader(), name=f"mavlink-reader {self.endpoint}"),
-            asyncio.create_task(self._pinger(), name=f"mavlink-timesync {self.endpoint}"),
+            asyncio.create_task(self._pinger(), name=f"mavlink-timesync {self.endpoint}")
         ]
+        if isinstance(self._link, UdpLink):
+            # datagrams are decoded in the socket's callback: no reader task, no queue
+            self._link.set_receiver(self._on_datagram)
+        else:
+            self._tasks.append(
+                asyncio.create_task(self._reader(), name=f"mavlink-reader {self.endpoint}")
+            )
 
     async def stop(self) -> None:
         for t in self._tasks:
@@ -160,16 +169,26 @@ class MavlinkSource:
                 await asyncio.sleep(self.reconnect_s)
                 await self._reopen()
                 continue
-            packet = self.endpoint.kind in ("udpin", "udpout")
-            for fix in self.decoder.feed(data, self.clock.time_ns(), packet=packet):
-                if not self.keep_fixes:
-                    continue
-                if self._fixes.full():
-                    self._fixes.get_nowait()
-                    self.link_counters["fixes_dropped"] += 1
-                self._fixes.put_nowait(fix)
-            if self.state.heartbeat_ns is not None:
-                self._heartbeat.set()
+            self._consume(data, packet=False)
+
+    def _on_datagram(self, data: bytes) -> None:
+        self._consume(data, packet=True)
+
+    def _consume(self, data: bytes, packet: bool) -> None:
+        """Decode bytes as they arrive; queue the fixes for `fixes()` (the oldest dropped,
+        counted, when nobody keeps up)."""
+        for fix in self.decoder.feed(data, self.clock.time_ns(), packet=packet):
+            if self.on_fix is not None:
+                self.on_fix(fix)
+                continue
+            if not self.keep_fixes:
+                continue
+            if self._fixes.full():
+                self._fixes.get_nowait()
+                self.link_counters["fixes_dropped"] += 1
+            self._fixes.put_nowait(fix)
+        if self.state.heartbeat_ns is not None and not self._heartbeat.is_set():
+            self._heartbeat.set()
 
     async def _reopen(self) -> None:
         if self._link is not None:

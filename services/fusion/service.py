@@ -144,11 +144,13 @@ class FusionService:
             extra={"fields": {"datum": str(datum), "store": str(self.store.path), "seq": next_seq}},
         )
 
-        async def fixes() -> None:
-            async for fix in source.fixes():
-                self.last_fix, self.last_fix_mono = fix, time.monotonic()
-                fix_pub.put(fix)
-                self.emit(rt, engine.on_fix(fix))
+        def on_fix(fix: NavFix) -> None:
+            # called as each fix is decoded (in the socket's callback for UDP): no queue
+            self.last_fix, self.last_fix_mono = fix, time.monotonic()
+            fix_pub.put(fix)
+            self.emit(rt, engine.on_fix(fix))
+
+        source.on_fix = on_fix
 
         async def counts() -> None:
             async for received in batches:
@@ -167,8 +169,8 @@ class FusionService:
                     next_sync = now + COUNTER_SYNC_S
 
         try:
+            await source.start()
             async with asyncio.TaskGroup() as group:
-                group.create_task(fixes())
                 group.create_task(counts())
                 group.create_task(housekeeping())
                 if watch is not None:

@@ -1,8 +1,9 @@
 """Navigation sources by connection string: MAVLink autopilots and Swift SBP receivers.
 
 `open_source("udpin:0.0.0.0:14550", ...)` gives a `MavlinkSource`, `open_source("sbp+tcp:
-192.168.0.222:55555", ...)` an `SbpSource`; both have `async fixes()`, `counters`, `start()`,
-`stop()` and are async context managers. Syntax: `services/fusion/transport.py`.
+192.168.0.222:55555", ...)` an `SbpSource`; both have `async fixes()` (or an `on_fix` callback
+instead), `counters`, `start()`, `stop()` and are async context managers. Syntax:
+`services/fusion/transport.py`.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 
 from services.fusion.mavlink_nav import NAV_MESSAGES
 from services.fusion.mavlink_source import MavlinkSource
@@ -46,6 +47,8 @@ class SbpSource:
         self.decoder = SbpNavDecoder(uas_id, datum)
         self.reconnect_s = reconnect_s
         self._fixes: asyncio.Queue[NavFix] = asyncio.Queue(queue)
+        self.on_fix: Callable[[NavFix], None] | None = None
+        """Set, each fix is handed to it instead of being queued for `fixes()`."""
         self._link = None
         self._task: asyncio.Task | None = None
         self.link_counters = {"link_errors": 0, "fixes_dropped": 0}
@@ -100,6 +103,9 @@ class SbpSource:
                     log.warning("sbp link %s: reopen failed: %s", self.endpoint, exc2)
                 continue
             for fix in self.decoder.feed(data, self.clock.time_ns()):
+                if self.on_fix is not None:
+                    self.on_fix(fix)
+                    continue
                 if self._fixes.full():
                     self._fixes.get_nowait()
                     self.link_counters["fixes_dropped"] += 1

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
@@ -127,8 +128,18 @@ class UdpLink:
         self.counters["socket_errors"] = 0
         self._queue: asyncio.Queue[bytes] = asyncio.Queue(_QUEUE)
         self._transport: asyncio.DatagramTransport | None = None
+        self._receiver: Callable[[bytes], None] | None = None
         self.peer: tuple | None = None
         self._fixed_peer = False
+
+    def set_receiver(self, receiver: Callable[[bytes], None] | None) -> None:
+        """Hand each datagram to `receiver` as it arrives, instead of queueing it for `recv()`.
+
+        Why: a datagram is a whole unit of work; calling its consumer from the protocol
+        callback saves the queue and the task switch per datagram (at 20+ datagrams a second
+        per autopilot that was a tenth of fusion's CPU). `receiver` must not block or raise.
+        """
+        self._receiver = receiver
 
     @classmethod
     async def open(cls, ep: Endpoint) -> UdpLink:
@@ -156,6 +167,9 @@ class UdpLink:
         self.counters["rx_bytes"] += len(data)
         if not self._fixed_peer:
             self.peer = addr
+        if self._receiver is not None:
+            self._receiver(data)
+            return
         try:
             self._queue.put_nowait(data)
         except asyncio.QueueFull:
