@@ -3,8 +3,9 @@
 Why a thread of its own: every driver call blocks (bounded by its timeout) and calls on one
 driver must not overlap, so exactly one thread talks to the device for the whole session and
 the event loop never waits on the tty. The thread opens the port, reads the identity, starts
-list mode, then loops: read every buffer the device has ready, and once per count window read
-the statistics counters and hand the window's raw buffers over (`Chunk`). It reports through a
+list mode, then loops: at the end of every count window read every buffer the device has
+ready (and every `poll_interval_s` in between while buffers come fast), read the statistics
+counters and hand the window's raw buffers over (`Chunk`). It reports through a
 `post` callback (the service wraps `loop.call_soon_threadsafe`), always ending with `Ended`.
 
 `stop()` never blocks: the thread notices at once between requests, else after the request
@@ -28,6 +29,8 @@ log = logging.getLogger(__name__)
 
 DEFAULT_TIMEOUT_S = 2.0
 """Driver transaction timeout: a live eMorpho answers in milliseconds."""
+MID_WINDOW_POLL_BUFFERS = 2
+"""Poll between window ends while the last window brought at least this many buffers."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,18 +127,26 @@ class Acquisition:
             self._emit(ended)
 
     def _loop(self, drv: EmorphoDriver) -> None:
-        """Per count window: poll for buffers every `poll_interval_s`, then at the window's
-        end drain the finished buffers and read the statistics.
+        """Per count window: drain the finished buffers at its end and read the statistics;
+        while buffers come faster than one a window, also poll every `poll_interval_s`.
 
-        One status read per poll and none twice at the same moment: at a window's end the
-        drain's status read is the poll (reading the status again right before and after the
+        Why not always poll: a buffer is counted in the window at whose end it is read, and
+        a buffer finished during a window is read by that window's end poll anyway, so extra
+        polls change no count. They only keep the device FIFO short, which matters once
+        several buffers fill per window; below that (field rates: a buffer holds 340 events,
+        ≤ 1 a window below 3.4 kcps) each poll was a thread wake-up and a request on both
+        ends of the link for nothing. No status is read twice in a row either: at a window's
+        end the drain's status read is the poll (reading it again right before and after the
         statistics, as `read_buffer(timeout)` per window did, was 2 of 5 requests a window).
         """
         window_end = time.monotonic() + self.window_s
         pending: list[bytes] = []
         record_error = ""
+        poll_mid_window = True  # until a window shows the buffers come slowly
         while True:
-            wait_s = min(drv.poll_interval_s, window_end - time.monotonic())
+            wait_s = window_end - time.monotonic()
+            if poll_mid_window:
+                wait_s = min(drv.poll_interval_s, wait_s)
             if self._stop.wait(max(0.0, wait_s)):
                 return
             now = time.monotonic()
@@ -153,6 +164,7 @@ class Acquisition:
             if not at_end:
                 continue
             stats = drv.read_statistics()
+            poll_mid_window = len(pending) >= MID_WINDOW_POLL_BUFFERS
             self._emit(Chunk(pending, stats, time.time_ns(), record_error, backlog))
             pending, record_error = [], ""
             window_end = max(window_end + self.window_s, time.monotonic())

@@ -1,8 +1,9 @@
 """The eMorpho as a hot-swap `SensorDriver`: wiring between the reader thread and the mesh.
 
 A plug session starts the `Acquisition` thread on the device node, announces the unit once the
-thread has identified it, and then, per chunk from the thread: decode and classify in a worker
-thread (`ClycPipeline.add_chunk`: numpy work that would stall the event loop for milliseconds),
+thread has identified it, and then, per chunk from the thread: decode and classify
+(`ClycPipeline.add_chunk`: on the loop for the 0–2 buffers of a window at field rates, in a
+worker thread for larger chunks, numpy work that would stall the loop for milliseconds),
 publish the count window, and at the end of every spectrum period the cumulative spectrum, the
 PSD state and the peak analysis of the sliding window (`shared.spectra.analyze`, CLYC preset,
 also in a worker thread). Each step is awaited before the next, so the pipeline never runs in
@@ -49,6 +50,14 @@ log = logging.getLogger(__name__)
 
 JOIN_PREVIOUS_S = 2.0
 """How long a new session on a device node waits for the previous session's thread to let go."""
+INLINE_BUFFERS = 2
+"""Chunks of at most this many buffers are decoded on the event loop, larger ones in a worker.
+
+Why: at field rates a window holds 0–1 buffers and `add_chunk` takes ~0.2 ms (a PSD
+re-estimate, rarer and rarer, ~3 ms), while a worker thread's hand-off costs two thread
+wake-ups (~75 µs each on this machine) and, the GIL being shared, buys the loop nothing for
+such short numpy work. Large chunks (high rates: milliseconds of decoding) still go to a
+worker, so the loop's lag stays low."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -189,7 +198,12 @@ class EmorphoSensor:
         if chunk.record_error:
             rt.count("clyc_record_errors")
             log.warning("recording stopped", extra={"fields": {"reason": chunk.record_error}})
-        result = await asyncio.to_thread(pipeline.add_chunk, chunk.buffers, chunk.stats, chunk.t_ns)
+        if len(chunk.buffers) <= INLINE_BUFFERS:
+            result = pipeline.add_chunk(chunk.buffers, chunk.stats, chunk.t_ns)
+        else:
+            result = await asyncio.to_thread(
+                pipeline.add_chunk, chunk.buffers, chunk.stats, chunk.t_ns
+            )
         self._count_decoding(plug, result)
         counts, spectra, psd, peaks = plug.counts, plug.spectra, plug.psd, plug.peaks
         if counts is None or spectra is None or psd is None or peaks is None:

@@ -120,22 +120,37 @@ class CountingEmorpho(EmulatedEmorpho):
         return super().handle(req, now_ns)
 
 
-def test_an_idle_window_costs_a_mid_window_poll_an_end_poll_and_the_statistics() -> None:
-    """Without buffers: ≤ 3 requests a window (it was 5: the status was read again right
-    before and after the statistics)."""
+def _requests_in_chunks(device: CountingEmorpho, gamma_cps: float, n: int) -> tuple:
     items: queue.Queue[Item] = queue.Queue()
-    device = CountingEmorpho(serial="EMU-9", seed=2)
     with PtyEmorpho(device) as emu:
+        emu.set_rates(gamma_cps, 0.0)
         acq = Acquisition(emu.path, 0.1, items.put)
         acq.start()
         assert isinstance(items.get(timeout=5), Opened)
+        _chunks(items, 2)  # the first window always polls mid-window
         before = Counter(device.requests)
-        chunks = _chunks(items, 8)
+        chunks = _chunks(items, n)
         during = Counter(device.requests)
         during.subtract(before)
         acq.stop()
         assert _until_ended(items) == Ended()
+    return chunks, {a: k for a, k in during.items() if k}
+
+
+def test_a_slow_window_costs_one_status_poll_and_the_statistics() -> None:
+    """No buffers: 2 requests a window (it was 5: a status poll every 50 ms, and the status
+    read again right before and after the statistics)."""
+    chunks, during = _requests_in_chunks(CountingEmorpho(serial="EMU-9", seed=2), 0.0, 8)
     assert all(not c.buffers for c in chunks)
+    assert set(during) <= {p.Address.MA_STATISTICS, p.Address.MA_RESULTS}
     assert during[p.Address.MA_STATISTICS] in (8, 9)
-    assert during[p.Address.MA_RESULTS] <= 3 * 8 + 3  # status polls: 2 a window, 3 if early
-    assert {a for a, n in during.items() if n} <= {p.Address.MA_STATISTICS, p.Address.MA_RESULTS}
+    assert during[p.Address.MA_RESULTS] in (8, 9)
+
+
+def test_fast_buffers_are_also_polled_for_mid_window() -> None:
+    """Several buffers a window: a status poll every 50 ms as well (the FIFO stays short)."""
+    chunks, during = _requests_in_chunks(CountingEmorpho(serial="EMU-9", seed=2), 30_000.0, 8)
+    buffers = sum(len(c.buffers) for c in chunks)
+    assert buffers >= 2 * 8
+    # Per window a mid-window and an end poll, and one more status read after each buffer.
+    assert during[p.Address.MA_RESULTS] >= 2 * 8 + buffers - 2
