@@ -33,7 +33,6 @@ from bisect import bisect_left
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -102,15 +101,6 @@ def _tolerance(
     return np.minimum(0.5 * f + rel * e, 1.5 * f) + 2.0 * extra
 
 
-@lru_cache(maxsize=64)
-def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Index pairs (i ≤ j) of n items (cached: ``np.triu_indices`` costs ~15 µs a call)."""
-    i, j = np.triu_indices(n)
-    i.setflags(write=False)
-    j.setflags(write=False)
-    return i, j
-
-
 def _label_peaks(
     pe: np.ndarray,
     pa: np.ndarray,
@@ -124,12 +114,11 @@ def _label_peaks(
     """Escape, sum and environmental labels; escape peaks are withheld from matching.
 
     Per peak in plain floats (bisect on the sorted peak energies): a spectrum has a few
-    tens of peaks at most, and numpy's per-call cost would dominate. Sum peaks (pairs of
-    strong peaks, which grow quadratically) stay vectorized.
+    tens of peaks at most, and numpy's per-call cost would dominate. ``pe`` is ascending.
     """
     n_pk = pe.size
     labels: list[str | None] = [None] * n_pk
-    avail = np.ones(n_pk, dtype=bool)
+    avail = [True] * n_pk
     e_l, a_l = pe.tolist(), pa.tolist()
     # Escape peaks: a much larger peak one x-ray energy above.
     for i in range(n_pk):
@@ -144,17 +133,16 @@ def _label_peaks(
                 avail[i] = False
     # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since a
     # weak real line (e.g. Bi-214 609 keV under Ba-133's 303 + 303) can sit there too.
-    strong = (psig >= 10.0).nonzero()[0]
-    if strong.size:
-        ia, ib = _pairs(strong.size)
-        sa, sb = strong[ia], strong[ib]
-        es = pe[sa] + pe[sb]
-        j, dist = _nearest(pe, es)
-        hit = dist <= _tolerance(resolution, es, rel)
-        hit &= (j != sa) & (j != sb) & (pa[j] < 0.05 * np.minimum(pa[sa], pa[sb])) & avail[j]
-        if hit.any():
-            for h in hit.nonzero()[0].tolist():
-                labels[j[h]] = f"sum ({pe[sa[h]]:.1f} + {pe[sb[h]]:.1f})?"
+    strong = [i for i, s in enumerate(psig.tolist()) if s >= 10.0]
+    for ka, i_a in enumerate(strong):
+        for i_b in strong[ka:]:
+            es = e_l[i_a] + e_l[i_b]
+            j, dist = _nearest_one(e_l, es)
+            if j in (i_a, i_b) or a_l[j] >= 0.05 * min(a_l[i_a], a_l[i_b]) or not avail[j]:
+                continue
+            f = _fwhm(resolution, es)
+            if dist <= min(0.5 * f + rel * es, 1.5 * f):
+                labels[j] = f"sum ({e_l[i_a]:.1f} + {e_l[i_b]:.1f})?"
     bg = lib.background_keV.tolist()
     if bg:
         for i, unc in enumerate(pe_unc.tolist()):
@@ -165,7 +153,7 @@ def _label_peaks(
                 hpge_only = "HPGe" in lib.background_label[j]  # Ge(n,n'), Ge activation
                 if preset.name == "hpge" or not hpge_only:
                     labels[i] = lib.background_label[j]
-    return labels, avail
+    return labels, np.array(avail)
 
 
 def _nearest_one(sorted_e: list[float], e: float) -> tuple[int, float]:
@@ -192,7 +180,8 @@ class _LineTable:
     """
 
     energy: np.ndarray  # all lines (keV)
-    nuclide: np.ndarray  # index into lib.names
+    nuclide: np.ndarray  # index into lib.names, ascending (each nuclide's lines contiguous)
+    n_nuclides: int
     not_annihilation: np.ndarray  # kind != "a"
     tol0: np.ndarray  # match window without the centroid-uncertainty term
     below_top: np.ndarray  # E ≤ the last usable energy
@@ -200,7 +189,35 @@ class _LineTable:
     roi: np.ndarray  # (4, n_lines) ints: Currie ROI lo, side-window lo, ROI hi, side-window hi
     e_lo_keV: float  # lowest usable energy before the search floor is applied
     tol_511: float  # match window at 511 keV without the uncertainty term
-    grouped: bool  # each nuclide's lines are contiguous (as parse_library makes them)
+    ranges: dict[float, _Range]  # by lowest usable energy (the search floor rarely changes)
+
+    def usable(self, e_lo_keV: float) -> _Range:
+        """The lines in the usable range from ``e_lo_keV`` up, and their strong lines."""
+        got = self.ranges.get(e_lo_keV)
+        if got is None:
+            if len(self.ranges) >= 8:
+                self.ranges.clear()
+            got = self.ranges[e_lo_keV] = _usable_range(self, e_lo_keV)
+        return got
+
+
+@dataclass(frozen=True)
+class _Range:
+    in_range: np.ndarray  # per line
+    strong: np.ndarray  # per line: ≥ 0.3 of its nuclide's strongest response in range
+    need: list[float]  # per nuclide: peaks a NORM hypothesis must account for to go first
+
+
+def _usable_range(table: _LineTable, e_lo_keV: float) -> _Range:
+    in_range = (table.energy >= e_lo_keV) & table.below_top
+    nuc = table.nuclide
+    r = np.where(in_range, table.rows[_R_R], 0.0)  # responses are > 0: 0 never is the max
+    r_max = np.zeros(table.n_nuclides)
+    np.maximum.at(r_max, nuc, r)
+    strong = in_range & (r >= 0.3 * r_max[nuc])
+    n_strong = np.bincount(nuc[strong], minlength=table.n_nuclides)
+    # A chain that should show several strong lines must account for at least two peaks.
+    return _Range(in_range, strong, (np.minimum(n_strong, 2) - 0.5).tolist())
 
 
 _R_E, _R_F, _R_R, _R_MISS, _R_X, _R_G, _R_TOL0, _R_ROI, _R_SIDES, _R_ONE_PLUS = range(10)
@@ -236,12 +253,15 @@ def _build_line_table(
     n_ch: int,
     rel: float,
 ) -> _LineTable:
-    e = lib.line_energy_keV
-    kind = lib.line_kind
+    # Lines grouped by nuclide (parse_library makes them so; a hand-built library may not):
+    # identification takes each nuclide's lines as one contiguous run.
+    order = np.argsort(lib.line_nuclide, kind="stable")
+    e = lib.line_energy_keV[order]
+    kind = lib.line_kind[order]
     f = resolution.fwhm_keV(e)
     is_x = kind == "x"
     # X-rays are weighted down: housings and shields absorb them, so their yield is unreliable.
-    r = lib.line_intensity * preset.efficiency(e) * np.where(is_x, 0.3, 1.0)
+    r = lib.line_intensity[order] * preset.efficiency(e) * np.where(is_x, 0.3, 1.0)
     # Missing x-rays prove nothing (encapsulation, housings and the LLD eat them), and
     # missing low-energy gammas little: they are evidence when seen, penalties only weakly.
     miss = np.where(is_x, 0.0, np.where(e < 80.0, 0.3, 1.0))
@@ -254,7 +274,8 @@ def _build_line_table(
     e_hi = float(calibration.energy(float(n_ch))) - float(resolution.fwhm_keV(3000.0))
     return _LineTable(
         energy=e,
-        nuclide=lib.line_nuclide,
+        nuclide=lib.line_nuclide[order],
+        n_nuclides=len(lib.names),
         not_annihilation=kind != "a",
         tol0=rows[_R_TOL0],
         below_top=e <= e_hi,
@@ -262,7 +283,7 @@ def _build_line_table(
         roi=roi,
         e_lo_keV=e_lo,
         tol_511=float(_tolerance(resolution, np.array([511.0]), rel)[0]),
-        grouped=bool(np.all(np.diff(lib.line_nuclide) >= 0)),
+        ranges={},
     )
 
 
@@ -308,7 +329,8 @@ def identify(
 
     # Lines in the usable range (above the LLD knee, below the last channel) of nuclides
     # with at least one line on a peak: the others cannot score.
-    in_range = (table.energy >= max(energy_min_keV, table.e_lo_keV)) & table.below_top
+    usable_range = table.usable(max(energy_min_keV, table.e_lo_keV))
+    in_range = usable_range.in_range
     mp_all, dist_all = _nearest(pe, table.energy)
     matched_all = in_range & (dist_all <= table.tol0 + 2.0 * pe_unc[mp_all])
     # A peak at 511 keV is annihilation radiation: a gamma line may use it only when the
@@ -427,17 +449,10 @@ def identify(
     # Any reportable confidence will do: a chain at 0.45 (one strong line lost in a neighbour
     # at scintillator resolution) that waits its turn loses Pb-214 352 keV to I-131 and
     # Bi-214 1120 keV to Zn-65, and a background spectrum alarms.
-    r_max = np.zeros(n_nuc)
-    if table.grouped:  # each nuclide's lines are contiguous: the maxima are one reduceat
-        starts = np.flatnonzero(np.concatenate(([True], ln_nuc[1:] != ln_nuc[:-1])))
-        r_max[ln_nuc[starts]] = np.maximum.reduceat(ln_r, starts)
-    else:
-        np.maximum.at(r_max, ln_nuc, ln_r)
-    strong_line = ln_r >= 0.3 * r_max[ln_nuc]
-    n_strong = np.bincount(ln_nuc[strong_line], minlength=n_nuc)
+    strong_line = usable_range.strong[sel]
     norm_peak = np.zeros(n_pk, dtype=bool)
     norm_peak[mp_safe[matched & strong_line & is_norm[ln_nuc]]] = True
-    need = (np.minimum(n_strong, 2) - 0.5).tolist()
+    need = usable_range.need
     weight_l = weight.tolist()
     norm_l = is_norm.tolist()
     first = [
@@ -445,10 +460,11 @@ def identify(
     ]
     cand = first + [i for i in cand if i not in first]
     # The greedy claims in plain floats: a few nuclides and peaks, where numpy's per-call
-    # cost would dominate. Lines of each nuclide (indices into the selected lines):
-    lines_of: dict[int, list[int]] = {}
-    for li, nuc in enumerate(ln_nuc.tolist()):
-        lines_of.setdefault(nuc, []).append(li)
+    # cost would dominate. Lines of each candidate (a run of the selected lines):
+    cand_arr = np.array(cand, dtype=int)
+    run_lo = np.searchsorted(ln_nuc, cand_arr, side="left").tolist()
+    run_hi = np.searchsorted(ln_nuc, cand_arr, side="right").tolist()
+    lines_of = {n: range(lo, hi) for n, lo, hi in zip(cand, run_lo, run_hi, strict=True)}
     mp_l, ln_r_l, ln_e_l = mp_safe.tolist(), ln_r.tolist(), ln_e.tolist()
     norm_peak_l, pe_l = norm_peak.tolist(), pe.tolist()
     usable_l, a_l = usable.tolist(), a.tolist()
