@@ -78,19 +78,16 @@ class Identification:
 
 
 def _nearest(sorted_e: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Index of the nearest element of ``sorted_e`` to each ``e`` and the distance."""
+    """Index of the nearest element of ``sorted_e`` to each ``e`` and the distance.
+
+    The nearest is found among the midpoints between neighbours (one search, at a tie the
+    lower one), not by comparing both neighbours of each ``e``.
+    """
     if sorted_e.size == 0:
         return np.full(e.shape, -1), np.full(e.shape, np.inf)
-    if sorted_e.size == 1:
-        i = np.zeros(e.shape, dtype=int)
-        return i, np.abs(sorted_e[i] - e)
-    i = np.searchsorted(sorted_e, e)
-    np.minimum(np.maximum(i, 1, out=i), sorted_e.size - 1, out=i)
-    d_left = e - sorted_e[i - 1]
-    d_right = sorted_e[i] - e
-    left = np.abs(d_left) <= np.abs(d_right)
-    i -= left
-    return i, np.abs(np.where(left, d_left, d_right))
+    mids = 0.5 * (sorted_e[1:] + sorted_e[:-1])
+    i = mids.searchsorted(e)
+    return i, np.abs(sorted_e[i] - e)
 
 
 def _tolerance(
