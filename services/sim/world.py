@@ -175,6 +175,40 @@ class WorldDrone:
     czt: EmulatedGR1
     clyc: ClycUnit
     manifest: DroneManifest
+    _counted: tuple[int, float, float] | None = None
+    """(LLD channel, source fraction, background fraction) of `counted_fractions`."""
+
+    def counted_fractions(self) -> tuple[float, float]:
+        """Fractions of the emulated GR1's source and background counts that land above its
+        LLD, i.e. that it reports (computed again when the driver sets another LLD).
+
+        The scenario's field is in *counted* counts/s — `radswarm sim run` counts exactly
+        `Field.rate_cps` — while the GR1 model is set in detected counts before the LLD. Without
+        this the gross rate came out ~4 % low and the mesh fleet flew its contour ~0.35 m inside
+        the true one (the bulk of its error over `sim run`'s).
+        """
+        lld = self.czt.device.lld_channel
+        if self._counted is None or self._counted[0] != lld:
+            fractions = []
+            for source_cps, continuum_cps in ((1000.0, 0.0), (0.0, 1000.0)):
+                self.czt.set_rates(
+                    source_cps=source_cps,
+                    background=Background(continuum_cps=continuum_cps, k40_incident_cps=0.0),
+                )
+                expected = self.czt.device.expected_cps
+                fractions.append(float(expected[lld:].sum() / expected.sum()))
+            self._counted = (lld, fractions[0], fractions[1])
+        return self._counted[1], self._counted[2]
+
+    def set_czt_counted(self, total_cps: float, background_cps: float) -> None:
+        """Make the GR1 report `total_cps` (field rate incl. `background_cps`) on average."""
+        source_fraction, background_fraction = self.counted_fractions()
+        self.czt.set_rates(
+            source_cps=max(total_cps - background_cps, 0.0) / source_fraction,
+            background=Background(
+                continuum_cps=background_cps / background_fraction, k40_incident_cps=0.0
+            ),
+        )
 
 
 @dataclass
@@ -250,10 +284,7 @@ class World:
             east, north, up = drone.autopilot.true_position_enu(self.datum)
             gamma = float(self.gamma_field.rate_cps(east, north, t_s))
             neutron = float(self.neutrons.rate_cps(east, north, t_s))
-            drone.czt.set_rates(
-                source_cps=max(gamma - background, 0.0),
-                background=Background(continuum_cps=background, k40_incident_cps=0.0),
-            )
+            drone.set_czt_counted(gamma, background)
             drone.clyc.set_rates(gamma * clyc_scale, neutron)
             truth.append((east, north, up, gamma, neutron))
         return truth
