@@ -380,7 +380,9 @@ def identify(
     r_sum_all = r_all.sum(axis=1)
     kinds_sum_all = kinds_all.sum(axis=2)
 
-    def score(resid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def score(
+        resid: np.ndarray, ranking: bool = False
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         good = avail & (resid >= 2.0 * pu)
         usable = matched & good[mp_safe]
         if good.all():
@@ -405,14 +407,16 @@ def identify(
         pred = a[:, None] * r_np
         has = pred > 0
         ratio = np.divide(resid, pred, out=np.zeros_like(pred), where=has)
-        agree = np.where(has, np.minimum(ratio, 1.0 / np.maximum(ratio, 1e-12)), 0.0)
+        agree = np.minimum(ratio, 1.0 / np.maximum(ratio, 1e-12))  # 0 where nothing predicted
         wa = window * agree
         full = np.minimum(wa, 1.0)
         credit = (r_np * full).sum(axis=1)
-        # Share of the credit kept when centroid offsets count: used to rank rivals only.
-        near_share = (close * full).sum(axis=1) / np.maximum(credit, 1e-300)
-        # Peaks the hypothesis really accounts for (area within the window of a·r): ordering.
-        n_peaks = (wa >= 1.0).sum(axis=1)
+        weight = None
+        if ranking:
+            # Peaks the hypothesis really accounts for (area within the window of a·r) times
+            # the share of the credit kept when centroid offsets count: ranks rivals only.
+            near_share = (close * full).sum(axis=1) / np.maximum(credit, 1e-300)
+            weight = (wa >= 1.0).sum(axis=1) * near_share
         # A line near a peak it is not matched to may hide in it only if that peak could
         # hold the area the hypothesis predicts for the line.
         a_ln = a[ln_nuc]
@@ -425,15 +429,17 @@ def identify(
         shown = np.minimum(pred, resid)
         s2 = (shown * shown) @ inv_pu2
         evidence = 1.0 - np.exp(-s2 / 36.0)
-        # 511 keV alone is also pair production and cosmic background: only a very strong one
-        # lends weight to a beta+ emitter.
-        f_ann = 0.2 + 0.3 * np.minimum(np.maximum((np.sqrt(s2) - 20.0) / 40.0, 0.0), 1.0)
-        factor = np.where(kinds[0] > 0, 1.0, np.where(kinds[1] > 0, 0.5, f_ann))
-        conf = explained * explained * evidence * factor
-        return conf, a, usable, n_peaks * near_share
+        conf = explained * explained * evidence
+        # Seen through x-rays only: × 0.5. 511 keV alone is also pair production and cosmic
+        # background: only a very strong one lends weight to a beta+ emitter (× 0.2–0.5).
+        no_gamma = kinds[0] == 0
+        if (no_gamma & (credit > 0)).any():
+            f_ann = 0.2 + 0.3 * np.minimum(np.maximum((np.sqrt(s2) - 20.0) / 40.0, 0.0), 1.0)
+            conf = conf * np.where(no_gamma, np.where(kinds[1] > 0, 0.5, f_ann), 1.0)
+        return conf, a, usable, weight
 
     resid = np.maximum(pa, 0.0)
-    conf, a, usable, weight = score(resid)
+    conf, a, usable, weight = score(resid, ranking=True)
     is_norm = lib.is_norm
     # Order: hypotheses that explain more peaks first, so Ba-133 (eight peaks) claims the
     # 81 keV peak before Xe-133 (that peak alone) can.
