@@ -258,12 +258,14 @@ class _Session:
             done, _ = await asyncio.wait({reader, ticker}, return_when=asyncio.FIRST_COMPLETED)
         finally:
             loop.remove_reader(fd)
+            # Count what was read before the end, also when the unplug event cancelled the
+            # session first (the window never closes; its events are in the health counters).
+            self._add_staged()
             tasks = [ticker, *([self.analysis] if self.analysis else [])]
             for task in tasks:
                 task.cancel()
             reader.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)
-        self._add_staged()  # count what was read before the end (its window never closes)
         for task in done:
             task.result()  # a driver error ends the session as an error
 

@@ -235,14 +235,14 @@ def peak_report(
         if not ok or len(peaks) >= MAX_PEAKS:
             rejected += 1
             continue
-        peaks.append(
+        peaks.append(  # float(): the analysis may hand numpy scalars, the wire takes floats
             Peak(
-                energy_keV=p.energy_keV,
-                fwhm_keV=p.fwhm_keV,
-                net_area=p.net_area,
-                net_area_unc=p.net_area_unc,
-                significance=p.significance,
-                channel=p.centroid_ch,
+                energy_keV=float(p.energy_keV),
+                fwhm_keV=float(p.fwhm_keV),
+                net_area=float(p.net_area),
+                net_area_unc=float(p.net_area_unc),
+                significance=float(p.significance),
+                channel=float(p.centroid_ch),
             )
         )
     peaks.sort(key=lambda p: p.energy_keV)
@@ -256,8 +256,8 @@ def peak_report(
         nuclides.append(
             NuclideId(
                 name=n.name,
-                confidence=n.confidence,
-                lines_keV=lines[:MAX_LINES_PER_NUCLIDE],
+                confidence=float(n.confidence),
+                lines_keV=[float(e) for e in lines[:MAX_LINES_PER_NUCLIDE]],
                 category=n.category,
             )
         )

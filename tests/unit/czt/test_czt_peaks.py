@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -19,6 +20,7 @@ from services.sensor_czt.peaks import (
     peak_report,
 )
 from services.sim.gamma_response import Background, GammaLine, gr1_czt
+from shared.mesh.codec import encode
 from shared.spectra import GainCorrection
 from shared.spectra.analysis import Analysis
 from shared.spectra.fit import FittedPeak
@@ -115,9 +117,12 @@ def _peak(energy_keV: float, significance: float = 10.0) -> FittedPeak:
 
 
 def test_peak_report_carries_peaks_and_nuclides_and_counts_what_it_leaves_out() -> None:
+    numpy_valued = dataclasses.replace(
+        _peak(661.7, 40.0), fwhm_keV=np.float64(12.0), net_area=np.float64(500.0)
+    )
     analysis = Analysis(
         live_time_s=29.0,
-        peaks=[_peak(1460.8, 6.0), _peak(661.7, 40.0), _peak(math.nan)],
+        peaks=[_peak(1460.8, 6.0), numpy_valued, _peak(math.nan)],
         nuclides=[
             NuclideMatch("Cs137", "Cs-137", "industrial", 0.97, (661.657,), (661.7,)),
             NuclideMatch("Bad", "Bad", "x", 1.5, (), ()),
@@ -138,6 +143,7 @@ def test_peak_report_carries_peaks_and_nuclides_and_counts_what_it_leaves_out() 
     assert (report.t_ns, report.seq, report.live_time_s, report.real_time_s) == (
         5_000_000_000, 4, 29.0, 30.0,
     )  # fmt: skip
+    assert encode(report)  # numpy scalars from the analysis became floats the wire takes
 
 
 def test_a_chunk_of_the_wrong_size_is_refused() -> None:

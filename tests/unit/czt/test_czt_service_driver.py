@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import asyncio
 import itertools
+import socket
+import time
 from collections import Counter
 from pathlib import Path
 
@@ -290,3 +292,35 @@ def test_staged_reads_give_the_counts_of_decoding_read_by_read() -> None:
     assert session.acc.late_events == reference.acc.late_events > 0
     assert np.array_equal(session.acc.histogram, reference.acc.histogram)
     assert plug.data == 400
+
+
+class QuietGR1(DecodingGR1):
+    """A device that never has a report ready (a socket nobody writes to)."""
+
+    def __init__(self) -> None:
+        self._ends = socket.socketpair()
+
+    def fileno(self) -> int:
+        return self._ends[0].fileno()
+
+    def close(self) -> None:
+        for end in self._ends:
+            end.close()
+
+
+async def test_reads_staged_when_the_session_is_cancelled_are_counted() -> None:
+    """The unplug event may cancel the session before the reader sees the device go: what
+    was read in the open window is still in `czt_events` (the window itself never closes)."""
+    plug = FakePlug(_event())
+    plug.info = _info()
+    gr1 = QuietGR1()
+    session = _Session(plug, gr1, DriverConfig(), time.time_ns)  # type: ignore[arg-type]
+    session._on_reports(time.time_ns(), proto.encode_events(np.arange(40)))
+    running = asyncio.create_task(session.run())
+    await asyncio.sleep(0.01)
+    running.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await running
+    gr1.close()
+    assert plug.runtime.counters["czt_events"] == 40
+    assert plug.runtime.counters["czt_reports"] == 2
