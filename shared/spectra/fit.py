@@ -78,7 +78,10 @@ def _regions(
     keep: list[int] = []
     for i in np.argsort(-rank).tolist():
         ci = cl[i]
-        if all(abs(ci - cl[j]) >= sep[j] for j in keep):
+        for j in keep:
+            if abs(ci - cl[j]) < sep[j]:
+                break
+        else:
             keep.append(i)
     keep.sort(key=cl.__getitem__)
     groups: list[list] = []  # [lo edge, hi edge, members]
