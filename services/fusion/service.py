@@ -14,8 +14,8 @@
 - serves the store on the same key as a history queryable: `?seq_lo=N;seq_hi=M` (half-open),
   `?last`; at most 1000 replies per query (see `services/fusion/history.py`); bad parameters
   get `reply_err` with the reason;
-- flushes every 100 ms, so a batch waiting for a later fix comes out flagged stale after
-  `max_wait_ns` (0.5 s) instead of waiting forever.
+- flushes every 100 ms while a batch waits for a later fix, so it comes out flagged stale
+  after `max_wait_ns` (0.5 s) instead of waiting forever.
 
 Time: sensor services stamp `CountBatch.t_ns` with the companion computer's `time.time_ns()`,
 so the engine runs with `batch_clock="companion"`: each batch time is moved into the fleet
@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import logging
 import os
 import sqlite3
@@ -152,16 +153,33 @@ class FusionService:
 
         source.on_fix = on_fix
 
+        batch_pending = asyncio.Event()
+
         async def counts() -> None:
             async for received in batches:
                 m = engine.on_batch(received.message)
                 if m is not None:
                     self.emit(rt, (m,))
+                elif engine.pending:
+                    batch_pending.set()
 
         async def housekeeping() -> None:
+            # Flush every 100 ms only while a batch waits for a later fix (a fix resolves it
+            # within 50 ms at 20 Hz; the flush is for fixes that stop); otherwise wake for
+            # the counters, or at once when a batch starts waiting: the same stale bound
+            # with 2 wake-ups a second instead of 10.
             next_sync = 0.0
             while True:
-                await asyncio.sleep(FLUSH_PERIOD_S)
+                if engine.pending:
+                    await asyncio.sleep(FLUSH_PERIOD_S)
+                else:
+                    with contextlib.suppress(TimeoutError):
+                        async with asyncio.timeout(max(0.0, next_sync - time.monotonic())):
+                            await batch_pending.wait()
+                    if engine.pending:  # woken by a batch: flush it from now on
+                        batch_pending.clear()
+                        continue
+                batch_pending.clear()
                 self.emit(rt, engine.flush(clock.time_ns()))
                 now = time.monotonic()
                 if now >= next_sync:

@@ -228,6 +228,15 @@ async def test_fusion_service_fixes_fused_restart_history_and_rtk_loss(
         assert h.counters["nav:fixes"] > 0 and h.counters["engine:fixes"] > 0
         assert h.counters["store:appended"] >= 1
 
+        # --- the fixes stop: a batch after the last fix is flushed, flagged stale ----------
+        emu.silent = True
+        await asyncio.sleep(0.3)
+        drain(fused_sub)
+        counts.put(batch(sent, time.time_ns()))
+        (held,) = await collect(fused_sub, 1, 5.0)
+        assert held.batch_seq == sent and held.stale and "no_later_fix" in held.flags
+        emu.silent = False
+
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(10) == 0
     finally:
