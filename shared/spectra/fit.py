@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -27,6 +26,7 @@ __all__ = ["FittedPeak", "cumulative", "fit_channels", "fit_peaks", "fit_peaks_c
 
 _FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
 _SQRT_2PI = np.sqrt(2.0 * np.pi)
+_FAR = -1e9  # centroid of an unused peak slot (channels)
 _SQRT_PI_2 = math.sqrt(math.pi) / 2.0  # h·σ·√(π/2)·Δerf = h·(√2σ)·(√π/2)·Δerf
 
 
@@ -99,13 +99,6 @@ def _regions(
         if hi - lo >= 5:
             out.append((lo, hi, [cl[i] for i in members], [fl[i] for i in members]))
     return out
-
-
-@lru_cache(maxsize=32)
-def _eye(p: int) -> np.ndarray:
-    eye = np.eye(p)
-    eye.setflags(write=False)
-    return eye
 
 
 def fit_channels(
@@ -192,9 +185,10 @@ def _fit(
     y = counts[xi] * m
     x = xi.astype(float)
     # Peak tables (region, slot) built as lists: one array each instead of a slice per region.
-    pad = [[0.0] * (k - j) for j in range(k + 1)]
-    pk_mask = np.array([[1.0] * len(g[2]) + pad[len(g[2])] for g in groups])
-    c = np.array([g[2] + pad[len(g[2])] for g in groups])
+    # An unused slot sits far outside its region, so its Gaussian is exactly 0 there: its
+    # Jacobian columns vanish and its height and centroid steps are exactly 0, no mask needed.
+    pk_mask = np.array([[1.0] * len(g[2]) + [0.0] * (k - len(g[2])) for g in groups])
+    c = np.array([g[2] + [_FAR] * (k - len(g[2])) for g in groups])
     sig = np.array([g[3] + [_FWHM_PER_SIGMA] * (k - len(g[3])) for g in groups])
     sig /= _FWHM_PER_SIGMA
     x0 = 0.5 * (los + his - 1)
@@ -211,29 +205,27 @@ def _fit(
     jac[:, 0, :] = 1.0
     jac[:, 1, :] = xr
     xk = x[:, None, :]
-    mask3 = pk_mask[:, :, None]
     # 1) Linear solve for B1, B2, h_k at fixed centroids and widths (s = 1). Its Gaussians
     # are those of the first Levenberg–Marquardt pass, which reuses them.
     d = (xk - c[:, :, None]) / sig[:, :, None]
-    g = np.exp(-0.5 * d * d) * mask3
+    g = np.exp(-0.5 * d * d)
     jac[:, 2:i_s, :] = g
     lin = jac[:, :i_s, :]
     aw = lin * (m / np.maximum(_box3(y), 1.0))[:, None, :]
     ata = np.matmul(aw, lin.transpose(0, 2, 1))
     scale = np.maximum(ata.diagonal(axis1=1, axis2=2), 1e-12)
-    ata += (1e-9 * scale[:, :, None] + 1e-12) * _eye(i_s)
+    ata.reshape(r, -1)[:, :: i_s + 1] += 1e-9 * scale + 1e-12  # ridge on the diagonal
     params_lin = np.linalg.solve(ata, np.matmul(aw, y[:, :, None]))[:, :, 0]
-    b1, b2, h = params_lin[:, 0], params_lin[:, 1], np.maximum(params_lin[:, 2:], 0.0) * pk_mask
+    b1, b2, h = params_lin[:, 0], params_lin[:, 1], np.maximum(params_lin[:, 2:], 0.0)
     # 2) Levenberg–Marquardt on (B1, B2, h_k, s, c_k). The Jacobian of the last pass also
     # gives the covariance (one step from convergence, well within its own uncertainty).
     lo_s, hi_s = width_bounds
-    eye = _eye(p)
     ss = sig
     for it in range(iterations + 1):
         if it:
             ss = s[:, None] * sig  # (r, k)
             d = (xk - c[:, :, None]) / ss[:, :, None]
-            g = np.exp(-0.5 * d * d) * mask3
+            g = np.exp(-0.5 * d * d)
             jac[:, 2:i_s, :] = g
         hg = h[:, :, None] * g
         mu = b1[:, None] + b2[:, None] * xr + hg.sum(axis=1)
@@ -246,11 +238,12 @@ def _fit(
         if it == iterations:
             break
         jtr = np.matmul(jw, ((y - mu) * m)[:, :, None])
-        diag = jtj.diagonal(axis1=1, axis2=2)
-        step = np.linalg.solve(jtj + (1e-3 * diag[:, :, None] + 1e-9) * eye, jtr)[:, :, 0]
+        damped = jtj.copy()
+        damped.reshape(r, -1)[:, :: p + 1] += 1e-3 * jtj.diagonal(axis1=1, axis2=2) + 1e-9
+        step = np.linalg.solve(damped, jtr)[:, :, 0]
         b1 = b1 + step[:, 0]
         b2 = b2 + step[:, 1]
-        h = np.maximum(h + step[:, 2:i_s], 0.0) * pk_mask
+        h = np.maximum(h + step[:, 2:i_s], 0.0)
         s = np.minimum(np.maximum(s + step[:, i_s], lo_s), hi_s)
         c = np.minimum(np.maximum(c + step[:, i_s + 1 :], c_lo), c_hi)
     # Unused peak slots have all-zero columns: give them a unit diagonal so the inverse exists.
@@ -260,7 +253,8 @@ def _fit(
     fill = 1e-9 * (jtj.diagonal(axis1=1, axis2=2) + 1.0)
     fill[:, 2:i_s] += unused
     fill[:, i_s + 1 :] += unused
-    cov = np.linalg.inv(jtj + fill[:, :, None] * eye)
+    jtj.reshape(r, -1)[:, :: p + 1] += fill
+    cov = np.linalg.inv(jtj)
     dof = np.maximum(m.sum(axis=1) - (3 + 2 * pk_mask.sum(axis=1)), 1.0)
     chi2 = (((y - mu) ** 2) * wgt).sum(axis=1) / dof
     # Per used slot in plain floats (the same operations as array code, a few peaks).
