@@ -3,7 +3,8 @@
 `python bench/spectra.py --json` prints one JSON object. The spectrum is synthetic and
 seeded: Cs-137 and Co-60 sources on K-40/U/Th background at GR1 resolution (1.9 % at
 662 keV), 0.75 keV/channel. Reported: the median of `analyze` (search + fit + ID) with the
-detector preset given (`analyze_ms_p50`), the stages separately, peak memory by
+detector preset given (`analyze_ms_p50`), the stages separately (as `analyze` runs them: search
+plan and line tables cached per setup, cumulative counts shared), peak memory by
 tracemalloc, and an anchor timed in the same run, interleaved with `analyze` so both see the
 same load — 100 small numpy operations on spectrum-sized arrays, the kind of work (and
 per-call overhead) the analysis does — with the ratio to it, so runs on different or busy
@@ -14,7 +15,7 @@ Resident memory is measured in fresh interpreters: after `import shared.spectra`
 alone as the anchor and the ratios to it. If becquerel (LBNL) is importable, its PeakFinder
 runs on the same spectrum and its time and the ratio are printed; this project does not
 install it (24 packages, numba and pandas among them), so by default the JSON says it is
-absent. `--id-sweep czt clyc nai` instead prints identification sweeps (false threats on
+absent. `--id-sweep czt clyc nai csi` instead prints identification sweeps (false threats on
 background, first-threat recall on sources; see `id_sweep`).
 """
 
