@@ -186,17 +186,19 @@ class RigidEnuMap:
     """The exact map from `src`-ENU to `dst`-ENU coordinates: p_dst = R · p_src + t, in floats.
 
     Both frames are Cartesian and tied to ECEF, so the map is a rotation plus an offset; it is
-    built once with the array conversions and then costs nine multiplications a point (a
+    built once from the two datums' rotations and then costs nine multiplications a point (a
     geodetic round trip per point costs ~60 µs with numpy).
     """
 
     def __init__(self, src: Datum, dst: Datum) -> None:
-        unit = np.vstack([np.zeros(3), np.eye(3)])
-        out = dst.ecef_to_enu(src.enu_to_ecef(unit))
-        columns = out[1:] - out[0]
-        self.rows: tuple[tuple[float, ...], ...] = tuple(tuple(r) for r in columns.T.tolist())
+        # p_dst = R_dst (x − o_dst) with x = R_srcᵀ p_src + o_src (the rows of `_rot` are the
+        # ENU unit vectors in ECEF): R = R_dst R_srcᵀ, t = R_dst (o_src − o_dst), both exact
+        # to rounding of the rotations themselves (1e-16), not of ECEF coordinates (1e-9 m)
+        rot = dst._rot @ src._rot.T
+        offset = dst._rot @ (src._origin_ecef - dst._origin_ecef)
+        self.rows: tuple[tuple[float, ...], ...] = tuple(tuple(r) for r in rot.tolist())
         """R, row by row."""
-        self.offset: tuple[float, ...] = tuple(out[0].tolist())
+        self.offset: tuple[float, ...] = tuple(offset.tolist())
         """t: `src`'s origin in `dst`-ENU."""
 
     def apply(self, e: float, n: float, u: float) -> tuple[float, float, float]:

@@ -177,3 +177,40 @@ def test_timesync_is_answered_with_boot_time() -> None:
     assert (sent[-1].tc1, sent[-1].ts1) == (2_000_000_000, 42)
     emu.handle(GCS.timesync_encode(5, 43))  # a reply, not a request: ignored
     assert sent[-1].ts1 == 42
+
+
+async def test_a_telemetry_tick_is_one_datagram_of_back_to_back_frames() -> None:
+    """The receivers wake once per tick: every message of the tick in one UDP datagram."""
+    import asyncio
+    import socket
+
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.setblocking(False)
+    emu = AutopilotEmulator(1, HOME, outs=[rx.getsockname()], clock=ManualClock(10**18))
+    # its socket without its 20 Hz task: this test drives the ticks
+    loop = asyncio.get_running_loop()
+    emu._transport, _ = await loop.create_datagram_endpoint(
+        asyncio.DatagramProtocol, local_addr=("127.0.0.1", 0)
+    )
+    try:
+        emu.telemetry(tick=0)  # with the 1 Hz messages
+        emu.telemetry(tick=1)
+        await asyncio.sleep(0.05)
+        datagrams = [rx.recv(4096), rx.recv(4096)]
+        with pytest.raises(BlockingIOError):
+            rx.recv(4096)
+    finally:
+        await emu.stop()
+        rx.close()
+    parser = mav2.MAVLink(None)
+    kinds = [[m.get_type() for m in parser.parse_buffer(d)] for d in datagrams]
+    per_tick = ["GPS_RAW_INT", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ATTITUDE"]
+    assert kinds[0][:4] == per_tick and set(kinds[0][4:]) == {
+        "HEARTBEAT",
+        "SYS_STATUS",
+        "BATTERY_STATUS",
+        "SYSTEM_TIME",
+    }
+    assert kinds[1] == per_tick
+    assert emu.counters["tx_datagrams"] == 2 and emu.counters["tx_messages"] == 12

@@ -76,3 +76,55 @@ def test_north_and_up_axes() -> None:
 def test_bad_datum_is_rejected() -> None:
     with pytest.raises(ValueError, match="datum"):
         Datum(91.0, 0.0, 0.0)
+
+
+def test_float_conversions_agree_with_the_array_ones() -> None:
+    """`*_xyz` are the same formulas for one point: equal to rounding (≪ 1 µm)."""
+    from shared.geo import ecef_to_geodetic_xyz, geodetic_to_ecef_xyz
+
+    rng = np.random.default_rng(11)
+    datum = Datum(47.3977, 8.5456, 488.0)
+    points = np.column_stack(
+        [rng.uniform(-89.0, 89.0, 300), rng.uniform(-180, 180, 300), rng.uniform(-500, 9000, 300)]
+    )
+    for lat, lon, h in points.tolist():
+        xyz = geodetic_to_ecef_xyz(lat, lon, h)
+        np.testing.assert_allclose(xyz, geodetic_to_ecef(lat, lon, h), rtol=0, atol=1e-8)
+        back = ecef_to_geodetic_xyz(*xyz)
+        expected = ecef_to_geodetic(np.array(xyz))
+        np.testing.assert_allclose(back[:2], [float(v) for v in expected[:2]], atol=1e-12)
+        assert back[2] == pytest.approx(float(expected[2]), abs=1e-8)
+    for e, n, u in rng.uniform(-3000, 3000, (300, 3)):
+        lat, lon, h = datum.from_enu_xyz(e, n, u)
+        ref = datum.from_enu([e, n, u])
+        assert (lat, lon) == pytest.approx((float(ref[0]), float(ref[1])), abs=1e-12)
+        assert h == pytest.approx(float(ref[2]), abs=1e-8)
+        np.testing.assert_allclose(datum.to_enu_xyz(lat, lon, h), [e, n, u], atol=1e-8)
+        np.testing.assert_allclose(
+            datum.to_enu_xyz(lat, lon, h), datum.to_enu(lat, lon, h), rtol=0, atol=1e-9
+        )
+
+
+def test_rigid_enu_map_is_the_geodetic_round_trip() -> None:
+    """Between datums 2 km apart the map is exact, where a plain translation is off by ~0.3 m."""
+    from shared.geo import RigidEnuMap
+
+    a = Datum(47.3977, 8.5456, 488.0)
+    lat, lon, h = (float(v) for v in a.from_enu([1500.0, -1300.0, 40.0]))
+    b = Datum(lat, lon, h)
+    to_b = RigidEnuMap(a, b)
+    rng = np.random.default_rng(3)
+    for p in rng.uniform(-2000, 2000, (200, 3)):
+        expected = b.ecef_to_enu(a.enu_to_ecef(p))
+        np.testing.assert_allclose(to_b.apply(*p), expected, rtol=0, atol=1e-8)
+        # through geodetic coordinates (Heikkinen is exact to ~1 µm)
+        np.testing.assert_allclose(to_b.apply(*p), b.to_enu(*a.from_enu(p)), rtol=0, atol=1e-5)
+        v = rng.normal(size=3)
+        moved = b.ecef_to_enu(a.enu_to_ecef(p + v)) - expected
+        np.testing.assert_allclose(to_b.rotate(*v), moved, rtol=0, atol=1e-8)
+    translated = np.subtract([0.0, 0.0, 0.0], [1500.0, -1300.0, 40.0])
+    p = np.array([0.0, 0.0, 0.0])
+    exact = b.to_enu(*a.from_enu(p))
+    assert np.linalg.norm(exact - translated) > 0.1  # the planes are tilted: not a translation
+    back = RigidEnuMap(b, a)
+    np.testing.assert_allclose(back.apply(*to_b.apply(10.0, 20.0, 30.0)), (10, 20, 30), atol=1e-9)

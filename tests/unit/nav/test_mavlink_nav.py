@@ -222,3 +222,95 @@ def test_battery_attitude_and_local_position_state() -> None:
     assert (fix.battery_fraction, fix.battery_v, fix.yaw_rad) == (0.57, 15.6, 1.25)
     assert (fix.mode, fix.armed) == ("LAND", False)
     assert dec.state.local_ned_m == (1.0, 2.0, -3.0)
+
+
+def test_own_decoding_matches_pymavlink_for_every_handled_type() -> None:
+    """Every field of every handled type, MAVLink 2 (trimmed payloads) and MAVLink 1 frames."""
+    from pymavlink.dialects.v10 import ardupilotmega as mav1
+
+    from services.fusion.mavlink_nav import HANDLED_MESSAGES
+
+    def build(m) -> list:
+        return [
+            m.heartbeat_encode(2, 3, 129, 4, 4),
+            m.sys_status_encode(1, 2, 3, 400, 15_600, 100, 57, 0, 0, 0, 0, 0, 0),
+            m.system_time_encode(UNIX0_US, 1234),
+            m.attitude_encode(1000, 0.1, -0.2, 1.5, 0.01, 0.02, 0.03),
+            m.global_position_int_encode(1000, 473977000, 85456000, 500000, 12000, 120, -30, 5, 90),
+            m.local_position_ned_encode(1000, 1.5, -2.5, -10.0, 0.5, 0.25, -0.125),
+            m.timesync_encode(123456789, 987654321),
+            m.command_ack_encode(400, 0),
+            m.battery_status_encode(0, 0, 0, 2500, [4000] * 4 + [0xFFFF] * 6, 1500, -1, -1, 57),
+        ]
+
+    for dialect in (mav2, mav1):
+        sender = dialect.MAVLink(None, srcSystem=1, srcComponent=1)
+        msgs = build(sender)
+        gps_args = (2_000_000, 6, 473977001, 85456002, 488123, 70, 100, 250, 9000, 24)
+        if dialect is mav2:
+            msgs.append(sender.gps_raw_int_encode(*gps_args, alt_ellipsoid=535123, h_acc=10))
+        else:
+            msgs.append(sender.gps_raw_int_encode(*gps_args))
+        assert {m.get_type() for m in msgs} == set(HANDLED_MESSAGES)
+        dec = MavlinkNavDecoder(UAS, DATUM, target_system=1)
+        reference = mav2.MAVLink(None)
+        for msg in msgs:
+            frame = msg.pack(sender)
+            (ours,) = dec._parse(frame, packet=True)
+            theirs = reference.decode(bytearray(frame))
+            assert ours.get_type() == theirs.get_type() and ours.get_srcSystem() == 1
+            for name in theirs.fieldnames:
+                assert getattr(ours, name) == getattr(theirs, name), (msg.get_type(), name)
+        assert dec.counters["bad_data"] == 0
+
+
+def test_unused_types_and_other_systems_are_skipped_undecoded() -> None:
+    from services.fusion.mavlink_nav import CONTROL_MESSAGES, NAV_MESSAGES
+
+    ap = FakeAutopilot()
+    local = ap.pack(ap.mav.local_position_ned_encode(1000, 1.0, 2.0, -3.0, 0.0, 0.0, 0.0))
+    attitude = ap.pack(ap.mav.attitude_encode(1000, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0))
+    start = ap.heartbeat() + ap.system_time(1000)
+    nav = MavlinkNavDecoder(UAS, DATUM, messages=NAV_MESSAGES)
+    nav.feed(start, 0)
+    nav.feed(local + attitude, 0, packet=True)
+    assert nav.state.local_ned_m is None and nav.state.yaw_rad == 1.0
+    assert nav.counters["skipped"] == 1
+    control = MavlinkNavDecoder(UAS, DATUM, messages=CONTROL_MESSAGES)
+    control.feed(start, 0)
+    control.feed(local + attitude, 0, packet=True)
+    assert control.state.local_ned_m == (1.0, 2.0, -3.0) and control.state.yaw_rad == 0.0
+    assert control.counters["skipped"] == 1
+    other = FakeAutopilot(sysid=9)
+    assert control.feed(other.gps(1_000_000) + other.heartbeat(), 0, packet=True) == []
+    assert control.counters["other_system"] == 2 and control.state.system_id == 1
+    with pytest.raises(ValueError, match="no handler"):
+        MavlinkNavDecoder(UAS, DATUM, messages=("GPS_RAW_INT", "VFR_HUD"))
+
+
+def test_a_false_start_claiming_an_unused_type_cannot_swallow_good_frames() -> None:
+    """Garbage whose 'header' says LOCAL_POSITION_NED (unused by fusion), 40 bytes long, then a
+    good GPS frame inside those 40 bytes: the skip is not trusted (no frame starts where it
+    ends), the CRC rejects it, and the rescan finds the fix."""
+    from services.fusion.mavlink_nav import NAV_MESSAGES
+
+    dec = MavlinkNavDecoder(UAS, DATUM, messages=NAV_MESSAGES)
+    ap = FakeAutopilot()
+    dec.feed(ap.heartbeat() + ap.system_time(1000), 0)
+    false_start = bytes([0xFD, 40, 0, 0, 0, 1, 1, 32, 0, 0])
+    for packet in (True, False):
+        t_us = 2_000_000 if packet else 2_050_000
+        fixes = dec.feed(false_start + ap.gps(t_us), 0, packet=packet)
+        assert [f.t_ns for f in fixes] == [(UNIX0_US + t_us) * 1000]
+    assert dec.counters["bad_data"] >= 2
+
+
+def test_x25_crc_is_mavlinks() -> None:
+    import numpy as np
+
+    from services.fusion.mavlink_nav import x25_crc
+
+    rng = np.random.default_rng(2)
+    for n in range(0, 300, 7):
+        data = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
+        assert x25_crc(data) == mav2.x25crc(bytearray(data)).crc

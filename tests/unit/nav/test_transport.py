@@ -77,3 +77,21 @@ async def test_serial_link_on_a_pty() -> None:
     finally:
         os.close(master)
         os.close(slave)
+
+
+async def test_udp_receiver_gets_datagrams_without_the_queue() -> None:
+    server = await open_link("udpin:127.0.0.1:0")
+    got: list[bytes] = []
+    server.set_receiver(got.append)
+    client = await open_link(f"udpout:127.0.0.1:{server.local_address[1]}")
+    client.send(b"one")
+    client.send(b"two")
+    for _ in range(100):
+        if len(got) == 2:
+            break
+        await asyncio.sleep(0.01)
+    assert got == [b"one", b"two"] and server.counters["rx_bytes"] == 6
+    server.send(b"back")  # the sender is still the peer replies go to
+    assert await asyncio.wait_for(client.recv(), 2) == b"back"
+    client.close()
+    server.close()
