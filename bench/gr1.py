@@ -99,7 +99,7 @@ async def _hotplug_latency(cycles: int) -> list[float]:
         for _ in range(cycles):
             write_descriptor(d, "czt-B-1", desc)
             assert (await anext(events)).action == "add"
-            await asyncio.sleep(0.003)  # unplug at a random phase of the poll
+            await asyncio.sleep(0.003)  # polled (no inotify): unplug at a random phase
             t0 = time.perf_counter()
             remove_descriptor(d, "czt-B-1")
             assert (await anext(events)).action == "remove"
