@@ -215,8 +215,9 @@ def _fit(
     ata = np.matmul(aw, lin.transpose(0, 2, 1))
     scale = np.maximum(ata.diagonal(axis1=1, axis2=2), 1e-12)
     ata.reshape(r, -1)[:, :: i_s + 1] += 1e-9 * scale + 1e-12  # ridge on the diagonal
-    params_lin = np.linalg.solve(ata, np.matmul(aw, y[:, :, None]))[:, :, 0]
-    b1, b2, h = params_lin[:, 0], params_lin[:, 1], np.maximum(params_lin[:, 2:], 0.0)
+    lin_p = np.linalg.solve(ata, np.matmul(aw, y[:, :, None]))[:, :, 0]  # B1, B2, h_k
+    np.maximum(lin_p[:, 2:], 0.0, out=lin_p[:, 2:])
+    lin_row = lin_p[:, None, :]
     # 2) Levenberg–Marquardt on (B1, B2, h_k, s, c_k). The Jacobian of the last pass also
     # gives the covariance (one step from convergence, well within its own uncertainty).
     lo_s, hi_s = width_bounds
@@ -227,8 +228,8 @@ def _fit(
             d = (xk - c[:, :, None]) / ss[:, :, None]
             g = np.exp(-0.5 * d * d)
             jac[:, 2:i_s, :] = g
-        hg = h[:, :, None] * g
-        mu = b1[:, None] + b2[:, None] * xr + hg.sum(axis=1)
+        hg = lin_p[:, 2:, None] * g
+        mu = np.matmul(lin_row, jac[:, :i_s, :])[:, 0, :]  # B1 + B2·x + Σ h·g
         wgt = m / np.maximum(mu, 1.0)
         hgd = hg * d
         jac[:, i_s, :] = (hgd * d).sum(axis=1) / s[:, None]
@@ -237,13 +238,13 @@ def _fit(
         jtj = np.matmul(jw, jac.transpose(0, 2, 1))
         if it == iterations:
             break
-        jtr = np.matmul(jw, ((y - mu) * m)[:, :, None])
+        jtr = np.matmul(jw, (y - mu)[:, :, None])  # jw is 0 outside the region
         damped = jtj.copy()
         damped.reshape(r, -1)[:, :: p + 1] += 1e-3 * jtj.diagonal(axis1=1, axis2=2) + 1e-9
         step = np.linalg.solve(damped, jtr)[:, :, 0]
-        b1 = b1 + step[:, 0]
-        b2 = b2 + step[:, 1]
-        h = np.maximum(h + step[:, 2:i_s], 0.0)
+        lin_p = lin_p + step[:, :i_s]
+        np.maximum(lin_p[:, 2:], 0.0, out=lin_p[:, 2:])
+        lin_row = lin_p[:, None, :]
         s = np.minimum(np.maximum(s + step[:, i_s], lo_s), hi_s)
         c = np.minimum(np.maximum(c + step[:, i_s + 1 :], c_lo), c_hi)
     # Unused peak slots have all-zero columns: give them a unit diagonal so the inverse exists.
@@ -260,14 +261,15 @@ def _fit(
     # Per used slot in plain floats (the same operations as array code, a few peaks).
     chi2_l, inflate_l = chi2.tolist(), np.maximum(chi2, 1.0).tolist()
     cov_d, cov_hs = cov.diagonal(axis1=1, axis2=2).tolist(), cov[:, 2:i_s, i_s].tolist()
-    c_l, h_l, ss_l, sig_l = c.tolist(), h.tolist(), ss.tolist(), sig.tolist()
-    b1_l, b2_l, x0_l = b1.tolist(), b2.tolist(), x0.tolist()
+    c_l, ss_l, sig_l, x0_l = c.tolist(), ss.tolist(), sig.tolist(), x0.tolist()
+    lin_l = lin_p.tolist()
     rows = []
     for gi, group in enumerate(groups):
         n_g, inflate, dg = len(group[2]), inflate_l[gi], cov_d[gi]
         var_s = dg[i_s] * inflate
+        b1, b2 = lin_l[gi][0], lin_l[gi][1]
         for j in range(n_g):
-            hh, sw, sg, cc = h_l[gi][j], ss_l[gi][j], sig_l[gi][j], c_l[gi][j]
+            hh, sw, sg, cc = lin_l[gi][2 + j], ss_l[gi][j], sig_l[gi][j], c_l[gi][j]
             da_dh = _SQRT_2PI * sw
             da_ds = _SQRT_2PI * hh * sg
             cov_ha = cov_hs[gi][j] * inflate
@@ -282,7 +284,7 @@ def _fit(
                     _SQRT_2PI * hh * sw,
                     math.sqrt(max(var_a, 0.0)),
                     hh,
-                    b1_l[gi] + b2_l[gi] * (cc - x0_l[gi]),
+                    b1 + b2 * (cc - x0_l[gi]),
                     chi2_l[gi],
                     n_g,
                 )

@@ -185,11 +185,16 @@ def _variance_at(padded_var: np.ndarray, channels: np.ndarray, plan: BandPlan) -
 
 
 def _first_live_channel(counts: np.ndarray) -> int:
-    """First channel of the first run of three non-empty channels (the LLD cut-off)."""
-    nz = counts > 0
-    run = nz[:-2] & nz[1:-1] & nz[2:]
-    hits = run.nonzero()[0]
-    return int(hits[0]) if hits.size else 0
+    """First channel of the first run of three non-empty channels (the LLD cut-off).
+
+    Looked for in the first 256 channels, where the cut-off is, before the whole spectrum.
+    """
+    for seg in (counts[:256], counts):
+        nz = seg > 0
+        hits = (nz[:-2] & nz[1:-1] & nz[2:]).nonzero()[0]
+        if hits.size:
+            return int(hits[0])
+    return 0
 
 
 def _lld_hump_top(counts: np.ndarray, first: int, fwhm: float) -> int:
