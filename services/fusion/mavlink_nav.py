@@ -73,6 +73,8 @@ _MAGIC_V1, _MAGIC_V2 = mav2.PROTOCOL_MARKER_V1, mav2.PROTOCOL_MARKER_V2
 _MAGICS = (_MAGIC_V1, _MAGIC_V2)
 
 _SIGNED = mav2.MAVLINK_IFLAG_SIGNED
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
 _REV8 = bytes(int(f"{b:08b}"[::-1], 2) for b in range(256))
 """Each byte bit-reversed: MAVLink's CRC (CRC-16/MCRF4XX) is CRC-CCITT with reflected bits."""
 
@@ -119,18 +121,23 @@ class _Layout:
     """How to check and unpack one message type (from pymavlink's generated class)."""
 
     kind: str
+    msgid: int
     crc_extra: bytes
     unpacker: struct.Struct
+    orders: tuple[int, ...]
+    """Wire position of each field, in pymavlink's field (and `*_encode` argument) order."""
     make: type[Fields]
     simple: bool
     """No array fields: unpacked here; else pymavlink's decode does it."""
 
     @classmethod
     def of(cls, kind: str) -> _Layout:
-        c = mav2.mavlink_map[getattr(mav2, f"MAVLINK_MSG_ID_{kind}")]
+        msgid = getattr(mav2, f"MAVLINK_MSG_ID_{kind}")
+        c = mav2.mavlink_map[msgid]
         simple = all(n == 1 for n in c.lengths) and "char" not in c.fieldtypes
         make = fields_class(kind, c.fieldnames, c.orders)
-        return cls(kind, bytes((c.crc_extra,)), c.unpacker, make, simple)
+        crc_extra = bytes((c.crc_extra,))
+        return cls(kind, msgid, crc_extra, c.unpacker, tuple(c.orders), make, simple)
 
 
 HANDLED_MESSAGES = (
@@ -257,6 +264,7 @@ class MavlinkNavDecoder:
             getattr(mav2, f"MAVLINK_MSG_ID_{m}"): _Layout.of(m) for m in HANDLED_MESSAGES
         }
         self._handlers = {m: getattr(self, f"_on_{m.lower()}") for m in self.messages}
+        self._packers: dict[str, _Layout] = {}
         self._rx = bytearray()
         """A stream link's bytes after the last complete frame (the start of the next one)."""
         self.uas_id = uas_id
@@ -307,9 +315,35 @@ class MavlinkNavDecoder:
         self.mav.seq = (self.mav.seq + 1) % 256
         return data
 
+    def pack(self, kind: str, *values: float) -> bytes:
+        """A MAVLink 2 frame of `kind` with our ids and sequence, byte for byte what pymavlink's
+        `<kind>_encode(*values).pack()` makes (missing extension fields are 0).
+
+        Why not pymavlink: its message object and packing are ~25 µs a message; the agent
+        sends setpoints at 20 Hz. Types with array fields are refused (use `encode`).
+        """
+        layout = self._packers.get(kind)
+        if layout is None:
+            layout = _Layout.of(kind)
+            if not layout.simple:
+                raise ValueError(f"mavlink pack: {kind} has array fields; use encode()")
+            self._packers[kind] = layout
+        wire = [0] * len(layout.orders)
+        for value, position in zip(values, layout.orders, strict=False):
+            wire[position] = value
+        payload = layout.unpacker.pack(*wire).rstrip(b"\0") or b"\0"  # MAVLink 2 trims zeros
+        mav = self.mav
+        header = _HEADER_V2.pack(
+            _MAGIC_V2, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+            layout.msgid & 0xFFFF, layout.msgid >> 16,
+        )  # fmt: skip
+        mav.seq = (mav.seq + 1) % 256
+        crc = x25_crc(header[1:] + payload + layout.crc_extra)
+        return header + payload + _CRC.pack(crc)
+
     def timesync_request(self, now_ns: int) -> bytes:
         """A TIMESYNC request to send now (companion clock)."""
-        return self.encode(self.mav.timesync_encode(0, self.timesync.request(now_ns)))
+        return self.pack("TIMESYNC", 0, self.timesync.request(now_ns))
 
     # --- decoding ---------------------------------------------------------------------------
 

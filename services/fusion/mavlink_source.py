@@ -140,6 +140,14 @@ class MavlinkSource:
             return
         self._link.send(self.decoder.encode(msg))
 
+    def send_packed(self, kind: str, *values: float) -> None:
+        """Send one message built by `MavlinkNavDecoder.pack` (no pymavlink object: the
+        setpoint stream's path); dropped, counted, when no link."""
+        if self._link is None:
+            self.link_counters["link_errors"] += 1
+            return
+        self._link.send(self.decoder.pack(kind, *values))
+
     @property
     def mav(self) -> mav2.MAVLink:
         """The pymavlink codec, for its `*_encode` message constructors."""

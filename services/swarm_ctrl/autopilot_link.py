@@ -218,25 +218,24 @@ class AutopilotLink:
         vn, ve, vd = self.frame.vel_fleet_to_ned((sp.vel_east_mps, sp.vel_north_mps, sp.vel_up_mps))
         boot_ms = self.source.decoder.boot_ms & 0xFFFFFFFF
         st = self.source.state
-        self.source.send(
-            self.source.mav.set_position_target_local_ned_encode(
-                boot_ms,
-                st.system_id or 1,
-                1,
-                mav2.MAV_FRAME_LOCAL_NED,
-                TYPE_MASK_POS_VEL,
-                n,
-                e,
-                d,
-                vn,
-                ve,
-                vd,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-            )
+        self.source.send_packed(
+            "SET_POSITION_TARGET_LOCAL_NED",
+            boot_ms,
+            st.system_id or 1,
+            1,
+            mav2.MAV_FRAME_LOCAL_NED,
+            TYPE_MASK_POS_VEL,
+            n,
+            e,
+            d,
+            vn,
+            ve,
+            vd,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
         )
         self.last_setpoint = sp
         self.counters["setpoints_sent"] += 1

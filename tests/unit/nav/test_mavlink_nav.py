@@ -314,3 +314,22 @@ def test_x25_crc_is_mavlinks() -> None:
     for n in range(0, 300, 7):
         data = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
         assert x25_crc(data) == mav2.x25crc(bytearray(data)).crc
+
+
+def test_pack_is_pymavlinks_frame_byte_for_byte() -> None:
+    dec = MavlinkNavDecoder(UAS, DATUM)
+    ref = mav2.MAVLink(None, srcSystem=255, srcComponent=191)
+    setpoint = (123456, 1, 1, 1, 3520, 10.5, -3.25, -12.0, 1.0, -0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    cases = [
+        ("TIMESYNC", (0, 1_780_000_000_123_456_789)),
+        ("TIMESYNC", (0, 0)),  # all zeros: one payload byte stays
+        ("SET_POSITION_TARGET_LOCAL_NED", setpoint),
+        ("COMMAND_LONG", (1, 1, 400, 0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)),
+    ]
+    for seq, (kind, values) in enumerate(cases * 70):  # the sequence number wraps at 256
+        ours = dec.pack(kind, *values)
+        ref.seq = seq % 256
+        theirs = getattr(ref, f"{kind.lower()}_encode")(*values).pack(ref)
+        assert ours == theirs, (kind, seq)
+    with pytest.raises(ValueError, match="array fields"):
+        dec.pack("BATTERY_STATUS", 0)
