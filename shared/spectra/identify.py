@@ -29,6 +29,7 @@ Before that, CdTe (or other crystal) x-ray escape peaks are labelled and withhel
 from __future__ import annotations
 
 import math
+import threading
 from bisect import bisect_left
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -219,6 +220,7 @@ def _usable_range(table: _LineTable, e_lo_keV: float) -> _Range:
 
 _R_E, _R_F, _R_R, _R_MISS, _R_X, _R_G, _R_TOL0, _R_ROI, _R_SIDES, _R_ONE_PLUS = range(10)
 _TABLES: OrderedDict[tuple, tuple[LineLibrary, _LineTable]] = OrderedDict()
+_TABLES_LOCK = threading.Lock()
 
 
 def _line_table(
@@ -231,14 +233,16 @@ def _line_table(
 ) -> _LineTable:
     """The cached ``_LineTable`` (a library is keyed by identity and kept alive with it)."""
     key = (id(lib), preset, resolution, calibration, n_ch, rel)
-    hit = _TABLES.get(key)
-    if hit is not None and hit[0] is lib:
-        _TABLES.move_to_end(key)
-        return hit[1]
+    with _TABLES_LOCK:  # services may analyse from more than one thread
+        hit = _TABLES.get(key)
+        if hit is not None and hit[0] is lib:
+            _TABLES.move_to_end(key)
+            return hit[1]
     table = _build_line_table(lib, preset, resolution, calibration, n_ch, rel)
-    _TABLES[key] = (lib, table)
-    while len(_TABLES) > 16:
-        _TABLES.popitem(last=False)
+    with _TABLES_LOCK:
+        _TABLES[key] = (lib, table)
+        while len(_TABLES) > 16:
+            _TABLES.popitem(last=False)
     return table
 
 
