@@ -240,9 +240,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=3, help="measurement intervals (3)")
     parser.add_argument("--seconds", type=float, default=20.0, help="interval length (20 s)")
     parser.add_argument("--warmup-s", type=float, default=8.0, help="after first counts (8 s)")
-    parser.add_argument(
-        "--sensors", default="czt,clyc", help="comma-separated: czt, clyc (both)"
-    )
+    parser.add_argument("--sensors", default="czt,clyc", help="comma-separated: czt, clyc (both)")
     parser.add_argument("--czt-cps", type=float, default=500.0, help="CZT source rate (500)")
     parser.add_argument("--clyc-gamma-cps", type=float, default=1500.0, help="(1500)")
     parser.add_argument("--clyc-neutron-cps", type=float, default=5.0, help="(5)")
