@@ -29,6 +29,7 @@ _WIDTHS = np.array([1, 3, 5, 7, 9, 11, 13, 15, 17, 21, 25, 29, 33, 39, 45, 51, 5
 _WIDTHS = np.concatenate([_WIDTHS, (_WIDTHS[-1] * 1.15 ** np.arange(1, 30)).astype(int) | 1])
 _WIDTHS_F = _WIDTHS.astype(float)  # searchsorted on a float array of the same dtype is fast
 _MINUS_INF = np.array([-np.inf])
+_AROUND = np.array([-1, 0, 1])
 
 
 @dataclass(frozen=True)
@@ -277,38 +278,51 @@ def search_channels(
     cand = minima[hit]
     if cand.size == 0:
         return _empty()
-    noise = f_min[hit]
-    depth = -s[cand]
     # Negative-lobe bounds for each candidate: the nearest sign changes.
     edges = (neg[1:] != neg[:-1]).nonzero()[0] + 1  # first index of a run
     bounds = np.concatenate(([0], edges, [n]))
     run = np.searchsorted(edges, cand, side="right")
     lobe_lo, lobe_hi = bounds[run], bounds[run + 1]  # hi exclusive
-    expected_w = plan.expected_w[cand]
-    ok = lobe_hi - lobe_lo <= lobe_width_max * expected_w + 2.0
     # Side lobes: the largest S within one expected lobe width outside the negative lobe.
-    span = plan.span[cand]
-    cs_left, cs_right = _side_maxima(s, lobe_lo, lobe_hi, span)
-    low_side = np.minimum(cs_left, cs_right)
-    ok &= low_side >= side_lobe_min * depth - noise
-    # An edge is one-sided: a deep lobe on one side, little on the other. Two close peaks
-    # also give one large side lobe (theirs add up between them) but keep the outer one.
-    lopsided = np.maximum(cs_left, cs_right) > side_lobe_max * depth + noise
-    if allow_doublet_lobes:
-        lopsided &= low_side < lopsided_other * depth
-    ok &= ~lopsided
+    cs_left, cs_right = _side_maxima(s, lobe_lo, lobe_hi, plan.span[cand])
     if floor is None:
         floor = search_floor(counts if variance is None else variance, plan.fwhm_ch, min_channel)
-    ok &= (cand >= max(floor, 3)) & (cand < n - 3)
-    cand = cand[ok]
-    if cand.size == 0:
+    lowest, highest = max(floor, 3), n - 3
+    # The shape tests and the refinement per candidate, in plain floats (tens of candidates).
+    rows = zip(
+        cand.tolist(),
+        s[cand[:, None] + _AROUND].tolist(),
+        f_min[hit].tolist(),
+        (lobe_hi - lobe_lo).tolist(),
+        plan.expected_w[cand].tolist(),
+        cs_left.tolist(),
+        cs_right.tolist(),
+        strict=True,
+    )
+    index, centroid, significance = [], [], []
+    for c, (sm, s0, sp), noise, lobe_w, expected_w, left, right in rows:
+        depth = -s0
+        low_side, high_side = min(left, right), max(left, right)
+        if not lowest <= c < highest or lobe_w > lobe_width_max * expected_w + 2.0:
+            continue
+        if low_side < side_lobe_min * depth - noise:
+            continue
+        # An edge is one-sided: a deep lobe on one side, little on the other. Two close peaks
+        # also give one large side lobe (theirs add up between them) but keep the outer one.
+        if high_side > side_lobe_max * depth + noise and (
+            not allow_doublet_lobes or low_side < lopsided_other * depth
+        ):
+            continue
+        # Parabolic refinement of the minimum.
+        denom = sm - 2.0 * s0 + sp
+        delta = 0.5 * (sm - sp) / denom if denom > 0 else 0.0
+        index.append(c)
+        centroid.append(c + min(max(delta, -0.5), 0.5))
+        significance.append(depth / noise)
+    if not index:
         return _empty()
-    # Parabolic refinement of the minimum.
-    sm, s0, sp = s[cand - 1], -depth[ok], s[cand + 1]
-    denom = sm - 2.0 * s0 + sp
-    delta = np.where(denom > 0, 0.5 * (sm - sp) / np.where(denom > 0, denom, 1.0), 0.0)
-    centroid = cand + np.minimum(np.maximum(delta, -0.5), 0.5)
-    return Candidates(cand, centroid, depth[ok] / noise[ok], plan.fwhm_ch[cand])
+    idx = np.array(index)
+    return Candidates(idx, np.array(centroid), np.array(significance), plan.fwhm_ch[idx])
 
 
 def _side_maxima(
