@@ -24,8 +24,10 @@ from shared.spectra.search import Candidates
 
 __all__ = ["FittedPeak", "cumulative", "fit_channels", "fit_peaks", "fit_peaks_cum"]
 
-_FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
-_SQRT_2PI = np.sqrt(2.0 * np.pi)
+# Python floats, not numpy scalars: they multiply into every FittedPeak field, and a numpy
+# scalar there reaches the wire (msgspec refuses it). Same values as the numpy expressions.
+_FWHM_PER_SIGMA = float(2.0 * np.sqrt(2.0 * np.log(2.0)))
+_SQRT_2PI = float(np.sqrt(2.0 * np.pi))
 _FAR = -1e9  # centroid of an unused peak slot (channels)
 _SQRT_PI_2 = math.sqrt(math.pi) / 2.0  # h·σ·√(π/2)·Δerf = h·(√2σ)·(√π/2)·Δerf
 
@@ -177,47 +179,54 @@ def _fit(
     r = len(groups)
     k = max(len(g[2]) for g in groups)
     length = max(g[1] - g[0] for g in groups)
-    # Padded arrays: x (channel), y (counts), m (mask), peak tables.
-    los, his = np.array([g[:2] for g in groups]).T
-    xi = los[:, None] + np.arange(length)
-    m = (xi < his[:, None]).astype(float)
-    np.minimum(xi, n - 1, out=xi)
-    y = counts[xi] * m
-    x = xi.astype(float)
-    # Peak tables (region, slot) built as lists: one array each instead of a slice per region.
-    # An unused slot sits far outside its region, so its Gaussian is exactly 0 there: its
-    # Jacobian columns vanish and its height and centroid steps are exactly 0, no mask needed.
-    pk_mask = np.array([[1.0] * len(g[2]) + [0.0] * (k - len(g[2])) for g in groups])
-    c = np.array([g[2] + [_FAR] * (k - len(g[2])) for g in groups])
-    sig = np.array([g[3] + [_FWHM_PER_SIGMA] * (k - len(g[3])) for g in groups])
-    sig /= _FWHM_PER_SIGMA
+    # One table, a row per region: lo, hi, centroids, FWHMs, used flags (k slots each), so
+    # the per-region values cost one array, not one per kind. An unused slot sits far
+    # outside its region, so its Gaussian is exactly 0 there: its Jacobian columns vanish
+    # and its height and centroid steps are exactly 0, no mask needed.
+    tab = np.array(
+        [
+            [lo, hi, *cs, *[_FAR] * (k - len(cs)), *fs, *[_FWHM_PER_SIGMA] * (k - len(cs))]
+            + [1.0] * len(cs)
+            + [0.0] * (k - len(cs))
+            for lo, hi, cs, fs in groups
+        ]
+    )
+    los, his = tab[:, 0], tab[:, 1]
+    c = tab[:, 2 : 2 + k]
+    sig = tab[:, 2 + k : 2 + 2 * k] / _FWHM_PER_SIGMA
+    pk_mask = tab[:, 2 + 2 * k :]
+    # Padded arrays (region, channel): x (channel), y (counts), m (mask).
+    x = los[:, None] + np.arange(length)
+    m = (x < his[:, None]).astype(float)
+    y = counts[np.minimum(x, n - 1).astype(np.intp)] * m
     x0 = 0.5 * (los + his - 1)
-    xr = x - x0[:, None]
     c_lo = c - sig * _FWHM_PER_SIGMA
     c_hi = c + sig * _FWHM_PER_SIGMA
-    s = np.full(r, 1.0)
-    # Layout (region, peak, channel) and a Jacobian (region, parameter, channel): the long
+    s = np.ones(r)
+    # Layout (region, row, channel) and a Jacobian (region, parameter, channel): the long
     # channel axis innermost keeps numpy's broadcasting loops fast. Parameters in the order
-    # B1, B2, h_1…h_k, s, c_1…c_k, so the linear ones are a contiguous slice.
+    # B1, B2, h_1…h_k, s, c_1…c_k, so the linear ones are a contiguous slice; one more row
+    # carries the residual, so one matmul gives JᵀWJ, JᵀWr (its last column) and the
+    # weighted χ² (its corner).
     p = 3 + 2 * k
     i_s = 2 + k
-    jac = np.empty((r, p, length))
+    jac = np.empty((r, p + 1, length))
     jac[:, 0, :] = 1.0
-    jac[:, 1, :] = xr
+    np.subtract(x, x0[:, None], out=jac[:, 1, :])
     xk = x[:, None, :]
     # 1) Linear solve for B1, B2, h_k at fixed centroids and widths (s = 1). Its Gaussians
-    # are those of the first Levenberg–Marquardt pass, which reuses them.
+    # are those of the first Levenberg–Marquardt pass, which reuses them. The counts ride
+    # in the (not yet used) width row, so AᵀWA and AᵀWy are one matmul.
     d = (xk - c[:, :, None]) / sig[:, :, None]
     g = np.exp(-0.5 * d * d)
     jac[:, 2:i_s, :] = g
-    lin = jac[:, :i_s, :]
-    aw = lin * (m / np.maximum(_box3(y), 1.0))[:, None, :]
-    ata = np.matmul(aw, lin.transpose(0, 2, 1))
-    scale = np.maximum(ata.diagonal(axis1=1, axis2=2), 1e-12)
-    ata.reshape(r, -1)[:, :: i_s + 1] += 1e-9 * scale + 1e-12  # ridge on the diagonal
-    lin_p = np.linalg.solve(ata, np.matmul(aw, y[:, :, None]))[:, :, 0]  # B1, B2, h_k
+    jac[:, i_s, :] = y
+    lin = jac[:, : i_s + 1, :]
+    ata = np.matmul(lin * (m / np.maximum(_box3(y), 1.0))[:, None, :], lin.transpose(0, 2, 1))
+    diag = ata.reshape(r, -1)[:, : i_s * (i_s + 2) : i_s + 2]
+    diag += 1e-9 * np.maximum(diag, 1e-12) + 1e-12  # ridge on the diagonal
+    lin_p = np.linalg.solve(ata[:, :i_s, :i_s], ata[:, :i_s, i_s:])[:, :, 0]  # B1, B2, h_k
     np.maximum(lin_p[:, 2:], 0.0, out=lin_p[:, 2:])
-    lin_row = lin_p[:, None, :]
     # 2) Levenberg–Marquardt on (B1, B2, h_k, s, c_k). The Jacobian of the last pass also
     # gives the covariance (one step from convergence, well within its own uncertainty).
     lo_s, hi_s = width_bounds
@@ -228,36 +237,35 @@ def _fit(
             d = (xk - c[:, :, None]) / ss[:, :, None]
             g = np.exp(-0.5 * d * d)
             jac[:, 2:i_s, :] = g
-        hg = lin_p[:, 2:, None] * g
-        mu = np.matmul(lin_row, jac[:, :i_s, :])[:, 0, :]  # B1 + B2·x + Σ h·g
+        mu = np.matmul(lin_p[:, None, :], jac[:, :i_s, :])[:, 0, :]  # B1 + B2·x + Σ h·g
         wgt = m / np.maximum(mu, 1.0)
-        hgd = hg * d
+        hgd = lin_p[:, 2:, None] * g * d
         jac[:, i_s, :] = (hgd * d).sum(axis=1) / s[:, None]
-        jac[:, i_s + 1 :, :] = hgd / ss[:, :, None]
-        jw = jac * wgt[:, None, :]
-        jtj = np.matmul(jw, jac.transpose(0, 2, 1))
+        jac[:, i_s + 1 : p, :] = hgd / ss[:, :, None]
+        np.subtract(y, mu, out=jac[:, p, :])
+        full = np.matmul(jac * wgt[:, None, :], jac.transpose(0, 2, 1))
+        jtj = full[:, :p, :p]
         if it == iterations:
             break
-        jtr = np.matmul(jw, (y - mu)[:, :, None])  # jw is 0 outside the region
         damped = jtj.copy()
         damped.reshape(r, -1)[:, :: p + 1] += 1e-3 * jtj.diagonal(axis1=1, axis2=2) + 1e-9
-        step = np.linalg.solve(damped, jtr)[:, :, 0]
+        step = np.linalg.solve(damped, full[:, :p, p:])[:, :, 0]
         lin_p = lin_p + step[:, :i_s]
         np.maximum(lin_p[:, 2:], 0.0, out=lin_p[:, 2:])
-        lin_row = lin_p[:, None, :]
         s = np.minimum(np.maximum(s + step[:, i_s], lo_s), hi_s)
         c = np.minimum(np.maximum(c + step[:, i_s + 1 :], c_lo), c_hi)
     # Unused peak slots have all-zero columns: give them a unit diagonal so the inverse exists.
     # A peak fitted to zero height has no centroid/width information; a tiny ridge keeps
     # the inverse finite (that peak is then dropped for its zero area).
     unused = 1.0 - pk_mask
-    fill = 1e-9 * (jtj.diagonal(axis1=1, axis2=2) + 1.0)
+    diag = full.reshape(r, -1)[:, : p * (p + 2) : p + 2]
+    fill = 1e-9 * (diag + 1.0)
     fill[:, 2:i_s] += unused
     fill[:, i_s + 1 :] += unused
-    jtj.reshape(r, -1)[:, :: p + 1] += fill
+    diag += fill
     cov = np.linalg.inv(jtj)
     dof = np.maximum(m.sum(axis=1) - (3 + 2 * pk_mask.sum(axis=1)), 1.0)
-    chi2 = (((y - mu) ** 2) * wgt).sum(axis=1) / dof
+    chi2 = full[:, p, p] / dof
     # Per used slot in plain floats (the same operations as array code, a few peaks).
     chi2_l, inflate_l = chi2.tolist(), np.maximum(chi2, 1.0).tolist()
     cov_d, cov_hs = cov.diagonal(axis1=1, axis2=2).tolist(), cov[:, 2:i_s, i_s].tolist()
