@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shared.spectra.currie import currie_geometry, currie_ld_area
+from shared.spectra.currie import currie_geometry, currie_ld_area, peak_counts_in_sides
 from shared.spectra.fit import FittedPeak
 from shared.spectra.fit import cumulative as fit_cumulative
 from shared.spectra.library import NORM_CATEGORIES, LineLibrary, load_library
@@ -117,7 +117,7 @@ def _label_peaks(
     n_pk = pe.size
     labels: list[str | None] = [None] * n_pk
     avail = [True] * n_pk
-    e_l, a_l = pe.tolist(), pa.tolist()
+    e_l, a_l, psig_l = pe.tolist(), pa.tolist(), psig.tolist()
     # Escape peaks: a much larger peak one x-ray energy above.
     for i in range(n_pk):
         for d in preset.escape_keV:
@@ -129,6 +129,26 @@ def _label_peaks(
             if dist <= min(0.5 * f + rel * target, 1.5 * f):
                 labels[i] = f"escape ({d:g} keV below {e_l[j]:.1f})"
                 avail[i] = False
+    # Compton edges: the continuum of a strong line ends in a step at E_c, smeared by the
+    # resolution; the search's second difference answers a step with a lobe just below it
+    # (≈ 1 FWHM under E_c at scintillator resolution: K-40's 1243 keV edge as a 6–8σ "peak"
+    # at 1155–1165 keV in CsI, which then passed for Co-60 1173 or Zn-65 1115). The lobe holds
+    # about the continuum per keV at the edge times σ, a few per cent of the parent's area for
+    # the Compton-to-peak ratios of real detectors, so only a peak below a quarter of a strong
+    # parent's area is taken for its edge; a real line there is at least that strong or shows
+    # its other lines.
+    for i in range(n_pk):
+        if not avail[i]:
+            continue
+        for j in range(i + 1, n_pk):
+            if psig_l[j] < 10.0 or a_l[i] > 0.25 * a_l[j]:
+                continue
+            e_c = _compton_edge_keV(e_l[j])
+            f_c = _fwhm(resolution, e_c)
+            if e_c - 1.3 * f_c <= e_l[i] <= e_c + 0.25 * f_c:
+                labels[i] = f"Compton edge ({e_c:.0f} keV of {e_l[j]:.1f})?"
+                avail[i] = False
+                break
     # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since a
     # weak real line (e.g. Bi-214 609 keV under Ba-133's 303 + 303) can sit there too.
     strong = [i for i, s in enumerate(psig.tolist()) if s >= 10.0]
@@ -152,6 +172,78 @@ def _label_peaks(
                 if preset.name == "hpge" or not hpge_only:
                     labels[i] = lib.background_label[j]
     return labels, np.array(avail)
+
+
+def _compton_edge_keV(e: float) -> float:
+    """Maximum energy one Compton scatter deposits from a photon of energy ``e``."""
+    return e * (1.0 - 1.0 / (1.0 + 2.0 * e / 510.999))
+
+
+def _norm_claims(
+    r: np.ndarray,
+    obs: np.ndarray,
+    inv_var: np.ndarray,
+    need: list[float],
+    chains: list[int],
+) -> np.ndarray:
+    """Areas the NORM ``chains`` predict on each peak, their activities fitted jointly.
+
+    ``r`` is (chains, peaks): each chain's response on each peak through its matched lines.
+    Non-negative weighted least squares of the observed areas on all chains at once
+    (Lawson–Hanson, a handful of unknowns). Peaks holding more than ×4 what the chains
+    predict carry a source as well: they are left out and the fit repeated, so a strong
+    source on a NORM line does not inflate the background chains. A chain that then
+    accounts for fewer peaks (within ×4) than it needs (two for one with several strong
+    lines) is dropped, as in the individual test that admitted it.
+    """
+    k_n, n_pk = r.shape
+    use = np.ones(n_pk, dtype=bool)
+    keep = np.ones(k_n, dtype=bool)
+    pred = np.zeros_like(r)
+    for _ in range(3):
+        w = inv_var * use
+        rk = r * keep[:, None]
+        act = _nnls(rk * w @ rk.T, rk @ (w * obs))
+        pred = act[:, None] * rk
+        total = pred.sum(axis=0)
+        hot = use & (obs > 4.0 * total) & (total > 0)
+        ok = (total > 0) & (obs <= 4.0 * total) & (total <= 4.0 * obs)
+        counts = ((pred > 0) & ok).sum(axis=1)
+        short = keep & (counts < np.array([need[n] for n in chains]))
+        if not hot.any() and not short.any():
+            break
+        use &= ~hot
+        keep &= ~short
+    return pred
+
+
+def _nnls(ata: np.ndarray, atb: np.ndarray) -> np.ndarray:
+    """min ‖A·x − b‖² subject to x ≥ 0 from the normal equations (Lawson & Hanson 1974)."""
+    k = atb.size
+    x = np.zeros(k)
+    passive = np.zeros(k, dtype=bool)
+    for _ in range(3 * k + 3):
+        grad = atb - ata @ x
+        free = ~passive & (grad > 1e-12 * max(abs(atb).max(), 1e-300))
+        if not free.any():
+            break
+        passive[int(np.argmax(np.where(free, grad, -np.inf)))] = True
+        while True:
+            idx = passive.nonzero()[0]
+            z = np.zeros(k)
+            sub = ata[np.ix_(idx, idx)]
+            if abs(np.linalg.det(sub)) < 1e-300:
+                z[idx] = np.linalg.lstsq(sub, atb[idx], rcond=None)[0]
+            else:
+                z[idx] = np.linalg.solve(sub, atb[idx])
+            if (z[idx] > 0).all():
+                x = z
+                break
+            neg = passive & (z <= 0)
+            alpha = np.min(x[neg] / np.maximum(x[neg] - z[neg], 1e-300))
+            x = x + alpha * (z - x)
+            passive &= x > 1e-12
+    return x
 
 
 def _nearest_one(sorted_e: list[float], e: float) -> tuple[int, float]:
@@ -351,7 +443,24 @@ def identify(
     is_x, is_g = rows[_R_X] > 0, rows[_R_G]
     ln_nuc = table.nuclide[sel]
     cum = fit_cumulative(counts) if cumulative_counts is None else cumulative_counts
-    ld = currie_ld_area(cum, table.roi[:, sel], rows[_R_ROI], rows[_R_SIDES], rows[_R_ONE_PLUS])
+    # Detection limits for missed lines from the continuum only: the fitted peaks' counts in
+    # the Currie side windows are taken out (a big neighbour otherwise hides a missing line).
+    roi_sel = table.roi[:, sel]
+    ps = [peaks[i] for i in order]
+    side_peaks = peak_counts_in_sides(
+        roi_sel,
+        [p.centroid_ch for p in ps],
+        [p.fwhm_ch / _FWHM_PER_SIGMA for p in ps],
+        pa.tolist(),
+    )
+    ld = currie_ld_area(
+        cum,
+        roi_sel,
+        rows[_R_ROI],
+        rows[_R_SIDES],
+        rows[_R_ONE_PLUS],
+        side_peak_counts=side_peaks,
+    )
     matched = matched_all[sel]
     dist = dist_all[sel]
     near = dist <= 1.5 * ln_f
@@ -451,34 +560,105 @@ def identify(
     rank = conf * (1.0 + 0.25 * weight)
     conf_l = conf.tolist()
     cand = [i for i in np.argsort(-rank).tolist() if conf_l[i] >= 0.5 * min_confidence]
-    # Background first, but only a convincing one: a chain that should show several strong
-    # lines must account for at least two peaks, or one line of it could take a source's peak.
-    # Any reportable confidence will do: a chain at 0.45 (one strong line lost in a neighbour
-    # at scintillator resolution) that waits its turn loses Pb-214 352 keV to I-131 and
-    # Bi-214 1120 keV to Zn-65, and a background spectrum alarms.
+    # Background first, and jointly: the NORM chains present (K-40, the Ra-226 and Th-232
+    # chains, ...) share peaks at scintillator resolution (Pb-214 352 / Ac-228 338, Bi-214
+    # 609 / Tl-208 583, Ac-228 911 / Bi-214 934), so their activities are fitted together and
+    # each peak keeps only what the chains together leave (see ``_norm_claims``). A chain
+    # takes part only when it accounts for two peaks if it should show several strong lines,
+    # or one line of it could take a source's peak; it claims even when its own confidence
+    # is below the reporting threshold (it is not reported then): background is always there,
+    # so a line it explains is no evidence for a threat alone. Claimed one chain at a time
+    # (before), Th-232 took 351/605 keV and left Bi-214 1120 keV to Zn-65, and a U chain at
+    # 0.37 (295 keV lost beside 352) left Pb-214 352 keV to I-131.
     strong_line = usable_range.strong[sel]
     norm_peak = np.zeros(n_pk, dtype=bool)
     norm_peak[mp_safe[matched & strong_line & is_norm[ln_nuc]]] = True
     need = usable_range.need
     weight_l = weight.tolist()
     norm_l = is_norm.tolist()
-    first = [
-        i for i in cand if norm_l[i] and conf_l[i] >= min_confidence and weight_l[i] >= need[i]
+    live_l = live.tolist()
+    # Present: accounts for enough peaks, and enough of them through the chain's strong lines
+    # (one weak Ac-228 line on a Mn-54 peak is no Th-232 chain).
+    strong_pairs = (matched & strong_line & lib.is_ambient[ln_nuc]).nonzero()[0].tolist()
+    strong_peaks: dict[int, set[int]] = {}
+    for li in strong_pairs:
+        strong_peaks.setdefault(int(ln_nuc[li]), set()).add(int(mp_safe[li]))
+    chains = [
+        n
+        for n, got in sorted(strong_peaks.items())
+        if live_l[n] and weight_l[n] >= need[n] and len(got) >= need[n]
     ]
-    cand = first + [i for i in cand if i not in first]
+    others = [i for i in cand if i not in chains]
     # The greedy claims in plain floats: a few nuclides and peaks, where numpy's per-call
     # cost would dominate. Lines of each candidate (a run of the selected lines):
-    cand_arr = np.array(cand, dtype=int)
+    every = chains + others
+    cand_arr = np.array(every, dtype=int)
     run_lo = np.searchsorted(ln_nuc, cand_arr, side="left").tolist()
     run_hi = np.searchsorted(ln_nuc, cand_arr, side="right").tolist()
-    lines_of = {n: range(lo, hi) for n, lo, hi in zip(cand, run_lo, run_hi, strict=True)}
+    lines_of = {n: range(lo, hi) for n, lo, hi in zip(every, run_lo, run_hi, strict=True)}
     mp_l, ln_r_l, ln_e_l = mp_safe.tolist(), ln_r.tolist(), ln_e.tolist()
     norm_peak_l, pe_l = norm_peak.tolist(), pe.tolist()
     usable_l, a_l = usable.tolist(), a.tolist()
     resid_l = resid.tolist()
     scored_l = resid_l  # the residual areas (conf, a, usable) were computed from
     accepted: list[NuclideMatch] = []
-    for n in cand:
+
+    def report(n: int, c_n: float, use: list[int]) -> None:
+        peaks_n = sorted({mp_l[li] for li in use})
+        accepted.append(
+            NuclideMatch(
+                name=lib.names[n],
+                display=lib.display[n],
+                category=lib.category[n],
+                confidence=c_n,
+                lines_keV=tuple(sorted(ln_e_l[li] for li in use)),
+                peaks_keV=tuple(round(pe_l[i], 2) for i in peaks_n),
+            )
+        )
+
+    good0 = avail & (resid >= 2.0 * pu)
+
+    def joint(chains: list[int]) -> tuple[np.ndarray, list[tuple[float, list[int]]]]:
+        """Joint predictions of ``chains`` and each chain's confidence and usable lines when
+        scored on the peaks less what the other chains predict there."""
+        pred_chain = _norm_claims(r_all[chains] * good0, resid, inv_pu2, need, chains)
+        total = pred_chain.sum(axis=0)
+        scores = []
+        for k, n in enumerate(chains):
+            rest = total - pred_chain[k]
+            if not pred_chain[k].any():
+                scores.append((0.0, []))
+                continue
+            if rest.any():
+                c_k, _, usable_k, _ = score(np.maximum(resid - rest, 0.0))
+                c_n, use_k = float(c_k[n]), usable_k.tolist()
+            else:
+                c_n, use_k = conf_l[n], usable_l
+            scores.append((c_n, [li for li in lines_of[n] if use_k[li]]))
+        return total, scores
+
+    # A chain its own lines contradict even after the others took their share (its strong
+    # lines missing where the spectrum would show them) is not there: it leaves the joint
+    # fit, which is repeated without it (each round drops one or more, or ends).
+    while chains:
+        total, chain_scores = joint(chains)
+        keep = [
+            n
+            for n, (c_n, _) in zip(chains, chain_scores, strict=True)
+            if c_n >= 0.5 * min_confidence
+        ]
+        if keep == chains:
+            resid_l = [
+                (0.0 if o <= 4.0 * t else o - t) if t > 0 else o
+                for o, t in zip(resid_l, total.tolist(), strict=True)
+            ]
+            for n, (c_n, use) in zip(chains, chain_scores, strict=True):
+                if c_n >= min_confidence and use:
+                    report(n, c_n, use)
+            break
+        chains = keep
+    others = [i for i in cand if i not in chains]  # by rank, as before
+    for n in others:
         # Claims only take area away, so a hypothesis already below the threshold stays there.
         if conf_l[n] < min_confidence:
             continue
@@ -507,19 +687,11 @@ def identify(
             pred = a_l[n] * r_i
             claimed = r_i > 0 and resid_l[i] <= 4.0 * pred
             resid_l[i] = 0.0 if claimed else max(resid_l[i] - pred, 0.0)
-        accepted.append(
-            NuclideMatch(
-                name=lib.names[n],
-                display=lib.display[n],
-                category=lib.category[n],
-                confidence=c_n,
-                lines_keV=tuple(sorted(ln_e_l[li] for li in use)),
-                peaks_keV=tuple(round(pe_l[i], 2) for i in sorted(set(used_peaks))),
-            )
-        )
+        report(n, c_n, use)
     # By confidence as reported (two decimals); at equal confidence a source before NORM.
     accepted.sort(key=lambda m: (-round(m.confidence, 2), m.is_norm))
     return Identification(accepted, out_labels)
 
 
 _OFFSETS5 = np.arange(5)[:, None]
+_FWHM_PER_SIGMA = 2.0 * math.sqrt(2.0 * math.log(2.0))

@@ -35,6 +35,11 @@ class LineLibrary:
     background_keV: np.ndarray
     background_label: tuple[str, ...]
     is_norm: np.ndarray  # per nuclide
+    # Per nuclide: NORM that is part of every environment's background (K-40, the U and Th
+    # chains, cosmogenic Be-7), which identification fits jointly and lets explain peaks first.
+    # Not Lu-176: intrinsic to Lu-based crystals (LYSO, LSO), absent from the others' spectra
+    # (JSON "ambient": false).
+    is_ambient: np.ndarray
 
     def index(self, name: str) -> int:
         try:
@@ -59,7 +64,7 @@ def parse_library(doc: dict) -> LineLibrary:
     nuclides = doc.get("nuclides")
     if not isinstance(nuclides, dict) or not nuclides:
         raise ValueError("line library: 'nuclides' must be a non-empty object")
-    names, display, category, source = [], [], [], []
+    names, display, category, source, ambient = [], [], [], [], []
     nuc, energy, inten, kind, emitter = [], [], [], [], []
     for idx, (name, entry) in enumerate(nuclides.items()):
         where = f"line library: nuclide {name!r}"
@@ -69,6 +74,10 @@ def parse_library(doc: dict) -> LineLibrary:
         for missing in ("display", "category", "source"):
             if not isinstance(entry.get(missing), str):
                 raise ValueError(f"{where}: needs a string {missing!r}")
+        amb = entry.get("ambient", True)
+        if not isinstance(amb, bool):
+            raise ValueError(f"{where}: 'ambient' must be true or false, got {amb!r}")
+        ambient.append(amb)
         names.append(name)
         display.append(entry["display"])
         category.append(entry["category"])
@@ -98,6 +107,9 @@ def parse_library(doc: dict) -> LineLibrary:
         background_keV=np.array([float(b[0]) for b in bg]),
         background_label=tuple(str(b[1]) for b in bg),
         is_norm=np.array([c in NORM_CATEGORIES for c in category]),
+        is_ambient=np.array(
+            [c in NORM_CATEGORIES and a for c, a in zip(category, ambient, strict=True)]
+        ),
     )
 
 
