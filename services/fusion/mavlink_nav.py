@@ -457,7 +457,7 @@ class MavlinkNavDecoder:
     def handle(self, msg: mav2.MAVLink_message | Fields, now_ns: int) -> NavFix | None:
         """Update the state with one decoded message; returns a fix for a new GPS epoch."""
         kind = msg.get_type()
-        if kind in ("BAD_DATA", "UNKNOWN"):
+        if kind == "BAD_DATA":  # from pymavlink's own parser, if a caller used it
             self.counters["bad_data"] += 1
             return None
         self.counters["messages"] += 1
