@@ -190,26 +190,38 @@ def _norm_claims(
 
     ``r`` is (chains, peaks): each chain's response on each peak through its matched lines.
     Non-negative weighted least squares of the observed areas on all chains at once
-    (Lawson–Hanson, a handful of unknowns). Peaks holding more than ×4 what the chains
-    predict carry a source as well: they are left out and the fit repeated, so a strong
-    source on a NORM line does not inflate the background chains. A chain that then
-    accounts for fewer peaks (within ×4) than it needs (two for one with several strong
-    lines) is dropped, as in the individual test that admitted it.
+    (Lawson–Hanson, a handful of unknowns), made robust to sources on NORM lines: nothing
+    takes area away from a peak, so a fit that predicts over twice what a peak holds (and 3σ
+    more) was pulled up by a source on another peak (within ×2 is the blending of close
+    lines, e.g. Pb-214 295/352 keV split unevenly at CsI resolution, and the generic
+    efficiency); the peak with the largest excess over the prediction leaves the fit and it
+    is repeated (I-131's 364 keV on Pb-214 352 must not
+    make a U chain that claims I-131's 284/637 keV as Pb-214 295 / Bi-214 609). Peaks holding
+    more than ×4 what the chains predict carry a source as well and leave the fit too. A
+    chain that then accounts for fewer peaks (within ×4) than it needs (two for one with
+    several strong lines) is dropped, as in the individual test that admitted it.
     """
     k_n, n_pk = r.shape
+    sigma = 1.0 / np.sqrt(inv_var)
     use = np.ones(n_pk, dtype=bool)
     keep = np.ones(k_n, dtype=bool)
     pred = np.zeros_like(r)
-    for _ in range(3):
+    need_k = np.array([need[n] for n in chains])
+    for _ in range(n_pk + k_n + 1):
         w = inv_var * use
         rk = r * keep[:, None]
         act = _nnls(rk * w @ rk.T, rk @ (w * obs))
         pred = act[:, None] * rk
         total = pred.sum(axis=0)
-        hot = use & (obs > 4.0 * total) & (total > 0)
+        fitted = use & (total > 0)
+        over = fitted & (total > 2.0 * obs + 3.0 * sigma)
+        if over.any():
+            excess = np.where(fitted, (obs - total) / sigma, -np.inf)
+            use[int(np.argmax(excess))] = False
+            continue
+        hot = fitted & (obs > 4.0 * total)
         ok = (total > 0) & (obs <= 4.0 * total) & (total <= 4.0 * obs)
-        counts = ((pred > 0) & ok).sum(axis=1)
-        short = keep & (counts < np.array([need[n] for n in chains]))
+        short = keep & (((pred > 0) & ok).sum(axis=1) < need_k)
         if not hot.any() and not short.any():
             break
         use &= ~hot
