@@ -333,15 +333,13 @@ def _edge_like(
     lo_l, hi_l = lo.tolist(), hi.tolist()
     c, h = centroid.tolist(), height.tolist()
     scale = (fwhm * (math.sqrt(2.0) / _FWHM_PER_SIGMA)).tolist()  # √2·σ
+    reach_hi = [cj + _ERF_SAT * sj for cj, sj in zip(c, scale, strict=True)]
+    reach_lo = [cj - _ERF_SAT * sj for cj, sj in zip(c, scale, strict=True)]
     out = []
     for i in range(p):
         # Neighbours whose Gaussian reaches any of the four windows of peak i.
         a_i, b_i = lo_l[0][i] - 0.5, hi_l[3][i] - 0.5
-        near = [
-            j
-            for j in range(p)
-            if j != i and c[j] + _ERF_SAT * scale[j] > a_i and c[j] - _ERF_SAT * scale[j] < b_i
-        ]
+        near = [j for j in range(p) if j != i and reach_hi[j] > a_i and reach_lo[j] < b_i]
         mean, var = [], []
         for w in range(4):
             lo_w, hi_w = lo_l[w][i], hi_l[w][i]
@@ -438,8 +436,8 @@ def fit_peaks_cum(
     )
     if not rows:
         return []
-    cen, fwhm, height = (np.array([row[i] for row in rows]) for i in (0, 2, 5))
-    edge = _edge_like(cum, cen, fwhm, height)
+    table = np.array(rows)  # one array for the edge test's columns
+    edge = _edge_like(cum, table[:, 0], table[:, 2], table[:, 5])
     n = counts.size
     keep = []
     for row, edge_like in zip(rows, edge, strict=True):
