@@ -12,7 +12,6 @@ costs a few array operations.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from statistics import NormalDist
@@ -21,14 +20,7 @@ import numpy as np
 
 from shared.spectra.model import EnergyCalibration
 
-__all__ = [
-    "CurrieResult",
-    "currie_arrays",
-    "currie_geometry",
-    "currie_ld_area",
-    "currie_limits",
-    "peak_counts_in_sides",
-]
+__all__ = ["CurrieResult", "currie_arrays", "currie_geometry", "currie_ld_area", "currie_limits"]
 
 
 @dataclass(frozen=True)
@@ -109,62 +101,18 @@ def currie_ld_area(
     n_sides: np.ndarray,
     one_plus: np.ndarray,
     *,
-    side_peak_counts: np.ndarray | None = None,
     roi_fwhm: float = 1.2,
     alpha: float = 0.05,
     beta: float = 0.05,
 ) -> np.ndarray:
     """Detection limit L_D as a full-peak area for windows from ``currie_geometry``;
-    ``cum`` is the running sum of the counts with a leading 0.
-
-    ``side_peak_counts`` (per window, from ``peak_counts_in_sides``) are counts of fitted
-    peaks inside the side windows: they are not continuum, and left in they raise the
-    background estimate and so L_D. Beside a big peak (Co-60's 1332 keV line 130 keV below
-    K-40's 1461 keV at CsI resolution) that let a missing line pass as "below the limit".
-    """
+    ``cum`` is the running sum of the counts with a leading 0."""
     at = cum[roi]
     sides = (at[0] - at[1]) + (at[3] - at[2])
-    if side_peak_counts is not None:
-        sides = np.maximum(sides - side_peak_counts, 0.0)
     bkg = sides * n_roi / n_sides
     k_a, k_b = _k(alpha), _k(beta)
     sigma0 = np.sqrt(np.maximum(bkg, 0.0) * one_plus)
     return (k_b**2 + (k_a + k_b) * sigma0) / _roi_fraction(roi_fwhm)
-
-
-def peak_counts_in_sides(
-    roi: np.ndarray, centroid_ch: Sequence[float], sigma_ch: Sequence[float], area: Sequence[float]
-) -> np.ndarray | None:
-    """Counts the given Gaussian peaks put into the side windows of ``roi`` (from
-    ``currie_geometry``), or None when no peak reaches any side window.
-
-    Channel-index coordinates (channel i spans [i − ½, i + ½)). A peak is taken to reach a
-    window within ±5σ; the few overlapping (window, peak) pairs are found with one broadcast
-    and evaluated with ``math.erf`` in floats, since most windows have no peak nearby.
-    """
-    if not area:
-        return None
-    c = np.asarray(centroid_ch, dtype=float)
-    s = np.asarray(sigma_ch, dtype=float)
-    w_lo = roi[1][:, None] - 0.5
-    w_hi = roi[3][:, None] - 0.5
-    hit_w, hit_p = ((c + 5.0 * s > w_lo) & (c - 5.0 * s < w_hi)).nonzero()
-    if hit_w.size == 0:
-        return None
-    out = np.zeros(roi.shape[1])
-    lo_l, l_lo_l, hi_l, r_hi_l = (roi[k].tolist() for k in range(4))
-    c_l, s_l, a_l = c.tolist(), s.tolist(), list(area)
-    for w, p in zip(hit_w.tolist(), hit_p.tolist(), strict=True):
-        k = 1.0 / (math.sqrt(2.0) * max(s_l[p], 1e-9))
-        cp = c_l[p]
-
-        def cdf(x: float, k: float = k, cp: float = cp) -> float:
-            return math.erf((x - 0.5 - cp) * k)
-
-        left = cdf(lo_l[w]) - cdf(l_lo_l[w])
-        right = cdf(r_hi_l[w]) - cdf(hi_l[w])
-        out[w] += 0.5 * max(a_l[p], 0.0) * (left + right)
-    return out
 
 
 @lru_cache(maxsize=16)

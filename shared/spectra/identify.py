@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shared.spectra.currie import currie_geometry, currie_ld_area, peak_counts_in_sides
+from shared.spectra.currie import currie_geometry, currie_ld_area
 from shared.spectra.fit import FittedPeak
 from shared.spectra.fit import cumulative as fit_cumulative
 from shared.spectra.library import NORM_CATEGORIES, LineLibrary, load_library
@@ -137,18 +137,17 @@ def _label_peaks(
     # the Compton-to-peak ratios of real detectors, so only a peak below a quarter of a strong
     # parent's area is taken for its edge; a real line there is at least that strong or shows
     # its other lines.
-    for i in range(n_pk):
-        if not avail[i]:
-            continue
-        for j in range(i + 1, n_pk):
-            if psig_l[j] < 10.0 or a_l[i] > 0.25 * a_l[j]:
-                continue
+    parents = []
+    for j, sig in enumerate(psig_l):
+        if sig >= 10.0:
             e_c = _compton_edge_keV(e_l[j])
             f_c = _fwhm(resolution, e_c)
-            if e_c - 1.3 * f_c <= e_l[i] <= e_c + 0.25 * f_c:
+            parents.append((j, e_c, e_c - 1.3 * f_c, e_c + 0.25 * f_c))
+    for i in range(n_pk) if parents else ():
+        for j, e_c, lo, hi in parents:
+            if avail[i] and lo <= e_l[i] <= hi and a_l[i] <= 0.25 * a_l[j]:
                 labels[i] = f"Compton edge ({e_c:.0f} keV of {e_l[j]:.1f})?"
                 avail[i] = False
-                break
     # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since a
     # weak real line (e.g. Bi-214 609 keV under Ba-133's 303 + 303) can sit there too.
     strong = [i for i, s in enumerate(psig.tolist()) if s >= 10.0]
@@ -190,71 +189,123 @@ def _norm_claims(
 
     ``r`` is (chains, peaks): each chain's response on each peak through its matched lines.
     Non-negative weighted least squares of the observed areas on all chains at once
-    (Lawson–Hanson, a handful of unknowns), made robust to sources on NORM lines: nothing
-    takes area away from a peak, so a fit that predicts over twice what a peak holds (and 3σ
-    more) was pulled up by a source on another peak (within ×2 is the blending of close
-    lines, e.g. Pb-214 295/352 keV split unevenly at CsI resolution, and the generic
-    efficiency); the peak with the largest excess over the prediction leaves the fit and it
-    is repeated (I-131's 364 keV on Pb-214 352 must not
-    make a U chain that claims I-131's 284/637 keV as Pb-214 295 / Bi-214 609). Peaks holding
-    more than ×4 what the chains predict carry a source as well and leave the fit too. A
-    chain that then accounts for fewer peaks (within ×4) than it needs (two for one with
-    several strong lines) is dropped, as in the individual test that admitted it.
+    (a handful of unknowns), made robust to sources on NORM lines: nothing takes area away
+    from a peak, so a fit that predicts over twice what a peak holds (and 3σ more) was
+    pulled up by a source on another peak (within ×2 is the blending of close lines, e.g.
+    Pb-214 295/352 keV split unevenly at CsI resolution, and the generic efficiency); the
+    peak with the largest excess over the prediction leaves the fit and it is repeated
+    (I-131's 364 keV on Pb-214 352 must not make a U chain that claims I-131's 284/637 keV
+    as Pb-214 295 / Bi-214 609). Peaks holding more than ×4 what the chains predict carry a
+    source as well and leave the fit too. A chain that then accounts for fewer peaks (within
+    ×4) than it needs (two for one with several strong lines) is dropped, as in the
+    individual test that admitted it. In plain floats over the peaks the chains touch: a
+    few chains and peaks, where numpy's per-call cost would dominate.
     """
-    k_n, n_pk = r.shape
-    sigma = 1.0 / np.sqrt(inv_var)
-    use = np.ones(n_pk, dtype=bool)
-    keep = np.ones(k_n, dtype=bool)
-    pred = np.zeros_like(r)
-    need_k = np.array([need[n] for n in chains])
-    for _ in range(n_pk + k_n + 1):
-        w = inv_var * use
-        rk = r * keep[:, None]
-        act = _nnls(rk * w @ rk.T, rk @ (w * obs))
-        pred = act[:, None] * rk
-        total = pred.sum(axis=0)
-        fitted = use & (total > 0)
-        over = fitted & (total > 2.0 * obs + 3.0 * sigma)
-        if over.any():
-            excess = np.where(fitted, (obs - total) / sigma, -np.inf)
-            use[int(np.argmax(excess))] = False
+    k_n = len(chains)
+    cols = r.any(axis=0).nonzero()[0]
+    rows = r[:, cols].tolist()
+    o, iv = obs[cols].tolist(), inv_var[cols].tolist()
+    sig = [1.0 / math.sqrt(v) for v in iv]
+    m = len(o)
+    use, keep = [True] * m, [True] * k_n
+    act = [0.0] * k_n
+    for _ in range(m + k_n + 1):
+        live = [k for k in range(k_n) if keep[k]]
+        idx = [i for i in range(m) if use[i]]
+        wr = [[rows[k][i] * iv[i] for i in idx] for k in live]
+        ata = [[sum(x * rows[b][i] for x, i in zip(w, idx, strict=True)) for b in live] for w in wr]
+        atb = [sum(x * o[i] for x, i in zip(w, idx, strict=True)) for w in wr]
+        act = [0.0] * k_n
+        for k, x in zip(live, _nnls_small(ata, atb), strict=True):
+            act[k] = x
+        pred = [[act[k] * v for v in rows[k]] for k in range(k_n)]
+        total = [sum(col) for col in zip(*pred, strict=True)]
+        fitted = [i for i in idx if total[i] > 0]
+        if any(total[i] > 2.0 * o[i] + 3.0 * sig[i] for i in fitted):
+            use[max(fitted, key=lambda i: (o[i] - total[i]) / sig[i])] = False
             continue
-        hot = fitted & (obs > 4.0 * total)
-        ok = (total > 0) & (obs <= 4.0 * total) & (total <= 4.0 * obs)
-        short = keep & (((pred > 0) & ok).sum(axis=1) < need_k)
-        if not hot.any() and not short.any():
+        hot = [i for i in fitted if o[i] > 4.0 * total[i]]
+        ok = [t > 0 and oi <= 4.0 * t and t <= 4.0 * oi for oi, t in zip(o, total, strict=True)]
+        short = [
+            k
+            for k in live
+            if sum(1 for i in range(m) if ok[i] and pred[k][i] > 0) < need[chains[k]]
+        ]
+        if not hot and not short:
             break
-        use &= ~hot
-        keep &= ~short
-    return pred
+        for i in hot:
+            use[i] = False
+        for k in short:
+            keep[k] = False
+    out = np.zeros(r.shape)
+    out[:, cols] = np.array(act)[:, None] * r[:, cols]
+    return out
 
 
-def _nnls(ata: np.ndarray, atb: np.ndarray) -> np.ndarray:
-    """min ‖A·x − b‖² subject to x ≥ 0 from the normal equations (Lawson & Hanson 1974)."""
-    k = atb.size
-    x = np.zeros(k)
-    passive = np.zeros(k, dtype=bool)
-    for _ in range(3 * k + 3):
-        grad = atb - ata @ x
-        free = ~passive & (grad > 1e-12 * max(abs(atb).max(), 1e-300))
-        if not free.any():
-            break
-        passive[int(np.argmax(np.where(free, grad, -np.inf)))] = True
-        while True:
-            idx = passive.nonzero()[0]
-            z = np.zeros(k)
-            sub = ata[np.ix_(idx, idx)]
-            if abs(np.linalg.det(sub)) < 1e-300:
-                z[idx] = np.linalg.lstsq(sub, atb[idx], rcond=None)[0]
-            else:
-                z[idx] = np.linalg.solve(sub, atb[idx])
-            if (z[idx] > 0).all():
-                x = z
-                break
-            neg = passive & (z <= 0)
-            alpha = np.min(x[neg] / np.maximum(x[neg] - z[neg], 1e-300))
-            x = x + alpha * (z - x)
-            passive &= x > 1e-12
+def _nnls_small(ata: list[list[float]], atb: list[float]) -> list[float]:
+    """min ‖A·x − b‖² subject to x ≥ 0 from the normal equations, for a few unknowns.
+
+    The optimum is the unconstrained optimum on some support with all coefficients
+    positive, and there the objective is −b·x: the full support when its solution is
+    positive, else every smaller support (2^k − 2 for k unknowns, k ≤ 4 or so here),
+    keeping the feasible one with the largest b·x.
+    """
+    k = len(atb)
+    x_all = _solve_small(ata, atb) if k else []
+    if x_all is not None and (not x_all or min(x_all) > 0.0):
+        return x_all  # the usual case: every chain fitted with a positive activity
+    best, best_x = 0.0, [0.0] * k
+    for mask in range(1, (1 << k) - 1):
+        idx = [i for i in range(k) if mask >> i & 1]
+        x = _solve_small([[ata[i][j] for j in idx] for i in idx], [atb[i] for i in idx])
+        if x is None or min(x) <= 0.0:
+            continue
+        gain = sum(atb[i] * xi for i, xi in zip(idx, x, strict=True))
+        if gain > best:
+            best, best_x = gain, [0.0] * k
+            for i, xi in zip(idx, x, strict=True):
+                best_x[i] = xi
+    return best_x
+
+
+def _solve_small(a: list[list[float]], b: list[float]) -> list[float] | None:
+    """Solve a·x = b for a few unknowns (Cramer's rule up to 3, else Gaussian elimination
+    with partial pivoting); None when (nearly) singular."""
+    n = len(b)
+    if n <= 3:
+        scale = max(abs(v) for row in a for v in row)
+        if n == 1:
+            return None if abs(a[0][0]) <= 1e-12 * scale else [b[0] / a[0][0]]
+        if n == 2:
+            (p, q), (r, t) = a
+            det = p * t - q * r
+            if abs(det) <= 1e-12 * scale * scale:
+                return None
+            return [(b[0] * t - q * b[1]) / det, (p * b[1] - r * b[0]) / det]
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = a
+        m0, m1, m2 = b1 * c2 - b2 * c1, b0 * c2 - b2 * c0, b0 * c1 - b1 * c0
+        det = a0 * m0 - a1 * m1 + a2 * m2
+        if abs(det) <= 1e-12 * scale**3:
+            return None
+        y0, y1, y2 = b
+        x0 = (y0 * m0 - a1 * (y1 * c2 - b2 * y2) + a2 * (y1 * c1 - b1 * y2)) / det
+        x1 = (a0 * (y1 * c2 - b2 * y2) - y0 * m1 + a2 * (b0 * y2 - y1 * c0)) / det
+        x2 = (a0 * (b1 * y2 - y1 * c1) - a1 * (b0 * y2 - y1 * c0) + y0 * m2) / det
+        return [x0, x1, x2]
+    m = [[*row, bi] for row, bi in zip(a, b, strict=True)]
+    scale = max((abs(v) for row in a for v in row), default=0.0)
+    for c in range(n):
+        p = max(range(c, n), key=lambda i: abs(m[i][c]))
+        if abs(m[p][c]) <= 1e-12 * scale:
+            return None
+        m[c], m[p] = m[p], m[c]
+        for i in range(c + 1, n):
+            f = m[i][c] / m[c][c]
+            for j in range(c, n + 1):
+                m[i][j] -= f * m[c][j]
+    x = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        x[i] = (m[i][n] - sum(m[i][j] * x[j] for j in range(i + 1, n))) / m[i][i]
     return x
 
 
@@ -455,24 +506,7 @@ def identify(
     is_x, is_g = rows[_R_X] > 0, rows[_R_G]
     ln_nuc = table.nuclide[sel]
     cum = fit_cumulative(counts) if cumulative_counts is None else cumulative_counts
-    # Detection limits for missed lines from the continuum only: the fitted peaks' counts in
-    # the Currie side windows are taken out (a big neighbour otherwise hides a missing line).
-    roi_sel = table.roi[:, sel]
-    ps = [peaks[i] for i in order]
-    side_peaks = peak_counts_in_sides(
-        roi_sel,
-        [p.centroid_ch for p in ps],
-        [p.fwhm_ch / _FWHM_PER_SIGMA for p in ps],
-        pa.tolist(),
-    )
-    ld = currie_ld_area(
-        cum,
-        roi_sel,
-        rows[_R_ROI],
-        rows[_R_SIDES],
-        rows[_R_ONE_PLUS],
-        side_peak_counts=side_peaks,
-    )
+    ld = currie_ld_area(cum, table.roi[:, sel], rows[_R_ROI], rows[_R_SIDES], rows[_R_ONE_PLUS])
     matched = matched_all[sel]
     dist = dist_all[sel]
     near = dist <= 1.5 * ln_f
@@ -600,6 +634,12 @@ def identify(
         for n, got in sorted(strong_peaks.items())
         if live_l[n] and weight_l[n] >= need[n] and len(got) >= need[n]
     ]
+    # A chain below half the reporting threshold that shares no peak with another chain
+    # cannot gain from the joint fit (its peaks stay as they are): out before fitting.
+    shares = (r_all[chains] > 0).sum(axis=0) > 1 if len(chains) > 1 else np.zeros(n_pk, bool)
+    chains = [
+        n for n in chains if conf_l[n] >= 0.5 * min_confidence or (shares & (r_all[n] > 0)).any()
+    ]
     others = [i for i in cand if i not in chains]
     # The greedy claims in plain floats: a few nuclides and peaks, where numpy's per-call
     # cost would dominate. Lines of each candidate (a run of the selected lines):
@@ -630,45 +670,18 @@ def identify(
 
     good0 = avail & (resid >= 2.0 * pu)
 
-    def joint(chains: list[int]) -> tuple[np.ndarray, list[tuple[float, list[int]]]]:
-        """Joint predictions of ``chains`` and each chain's confidence and usable lines when
-        scored on the peaks less what the other chains predict there."""
+    if chains:
+        good0 = avail & (resid >= 2.0 * pu)
         pred_chain = _norm_claims(r_all[chains] * good0, resid, inv_pu2, need, chains)
-        total = pred_chain.sum(axis=0)
-        scores = []
-        for k, n in enumerate(chains):
-            rest = total - pred_chain[k]
-            if not pred_chain[k].any():
-                scores.append((0.0, []))
-                continue
-            if rest.any():
-                c_k, _, usable_k, _ = score(np.maximum(resid - rest, 0.0))
-                c_n, use_k = float(c_k[n]), usable_k.tolist()
-            else:
-                c_n, use_k = conf_l[n], usable_l
-            scores.append((c_n, [li for li in lines_of[n] if use_k[li]]))
-        return total, scores
-
-    # A chain its own lines contradict even after the others took their share (its strong
-    # lines missing where the spectrum would show them) is not there: it leaves the joint
-    # fit, which is repeated without it (each round drops one or more, or ends).
-    while chains:
-        total, chain_scores = joint(chains)
-        keep = [
-            n
-            for n, (c_n, _) in zip(chains, chain_scores, strict=True)
-            if c_n >= 0.5 * min_confidence
+        total = pred_chain.sum(axis=0).tolist()
+        resid_l = [
+            (0.0 if o <= 4.0 * t else o - t) if t > 0 else o
+            for o, t in zip(resid_l, total, strict=True)
         ]
-        if keep == chains:
-            resid_l = [
-                (0.0 if o <= 4.0 * t else o - t) if t > 0 else o
-                for o, t in zip(resid_l, total.tolist(), strict=True)
-            ]
-            for n, (c_n, use) in zip(chains, chain_scores, strict=True):
-                if c_n >= min_confidence and use:
-                    report(n, c_n, use)
-            break
-        chains = keep
+        for n in chains:
+            use = [li for li in lines_of[n] if usable_l[li]]
+            if conf_l[n] >= min_confidence and use:
+                report(n, conf_l[n], use)
     others = [i for i in cand if i not in chains]  # by rank, as before
     for n in others:
         # Claims only take area away, so a hypothesis already below the threshold stays there.
@@ -706,4 +719,3 @@ def identify(
 
 
 _OFFSETS5 = np.arange(5)[:, None]
-_FWHM_PER_SIGMA = 2.0 * math.sqrt(2.0 * math.log(2.0))
