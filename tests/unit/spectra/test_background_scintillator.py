@@ -1,0 +1,168 @@
+"""Background on scintillators (CsI, NaI): no threat from NORM alone, sources still found.
+
+Synthetic spectra from the line table on K/U/Th background (seeded). The cases are the ones
+the CsI identification sweep (`bench/spectra.py --id-sweep csi`) showed as false threats:
+the K-40 Compton edge taken for Co-60/Zn-65, U/Th chain lines taken for I-131, Zn-65,
+Ag-110m and Y-88 when the chains explained their peaks one at a time.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pytest
+
+from shared.spectra import EnergyCalibration, analyze
+from shared.spectra.library import parse_library
+from shared.spectra.presets import get_preset
+from shared.spectra.synthetic import norm_background, nuclide_lines, synthesize
+
+_CAL = EnergyCalibration.linear(0.75)
+_identify = sys.modules["shared.spectra.identify"]
+
+
+def _background(detector: str, rng: np.random.Generator, k40: float, u: float, th: float):
+    preset = get_preset(detector)
+    lines = norm_background(k40, u, th, preset.efficiency)
+    return analyze(synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution), detector)
+
+
+@pytest.mark.parametrize(("detector", "allowed"), [("csi", 1), ("nai", 2)])
+def test_background_sweep_spectra_give_no_threat(detector: str, allowed: int) -> None:
+    """The 30 background spectra of `bench/spectra.py --id-sweep` (seed 11; K/U/Th areas
+    drawn in 100–3000/80–2000/50–1500). Before the joint NORM fit and the Compton-edge
+    label: 6 (CsI) and 4 (NaI) of them reported a threat; one CsI background spectrum
+    still does (Tc-99m on a 146 keV structure), two NaI ones (Y-88 on Ac-228 911 keV,
+    Na-24 on a Tl-208 2614 keV peak found 90 keV high)."""
+    rng = np.random.default_rng(11)
+    alarms = []
+    for k in range(30):
+        areas = rng.uniform(100, 3000), rng.uniform(80, 2000), rng.uniform(50, 1500)
+        threats = [n.name for n in _background(detector, rng, *map(float, areas)).nuclides]
+        threats = [t for t in threats if t not in ("K40", "Ra226", "Th232", "Be7", "Lu176")]
+        if threats:
+            alarms.append((k, threats))
+    assert len(alarms) <= allowed, alarms
+
+
+def test_k40_compton_edge_is_not_co60() -> None:
+    """Strong K-40 with little U: its 1243 keV Compton edge makes a 6–8σ lobe near 1160 keV
+    at CsI resolution (7.5 %), which was reported as Co-60 (1173 keV, its 1332 keV "hidden"
+    1.5 FWHM below K-40's 1461) or Zn-65 (1115 keV): 4 of these 12 spectra before."""
+    edge_labels, threats = 0, []
+    for seed in range(12):
+        result = _background("csi", np.random.default_rng(seed), 2600.0, 120.0, 600.0)
+        threats += [n.name for n in result.nuclides if not n.is_norm]
+        edge_labels += any(lab and lab.startswith("Compton edge") for lab in result.peak_labels)
+    assert not threats
+    assert edge_labels >= 4  # the lobe is found and labelled, not merely missed
+
+
+def test_co60_source_is_not_labelled_a_compton_edge() -> None:
+    """The edge label must not take a real Co-60 1173 keV peak (1332 keV's edge is at
+    1118 keV): as strong as the 1332 keV peak, it is above a quarter of its parent."""
+    preset = get_preset("csi")
+    for seed in range(6):
+        rng = np.random.default_rng(100 + seed)
+        lines = nuclide_lines("Co60", float(rng.uniform(800, 20000)), preset.efficiency)
+        lines += norm_background(300.0, 200.0, 120.0, preset.efficiency)
+        sp = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)
+        result = analyze(sp, "csi")
+        threats = [n.name for n in result.nuclides if not n.is_norm]
+        assert threats[:1] == ["Co60"], (seed, threats)
+        labels = dict(
+            zip((round(p.energy_keV) for p in result.peaks), result.peak_labels, strict=True)
+        )
+        assert all(not (lab or "").startswith("Compton") for e, lab in labels.items() if e > 1100)
+
+
+def test_u_and_th_chains_explain_their_shared_peaks_jointly() -> None:
+    """Strong U and Th chains: Pb-214 352 / Ac-228 338, Bi-214 609 / Tl-208 583 and
+    Ac-228 911 / Bi-214 934 keV share peaks at CsI resolution. Claimed one chain at a time,
+    the second chain lost its lines: both were reported in none of these 10 spectra, and
+    I-131 (on Pb-214 352) appeared. What is left here is Zn-65 where the K-40 Compton-edge
+    lobe merges with Bi-214 1120 keV, Na-24 on a displaced Tl-208 2614 keV peak, one Co-60
+    and one Ag-110m (see docs/spectra.md)."""
+    threats, both = [], 0
+    for seed in range(10):
+        result = _background("csi", np.random.default_rng(seed), 2760.0, 1750.0, 1130.0)
+        names = {n.name for n in result.nuclides}
+        threats += [n.name for n in result.nuclides if not n.is_norm]
+        both += {"Ra226", "Th232"} <= names
+    assert both >= 8
+    assert not {"I131", "Y88"} & set(threats), threats
+
+
+@pytest.mark.parametrize("detector", ["csi", "nai"])
+def test_source_on_norm_lines_is_not_absorbed_by_the_background_fit(detector: str) -> None:
+    """I-131's 364/284/637 keV sit on Pb-214 352/295 and Bi-214 609 keV: the joint chain
+    fit must leave a strong I-131 to I-131 (peaks it would overpredict leave the fit)."""
+    preset = get_preset(detector)
+    for seed in range(6):
+        rng = np.random.default_rng(300 + seed)
+        lines = nuclide_lines("I131", float(rng.uniform(2000, 8000)), preset.efficiency)
+        lines += norm_background(300.0, 200.0, 120.0, preset.efficiency)
+        sp = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)
+        threats = [n.name for n in analyze(sp, detector).nuclides if not n.is_norm]
+        assert threats[:1] == ["I131"], (seed, threats)
+
+
+def test_np237_is_not_taken_for_lu176_background() -> None:
+    """Np-237's 86/312 keV peaks match Lu-176's 88/307 keV; Lu-176 is intrinsic to LYSO and
+    not ambient background, so it must not claim them before Np-237 is scored."""
+    preset = get_preset("csi")
+    rng = np.random.default_rng(12)
+    lines = nuclide_lines("Np237", 4000.0, preset.efficiency)
+    lines += norm_background(300.0, 200.0, 120.0, preset.efficiency)
+    sp = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)
+    threats = [n.name for n in analyze(sp, "csi").nuclides if not n.is_norm]
+    assert threats[:1] == ["Np237"]
+
+
+def test_library_ambient_flag() -> None:
+    from shared.spectra.library import load_library
+
+    lib = load_library()
+    ambient = {n for n, a in zip(lib.names, lib.is_ambient.tolist(), strict=True) if a}
+    assert {"K40", "Ra226", "Th232"} <= ambient
+    assert "Lu176" not in ambient and lib.is_norm[lib.index("Lu176")]
+    doc = {
+        "nuclides": {
+            "X1": {
+                "display": "X",
+                "category": "NORM",
+                "source": "t",
+                "ambient": "yes",
+                "lines": [[100.0, 10.0, "X1", "g"]],
+            }
+        }
+    }
+    with pytest.raises(ValueError, match="ambient"):
+        parse_library(json.loads(json.dumps(doc)))
+
+
+def test_small_nnls_matches_brute_force() -> None:
+    rng = np.random.default_rng(3)
+    for k in (1, 2, 3, 4):
+        for _ in range(50):
+            a = rng.normal(size=(6, k))
+            b = rng.normal(size=6)
+            x = np.array(_identify._nnls_small((a.T @ a).tolist(), (a.T @ b).tolist()))
+            assert (x >= 0).all()
+            # Optimal: no feasible coordinate step lowers the residual (KKT conditions).
+            grad = a.T @ (a @ x - b)
+            assert np.all(grad[x > 0] == pytest.approx(0.0, abs=1e-9))
+            assert np.all(grad[x == 0] >= -1e-9)
+
+
+def test_small_solve_matches_numpy() -> None:
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 3, 4, 5):
+        for _ in range(30):
+            a, b = rng.normal(size=(n, n)), rng.normal(size=n)
+            assert _identify._solve_small(a.tolist(), b.tolist()) == pytest.approx(
+                np.linalg.solve(a, b).tolist(), rel=1e-9, abs=1e-9
+            )
+    assert _identify._solve_small([[1.0, 2.0], [2.0, 4.0]], [1.0, 2.0]) is None
