@@ -651,7 +651,7 @@ def identify(
     mp_l, ln_r_l, ln_e_l = mp_safe.tolist(), ln_r.tolist(), ln_e.tolist()
     norm_peak_l, pe_l = norm_peak.tolist(), pe.tolist()
     usable_l, a_l = usable.tolist(), a.tolist()
-    resid_l = resid.tolist()
+    resid_l, pu_l = resid.tolist(), pu.tolist()
     scored_l = resid_l  # the residual areas (conf, a, usable) were computed from
     accepted: list[NuclideMatch] = []
 
@@ -688,8 +688,12 @@ def identify(
         if conf_l[n] < min_confidence:
             continue
         use = [li for li in lines_of[n] if usable_l[li]]
-        # Rescore only when a peak this nuclide uses lost area since the last scoring.
-        if resid_l is not scored_l and any(resid_l[mp_l[li]] != scored_l[mp_l[li]] for li in use):
+        # Rescore only when a peak this nuclide uses lost area since the last scoring, and
+        # more than a tenth of its uncertainty (the background chains predict a few counts
+        # on many peaks, e.g. Bi-214 665 keV under Cs-137: that changes no score).
+        if resid_l is not scored_l and any(
+            scored_l[mp_l[li]] - resid_l[mp_l[li]] > 0.1 * pu_l[mp_l[li]] for li in use
+        ):
             conf, a, usable, _ = score(np.array(resid_l))
             conf_l, usable_l, a_l = conf.tolist(), usable.tolist(), a.tolist()
             scored_l = resid_l
