@@ -16,13 +16,22 @@ peaks made only of x-rays) over matched + missed response, evidence = 1 − exp(
 significance S of the part of the peaks the hypothesis accounts for, and the kind factor
 down-weighting nuclides seen only through 511 keV (any β+ emitter, pair production) or x-rays.
 
-Peaks are explained greedily: convincing NORM hypotheses first (reportable confidence; K-40,
-the Ra-226 and Th-232 chains only when they account for two peaks), then the rest ranked by
-confidence × peaks accounted for × how closely the centroids sit on the lines. An accepted
-nuclide claims the area it predicts from each peak it uses (the whole peak when within ×4), so
-background alone leaves no area for a threat nuclide while a real source on top of background
-still does; a source seen only on peaks that strong NORM lines explain just as well is halved.
-Before that, CdTe (or other crystal) x-ray escape peaks are labelled and withheld; sum peaks,
+The ambient background is explained first and jointly: K-40 and the Ra-226 and Th-232 chains
+(those present: accounting for two peaks, through their strong lines, when they should show
+several) get their activities from one non-negative least-squares fit over the peaks, so that
+at scintillator resolution a peak both chains share (Pb-214 352 / Ac-228 338 keV, Bi-214 609 /
+Tl-208 583, Ac-228 911 / Bi-214 934) keeps only what the two together leave. The fit drops
+peaks it overpredicts beyond ×2 (a source on another NORM line pulled it up) and peaks holding
+more than ×4 its prediction (a source on top), and each chain claims even when its own
+confidence stays below the reporting threshold: background is always there, and a line it
+explains is no evidence for a threat. Then the rest, ranked by confidence × peaks accounted for
+× how closely the centroids sit on the lines. An accepted nuclide claims the area it predicts
+from each peak it uses (the whole peak when within ×4), so background alone leaves no area for
+a threat nuclide while a real source on top of background still does; a source seen only on
+peaks that strong NORM lines explain just as well is halved.
+Before that, CdTe (or other crystal) x-ray escape peaks and Compton-edge lobes (a weak "peak"
+just below the edge of a strong line, which the second-difference search makes of the edge's
+step) are labelled and withheld; sum peaks,
 511 keV and environmental lines (Pb x-rays, Ge(n,n') for HPGe) are labelled.
 """
 
