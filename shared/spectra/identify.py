@@ -188,15 +188,12 @@ def _compton_edge_keV(e: float) -> float:
 
 
 def _norm_claims(
-    r: np.ndarray,
-    obs: np.ndarray,
-    inv_var: np.ndarray,
-    need: list[float],
-    chains: list[int],
-) -> np.ndarray:
-    """Areas the NORM ``chains`` predict on each peak, their activities fitted jointly.
+    r: list[list[float]], obs: list[float], inv_var: list[float], need: list[float]
+) -> list[float]:
+    """Area the NORM chains together predict on each peak, their activities fitted jointly.
 
-    ``r`` is (chains, peaks): each chain's response on each peak through its matched lines.
+    ``r`` is (chains, peaks): each chain's response on each peak through its matched lines;
+    ``need`` per chain the peaks it must account for.
     Non-negative weighted least squares of the observed areas on all chains at once
     (a handful of unknowns), made robust to sources on NORM lines: nothing takes area away
     from a peak, so a fit that predicts over twice what a peak holds (and 3σ more) was
@@ -210,10 +207,10 @@ def _norm_claims(
     individual test that admitted it. In plain floats over the peaks the chains touch: a
     few chains and peaks, where numpy's per-call cost would dominate.
     """
-    k_n = len(chains)
-    cols = r.any(axis=0).nonzero()[0]
-    rows = r[:, cols].tolist()
-    o, iv = obs[cols].tolist(), inv_var[cols].tolist()
+    k_n = len(r)
+    cols = [i for i in range(len(obs)) if any(row[i] for row in r)]
+    rows = [[row[i] for i in cols] for row in r]
+    o, iv = [obs[i] for i in cols], [inv_var[i] for i in cols]
     sig = [1.0 / math.sqrt(v) for v in iv]
     m = len(o)
     use, keep = [True] * m, [True] * k_n
@@ -235,20 +232,17 @@ def _norm_claims(
             continue
         hot = [i for i in fitted if o[i] > 4.0 * total[i]]
         ok = [t > 0 and oi <= 4.0 * t and t <= 4.0 * oi for oi, t in zip(o, total, strict=True)]
-        short = [
-            k
-            for k in live
-            if sum(1 for i in range(m) if ok[i] and pred[k][i] > 0) < need[chains[k]]
-        ]
+        short = [k for k in live if sum(1 for i in range(m) if ok[i] and pred[k][i] > 0) < need[k]]
         if not hot and not short:
             break
         for i in hot:
             use[i] = False
         for k in short:
             keep[k] = False
-    out = np.zeros(r.shape)
-    out[:, cols] = np.array(act)[:, None] * r[:, cols]
-    return out
+    total = [0.0] * len(obs)
+    for i, c in enumerate(cols):
+        total[c] = sum(act[k] * rows[k][i] for k in range(k_n))
+    return total
 
 
 def _nnls_small(ata: list[list[float]], atb: list[float]) -> list[float]:
@@ -681,8 +675,12 @@ def identify(
 
     if chains:
         good0 = avail & (resid >= 2.0 * pu)
-        pred_chain = _norm_claims(r_all[chains] * good0, resid, inv_pu2, need, chains)
-        total = pred_chain.sum(axis=0).tolist()
+        total = _norm_claims(
+            (r_all[chains] * good0).tolist(),
+            resid_l,
+            [1.0 / (u * u) for u in pu_l],
+            [need[n] for n in chains],
+        )
         resid_l = [
             (0.0 if o <= 4.0 * t else o - t) if t > 0 else o
             for o, t in zip(resid_l, total, strict=True)
