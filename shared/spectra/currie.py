@@ -20,7 +20,14 @@ import numpy as np
 
 from shared.spectra.model import EnergyCalibration
 
-__all__ = ["CurrieResult", "currie_arrays", "currie_geometry", "currie_ld_area", "currie_limits"]
+__all__ = [
+    "CurrieResult",
+    "currie_arrays",
+    "currie_geometry",
+    "currie_ld_area",
+    "currie_limits",
+    "currie_net_and_ld",
+]
 
 
 @dataclass(frozen=True)
@@ -113,6 +120,29 @@ def currie_ld_area(
     k_a, k_b = _k(alpha), _k(beta)
     sigma0 = np.sqrt(np.maximum(bkg, 0.0) * one_plus)
     return (k_b**2 + (k_a + k_b) * sigma0) / _roi_fraction(roi_fwhm)
+
+
+def currie_net_and_ld(
+    cum: np.ndarray,
+    roi: np.ndarray,
+    n_roi: np.ndarray,
+    n_sides: np.ndarray,
+    one_plus: np.ndarray,
+    *,
+    roi_fwhm: float = 1.2,
+    alpha: float = 0.05,
+    beta: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per window from ``currie_geometry``: the net ROI counts (gross less the side-window
+    background) and L_D, both as full-peak areas (÷ the ROI's share of a Gaussian), from
+    one read of ``cum``; L_D as ``currie_ld_area``."""
+    at = cum[roi]
+    sides = (at[0] - at[1]) + (at[3] - at[2])
+    bkg = sides * n_roi / n_sides
+    k_a, k_b = _k(alpha), _k(beta)
+    sigma0 = np.sqrt(np.maximum(bkg, 0.0) * one_plus)
+    f = _roi_fraction(roi_fwhm)
+    return ((at[2] - at[0]) - bkg) / f, (k_b**2 + (k_a + k_b) * sigma0) / f
 
 
 @lru_cache(maxsize=16)

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shared.spectra.currie import currie_geometry, currie_ld_area
+from shared.spectra.currie import currie_geometry, currie_net_and_ld
 from shared.spectra.fit import FittedPeak
 from shared.spectra.fit import cumulative as fit_cumulative
 from shared.spectra.library import NORM_CATEGORIES, LineLibrary, load_library
@@ -509,7 +509,15 @@ def identify(
     is_x, is_g = rows[_R_X] > 0, rows[_R_G]
     ln_nuc = table.nuclide[sel]
     cum = fit_cumulative(counts) if cumulative_counts is None else cumulative_counts
-    ld = currie_ld_area(cum, table.roi[:, sel], rows[_R_ROI], rows[_R_SIDES], rows[_R_ONE_PLUS])
+    # A line without a fitted peak is missed only as far as the counts at it fall short of
+    # what the hypothesis predicts (Currie net ROI counts, as a full-peak area): a peak
+    # below the reporting significance there (Ba-133 303 keV beside 356 in a CsI multiplet)
+    # is weak evidence, not evidence against; counts from another line's tail cover little
+    # of a strong expected line.
+    net_area, ld = currie_net_and_ld(
+        cum, table.roi[:, sel], rows[_R_ROI], rows[_R_SIDES], rows[_R_ONE_PLUS]
+    )
+    net_area = np.maximum(net_area, 0.0)
     matched = matched_all[sel]
     dist = dist_all[sel]
     near = dist <= 1.5 * ln_f
@@ -585,6 +593,8 @@ def identify(
         missing = missable & ~(near & (pa_near >= 0.5 * a_ln * ln_r))
         # Full penalty once the expected area reaches the detection limit, none below half.
         ramp = np.minimum(np.maximum(a_ln * a_r_unit - 1.0, 0.0), 1.0)
+        # ... less the share of the expected area the counts at the line do show.
+        ramp = ramp * np.maximum(1.0 - net_area / np.maximum(a_ln * ln_r, 1e-300), 0.0)
         m_sum = np.bincount(ln_nuc, np.where(missing, miss_r * ramp, 0.0), n_nuc)
         explained = credit / np.maximum(r_sum + m_sum, 1e-300)
         # Evidence counts only the part of each peak the hypothesis accounts for.
