@@ -6,8 +6,9 @@ tolerance of a line (half a FWHM plus the calibration error) is a match. From th
 a least-squares activity scale a (net counts per unit response) follows; a line that was *not*
 seen although a·r exceeds the Currie detection limit at its energy is a *missed* line and costs
 the nuclide its share of the response (fully once a·r reaches the limit; x-rays never and lines
-below 80 keV little, since encapsulations absorb them), unless a neighbouring peak big enough to
-hold it could hide it. The confidence in [0, 1] is
+below 80 keV little, since encapsulations absorb them), less the share of a·r the net counts in
+the line's Currie ROI do show (a peak below the reporting significance is there, weakly), unless
+a neighbouring peak big enough to hold it could hide it. The confidence in [0, 1] is
 
     explained² × evidence × kind factor,
 
