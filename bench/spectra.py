@@ -40,17 +40,12 @@ from shared.spectra.fit import cumulative, fit_peaks_cum
 from shared.spectra.identify import identify
 from shared.spectra.presets import get_preset
 from shared.spectra.search import search_channels, search_floor
-from shared.spectra.synthetic import SOURCE_NUCLIDES, Line, norm_background, synthesize
-
-
-def bench_spectrum():
-    """The benchmark spectrum (also used by tests that want a realistic CZT spectrum)."""
-    preset = get_preset("czt")
-    rng = np.random.default_rng(42)
-    lines = norm_background(400.0, 250.0, 150.0, preset.efficiency)
-    lines += [Line(661.7, 5000.0), Line(1173.2, 1500.0), Line(1332.5, 1400.0)]
-    cal = EnergyCalibration.linear(0.75)
-    return synthesize(rng, lines, calibration=cal, resolution=preset.resolution), preset
+from shared.spectra.synthetic import (
+    SOURCE_NUCLIDES,
+    norm_background,
+    reference_czt_spectrum,
+    synthesize,
+)
 
 
 def _median_ms(fn, n: int) -> float:
@@ -180,7 +175,7 @@ def id_sweep(detectors: list[str], seed: int) -> dict[str, object]:
     and each source of ``SWEEP_SOURCES`` 4× on background (the source's strongest line 800–
     20000 counts). A background spectrum fails when any non-NORM nuclide is reported; a source
     spectrum when its nuclide is not the first threat (for Ra226/Th232: the first chain)."""
-    from shared.spectra.synthetic import norm_background, nuclide_lines, synthesize
+    from shared.spectra.synthetic import nuclide_lines
 
     cal = EnergyCalibration.linear(0.75)
     out: dict[str, object] = {}
@@ -235,7 +230,7 @@ def main() -> None:
         sweep = id_sweep(args.id_sweep, args.seed)
         print(json.dumps(sweep) if args.json else json.dumps(sweep, indent=2))
         return
-    sp, preset = bench_spectrum()
+    sp, preset = reference_czt_spectrum()
     cal, res, counts = sp.calibration, preset.resolution, sp.counts
     result = analyze(sp, preset)  # warm caches
     t_an, t_anchor = _interleaved_ms(

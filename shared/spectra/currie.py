@@ -114,12 +114,9 @@ def currie_ld_area(
 ) -> np.ndarray:
     """Detection limit L_D as a full-peak area for windows from ``currie_geometry``;
     ``cum`` is the running sum of the counts with a leading 0."""
-    at = cum[roi]
-    sides = (at[0] - at[1]) + (at[3] - at[2])
-    bkg = sides * n_roi / n_sides
-    k_a, k_b = _k(alpha), _k(beta)
-    sigma0 = np.sqrt(np.maximum(bkg, 0.0) * one_plus)
-    return (k_b**2 + (k_a + k_b) * sigma0) / _roi_fraction(roi_fwhm)
+    return currie_net_and_ld(
+        cum, roi, n_roi, n_sides, one_plus, roi_fwhm=roi_fwhm, alpha=alpha, beta=beta
+    )[1]
 
 
 def currie_net_and_ld(
@@ -135,7 +132,7 @@ def currie_net_and_ld(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per window from ``currie_geometry``: the net ROI counts (gross less the side-window
     background) and L_D, both as full-peak areas (÷ the ROI's share of a Gaussian), from
-    one read of ``cum``; L_D as ``currie_ld_area``."""
+    one read of ``cum``."""
     at = cum[roi]
     sides = (at[0] - at[1]) + (at[3] - at[2])
     bkg = sides * n_roi / n_sides

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
+from shared.spectra.presets import DetectorPreset, get_preset
 from shared.spectra.special import erf, erfc
 
 __all__ = [
@@ -168,3 +169,18 @@ def synthesize(
     mu = expected_counts(n_channels, cal, res, lines, **shape)
     counts = rng.poisson(mu).astype(float)
     return Spectrum(counts, live_time_s, live_time_s * 1.01, 0, cal, res, "CZT", "synthetic")
+
+
+def reference_czt_spectrum(seed: int = 42) -> tuple[Spectrum, DetectorPreset]:
+    """The benchmark spectrum (`bench/spectra.py`), also for tests that want a realistic one:
+    Cs-137 and Co-60 on K-40/U/Th background at GR1 resolution, 0.75 keV per channel."""
+    preset = get_preset("czt")
+    lines = norm_background(400.0, 250.0, 150.0, preset.efficiency)
+    lines += [Line(661.7, 5000.0), Line(1173.2, 1500.0), Line(1332.5, 1400.0)]
+    spectrum = synthesize(
+        np.random.default_rng(seed),
+        lines,
+        calibration=EnergyCalibration.linear(0.75),
+        resolution=preset.resolution,
+    )
+    return spectrum, preset

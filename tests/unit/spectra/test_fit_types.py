@@ -5,10 +5,8 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
-
-from shared.spectra import EnergyCalibration, analyze, fit_peaks, get_preset, search_peaks
-from shared.spectra.synthetic import Line, norm_background, synthesize
+from shared.spectra import analyze, fit_peaks, search_peaks
+from shared.spectra.synthetic import reference_czt_spectrum
 
 
 def _plain(value: object, path: str) -> list[str]:
@@ -21,17 +19,8 @@ def _plain(value: object, path: str) -> list[str]:
     return [] if ok else [f"{path}: {type(value).__name__}"]
 
 
-def _spectrum():
-    preset = get_preset("czt")
-    rng = np.random.default_rng(42)
-    lines = norm_background(400.0, 250.0, 150.0, preset.efficiency)
-    lines += [Line(661.7, 5000.0), Line(1173.2, 1500.0), Line(1332.5, 1400.0)]
-    cal = EnergyCalibration.linear(0.75)
-    return synthesize(rng, lines, calibration=cal, resolution=preset.resolution), preset
-
-
 def test_fitted_peaks_hold_python_numbers() -> None:
-    sp, _ = _spectrum()
+    sp, _ = reference_czt_spectrum()
     peaks = fit_peaks(sp.counts, search_peaks(sp), sp.calibration)
     assert len(peaks) >= 3
     for i, peak in enumerate(peaks):
@@ -41,7 +30,7 @@ def test_fitted_peaks_hold_python_numbers() -> None:
 
 
 def test_analysis_dict_is_plain_json() -> None:
-    sp, preset = _spectrum()
+    sp, preset = reference_czt_spectrum()
     result = analyze(sp, preset)
     assert [n.name for n in result.nuclides][:3] == ["Co60", "Cs137", "K40"]
     assert not _plain(result.to_dict(), "$")
