@@ -110,24 +110,23 @@ def _tolerance(
 
 
 def _label_peaks(
-    pe: np.ndarray,
-    pa: np.ndarray,
-    psig: np.ndarray,
-    pe_unc: np.ndarray,
+    e_l: list[float],
+    a_l: list[float],
+    psig_l: list[float],
+    unc_l: list[float],
     resolution: ResolutionModel,
     preset: DetectorPreset,
-    lib: LineLibrary,
+    table: _LineTable,
     rel: float,
-) -> tuple[list[str | None], np.ndarray]:
+) -> tuple[list[str | None], list[bool]]:
     """Escape, sum and environmental labels; escape peaks are withheld from matching.
 
     Per peak in plain floats (bisect on the sorted peak energies): a spectrum has a few
-    tens of peaks at most, and numpy's per-call cost would dominate. ``pe`` is ascending.
+    tens of peaks at most, and numpy's per-call cost would dominate. ``e_l`` is ascending.
     """
-    n_pk = pe.size
+    n_pk = len(e_l)
     labels: list[str | None] = [None] * n_pk
     avail = [True] * n_pk
-    e_l, a_l, psig_l = pe.tolist(), pa.tolist(), psig.tolist()
     # Escape peaks: a much larger peak one x-ray energy above.
     for i in range(n_pk):
         for d in preset.escape_keV:
@@ -147,20 +146,19 @@ def _label_peaks(
     # the Compton-to-peak ratios of real detectors, so only a peak below a quarter of a strong
     # parent's area is taken for its edge; a real line there is at least that strong or shows
     # its other lines.
-    parents = []
-    for j, sig in enumerate(psig_l):
-        if sig >= 10.0:
-            e_c = _compton_edge_keV(e_l[j])
-            f_c = _fwhm(resolution, e_c)
-            parents.append((j, e_c, e_c - 1.3 * f_c, e_c + 0.25 * f_c))
-    for i in range(n_pk) if parents else ():
-        for j, e_c, lo, hi in parents:
-            if avail[i] and lo <= e_l[i] <= hi and a_l[i] <= 0.25 * a_l[j]:
+    strong = [i for i, s in enumerate(psig_l) if s >= 10.0]
+    for j in strong:
+        e_c = _compton_edge_keV(e_l[j])
+        f_c = _fwhm(resolution, e_c)
+        lo, hi = e_c - 1.3 * f_c, e_c + 0.25 * f_c
+        for i in range(bisect_left(e_l, lo), n_pk):
+            if e_l[i] > hi:
+                break
+            if avail[i] and a_l[i] <= 0.25 * a_l[j]:
                 labels[i] = f"Compton edge ({e_c:.0f} keV of {e_l[j]:.1f})?"
                 avail[i] = False
     # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since a
     # weak real line (e.g. Bi-214 609 keV under Ba-133's 303 + 303) can sit there too.
-    strong = [i for i, s in enumerate(psig.tolist()) if s >= 10.0]
     for ka, i_a in enumerate(strong):
         for i_b in strong[ka:]:
             es = e_l[i_a] + e_l[i_b]
@@ -170,17 +168,19 @@ def _label_peaks(
             f = _fwhm(resolution, es)
             if dist <= min(0.5 * f + rel * es, 1.5 * f):
                 labels[j] = f"sum ({e_l[i_a]:.1f} + {e_l[i_b]:.1f})?"
-    bg = lib.background_keV.tolist()
+    bg, bg_label = table.background_keV, table.background_label
     if bg:
-        for i, unc in enumerate(pe_unc.tolist()):
+        for i, unc in enumerate(unc_l):
+            if labels[i] is not None:
+                continue
             j, dist = _nearest_one(bg, e_l[i])
+            label = bg_label[j]
+            if label is None:
+                continue
             f = _fwhm(resolution, e_l[i])
-            tol = min(0.5 * f + rel * e_l[i], 1.5 * f) + 2.0 * unc
-            if dist <= tol and labels[i] is None:
-                hpge_only = "HPGe" in lib.background_label[j]  # Ge(n,n'), Ge activation
-                if preset.name == "hpge" or not hpge_only:
-                    labels[i] = lib.background_label[j]
-    return labels, np.array(avail)
+            if dist <= min(0.5 * f + rel * e_l[i], 1.5 * f) + 2.0 * unc:
+                labels[i] = label
+    return labels, avail
 
 
 def _compton_edge_keV(e: float) -> float:
@@ -209,41 +209,54 @@ def _norm_claims(
     few chains and peaks, where numpy's per-call cost would dominate.
     """
     k_n = len(r)
-    cols = [i for i in range(len(obs)) if any(row[i] for row in r)]
+    n_obs = len(obs)
+    cols = [i for i, col in enumerate(zip(*r, strict=True)) if any(col)]
+    if not cols:
+        return [0.0] * n_obs
     rows = [[row[i] for i in cols] for row in r]
     o, iv = [obs[i] for i in cols], [inv_var[i] for i in cols]
     sig = [1.0 / math.sqrt(v) for v in iv]
     m = len(o)
+    # The terms of the normal equations, each as the sums below add it, kept per peak; a
+    # zero term (a chain without response on a peak) adds exactly 0 and is left out.
+    support = [[j for j in range(m) if row[j]] for row in rows]
+    w = [[(j, rows[k][j] * iv[j]) for j in support[k]] for k in range(k_n)]
+    ata_terms = [
+        [[(j, x * rows[kb][j]) for j, x in w[ka] if rows[kb][j]] for kb in range(k_n)]
+        for ka in range(k_n)
+    ]
+    atb_terms = [[(j, x * o[j]) for j, x in w[k]] for k in range(k_n)]
     use, keep = [True] * m, [True] * k_n
-    act = [0.0] * k_n
+    total = [0.0] * m
     for _ in range(m + k_n + 1):
         live = [k for k in range(k_n) if keep[k]]
-        idx = [i for i in range(m) if use[i]]
-        wr = [[rows[k][i] * iv[i] for i in idx] for k in live]
-        ata = [[sum(x * rows[b][i] for x, i in zip(w, idx, strict=True)) for b in live] for w in wr]
-        atb = [sum(x * o[i] for x, i in zip(w, idx, strict=True)) for w in wr]
+        ata = [[sum([t for j, t in ata_terms[ka][kb] if use[j]]) for kb in live] for ka in live]
+        atb = [sum([t for j, t in atb_terms[k] if use[j]]) for k in live]
         act = [0.0] * k_n
         for k, x in zip(live, _nnls_small(ata, atb), strict=True):
             act[k] = x
-        pred = [[act[k] * v for v in rows[k]] for k in range(k_n)]
-        total = [sum(col) for col in zip(*pred, strict=True)]
-        fitted = [i for i in idx if total[i] > 0]
+        pred = [[(j, act[k] * rows[k][j]) for j in support[k]] for k in range(k_n)]
+        total = [0.0] * m
+        for terms in pred:
+            for j, p in terms:
+                total[j] += p
+        fitted = [i for i in range(m) if use[i] and total[i] > 0]
         if any(total[i] > 2.0 * o[i] + 3.0 * sig[i] for i in fitted):
             use[max(fitted, key=lambda i: (o[i] - total[i]) / sig[i])] = False
             continue
         hot = [i for i in fitted if o[i] > 4.0 * total[i]]
         ok = [t > 0 and oi <= 4.0 * t and t <= 4.0 * oi for oi, t in zip(o, total, strict=True)]
-        short = [k for k in live if sum(1 for i in range(m) if ok[i] and pred[k][i] > 0) < need[k]]
+        short = [k for k in live if len([1 for j, p in pred[k] if ok[j] and p > 0]) < need[k]]
         if not hot and not short:
             break
         for i in hot:
             use[i] = False
         for k in short:
             keep[k] = False
-    total = [0.0] * len(obs)
-    for i, c in enumerate(cols):
-        total[c] = sum(act[k] * rows[k][i] for k in range(k_n))
-    return total
+    out = [0.0] * n_obs
+    for j, c in enumerate(cols):
+        out[c] = total[j]
+    return out
 
 
 def _nnls_small(ata: list[list[float]], atb: list[float]) -> list[float]:
@@ -346,6 +359,8 @@ class _LineTable:
     roi: np.ndarray  # (4, n_lines) ints: Currie ROI lo, side-window lo, ROI hi, side-window hi
     e_lo_keV: float  # lowest usable energy before the search floor is applied
     tol_511: float  # match window at 511 keV without the uncertainty term
+    background_keV: list[float]  # the library's environmental lines, ascending
+    background_label: tuple[str | None, ...]  # their labels, None where not for this detector
     ranges: dict[float, _Range]  # by lowest usable energy (the search floor rarely changes)
 
     def usable(self, e_lo_keV: float) -> _Range:
@@ -380,6 +395,9 @@ def _usable_range(table: _LineTable, e_lo_keV: float) -> _Range:
 _R_E, _R_F, _R_R, _R_MISS, _R_X, _R_G, _R_TOL0, _R_ROI, _R_SIDES, _R_ONE_PLUS = range(10)
 _TABLES: OrderedDict[tuple, tuple[LineLibrary, _LineTable]] = OrderedDict()
 _TABLES_LOCK = threading.Lock()
+# The last table returned, with the objects it was built for (a tuple swapped in one store,
+# so threads see either the old or the new one whole): no key hashing on a repeat call.
+_LAST_TABLE: list[tuple | None] = [None]
 
 
 def _line_table(
@@ -391,17 +409,30 @@ def _line_table(
     rel: float,
 ) -> _LineTable:
     """The cached ``_LineTable`` (a library is keyed by identity and kept alive with it)."""
+    last = _LAST_TABLE[0]  # one setup onboard: the same objects call after call
+    if (
+        last is not None
+        and last[0] is lib
+        and last[1] is preset
+        and last[2] is resolution
+        and last[3] is calibration
+        and last[4] == n_ch
+        and last[5] == rel
+    ):
+        return last[6]
     key = (id(lib), preset, resolution, calibration, n_ch, rel)
     with _TABLES_LOCK:  # services may analyse from more than one thread
         hit = _TABLES.get(key)
         if hit is not None and hit[0] is lib:
             _TABLES.move_to_end(key)
+            _LAST_TABLE[0] = (lib, preset, resolution, calibration, n_ch, rel, hit[1])
             return hit[1]
     table = _build_line_table(lib, preset, resolution, calibration, n_ch, rel)
     with _TABLES_LOCK:
         _TABLES[key] = (lib, table)
         while len(_TABLES) > 16:
             _TABLES.popitem(last=False)
+    _LAST_TABLE[0] = (lib, preset, resolution, calibration, n_ch, rel, table)
     return table
 
 
@@ -443,6 +474,12 @@ def _build_line_table(
         roi=roi,
         e_lo_keV=e_lo,
         tol_511=float(_tolerance(resolution, np.array([511.0]), rel)[0]),
+        background_keV=lib.background_keV.tolist(),
+        # Ge(n,n') and Ge activation lines are HPGe-only.
+        background_label=tuple(
+            None if "HPGe" in label and preset.name != "hpge" else label
+            for label in lib.background_label
+        ),
         ranges={},
     )
 
@@ -474,15 +511,16 @@ def identify(
         return Identification([], [])
     table = _line_table(lib, preset, resolution, calibration, n_ch, rel)
     order = sorted(range(n_pk), key=lambda i: peaks[i].energy_keV)
-    pk = np.array(
-        [
-            (p.energy_keV, p.net_area, p.net_area_unc, p.energy_unc_keV, p.significance)
-            for p in (peaks[i] for i in order)
-        ]
-    ).T
-    pe, pa, pe_unc, psig = pk[0], pk[1], pk[3], pk[4]
+    pk_l = [
+        (p.energy_keV, p.net_area, p.net_area_unc, p.energy_unc_keV, p.significance)
+        for p in (peaks[i] for i in order)
+    ]
+    pk = np.array(pk_l).T
+    pe, pa, pe_unc = pk[0], pk[1], pk[3]
     pu = np.maximum(pk[2], 1e-9)
-    labels, avail = _label_peaks(pe, pa, psig, pe_unc, resolution, preset, lib, rel)
+    e_l, a_l, _, unc_l, psig_l = (list(c) for c in zip(*pk_l, strict=True))
+    labels, avail_l = _label_peaks(e_l, a_l, psig_l, unc_l, resolution, preset, table, rel)
+    avail = np.array(avail_l)
     out_labels: list[str | None] = [None] * n_pk
     for k, i in enumerate(order):
         out_labels[i] = labels[k]

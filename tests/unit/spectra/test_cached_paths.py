@@ -9,7 +9,7 @@ from shared.spectra import EnergyCalibration, analyze, get_preset, load_library
 from shared.spectra.analysis import band_plan_for, fwhm_channels
 from shared.spectra.currie import currie_arrays, currie_geometry, currie_ld_area
 from shared.spectra.fit import cumulative
-from shared.spectra.identify import _TABLES
+from shared.spectra.identify import _LAST_TABLE, _TABLES
 from shared.spectra.search import band_plan, mariscotti, search_channels
 from shared.spectra.synthetic import Line, norm_background, synthesize
 
@@ -69,6 +69,11 @@ def test_currie_from_geometry_equals_currie_arrays() -> None:
     np.testing.assert_allclose(got, ref, rtol=1e-12)
 
 
+def _clear_tables() -> None:
+    _TABLES.clear()
+    _LAST_TABLE[0] = None
+
+
 def test_identification_tables_follow_the_detector_setup() -> None:
     # Each result is the same analysed fresh (tables cleared) and right after the other
     # detector's analysis: a table built for CZT (narrow windows, CZT efficiency) is never
@@ -76,10 +81,10 @@ def test_identification_tables_follow_the_detector_setup() -> None:
     spectra = {"czt": _spectrum()[0], "nai": _spectrum(det="nai")[0]}
     fresh = {}
     for det in spectra:
-        _TABLES.clear()
+        _clear_tables()
         fresh[det] = analyze(spectra[det], det).to_dict()
         assert "Cs137" in [n["name"] for n in fresh[det]["nuclides"]]
     for det, other in (("czt", "nai"), ("nai", "czt")):
-        _TABLES.clear()
+        _clear_tables()
         analyze(spectra[det], det)
         assert analyze(spectra[other], other).to_dict() == fresh[other]
