@@ -44,6 +44,7 @@ from bisect import bisect_left
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -88,19 +89,6 @@ class Identification:
     peak_labels: list[str | None]  # per input peak: "escape", "sum", "annihilation", ... or None
 
 
-def _nearest(sorted_e: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Index of the nearest element of ``sorted_e`` to each ``e`` and the distance.
-
-    The nearest is found among the midpoints between neighbours (one search, at a tie the
-    lower one), not by comparing both neighbours of each ``e``.
-    """
-    if sorted_e.size == 0:
-        return np.full(e.shape, -1), np.full(e.shape, np.inf)
-    mids = 0.5 * (sorted_e[1:] + sorted_e[:-1])
-    i = mids.searchsorted(e)
-    return i, np.abs(sorted_e[i] - e)
-
-
 def _tolerance(
     resolution: ResolutionModel, e: np.ndarray, rel: float, extra: np.ndarray | float = 0.0
 ) -> np.ndarray:
@@ -128,7 +116,10 @@ def _label_peaks(
     labels: list[str | None] = [None] * n_pk
     avail = [True] * n_pk
     # Escape peaks: a much larger peak one x-ray energy above.
+    a_max = max(a_l)
     for i in range(n_pk):
+        if a_max < 3.0 * a_l[i]:
+            continue  # no peak is large enough to have this one as its escape peak
         for d in preset.escape_keV:
             target = e_l[i] + d
             j, dist = _nearest_one(e_l, target)
@@ -159,9 +150,12 @@ def _label_peaks(
                 avail[i] = False
     # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since a
     # weak real line (e.g. Bi-214 609 keV under Ba-133's 303 + 303) can sit there too.
+    e_top = e_l[-1]
     for ka, i_a in enumerate(strong):
         for i_b in strong[ka:]:
             es = e_l[i_a] + e_l[i_b]
+            if es - 1.5 * _fwhm(resolution, es) > e_top:
+                continue  # beyond the reach of the last peak (the nearest one)
             j, dist = _nearest_one(e_l, es)
             if j in (i_a, i_b) or a_l[j] >= 0.05 * min(a_l[i_a], a_l[i_b]) or not avail[j]:
                 continue
@@ -327,7 +321,7 @@ def _solve_small(a: list[list[float]], b: list[float]) -> list[float] | None:
 
 
 def _nearest_one(sorted_e: list[float], e: float) -> tuple[int, float]:
-    """``_nearest`` for one energy in a sorted (non-empty) list: index and distance."""
+    """The nearest element of a sorted (non-empty) list to one energy: index and distance."""
     if len(sorted_e) == 1:
         return 0, abs(sorted_e[0] - e)
     i = min(max(bisect_left(sorted_e, e), 1), len(sorted_e) - 1)
@@ -361,6 +355,10 @@ class _LineTable:
     tol_511: float  # match window at 511 keV without the uncertainty term
     background_keV: list[float]  # the library's environmental lines, ascending
     background_label: tuple[str | None, ...]  # their labels, None where not for this detector
+    line_norm: np.ndarray  # per line: of a NORM nuclide
+    line_ambient: np.ndarray  # per line: of an ambient nuclide
+    is_norm: list[bool]  # per nuclide
+    nuclide_bounds: np.ndarray  # 0 … n_nuclides: where each nuclide's run of lines begins
     ranges: dict[float, _Range]  # by lowest usable energy (the search floor rarely changes)
 
     def usable(self, e_lo_keV: float) -> _Range:
@@ -377,6 +375,8 @@ class _LineTable:
 class _Range:
     in_range: np.ndarray  # per line
     strong: np.ndarray  # per line: ≥ 0.3 of its nuclide's strongest response in range
+    strong_norm: np.ndarray  # per line: strong, of a NORM nuclide
+    strong_ambient: np.ndarray  # per line: strong, of an ambient (NORM chain) nuclide
     need: list[float]  # per nuclide: peaks a NORM hypothesis must account for to go first
 
 
@@ -389,7 +389,8 @@ def _usable_range(table: _LineTable, e_lo_keV: float) -> _Range:
     strong = in_range & (r >= 0.3 * r_max[nuc])
     n_strong = np.bincount(nuc[strong], minlength=table.n_nuclides)
     # A chain that should show several strong lines must account for at least two peaks.
-    return _Range(in_range, strong, (np.minimum(n_strong, 2) - 0.5).tolist())
+    need = (np.minimum(n_strong, 2) - 0.5).tolist()
+    return _Range(in_range, strong, strong & table.line_norm, strong & table.line_ambient, need)
 
 
 _R_E, _R_F, _R_R, _R_MISS, _R_X, _R_G, _R_TOL0, _R_ROI, _R_SIDES, _R_ONE_PLUS = range(10)
@@ -480,6 +481,10 @@ def _build_line_table(
             None if "HPGe" in label and preset.name != "hpge" else label
             for label in lib.background_label
         ),
+        line_norm=lib.is_norm[lib.line_nuclide[order]],
+        line_ambient=lib.is_ambient[lib.line_nuclide[order]],
+        is_norm=lib.is_norm.tolist(),
+        nuclide_bounds=np.arange(len(lib.names) + 1),
         ranges={},
     )
 
@@ -529,13 +534,19 @@ def identify(
     # with at least one line on a peak: the others cannot score.
     usable_range = table.usable(max(energy_min_keV, table.e_lo_keV))
     in_range = usable_range.in_range
-    mp_all, dist_all = _nearest(pe, table.energy)
-    matched_all = in_range & (dist_all <= table.tol0 + 2.0 * pe_unc[mp_all])
+    # The nearest peak to each line: one search among the midpoints between neighbouring
+    # peaks (at a tie the lower one), not a comparison of both neighbours per line.
+    mids = np.array([0.5 * (b + a) for a, b in pairwise(e_l)])
+    mp_all = mids.searchsorted(table.energy)
+    dist_all = np.abs(pe[mp_all] - table.energy)
+    two_unc = 2.0 * pe_unc
+    matched_all = in_range & (dist_all <= table.tol0 + two_unc[mp_all])
     # A peak at 511 keV is annihilation radiation: a gamma line may use it only when the
     # centroid sits closer to that line than to 511 (Sr-85's 514 keV at CZT resolution).
-    off_511 = np.abs(pe - 511.0)
-    ann_peak = off_511 <= table.tol_511 + 2.0 * pe_unc
-    if ann_peak.any():
+    tol_511 = table.tol_511
+    if any(abs(e - 511.0) <= tol_511 + 2.0 * u for e, u in zip(e_l, unc_l, strict=True)):
+        off_511 = np.abs(pe - 511.0)
+        ann_peak = off_511 <= tol_511 + two_unc
         closer = dist_all < off_511[mp_all]
         matched_all &= ~(ann_peak[mp_all] & table.not_annihilation & ~closer)
     n_nuc = len(lib.names)
@@ -565,7 +576,7 @@ def identify(
     # How well the centroid sits on the line: a Gaussian factor with the match window as 1σ,
     # so of two candidate lines the nearer one earns more credit. Not for x-ray groups: their
     # tabulated energy is a mean over an unresolved Kα1/Kα2 pair.
-    window = rows[_R_TOL0] + 2.0 * pe_unc[mp_safe]
+    window = rows[_R_TOL0] + two_unc[mp_safe]
     closeness = np.where(is_x, 1.0, np.exp(-0.5 * (dist / window) ** 2))
 
     # Response of each nuclide on each peak through its matched lines, independent of what
@@ -651,7 +662,6 @@ def identify(
 
     resid = np.maximum(pa, 0.0)
     conf, a, usable, weight = score(resid, ranking=True)
-    is_norm = lib.is_norm
     # Order: hypotheses that explain more peaks first, so Ba-133 (eight peaks) claims the
     # 81 keV peak before Xe-133 (that peak alone) can.
     # weight = peaks accounted for × how closely their centroids sit on the lines.
@@ -668,38 +678,43 @@ def identify(
     # so a line it explains is no evidence for a threat alone. Claimed one chain at a time
     # (before), Th-232 took 351/605 keV and left Bi-214 1120 keV to Zn-65, and a U chain at
     # 0.37 (295 keV lost beside 352) left Pb-214 352 keV to I-131.
-    strong_line = usable_range.strong[sel]
+    # (Every matched line is among the selected ones: taken over all lines, by index.)
     norm_peak = np.zeros(n_pk, dtype=bool)
-    norm_peak[mp_safe[matched & strong_line & is_norm[ln_nuc]]] = True
+    norm_peak[mp_all[matched_all & usable_range.strong_norm]] = True
     need = usable_range.need
     weight_l = weight.tolist()
-    norm_l = is_norm.tolist()
-    live_l = live.tolist()
+    norm_l = table.is_norm
     # Present: accounts for enough peaks, and enough of them through the chain's strong lines
     # (one weak Ac-228 line on a Mn-54 peak is no Th-232 chain).
-    strong_pairs = (matched & strong_line & lib.is_ambient[ln_nuc]).nonzero()[0].tolist()
+    strong_pairs = (matched_all & usable_range.strong_ambient).nonzero()[0]
     strong_peaks: dict[int, set[int]] = {}
-    for li in strong_pairs:
-        strong_peaks.setdefault(int(ln_nuc[li]), set()).add(int(mp_safe[li]))
+    for n, i in zip(
+        table.nuclide[strong_pairs].tolist(), mp_all[strong_pairs].tolist(), strict=True
+    ):
+        strong_peaks.setdefault(n, set()).add(i)
     chains = [
         n
         for n, got in sorted(strong_peaks.items())
-        if live_l[n] and weight_l[n] >= need[n] and len(got) >= need[n]
+        if weight_l[n] >= need[n] and len(got) >= need[n]
     ]
     # A chain below half the reporting threshold that shares no peak with another chain
     # cannot gain from the joint fit (its peaks stay as they are): out before fitting.
-    shares = (r_all[chains] > 0).sum(axis=0) > 1 if len(chains) > 1 else np.zeros(n_pk, bool)
-    chains = [
-        n for n in chains if conf_l[n] >= 0.5 * min_confidence or (shares & (r_all[n] > 0)).any()
-    ]
+    if len(chains) > 1:
+        on = [[v > 0 for v in row] for row in r_all[chains].tolist()]
+        shares = [sum(col) > 1 for col in zip(*on, strict=True)]
+        chains = [
+            n
+            for n, on_n in zip(chains, on, strict=True)
+            if conf_l[n] >= 0.5 * min_confidence
+            or any(s and o for s, o in zip(shares, on_n, strict=True))
+        ]
+    else:
+        chains = [n for n in chains if conf_l[n] >= 0.5 * min_confidence]
     others = [i for i in cand if i not in chains]
     # The greedy claims in plain floats: a few nuclides and peaks, where numpy's per-call
-    # cost would dominate. Lines of each candidate (a run of the selected lines):
-    every = chains + others
-    cand_arr = np.array(every, dtype=int)
-    run_lo = np.searchsorted(ln_nuc, cand_arr, side="left").tolist()
-    run_hi = np.searchsorted(ln_nuc, cand_arr, side="right").tolist()
-    lines_of = {n: range(lo, hi) for n, lo, hi in zip(every, run_lo, run_hi, strict=True)}
+    # cost would dominate. Lines of each nuclide: a run of the selected lines.
+    run = ln_nuc.searchsorted(table.nuclide_bounds).tolist()
+    lines_of = {n: range(run[n], run[n + 1]) for n in chains + others}
     mp_l, ln_r_l, ln_e_l = mp_safe.tolist(), ln_r.tolist(), ln_e.tolist()
     norm_peak_l, pe_l = norm_peak.tolist(), pe.tolist()
     usable_l, a_l = usable.tolist(), a.tolist()
@@ -720,8 +735,6 @@ def identify(
             )
         )
 
-    good0 = avail & (resid >= 2.0 * pu)
-
     if chains:
         good0 = avail & (resid >= 2.0 * pu)
         total = _norm_claims(
@@ -738,7 +751,6 @@ def identify(
             use = [li for li in lines_of[n] if usable_l[li]]
             if conf_l[n] >= min_confidence and use:
                 report(n, conf_l[n], use)
-    others = [i for i in cand if i not in chains]  # by rank, as before
     for n in others:
         # Claims only take area away, so a hypothesis already below the threshold stays there.
         if conf_l[n] < min_confidence:
