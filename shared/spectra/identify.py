@@ -393,7 +393,9 @@ def _usable_range(table: _LineTable, e_lo_keV: float) -> _Range:
     return _Range(in_range, strong, strong & table.line_norm, strong & table.line_ambient, need)
 
 
-_R_E, _R_F, _R_R, _R_MISS, _R_X, _R_G, _R_TOL0, _R_ROI, _R_SIDES, _R_ONE_PLUS = range(10)
+# Rows of _LineTable.rows: energy, FWHM, response r, r × miss weight, x-ray, gamma, match
+# window, Currie ROI / side-window channel counts and variance factor, 2r.
+_R_E, _R_F, _R_R, _R_MISS_R, _R_X, _R_G, _R_TOL0, _R_ROI, _R_SIDES, _R_ONE_PLUS, _R_2R = range(11)
 _TABLES: OrderedDict[tuple, tuple[LineLibrary, _LineTable]] = OrderedDict()
 _TABLES_LOCK = threading.Lock()
 # The last table returned, with the objects it was built for (a tuple swapped in one store,
@@ -460,7 +462,9 @@ def _build_line_table(
     roi, n_roi, n_sides, one_plus = currie_geometry(calibration, n_ch, e, f)
     is_g = (kind == "g").astype(float)
     tol0 = _tolerance(resolution, e, rel)
-    rows = np.stack((e, f, r, miss, is_x.astype(float), is_g, tol0, n_roi, n_sides, one_plus))
+    rows = np.stack(
+        (e, f, r, r * miss, is_x.astype(float), is_g, tol0, n_roi, n_sides, one_plus, 2.0 * r)
+    )
     rows.setflags(write=False)
     e_lo = float(calibration.energy(0.0)) + 2.0 * float(resolution.fwhm_keV(50))
     e_hi = float(calibration.energy(float(n_ch))) - float(resolution.fwhm_keV(3000.0))
@@ -555,7 +559,7 @@ def identify(
     if sel.size == 0:
         return Identification([], out_labels)
     rows = table.rows[:, sel]
-    ln_e, ln_f, ln_r, miss_weight = rows[_R_E], rows[_R_F], rows[_R_R], rows[_R_MISS]
+    ln_e, ln_f, ln_r = rows[_R_E], rows[_R_F], rows[_R_R]
     is_x, is_g = rows[_R_X] > 0, rows[_R_G]
     ln_nuc = table.nuclide[sel]
     cum = fit_cumulative(counts) if cumulative_counts is None else cumulative_counts
@@ -591,9 +595,10 @@ def identify(
     r_all, close_all, gamma_all = per_peak[0], per_peak[1], per_peak[2]
     kinds_all = per_peak[3:]  # gamma and x-ray line counts per (nuclide, peak)
     pa_near = pa[mp_near]
-    a_r_unit = 2.0 * ln_r / np.maximum(ld, 1.0)  # ramp slope per unit activity scale
+    a_r_unit = rows[_R_2R] / np.maximum(ld, 1.0)  # ramp slope per unit activity scale
     missable = ~matched
-    miss_r = ln_r * miss_weight
+    miss_r = rows[_R_MISS_R]
+    two_pu = 2.0 * pu
     inv_pu2 = 1.0 / (pu * pu)
     # With every peak available (the first scoring, as a rule) the masked tables are these.
     x_only_all = np.where((r_all > 0) & (gamma_all == 0), 10.0, 4.0)
@@ -603,7 +608,7 @@ def identify(
     def score(
         resid: np.ndarray, ranking: bool = False
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        good = avail & (resid >= 2.0 * pu)
+        good = avail & (resid >= two_pu)
         usable = matched & good[mp_safe]
         if good.all():
             r_np, close, window, r_sum, kinds = (
@@ -640,11 +645,12 @@ def identify(
         # A line near a peak it is not matched to may hide in it only if that peak could
         # hold the area the hypothesis predicts for the line.
         a_ln = a[ln_nuc]
-        missing = missable & ~(near & (pa_near >= 0.5 * a_ln * ln_r))
+        ar = a_ln * ln_r
+        missing = missable & ~(near & (pa_near >= 0.5 * ar))
         # Full penalty once the expected area reaches the detection limit, none below half.
         ramp = np.minimum(np.maximum(a_ln * a_r_unit - 1.0, 0.0), 1.0)
         # ... less the share of the expected area the counts at the line do show.
-        ramp = ramp * np.maximum(1.0 - net_area / np.maximum(a_ln * ln_r, 1e-300), 0.0)
+        ramp = ramp * np.maximum(1.0 - net_area / np.maximum(ar, 1e-300), 0.0)
         m_sum = np.bincount(ln_nuc, np.where(missing, miss_r * ramp, 0.0), n_nuc)
         explained = credit / np.maximum(r_sum + m_sum, 1e-300)
         # Evidence counts only the part of each peak the hypothesis accounts for.
@@ -736,7 +742,7 @@ def identify(
         )
 
     if chains:
-        good0 = avail & (resid >= 2.0 * pu)
+        good0 = avail & (resid >= two_pu)
         total = _norm_claims(
             (r_all[chains] * good0).tolist(),
             resid_l,
