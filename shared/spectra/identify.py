@@ -358,7 +358,10 @@ class _LineTable:
     line_norm: np.ndarray  # per line: of a NORM nuclide
     line_ambient: np.ndarray  # per line: of an ambient nuclide
     is_norm: list[bool]  # per nuclide
-    nuclide_bounds: np.ndarray  # 0 … n_nuclides: where each nuclide's run of lines begins
+    runs: list[int]  # per nuclide and one more: where each nuclide's run of lines begins
+    is_x: np.ndarray  # per line: an x-ray group
+    energy_l: list[float]  # ``energy`` and the response row as lists, for the claims
+    response_l: list[float]
     ranges: dict[float, _Range]  # by lowest usable energy (the search floor rarely changes)
 
     def usable(self, e_lo_keV: float) -> _Range:
@@ -488,7 +491,10 @@ def _build_line_table(
         line_norm=lib.is_norm[lib.line_nuclide[order]],
         line_ambient=lib.is_ambient[lib.line_nuclide[order]],
         is_norm=lib.is_norm.tolist(),
-        nuclide_bounds=np.arange(len(lib.names) + 1),
+        runs=lib.line_nuclide[order].searchsorted(np.arange(len(lib.names) + 1)).tolist(),
+        is_x=is_x,
+        energy_l=e.tolist(),
+        response_l=r.tolist(),
         ranges={},
     )
 
@@ -553,15 +559,16 @@ def identify(
         ann_peak = off_511 <= tol_511 + two_unc
         closer = dist_all < off_511[mp_all]
         matched_all &= ~(ann_peak[mp_all] & table.not_annihilation & ~closer)
-    n_nuc = len(lib.names)
-    live = np.bincount(table.nuclide[matched_all], minlength=n_nuc) > 0
-    sel = (in_range & live[table.nuclide]).nonzero()[0]
-    if sel.size == 0:
+    if not matched_all.any():
         return Identification([], out_labels)
-    rows = table.rows[:, sel]
-    ln_e, ln_f, ln_r = rows[_R_E], rows[_R_F], rows[_R_R]
-    is_x, is_g = rows[_R_X] > 0, rows[_R_G]
-    ln_nuc = table.nuclide[sel]
+    # All lines take part: a nuclide without a matched line scores 0 whatever its other lines
+    # do, and a line outside the usable range is never matched nor missed (its terms are
+    # exact zeros in every sum), so no per-call selection of lines is needed.
+    n_nuc = table.n_nuclides
+    rows = table.rows
+    ln_f, ln_r = rows[_R_F], rows[_R_R]
+    is_x, is_g = table.is_x, rows[_R_G]
+    ln_nuc = table.nuclide
     cum = fit_cumulative(counts) if cumulative_counts is None else cumulative_counts
     # A line without a fitted peak is missed only as far as the counts at it fall short of
     # what the hypothesis predicts (Currie net ROI counts, as a full-peak area): a peak
@@ -569,13 +576,13 @@ def identify(
     # is weak evidence, not evidence against; counts from another line's tail cover little
     # of a strong expected line.
     net_area, ld = currie_net_and_ld(
-        cum, table.roi[:, sel], rows[_R_ROI], rows[_R_SIDES], rows[_R_ONE_PLUS]
+        cum, table.roi, rows[_R_ROI], rows[_R_SIDES], rows[_R_ONE_PLUS]
     )
     net_area = np.maximum(net_area, 0.0)
-    matched = matched_all[sel]
-    dist = dist_all[sel]
+    matched = matched_all
+    dist = dist_all
     near = dist <= 1.5 * ln_f
-    mp_near = mp_all[sel]
+    mp_near = mp_all
     mp_safe = np.where(matched, mp_near, 0)
     # How well the centroid sits on the line: a Gaussian factor with the match window as 1σ,
     # so of two candidate lines the nearer one earns more credit. Not for x-ray groups: their
@@ -596,7 +603,7 @@ def identify(
     kinds_all = per_peak[3:]  # gamma and x-ray line counts per (nuclide, peak)
     pa_near = pa[mp_near]
     a_r_unit = rows[_R_2R] / np.maximum(ld, 1.0)  # ramp slope per unit activity scale
-    missable = ~matched
+    missable = in_range & ~matched
     miss_r = rows[_R_MISS_R]
     two_pu = 2.0 * pu
     inv_pu2 = 1.0 / (pu * pu)
@@ -719,9 +726,9 @@ def identify(
     others = [i for i in cand if i not in chains]
     # The greedy claims in plain floats: a few nuclides and peaks, where numpy's per-call
     # cost would dominate. Lines of each nuclide: a run of the selected lines.
-    run = ln_nuc.searchsorted(table.nuclide_bounds).tolist()
+    run = table.runs
     lines_of = {n: range(run[n], run[n + 1]) for n in chains + others}
-    mp_l, ln_r_l, ln_e_l = mp_safe.tolist(), ln_r.tolist(), ln_e.tolist()
+    mp_l, ln_r_l, ln_e_l = mp_safe.tolist(), table.response_l, table.energy_l
     norm_peak_l, pe_l = norm_peak.tolist(), pe.tolist()
     usable_l, a_l = usable.tolist(), a.tolist()
     resid_l, pu_l = resid.tolist(), pu.tolist()
