@@ -208,39 +208,72 @@ def _norm_claims(
     if not cols:
         return [0.0] * n_obs
     rows = [[row[i] for i in cols] for row in r]
-    o, iv = [obs[i] for i in cols], [inv_var[i] for i in cols]
+    o = [obs[i] for i in cols]
+    iv = [inv_var[i] for i in cols]
     sig = [1.0 / math.sqrt(v) for v in iv]
     m = len(o)
+    chains = range(k_n)
     # The terms of the normal equations, each as the sums below add it, kept per peak; a
-    # zero term (a chain without response on a peak) adds exactly 0 and is left out.
-    support = [[j for j in range(m) if row[j]] for row in rows]
-    w = [[(j, rows[k][j] * iv[j]) for j in support[k]] for k in range(k_n)]
-    ata_terms = [
-        [[(j, x * rows[kb][j]) for j, x in w[ka] if rows[kb][j]] for kb in range(k_n)]
-        for ka in range(k_n)
-    ]
-    atb_terms = [[(j, x * o[j]) for j, x in w[k]] for k in range(k_n)]
+    # zero term (a chain without response on a peak) adds exactly 0 and is left out. Plain
+    # loops: a few chains and peaks, where comprehension frames would dominate.
+    support: list[list[tuple[int, float]]] = []
+    for row in rows:
+        support.append([(j, v) for j, v in enumerate(row) if v])
+    ata_terms: list[list[list[tuple[int, float]]]] = []
+    atb_terms: list[list[tuple[int, float]]] = []
+    for ka in chains:
+        w = [(j, v * iv[j]) for j, v in support[ka]]
+        per_b = []
+        for kb in chains:
+            row_b = rows[kb]
+            per_b.append([(j, x * row_b[j]) for j, x in w if row_b[j]])
+        ata_terms.append(per_b)
+        atb_terms.append([(j, x * o[j]) for j, x in w])
     use, keep = [True] * m, [True] * k_n
     total = [0.0] * m
     for _ in range(m + k_n + 1):
-        live = [k for k in range(k_n) if keep[k]]
-        ata = [[sum([t for j, t in ata_terms[ka][kb] if use[j]]) for kb in live] for ka in live]
-        atb = [sum([t for j, t in atb_terms[k] if use[j]]) for k in live]
+        live = [k for k in chains if keep[k]]
+        ata, atb = [], []
+        for ka in live:
+            terms_a, ata_row = ata_terms[ka], []
+            for kb in live:
+                s = 0
+                for j, t in terms_a[kb]:
+                    if use[j]:
+                        s += t
+                ata_row.append(s)
+            ata.append(ata_row)
+            s = 0
+            for j, t in atb_terms[ka]:
+                if use[j]:
+                    s += t
+            atb.append(s)
         act = [0.0] * k_n
         for k, x in zip(live, _nnls_small(ata, atb), strict=True):
             act[k] = x
-        pred = [[(j, act[k] * rows[k][j]) for j in support[k]] for k in range(k_n)]
         total = [0.0] * m
-        for terms in pred:
-            for j, p in terms:
+        pred = []
+        for k in chains:
+            a_k, pred_k = act[k], []
+            for j, v in support[k]:
+                p = a_k * v
+                pred_k.append((j, p))
                 total[j] += p
+            pred.append(pred_k)
         fitted = [i for i in range(m) if use[i] and total[i] > 0]
         if any(total[i] > 2.0 * o[i] + 3.0 * sig[i] for i in fitted):
             use[max(fitted, key=lambda i: (o[i] - total[i]) / sig[i])] = False
             continue
         hot = [i for i in fitted if o[i] > 4.0 * total[i]]
         ok = [t > 0 and oi <= 4.0 * t and t <= 4.0 * oi for oi, t in zip(o, total, strict=True)]
-        short = [k for k in live if len([1 for j, p in pred[k] if ok[j] and p > 0]) < need[k]]
+        short = []
+        for k in live:
+            n_ok = 0
+            for j, p in pred[k]:
+                if ok[j] and p > 0:
+                    n_ok += 1
+            if n_ok < need[k]:
+                short.append(k)
         if not hot and not short:
             break
         for i in hot:
