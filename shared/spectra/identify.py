@@ -154,12 +154,12 @@ def _label_peaks(
     for ka, i_a in enumerate(strong):
         for i_b in strong[ka:]:
             es = e_l[i_a] + e_l[i_b]
-            if es - 1.5 * _fwhm(resolution, es) > e_top:
+            f = _fwhm(resolution, es)
+            if es - 1.5 * f > e_top:
                 continue  # beyond the reach of the last peak (the nearest one)
             j, dist = _nearest_one(e_l, es)
             if j in (i_a, i_b) or a_l[j] >= 0.05 * min(a_l[i_a], a_l[i_b]) or not avail[j]:
                 continue
-            f = _fwhm(resolution, es)
             if dist <= min(0.5 * f + rel * es, 1.5 * f):
                 labels[j] = f"sum ({e_l[i_a]:.1f} + {e_l[i_b]:.1f})?"
     bg, bg_label = table.background_keV, table.background_label
