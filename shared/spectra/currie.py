@@ -24,7 +24,6 @@ __all__ = [
     "CurrieResult",
     "currie_arrays",
     "currie_geometry",
-    "currie_ld_area",
     "currie_limits",
     "currie_net_and_ld",
 ]
@@ -99,24 +98,6 @@ def currie_geometry(
     n_sides = np.maximum((lo - l_lo) + (r_hi - hi), 1).astype(float)
     n_roi = (hi - lo).astype(float)
     return np.stack((lo, l_lo, hi, r_hi)), n_roi, n_sides, 1.0 + n_roi / n_sides
-
-
-def currie_ld_area(
-    cum: np.ndarray,
-    roi: np.ndarray,
-    n_roi: np.ndarray,
-    n_sides: np.ndarray,
-    one_plus: np.ndarray,
-    *,
-    roi_fwhm: float = 1.2,
-    alpha: float = 0.05,
-    beta: float = 0.05,
-) -> np.ndarray:
-    """Detection limit L_D as a full-peak area for windows from ``currie_geometry``;
-    ``cum`` is the running sum of the counts with a leading 0."""
-    return currie_net_and_ld(
-        cum, roi, n_roi, n_sides, one_plus, roi_fwhm=roi_fwhm, alpha=alpha, beta=beta
-    )[1]
 
 
 def currie_net_and_ld(

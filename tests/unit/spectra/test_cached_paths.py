@@ -7,7 +7,7 @@ import numpy as np
 
 from shared.spectra import EnergyCalibration, analyze, get_preset, load_library
 from shared.spectra.analysis import band_plan_for, fwhm_channels
-from shared.spectra.currie import currie_arrays, currie_geometry, currie_ld_area
+from shared.spectra.currie import currie_arrays, currie_geometry, currie_net_and_ld
 from shared.spectra.fit import cumulative
 from shared.spectra.identify import _LAST_TABLE, _TABLES
 from shared.spectra.search import band_plan, mariscotti, search_channels
@@ -65,7 +65,7 @@ def test_currie_from_geometry_equals_currie_arrays() -> None:
     f = preset.resolution.fwhm_keV(e)
     ref = currie_arrays(sp.counts, sp.calibration, e, f)["L_D_area"]
     roi, n_roi, n_sides, one_plus = currie_geometry(sp.calibration, sp.n_channels, e, f)
-    got = currie_ld_area(cumulative(sp.counts), roi, n_roi, n_sides, one_plus)
+    _, got = currie_net_and_ld(cumulative(sp.counts), roi, n_roi, n_sides, one_plus)
     np.testing.assert_allclose(got, ref, rtol=1e-12)
 
 
