@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 
 
 def endpoint(value: str) -> str:
@@ -105,15 +106,23 @@ def add_onboard_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
 
 
-def seconds(value: str) -> float:
-    """argparse type for a duration in (0, 3600] s."""
-    try:
-        number = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{value!r} is not a number of seconds") from None
-    if not (math.isfinite(number) and 0.0 < number <= 3600.0):
-        raise argparse.ArgumentTypeError(f"{value!r} must be in (0, 3600] s")
-    return number
+def seconds_up_to(max_s: float) -> Callable[[str], float]:
+    """argparse type for a duration in (0, `max_s`] s."""
+
+    def parse(value: str) -> float:
+        try:
+            number = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{value!r} is not a number of seconds") from None
+        if not (math.isfinite(number) and 0.0 < number <= max_s):
+            raise argparse.ArgumentTypeError(f"{value!r} must be in (0, {max_s:g}] s")
+        return number
+
+    return parse
+
+
+seconds = seconds_up_to(3600.0)
+"""argparse type for a duration in (0, 3600] s."""
 
 
 def roi(text: str) -> tuple[str, float]:

@@ -10,7 +10,7 @@ import argparse
 import math
 from pathlib import Path
 
-from services.commands._args import add_onboard_arguments
+from services.commands._args import add_onboard_arguments, seconds_up_to
 
 
 def parse_datum(text: str) -> tuple[float, float, float]:
@@ -41,17 +41,6 @@ def nav_connection(text: str) -> str:
     return text
 
 
-def max_gap_seconds(text: str) -> float:
-    """argparse type for `--max-gap-s`: (0, 10] seconds."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--max-gap-s {text!r} is not a number") from None
-    if not (math.isfinite(value) and 0.0 < value <= 10.0):
-        raise argparse.ArgumentTypeError(f"--max-gap-s {text!r} must be in (0, 10] s")
-    return value
-
-
 def register(subparsers: argparse._SubParsersAction) -> None:
 
     parser = subparsers.add_parser(
@@ -78,7 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="fleet ENU datum (default: the mission's, from the ground station)",
     )  # fmt: skip
     parser.add_argument(
-        "--max-gap-s", type=max_gap_seconds, default=0.25, metavar="S",
+        "--max-gap-s", type=seconds_up_to(10.0), default=0.25, metavar="S",
         help="bracketing fixes further apart than this make a measurement stale (default 0.25)",
     )  # fmt: skip
     add_onboard_arguments(parser)
