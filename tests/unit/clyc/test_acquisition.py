@@ -152,5 +152,8 @@ def test_fast_buffers_are_also_polled_for_mid_window() -> None:
     chunks, during = _requests_in_chunks(CountingEmorpho(serial="EMU-9", seed=2), 30_000.0, 8)
     buffers = sum(len(c.buffers) for c in chunks)
     assert buffers >= 2 * 8
-    # Per window a mid-window and an end poll, and one more status read after each buffer.
-    assert during[p.Address.MA_RESULTS] >= 2 * 8 + buffers - 2
+    # Per window an end poll and one more status read after each buffer, and a mid-window
+    # poll in each window whose thread woke before the window's end: all 8 on a quiet
+    # machine, fewer when other jobs delay the thread (the test asked for 6 and failed under
+    # load), so at least half. Without mid-window polls it would be 8 + buffers.
+    assert during[p.Address.MA_RESULTS] >= 8 + buffers + 8 // 2
