@@ -29,6 +29,8 @@ __all__ = ["FittedPeak", "cumulative", "fit_channels", "fit_peaks", "fit_peaks_c
 _FWHM_PER_SIGMA = float(2.0 * np.sqrt(2.0 * np.log(2.0)))
 _SQRT_2PI = float(np.sqrt(2.0 * np.pi))
 _FAR = -1e9  # centroid of an unused peak slot (channels)
+# A peak's core: ±1.5 FWHM (±3.5σ) holds all but 0.05 % of its area.
+_CORE_FWHM = 1.5
 _SQRT_PI_2 = math.sqrt(math.pi) / 2.0  # h·σ·√(π/2)·Δerf = h·(√2σ)·(√π/2)·Δerf
 
 
@@ -90,11 +92,22 @@ def _regions(
     for i in keep:
         lo_e, hi_e = cl[i] - window_fwhm * fl[i], cl[i] + window_fwhm * fl[i]
         last = groups[-1] if groups else None
-        if last is not None and lo_e <= last[1] and len(last[2]) < k_max:
-            last[0], last[1] = min(last[0], lo_e), max(last[1], hi_e)
-            last[2].append(i)
-        else:
-            groups.append([lo_e, hi_e, [i]])
+        if last is not None and lo_e <= last[1]:
+            j = last[2][-1]
+            # Overlapping windows make a multiplet only when the peaks themselves overlap
+            # (cores within ±_CORE_FWHM of each other). Otherwise each keeps its own region,
+            # the windows cut back to where the neighbour's core begins: one linear
+            # background across a chain of separate peaks (CsI: K-40 1461 to Tl-208 2614 keV,
+            # 1100 keV of falling continuum) bent the fit and put 2614 at 2710 keV with
+            # three times its counts.
+            core_j, core_i = _CORE_FWHM * fl[j], _CORE_FWHM * fl[i]
+            if cl[i] - cl[j] < core_j + core_i and len(last[2]) < k_max:
+                last[0], last[1] = min(last[0], lo_e), max(last[1], hi_e)
+                last[2].append(i)
+                continue
+            last[1] = min(last[1], cl[i] - core_i)
+            lo_e = max(lo_e, cl[j] + core_j)
+        groups.append([lo_e, hi_e, [i]])
     out = []
     for lo_f, hi_f, members in groups:
         lo, hi = max(math.floor(lo_f), 0), min(math.ceil(hi_f) + 1, n)

@@ -15,8 +15,10 @@ import numpy as np
 import pytest
 
 from shared.spectra import EnergyCalibration, analyze
+from shared.spectra.analysis import band_plan_for
 from shared.spectra.library import parse_library
 from shared.spectra.presets import get_preset
+from shared.spectra.search import search_channels, search_floor
 from shared.spectra.synthetic import norm_background, nuclide_lines, synthesize
 
 _CAL = EnergyCalibration.linear(0.75)
@@ -50,14 +52,30 @@ def test_background_sweep_spectra_give_no_threat(detector: str, allowed: int) ->
 def test_k40_compton_edge_is_not_co60() -> None:
     """Strong K-40 with little U: its 1243 keV Compton edge makes a 6–8σ lobe near 1160 keV
     at CsI resolution (7.5 %), which was reported as Co-60 (1173 keV, its 1332 keV "hidden"
-    1.5 FWHM below K-40's 1461) or Zn-65 (1115 keV): 4 of these 12 spectra before."""
-    edge_labels, threats = 0, []
+    1.5 FWHM below K-40's 1461) or Zn-65 (1115 keV): 4 of these 12 spectra before. The search
+    does find the lobe; the fit's edge test drops it (in its own region, not chained to K-40
+    1461 keV), or the identification labels it: never an unlabelled peak there."""
+    preset = get_preset("csi")
+    found, threats, unlabelled = 0, [], []
     for seed in range(12):
-        result = _background("csi", np.random.default_rng(seed), 2600.0, 120.0, 600.0)
+        rng = np.random.default_rng(seed)
+        lines = norm_background(2600.0, 120.0, 600.0, preset.efficiency)
+        spectrum = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)
+        plan = band_plan_for(spectrum.counts.size, _CAL, preset.resolution)
+        floor = search_floor(spectrum.counts, plan.fwhm_ch)
+        cand = search_channels(spectrum.counts, plan.fwhm_ch, threshold=3.0, floor=floor, plan=plan)
+        e_cand = _CAL.energy(cand.centroid_ch + 0.5)
+        found += bool(((e_cand > 1100.0) & (e_cand < 1260.0)).any())
+        result = analyze(spectrum, "csi")
         threats += [n.name for n in result.nuclides if not n.is_norm]
-        edge_labels += any(lab and lab.startswith("Compton edge") for lab in result.peak_labels)
+        unlabelled += [
+            (seed, round(p.energy_keV, 1))
+            for p, label in zip(result.peaks, result.peak_labels, strict=True)
+            if 1100.0 < p.energy_keV < 1260.0 and not (label or "").startswith("Compton edge")
+        ]
     assert not threats
-    assert edge_labels >= 4  # the lobe is found and labelled, not merely missed
+    assert found >= 4  # the scenario makes lobes: the checks above are not vacuous
+    assert not unlabelled
 
 
 def test_co60_source_is_not_labelled_a_compton_edge() -> None:
