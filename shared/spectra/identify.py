@@ -148,6 +148,26 @@ def _label_peaks(
             if avail[i] and a_l[i] <= 0.25 * a_l[j]:
                 labels[i] = f"Compton edge ({e_c:.0f} keV of {e_l[j]:.1f})?"
                 avail[i] = False
+    # Backscatter: photons of a strong line scattered back into the crystal by what is behind
+    # it (ground, housing, shielding) make a broad bump near E/(1 + 2E/mₑc²), a few to 15 %
+    # of the parent's area, which the search finds as a peak (Pb-214 352 keV's at ~148 keV
+    # passed for Tc-99m 140 in CsI; the bumps of U-chain 242, 295 and 352 keV pile up at
+    # 124–148 keV). Within half a FWHM and 2 % of that energy (a FWHM took Pb-212 239 keV for
+    # K-40's backscatter at 217 keV), and only a peak below 0.4 of its parents' area together:
+    # a real line there is stronger or shows its other lines.
+    for i in range(n_pk):
+        if not avail[i] or e_l[i] > _BACKSCATTER_MAX_KEV:
+            continue
+        f_i = _fwhm(resolution, e_l[i])
+        parents = []
+        for j in range(n_pk):
+            e_b = _backscatter_keV(e_l[j])
+            if j != i and abs(e_l[i] - e_b) <= 0.5 * f_i + 0.02 * e_b:
+                parents.append(j)
+        if parents and a_l[i] <= 0.4 * sum(a_l[j] for j in parents):
+            top = max(parents, key=a_l.__getitem__)
+            labels[i] = f"backscatter ({_backscatter_keV(e_l[top]):.0f} keV of {e_l[top]:.1f})?"
+            avail[i] = False
     # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since a
     # weak real line (e.g. Bi-214 609 keV under Ba-133's 303 + 303) can sit there too.
     e_top = e_l[-1]
@@ -180,6 +200,15 @@ def _label_peaks(
 def _compton_edge_keV(e: float) -> float:
     """Maximum energy one Compton scatter deposits from a photon of energy ``e``."""
     return e * (1.0 - 1.0 / (1.0 + 2.0 * e / 510.999))
+
+
+def _backscatter_keV(e: float) -> float:
+    """Energy of a photon of energy ``e`` after scattering through 180°."""
+    return e / (1.0 + 2.0 * e / 510.999)
+
+
+# No backscatter peak lies above mₑc²/2 (the limit of E/(1 + 2E/mₑc²)) plus a FWHM.
+_BACKSCATTER_MAX_KEV = 320.0
 
 
 def _norm_claims(

@@ -31,13 +31,14 @@ def _background(detector: str, rng: np.random.Generator, k40: float, u: float, t
     return analyze(synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution), detector)
 
 
-@pytest.mark.parametrize(("detector", "allowed"), [("csi", 1), ("nai", 2)])
-def test_background_sweep_spectra_give_no_threat(detector: str, allowed: int) -> None:
+@pytest.mark.parametrize("detector", ["csi", "nai", "clyc"])
+def test_background_sweep_spectra_give_no_threat(detector: str) -> None:
     """The 30 background spectra of `bench/spectra.py --id-sweep` (seed 11; K/U/Th areas
     drawn in 100–3000/80–2000/50–1500). Before the joint NORM fit and the Compton-edge
-    label: 6 (CsI) and 4 (NaI) of them reported a threat; one CsI background spectrum
-    still does (Tc-99m on a 146 keV structure), two NaI ones (Y-88 on Ac-228 911 keV,
-    Na-24 on a Tl-208 2614 keV peak found 90 keV high)."""
+    label: 6 (CsI) and 4 (NaI) of them reported a threat; then still one CsI (Tc-99m on the
+    backscatter bump of Pb-214 352 keV at ~148 keV), two NaI (Y-88 on Ac-228 911 keV, Na-24
+    on a Tl-208 2614 keV peak fitted 90 keV high in a region chained from K-40 1461 keV) and
+    three CLYC ones."""
     rng = np.random.default_rng(11)
     alarms = []
     for k in range(30):
@@ -46,7 +47,34 @@ def test_background_sweep_spectra_give_no_threat(detector: str, allowed: int) ->
         threats = [t for t in threats if t not in ("K40", "Ra226", "Th232", "Be7", "Lu176")]
         if threats:
             alarms.append((k, threats))
-    assert len(alarms) <= allowed, alarms
+    assert not alarms
+
+
+def test_backscatter_bump_is_labelled_and_a_source_there_is_not() -> None:
+    """CsI background 24 of the seed-11 sweep: the U-chain lines' backscatter piles up near
+    148 keV into a 4σ peak, which passed for Tc-99m (140 keV). It is labelled now; a real
+    Tc-99m source on the same background is still the first threat."""
+    preset = get_preset("csi")
+    rng = np.random.default_rng(11)
+    for _ in range(25):
+        areas = rng.uniform(100, 3000), rng.uniform(80, 2000), rng.uniform(50, 1500)
+        lines = norm_background(*map(float, areas), preset.efficiency)
+        spectrum = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)
+    result = analyze(spectrum, "csi")
+    labels = [
+        label
+        for p, label in zip(result.peaks, result.peak_labels, strict=True)
+        if 130.0 < p.energy_keV < 160.0
+    ]
+    assert labels and all((label or "").startswith("backscatter") for label in labels)
+    assert not [n.name for n in result.nuclides if not n.is_norm]
+    for seed in range(4):
+        rng = np.random.default_rng(400 + seed)
+        lines = nuclide_lines("Tc99m", float(rng.uniform(1500, 6000)), preset.efficiency)
+        lines += norm_background(*map(float, areas), preset.efficiency)
+        spectrum = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)
+        threats = [n.name for n in analyze(spectrum, "csi").nuclides if not n.is_norm]
+        assert threats[:1] == ["Tc99m"], (seed, threats)
 
 
 def test_k40_compton_edge_is_not_co60() -> None:
