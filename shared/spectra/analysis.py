@@ -212,9 +212,25 @@ def residual_pass(
         np.concatenate((cand.significance, extra.significance[k])),
         np.concatenate((cand.fwhm_ch, extra.fwhm_ch[k])),
     )
-    return fit_peaks_cum(
+    refit = fit_peaks_cum(
         counts, cum, merged, calibration, min_significance=min_significance, free_width=free_width
     )
+    # The refit is kept only when it keeps every strong peak of the first pass with at least
+    # half its significance: a new candidate can make a multiplet degenerate (U-235
+    # 185.7 keV in CsI: ±10⁴ areas, the 19σ peak dropped; Ba-133 356 keV in NaI beside a
+    # 384 keV candidate held at its bound: 29σ → 4σ), which is worse than the poor fit it
+    # was to mend.
+    for p in peaks:
+        if p.significance >= _KEEP_SIGNIFICANCE and not any(
+            abs(q.centroid_ch - p.centroid_ch) <= 0.5 * p.fwhm_ch
+            and q.significance >= 0.5 * p.significance
+            for q in refit
+        ):
+            return peaks
+    return refit
+
+
+_KEEP_SIGNIFICANCE = 10.0
 
 
 def analyze(

@@ -215,6 +215,15 @@ def _fit(
     x0 = 0.5 * (los + his - 1)
     c_lo = c - sig * _FWHM_PER_SIGMA
     c_hi = c + sig * _FWHM_PER_SIGMA
+    if k > 1:
+        # Neighbours in a multiplet stay on their own side of the midpoint between their
+        # starts: two Gaussians that meet are degenerate (U-235 185.7 keV and a 205 keV
+        # candidate in CsI slid onto one centroid, and both were dropped for their ±10⁵
+        # areas). Slots are in ascending order and the used ones first.
+        mid = 0.5 * (c[:, 1:] + c[:, :-1])
+        pair = pk_mask[:, 1:] > 0
+        np.minimum(c_hi[:, :-1], mid, out=c_hi[:, :-1], where=pair)
+        np.maximum(c_lo[:, 1:], mid, out=c_lo[:, 1:], where=pair)
     s = np.ones(r)
     # Layout (region, row, channel) and a Jacobian (region, parameter, channel): the long
     # channel axis innermost keeps numpy's broadcasting loops fast. Parameters in the order

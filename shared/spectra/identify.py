@@ -115,7 +115,8 @@ def _label_peaks(
     n_pk = len(e_l)
     labels: list[str | None] = [None] * n_pk
     avail = [True] * n_pk
-    # Escape peaks: a much larger peak one x-ray energy above.
+    # Escape peaks: a much larger peak one x-ray energy above, by at most the share of
+    # x-rays that escape at its energy (``_escape_fraction``).
     a_max = max(a_l)
     for i in range(n_pk):
         if a_max < 3.0 * a_l[i]:
@@ -123,7 +124,7 @@ def _label_peaks(
         for d in preset.escape_keV:
             target = e_l[i] + d
             j, dist = _nearest_one(e_l, target)
-            if j == i or a_l[j] < 3.0 * a_l[i]:
+            if j == i or a_l[i] > _escape_fraction(e_l[j]) * a_l[j]:
                 continue
             f = _fwhm(resolution, target)
             if dist <= min(0.5 * f + rel * target, 1.5 * f):
@@ -137,7 +138,7 @@ def _label_peaks(
     # the Compton-to-peak ratios of real detectors, so only a peak below a quarter of a strong
     # parent's area is taken for its edge; a real line there is at least that strong or shows
     # its other lines.
-    strong = [i for i, s in enumerate(psig_l) if s >= 10.0]
+    strong = [i for i, s in enumerate(psig_l) if s >= _STRONG_SIGMA]
     for j in strong:
         e_c = _compton_edge_keV(e_l[j])
         f_c = _fwhm(resolution, e_c)
@@ -200,6 +201,52 @@ def _label_peaks(
 def _compton_edge_keV(e: float) -> float:
     """Maximum energy one Compton scatter deposits from a photon of energy ``e``."""
     return e * (1.0 - 1.0 / (1.0 + 2.0 * e / 510.999))
+
+
+def _superset_first(
+    order: list[int],
+    peaks_of: dict[int, set[int]],
+    conf: list[float],
+    significance: list[float],
+    min_confidence: float,
+) -> list[int]:
+    """``order`` with each reportable hypothesis moved ahead of those whose peaks it all
+    accounts for, and a strong one more (≥ ``_STRONG_SIGMA``): U-235 (143.8 and 185.7 keV)
+    before Tc-99m on the 143.8 keV peak alone, Ba-133 (81, 303, 356 keV) before Xe-133
+    (81 keV), Co-58 (811 and 511 keV) before Sr-85 (514 keV). The ranking weighs the peaks
+    explained too, but a single line sitting a little closer could still win and then take
+    the peak the larger hypothesis needs. A weak extra peak is no such reason (Eu-152 on
+    Co-57's 122 keV and a 4σ Pb-214 352 keV peak of a background too weak to be claimed).
+    ``peaks_of``: the peaks each hypothesis accounts for that still hold area."""
+    out = list(order)
+    for n in order:
+        if conf[n] < min_confidence or not peaks_of[n]:
+            continue
+        pos = out.index(n)
+        ahead = [
+            k
+            for k, m in enumerate(out[:pos])
+            if peaks_of[m]
+            and peaks_of[m] < peaks_of[n]
+            and max(significance[i] for i in peaks_of[n] - peaks_of[m]) >= _STRONG_SIGMA
+        ]
+        if ahead:
+            out.insert(ahead[0], out.pop(pos))
+    return out
+
+
+_STRONG_SIGMA = 10.0  # a peak strong enough to be a parent of labels and to reorder claims
+
+
+def _escape_fraction(e: float) -> float:
+    """Largest escape-peak area, relative to its parent, that a line at ``e`` keV makes.
+
+    The K x-ray escapes only from photoabsorptions near the surface, so the share falls
+    steeply with energy: ~15–20 % at 60 keV, a few per cent at 120 keV and ~1 % at 200 keV in
+    CdTe, CsI and NaI; this bound is about twice that, at most a third. A flat third took
+    U-235's 143.8 keV line (a quarter of 185.7 keV) for the Cs escape peak of 185.7 keV.
+    """
+    return min(1.0 / 3.0, 0.33 * (60.0 / e) ** 2)
 
 
 def _backscatter_keV(e: float) -> float:
@@ -676,7 +723,7 @@ def identify(
 
     def score(
         resid: np.ndarray, ranking: bool = False
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
         good = avail & (resid >= two_pu)
         usable = matched & good[mp_safe]
         if good.all():
@@ -705,12 +752,13 @@ def identify(
         wa = window * agree
         full = np.minimum(wa, 1.0)
         credit = (r_np * full).sum(axis=1)
-        weight = None
+        weight = accounted = None
         if ranking:
             # Peaks the hypothesis really accounts for (area within the window of a·r) times
             # the share of the credit kept when centroid offsets count: ranks rivals only.
             near_share = (close * full).sum(axis=1) / np.maximum(credit, 1e-300)
-            weight = (wa >= 1.0).sum(axis=1) * near_share
+            accounted = wa >= 1.0
+            weight = accounted.sum(axis=1) * near_share
         # A line near a peak it is not matched to may hide in it only if that peak could
         # hold the area the hypothesis predicts for the line.
         a_ln = a[ln_nuc]
@@ -733,10 +781,10 @@ def identify(
         if (no_gamma & (credit > 0)).any():
             f_ann = 0.2 + 0.3 * np.minimum(np.maximum((np.sqrt(s2) - 20.0) / 40.0, 0.0), 1.0)
             conf = conf * np.where(no_gamma, np.where(kinds[1] > 0, 0.5, f_ann), 1.0)
-        return conf, a, usable, weight
+        return conf, a, usable, weight, accounted
 
     resid = np.maximum(pa, 0.0)
-    conf, a, usable, weight = score(resid, ranking=True)
+    conf, a, usable, weight, accounted = score(resid, ranking=True)
     # Order: hypotheses that explain more peaks first, so Ba-133 (eight peaks) claims the
     # 81 keV peak before Xe-133 (that peak alone) can.
     # weight = peaks accounted for × how closely their centroids sit on the lines.
@@ -826,6 +874,20 @@ def identify(
             use = [li for li in lines_of[n] if usable_l[li]]
             if conf_l[n] >= min_confidence and use:
                 report(n, conf_l[n], use)
+    # Peaks each candidate accounts for (within its ×4 window) that still hold area after
+    # the background chains' claims.
+    left = [r >= 2.0 * u for r, u in zip(resid_l, pu_l, strict=True)]
+    acc_l = accounted[others].tolist() if others else []
+    others = _superset_first(
+        others,
+        {
+            n: {i for i, on in enumerate(row) if on and left[i]}
+            for n, row in zip(others, acc_l, strict=True)
+        },
+        conf_l,
+        psig_l,
+        min_confidence,
+    )
     for n in others:
         # Claims only take area away, so a hypothesis already below the threshold stays there.
         if conf_l[n] < min_confidence:
@@ -837,7 +899,7 @@ def identify(
         if resid_l is not scored_l and any(
             scored_l[mp_l[li]] - resid_l[mp_l[li]] > 0.1 * pu_l[mp_l[li]] for li in use
         ):
-            conf, a, usable, _ = score(np.array(resid_l))
+            conf, a, usable, _, _ = score(np.array(resid_l))
             conf_l, usable_l, a_l = conf.tolist(), usable.tolist(), a.tolist()
             scored_l = resid_l
             use = [li for li in lines_of[n] if usable_l[li]]

@@ -1,0 +1,54 @@
+"""Sources on background at scintillator resolution: the nuclide is the first threat.
+
+Synthetic spectra from the line table (seeded), the source's strongest line 2000–16000
+counts on K/U/Th background, as in `bench/spectra.py --id-sweep`. These are the cases that
+sweep lost: U-235 in CsI and NaI (its 143.8 keV line taken for a Cs escape peak of
+185.7 keV and then for Tc-99m; a residual refit that made the 185.7 keV multiplet
+degenerate and dropped it), Ba-133 in NaI (Xe-133 on the 81 keV peak alone first).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from shared.spectra import EnergyCalibration, analyze
+from shared.spectra.fit import fit_channels
+from shared.spectra.presets import get_preset
+from shared.spectra.synthetic import Line, norm_background, nuclide_lines, synthesize
+
+_CAL = EnergyCalibration.linear(0.75)
+
+
+def _first_threats(detector: str, nuclide: str, seed: int, n: int) -> list[list[str]]:
+    preset = get_preset(detector)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        lines = nuclide_lines(nuclide, float(rng.uniform(2000, 16000)), preset.efficiency)
+        lines += norm_background(300.0, 200.0, 120.0, preset.efficiency)
+        spectrum = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)
+        out.append([m.name for m in analyze(spectrum, detector).nuclides if not m.is_norm])
+    return out
+
+
+@pytest.mark.parametrize(
+    ("detector", "nuclide"), [("csi", "U235"), ("nai", "U235"), ("nai", "Ba133")]
+)
+def test_source_is_the_first_threat(detector: str, nuclide: str) -> None:
+    results = _first_threats(detector, nuclide, seed=500, n=6)
+    assert all(r[:1] == [nuclide] for r in results), results
+
+
+def test_multiplet_centroids_do_not_meet() -> None:
+    """Two candidates 1.2 FWHM apart beside a strong peak: each Gaussian stays on its side
+    of the midpoint between their starts, so the pair cannot become one degenerate peak."""
+    preset = get_preset("csi")
+    lines = [Line(185.7, 10000.0), Line(205.3, 800.0), Line(163.4, 1000.0)]
+    rng = np.random.default_rng(7)
+    counts = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution).counts
+    fwhm = float(preset.resolution.fwhm_keV(np.array([195.0]))[0]) / 0.75
+    start = np.array([185.7, 206.9]) / 0.75 - 0.5
+    fit = fit_channels(counts, start, np.full(2, fwhm), iterations=3)
+    mid = start.mean()
+    assert fit["centroid"][0] <= mid <= fit["centroid"][1], fit["centroid"]
