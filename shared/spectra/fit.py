@@ -29,6 +29,8 @@ __all__ = ["FittedPeak", "cumulative", "fit_channels", "fit_peaks", "fit_peaks_c
 _FWHM_PER_SIGMA = float(2.0 * np.sqrt(2.0 * np.log(2.0)))
 _SQRT_2PI = float(np.sqrt(2.0 * np.pi))
 _FAR = -1e9  # centroid of an unused peak slot (channels)
+_FREE_WIDTH = (0.5, 2.0)  # width scale bounds, see fit_peaks
+_PRESET_WIDTH = (0.75, 1.35)
 # A peak's core: ±1.5 FWHM (±3.5σ) holds all but 0.05 % of its area.
 _CORE_FWHM = 1.5
 _SQRT_PI_2 = math.sqrt(math.pi) / 2.0  # h·σ·√(π/2)·Δerf = h·(√2σ)·(√π/2)·Δerf
@@ -412,8 +414,9 @@ def fit_peaks(
     """Fit the search candidates and return the peaks that survive, sorted by energy.
 
     ``free_width`` lets each region's width scale float in 0.5–2× the expected FWHM;
-    otherwise it is held within ±10 % (useful when the resolution is well known and the
-    statistics are poor).
+    otherwise it is held within 0.75–1.35× (a preset's resolution: a real unit differs from
+    it by tens of per cent at low energy — the emulated GR1 has 4.5 keV at 59.5 keV where
+    the CZT preset says 3.2 — and ±10 % left Am-241's peak at χ²/dof 25 and lost it).
     """
     counts = np.asarray(counts, dtype=float)
     return fit_peaks_cum(
@@ -444,7 +447,7 @@ def fit_peaks_cum(
     free_width: bool = True,
 ) -> list[FittedPeak]:
     """``fit_peaks`` with the ``cumulative`` counts already at hand (``analyze`` shares it)."""
-    bounds = (0.5, 2.0) if free_width else (0.9, 1.1)
+    bounds = _FREE_WIDTH if free_width else _PRESET_WIDTH
     rows = _fit(
         counts,
         candidates.centroid_ch,

@@ -52,3 +52,21 @@ def test_multiplet_centroids_do_not_meet() -> None:
     fit = fit_channels(counts, start, np.full(2, fwhm), iterations=3)
     mid = start.mean()
     assert fit["centroid"][0] <= mid <= fit["centroid"][1], fit["centroid"]
+
+
+def test_am241_on_the_emulated_gr1_with_the_czt_preset() -> None:
+    """The emulator's GR1 response (CZT tail, escape peaks, Klein–Nishina continuum) has
+    4.5 keV FWHM at 59.5 keV where the CZT preset says 3.2 keV: with the width held within
+    ±10 % of the preset the 59.5 keV peak fitted at χ²/dof 25 and Am-241 was lost."""
+    from services.sim.gamma_response import Background, GammaLine, expected_spectrum, gr1_czt
+    from shared.spectra.model import Spectrum
+
+    detector = gr1_czt()
+    lines = [GammaLine(59.54, 32.0), GammaLine(26.34, 0.8)]
+    mu = expected_spectrum(detector, lines, Background()).total_cps * 300.0
+    mu[: int(25.0 / 0.75)] = 0.0  # LLD
+    for seed in range(3):
+        counts = np.random.default_rng(seed).poisson(mu).astype(float)
+        spectrum = Spectrum(counts, 300.0, 303.0, 0, _CAL, None, "CZT", "emulated GR1")
+        names = [m.name for m in analyze(spectrum, "czt").nuclides if not m.is_norm]
+        assert names[:1] == ["Am241"], (seed, names)
