@@ -30,6 +30,7 @@ __all__ = [
 ]
 
 _TRIAL_REL_662 = (0.0015, 0.003, 0.006, 0.012, 0.02, 0.035, 0.06, 0.09)
+_TRIAL_SCALES = (0.5, 0.63, 0.8, 1.0, 1.26, 1.6, 2.0)  # × a known kind's FWHM
 
 
 @dataclass(frozen=True)
@@ -122,19 +123,27 @@ def fit_resolution(peaks: list[FittedPeak], fallback: ResolutionModel) -> Resolu
 
 
 def estimate_resolution(
-    counts: np.ndarray, calibration: EnergyCalibration
+    counts: np.ndarray, calibration: EnergyCalibration, shape: ResolutionModel | None = None
 ) -> ResolutionModel | None:
     """Resolution from the spectrum itself, or None when it has no clear peak.
 
-    Search and fit (widths free within 0.5–2×) with a ladder of trial resolutions
-    (0.15 %–9 % at 662 keV). The Mariscotti significance keeps growing for filters wider
-    than the peaks, so it cannot pick the trial; self-consistency does: keep the trial whose
-    clean peaks (significance ≥ 8, single, χ²/dof < 4) come out closest to the width it
+    Search and fit (widths free within 0.5–2×) with a ladder of trial resolutions: the
+    detector kind's ``shape`` scaled 0.5–2× when the file names the kind, else a generic
+    ladder of 0.15 %–9 % at 662 keV. The Mariscotti significance keeps growing for filters
+    wider than the peaks, so it cannot pick the trial; self-consistency does: keep the trial
+    whose clean peaks (significance ≥ 8, single, χ²/dof < 4) come out closest to the width it
     assumed, fit FWHM² = a + b·E through them, and repeat the search and fit once with it.
+    With fewer than three clean peaks the trial is only rescaled, so its shape matters: the
+    generic one (a third of the FWHM at 662 keV as a constant term) made NaI 30 keV wide at
+    100 keV (13 in truth) when K-40 was its one clean peak, and lost In-111.
     """
+    if shape is None:
+        trials = [_trial_model(rel) for rel in _TRIAL_REL_662]
+    else:
+        f_662 = float(shape.fwhm_keV(661.7))
+        trials = [shape.scaled_to(k * f_662) for k in _TRIAL_SCALES]
     best: tuple[float, int, ResolutionModel, list[FittedPeak]] | None = None
-    for rel in _TRIAL_REL_662:
-        model = _trial_model(rel)
+    for model in trials:
         peaks = _clean_peaks(counts, calibration, model)
         if not peaks:
             continue
@@ -266,7 +275,8 @@ def analyze(
     elif spectrum.resolution is not None:
         res, res_src = spectrum.resolution, "file"
     else:
-        est = estimate_resolution(counts, cal)
+        kind = preset_for_kind(spectrum.detector_kind)
+        est = estimate_resolution(counts, cal, kind.resolution if kind else None)
         res, res_src = (est, "estimated") if est else (preset.resolution, f"preset {preset.name}")
     plan = band_plan_for(counts.size, cal, res)
     floor_ch = search_floor(counts, plan.fwhm_ch)

@@ -110,17 +110,24 @@ def currie_net_and_ld(
     roi_fwhm: float = 1.2,
     alpha: float = 0.05,
     beta: float = 0.05,
+    cum_net: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per window from ``currie_geometry``: the net ROI counts (gross less the side-window
     background) and L_D, both as full-peak areas (÷ the ROI's share of a Gaussian), from
-    one read of ``cum``."""
+    one read of ``cum``. ``cum_net``, when given, is what the net counts are taken from
+    (e.g. the counts less the fitted peaks, so that a neighbour's peak in a side window
+    does not pass for background); L_D always comes from ``cum``."""
     at = cum[roi]
     sides = (at[0] - at[1]) + (at[3] - at[2])
     bkg = sides * n_roi / n_sides
     k_a, k_b = _k(alpha), _k(beta)
     sigma0 = np.sqrt(np.maximum(bkg, 0.0) * one_plus)
     f = _roi_fraction(roi_fwhm)
-    return ((at[2] - at[0]) - bkg) / f, (k_b**2 + (k_a + k_b) * sigma0) / f
+    ld = (k_b**2 + (k_a + k_b) * sigma0) / f
+    if cum_net is not None:
+        at = cum_net[roi]
+        bkg = ((at[0] - at[1]) + (at[3] - at[2])) * n_roi / n_sides
+    return ((at[2] - at[0]) - bkg) / f, ld
 
 
 @lru_cache(maxsize=16)

@@ -253,7 +253,15 @@ def _fit(
     np.maximum(lin_p[:, 2:], 0.0, out=lin_p[:, 2:])
     # 2) Levenberg–Marquardt on (B1, B2, h_k, s, c_k). The Jacobian of the last pass also
     # gives the covariance (one step from convergence, well within its own uncertainty).
+    # A multiplet's peaks share the detector's resolution: its width scale stays within the
+    # preset bounds even when singlets are free (a CLYC U/Th multiplet of six peaks at half
+    # the estimated width fitted better than four at the right width, and made Cr-51 and
+    # I-131 of the narrow extras).
     lo_s, hi_s = width_bounds
+    if k > 1:
+        multiplet = pk_mask[:, 1] > 0
+        lo_s = np.where(multiplet, max(lo_s, _PRESET_WIDTH[0]), lo_s)
+        hi_s = np.where(multiplet, min(hi_s, _PRESET_WIDTH[1]), hi_s)
     ss = sig
     for it in range(iterations + 1):
         if it:

@@ -6,7 +6,7 @@ tolerance of a line (half a FWHM plus the calibration error) is a match. From th
 a least-squares activity scale a (net counts per unit response) follows; a line that was *not*
 seen although a·r exceeds the Currie detection limit at its energy is a *missed* line and costs
 the nuclide its share of the response (fully once a·r reaches the limit; x-rays never and lines
-below 80 keV little, since encapsulations absorb them), less the share of a·r the net counts in
+below 100 keV little, since encapsulations absorb them), less the share of a·r the net counts in
 the line's Currie ROI do show (a peak below the reporting significance is there, weakly), unless
 a neighbouring peak big enough to hold it could hide it. The confidence in [0, 1] is
 
@@ -203,6 +203,21 @@ def _compton_edge_keV(e: float) -> float:
     return e * (1.0 - 1.0 / (1.0 + 2.0 * e / 510.999))
 
 
+def _peak_model(peaks: Sequence[FittedPeak], n_ch: int) -> np.ndarray:
+    """The fitted Gaussians (without their backgrounds) as counts per channel."""
+    model = np.zeros(n_ch)
+    for p in peaks:
+        half = 4.0 * p.fwhm_ch
+        lo, hi = max(int(p.centroid_ch - half), 0), min(int(p.centroid_ch + half) + 1, n_ch)
+        if hi > lo and p.height > 0.0:
+            d = (np.arange(lo, hi) - p.centroid_ch) * (_FWHM_PER_SIGMA / p.fwhm_ch)
+            model[lo:hi] += p.height * np.exp(-0.5 * d * d)
+    return model
+
+
+_FWHM_PER_SIGMA = 2.0 * math.sqrt(2.0 * math.log(2.0))
+
+
 def _superset_first(
     order: list[int],
     peaks_of: dict[int, set[int]],
@@ -235,6 +250,11 @@ def _superset_first(
     return out
 
 
+# Below this a missing gamma line costs 0.3 of its share: a few mm of steel or a source's own
+# capsule absorb a quarter to most of it (Ba-133 81 keV on a CsI unit's LLD hump, U-235
+# 84 keV under the Compton edge of its 185.7 keV line), and the continuum there is the
+# least certain (LLD hump, edges of strong lines).
+_LOW_GAMMA_KEV = 100.0
 _STRONG_SIGMA = 10.0  # a peak strong enough to be a parent of labels and to reorder claims
 
 
@@ -486,6 +506,7 @@ class _LineTable:
 @dataclass(frozen=True)
 class _Range:
     in_range: np.ndarray  # per line
+    can_miss: np.ndarray  # per line: in range and a FWHM above its lower end
     strong: np.ndarray  # per line: ≥ 0.3 of its nuclide's strongest response in range
     strong_norm: np.ndarray  # per line: strong, of a NORM nuclide
     strong_ambient: np.ndarray  # per line: strong, of an ambient (NORM chain) nuclide
@@ -502,7 +523,13 @@ def _usable_range(table: _LineTable, e_lo_keV: float) -> _Range:
     n_strong = np.bincount(nuc[strong], minlength=table.n_nuclides)
     # A chain that should show several strong lines must account for at least two peaks.
     need = (np.minimum(n_strong, 2) - 0.5).tolist()
-    return _Range(in_range, strong, strong & table.line_norm, strong & table.line_ambient, need)
+    # A line is missed only where a peak could have been found: a FWHM above the search
+    # floor, which sits on the LLD hump (Ba-133 81 keV at the top of a CsI unit's hump,
+    # counted as a strong missing line, left its 356 keV peak to I-131).
+    can_miss = in_range & (table.energy >= e_lo_keV + table.rows[_R_F])
+    return _Range(
+        in_range, can_miss, strong, strong & table.line_norm, strong & table.line_ambient, need
+    )
 
 
 # Rows of _LineTable.rows: energy, FWHM, response r, r × miss weight, x-ray, gamma, match
@@ -570,7 +597,7 @@ def _build_line_table(
     r = lib.line_intensity[order] * preset.efficiency(e) * np.where(is_x, 0.3, 1.0)
     # Missing x-rays prove nothing (encapsulation, housings and the LLD eat them), and
     # missing low-energy gammas little: they are evidence when seen, penalties only weakly.
-    miss = np.where(is_x, 0.0, np.where(e < 80.0, 0.3, 1.0))
+    miss = np.where(is_x, 0.0, np.where(e < _LOW_GAMMA_KEV, 0.3, 1.0))
     roi, n_roi, n_sides, one_plus = currie_geometry(calibration, n_ch, e, f)
     is_g = (kind == "g").astype(float)
     tol0 = _tolerance(resolution, e, rel)
@@ -683,9 +710,16 @@ def identify(
     # what the hypothesis predicts (Currie net ROI counts, as a full-peak area): a peak
     # below the reporting significance there (Ba-133 303 keV beside 356 in a CsI multiplet)
     # is weak evidence, not evidence against; counts from another line's tail cover little
-    # of a strong expected line.
+    # of a strong expected line. The net counts are taken with the fitted peaks removed:
+    # 356 keV in a side window of Ba-133's 303 keV made that line's net negative on a CsI
+    # spectrum where it is plainly there.
     net_area, ld = currie_net_and_ld(
-        cum, table.roi, rows[_R_ROI], rows[_R_SIDES], rows[_R_ONE_PLUS]
+        cum,
+        table.roi,
+        rows[_R_ROI],
+        rows[_R_SIDES],
+        rows[_R_ONE_PLUS],
+        cum_net=fit_cumulative(counts - _peak_model(peaks, n_ch)),
     )
     net_area = np.maximum(net_area, 0.0)
     matched = matched_all
@@ -712,7 +746,7 @@ def identify(
     kinds_all = per_peak[3:]  # gamma and x-ray line counts per (nuclide, peak)
     pa_near = pa[mp_near]
     a_r_unit = rows[_R_2R] / np.maximum(ld, 1.0)  # ramp slope per unit activity scale
-    missable = in_range & ~matched
+    missable = usable_range.can_miss & ~matched
     miss_r = rows[_R_MISS_R]
     two_pu = 2.0 * pu
     inv_pu2 = 1.0 / (pu * pu)
