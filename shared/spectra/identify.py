@@ -204,15 +204,19 @@ def _compton_edge_keV(e: float) -> float:
 
 
 def _peak_model(peaks: Sequence[FittedPeak], n_ch: int) -> np.ndarray:
-    """The fitted Gaussians (without their backgrounds) as counts per channel."""
-    model = np.zeros(n_ch)
-    for p in peaks:
-        half = 4.0 * p.fwhm_ch
-        lo, hi = max(int(p.centroid_ch - half), 0), min(int(p.centroid_ch + half) + 1, n_ch)
-        if hi > lo and p.height > 0.0:
-            d = (np.arange(lo, hi) - p.centroid_ch) * (_FWHM_PER_SIGMA / p.fwhm_ch)
-            model[lo:hi] += p.height * np.exp(-0.5 * d * d)
-    return model
+    """The fitted Gaussians (without their backgrounds) as counts per channel, ±4 FWHM
+    each, all peaks in one gather-and-bincount (a loop per peak cost ~5 numpy calls each)."""
+    cols = [(p.centroid_ch, p.fwhm_ch, p.height) for p in peaks if p.height > 0.0]
+    if not cols:
+        return np.zeros(n_ch)
+    c, f, h = np.array(cols).T
+    half = 4.0 * float(f.max())
+    offsets = np.arange(-math.ceil(half), math.ceil(half) + 1)
+    idx = np.rint(c)[:, None] + offsets  # channels around each centroid
+    d = (idx - c[:, None]) * (_FWHM_PER_SIGMA / f)[:, None]
+    g = h[:, None] * np.exp(-0.5 * d * d)
+    inside = (idx >= 0) & (idx < n_ch) & (np.abs(d) <= 4.0 * _FWHM_PER_SIGMA)
+    return np.bincount(idx[inside].astype(np.intp), g[inside], n_ch)
 
 
 _FWHM_PER_SIGMA = 2.0 * math.sqrt(2.0 * math.log(2.0))
