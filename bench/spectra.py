@@ -16,12 +16,15 @@ alone as the anchor and the ratios to it. If becquerel (LBNL) is importable, its
 runs on the same spectrum and its time and the ratio are printed; this project does not
 install it (24 packages, numba and pandas among them), so by default the JSON says it is
 absent. `--id-sweep czt clyc nai csi` instead prints identification sweeps (false threats on
-background, first-threat recall on sources; see `id_sweep`).
+background, first-threat recall on sources; see `id_sweep`), `--as-files` with it analyses them
+as the CLI does a file without a resolution (no preset, resolution estimated), and
+`--gr1-sweep` runs the sweep through the emulator's physical GR1 response (`gr1_sweep`).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import statistics
@@ -169,25 +172,37 @@ def _becquerel_ms(counts: np.ndarray, fwhm_662_ch: float, repeat: int) -> dict[s
 SWEEP_SOURCES = [*SOURCE_NUCLIDES, "Ra226", "Th232"]
 
 
-def id_sweep(detectors: list[str], seed: int) -> dict[str, object]:
+_KIND = {"czt": "CZT", "clyc": "CLYC", "nai": "NaI(Tl)", "csi": "CsI(Tl)", "labr3": "LaBr3"}
+
+
+def id_sweep(detectors: list[str], seed: int, as_files: bool = False) -> dict[str, object]:
     """Identification quality on synthetic spectra (4096 channels, 0.75 keV/ch, the preset's
     resolution): background only (30 spectra, K/U/Th areas drawn in 100–3000/80–2000/50–1500)
     and each source of ``SWEEP_SOURCES`` 4× on background (the source's strongest line 800–
     20000 counts). A background spectrum fails when any non-NORM nuclide is reported; a source
-    spectrum when its nuclide is not the first threat (for Ra226/Th232: the first chain)."""
+    spectrum when its nuclide is not the first threat (for Ra226/Th232: the first chain).
+    ``as_files``: analysed as `radswarm spectrum analyze` does a file that names its detector
+    kind but not its resolution (no preset given; the resolution estimated from the spectrum)."""
     from shared.spectra.synthetic import nuclide_lines
 
     cal = EnergyCalibration.linear(0.75)
     out: dict[str, object] = {}
     for det in detectors:
         preset = get_preset(det)
+
+        def run(sp, det=det):
+            if as_files:
+                sp = dataclasses.replace(sp, resolution=None, detector_kind=_KIND[det])
+                return analyze(sp).nuclides
+            return analyze(sp, det).nuclides
+
         rng = np.random.default_rng(seed)
         false = []
         for k in range(30):
             areas = rng.uniform(100, 3000), rng.uniform(80, 2000), rng.uniform(50, 1500)
             lines = norm_background(*(float(a) for a in areas), preset.efficiency)
             sp = synthesize(rng, lines, calibration=cal, resolution=preset.resolution)
-            threats = [n.name for n in analyze(sp, det).nuclides if not n.is_norm]
+            threats = [n.name for n in run(sp) if not n.is_norm]
             if threats:
                 false.append([k, threats])
         rng = np.random.default_rng(seed + 1)
@@ -197,21 +212,75 @@ def id_sweep(detectors: list[str], seed: int) -> dict[str, object]:
                 lines = nuclide_lines(src, float(rng.uniform(800, 20000)), preset.efficiency)
                 lines += norm_background(300.0, 200.0, 120.0, preset.efficiency)
                 sp = synthesize(rng, lines, calibration=cal, resolution=preset.resolution)
-                nuc = analyze(sp, det).nuclides
-                chains = [n.name for n in nuc if n.name in ("Ra226", "Th232")]
-                names = [n.name for n in nuc if not n.is_norm]
-                if src in ("Ra226", "Th232") and chains:
-                    names = chains
-                if not names or names[0] != src:
-                    wrong.append([src, names[:2]])
-        n_src = 4 * len(SWEEP_SOURCES)
-        out[det] = {
-            "background_false_threat": f"{len(false)}/30",
-            "source_first_correct": f"{n_src - len(wrong)}/{n_src}",
-            "false": false,
-            "wrong": wrong,
-        }
+                wrong += _wrong(src, run(sp))
+        out[det] = _sweep_summary(false, wrong)
     return out
+
+
+def _wrong(src: str, nuclides) -> list[list]:
+    """[[src, first two threats]] when ``src`` is not the first threat (first chain for
+    Ra226/Th232), else []."""
+    chains = [n.name for n in nuclides if n.name in ("Ra226", "Th232")]
+    names = [n.name for n in nuclides if not n.is_norm]
+    if src in ("Ra226", "Th232") and chains:
+        names = chains
+    return [] if names and names[0] == src else [[src, names[:2]]]
+
+
+def _sweep_summary(false: list, wrong: list) -> dict[str, object]:
+    n_src = 4 * len(SWEEP_SOURCES)
+    return {
+        "background_false_threat": f"{len(false)}/30",
+        "source_first_correct": f"{n_src - len(wrong)}/{n_src}",
+        "false": false,
+        "wrong": wrong,
+    }
+
+
+def gr1_sweep(seed: int, live_time_s: float = 300.0) -> dict[str, object]:
+    """The sweep through the emulator's physical GR1 response (services/sim/gamma_response:
+    CZT hole-trapping tail, CdTe escape peaks, Klein–Nishina continuum, backscatter, and a
+    resolution that differs from the CZT preset at low energy), analysed with the `czt`
+    preset: 30 backgrounds (continuum, K-40 and U/Th chain photons at drawn rates), and each
+    source at 2–100 photons/s on the detector (log-uniform; the weakest are below detection
+    in 300 s, so not every miss is a fault)."""
+    from services.sim.gamma_response import Background, GammaLine, expected_spectrum, gr1_czt
+    from shared.spectra.library import load_library
+    from shared.spectra.model import Spectrum
+
+    lib, detector, cal = load_library(), gr1_czt(), EnergyCalibration.linear(0.75)
+
+    def incident(name: str, rate_cps: float) -> list:
+        n = lib.index(name)
+        sel = (lib.line_nuclide == n) & (lib.line_kind != "x") & (lib.line_intensity >= 0.005)
+        e, i = lib.line_energy_keV[sel], lib.line_intensity[sel]
+        return [GammaLine(float(a), float(rate_cps * b)) for a, b in zip(e, i, strict=True)]
+
+    def run(rng, lines, background):
+        mu = expected_spectrum(detector, lines, background).total_cps * live_time_s
+        counts = rng.poisson(mu).astype(float)
+        counts[: int(25.0 / 0.75)] = 0.0  # the LLD
+        sp = Spectrum(counts, live_time_s, live_time_s * 1.01, 0, cal, None, "CZT", "GR1")
+        return analyze(sp, "czt").nuclides
+
+    rng = np.random.default_rng(seed)
+    false = []
+    for k in range(30):
+        background = Background(
+            continuum_cps=float(rng.uniform(1, 4)), k40_incident_cps=float(rng.uniform(0.5, 3))
+        )
+        chains = incident("Ra226", float(rng.uniform(0.3, 2)))
+        chains += incident("Th232", float(rng.uniform(0.2, 1.5)))
+        threats = [n.name for n in run(rng, chains, background) if not n.is_norm]
+        if threats:
+            false.append([k, threats])
+    wrong = []
+    for src in SWEEP_SOURCES:
+        for _ in range(4):
+            rate = float(np.exp(rng.uniform(np.log(2.0), np.log(100.0))))
+            lines = incident(src, rate) + incident("Ra226", 0.8) + incident("Th232", 0.5)
+            wrong += [[*w, round(rate, 1)] for w in _wrong(src, run(rng, lines, Background()))]
+    return {"gr1": _sweep_summary(false, wrong)}
 
 
 def main() -> None:
@@ -225,9 +294,23 @@ def main() -> None:
         help="instead: identification sweeps (background false threats, source recall)",
     )
     ap.add_argument("--seed", type=int, default=11, help="seed of --id-sweep")
+    ap.add_argument(
+        "--as-files",
+        action="store_true",
+        help="--id-sweep as the CLI analyses files: no preset, resolution estimated",
+    )
+    ap.add_argument(
+        "--gr1-sweep",
+        action="store_true",
+        help="instead: the sweep through the emulator's physical GR1 response (CZT preset)",
+    )
     args = ap.parse_args()
+    if args.gr1_sweep:
+        sweep = gr1_sweep(args.seed)
+        print(json.dumps(sweep) if args.json else json.dumps(sweep, indent=2))
+        return
     if args.id_sweep:
-        sweep = id_sweep(args.id_sweep, args.seed)
+        sweep = id_sweep(args.id_sweep, args.seed, args.as_files)
         print(json.dumps(sweep) if args.json else json.dumps(sweep, indent=2))
         return
     sp, preset = reference_czt_spectrum()
