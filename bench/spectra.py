@@ -45,6 +45,7 @@ from shared.spectra.presets import get_preset
 from shared.spectra.search import search_channels, search_floor
 from shared.spectra.synthetic import (
     SOURCE_NUCLIDES,
+    Line,
     norm_background,
     reference_czt_spectrum,
     synthesize,
@@ -175,14 +176,71 @@ SWEEP_SOURCES = [*SOURCE_NUCLIDES, "Ra226", "Th232"]
 _KIND = {"czt": "CZT", "clyc": "CLYC", "nai": "NaI(Tl)", "csi": "CsI(Tl)", "labr3": "LaBr3"}
 
 
-def id_sweep(detectors: list[str], seed: int, as_files: bool = False) -> dict[str, object]:
+# Iron's mass attenuation coefficient (cm²/g, NIST XCOM, with coherent scattering) for
+# --shield-cm: sources behind steel lose their low-energy lines first.
+_FE_KEV = (
+    20,
+    30,
+    40,
+    50,
+    60,
+    80,
+    100,
+    150,
+    200,
+    300,
+    400,
+    500,
+    600,
+    800,
+    1000,
+    1250,
+    1500,
+    2000,
+    3000,
+)
+_FE_MU_CM2_G = (
+    25.7,
+    8.18,
+    3.63,
+    1.96,
+    1.2,
+    0.59,
+    0.37,
+    0.196,
+    0.146,
+    0.110,
+    0.094,
+    0.084,
+    0.078,
+    0.068,
+    0.060,
+    0.054,
+    0.050,
+    0.043,
+    0.036,
+)
+_FE_G_CM3 = 7.87
+
+
+def steel_transmission(energy_keV: float, thickness_cm: float) -> float:
+    """Fraction of photons of ``energy_keV`` through ``thickness_cm`` of steel (as iron)."""
+    log_mu = np.interp(np.log(energy_keV), np.log(_FE_KEV), np.log(_FE_MU_CM2_G))
+    return float(np.exp(-np.exp(log_mu) * _FE_G_CM3 * thickness_cm))
+
+
+def id_sweep(
+    detectors: list[str], seed: int, as_files: bool = False, shield_cm: float = 0.0
+) -> dict[str, object]:
     """Identification quality on synthetic spectra (4096 channels, 0.75 keV/ch, the preset's
     resolution): background only (30 spectra, K/U/Th areas drawn in 100–3000/80–2000/50–1500)
     and each source of ``SWEEP_SOURCES`` 4× on background (the source's strongest line 800–
     20000 counts). A background spectrum fails when any non-NORM nuclide is reported; a source
     spectrum when its nuclide is not the first threat (for Ra226/Th232: the first chain).
     ``as_files``: analysed as `radswarm spectrum analyze` does a file that names its detector
-    kind but not its resolution (no preset given; the resolution estimated from the spectrum)."""
+    kind but not its resolution (no preset given; the resolution estimated from the spectrum).
+    ``shield_cm``: each source behind that much steel (its strongest line after the shield
+    still gets the drawn area)."""
     from shared.spectra.synthetic import nuclide_lines
 
     cal = EnergyCalibration.linear(0.75)
@@ -209,7 +267,13 @@ def id_sweep(detectors: list[str], seed: int, as_files: bool = False) -> dict[st
         wrong = []
         for src in SWEEP_SOURCES:
             for _ in range(4):
-                lines = nuclide_lines(src, float(rng.uniform(800, 20000)), preset.efficiency)
+                lines = nuclide_lines(src, 1.0, preset.efficiency)
+                lines = [
+                    Line(x.energy_keV, x.area * steel_transmission(x.energy_keV, shield_cm))
+                    for x in lines
+                ]
+                scale = float(rng.uniform(800, 20000)) / max(x.area for x in lines)
+                lines = [Line(x.energy_keV, x.area * scale) for x in lines]
                 lines += norm_background(300.0, 200.0, 120.0, preset.efficiency)
                 sp = synthesize(rng, lines, calibration=cal, resolution=preset.resolution)
                 wrong += _wrong(src, run(sp))
@@ -300,6 +364,12 @@ def main() -> None:
         help="--id-sweep as the CLI analyses files: no preset, resolution estimated",
     )
     ap.add_argument(
+        "--shield-cm",
+        type=float,
+        default=0.0,
+        help="--id-sweep with every source behind this much steel (cm)",
+    )
+    ap.add_argument(
         "--gr1-sweep",
         action="store_true",
         help="instead: the sweep through the emulator's physical GR1 response (CZT preset)",
@@ -310,7 +380,7 @@ def main() -> None:
         print(json.dumps(sweep) if args.json else json.dumps(sweep, indent=2))
         return
     if args.id_sweep:
-        sweep = id_sweep(args.id_sweep, args.seed, args.as_files)
+        sweep = id_sweep(args.id_sweep, args.seed, args.as_files, args.shield_cm)
         print(json.dumps(sweep) if args.json else json.dumps(sweep, indent=2))
         return
     sp, preset = reference_czt_spectrum()

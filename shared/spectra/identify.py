@@ -259,6 +259,7 @@ def _superset_first(
 # 84 keV under the Compton edge of its 185.7 keV line), and the continuum there is the
 # least certain (LLD hump, edges of strong lines).
 _LOW_GAMMA_KEV = 100.0
+_SHIELDED_KEV = 200.0  # below it a missing line may be shielded away, see identify
 _STRONG_SIGMA = 10.0  # a peak strong enough to be a parent of labels and to reorder claims
 
 
@@ -751,7 +752,13 @@ def identify(
     pa_near = pa[mp_near]
     a_r_unit = rows[_R_2R] / np.maximum(ld, 1.0)  # ramp slope per unit activity scale
     missable = usable_range.can_miss & ~matched
-    miss_r = rows[_R_MISS_R]
+    # A shield absorbs low energies first: a missing line below 200 keV and below every
+    # line of its nuclide that is seen may have been shielded away, so it costs as little as
+    # one below 100 keV (Ba-133 behind 2 cm of steel keeps 356 keV and loses 81 keV).
+    low_seen = np.full(n_nuc, np.inf)
+    np.minimum.at(low_seen, ln_nuc[matched], table.energy[matched])
+    shielded = (table.energy < _SHIELDED_KEV) & (table.energy < low_seen[ln_nuc])
+    miss_r = np.where(shielded, np.minimum(rows[_R_MISS_R], 0.1 * ln_r), rows[_R_MISS_R])
     two_pu = 2.0 * pu
     inv_pu2 = 1.0 / (pu * pu)
     # With every peak available (the first scoring, as a rule) the masked tables are these.

@@ -70,3 +70,26 @@ def test_am241_on_the_emulated_gr1_with_the_czt_preset() -> None:
         spectrum = Spectrum(counts, 300.0, 303.0, 0, _CAL, None, "CZT", "emulated GR1")
         names = [m.name for m in analyze(spectrum, "czt").nuclides if not m.is_norm]
         assert names[:1] == ["Am241"], (seed, names)
+
+
+def test_ba133_behind_steel_in_czt() -> None:
+    """Ba-133 behind 2 cm of steel keeps 276/303/356/384 keV and all but loses 81 keV
+    (×0.002). Counting the lost 81 keV line as missed (its response is the largest of all
+    in CZT) left Ba-133 at 0.2 and Hg-203 (279 keV) first. (In CsI the shielded 303/356/384
+    keV blend on Pb-214 352 keV is still lost in 4 of 4 sweep spectra: not solved.)"""
+    detector = "czt"
+    preset = get_preset(detector)
+    rng = np.random.default_rng(600)
+    mu_81, mu_356 = 0.56 * 7.87 * 2.0, 0.10 * 7.87 * 2.0  # iron, cm²/g × g/cm³ × cm
+    for _ in range(3):
+        lines = nuclide_lines("Ba133", 1.0, preset.efficiency)
+        lines = [
+            Line(x.energy_keV, x.area * np.exp(-(mu_81 if x.energy_keV < 100 else mu_356)))
+            for x in lines
+        ]
+        scale = float(rng.uniform(3000, 12000)) / max(x.area for x in lines)
+        lines = [Line(x.energy_keV, x.area * scale) for x in lines]
+        lines += norm_background(300.0, 200.0, 120.0, preset.efficiency)
+        spectrum = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)
+        threats = [m.name for m in analyze(spectrum, detector).nuclides if not m.is_norm]
+        assert threats[:1] == ["Ba133"], threats
