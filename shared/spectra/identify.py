@@ -799,11 +799,15 @@ def identify(
         credit = (r_np * full).sum(axis=1)
         weight = accounted = None
         if ranking:
-            # Peaks the hypothesis really accounts for (area within the window of a·r) times
-            # the share of the credit kept when centroid offsets count: ranks rivals only.
+            # Peaks the hypothesis really accounts for (area within the window of a·r), each
+            # as far as its share of the peak is significant (5σ counts fully: Mo-99's 1.2 %
+            # 366 keV line "accounting" for a Pb-214 352 keV peak with 44 of its 169 counts
+            # ranked Mo-99 above the Tc-99m the spectrum shows), times the share of the
+            # credit kept when centroid offsets count: ranks rivals only.
             near_share = (close * full).sum(axis=1) / np.maximum(credit, 1e-300)
             accounted = wa >= 1.0
-            weight = accounted.sum(axis=1) * near_share
+            part = np.minimum(np.minimum(pred, resid) * (0.2 / pu), 1.0)
+            weight = (part * accounted).sum(axis=1) * near_share
         # A line near a peak it is not matched to may hide in it only if that peak could
         # hold the area the hypothesis predicts for the line.
         a_ln = a[ln_nuc]
