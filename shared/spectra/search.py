@@ -11,6 +11,14 @@ than the resolution allows).
 The box width follows the resolution (w ≈ 0.6·FWHM, odd). Instead of becquerel's N×N
 kernel matrix we keep w piecewise constant over bands of channels and convolve each band
 with its own small kernel: O(N·len(C)) time and O(N) memory.
+
+For counts that are small non-negative integers (every measured spectrum) S comes from
+running sums instead: a box of width w is (1 − Eʷ)/(1 − E) in the delay operator E, so
+C = (1 − E)²·box⁵ = (1 − Eʷ)⁵/(1 − E)³, i.e. S is six taps w apart, with the binomial
+weights of (1 − x)⁵, into the third running sum of the padded counts. Three cumulative sums
+over the spectrum and one six-column product per band replace a dot product of len(C) per
+channel. In integers every step is exact, so S is bit for bit what the convolution gives;
+anything else (a residual spectrum, huge counts) takes the convolution.
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numpy._core.multiarray import c_einsum
 
 __all__ = ["BandPlan", "Candidates", "band_plan", "mariscotti", "search_channels", "search_floor"]
 
@@ -30,6 +39,13 @@ _WIDTHS = np.concatenate([_WIDTHS, (_WIDTHS[-1] * 1.15 ** np.arange(1, 30)).asty
 _WIDTHS_F = _WIDTHS.astype(float)  # searchsorted on a float array of the same dtype is fast
 _MINUS_INF = np.array([-np.inf])
 _AROUND = np.array([-1, 0, 1])
+# S = Σₖ _TAPS[k]·T[first + k·w] with T the third running sum: −(1 − x)⁵, terms reversed so
+# the taps run forward (positive strides).
+_TAPS = np.array([-1.0, 5.0, -10.0, 10.0, -5.0, 1.0])
+_TAPS.setflags(write=False)
+_LEAD = 3  # zeros before the padded counts: the first tap of the first band reads T[0]
+# Below this T, every product and partial sum of the taps (Σ|taps| = 32) is an exact integer.
+_EXACT_T = 2.0**53 / 32.0
 
 
 @dataclass(frozen=True)
@@ -76,6 +92,11 @@ class BandPlan:
     span: np.ndarray  # side-lobe search window per channel (int)
     band_of: np.ndarray  # band index per channel
     k2_rows: np.ndarray  # (band, longest kernel) C² of each band, centred, zero-padded
+    # Per band for the running-sum S: lo, hi, index of the first tap into T, box width.
+    tap_bands: tuple[tuple[int, int, int, int], ...] = ()
+    # Largest count for which the convolution itself is exact (Σ|C|·max N < 2⁵³): the
+    # running-sum S is used only below it, so the two never differ.
+    exact_count_max: float = 0.0
 
 
 def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPlan:
@@ -102,21 +123,42 @@ def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPla
         stops = np.concatenate((breaks, [n]))
     half_max = (3 + z * (int(widths.max()) - 1)) // 2
     bands = []
+    tap_bands = []
     band_of = np.empty(n, dtype=np.intp)
     k2_rows = np.zeros((starts.size, 2 * half_max + 1))
+    abs_sum = 0.0
     for i, (lo, hi) in enumerate(zip(starts.tolist(), stops.tolist(), strict=True)):
-        k, k2 = _kernel(z, int(widths[lo]))
+        w = int(widths[lo])
+        k, k2 = _kernel(z, w)
         h = (k.size - 1) // 2
-        bands.append((lo, hi, lo + half_max - h, hi + half_max + h, k, k2))
+        a = lo + half_max - h
+        bands.append((lo, hi, a, hi + half_max + h, k, k2))
+        # Channel lo is the trailing sum ending at padded index a + 2h (a + 2h + _LEAD in T);
+        # its z + 1 taps, w apart, reach back z·w = 2h + 3 from there, two entries before
+        # the 2h + 1 that C covers (their weights cancel exactly), hence the _LEAD zeros.
+        tap_bands.append((lo, hi, a + _LEAD + 2 * h - z * w, w))
         band_of[lo:hi] = i
         k2_rows[i, half_max - h : half_max + h + 1] = k2
+        abs_sum = max(abs_sum, float(np.abs(k).sum()))
     sigma = fwhm_ch / _FWHM_PER_SIGMA
     w = widths.astype(float)
     expected_w = 2.0 * np.sqrt(sigma**2 + z * (w**2 - 1.0) / 12.0 + 1.0 / 6.0)
     span = np.maximum(np.ceil(expected_w).astype(int), 2)
     for a in (fwhm_ch, widths, expected_w, span, band_of, k2_rows):
         a.setflags(write=False)
-    return BandPlan(fwhm_ch, widths, z, half_max, tuple(bands), expected_w, span, band_of, k2_rows)
+    return BandPlan(
+        fwhm_ch,
+        widths,
+        z,
+        half_max,
+        tuple(bands),
+        expected_w,
+        span,
+        band_of,
+        k2_rows,
+        tuple(tap_bands) if z == 5 else (),  # the taps are those of (1 − x)⁵
+        2.0**53 / abs_sum,
+    )
 
 
 def _padded(values: np.ndarray, half: int) -> np.ndarray:
@@ -163,7 +205,12 @@ def _convolve(
 
 
 def _second_difference(counts: np.ndarray, plan: BandPlan) -> tuple[np.ndarray, np.ndarray]:
-    """S at every channel, band by band, and the padded counts it was computed from."""
+    """S at every channel and the padded counts it was computed from: by running sums where
+    that is exact (see the module docstring), else band by band by convolution."""
+    if plan.tap_bands and _exact_counts(counts, plan.exact_count_max):
+        by_taps = _second_difference_taps(counts, plan)
+        if by_taps is not None:
+            return by_taps
     padded = _padded(counts, plan.half_max)
     s = np.empty(counts.size)
     correlate = np.correlate
@@ -171,6 +218,50 @@ def _second_difference(counts: np.ndarray, plan: BandPlan) -> tuple[np.ndarray, 
         # The kernels are symmetric, so correlate (less per-call overhead) = convolve.
         s[lo:hi] = correlate(padded[a:b], k, "valid")
     return s, padded
+
+
+def _exact_counts(counts: np.ndarray, count_max: float) -> bool:
+    """Whether every count is a non-negative integer below ``count_max``.
+
+    Then both ways of computing S add integers whose partial sums stay below 2⁵³, so they
+    agree to the bit; for anything else they would differ in rounding.
+    """
+    return (
+        bool(counts.min() >= 0.0)
+        and bool(counts.max() < count_max)
+        and bool((np.rint(counts) == counts).all())
+    )
+
+
+def _second_difference_taps(
+    counts: np.ndarray, plan: BandPlan
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """S by six taps per channel into the third running sum T of the padded counts (None if
+    T grows too large to be exact: ~3·10⁷ counts in a 4096-channel spectrum).
+
+    Non-negative counts make T non-decreasing, so its last value bounds every running sum
+    and, times Σ|taps| = 32, every partial sum of the taps. Each band is one product of a
+    (channels, 6) strided view of T, rows one channel apart and columns w apart, with the
+    taps: ~25 instructions a channel against a dot product of len(C) (up to 160) per channel.
+    """
+    n, half = counts.size, plan.half_max
+    lead = np.empty(n + 2 * half + _LEAD)
+    lead[:_LEAD] = 0.0
+    lead[_LEAD : _LEAD + half] = counts[0]
+    lead[_LEAD + half : _LEAD + half + n] = counts
+    lead[_LEAD + half + n :] = counts[-1]
+    accumulate = np.add.accumulate
+    t = accumulate(lead)
+    t2 = accumulate(t)
+    accumulate(t2, out=t)
+    if not t[-1] < _EXACT_T:
+        return None
+    s = np.empty(n)
+    step = t.strides[0]
+    for lo, hi, first, w in plan.tap_bands:
+        taps = np.ndarray((hi - lo, 6), float, t, first * step, (step, w * step))
+        c_einsum("ij,j->i", taps, _TAPS, out=s[lo:hi])
+    return s, lead[_LEAD:]
 
 
 def _variance_at(padded_var: np.ndarray, channels: np.ndarray, plan: BandPlan) -> np.ndarray:
