@@ -92,11 +92,14 @@ class BandPlan:
     span: np.ndarray  # side-lobe search window per channel (int)
     band_of: np.ndarray  # band index per channel
     k2_rows: np.ndarray  # (band, longest kernel) C² of each band, centred, zero-padded
-    # Per band for the running-sum S: lo, hi, index of the first tap into T, box width.
-    tap_bands: tuple[tuple[int, int, int, int], ...] = ()
-    # Largest count for which the convolution itself is exact (Σ|C|·max N < 2⁵³): the
-    # running-sum S is used only below it, so the two never differ.
-    exact_count_max: float = 0.0
+    # Per band for the running-sum S: its channels, and the (channels, z + 1) taps as a
+    # slice of the view G[i, j] = T[i + j] of the running sum T (rows one channel apart,
+    # columns w apart). Empty when z ≠ 5 (the taps are those of (1 − x)⁵).
+    tap_bands: tuple[tuple[slice, tuple[slice, slice]], ...] = ()
+    tap_cols: int = 0  # columns of G: the widest band's z·w + 1
+    # Bound on the last running sum T below which both ways of computing S are exact (see
+    # _second_difference_taps), so the two never differ.
+    exact_t_max: float = 0.0
 
 
 def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPlan:
@@ -136,7 +139,8 @@ def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPla
         # Channel lo is the trailing sum ending at padded index a + 2h (a + 2h + _LEAD in T);
         # its z + 1 taps, w apart, reach back z·w = 2h + 3 from there, two entries before
         # the 2h + 1 that C covers (their weights cancel exactly), hence the _LEAD zeros.
-        tap_bands.append((lo, hi, a + _LEAD + 2 * h - z * w, w))
+        first = a + _LEAD + 2 * h - z * w
+        tap_bands.append((slice(lo, hi), (slice(first, first + hi - lo), slice(0, z * w + 1, w))))
         band_of[lo:hi] = i
         k2_rows[i, half_max - h : half_max + h + 1] = k2
         abs_sum = max(abs_sum, float(np.abs(k).sum()))
@@ -156,8 +160,11 @@ def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPla
         span,
         band_of,
         k2_rows,
-        tuple(tap_bands) if z == 5 else (),  # the taps are those of (1 − x)⁵
-        2.0**53 / abs_sum,
+        tuple(tap_bands) if z == 5 else (),
+        z * int(widths.max()) + 1,
+        # Counts N ≥ 0 give T[-1] ≥ C(half_max + 2, 2)·max N: with T[-1] below this,
+        # Σ|C|·max N < 2⁵³ (the convolution is exact) and 32·T[-1] < 2⁵³ (the taps are).
+        min(_EXACT_T, 2.0**53 / abs_sum * math.comb(half_max + 2, 2)),
     )
 
 
@@ -207,7 +214,7 @@ def _convolve(
 def _second_difference(counts: np.ndarray, plan: BandPlan) -> tuple[np.ndarray, np.ndarray]:
     """S at every channel and the padded counts it was computed from: by running sums where
     that is exact (see the module docstring), else band by band by convolution."""
-    if plan.tap_bands and _exact_counts(counts, plan.exact_count_max):
+    if plan.tap_bands and _exact_counts(counts):
         by_taps = _second_difference_taps(counts, plan)
         if by_taps is not None:
             return by_taps
@@ -220,17 +227,16 @@ def _second_difference(counts: np.ndarray, plan: BandPlan) -> tuple[np.ndarray, 
     return s, padded
 
 
-def _exact_counts(counts: np.ndarray, count_max: float) -> bool:
-    """Whether every count is a non-negative integer below ``count_max``.
+def _exact_counts(counts: np.ndarray) -> bool:
+    """Whether every count is a non-negative integer.
 
-    Then both ways of computing S add integers whose partial sums stay below 2⁵³, so they
-    agree to the bit; for anything else they would differ in rounding.
+    Then both ways of computing S add integers, exactly while the sums stay below 2⁵³ (which
+    _second_difference_taps checks), so they agree to the bit; for anything else they would
+    differ in rounding. rint(N) = |N| fails for a fraction, a negative count and NaN
+    (np.absolute, unlike np.fabs, is a vectorised loop; count_nonzero is cheaper than a
+    reduction).
     """
-    return (
-        bool(counts.min() >= 0.0)
-        and bool(counts.max() < count_max)
-        and bool((np.rint(counts) == counts).all())
-    )
+    return np.count_nonzero(np.not_equal(np.rint(counts), np.absolute(counts))) == 0
 
 
 def _second_difference_taps(
@@ -245,22 +251,25 @@ def _second_difference_taps(
     taps: ~25 instructions a channel against a dot product of len(C) (up to 160) per channel.
     """
     n, half = counts.size, plan.half_max
-    lead = np.empty(n + 2 * half + _LEAD)
+    size = n + 2 * half + _LEAD
+    lead = np.empty(size)
     lead[:_LEAD] = 0.0
     lead[_LEAD : _LEAD + half] = counts[0]
     lead[_LEAD + half : _LEAD + half + n] = counts
     lead[_LEAD + half + n :] = counts[-1]
     accumulate = np.add.accumulate
-    t = accumulate(lead)
+    # T, then room for G's last rows to reach past it (never read: no tap goes there).
+    buf = np.empty(size + plan.tap_cols - 1)
+    t = accumulate(lead, out=buf[:size])
     t2 = accumulate(t)
     accumulate(t2, out=t)
-    if not t[-1] < _EXACT_T:
+    if not t[-1] < plan.exact_t_max:
         return None
+    # One strided view for all bands (slicing it is cheaper than building a view per band).
+    g = np.ndarray((size, plan.tap_cols), float, buf, 0, (buf.itemsize, buf.itemsize))
     s = np.empty(n)
-    step = t.strides[0]
-    for lo, hi, first, w in plan.tap_bands:
-        taps = np.ndarray((hi - lo, 6), float, t, first * step, (step, w * step))
-        c_einsum("ij,j->i", taps, _TAPS, out=s[lo:hi])
+    for out, taps in plan.tap_bands:
+        c_einsum("ij,j->i", g[taps], _TAPS, out=s[out])
     return s, lead[_LEAD:]
 
 

@@ -58,12 +58,14 @@ def test_taps_equal_convolution(scale: float) -> None:
 def test_only_exact_counts_take_the_taps() -> None:
     plan = _plans()[0]
     counts = np.random.default_rng(5).poisson(40.0, 4096).astype(float)
-    assert _exact_counts(counts, plan.exact_count_max)
+    assert _exact_counts(counts)
     for bad in (counts + 0.25, counts - 50.0, np.where(counts > 60, np.nan, counts)):
-        assert not _exact_counts(bad, plan.exact_count_max)
-    assert not _exact_counts(counts * 1e12, plan.exact_count_max)
-    # Within the count limit but a third running sum too large to be exact.
-    assert _second_difference_taps(np.full(4096, 1.0e9), plan) is None
+        assert not _exact_counts(bad)
+    # Integers, but a third running sum too large to be exact (or a count too large for the
+    # convolution to be): the convolution, whose result the taps would have to equal.
+    for big in (np.full(4096, 1.0e9), np.where(np.arange(4096) == 4000, 1.0e13, counts)):
+        assert _exact_counts(big)
+        assert _second_difference_taps(big, plan) is None
     # Whichever way S is computed, it is the convolution's.
     for c in (counts + 0.25, counts - 50.0, np.full(4096, 1.0e9)):
         np.testing.assert_array_equal(_second_difference(c, plan)[0], _convolved(c, plan))
@@ -79,7 +81,7 @@ def test_search_on_taps_equals_search_by_convolution(monkeypatch: pytest.MonkeyP
     lines += [Line(661.7, 3000.0), Line(1173.2, 900.0), Line(1332.5, 800.0)]
     sp = synthesize(rng, lines, calibration=cal, resolution=preset.resolution)
     plan = band_plan(fwhm_channels(sp.n_channels, cal, preset.resolution))
-    assert _exact_counts(sp.counts, plan.exact_count_max)
+    assert _exact_counts(sp.counts)
     kinds = ({}, {"threshold": 4.0, "allow_doublet_lobes": False})
     fast = [search_channels(sp.counts, plan.fwhm_ch, plan=plan, **kw) for kw in kinds]
     monkeypatch.setattr(search, "_second_difference_taps", lambda counts, plan: None)
