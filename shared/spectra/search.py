@@ -37,8 +37,6 @@ _FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
 _WIDTHS = np.array([1, 3, 5, 7, 9, 11, 13, 15, 17, 21, 25, 29, 33, 39, 45, 51, 59, 67, 77, 87])
 _WIDTHS = np.concatenate([_WIDTHS, (_WIDTHS[-1] * 1.15 ** np.arange(1, 30)).astype(int) | 1])
 _WIDTHS_F = _WIDTHS.astype(float)  # searchsorted on a float array of the same dtype is fast
-_MINUS_INF = np.array([-np.inf])
-_AROUND = np.array([-1, 0, 1])
 # S = Σₖ _TAPS[k]·T[first + k·w] with T the third running sum: −(1 − x)⁵, terms reversed so
 # the taps run forward (positive strides).
 _TAPS = np.array([-1.0, 5.0, -10.0, 10.0, -5.0, 1.0])
@@ -92,6 +90,7 @@ class BandPlan:
     span: np.ndarray  # side-lobe search window per channel (int)
     band_of: np.ndarray  # band index per channel
     k2_rows: np.ndarray  # (band, longest kernel) C² of each band, centred, zero-padded
+    lobe_rows: np.ndarray  # (channel, 2): expected_w and span, for one gather per search
     # Per band for the running-sum S: its channels, and the (channels, z + 1) taps as a
     # slice of the view G[i, j] = T[i + j] of the running sum T (rows one channel apart,
     # columns w apart). Empty when z ≠ 5 (the taps are those of (1 − x)⁵).
@@ -148,7 +147,8 @@ def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPla
     w = widths.astype(float)
     expected_w = 2.0 * np.sqrt(sigma**2 + z * (w**2 - 1.0) / 12.0 + 1.0 / 6.0)
     span = np.maximum(np.ceil(expected_w).astype(int), 2)
-    for a in (fwhm_ch, widths, expected_w, span, band_of, k2_rows):
+    lobe_rows = np.stack((expected_w, span.astype(float)), axis=1)
+    for a in (fwhm_ch, widths, expected_w, span, band_of, k2_rows, lobe_rows):
         a.setflags(write=False)
     return BandPlan(
         fwhm_ch,
@@ -160,6 +160,7 @@ def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPla
         span,
         band_of,
         k2_rows,
+        lobe_rows,
         tuple(tap_bands) if z == 5 else (),
         z * int(widths.max()) + 1,
         # Counts N ≥ 0 give T[-1] ≥ C(half_max + 2, 2)·max N: with T[-1] below this,
@@ -203,23 +204,25 @@ def _convolve(
     counts: np.ndarray, variance: np.ndarray | None, plan: BandPlan
 ) -> tuple[np.ndarray, np.ndarray]:
     """S and its variance Σ C² N (unfloored) at every channel, band by band."""
-    s, padded = _second_difference(counts, plan)
+    s_ext, padded = _second_difference(counts, plan)
     padded_var = padded if variance is None else _padded(variance, plan.half_max)
     var = np.empty(counts.size)
     for lo, hi, a, b, _, k2 in plan.bands:
         var[lo:hi] = np.correlate(padded_var[a:b], k2, "valid")
-    return s, var
+    return s_ext[:-1], var
 
 
 def _second_difference(counts: np.ndarray, plan: BandPlan) -> tuple[np.ndarray, np.ndarray]:
-    """S at every channel and the padded counts it was computed from: by running sums where
-    that is exact (see the module docstring), else band by band by convolution."""
+    """S at every channel, then −inf (so that a reduceat may take n as a bound), and the
+    padded counts it was computed from: by running sums where that is exact (see the module
+    docstring), else band by band by convolution."""
     if plan.tap_bands and _exact_counts(counts):
         by_taps = _second_difference_taps(counts, plan)
         if by_taps is not None:
             return by_taps
     padded = _padded(counts, plan.half_max)
-    s = np.empty(counts.size)
+    s = np.empty(counts.size + 1)
+    s[-1] = -np.inf
     correlate = np.correlate
     for lo, hi, a, b, k, _ in plan.bands:
         # The kernels are symmetric, so correlate (less per-call overhead) = convolve.
@@ -267,7 +270,8 @@ def _second_difference_taps(
         return None
     # One strided view for all bands (slicing it is cheaper than building a view per band).
     g = np.ndarray((size, plan.tap_cols), float, buf, 0, (buf.itemsize, buf.itemsize))
-    s = np.empty(n)
+    s = np.empty(n + 1)
+    s[n] = -np.inf
     for out, taps in plan.tap_bands:
         c_einsum("ij,j->i", g[taps], _TAPS, out=s[out])
     return s, lead[_LEAD:]
@@ -367,7 +371,8 @@ def search_channels(
             fwhm_ch = np.broadcast_to(fwhm_ch, counts.shape)
         plan = band_plan(fwhm_ch, z, w_factor)
     n = counts.size
-    s, padded = _second_difference(counts, plan)
+    s_ext, padded = _second_difference(counts, plan)
+    s = s_ext[:n]
     neg = s < 0.0
     # Local minima of S below zero, then (F only where needed) those below −f·F.
     mid = s[1:-1]
@@ -378,33 +383,47 @@ def search_channels(
     cand = minima[hit]
     if cand.size == 0:
         return _empty()
-    # Negative-lobe bounds for each candidate: the nearest sign changes.
-    edges = (neg[1:] != neg[:-1]).nonzero()[0] + 1  # first index of a run
-    bounds = np.concatenate(([0], edges, [n]))
-    run = np.searchsorted(edges, cand, side="right")
-    lobe_lo, lobe_hi = bounds[run], bounds[run + 1]  # hi exclusive
-    # Side lobes: the largest S within one expected lobe width outside the negative lobe.
-    cs_left, cs_right = _side_maxima(s, lobe_lo, lobe_hi, plan.span[cand])
     if floor is None:
         floor = search_floor(counts if variance is None else variance, plan.fwhm_ch, min_channel)
     lowest, highest = max(floor, 3), n - 3
-    # The shape tests and the refinement per candidate, in plain floats (tens of candidates).
+    # Negative-lobe bounds [lo, hi) for each candidate: the nearest sign changes (e: the last
+    # channel of each run of one sign). Then the shape tests and the refinement per candidate
+    # in plain floats (tens of candidates), the width and position first, so that the side
+    # lobes are looked for only where they matter.
+    ends = (neg[1:] != neg[:-1]).nonzero()[0]
+    n_ends = ends.size
     rows = zip(
         cand.tolist(),
-        s[cand[:, None] + _AROUND].tolist(),
+        np.searchsorted(ends, cand).tolist(),  # the run of c ends after ends[run - 1]
         f_min[hit].tolist(),
-        (lobe_hi - lobe_lo).tolist(),
-        plan.expected_w[cand].tolist(),
-        cs_left.tolist(),
-        cs_right.tolist(),
+        plan.lobe_rows[cand].tolist(),
         strict=True,
     )
+    kept, windows = [], []
+    for c, run, noise, (expected_w, span) in rows:
+        lo = int(ends[run - 1]) + 1 if run > 0 else 0
+        hi = int(ends[run]) + 1 if run < n_ends else n
+        if not lowest <= c < highest or hi - lo > lobe_width_max * expected_w + 2.0:
+            continue
+        span = int(span)
+        left_lo, right_hi = max(lo - span, 0), min(hi + span, n)
+        kept.append((c, noise, left_lo >= lo, right_hi <= hi))  # empty side windows
+        # max(S) in [lo − span, lo) and [hi, hi + span) (clipped), then S at c − 1, c, c + 1:
+        # one reduceat over these bounds (it reduces a[i:j] where i < j, else takes a[i]).
+        windows += (left_lo, lo, hi, right_hi, c - 1, c, c + 1, c + 2)
+    if not kept:
+        return _empty()
+    # s_ext[n] = −inf, so that a bound of n is a valid index.
+    found = np.maximum.reduceat(s_ext, windows).tolist()
     index, centroid, significance = [], [], []
-    for c, (sm, s0, sp), noise, lobe_w, expected_w, left, right in rows:
+    for i, (c, noise, no_left, no_right) in enumerate(kept):
+        left, _, right, _, sm, s0, sp, _ = found[8 * i : 8 * i + 8]
+        if no_left:
+            left = -math.inf
+        if no_right:
+            right = -math.inf
         depth = -s0
         low_side, high_side = min(left, right), max(left, right)
-        if not lowest <= c < highest or lobe_w > lobe_width_max * expected_w + 2.0:
-            continue
         if low_side < side_lobe_min * depth - noise:
             continue
         # An edge is one-sided: a deep lobe on one side, little on the other. Two close peaks
@@ -423,30 +442,6 @@ def search_channels(
         return _empty()
     idx = np.array(index)
     return Candidates(idx, np.array(centroid), np.array(significance), plan.fwhm_ch[idx])
-
-
-def _side_maxima(
-    s: np.ndarray, lobe_lo: np.ndarray, lobe_hi: np.ndarray, span: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """max(S) in [lo − span, lo) and in [hi, hi + span) per lobe, clipped to the array
-    (−inf where a window is empty).
-
-    One ``np.maximum.reduceat`` over the interleaved window bounds (left lo, left hi, right
-    lo, right hi, …): results 0 and 2 of every four are the two maxima (reduceat reduces
-    a[i:j] when i < j; the other two are spans between windows, unused).
-    """
-    n = s.size
-    idx = np.empty((lobe_lo.size, 4), dtype=np.intp)
-    idx[:, 0] = lobe_lo - span
-    idx[:, 1] = lobe_lo
-    idx[:, 2] = lobe_hi
-    idx[:, 3] = lobe_hi + span
-    np.minimum(np.maximum(idx, 0, out=idx), n, out=idx)
-    padded = np.concatenate((s, _MINUS_INF))  # so that an index of n is valid
-    out = np.maximum.reduceat(padded, idx.ravel()).reshape(-1, 4)
-    empty_l = idx[:, 1] <= idx[:, 0]
-    empty_r = idx[:, 3] <= idx[:, 2]
-    return np.where(empty_l, -np.inf, out[:, 0]), np.where(empty_r, -np.inf, out[:, 2])
 
 
 def _empty() -> Candidates:

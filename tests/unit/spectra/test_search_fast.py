@@ -51,7 +51,8 @@ def test_taps_equal_convolution(scale: float) -> None:
         taps = _second_difference_taps(counts, plan)
         assert taps is not None
         s, padded = taps
-        np.testing.assert_array_equal(s, _convolved(counts, plan))
+        np.testing.assert_array_equal(s[:-1], _convolved(counts, plan))
+        assert s[-1] == -np.inf
         np.testing.assert_array_equal(padded, _padded(counts, plan.half_max))
 
 
@@ -68,7 +69,7 @@ def test_only_exact_counts_take_the_taps() -> None:
         assert _second_difference_taps(big, plan) is None
     # Whichever way S is computed, it is the convolution's.
     for c in (counts + 0.25, counts - 50.0, np.full(4096, 1.0e9)):
-        np.testing.assert_array_equal(_second_difference(c, plan)[0], _convolved(c, plan))
+        np.testing.assert_array_equal(_second_difference(c, plan)[0][:-1], _convolved(c, plan))
 
 
 def test_search_on_taps_equals_search_by_convolution(monkeypatch: pytest.MonkeyPatch) -> None:
