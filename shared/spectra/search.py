@@ -91,6 +91,11 @@ class BandPlan:
     band_of: np.ndarray  # band index per channel
     k2_rows: np.ndarray  # (band, longest kernel) C² of each band, centred, zero-padded
     lobe_rows: np.ndarray  # (channel, 2): expected_w and span, for one gather per search
+    # F² ≥ screen_m·ΣN over the 2r + 1 channels around c where C² ≥ screen_m (r per band,
+    # chosen for the largest bound, ~0.4 of ΣC²): per channel, the indices into the first
+    # running sum T₁ whose difference is that ΣN, and screen_m. See search_channels.
+    screen_idx: np.ndarray  # (channel, 2) intp
+    screen_m: np.ndarray
     # Per band for the running-sum S: its channels, and the (channels, z + 1) taps as a
     # slice of the view G[i, j] = T[i + j] of the running sum T (rows one channel apart,
     # columns w apart). Empty when z ≠ 5 (the taps are those of (1 − x)⁵).
@@ -129,6 +134,8 @@ def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPla
     band_of = np.empty(n, dtype=np.intp)
     k2_rows = np.zeros((starts.size, 2 * half_max + 1))
     abs_sum = 0.0
+    screen_r = np.empty(n, dtype=np.intp)
+    screen_m = np.empty(n)
     for i, (lo, hi) in enumerate(zip(starts.tolist(), stops.tolist(), strict=True)):
         w = int(widths[lo])
         k, k2 = _kernel(z, w)
@@ -143,13 +150,22 @@ def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPla
         band_of[lo:hi] = i
         k2_rows[i, half_max - h : half_max + h + 1] = k2
         abs_sum = max(abs_sum, float(np.abs(k).sum()))
+        # min C² within r of the centre, for every r; keep the r of the largest (2r + 1)·min.
+        least = np.minimum.accumulate(np.minimum(k2[h::-1], k2[h:]))
+        r = int(np.argmax(least * (2.0 * np.arange(h + 1) + 1.0)))
+        screen_r[lo:hi] = r
+        screen_m[lo:hi] = least[r]
     sigma = fwhm_ch / _FWHM_PER_SIGMA
     w = widths.astype(float)
     expected_w = 2.0 * np.sqrt(sigma**2 + z * (w**2 - 1.0) / 12.0 + 1.0 / 6.0)
     span = np.maximum(np.ceil(expected_w).astype(int), 2)
     lobe_rows = np.stack((expected_w, span.astype(float)), axis=1)
-    for a in (fwhm_ch, widths, expected_w, span, band_of, k2_rows, lobe_rows):
+    # T₁[j] sums lead[: j + 1], and channel c sits at lead[c + half_max + _LEAD].
+    centre = np.arange(n) + (half_max + _LEAD)
+    screen_idx = np.stack((centre - screen_r - 1, centre + screen_r), axis=1)
+    for a in (fwhm_ch, widths, expected_w, span, band_of, k2_rows, lobe_rows, screen_idx):
         a.setflags(write=False)
+    screen_m.setflags(write=False)
     return BandPlan(
         fwhm_ch,
         widths,
@@ -161,6 +177,8 @@ def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPla
         band_of,
         k2_rows,
         lobe_rows,
+        screen_idx,
+        screen_m,
         tuple(tap_bands) if z == 5 else (),
         z * int(widths.max()) + 1,
         # Counts N ≥ 0 give T[-1] ≥ C(half_max + 2, 2)·max N: with T[-1] below this,
@@ -204,7 +222,7 @@ def _convolve(
     counts: np.ndarray, variance: np.ndarray | None, plan: BandPlan
 ) -> tuple[np.ndarray, np.ndarray]:
     """S and its variance Σ C² N (unfloored) at every channel, band by band."""
-    s_ext, padded = _second_difference(counts, plan)
+    s_ext, padded, _ = _second_difference(counts, plan)
     padded_var = padded if variance is None else _padded(variance, plan.half_max)
     var = np.empty(counts.size)
     for lo, hi, a, b, _, k2 in plan.bands:
@@ -212,10 +230,13 @@ def _convolve(
     return s_ext[:-1], var
 
 
-def _second_difference(counts: np.ndarray, plan: BandPlan) -> tuple[np.ndarray, np.ndarray]:
-    """S at every channel, then −inf (so that a reduceat may take n as a bound), and the
-    padded counts it was computed from: by running sums where that is exact (see the module
-    docstring), else band by band by convolution."""
+def _second_difference(
+    counts: np.ndarray, plan: BandPlan
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """S at every channel, then −inf (so that a reduceat may take n as a bound), the padded
+    counts it was computed from, and their first running sum T₁ (exact integers) or None:
+    by running sums where that is exact (see the module docstring), else band by band by
+    convolution."""
     if plan.tap_bands and _exact_counts(counts):
         by_taps = _second_difference_taps(counts, plan)
         if by_taps is not None:
@@ -227,7 +248,7 @@ def _second_difference(counts: np.ndarray, plan: BandPlan) -> tuple[np.ndarray, 
     for lo, hi, a, b, k, _ in plan.bands:
         # The kernels are symmetric, so correlate (less per-call overhead) = convolve.
         s[lo:hi] = correlate(padded[a:b], k, "valid")
-    return s, padded
+    return s, padded, None
 
 
 def _exact_counts(counts: np.ndarray) -> bool:
@@ -244,7 +265,7 @@ def _exact_counts(counts: np.ndarray) -> bool:
 
 def _second_difference_taps(
     counts: np.ndarray, plan: BandPlan
-) -> tuple[np.ndarray, np.ndarray] | None:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """S by six taps per channel into the third running sum T of the padded counts (None if
     T grows too large to be exact: ~3·10⁷ counts in a 4096-channel spectrum).
 
@@ -263,9 +284,8 @@ def _second_difference_taps(
     accumulate = np.add.accumulate
     # T, then room for G's last rows to reach past it (never read: no tap goes there).
     buf = np.empty(size + plan.tap_cols - 1)
-    t = accumulate(lead, out=buf[:size])
-    t2 = accumulate(t)
-    accumulate(t2, out=t)
+    t1 = accumulate(lead)
+    t = accumulate(accumulate(t1), out=buf[:size])
     if not t[-1] < plan.exact_t_max:
         return None
     # One strided view for all bands (slicing it is cheaper than building a view per band).
@@ -274,7 +294,7 @@ def _second_difference_taps(
     s[n] = -np.inf
     for out, taps in plan.tap_bands:
         c_einsum("ij,j->i", g[taps], _TAPS, out=s[out])
-    return s, lead[_LEAD:]
+    return s, lead[_LEAD:], t1
 
 
 def _variance_at(padded_var: np.ndarray, channels: np.ndarray, plan: BandPlan) -> np.ndarray:
@@ -286,16 +306,23 @@ def _variance_at(padded_var: np.ndarray, channels: np.ndarray, plan: BandPlan) -
     # The read-only strided view sliding_window_view makes, without its ~10 µs of checks.
     view = np.ndarray((padded_var.size - width + 1, width), float, padded_var, 0, (step, step))
     view.flags.writeable = False
-    return np.einsum("ij,ij->i", view[channels], plan.k2_rows[plan.band_of[channels]])
+    return c_einsum("ij,ij->i", view[channels], plan.k2_rows[plan.band_of[channels]])
 
 
 def _first_live_channel(counts: np.ndarray) -> int:
     """First channel of the first run of three non-empty channels (the LLD cut-off).
 
     Looked for in the first 256 channels, where the cut-off is, before the whole spectrum.
+    The run usually starts at the first non-empty channel, so that is tried first.
     """
     for seg in (counts[:256], counts):
         nz = seg > 0
+        live = np.flatnonzero(nz)
+        if live.size < 3:
+            continue
+        first, _, third = live[:3].tolist()
+        if third == first + 2:
+            return first
         hits = (nz[:-2] & nz[1:-1] & nz[2:]).nonzero()[0]
         if hits.size:
             return int(hits[0])
@@ -313,9 +340,18 @@ def _lld_hump_top(counts: np.ndarray, first: int, fwhm: float) -> int:
     seg = counts[first : first + 40 * w]
     if seg.size <= w:
         return first
-    sm = np.convolve(seg, np.ones(w) / w, mode="valid")
-    falling = (sm[1:] < sm[:-1]).nonzero()[0]
-    return first + (int(falling[0]) if falling.size else 0) + w // 2
+    sm = np.convolve(seg, _box_mean(w), mode="valid")
+    falling = sm[1:] < sm[:-1]
+    top = int(falling.argmax())  # the first True, or 0 when there is none
+    return first + (top if falling[top] else 0) + w // 2
+
+
+@lru_cache(maxsize=64)
+def _box_mean(w: int) -> np.ndarray:
+    """The w-channel running-mean kernel, ones(w)/w (read-only, cached)."""
+    k = np.ones(w) / w
+    k.setflags(write=False)
+    return k
 
 
 def search_floor(counts: np.ndarray, fwhm_ch: np.ndarray, min_channel: int = 0) -> int:
@@ -371,15 +407,24 @@ def search_channels(
             fwhm_ch = np.broadcast_to(fwhm_ch, counts.shape)
         plan = band_plan(fwhm_ch, z, w_factor)
     n = counts.size
-    s_ext, padded = _second_difference(counts, plan)
+    s_ext, padded, t1 = _second_difference(counts, plan)
     s = s_ext[:n]
     neg = s < 0.0
     # Local minima of S below zero, then (F only where needed) those below −f·F.
     mid = s[1:-1]
     minima = (neg[1:-1] & (mid <= s[:-2]) & (mid < s[2:])).nonzero()[0] + 1
+    s_min = s[minima]
+    if t1 is not None and variance is None and threshold > 0.0:
+        # F² ≥ screen_m·ΣN near c (from the exact running sum), so a minimum with
+        # S² < f²·that bound fails S < −f·F whatever F is: drop it before computing F (nine
+        # in ten minima are noise that shallow). The 0.999 keeps rounding out of it.
+        ends = t1[plan.screen_idx[minima]]
+        bound = plan.screen_m[minima] * (ends[:, 1] - ends[:, 0])
+        keep = s_min * s_min >= (0.999 * threshold * threshold) * bound
+        minima, s_min = minima[keep], s_min[keep]
     padded_var = padded if variance is None else _padded(variance, plan.half_max)
     f_min = np.sqrt(np.maximum(_variance_at(padded_var, minima, plan), 1e-12))
-    hit = s[minima] < -threshold * f_min
+    hit = s_min < -threshold * f_min
     cand = minima[hit]
     if cand.size == 0:
         return _empty()

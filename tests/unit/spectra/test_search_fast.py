@@ -10,12 +10,14 @@ import pytest
 from shared.spectra import EnergyCalibration, get_preset, search
 from shared.spectra.analysis import fwhm_channels
 from shared.spectra.search import (
+    _LEAD,
     BandPlan,
     _exact_counts,
     _padded,
     _second_difference,
     _second_difference_taps,
     band_plan,
+    mariscotti,
     search_channels,
 )
 from shared.spectra.synthetic import Line, norm_background, synthesize
@@ -50,10 +52,17 @@ def test_taps_equal_convolution(scale: float) -> None:
         counts[: n // 50] = 0.0  # an LLD cut-off: runs of zeros
         taps = _second_difference_taps(counts, plan)
         assert taps is not None
-        s, padded = taps
+        s, padded, t1 = taps
         np.testing.assert_array_equal(s[:-1], _convolved(counts, plan))
         assert s[-1] == -np.inf
         np.testing.assert_array_equal(padded, _padded(counts, plan.half_max))
+        np.testing.assert_array_equal(t1[_LEAD:], np.cumsum(padded))
+        # The screen's bound never exceeds F² = Σ C² N (here at every channel).
+        ends = t1[plan.screen_idx]
+        bound = plan.screen_m * (ends[:, 1] - ends[:, 0])
+        var = mariscotti(counts, plan.fwhm_ch, plan=plan)[1] ** 2
+        assert np.all(bound <= var * (1.0 + 1e-12) + 1e-9)
+        assert np.all(plan.screen_m > 0.0)
 
 
 def test_only_exact_counts_take_the_taps() -> None:
