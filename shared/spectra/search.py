@@ -222,7 +222,7 @@ def _convolve(
     counts: np.ndarray, variance: np.ndarray | None, plan: BandPlan
 ) -> tuple[np.ndarray, np.ndarray]:
     """S and its variance Σ C² N (unfloored) at every channel, band by band."""
-    s_ext, padded, _ = _second_difference(counts, plan)
+    s_ext, padded, _ = _second_difference(counts, plan, variance is None)
     padded_var = padded if variance is None else _padded(variance, plan.half_max)
     var = np.empty(counts.size)
     for lo, hi, a, b, _, k2 in plan.bands:
@@ -231,13 +231,14 @@ def _convolve(
 
 
 def _second_difference(
-    counts: np.ndarray, plan: BandPlan
+    counts: np.ndarray, plan: BandPlan, measured: bool = True
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """S at every channel, then −inf (so that a reduceat may take n as a bound), the padded
     counts it was computed from, and their first running sum T₁ (exact integers) or None:
     by running sums where that is exact (see the module docstring), else band by band by
-    convolution."""
-    if plan.tap_bands and _exact_counts(counts):
+    convolution. ``measured`` False (a residual spectrum, fitted peaks subtracted: fractional
+    counts) skips the test for integers, which would fail."""
+    if measured and plan.tap_bands and _exact_counts(counts):
         by_taps = _second_difference_taps(counts, plan)
         if by_taps is not None:
             return by_taps
@@ -407,7 +408,7 @@ def search_channels(
             fwhm_ch = np.broadcast_to(fwhm_ch, counts.shape)
         plan = band_plan(fwhm_ch, z, w_factor)
     n = counts.size
-    s_ext, padded, t1 = _second_difference(counts, plan)
+    s_ext, padded, t1 = _second_difference(counts, plan, variance is None)
     s = s_ext[:n]
     neg = s < 0.0
     # Local minima of S below zero, then (F only where needed) those below −f·F.
