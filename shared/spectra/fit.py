@@ -31,6 +31,42 @@ _SQRT_2PI = float(np.sqrt(2.0 * np.pi))
 _FAR = -1e9  # centroid of an unused peak slot (channels)
 _SQRT_PI_2 = math.sqrt(math.pi) / 2.0  # h·σ·√(π/2)·Δerf = h·(√2σ)·(√π/2)·Δerf
 
+try:
+    # The gufuncs `np.linalg.solve` and `inv` call for float64 stacks, without the wrappers'
+    # checks and conversions (3–9 µs a call, as much as the LAPACK work on these 7 × 7
+    # systems). Private, but present since numpy 1.x; without it, the public functions.
+    from numpy.linalg import _umath_linalg
+
+    _SOLVE_GUFUNC, _INV_GUFUNC = _umath_linalg.solve, _umath_linalg.inv
+except (ImportError, AttributeError):  # pragma: no cover - depends on the numpy build
+    _SOLVE_GUFUNC = _INV_GUFUNC = None
+
+
+def _raise_singular(err: str, flag: int) -> None:
+    """The error `np.linalg` raises for a singular matrix (called by numpy's errstate)."""
+    raise np.linalg.LinAlgError("Singular matrix")
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.linalg.solve(a, b)`` for float64 stacks with b of shape (..., m, n): the same
+    gufunc and error handling (a singular matrix raises ``LinAlgError``), so the same values."""
+    if _SOLVE_GUFUNC is None:  # pragma: no cover - depends on the numpy build
+        return np.linalg.solve(a, b)
+    with np.errstate(
+        call=_raise_singular, invalid="call", over="ignore", divide="ignore", under="ignore"
+    ):
+        return _SOLVE_GUFUNC(a, b)
+
+
+def _inv(a: np.ndarray) -> np.ndarray:
+    """``np.linalg.inv(a)`` for a float64 stack, as ``_solve`` for ``np.linalg.solve``."""
+    if _INV_GUFUNC is None:  # pragma: no cover - depends on the numpy build
+        return np.linalg.inv(a)
+    with np.errstate(
+        call=_raise_singular, invalid="call", over="ignore", divide="ignore", under="ignore"
+    ):
+        return _INV_GUFUNC(a)
+
 
 @dataclass(frozen=True)
 class FittedPeak:
@@ -165,7 +201,16 @@ def _fit(
     width_bounds: tuple[float, float],
     min_separation_fwhm: float,
 ) -> list[tuple[float, ...]]:
-    """``fit_channels`` as one row per peak (values in the order of ``_KEYS``), by region."""
+    """``fit_channels`` as one row per peak (values in the order of ``_KEYS``), by region.
+
+    The arrays are small (a few regions × ~150 channels), so the cost is numpy's per-call
+    overhead and, as much, the copies numpy makes to broadcast or to walk a strided operand,
+    and ``exp``. So the arrays are laid out (parameter, region, channel), which makes every
+    Jacobian row block contiguous; the work arrays are allocated once and written in place;
+    ``exp`` runs only on the peak slots in use; and what is known per region before the fit
+    is computed in plain floats. Every value is the same IEEE operation on the same operands
+    as in the straightforward array code (``tests/unit/spectra/test_fit_fast.py``).
+    """
     counts = np.asarray(counts, dtype=float)
     c0 = np.asarray(centroid_ch, dtype=float)
     f0 = np.asarray(fwhm_ch, dtype=float)
@@ -177,110 +222,141 @@ def _fit(
     if not groups:
         return []
     r = len(groups)
-    k = max(len(g[2]) for g in groups)
+    # Regions with more peaks first (stable; the rows come out in region order below), so
+    # slot j is in use in the first used[j] regions and unused in the rest.
+    order = sorted(range(r), key=lambda gi: -len(groups[gi][2]))
+    sizes = [len(groups[gi][2]) for gi in order]
+    k = sizes[0]
+    used = [sum(1 for z in sizes if z > j) for j in range(k)]
     length = max(g[1] - g[0] for g in groups)
-    # One table, a row per region: lo, hi, centroids, FWHMs, used flags (k slots each), so
-    # the per-region values cost one array, not one per kind. An unused slot sits far
-    # outside its region, so its Gaussian is exactly 0 there: its Jacobian columns vanish
-    # and its height and centroid steps are exactly 0, no mask needed.
-    tab = np.array(
-        [
-            [lo, hi, *cs, *[_FAR] * (k - len(cs)), *fs, *[_FWHM_PER_SIGMA] * (k - len(cs))]
-            + [1.0] * len(cs)
-            + [0.0] * (k - len(cs))
-            for lo, hi, cs, fs in groups
-        ]
-    )
-    los, his = tab[:, 0], tab[:, 1]
-    c = tab[:, 2 : 2 + k]
-    sig = tab[:, 2 + k : 2 + 2 * k] / _FWHM_PER_SIGMA
-    pk_mask = tab[:, 2 + 2 * k :]
-    # Padded arrays (region, channel): x (channel), y (counts), m (mask).
-    x = los[:, None] + np.arange(length)
-    m = (x < his[:, None]).astype(float)
-    y = counts[np.minimum(x, n - 1).astype(np.intp)] * m
-    x0 = 0.5 * (los + his - 1)
-    c_lo = c - sig * _FWHM_PER_SIGMA
-    c_hi = c + sig * _FWHM_PER_SIGMA
-    s = np.ones(r)
-    # Layout (region, row, channel) and a Jacobian (region, parameter, channel): the long
-    # channel axis innermost keeps numpy's broadcasting loops fast. Parameters in the order
-    # B1, B2, h_1…h_k, s, c_1…c_k, so the linear ones are a contiguous slice; one more row
-    # carries the residual, so one matmul gives JᵀWJ, JᵀWr (its last column) and the
-    # weighted χ² (its corner).
-    p = 3 + 2 * k
-    i_s = 2 + k
-    jac = np.empty((r, p + 1, length))
-    jac[:, 0, :] = 1.0
-    np.subtract(x, x0[:, None], out=jac[:, 1, :])
-    xk = x[:, None, :]
+    p, i_s = 3 + 2 * k, 2 + k
+    # One table, a row per region: lo, hi, x0, k centroids, k FWHMs. An unused slot sits far
+    # outside its region with σ = 1, so its Gaussian is exactly 0 there: its Jacobian rows
+    # vanish and its height and centroid steps are exactly 0, no mask needed.
+    flat: list[float] = []
+    for gi in order:
+        lo, hi, cs, fs = groups[gi]
+        pad = k - len(cs)
+        flat += (lo, hi, 0.5 * (lo + hi - 1), *cs, *(_FAR,) * pad, *fs, *(_FWHM_PER_SIGMA,) * pad)
+    tab = np.array(flat).reshape(r, 3 + 2 * k)
+    c_rk = tab[:, 3 : 3 + k]  # (region, slot), updated in place
+    sig_rk = tab[:, 3 + k :] / _FWHM_PER_SIGMA
+    bound = sig_rk * _FWHM_PER_SIGMA
+    c_lo, c_hi = (c_rk - bound).T, (c_rk + bound).T
+    c, sig = c_rk.T, sig_rk.T  # (slot, region)
+    # Padded arrays (region, channel): x (channel), m (mask), y (counts, 0 outside).
+    x = tab[:, :1] + np.arange(length)
+    m = np.less(x, tab[:, 1:2], out=np.empty((r, length)))
+    y = counts.take(x.astype(np.intp), mode="clip")
+    y *= m
+    # The Jacobian (parameter, region, channel), parameters in the order B1, B2, h_1…h_k, s,
+    # c_1…c_k, so the linear ones are a contiguous slice; one more row carries the residual,
+    # so one matmul per region gives JᵀWJ, JᵀWr (its last column) and the weighted χ² (its
+    # corner). Its row blocks are contiguous, and the matmuls read it through transposed
+    # views (BLAS takes the strides; nothing is copied).
+    jac = np.empty((p + 1, r, length))
+    jw = np.empty((p + 1, r, length))  # the Jacobian times the weights
+    jac[0] = 1.0
+    np.subtract(x, tab[:, 2:3], out=jac[1])
+    gauss, width_row, cen_rows, resid = jac[2:i_s], jac[i_s], jac[i_s + 1 : p], jac[p]
+    d = np.empty((k, r, length))
+    tmp = np.empty((k, r, length))
+    c3, sig3 = c[:, :, None], sig[:, :, None]
     # 1) Linear solve for B1, B2, h_k at fixed centroids and widths (s = 1). Its Gaussians
     # are those of the first Levenberg–Marquardt pass, which reuses them. The counts ride
     # in the (not yet used) width row, so AᵀWA and AᵀWy are one matmul.
-    d = (xk - c[:, :, None]) / sig[:, :, None]
-    g = np.exp(-0.5 * d * d)
-    jac[:, 2:i_s, :] = g
-    jac[:, i_s, :] = y
-    lin = jac[:, : i_s + 1, :]
-    ata = np.matmul(lin * (m / np.maximum(_box3(y), 1.0))[:, None, :], lin.transpose(0, 2, 1))
+    np.subtract(x, c3, out=d)
+    d /= sig3
+    _gaussians(d, gauss, used)
+    np.copyto(width_row, y)
+    wl = _box3(y)
+    np.maximum(wl, 1.0, out=wl)
+    np.divide(m, wl, out=wl)
+    lin_w = jw[: i_s + 1]
+    np.multiply(jac[: i_s + 1], wl, out=lin_w)
+    ata = np.matmul(lin_w.transpose(1, 0, 2), jac[: i_s + 1].transpose(1, 2, 0))
     diag = ata.reshape(r, -1)[:, : i_s * (i_s + 2) : i_s + 2]
     diag += 1e-9 * np.maximum(diag, 1e-12) + 1e-12  # ridge on the diagonal
-    lin_p = np.linalg.solve(ata[:, :i_s, :i_s], ata[:, :i_s, i_s:])[:, :, 0]  # B1, B2, h_k
-    np.maximum(lin_p[:, 2:], 0.0, out=lin_p[:, 2:])
-    # 2) Levenberg–Marquardt on (B1, B2, h_k, s, c_k). The Jacobian of the last pass also
-    # gives the covariance (one step from convergence, well within its own uncertainty).
+    lin_p = _solve(ata[:, :i_s, :i_s], ata[:, :i_s, i_s:])[:, :, 0]  # B1, B2, h_k
+    heights = lin_p[:, 2:]
+    np.maximum(heights, 0.0, out=heights)
+    # 2) Levenberg–Marquardt on (B1, B2, h_k, s, c_k), parameters updated in place. The
+    # Jacobian of the last pass also gives the covariance (one step from convergence, well
+    # within its own uncertainty).
     lo_s, hi_s = width_bounds
+    s = np.ones(r)
+    s_col = s[:, None]
     ss = sig
+    h3 = heights.T[:, :, None]
+    mu3 = np.empty((r, 1, length))
+    mu = mu3[:, 0, :]
+    wgt = np.empty((r, length))
+    lin_t = jac[:i_s].transpose(1, 0, 2)
+    jw_t, jac_t = jw.transpose(1, 0, 2), jac.transpose(1, 2, 0)
     for it in range(iterations + 1):
         if it:
-            ss = s[:, None] * sig  # (r, k)
-            d = (xk - c[:, :, None]) / ss[:, :, None]
-            g = np.exp(-0.5 * d * d)
-            jac[:, 2:i_s, :] = g
-        mu = np.matmul(lin_p[:, None, :], jac[:, :i_s, :])[:, 0, :]  # B1 + B2·x + Σ h·g
-        wgt = m / np.maximum(mu, 1.0)
-        hgd = lin_p[:, 2:, None] * g * d
-        jac[:, i_s, :] = (hgd * d).sum(axis=1) / s[:, None]
-        jac[:, i_s + 1 : p, :] = hgd / ss[:, :, None]
-        np.subtract(y, mu, out=jac[:, p, :])
-        full = np.matmul(jac * wgt[:, None, :], jac.transpose(0, 2, 1))
+            ss = s * sig  # (slot, region)
+            np.subtract(x, c3, out=d)
+            d /= ss[:, :, None]
+            _gaussians(d, gauss, used)
+        np.matmul(lin_p[:, None, :], lin_t, out=mu3)  # B1 + B2·x + Σ h·g
+        np.maximum(mu, 1.0, out=wgt)
+        np.divide(m, wgt, out=wgt)
+        # Centroid rows h·g·d/(sσ), width row Σ h·g·d²/s.
+        np.multiply(h3, gauss, out=cen_rows)
+        cen_rows *= d
+        np.multiply(cen_rows, d, out=tmp)
+        np.sum(tmp, axis=0, out=width_row)
+        width_row /= s_col
+        cen_rows /= ss[:, :, None]
+        np.subtract(y, mu, out=resid)
+        np.multiply(jac, wgt, out=jw)
+        full = np.matmul(jw_t, jac_t)
         jtj = full[:, :p, :p]
         if it == iterations:
             break
         damped = jtj.copy()
         damped.reshape(r, -1)[:, :: p + 1] += 1e-3 * jtj.diagonal(axis1=1, axis2=2) + 1e-9
-        step = np.linalg.solve(damped, full[:, :p, p:])[:, :, 0]
-        lin_p = lin_p + step[:, :i_s]
-        np.maximum(lin_p[:, 2:], 0.0, out=lin_p[:, 2:])
-        s = np.minimum(np.maximum(s + step[:, i_s], lo_s), hi_s)
-        c = np.minimum(np.maximum(c + step[:, i_s + 1 :], c_lo), c_hi)
-    # Unused peak slots have all-zero columns: give them a unit diagonal so the inverse exists.
-    # A peak fitted to zero height has no centroid/width information; a tiny ridge keeps
-    # the inverse finite (that peak is then dropped for its zero area).
-    unused = 1.0 - pk_mask
+        step = _solve(damped, full[:, :p, p:])[:, :, 0]
+        lin_p += step[:, :i_s]
+        np.maximum(heights, 0.0, out=heights)
+        s += step[:, i_s]
+        np.minimum(np.maximum(s, lo_s, out=s), hi_s, out=s)
+        c += step[:, i_s + 1 :].T
+        np.minimum(np.maximum(c, c_lo, out=c), c_hi, out=c)
+    # Covariance: a tiny ridge keeps the inverse finite for a peak fitted to zero height (no
+    # centroid/width information; it is then dropped for its zero area); an unused slot's
+    # all-zero rows get a unit diagonal so the inverse exists.
     diag = full.reshape(r, -1)[:, : p * (p + 2) : p + 2]
-    fill = 1e-9 * (diag + 1.0)
-    fill[:, 2:i_s] += unused
-    fill[:, i_s + 1 :] += unused
+    fill = diag + 1.0
+    fill *= 1e-9
+    for j, u in enumerate(used):
+        if u < r:
+            fill[u:, 2 + j] += 1.0
+            fill[u:, i_s + 1 + j] += 1.0
     diag += fill
-    cov = np.linalg.inv(jtj)
-    dof = np.maximum(m.sum(axis=1) - (3 + 2 * pk_mask.sum(axis=1)), 1.0)
-    chi2 = full[:, p, p] / dof
+    cov = _inv(jtj)
     # Per used slot in plain floats (the same operations as array code, a few peaks).
-    chi2_l, inflate_l = chi2.tolist(), np.maximum(chi2, 1.0).tolist()
+    chi2_w = full[:, p, p].tolist()
     cov_d, cov_hs = cov.diagonal(axis1=1, axis2=2).tolist(), cov[:, 2:i_s, i_s].tolist()
-    c_l, ss_l, sig_l, x0_l = c.tolist(), ss.tolist(), sig.tolist(), x0.tolist()
-    lin_l = lin_p.tolist()
+    c_l, ss_l, sig_l, lin_l = c_rk.tolist(), ss.T.tolist(), sig_rk.tolist(), lin_p.tolist()
+    at = [0] * r
+    for w, gi in enumerate(order):
+        at[gi] = w
     rows = []
-    for gi, group in enumerate(groups):
-        n_g, inflate, dg = len(group[2]), inflate_l[gi], cov_d[gi]
+    for gi, (lo, hi, cs, _) in enumerate(groups):
+        w = at[gi]
+        n_g, dg, lin_g, ss_g, sig_g, c_g = len(cs), cov_d[w], lin_l[w], ss_l[w], sig_l[w], c_l[w]
+        # Degrees of freedom: the region's channels less 3 + 2 per peak, at least 1.
+        chi2 = chi2_w[w] / max(float(hi - lo - (3 + 2 * n_g)), 1.0)
+        inflate = max(chi2, 1.0)
         var_s = dg[i_s] * inflate
-        b1, b2 = lin_l[gi][0], lin_l[gi][1]
+        b1, b2, x0 = lin_g[0], lin_g[1], 0.5 * (lo + hi - 1)
         for j in range(n_g):
-            hh, sw, sg, cc = lin_l[gi][2 + j], ss_l[gi][j], sig_l[gi][j], c_l[gi][j]
+            hh, sw, sg, cc = lin_g[2 + j], ss_g[j], sig_g[j], c_g[j]
             da_dh = _SQRT_2PI * sw
             da_ds = _SQRT_2PI * hh * sg
-            cov_ha = cov_hs[gi][j] * inflate
+            cov_ha = cov_hs[w][j] * inflate
             var_a = (
                 da_dh**2 * (dg[2 + j] * inflate) + da_ds**2 * var_s + 2.0 * da_dh * da_ds * cov_ha
             )
@@ -292,12 +368,26 @@ def _fit(
                     _SQRT_2PI * hh * sw,
                     math.sqrt(max(var_a, 0.0)),
                     hh,
-                    b1 + b2 * (cc - x0_l[gi]),
-                    chi2_l[gi],
+                    b1 + b2 * (cc - x0),
+                    chi2,
                     n_g,
                 )
             )
     return rows
+
+
+def _gaussians(d: np.ndarray, out: np.ndarray, used: list[int]) -> None:
+    """exp(−d²/2) into ``out`` (slot, region, channel) for the first ``used[j]`` regions of
+    slot j, 0 for the rest. ``exp`` costs ~60 instructions a value (over 100 where it
+    underflows, as it does for an unused slot), so it runs on the used slots only; −0.5·d is
+    exact, so the value is that of ``np.exp(-0.5 * d * d)``."""
+    np.multiply(d, -0.5, out=out)
+    out *= d
+    for j, u in enumerate(used):
+        block = out[j, :u]
+        np.exp(block, out=block)
+        if u < out.shape[1]:
+            out[j, u:] = 0.0
 
 
 _EDGE_STARTS = np.array([-4.5, -3.0, 1.5, 3.0])[:, None]  # window starts, FWHM from centroid
