@@ -14,7 +14,9 @@ not bias areas low the way weighting by the data does.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -135,7 +137,9 @@ def _regions(
     for lo_f, hi_f, members in groups:
         lo, hi = max(math.floor(lo_f), 0), min(math.ceil(hi_f) + 1, n)
         if hi - lo >= 5:
-            out.append((lo, hi, [cl[i] for i in members], [fl[i] for i in members]))
+            out.append(
+                (lo, hi, list(map(cl.__getitem__, members)), list(map(fl.__getitem__, members)))
+            )
     return out
 
 
@@ -306,7 +310,7 @@ def _fit(
         np.multiply(h3, gauss, out=cen_rows)
         cen_rows *= d
         np.multiply(cen_rows, d, out=tmp)
-        np.sum(tmp, axis=0, out=width_row)
+        _sum_slots(tmp, width_row)
         width_row /= s_col
         cen_rows /= ss[:, :, None]
         np.subtract(y, mu, out=resid)
@@ -376,6 +380,17 @@ def _fit(
     return rows
 
 
+def _sum_slots(terms: np.ndarray, out: np.ndarray) -> None:
+    """``np.sum(terms, axis=0, out=out)`` as k − 1 plain adds (the same order: numpy adds the
+    slices of a leading axis one after the other), at a seventh of the reduction's cost."""
+    if terms.shape[0] == 1:
+        np.copyto(out, terms[0])
+        return
+    np.add(terms[0], terms[1], out=out)
+    for j in range(2, terms.shape[0]):
+        out += terms[j]
+
+
 def _gaussians(d: np.ndarray, out: np.ndarray, used: list[int]) -> None:
     """exp(−d²/2) into ``out`` (slot, region, channel) for the first ``used[j]`` regions of
     slot j, 0 for the rest. ``exp`` costs ~60 instructions a value (over 100 where it
@@ -395,7 +410,10 @@ _ERF_SAT = 6.0  # erf(±x) rounds to ±1 for |x| ≥ 6 (math.erf and special.erf
 
 
 def _edge_like(
-    cum: np.ndarray, centroid: np.ndarray, fwhm: np.ndarray, height: np.ndarray
+    cum: np.ndarray,
+    centroid: Sequence[float],
+    fwhm: Sequence[float],
+    height: Sequence[float],
 ) -> list[bool]:
     """True where a "peak" is the top corner of a step (a Compton or LLD edge).
 
@@ -405,45 +423,63 @@ def _edge_like(
     up for the corner (1.8–2.8× in synthetic CZT spectra). The other fitted peaks are
     subtracted from the shoulders first, so a neighbour does not pass for a step.
 
-    ``cum`` is the cumulative sum of the counts with a leading 0. The window sums are one
-    vectorized gather; the rest is per peak in plain floats (a few peaks: cheaper than
-    numpy's per-call cost), and a neighbour's Gaussian enters a peak's windows only when it
-    reaches them (elsewhere its erf difference is exactly 0).
+    ``cum`` is the cumulative sum of the counts with a leading 0. The window sums, their
+    means and variances are array code over all peaks at once; the rest is per peak in plain
+    floats (a few peaks: cheaper than numpy's per-call cost), and a neighbour's Gaussian
+    enters a peak's windows only when it reaches them (elsewhere its erf difference is
+    exactly 0), so a peak without such a neighbour takes its means as they are.
     """
     n = cum.size - 1
-    p = centroid.size
+    p = len(centroid)
     if p == 0:
         return []
+    cen_fw = np.array((centroid, fwhm))
+    cen, fw = cen_fw[0], cen_fw[1]
     # The four windows of every peak at once, rows (window, peak): −4.5…−3, −3…−1.5,
     # +1.5…+3, +3…+4.5 FWHM.
-    starts = _EDGE_STARTS * fwhm + centroid
-    lo = np.minimum(np.maximum(np.rint(starts), 0), n - 1)
-    hi = np.minimum(np.maximum(np.rint(starts + 1.5 * fwhm), lo + 1), n)
-    total = (cum[hi.astype(int)] - cum[lo.astype(int)]).tolist()
-    lo_l, hi_l = lo.tolist(), hi.tolist()
-    c, h = centroid.tolist(), height.tolist()
-    scale = (fwhm * (math.sqrt(2.0) / _FWHM_PER_SIGMA)).tolist()  # √2·σ
-    reach_hi = [cj + _ERF_SAT * sj for cj, sj in zip(c, scale, strict=True)]
-    reach_lo = [cj - _ERF_SAT * sj for cj, sj in zip(c, scale, strict=True)]
+    starts = _EDGE_STARTS * fw + cen
+    lo = np.rint(starts)
+    np.minimum(np.maximum(lo, 0, out=lo), n - 1, out=lo)
+    hi = np.rint(starts + 1.5 * fw)
+    np.minimum(np.maximum(hi, lo + 1, out=hi), n, out=hi)
+    total = cum[hi.astype(np.intp)] - cum[lo.astype(np.intp)]
+    width = hi - lo
+    scale = fw * (math.sqrt(2.0) / _FWHM_PER_SIGMA)  # √2·σ
+    reach = _ERF_SAT * scale
+    # Rows: lo, hi, total, mean, variance (4 windows each), then √2σ and the reach of the
+    # peak's Gaussian (below, above).
+    table = np.concatenate(
+        (
+            lo,
+            hi,
+            total,
+            total / width,
+            np.maximum(total, 1.0) / (width * width),
+            (scale, cen - reach, cen + reach),
+        )
+    )
+    per_peak = table.T.tolist()
+    sc, reach_lo, reach_hi = table[20:].tolist()
+    c, h = centroid, height
     out = []
-    for i in range(p):
+    for i, pk in enumerate(per_peak):
         # Neighbours whose Gaussian reaches any of the four windows of peak i.
-        a_i, b_i = lo_l[0][i] - 0.5, hi_l[3][i] - 0.5
+        a_i, b_i = pk[0] - 0.5, pk[7] - 0.5
         near = [j for j in range(p) if j != i and reach_hi[j] > a_i and reach_lo[j] < b_i]
-        mean, var = [], []
-        for w in range(4):
-            lo_w, hi_w = lo_l[w][i], hi_l[w][i]
-            inside = total[w][i]
-            for j in near:
-                # Mean of Gaussian j over the window (closed form), as counts.
-                ea = math.erf((lo_w - 0.5 - c[j]) / scale[j])
-                eb = math.erf((hi_w - 0.5 - c[j]) / scale[j])
-                inside -= h[j] * scale[j] * _SQRT_PI_2 * (eb - ea)
-            width = hi_w - lo_w
-            mean.append(inside / width)
-            var.append(max(total[w][i], 1.0) / (width * width))
-        l2, l1, r1, r2 = mean
-        v2, v1, w1, w2 = var
+        if near:
+            mean = []
+            for w in range(4):
+                lo_w, hi_w, inside = pk[w], pk[4 + w], pk[8 + w]
+                for j in near:
+                    # Mean of Gaussian j over the window (closed form), as counts.
+                    ea = math.erf((lo_w - 0.5 - c[j]) / sc[j])
+                    eb = math.erf((hi_w - 0.5 - c[j]) / sc[j])
+                    inside -= h[j] * sc[j] * _SQRT_PI_2 * (eb - ea)
+                mean.append(inside / (hi_w - lo_w))
+            l2, l1, r1, r2 = mean
+        else:
+            l2, l1, r1, r2 = pk[12:16]
+        v2, v1, w1, w2 = pk[16:20]
         # On a straight (or gently curved) continuum the step across the peak is three times
         # the steps beside it (window centres 4.5 and 1.5 FWHM apart); across an edge the
         # plateaus beside it are flat and the whole step is excess.
@@ -526,8 +562,8 @@ def fit_peaks_cum(
     )
     if not rows:
         return []
-    table = np.array(rows)  # one array for the edge test's columns
-    edge = _edge_like(cum, table[:, 0], table[:, 2], table[:, 5])
+    cols = list(zip(*rows, strict=True))  # the edge test's columns
+    edge = _edge_like(cum, cols[0], cols[2], cols[5])
     n = counts.size
     keep = []
     for row, edge_like in zip(rows, edge, strict=True):
@@ -541,21 +577,36 @@ def fit_peaks_cum(
     energy = calibration.energy(x).tolist()
     slope = calibration.slope(x).tolist()
     out = [
-        FittedPeak(
-            energy_keV=e,
-            energy_unc_keV=row[1] * g,
-            fwhm_keV=row[2] * g,
-            net_area=row[3],
-            net_area_unc=row[4],
-            significance=row[3] / row[4],
-            centroid_ch=row[0],
-            fwhm_ch=row[2],
-            height=row[5],
-            background_per_ch=row[6],
-            chi2_per_dof=row[7],
-            multiplet=int(row[8]),
+        _peak(
+            (
+                e,
+                row[1] * g,
+                row[2] * g,
+                row[3],
+                row[4],
+                row[3] / row[4],
+                row[0],
+                row[2],
+                row[5],
+                row[6],
+                row[7],
+                int(row[8]),
+            )
         )
         for row, e, g in zip(keep, energy, slope, strict=True)
     ]
     out.sort(key=lambda p: p.energy_keV)
     return out
+
+
+_PEAK_FIELDS = tuple(f.name for f in dataclasses.fields(FittedPeak))
+
+
+def _peak(values: tuple) -> FittedPeak:
+    """``FittedPeak(*values)`` without the frozen dataclass's ``__init__``, which sets each
+    of the 12 fields through ``object.__setattr__`` (~25 k instructions a peak, as much as the
+    whole edge test of one peak): the instance dict is filled in one call. Same object (no
+    ``__post_init__``, no slots; ``test_fit_fast.py`` compares it with the constructor's)."""
+    peak = object.__new__(FittedPeak)
+    peak.__dict__.update(zip(_PEAK_FIELDS, values, strict=True))
+    return peak
