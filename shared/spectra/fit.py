@@ -297,6 +297,9 @@ def _fit(
     wgt = np.empty((r, length))
     lin_t = jac[:i_s].transpose(1, 0, 2)
     jw_t, jac_t = jw.transpose(1, 0, 2), jac.transpose(1, 2, 0)
+    full = np.empty((r, p + 1, p + 1))  # JᵀWJ with JᵀWr and the weighted χ² at its edges
+    jtj, jtr = full[:, :p, :p], full[:, :p, p:]
+    jtj_diag = full.reshape(r, -1)[:, : p * (p + 2) : p + 2]
     for it in range(iterations + 1):
         if it:
             ss = s * sig  # (slot, region)
@@ -311,17 +314,17 @@ def _fit(
         cen_rows *= d
         np.multiply(cen_rows, d, out=tmp)
         _sum_slots(tmp, width_row)
-        width_row /= s_col
+        if it:  # s = 1 in the first pass, and x / 1 is x
+            width_row /= s_col
         cen_rows /= ss[:, :, None]
         np.subtract(y, mu, out=resid)
         np.multiply(jac, wgt, out=jw)
-        full = np.matmul(jw_t, jac_t)
-        jtj = full[:, :p, :p]
+        np.matmul(jw_t, jac_t, out=full)
         if it == iterations:
             break
         damped = jtj.copy()
-        damped.reshape(r, -1)[:, :: p + 1] += 1e-3 * jtj.diagonal(axis1=1, axis2=2) + 1e-9
-        step = _solve(damped, full[:, :p, p:])[:, :, 0]
+        damped.reshape(r, -1)[:, :: p + 1] += 1e-3 * jtj_diag + 1e-9
+        step = _solve(damped, jtr)[:, :, 0]
         lin_p += step[:, :i_s]
         np.maximum(heights, 0.0, out=heights)
         s += step[:, i_s]
@@ -331,14 +334,13 @@ def _fit(
     # Covariance: a tiny ridge keeps the inverse finite for a peak fitted to zero height (no
     # centroid/width information; it is then dropped for its zero area); an unused slot's
     # all-zero rows get a unit diagonal so the inverse exists.
-    diag = full.reshape(r, -1)[:, : p * (p + 2) : p + 2]
-    fill = diag + 1.0
+    fill = jtj_diag + 1.0
     fill *= 1e-9
     for j, u in enumerate(used):
         if u < r:
             fill[u:, 2 + j] += 1.0
             fill[u:, i_s + 1 + j] += 1.0
-    diag += fill
+    jtj_diag += fill
     cov = _inv(jtj)
     # Per used slot in plain floats (the same operations as array code, a few peaks).
     chi2_w = full[:, p, p].tolist()
@@ -490,10 +492,20 @@ def _edge_like(
 
 
 def _box3(y: np.ndarray) -> np.ndarray:
-    """Three-channel running mean along the last axis (a variance estimate for weights)."""
-    out = y.copy()
-    out[:, 1:-1] += y[:, :-2] + y[:, 2:]
-    out[:, 1:-1] /= 3.0
+    """Three-channel running mean along the last axis (a variance estimate for weights),
+    the first and last channel of each row as they are.
+
+    Computed on the flat array (1-D slices: no strided copies), then the row ends, which the
+    flat neighbours got wrong, are put back: the same sums (y + (left + right)) / 3.
+    """
+    out = np.empty_like(y)
+    flat_y, flat_out = y.reshape(-1), out.reshape(-1)
+    inner = flat_out[1:-1]
+    np.add(flat_y[:-2], flat_y[2:], out=inner)
+    inner += flat_y[1:-1]
+    inner /= 3.0
+    out[:, 0] = y[:, 0]
+    out[:, -1] = y[:, -1]
     return out
 
 
