@@ -440,26 +440,23 @@ def _edge_like(
     # The four windows of every peak at once, rows (window, peak): −4.5…−3, −3…−1.5,
     # +1.5…+3, +3…+4.5 FWHM.
     starts = _EDGE_STARTS * fw + cen
-    lo = np.rint(starts)
-    np.minimum(np.maximum(lo, 0, out=lo), n - 1, out=lo)
-    hi = np.rint(starts + 1.5 * fw)
-    np.minimum(np.maximum(hi, lo + 1, out=hi), n, out=hi)
-    total = cum[hi.astype(np.intp)] - cum[lo.astype(np.intp)]
-    width = hi - lo
-    scale = fw * (math.sqrt(2.0) / _FWHM_PER_SIGMA)  # √2·σ
-    reach = _ERF_SAT * scale
     # Rows: lo, hi, total, mean, variance (4 windows each), then √2σ and the reach of the
-    # peak's Gaussian (below, above).
-    table = np.concatenate(
-        (
-            lo,
-            hi,
-            total,
-            total / width,
-            np.maximum(total, 1.0) / (width * width),
-            (scale, cen - reach, cen + reach),
-        )
-    )
+    # peak's Gaussian (below, above), written in place.
+    table = np.empty((23, p))
+    lo, hi, total, mean, var = table[0:4], table[4:8], table[8:12], table[12:16], table[16:20]
+    np.rint(starts, out=lo)
+    np.minimum(np.maximum(lo, 0, out=lo), n - 1, out=lo)
+    np.rint(starts + 1.5 * fw, out=hi)
+    np.minimum(np.maximum(hi, lo + 1, out=hi), n, out=hi)
+    np.subtract(cum[hi.astype(np.intp)], cum[lo.astype(np.intp)], out=total)
+    width = hi - lo
+    np.divide(total, width, out=mean)
+    np.maximum(total, 1.0, out=var)
+    var /= width * width
+    scale = np.multiply(fw, math.sqrt(2.0) / _FWHM_PER_SIGMA, out=table[20])  # √2·σ
+    reach = _ERF_SAT * scale
+    np.subtract(cen, reach, out=table[21])
+    np.add(cen, reach, out=table[22])
     per_peak = table.T.tolist()
     sc, reach_lo, reach_hi = table[20:].tolist()
     c, h = centroid, height
@@ -469,7 +466,7 @@ def _edge_like(
         a_i, b_i = pk[0] - 0.5, pk[7] - 0.5
         near = [j for j in range(p) if j != i and reach_hi[j] > a_i and reach_lo[j] < b_i]
         if near:
-            mean = []
+            means = []
             for w in range(4):
                 lo_w, hi_w, inside = pk[w], pk[4 + w], pk[8 + w]
                 for j in near:
@@ -477,8 +474,8 @@ def _edge_like(
                     ea = math.erf((lo_w - 0.5 - c[j]) / sc[j])
                     eb = math.erf((hi_w - 0.5 - c[j]) / sc[j])
                     inside -= h[j] * sc[j] * _SQRT_PI_2 * (eb - ea)
-                mean.append(inside / (hi_w - lo_w))
-            l2, l1, r1, r2 = mean
+                means.append(inside / (hi_w - lo_w))
+            l2, l1, r1, r2 = means
         else:
             l2, l1, r1, r2 = pk[12:16]
         v2, v1, w1, w2 = pk[16:20]
