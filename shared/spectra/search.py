@@ -28,7 +28,17 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from numpy._core.multiarray import c_einsum
+
+try:
+    # The C function under `np.einsum` (its Python wrapper costs ~12 k instructions a call,
+    # as much as the work here). Private: numpy 2 keeps it in `_core`, numpy 1 in `core`;
+    # without either, the public function (same results, slower).
+    from numpy._core.multiarray import c_einsum
+except ImportError:  # pragma: no cover - depends on the numpy version
+    try:
+        from numpy.core.multiarray import c_einsum
+    except ImportError:
+        c_einsum = np.einsum
 
 __all__ = ["BandPlan", "Candidates", "band_plan", "mariscotti", "search_channels", "search_floor"]
 
