@@ -14,7 +14,6 @@ not bias areas low the way weighting by the data does.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -585,37 +584,26 @@ def fit_peaks_cum(
     x = np.array([row[0] for row in keep]) + 0.5
     energy = calibration.energy(x).tolist()
     slope = calibration.slope(x).tolist()
+    # Positional: the frozen dataclass's __init__ takes ~9 k instructions more per peak with
+    # twelve keywords. Order of the fields: energy, its uncertainty, FWHM (keV), net area, its
+    # uncertainty, significance, centroid and FWHM (channels), height, background, χ²/dof,
+    # multiplet.
     out = [
-        _peak(
-            (
-                e,
-                row[1] * g,
-                row[2] * g,
-                row[3],
-                row[4],
-                row[3] / row[4],
-                row[0],
-                row[2],
-                row[5],
-                row[6],
-                row[7],
-                int(row[8]),
-            )
+        FittedPeak(
+            e,
+            row[1] * g,
+            row[2] * g,
+            row[3],
+            row[4],
+            row[3] / row[4],
+            row[0],
+            row[2],
+            row[5],
+            row[6],
+            row[7],
+            int(row[8]),
         )
         for row, e, g in zip(keep, energy, slope, strict=True)
     ]
     out.sort(key=lambda p: p.energy_keV)
     return out
-
-
-_PEAK_FIELDS = tuple(f.name for f in dataclasses.fields(FittedPeak))
-
-
-def _peak(values: tuple) -> FittedPeak:
-    """``FittedPeak(*values)`` without the frozen dataclass's ``__init__``, which sets each
-    of the 12 fields through ``object.__setattr__`` (~25 k instructions a peak, as much as the
-    whole edge test of one peak): the instance dict is filled in one call. Same object (no
-    ``__post_init__``, no slots; ``test_fit_fast.py`` compares it with the constructor's)."""
-    peak = object.__new__(FittedPeak)
-    peak.__dict__.update(zip(_PEAK_FIELDS, values, strict=True))
-    return peak

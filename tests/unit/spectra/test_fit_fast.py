@@ -200,16 +200,6 @@ def test_linalg_gufuncs_match_numpy_and_raise_on_singular() -> None:
         fit._inv(np.zeros((2, 3, 3)))
 
 
-def test_peak_builder_gives_the_constructors_object() -> None:
-    values = (661.7, 0.05, 12.6, 5000.0, 80.0, 62.5, 881.8, 16.8, 300.0, 20.0, 1.1, 2)
-    fast, slow = fit._peak(values), fit.FittedPeak(*values)
-    assert type(fast) is fit.FittedPeak
-    assert fast == slow and hash(fast) == hash(slow) and repr(fast) == repr(slow)
-    assert fast.to_dict() == slow.to_dict()
-    with pytest.raises(AttributeError):
-        fast.net_area = 1.0  # still frozen
-
-
 @pytest.mark.parametrize("k", [1, 2, 3, 5])
 def test_slot_sum_is_numpys_sum(k: int) -> None:
     terms = np.random.default_rng(k).normal(size=(k, 4, 37)) * 1e3
