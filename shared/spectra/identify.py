@@ -118,15 +118,33 @@ def _label_peaks(
     # Escape peaks: a much larger peak one x-ray energy above, by at most the share of
     # x-rays that escape at its energy (``_escape_fraction``).
     a_max = max(a_l)
+    escapes = preset.escape_keV
+    res_a, res_b, res_c = resolution.a_keV2, resolution.b_keV, resolution.c
+    last = n_pk - 1
+    # With escape energies > 0, when even the highest target sits nearer this peak than the
+    # next one up (which lies higher), every target's nearest peak is this one: no parent.
+    d_top = max(escapes) if escapes and min(escapes) > 0.0 else None
     for i in range(n_pk):
-        if a_max < 3.0 * a_l[i]:
+        a_3 = 3.0 * a_l[i]
+        if a_max < a_3:
             continue  # no peak is large enough to have this one as its escape peak
-        for d in preset.escape_keV:
+        if d_top is not None and i < last and e_l[i + 1] > e_l[i]:
+            target = e_l[i] + d_top
+            if abs(target - e_l[i]) <= abs(e_l[i + 1] - target):
+                continue
+        for d in escapes:
+            # The nearest peak to the target (``_nearest_one`` inline: the lower one at a tie).
             target = e_l[i] + d
-            j, dist = _nearest_one(e_l, target)
+            if last:
+                j = min(max(bisect_left(e_l, target), 1), last)
+                dist, d_left = abs(target - e_l[j]), abs(target - e_l[j - 1])
+                if d_left <= dist:
+                    j, dist = j - 1, d_left
+            else:
+                j, dist = 0, abs(target - e_l[0])
             if j == i or a_l[i] > _escape_fraction(e_l[j]) * a_l[j]:
                 continue
-            f = _fwhm(resolution, target)
+            f = math.sqrt(max(res_a + res_b * target + res_c * target * target, 1e-6))
             if dist <= min(0.5 * f + rel * target, 1.5 * f):
                 labels[i] = f"escape ({d:g} keV below {e_l[j]:.1f})"
                 avail[i] = False
@@ -156,18 +174,22 @@ def _label_peaks(
     # 124–148 keV). Within half a FWHM and 2 % of that energy (a FWHM took Pb-212 239 keV for
     # K-40's backscatter at 217 keV), and only a peak below 0.4 of its parents' area together:
     # a real line there is stronger or shows its other lines.
+    e_back: list[float] | None = None  # per peak its backscatter energy, when first needed
     for i in range(n_pk):
-        if not avail[i] or e_l[i] > _BACKSCATTER_MAX_KEV:
+        e_i = e_l[i]
+        if e_i > _BACKSCATTER_MAX_KEV:
+            break  # ascending: no later peak is a backscatter peak either
+        if not avail[i]:
             continue
-        f_i = _fwhm(resolution, e_l[i])
-        parents = []
-        for j in range(n_pk):
-            e_b = _backscatter_keV(e_l[j])
-            if j != i and abs(e_l[i] - e_b) <= 0.5 * f_i + 0.02 * e_b:
-                parents.append(j)
+        if e_back is None:
+            e_back = [_backscatter_keV(e) for e in e_l]
+        f_i = math.sqrt(max(res_a + res_b * e_i + res_c * e_i * e_i, 1e-6))
+        parents = [
+            j for j, e_b in enumerate(e_back) if j != i and abs(e_i - e_b) <= 0.5 * f_i + 0.02 * e_b
+        ]
         if parents and a_l[i] <= 0.4 * sum(a_l[j] for j in parents):
             top = max(parents, key=a_l.__getitem__)
-            labels[i] = f"backscatter ({_backscatter_keV(e_l[top]):.0f} keV of {e_l[top]:.1f})?"
+            labels[i] = f"backscatter ({e_back[top]:.0f} keV of {e_l[top]:.1f})?"
             avail[i] = False
     # Sum peaks of two strong peaks (random or cascade coincidence): labelled only, since a
     # weak real line (e.g. Bi-214 609 keV under Ba-133's 303 + 303) can sit there too.
@@ -175,7 +197,7 @@ def _label_peaks(
     for ka, i_a in enumerate(strong):
         for i_b in strong[ka:]:
             es = e_l[i_a] + e_l[i_b]
-            f = _fwhm(resolution, es)
+            f = math.sqrt(max(res_a + res_b * es + res_c * es * es, 1e-6))
             if es - 1.5 * f > e_top:
                 continue  # beyond the reach of the last peak (the nearest one)
             j, dist = _nearest_one(e_l, es)
@@ -192,8 +214,9 @@ def _label_peaks(
             label = bg_label[j]
             if label is None:
                 continue
-            f = _fwhm(resolution, e_l[i])
-            if dist <= min(0.5 * f + rel * e_l[i], 1.5 * f) + 2.0 * unc:
+            e = e_l[i]
+            f = math.sqrt(max(res_a + res_b * e + res_c * e * e, 1e-6))
+            if dist <= min(0.5 * f + rel * e, 1.5 * f) + 2.0 * unc:
                 labels[i] = label
     return labels, avail
 
@@ -314,53 +337,42 @@ def _norm_claims(
     sig = [1.0 / math.sqrt(v) for v in iv]
     m = len(o)
     chains = range(k_n)
-    # The terms of the normal equations, each as the sums below add it, kept per peak; a
-    # zero term (a chain without response on a peak) adds exactly 0 and is left out. Plain
-    # loops: a few chains and peaks, where comprehension frames would dominate.
+    # The normal equations over the peaks in use, summed peak by peak; a zero term (a chain
+    # without response on a peak) adds exactly 0 and is left out. Plain loops: a few chains
+    # and peaks, where comprehension frames would dominate.
     support: list[list[tuple[int, float]]] = []
     for row in rows:
         support.append([(j, v) for j, v in enumerate(row) if v])
-    ata_terms: list[list[list[tuple[int, float]]]] = []
-    atb_terms: list[list[tuple[int, float]]] = []
-    for ka in chains:
-        w = [(j, v * iv[j]) for j, v in support[ka]]
-        per_b = []
-        for kb in chains:
-            row_b = rows[kb]
-            per_b.append([(j, x * row_b[j]) for j, x in w if row_b[j]])
-        ata_terms.append(per_b)
-        atb_terms.append([(j, x * o[j]) for j, x in w])
     use, keep = [True] * m, [True] * k_n
     total = [0.0] * m
     for _ in range(m + k_n + 1):
         live = [k for k in chains if keep[k]]
         ata, atb = [], []
         for ka in live:
-            terms_a, ata_row = ata_terms[ka], []
+            w_a = [(j, v * iv[j]) for j, v in support[ka] if use[j]]
+            ata_row = []
             for kb in live:
+                row_b = rows[kb]
                 s = 0
-                for j, t in terms_a[kb]:
-                    if use[j]:
-                        s += t
+                for j, x in w_a:
+                    v = row_b[j]
+                    if v:
+                        s += x * v
                 ata_row.append(s)
             ata.append(ata_row)
             s = 0
-            for j, t in atb_terms[ka]:
-                if use[j]:
-                    s += t
+            for j, x in w_a:
+                s += x * o[j]
             atb.append(s)
-        act = [0.0] * k_n
-        for k, x in zip(live, _nnls_small(ata, atb), strict=True):
-            act[k] = x
+        # Predictions of the live chains (a dropped one predicts exactly 0 everywhere).
         total = [0.0] * m
-        pred = []
-        for k in chains:
-            a_k, pred_k = act[k], []
+        pred: dict[int, list[tuple[int, float]]] = {}
+        for k, a_k in zip(live, _nnls_small(ata, atb), strict=True):
+            pred_k = pred[k] = []
             for j, v in support[k]:
                 p = a_k * v
                 pred_k.append((j, p))
                 total[j] += p
-            pred.append(pred_k)
         fitted = [i for i in range(m) if use[i] and total[i] > 0]
         if any(total[i] > 2.0 * o[i] + 3.0 * sig[i] for i in fitted):
             use[max(fitted, key=lambda i: (o[i] - total[i]) / sig[i])] = False
@@ -418,16 +430,17 @@ def _solve_small(a: list[list[float]], b: list[float]) -> list[float] | None:
     with partial pivoting); None when (nearly) singular."""
     n = len(b)
     if n <= 3:
-        scale = max(abs(v) for row in a for v in row)
         if n == 1:
-            return None if abs(a[0][0]) <= 1e-12 * scale else [b[0] / a[0][0]]
+            return None if abs(a[0][0]) <= 1e-12 * abs(a[0][0]) else [b[0] / a[0][0]]
         if n == 2:
             (p, q), (r, t) = a
+            scale = max(abs(p), abs(q), abs(r), abs(t))
             det = p * t - q * r
             if abs(det) <= 1e-12 * scale * scale:
                 return None
             return [(b[0] * t - q * b[1]) / det, (p * b[1] - r * b[0]) / det]
         (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = a
+        scale = max(abs(a0), abs(a1), abs(a2), abs(b0), abs(b1), abs(b2), abs(c0), abs(c1), abs(c2))
         m0, m1, m2 = b1 * c2 - b2 * c1, b0 * c2 - b2 * c0, b0 * c1 - b1 * c0
         det = a0 * m0 - a1 * m1 + a2 * m2
         if abs(det) <= 1e-12 * scale**3:
@@ -452,6 +465,129 @@ def _solve_small(a: list[list[float]], b: list[float]) -> list[float] | None:
     for i in range(n - 1, -1, -1):
         x[i] = (m[i][n] - sum(m[i][j] * x[j] for j in range(i + 1, n))) / m[i][i]
     return x
+
+
+def _cell_terms(
+    cells: list[list[float]],
+    resid: list[float],
+    good: list[bool],
+    rw: list[float],
+    inv_var: list[float],
+    all_good: bool = False,
+    part_scale: list[float] | None = None,
+) -> tuple[float, float, float, float, float, float, float, list[int]]:
+    """One nuclide against the residual peak areas ``resid`` over its ``cells`` (per peak
+    it has a matched line on: [peak, r, r × closeness, gamma r, gamma lines, x-ray lines]),
+    in floats: a nuclide has a few cells, where numpy's per-call cost over (nuclides ×
+    peaks) tables dominated. ``good``: the peaks still available (``all_good`` when all
+    are), ``rw``: resid / σ², ``inv_var``: 1 / σ². Returns the activity scale a (least
+    squares over the available peaks), the credit, the response, the evidence sum S², the
+    gamma and x-ray line counts, and for the ranking (``part_scale`` given: 0.2 / σ per
+    peak) its weight and the peaks the hypothesis accounts for (else 0.0 and [])."""
+    den = num = r_sum = n_g = n_x = 0.0
+    live = cells if all_good else [c for c in cells if good[c[0]]]
+    for p, r, _, _, g, x in live:
+        den += r * r * inv_var[p]
+        num += r * rw[p]
+        r_sum += r
+        n_g += g
+        n_x += x
+    a = num / (den if den > 1e-300 else 1e-300)
+    credit = s2 = near_credit = n_full = 0.0
+    accounted: list[int] = []
+    for p, r, r_close, r_gamma, _, _ in live:
+        pred = a * r
+        res_p = resid[p]
+        if pred > 0.0:
+            ratio = res_p / pred
+            agree = min(ratio, 1.0 / max(ratio, 1e-12))
+        else:
+            agree = 0.0
+        # Peaks made only of x-rays agree within ×10, not ×4: tabulated yields and a
+        # generic low-energy efficiency (housings, encapsulation) are too rough for more.
+        wa = (4.0 if r_gamma else 10.0) * agree
+        full = wa if wa < 1.0 else 1.0
+        credit += r * full
+        # Evidence counts only the part of each peak the hypothesis accounts for.
+        shown = pred if pred < res_p else res_p
+        s2 += shown * shown * inv_var[p]
+        if part_scale is not None:
+            near_credit += r_close * full
+            if wa >= 1.0:
+                # Accounted for (area within the window of a·r), as far as the share of
+                # the peak is significant (5σ counts fully).
+                part = shown * part_scale[p]
+                n_full += part if part < 1.0 else 1.0
+                accounted.append(p)
+    if part_scale is None:
+        return a, credit, r_sum, s2, n_g, n_x, 0.0, accounted
+    # Peaks the hypothesis really accounts for, each as far as its share is significant
+    # (Mo-99's 1.2 % 366 keV line "accounting" for a Pb-214 352 keV peak with 44 of its 169
+    # counts ranked Mo-99 above the Tc-99m the spectrum shows), times the share of the
+    # credit kept when centroid offsets count: ranks rivals only.
+    weight = n_full * (near_credit / max(credit, 1e-300))
+    return a, credit, r_sum, s2, n_g, n_x, weight, accounted
+
+
+def _confidence(
+    credit: float, r_sum: float, m_sum: float, s2: float, n_g: float, n_x: float
+) -> float:
+    """explained² × evidence × kind factor from ``_cell_terms`` and the missed response."""
+    explained = credit / max(r_sum + m_sum, 1e-300)
+    conf = explained * explained * (1.0 - math.exp(-s2 / 36.0))
+    # Seen through x-rays only: × 0.5. 511 keV alone is also pair production and cosmic
+    # background: only a very strong one lends weight to a beta+ emitter (× 0.2–0.5).
+    if n_g == 0.0 and credit > 0.0:
+        if n_x > 0.0:
+            return conf * 0.5
+        return conf * (0.2 + 0.3 * min(max((math.sqrt(s2) - 20.0) / 40.0, 0.0), 1.0))
+    return conf
+
+
+def _missed_sum(lines: list[list[float]], a: float) -> float:
+    """Missed response of one nuclide at activity scale ``a`` over its missable ``lines``
+    ([ramp slope, r, twice the area of the peak it could hide in, net counts, miss
+    weight]), in floats and in line order: the same sum ``_missed_sums`` gives."""
+    m_sum = 0.0
+    for slope, r, hide2, net, miss_r in lines:
+        # Full penalty once the expected area reaches the detection limit, none below
+        # half, less the share of the expected area the counts at the line do show; none
+        # when a near peak could hold that area.
+        t = a * slope - 1.0
+        if t <= 0.0:
+            continue
+        ar = a * r
+        if hide2 >= ar:
+            continue
+        m_sum += miss_r * ((t if t < 1.0 else 1.0) * max(1.0 - net / max(ar, 1e-300), 0.0))
+    return m_sum
+
+
+def _missed_sums(
+    a_line: np.ndarray,
+    slope: np.ndarray,
+    ln_r: np.ndarray,
+    hide2: np.ndarray,
+    net: np.ndarray,
+    miss_r: np.ndarray,
+    consts: np.ndarray,
+    nuclide: np.ndarray,
+    n_nuclides: int,
+) -> list[float]:
+    """``_missed_sum`` of every nuclide at once, per line its nuclide's activity scale
+    ``a_line``; ``consts`` holds rows of 1, 0 and 1e-300 as long as the lines (numpy
+    converts a Python scalar operand on every call). Same operations, summed in line
+    order by ``bincount``."""
+    ones, zeros, tiny = consts
+    ar = a_line * ln_r
+    ramp = a_line * slope
+    ramp -= ones
+    np.minimum(np.maximum(ramp, zeros, out=ramp), ones, out=ramp)
+    share = net / np.maximum(ar, tiny)
+    np.subtract(ones, share, out=share)
+    ramp *= np.maximum(share, zeros, out=share)
+    ramp *= miss_r
+    return np.bincount(nuclide, np.where(hide2 >= ar, zeros, ramp), n_nuclides).tolist()
 
 
 def _nearest_one(sorted_e: list[float], e: float) -> tuple[int, float]:
@@ -482,7 +618,9 @@ class _LineTable:
     n_nuclides: int
     not_annihilation: np.ndarray  # kind != "a"
     tol0: np.ndarray  # match window without the centroid-uncertainty term
+    match_info: list[tuple[int, float, float, bool, bool]]  # per line: nuclide, r, tol0, x, g
     below_top: np.ndarray  # E ≤ the last usable energy
+    fwhm: np.ndarray  # per line (keV)
     rows: np.ndarray  # (_R_*, n_lines) floats, see the _R_ indices
     roi: np.ndarray  # (4, n_lines) ints: Currie ROI lo, side-window lo, ROI hi, side-window hi
     e_lo_keV: float  # lowest usable energy before the search floor is applied
@@ -493,7 +631,6 @@ class _LineTable:
     line_ambient: np.ndarray  # per line: of an ambient nuclide
     is_norm: list[bool]  # per nuclide
     runs: list[int]  # per nuclide and one more: where each nuclide's run of lines begins
-    is_x: np.ndarray  # per line: an x-ray group
     energy_l: list[float]  # ``energy`` and the response row as lists, for the claims
     response_l: list[float]
     ranges: dict[float, _Range]  # by lowest usable energy (the search floor rarely changes)
@@ -510,12 +647,14 @@ class _LineTable:
 
 @dataclass(frozen=True)
 class _Range:
-    in_range: np.ndarray  # per line
-    can_miss: np.ndarray  # per line: in range and a FWHM above its lower end
-    strong: np.ndarray  # per line: ≥ 0.3 of its nuclide's strongest response in range
-    strong_norm: np.ndarray  # per line: strong, of a NORM nuclide
-    strong_ambient: np.ndarray  # per line: strong, of an ambient (NORM chain) nuclide
+    """What the identification needs of the lines in the usable range (from a lowest
+    usable energy up); "strong": ≥ 0.3 of its nuclide's strongest response in range."""
+
+    tol0: np.ndarray  # per line its match window without the uncertainty term, -inf out of range
     need: list[float]  # per nuclide: peaks a NORM hypothesis must account for to go first
+    strong_norm: list[bool]  # per line: strong, of a NORM nuclide
+    strong_ambient: list[bool]  # per line: strong, of an ambient (NORM chain) nuclide
+    missable: list[np.ndarray]  # per nuclide: its lines that can be missed (see below)
 
 
 def _usable_range(table: _LineTable, e_lo_keV: float) -> _Range:
@@ -530,16 +669,25 @@ def _usable_range(table: _LineTable, e_lo_keV: float) -> _Range:
     need = (np.minimum(n_strong, 2) - 0.5).tolist()
     # A line is missed only where a peak could have been found: a FWHM above the search
     # floor, which sits on the LLD hump (Ba-133 81 keV at the top of a CsI unit's hump,
-    # counted as a strong missing line, left its 356 keV peak to I-131).
-    can_miss = in_range & (table.energy >= e_lo_keV + table.rows[_R_F])
+    # counted as a strong missing line, left its 356 keV peak to I-131); and never an x-ray
+    # (miss weight 0).
+    can_miss = (
+        in_range & (table.energy >= e_lo_keV + table.fwhm) & (table.rows[_R_MISS_R] > 0)
+    ).nonzero()[0]
+    bounds = nuc[can_miss].searchsorted(np.arange(table.n_nuclides + 1))
     return _Range(
-        in_range, can_miss, strong, strong & table.line_norm, strong & table.line_ambient, need
+        np.where(in_range, table.tol0, -np.inf),
+        need,
+        (strong & table.line_norm).tolist(),
+        (strong & table.line_ambient).tolist(),
+        [can_miss[s:e] for s, e in pairwise(bounds.tolist())],
     )
 
 
-# Rows of _LineTable.rows: energy, FWHM, response r, r × miss weight, x-ray, gamma, match
-# window, Currie ROI / side-window channel counts and variance factor, 2r.
-_R_E, _R_F, _R_R, _R_MISS_R, _R_X, _R_G, _R_TOL0, _R_ROI, _R_SIDES, _R_ONE_PLUS, _R_2R = range(11)
+# Rows of _LineTable.rows: 1.5 FWHM (how near a peak must be to hide a line), response r,
+# r × miss weight, Currie ROI / side-window channel counts and variance factor, 2r, and the
+# constants 1, 0 and 1e-300.
+_R_F15, _R_R, _R_MISS_R, _R_ROI, _R_SIDES, _R_ONE_PLUS, _R_2R, _R_ONE, _R_ZERO, _R_TINY = range(10)
 _TABLES: OrderedDict[tuple, tuple[LineLibrary, _LineTable]] = OrderedDict()
 _TABLES_LOCK = threading.Lock()
 # The last table returned, with the objects it was built for (a tuple swapped in one store,
@@ -604,21 +752,32 @@ def _build_line_table(
     # missing low-energy gammas little: they are evidence when seen, penalties only weakly.
     miss = np.where(is_x, 0.0, np.where(e < _LOW_GAMMA_KEV, 0.3, 1.0))
     roi, n_roi, n_sides, one_plus = currie_geometry(calibration, n_ch, e, f)
-    is_g = (kind == "g").astype(float)
     tol0 = _tolerance(resolution, e, rel)
-    rows = np.stack(
-        (e, f, r, r * miss, is_x.astype(float), is_g, tol0, n_roi, n_sides, one_plus, 2.0 * r)
-    )
+    tol0.setflags(write=False)
+    nuclide = lib.line_nuclide[order]
+    rows = np.stack((1.5 * f, r, r * miss, n_roi, n_sides, one_plus, 2.0 * r))
+    rows = np.concatenate((rows, np.array([[1.0], [0.0], [1e-300]]).repeat(len(e), axis=1)))
     rows.setflags(write=False)
     e_lo = float(calibration.energy(0.0)) + 2.0 * float(resolution.fwhm_keV(50))
     e_hi = float(calibration.energy(float(n_ch))) - float(resolution.fwhm_keV(3000.0))
     return _LineTable(
         energy=e,
-        nuclide=lib.line_nuclide[order],
+        nuclide=nuclide,
         n_nuclides=len(lib.names),
         not_annihilation=kind != "a",
-        tol0=rows[_R_TOL0],
+        tol0=tol0,
+        match_info=list(
+            zip(
+                nuclide.tolist(),
+                r.tolist(),
+                tol0.tolist(),
+                is_x.tolist(),
+                (kind == "g").tolist(),
+                strict=True,
+            )
+        ),
         below_top=e <= e_hi,
+        fwhm=f,
         rows=rows,
         roi=roi,
         e_lo_keV=e_lo,
@@ -633,7 +792,6 @@ def _build_line_table(
         line_ambient=lib.is_ambient[lib.line_nuclide[order]],
         is_norm=lib.is_norm.tolist(),
         runs=lib.line_nuclide[order].searchsorted(np.arange(len(lib.names) + 1)).tolist(),
-        is_x=is_x,
         energy_l=e.tolist(),
         response_l=r.tolist(),
         ranges={},
@@ -671,27 +829,23 @@ def identify(
         (p.energy_keV, p.net_area, p.net_area_unc, p.energy_unc_keV, p.significance)
         for p in (peaks[i] for i in order)
     ]
-    pk = np.array(pk_l).T
-    pe, pa, pe_unc = pk[0], pk[1], pk[3]
-    pu = np.maximum(pk[2], 1e-9)
-    e_l, a_l, _, unc_l, psig_l = (list(c) for c in zip(*pk_l, strict=True))
+    e_l, a_l, u_l, unc_l, psig_l = (list(c) for c in zip(*pk_l, strict=True))
     labels, avail_l = _label_peaks(e_l, a_l, psig_l, unc_l, resolution, preset, table, rel)
-    avail = np.array(avail_l)
     out_labels: list[str | None] = [None] * n_pk
     for k, i in enumerate(order):
         out_labels[i] = labels[k]
 
-    # Lines in the usable range (above the LLD knee, below the last channel) of nuclides
-    # with at least one line on a peak: the others cannot score.
+    # Lines in the usable range (above the LLD knee, below the last channel).
     usable_range = table.usable(max(energy_min_keV, table.e_lo_keV))
-    in_range = usable_range.in_range
     # The nearest peak to each line: one search among the midpoints between neighbouring
     # peaks (at a tie the lower one), not a comparison of both neighbours per line.
+    two_unc_l = [2.0 * u for u in unc_l]
+    # Per peak its energy, twice its centroid uncertainty and twice its area, in one array.
+    pe, two_unc, pa2 = np.array((e_l, two_unc_l, [2.0 * x for x in a_l]))
     mids = np.array([0.5 * (b + a) for a, b in pairwise(e_l)])
     mp_all = mids.searchsorted(table.energy)
     dist_all = np.abs(pe[mp_all] - table.energy)
-    two_unc = 2.0 * pe_unc
-    matched_all = in_range & (dist_all <= table.tol0 + two_unc[mp_all])
+    matched_all = dist_all <= usable_range.tol0 + two_unc[mp_all]  # -inf out of range
     # A peak at 511 keV is annihilation radiation: a gamma line may use it only when the
     # centroid sits closer to that line than to 511 (Sr-85's 514 keV at CZT resolution).
     tol_511 = table.tol_511
@@ -700,146 +854,156 @@ def identify(
         ann_peak = off_511 <= tol_511 + two_unc
         closer = dist_all < off_511[mp_all]
         matched_all &= ~(ann_peak[mp_all] & table.not_annihilation & ~closer)
-    if not matched_all.any():
+    hit = matched_all.nonzero()[0]
+    if not hit.size:
         return Identification([], out_labels)
-    # All lines take part: a nuclide without a matched line scores 0 whatever its other lines
-    # do, and a line outside the usable range is never matched nor missed (its terms are
-    # exact zeros in every sum), so no per-call selection of lines is needed.
-    n_nuc = table.n_nuclides
-    rows = table.rows
-    ln_f, ln_r = rows[_R_F], rows[_R_R]
-    is_x, is_g = table.is_x, rows[_R_G]
-    ln_nuc = table.nuclide
-    cum = fit_cumulative(counts) if cumulative_counts is None else cumulative_counts
+
+    # From here on only the nuclides with a matched line take part, in plain floats over
+    # their few (nuclide, peak) cells: a nuclide without a matched line scores exactly 0
+    # (no response, so a = 0, no credit and no missed-line penalty), and numpy's per-call
+    # cost on (nuclides × peaks) tables that are mostly zeros dominated the scoring.
+    # Response of each nuclide on each peak through its matched lines, independent of what
+    # has been claimed (scoring masks the peaks still available), summed in line order:
+    # response, response × closeness, gamma response, gamma and x-ray line counts.
+    match_info = table.match_info
+    # Per nuclide its cells [peak, r, r × closeness, gamma r, gamma lines, x-ray lines].
+    cells: dict[int, list[list[float]]] = {}
+    matched_on: dict[int, list[tuple[int, int]]] = {}  # per nuclide: (line, peak), line order
+    n_at = -1  # the nuclide of the lines at hand (the matched lines come by nuclide)
+    for li, p, d in zip(hit.tolist(), mp_all[hit].tolist(), dist_all[hit].tolist(), strict=True):
+        n, r, tol0, is_x, is_g = match_info[li]
+        # How well the centroid sits on the line: a Gaussian factor with the match window
+        # as 1σ, so of two candidate lines the nearer one earns more credit. Not for x-ray
+        # groups: their tabulated energy is a mean over an unresolved Kα1/Kα2 pair.
+        if is_x:
+            close = 1.0
+        else:
+            q = d / (tol0 + two_unc_l[p])
+            close = math.exp(-0.5 * (q * q))
+        if n != n_at:
+            n_at, cell_at = n, {}
+            cells_n = cells[n] = []
+            lines_n = matched_on[n] = []
+        lines_n.append((li, p))
+        cell = cell_at.get(p)
+        if cell is None:
+            cell = cell_at[p] = [p, r, r * close, 0.0 if is_x else r, float(is_g), float(is_x)]
+            cells_n.append(cell)
+        else:
+            cell[1] += r
+            cell[2] += r * close
+            if not is_x:
+                cell[3] += r
+            cell[4] += is_g
+            cell[5] += is_x
+    ln_e_l = table.energy_l
+    nucs = list(cells)  # ascending: the table's lines are grouped by nuclide, ascending
+
     # A line without a fitted peak is missed only as far as the counts at it fall short of
     # what the hypothesis predicts (Currie net ROI counts, as a full-peak area): a peak
     # below the reporting significance there (Ba-133 303 keV beside 356 in a CsI multiplet)
     # is weak evidence, not evidence against; counts from another line's tail cover little
     # of a strong expected line. The net counts are taken with the fitted peaks removed:
     # 356 keV in a side window of Ba-133's 303 keV made that line's net negative on a CsI
-    # spectrum where it is plainly there.
+    # spectrum where it is plainly there. Only lines that can be missed count (see
+    # ``_usable_range``), not matched, of a nuclide with a matched line.
+    cand_lines = np.concatenate([usable_range.missable[n] for n in nucs])
+    sel = cand_lines[~matched_all[cand_lines]]
+    cum = fit_cumulative(counts) if cumulative_counts is None else cumulative_counts
+    rows = table.rows[:, sel]
     net_area, ld = currie_net_and_ld(
         cum,
-        table.roi,
+        table.roi[:, sel],
         rows[_R_ROI],
         rows[_R_SIDES],
         rows[_R_ONE_PLUS],
         cum_net=fit_cumulative(counts - _peak_model(peaks, n_ch)),
     )
-    net_area = np.maximum(net_area, 0.0)
-    matched = matched_all
-    dist = dist_all
-    near = dist <= 1.5 * ln_f
-    mp_near = mp_all
-    mp_safe = np.where(matched, mp_near, 0)
-    # How well the centroid sits on the line: a Gaussian factor with the match window as 1σ,
-    # so of two candidate lines the nearer one earns more credit. Not for x-ray groups: their
-    # tabulated energy is a mean over an unresolved Kα1/Kα2 pair.
-    window = rows[_R_TOL0] + two_unc[mp_safe]
-    closeness = np.where(is_x, 1.0, np.exp(-0.5 * (dist / window) ** 2))
-
-    # Response of each nuclide on each peak through its matched lines, independent of what
-    # has been claimed; score() masks the peaks still available. Five weightings in one
-    # bincount: response, response × closeness, gamma response, gamma and x-ray line counts.
-    cells = n_nuc * n_pk
-    flat = ln_nuc[matched] * n_pk + mp_safe[matched]
-    weights = np.array((ln_r, ln_r * closeness, np.where(is_x, 0.0, ln_r), is_g, rows[_R_X]))
-    per_peak = np.bincount(
-        (flat + _OFFSETS5 * cells).ravel(), weights[:, matched].ravel(), 5 * cells
-    ).reshape(5, n_nuc, n_pk)
-    r_all, close_all, gamma_all = per_peak[0], per_peak[1], per_peak[2]
-    kinds_all = per_peak[3:]  # gamma and x-ray line counts per (nuclide, peak)
-    pa_near = pa[mp_near]
-    a_r_unit = rows[_R_2R] / np.maximum(ld, 1.0)  # ramp slope per unit activity scale
-    missable = usable_range.can_miss & ~matched
+    # Per missable line: the ramp slope per unit activity scale, r, the area of the peak it
+    # could hide in (a near peak that could hold the area the hypothesis predicts for it;
+    # -inf when none is near: never hides), the net counts at it and its miss weight.
+    # (Array operands of 0 and 1 rows: numpy converts a Python scalar operand on each call.)
+    ones, zeros = rows[_R_ONE], rows[_R_ZERO]
+    slope = rows[_R_2R] / np.maximum(ld, ones)
+    # Twice that area: ``hide2 >= a·r`` is ``hide >= 0.5·a·r`` exactly.
+    hide2 = np.where(dist_all[sel] <= rows[_R_F15], pa2[mp_all[sel]], -math.inf)
+    net = np.maximum(net_area, zeros)
+    ln_r, miss_r = rows[_R_R], rows[_R_MISS_R]  # (``rows`` is this call's copy)
     # A shield absorbs low energies first: a missing line below 200 keV and below every
     # line of its nuclide that is seen may have been shielded away, so it costs as little as
-    # one below 100 keV (Ba-133 behind 2 cm of steel keeps 356 keV and loses 81 keV).
-    low_seen = np.full(n_nuc, np.inf)
-    np.minimum.at(low_seen, ln_nuc[matched], table.energy[matched])
-    shielded = (table.energy < _SHIELDED_KEV) & (table.energy < low_seen[ln_nuc])
-    miss_r = np.where(shielded, np.minimum(rows[_R_MISS_R], 0.1 * ln_r), rows[_R_MISS_R])
-    two_pu = 2.0 * pu
-    inv_pu2 = 1.0 / (pu * pu)
-    # With every peak available (the first scoring, as a rule) the masked tables are these.
-    x_only_all = np.where((r_all > 0) & (gamma_all == 0), 10.0, 4.0)
-    r_sum_all = r_all.sum(axis=1)
-    kinds_sum_all = kinds_all.sum(axis=2)
+    # one below 100 keV (Ba-133 behind 2 cm of steel keeps 356 keV and loses 81 keV). In
+    # floats over the few such lines.
+    low_k = (table.energy[sel] < _SHIELDED_KEV).nonzero()[0].tolist()
+    if low_k:
+        sel_l = sel.tolist()
+        low_seen: dict[int, float] = {}
+        for k in low_k:
+            li = sel_l[k]
+            n, r = match_info[li][:2]
+            e_seen = low_seen.get(n)
+            if e_seen is None:
+                e_seen = low_seen[n] = min([ln_e_l[lj] for lj, _ in matched_on[n]])
+            if ln_e_l[li] < e_seen:
+                miss_r[k] = min(float(miss_r[k]), 0.1 * r)
+    missed_of: dict[int, list[list[float]]] = {}
 
-    def score(
-        resid: np.ndarray, ranking: bool = False
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-        good = avail & (resid >= two_pu)
-        usable = matched & good[mp_safe]
-        if good.all():
-            r_np, close, window, r_sum, kinds = (
-                r_all,
-                close_all,
-                x_only_all,
-                r_sum_all,
-                kinds_sum_all,
-            )
-        else:
-            gp = good.astype(float)
-            r_np = r_all * gp
-            close = close_all * gp
-            # Peaks made only of x-rays agree within ×10, not ×4: tabulated yields and a
-            # generic low-energy efficiency (housings, encapsulation) are too rough for more.
-            window = np.where((r_np > 0) & (gamma_all * gp == 0), 10.0, 4.0)
-            r_sum = r_np @ gp
-            kinds = kinds_all @ gp
-        den = (r_np * r_np) @ inv_pu2
-        a = (r_np @ (resid * inv_pu2)) / np.maximum(den, 1e-300)
-        pred = a[:, None] * r_np
-        has = pred > 0
-        ratio = np.divide(resid, pred, out=np.zeros_like(pred), where=has)
-        agree = np.minimum(ratio, 1.0 / np.maximum(ratio, 1e-12))  # 0 where nothing predicted
-        wa = window * agree
-        full = np.minimum(wa, 1.0)
-        credit = (r_np * full).sum(axis=1)
-        weight = accounted = None
-        if ranking:
-            # Peaks the hypothesis really accounts for (area within the window of a·r), each
-            # as far as its share of the peak is significant (5σ counts fully: Mo-99's 1.2 %
-            # 366 keV line "accounting" for a Pb-214 352 keV peak with 44 of its 169 counts
-            # ranked Mo-99 above the Tc-99m the spectrum shows), times the share of the
-            # credit kept when centroid offsets count: ranks rivals only.
-            near_share = (close * full).sum(axis=1) / np.maximum(credit, 1e-300)
-            accounted = wa >= 1.0
-            part = np.minimum(np.minimum(pred, resid) * (0.2 / pu), 1.0)
-            weight = (part * accounted).sum(axis=1) * near_share
-        # A line near a peak it is not matched to may hide in it only if that peak could
-        # hold the area the hypothesis predicts for the line.
-        a_ln = a[ln_nuc]
-        ar = a_ln * ln_r
-        missing = missable & ~(near & (pa_near >= 0.5 * ar))
-        # Full penalty once the expected area reaches the detection limit, none below half.
-        ramp = np.minimum(np.maximum(a_ln * a_r_unit - 1.0, 0.0), 1.0)
-        # ... less the share of the expected area the counts at the line do show.
-        ramp = ramp * np.maximum(1.0 - net_area / np.maximum(ar, 1e-300), 0.0)
-        m_sum = np.bincount(ln_nuc, np.where(missing, miss_r * ramp, 0.0), n_nuc)
-        explained = credit / np.maximum(r_sum + m_sum, 1e-300)
-        # Evidence counts only the part of each peak the hypothesis accounts for.
-        shown = np.minimum(pred, resid)
-        s2 = (shown * shown) @ inv_pu2
-        evidence = 1.0 - np.exp(-s2 / 36.0)
-        conf = explained * explained * evidence
-        # Seen through x-rays only: × 0.5. 511 keV alone is also pair production and cosmic
-        # background: only a very strong one lends weight to a beta+ emitter (× 0.2–0.5).
-        no_gamma = kinds[0] == 0
-        if (no_gamma & (credit > 0)).any():
-            f_ann = 0.2 + 0.3 * np.minimum(np.maximum((np.sqrt(s2) - 20.0) / 40.0, 0.0), 1.0)
-            conf = conf * np.where(no_gamma, np.where(kinds[1] > 0, 0.5, f_ann), 1.0)
-        return conf, a, usable, weight, accounted
+    def missed_sum(n: int, a: float) -> float:
+        """The response nuclide ``n`` misses at activity scale ``a``, in floats over its
+        lines (a rescoring of one nuclide; the first scoring takes all lines at once)."""
+        lines = missed_of.get(n)
+        if lines is None:
+            lo, hi = sel.searchsorted((table.runs[n], table.runs[n + 1])).tolist()
+            lines = missed_of[n] = np.array((slope, ln_r, hide2, net, miss_r))[:, lo:hi].T.tolist()
+        return _missed_sum(lines, a)
 
-    resid = np.maximum(pa, 0.0)
-    conf, a, usable, weight, accounted = score(resid, ranking=True)
+    pu_l = [u if u > 1e-9 else 1e-9 for u in u_l]
+    inv_pu2 = [1.0 / (u * u) for u in pu_l]
+    two_pu = [2.0 * u for u in pu_l]
+
+    def score_one(
+        n: int, resid: list[float], good: list[bool], rw: list[float]
+    ) -> tuple[float, float]:
+        """Confidence and activity scale of one nuclide (a rescoring)."""
+        a, credit, r_sum, s2, n_g, n_x, _, _ = _cell_terms(cells[n], resid, good, rw, inv_pu2)
+        return _confidence(credit, r_sum, missed_sum(n, a), s2, n_g, n_x), a
+
+    resid_l = [x if x > 0.0 else 0.0 for x in a_l]
+    good0 = [av and x >= t for av, x, t in zip(avail_l, resid_l, two_pu, strict=True)]
+    rw0 = [x * w for x, w in zip(resid_l, inv_pu2, strict=True)]
+    n_nuc = table.n_nuclides
+    conf_l, act_l, weight_l = [0.0] * n_nuc, [0.0] * n_nuc, [0.0] * n_nuc
+    all_good = all(good0)
+    part_scale = [0.2 / u for u in pu_l]
+    terms = [
+        _cell_terms(cells[n], resid_l, good0, rw0, inv_pu2, all_good, part_scale) for n in nucs
+    ]
+    for n, t in zip(nucs, terms, strict=True):
+        act_l[n] = t[0]
+    # The missed lines of every nuclide at once (as a rescoring would, line by line).
+    nuc_sel = table.nuclide[sel]
+    m_sums = _missed_sums(
+        np.array(act_l)[nuc_sel], slope, ln_r, hide2, net, miss_r, rows[_R_ONE:], nuc_sel, n_nuc
+    )
+    accounted: dict[int, list[int]] = {}  # per nuclide the peaks it accounts for
+    for n, (_, credit, r_sum, s2, n_g, n_x, weight, acc) in zip(nucs, terms, strict=True):
+        conf_l[n] = _confidence(credit, r_sum, m_sums[n], s2, n_g, n_x)
+        weight_l[n] = weight
+        accounted[n] = acc
     # Order: hypotheses that explain more peaks first, so Ba-133 (eight peaks) claims the
     # 81 keV peak before Xe-133 (that peak alone) can.
-    # weight = peaks accounted for × how closely their centroids sit on the lines.
-    rank = conf * (1.0 + 0.25 * weight)
-    conf_l = conf.tolist()
-    cand = [i for i in np.argsort(-rank).tolist() if conf_l[i] >= 0.5 * min_confidence]
+    # weight = peaks accounted for (as far as significant) × how closely their centroids
+    # sit on the lines.
+    neg_rank = [-0.0] * n_nuc
+    for n in nucs:
+        neg_rank[n] = -(conf_l[n] * (1.0 + 0.25 * weight_l[n]))
+    thr = 0.5 * min_confidence
+    cand = [n for n in nucs if conf_l[n] >= thr] if thr > 0.0 else list(range(n_nuc))
+    if len({neg_rank[n] for n in cand}) == len(cand):
+        cand.sort(key=neg_rank.__getitem__)  # distinct ranks: any sort gives this order
+    else:
+        # At equal rank (nuclides seen through the same lines, e.g. Mo-99 and Tc-99m on
+        # 140 keV alone) numpy's argsort over all nuclides decides, as it always did.
+        cand = [n for n in np.argsort(np.array(neg_rank)).tolist() if conf_l[n] >= thr]
     # Background first, and jointly: the NORM chains present (K-40, the Ra-226 and Th-232
     # chains, ...) share peaks at scintillator resolution (Pb-214 352 / Ac-228 338, Bi-214
     # 609 / Tl-208 583, Ac-228 911 / Bi-214 934), so their activities are fitted together and
@@ -850,130 +1014,116 @@ def identify(
     # so a line it explains is no evidence for a threat alone. Claimed one chain at a time
     # (before), Th-232 took 351/605 keV and left Bi-214 1120 keV to Zn-65, and a U chain at
     # 0.37 (295 keV lost beside 352) left Pb-214 352 keV to I-131.
-    # (Every matched line is among the selected ones: taken over all lines, by index.)
-    norm_peak = np.zeros(n_pk, dtype=bool)
-    norm_peak[mp_all[matched_all & usable_range.strong_norm]] = True
-    need = usable_range.need
-    weight_l = weight.tolist()
-    norm_l = table.is_norm
+    norm_peak = [False] * n_pk
+    strong_norm, strong_ambient = usable_range.strong_norm, usable_range.strong_ambient
     # Present: accounts for enough peaks, and enough of them through the chain's strong lines
     # (one weak Ac-228 line on a Mn-54 peak is no Th-232 chain).
-    strong_pairs = (matched_all & usable_range.strong_ambient).nonzero()[0]
     strong_peaks: dict[int, set[int]] = {}
-    for n, i in zip(
-        table.nuclide[strong_pairs].tolist(), mp_all[strong_pairs].tolist(), strict=True
-    ):
-        strong_peaks.setdefault(n, set()).add(i)
+    for n in nucs:
+        for li, p in matched_on[n]:
+            if strong_norm[li]:
+                norm_peak[p] = True
+            if strong_ambient[li]:
+                strong_peaks.setdefault(n, set()).add(p)
+    need = usable_range.need
     chains = [
-        n
-        for n, got in sorted(strong_peaks.items())
-        if weight_l[n] >= need[n] and len(got) >= need[n]
+        n for n, got in strong_peaks.items() if weight_l[n] >= need[n] and len(got) >= need[n]
     ]
     # A chain below half the reporting threshold that shares no peak with another chain
     # cannot gain from the joint fit (its peaks stay as they are): out before fitting.
     if len(chains) > 1:
-        on = [[v > 0 for v in row] for row in r_all[chains].tolist()]
-        shares = [sum(col) > 1 for col in zip(*on, strict=True)]
+        on = [{c[0] for c in cells[n] if c[1] > 0} for n in chains]
+        shared = {p for k, on_k in enumerate(on) for p in on_k if any(p in o for o in on[k + 1 :])}
         chains = [
             n
             for n, on_n in zip(chains, on, strict=True)
-            if conf_l[n] >= 0.5 * min_confidence
-            or any(s and o for s, o in zip(shares, on_n, strict=True))
+            if conf_l[n] >= 0.5 * min_confidence or not shared.isdisjoint(on_n)
         ]
     else:
         chains = [n for n in chains if conf_l[n] >= 0.5 * min_confidence]
     others = [i for i in cand if i not in chains]
-    # The greedy claims in plain floats: a few nuclides and peaks, where numpy's per-call
-    # cost would dominate. Lines of each nuclide: a run of the selected lines.
-    run = table.runs
-    lines_of = {n: range(run[n], run[n + 1]) for n in chains + others}
-    mp_l, ln_r_l, ln_e_l = mp_safe.tolist(), table.response_l, table.energy_l
-    norm_peak_l, pe_l = norm_peak.tolist(), pe.tolist()
-    usable_l, a_l = usable.tolist(), a.tolist()
-    resid_l, pu_l = resid.tolist(), pu.tolist()
-    scored_l = resid_l  # the residual areas (conf, a, usable) were computed from
     accepted: list[NuclideMatch] = []
 
-    def report(n: int, c_n: float, use: list[int]) -> None:
-        peaks_n = sorted({mp_l[li] for li in use})
-        accepted.append(
-            NuclideMatch(
-                name=lib.names[n],
-                display=lib.display[n],
-                category=lib.category[n],
-                confidence=c_n,
-                lines_keV=tuple(sorted(ln_e_l[li] for li in use)),
-                peaks_keV=tuple(round(pe_l[i], 2) for i in peaks_n),
-            )
-        )
+    def report(n: int, c_n: float, use: list[tuple[int, int]]) -> None:
+        lines = tuple(sorted([ln_e_l[li] for li, _ in use]))
+        at = tuple([round(e_l[p], 2) for p in sorted({p for _, p in use})])
+        accepted.append(NuclideMatch(lib.names[n], lib.display[n], lib.category[n], c_n, lines, at))
 
+    scored_l, good_s, rw_s = resid_l, good0, rw0  # the residual areas last scored
     if chains:
-        good0 = avail & (resid >= two_pu)
-        total = _norm_claims(
-            (r_all[chains] * good0).tolist(),
-            resid_l,
-            [1.0 / (u * u) for u in pu_l],
-            [need[n] for n in chains],
-        )
+        rows_r = []
+        for n in chains:
+            row = [0.0] * n_pk
+            for c in cells[n]:
+                row[c[0]] = c[1] * good0[c[0]]
+            rows_r.append(row)
+        total = _norm_claims(rows_r, resid_l, inv_pu2, [need[n] for n in chains])
         resid_l = [
             (0.0 if o <= 4.0 * t else o - t) if t > 0 else o
             for o, t in zip(resid_l, total, strict=True)
         ]
         for n in chains:
-            use = [li for li in lines_of[n] if usable_l[li]]
+            use = [m for m in matched_on[n] if good0[m[1]]]
             if conf_l[n] >= min_confidence and use:
                 report(n, conf_l[n], use)
     # Peaks each candidate accounts for (within its ×4 window) that still hold area after
     # the background chains' claims.
-    left = [r >= 2.0 * u for r, u in zip(resid_l, pu_l, strict=True)]
-    acc_l = accounted[others].tolist() if others else []
+    left = [r >= t for r, t in zip(resid_l, two_pu, strict=True)]
     others = _superset_first(
         others,
-        {
-            n: {i for i, on in enumerate(row) if on and left[i]}
-            for n, row in zip(others, acc_l, strict=True)
-        },
+        {n: {p for p in accounted.get(n, ()) if left[p]} for n in others},
         conf_l,
         psig_l,
         min_confidence,
     )
+    # Claims only take area away. Each nuclide's (confidence, a) is taken at the residual
+    # areas last scored; a rescoring (when a peak a nuclide uses lost area since) scores the
+    # nuclides still to come only when they are reached: each score depends on its own
+    # nuclide and the residual areas alone.
+    at_scored = {n: (conf_l[n], act_l[n]) for n in nucs}
+    norm_l, ln_r_l = table.is_norm, table.response_l
+
+    def rescored(n: int) -> tuple[float, float]:
+        got = at_scored.get(n)
+        if got is None:
+            got = at_scored[n] = score_one(n, scored_l, good_s, rw_s) if n in cells else (0.0, 0.0)
+        return got
+
     for n in others:
+        c_n, a_n = rescored(n)
         # Claims only take area away, so a hypothesis already below the threshold stays there.
-        if conf_l[n] < min_confidence:
+        if c_n < min_confidence:
             continue
-        use = [li for li in lines_of[n] if usable_l[li]]
+        use = [m for m in matched_on.get(n, ()) if good_s[m[1]]]
         # Rescore only when a peak this nuclide uses lost area since the last scoring, and
         # more than a tenth of its uncertainty (the background chains predict a few counts
         # on many peaks, e.g. Bi-214 665 keV under Cs-137: that changes no score).
         if resid_l is not scored_l and any(
-            scored_l[mp_l[li]] - resid_l[mp_l[li]] > 0.1 * pu_l[mp_l[li]] for li in use
+            scored_l[p] - resid_l[p] > 0.1 * pu_l[p] for _, p in use
         ):
-            conf, a, usable, _, _ = score(np.array(resid_l))
-            conf_l, usable_l, a_l = conf.tolist(), usable.tolist(), a.tolist()
             scored_l = resid_l
-            use = [li for li in lines_of[n] if usable_l[li]]
-        c_n = conf_l[n]
+            good_s = [av and x >= t for av, x, t in zip(avail_l, scored_l, two_pu, strict=True)]
+            rw_s = [x * w for x, w in zip(scored_l, inv_pu2, strict=True)]
+            at_scored = {}
+            c_n, a_n = rescored(n)
+            use = [m for m in matched_on.get(n, ()) if good_s[m[1]]]
         # A source seen only on peaks that strong NORM lines explain just as well is half
         # as credible: background alone must not make a threat.
-        used_peaks = [mp_l[li] for li in use]
-        if not norm_l[n] and used_peaks and all(norm_peak_l[i] for i in used_peaks):
+        if not norm_l[n] and use and all(norm_peak[p] for _, p in use):
             c_n *= 0.5
         if c_n < min_confidence:
             continue
         # Claim the peaks: a peak whose area agrees with a·r (within the ×4 the crude
         # efficiency allows) is fully explained; a larger one keeps the excess.
         r_p: dict[int, float] = {}
-        for li, i in zip(use, used_peaks, strict=True):
-            r_p[i] = r_p.get(i, 0.0) + ln_r_l[li]
+        for li, p in use:
+            r_p[p] = r_p.get(p, 0.0) + ln_r_l[li]
         resid_l = list(resid_l)
         for i, r_i in r_p.items():
-            pred = a_l[n] * r_i
+            pred = a_n * r_i
             claimed = r_i > 0 and resid_l[i] <= 4.0 * pred
             resid_l[i] = 0.0 if claimed else max(resid_l[i] - pred, 0.0)
         report(n, c_n, use)
     # By confidence as reported (two decimals); at equal confidence a source before NORM.
     accepted.sort(key=lambda m: (-round(m.confidence, 2), m.is_norm))
     return Identification(accepted, out_labels)
-
-
-_OFFSETS5 = np.arange(5)[:, None]

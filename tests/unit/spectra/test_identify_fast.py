@@ -1,0 +1,135 @@
+"""The identification's scoring in floats over the few nonzero (nuclide, peak) cells, and its
+missed-line sums, against the straightforward formulas over full tables (issue 3)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from shared.spectra import analyze
+from shared.spectra.identify import _cell_terms, _confidence, _missed_sum, _missed_sums
+from shared.spectra.synthetic import reference_czt_spectrum
+
+
+def _table_scores(
+    r_all: np.ndarray,
+    close_all: np.ndarray,
+    gamma_all: np.ndarray,
+    kinds_all: np.ndarray,
+    m_sum: np.ndarray,
+    resid: np.ndarray,
+    good: np.ndarray,
+    pu: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Confidence, activity scale, ranking weight and accounted-for peaks of every nuclide
+    by matrix products over (nuclides × peaks) tables, as identify scored before (missed
+    response given)."""
+    gp = good.astype(float)
+    inv_pu2 = 1.0 / (pu * pu)
+    r_np = r_all * gp
+    close = close_all * gp
+    window = np.where((r_np > 0) & (gamma_all * gp == 0), 10.0, 4.0)
+    r_sum = r_np @ gp
+    kinds = kinds_all @ gp
+    den = (r_np * r_np) @ inv_pu2
+    a = (r_np @ (resid * inv_pu2)) / np.maximum(den, 1e-300)
+    pred = a[:, None] * r_np
+    has = pred > 0
+    ratio = np.divide(resid, pred, out=np.zeros_like(pred), where=has)
+    agree = np.minimum(ratio, 1.0 / np.maximum(ratio, 1e-12))
+    wa = window * agree
+    full = np.minimum(wa, 1.0)
+    credit = (r_np * full).sum(axis=1)
+    near_share = (close * full).sum(axis=1) / np.maximum(credit, 1e-300)
+    accounted = wa >= 1.0
+    part = np.minimum(np.minimum(pred, resid) * (0.2 / pu), 1.0)
+    weight = (part * accounted).sum(axis=1) * near_share
+    explained = credit / np.maximum(r_sum + m_sum, 1e-300)
+    shown = np.minimum(pred, resid)
+    s2 = (shown * shown) @ inv_pu2
+    conf = explained * explained * (1.0 - np.exp(-s2 / 36.0))
+    no_gamma = kinds[0] == 0
+    f_ann = 0.2 + 0.3 * np.minimum(np.maximum((np.sqrt(s2) - 20.0) / 40.0, 0.0), 1.0)
+    conf = conf * np.where(no_gamma, np.where(kinds[1] > 0, 0.5, f_ann), 1.0)
+    return conf, a, weight, accounted
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_cell_scores_match_the_table_formula(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n_nuc, n_pk = 9, int(rng.integers(1, 12))
+    resid = rng.uniform(0.0, 5000.0, n_pk) * (rng.random(n_pk) > 0.15)  # some claimed away
+    pu = rng.uniform(5.0, 80.0, n_pk)
+    good = (rng.random(n_pk) > 0.2) & (resid >= 2.0 * pu)
+    tables = np.zeros((6, n_nuc, n_pk))  # r, r × closeness, gamma r, gamma, x-ray counts
+    cells: list[list[list[float]]] = []
+    for n in range(n_nuc):
+        cells_n = []
+        for p in rng.choice(n_pk, int(rng.integers(0, min(n_pk, 4) + 1)), replace=False):
+            kind = rng.choice(["g", "x", "a"]) if n % 3 else "x"  # every third: x-rays only
+            r = float(rng.uniform(1e-3, 0.2))
+            close = 1.0 if kind == "x" else float(rng.uniform(0.2, 1.0))
+            cell = [int(p), r, r * close, 0.0 if kind == "x" else r]
+            cell += [float(kind == "g"), float(kind == "x")]
+            tables[:5, n, p] = cell[1:]
+            cells_n.append(cell)
+        cells.append(cells_n)
+    m_sum = rng.uniform(0.0, 0.3, n_nuc)
+    conf_t, a_t, weight_t, accounted_t = _table_scores(
+        tables[0], tables[1], tables[2], tables[3:5], m_sum, resid, good, pu
+    )
+    inv_var = (1.0 / (pu * pu)).tolist()
+    rw = [x * w for x, w in zip(resid.tolist(), inv_var, strict=True)]
+    part_scale = (0.2 / pu).tolist()
+    for n in range(n_nuc):
+        a, credit, r_sum, s2, n_g, n_x, weight, accounted = _cell_terms(
+            cells[n], resid.tolist(), good.tolist(), rw, inv_var, bool(good.all()), part_scale
+        )
+        conf = _confidence(credit, r_sum, float(m_sum[n]), s2, n_g, n_x)
+        assert a == pytest.approx(a_t[n], rel=1e-12, abs=1e-300)
+        assert conf == pytest.approx(conf_t[n], rel=1e-12, abs=1e-300)
+        assert weight == pytest.approx(weight_t[n], rel=1e-12, abs=1e-300)
+        assert sorted(accounted) == accounted_t[n].nonzero()[0].tolist()
+        assert all(isinstance(v, float) for v in (a, conf, weight))
+        # A rescoring (no ranking) gives the same scores.
+        again = _cell_terms(cells[n], resid.tolist(), good.tolist(), rw, inv_var)
+        assert again[:6] == (a, credit, r_sum, s2, n_g, n_x) and again[6:] == (0.0, [])
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_missed_sums_at_once_equal_per_nuclide(seed: int) -> None:
+    """The first scoring's vectorized missed response and a rescoring's float loop agree
+    exactly (same operations, same order), whatever the activity scales."""
+    rng = np.random.default_rng(100 + seed)
+    n_nuc = 6
+    nuclide = np.sort(rng.integers(0, n_nuc, 40))
+    k = nuclide.size
+    slope = rng.uniform(0.0, 0.05, k)
+    ln_r = rng.uniform(1e-4, 0.3, k)
+    hide2 = np.where(rng.random(k) < 0.3, rng.uniform(0.0, 300.0, k), -math.inf)
+    net = np.maximum(rng.normal(5.0, 20.0, k), 0.0)
+    miss_r = ln_r * rng.choice([0.3, 1.0], k)
+    consts = np.array([[1.0], [0.0], [1e-300]]).repeat(k, axis=1)
+    act = rng.uniform(0.0, 400.0, n_nuc) * (rng.random(n_nuc) > 0.2)  # some exactly 0
+    sums = _missed_sums(act[nuclide], slope, ln_r, hide2, net, miss_r, consts, nuclide, n_nuc)
+    lines = np.array((slope, ln_r, hide2, net, miss_r))
+    for n in range(n_nuc):
+        own = lines[:, nuclide == n].T.tolist()
+        assert _missed_sum(own, float(act[n])) == sums[n]
+    assert any(v > 0 for v in sums)  # the draw reaches the penalty
+
+
+def test_bench_spectrum_result_unchanged() -> None:
+    """The bench spectrum (Cs-137, Co-60 on K/U/Th) as s3-acc (6123075) identifies it."""
+    spectrum, preset = reference_czt_spectrum()
+    got = [
+        (n.name, round(n.confidence, 2), n.lines_keV) for n in analyze(spectrum, preset).nuclides
+    ]
+    assert got == [
+        ("Co60", 1.0, (1173.2, 1332.5)),
+        ("Cs137", 1.0, (661.7,)),
+        ("K40", 1.0, (1460.8,)),
+        ("Ra226", 0.75, (242.0, 351.9, 609.3, 665.4)),
+    ]
