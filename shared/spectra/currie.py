@@ -110,13 +110,13 @@ def currie_net_and_ld(
     roi_fwhm: float = 1.2,
     alpha: float = 0.05,
     beta: float = 0.05,
-    cum_net: np.ndarray | None = None,
+    model_at: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per window from ``currie_geometry``: the net ROI counts (gross less the side-window
     background) and L_D, both as full-peak areas (÷ the ROI's share of a Gaussian), from
-    one read of ``cum``. ``cum_net``, when given, is what the net counts are taken from
-    (e.g. the counts less the fitted peaks, so that a neighbour's peak in a side window
-    does not pass for background); L_D always comes from ``cum``."""
+    one read of ``cum``. ``model_at``, when given, is what to take from ``cum[roi]`` for
+    the net counts (e.g. the fitted peaks' cumulative counts there, so that a neighbour's
+    peak in a side window does not pass for background); L_D always comes from ``cum``."""
     at = cum[roi]
     sides = (at[0] - at[1]) + (at[3] - at[2])
     bkg = sides * n_roi / n_sides
@@ -124,8 +124,8 @@ def currie_net_and_ld(
     sigma0 = np.sqrt(np.maximum(bkg, 0.0) * one_plus)
     f = _roi_fraction(roi_fwhm)
     ld = (k_b**2 + (k_a + k_b) * sigma0) / f
-    if cum_net is not None:
-        at = cum_net[roi]
+    if model_at is not None:
+        at = at - model_at
         bkg = ((at[0] - at[1]) + (at[3] - at[2])) * n_roi / n_sides
     return ((at[2] - at[0]) - bkg) / f, ld
 

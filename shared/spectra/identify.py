@@ -226,22 +226,53 @@ def _compton_edge_keV(e: float) -> float:
     return e * (1.0 - 1.0 / (1.0 + 2.0 * e / 510.999))
 
 
-def _peak_model(peaks: Sequence[FittedPeak], n_ch: int) -> np.ndarray:
-    """The fitted Gaussians (without their backgrounds) as counts per channel, ±4 FWHM
-    each, all peaks in one gather-and-bincount (a loop per peak cost ~5 numpy calls each)."""
+def _peak_model_at(peaks: Sequence[FittedPeak], points: np.ndarray) -> np.ndarray | None:
+    """The fitted Gaussians (without their backgrounds) summed over the channels below each
+    of ``points`` (a 2-D array of indices into ``fit.cumulative``), or None without a peak of
+    positive height: what the counts less the fitted peaks lack at those boundaries.
+
+    Each peak on ±4 of the largest FWHM around its centroid channel, cumulated along its own
+    row and read at the points: no per-channel model nor its cumulative over the whole
+    spectrum. Uncut beyond ±4 of its own FWHM (there it adds below 1e-19 of its height),
+    and channels below 0 add the same to every point (only differences are used)."""
     cols = [(p.centroid_ch, p.fwhm_ch, p.height) for p in peaks if p.height > 0.0]
     if not cols:
-        return np.zeros(n_ch)
-    c, f, h = np.array(cols).T
-    half = 4.0 * float(f.max())
-    offsets = np.arange(-math.ceil(half), math.ceil(half) + 1)
-    idx = np.rint(c)[:, None] + offsets  # channels around each centroid
-    d = (idx - c[:, None]) * (_FWHM_PER_SIGMA / f)[:, None]
-    g = h[:, None] * np.exp(-0.5 * d * d)
-    inside = (idx >= 0) & (idx < n_ch) & (np.abs(d) <= 4.0 * _FWHM_PER_SIGMA)
-    return np.bincount(idx[inside].astype(np.intp), g[inside], n_ch)
+        return None
+    w = math.ceil(4.0 * max(col[1] for col in cols))
+    pk = np.array(cols)
+    start = np.rint(pk[:, 0]) - w  # first channel of each peak's row
+    offsets = _offsets(2 * w + 1)
+    d = (offsets + (start - pk[:, 0])[:, None]) * (_FWHM_PER_SIGMA / pk[:, 1])[:, None]
+    d *= d
+    d *= -0.5
+    g = np.exp(d, out=d)
+    g *= pk[:, 2:3]
+    rows = np.zeros((len(cols), 2 * w + 2))
+    np.cumsum(g, axis=1, out=rows[:, 1:])
+    # Per peak (first axis: the sum over peaks adds whole arrays) where each point falls in
+    # its row, clamped to the row (0 below, the whole peak above), as flat indices.
+    k = points - start.astype(np.intp)[:, None, None]
+    np.maximum(k, 0, out=k)
+    np.minimum(k, 2 * w + 1, out=k)
+    k += _offsets(len(cols), 2 * w + 2)[:, None, None]
+    return rows.take(k).sum(axis=0)
 
 
+def _offsets(n: int, step: int = 1) -> np.ndarray:
+    """0, step, …, (n − 1)·step as floats (step 1) or ints, cached: the same few sizes
+    recur (the peaks' widths and counts)."""
+    key = (n, step)
+    got = _OFFSETS.get(key)
+    if got is None:
+        if len(_OFFSETS) >= 64:
+            _OFFSETS.clear()
+        got = np.arange(n, dtype=float) if step == 1 else np.arange(0, n * step, step)
+        got.setflags(write=False)
+        _OFFSETS[key] = got
+    return got
+
+
+_OFFSETS: dict[tuple[int, int], np.ndarray] = {}
 _FWHM_PER_SIGMA = 2.0 * math.sqrt(2.0 * math.log(2.0))
 
 
@@ -911,13 +942,14 @@ def identify(
     sel = cand_lines[~matched_all[cand_lines]]
     cum = fit_cumulative(counts) if cumulative_counts is None else cumulative_counts
     rows = table.rows[:, sel]
+    roi_sel = table.roi[:, sel]
     net_area, ld = currie_net_and_ld(
         cum,
-        table.roi[:, sel],
+        roi_sel,
         rows[_R_ROI],
         rows[_R_SIDES],
         rows[_R_ONE_PLUS],
-        cum_net=fit_cumulative(counts - _peak_model(peaks, n_ch)),
+        model_at=_peak_model_at(peaks, roi_sel),
     )
     # Per missable line: the ramp slope per unit activity scale, r, the area of the peak it
     # could hide in (a near peak that could hold the area the hypothesis predicts for it;

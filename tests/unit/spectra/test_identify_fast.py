@@ -1,5 +1,6 @@
-"""The identification's scoring in floats over the few nonzero (nuclide, peak) cells, and its
-missed-line sums, against the straightforward formulas over full tables (issue 3)."""
+"""The identification's scoring in floats over the few nonzero (nuclide, peak) cells, its
+missed-line sums and the fitted-peak model under the Currie windows, against the
+straightforward formulas over full tables and spectra (issue 3)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,16 @@ import numpy as np
 import pytest
 
 from shared.spectra import analyze
-from shared.spectra.identify import _cell_terms, _confidence, _missed_sum, _missed_sums
+from shared.spectra.currie import currie_geometry, currie_net_and_ld
+from shared.spectra.fit import FittedPeak, cumulative
+from shared.spectra.identify import (
+    _cell_terms,
+    _confidence,
+    _missed_sum,
+    _missed_sums,
+    _peak_model_at,
+)
+from shared.spectra.model import EnergyCalibration
 from shared.spectra.synthetic import reference_czt_spectrum
 
 
@@ -119,6 +129,54 @@ def test_missed_sums_at_once_equal_per_nuclide(seed: int) -> None:
         own = lines[:, nuclide == n].T.tolist()
         assert _missed_sum(own, float(act[n])) == sums[n]
     assert any(v > 0 for v in sums)  # the draw reaches the penalty
+
+
+def _peak_model(peaks: list[FittedPeak], n_ch: int) -> np.ndarray:
+    """The fitted Gaussians as counts per channel, ±4 FWHM each, peak by peak."""
+    model = np.zeros(n_ch)
+    for p in peaks:
+        if p.height <= 0.0:
+            continue
+        ch = np.arange(n_ch)
+        d = (ch - p.centroid_ch) / (p.fwhm_ch / (2.0 * math.sqrt(2.0 * math.log(2.0))))
+        model += np.where(np.abs(ch - p.centroid_ch) <= 4.0 * p.fwhm_ch, p.height, 0.0) * np.exp(
+            -0.5 * d * d
+        )
+    return model
+
+
+def _peak(centroid: float, fwhm: float, height: float) -> FittedPeak:
+    area = height * fwhm * 1.0645
+    return FittedPeak(
+        0.75 * centroid, 0.1, 0.75 * fwhm, area, 10.0, 5.0, centroid, fwhm, height, 1.0, 1.0, 1
+    )
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_currie_net_less_the_peak_model(seed: int) -> None:
+    """Net counts with the fitted peaks taken from the cumulative counts at the ROI points
+    equal those from the cumulative of the counts less the whole-spectrum model."""
+    rng = np.random.default_rng(200 + seed)
+    n_ch = 1024
+    counts = rng.poisson(rng.uniform(5.0, 60.0, n_ch)).astype(float)
+    peaks = [
+        _peak(float(rng.uniform(-5.0, n_ch + 5.0)), float(rng.uniform(2.0, 30.0)), float(h))
+        for h in rng.uniform(-20.0, 900.0, int(rng.integers(1, 12)))
+    ]
+    e = np.sort(rng.uniform(10.0, 0.75 * n_ch, 60))
+    roi, n_roi, n_sides, one_plus = currie_geometry(
+        EnergyCalibration.linear(0.75), n_ch, e, 0.04 * e + 3.0
+    )
+    cum = cumulative(counts)
+    want = currie_net_and_ld(
+        cumulative(counts - _peak_model(peaks, n_ch)), roi, n_roi, n_sides, one_plus
+    )[0]
+    got, ld = currie_net_and_ld(
+        cum, roi, n_roi, n_sides, one_plus, model_at=_peak_model_at(peaks, roi)
+    )
+    assert got == pytest.approx(want, rel=1e-9, abs=1e-6)  # sums in another order
+    assert np.array_equal(ld, currie_net_and_ld(cum, roi, n_roi, n_sides, one_plus)[1])
+    assert _peak_model_at([_peak(100.0, 5.0, -1.0)], roi) is None
 
 
 def test_bench_spectrum_result_unchanged() -> None:
