@@ -235,26 +235,32 @@ def _peak_model_at(peaks: Sequence[FittedPeak], points: np.ndarray) -> np.ndarra
     row and read at the points: no per-channel model nor its cumulative over the whole
     spectrum. Uncut beyond ±4 of its own FWHM (there it adds below 1e-19 of its height),
     and channels below 0 add the same to every point (only differences are used)."""
-    cols = [(p.centroid_ch, p.fwhm_ch, p.height) for p in peaks if p.height > 0.0]
-    if not cols:
+    live = [p for p in peaks if p.height > 0.0]
+    if not live:
         return None
-    w = math.ceil(4.0 * max(col[1] for col in cols))
-    pk = np.array(cols)
-    start = np.rint(pk[:, 0]) - w  # first channel of each peak's row
-    offsets = _offsets(2 * w + 1)
-    d = (offsets + (start - pk[:, 0])[:, None]) * (_FWHM_PER_SIGMA / pk[:, 1])[:, None]
+    w = math.ceil(4.0 * max([p.fwhm_ch for p in live]))
+    # First channel of each peak's row (``round``: to even at .5, as ``np.rint``), and per
+    # peak its offset from the centroid, channels per σ and height, in one conversion.
+    starts = [round(p.centroid_ch) - w for p in live]
+    pk = np.array(
+        [
+            (s - p.centroid_ch, _FWHM_PER_SIGMA / p.fwhm_ch, p.height)
+            for s, p in zip(starts, live, strict=True)
+        ]
+    )
+    d = (_offsets(2 * w + 1) + pk[:, 0:1]) * pk[:, 1:2]
     d *= d
     d *= -0.5
     g = np.exp(d, out=d)
     g *= pk[:, 2:3]
-    rows = np.zeros((len(cols), 2 * w + 2))
+    rows = np.zeros((len(live), 2 * w + 2))
     np.cumsum(g, axis=1, out=rows[:, 1:])
     # Per peak (first axis: the sum over peaks adds whole arrays) where each point falls in
     # its row, clamped to the row (0 below, the whole peak above), as flat indices.
-    k = points - start.astype(np.intp)[:, None, None]
+    k = points - np.array(starts)[:, None, None]
     np.maximum(k, 0, out=k)
     np.minimum(k, 2 * w + 1, out=k)
-    k += _offsets(len(cols), 2 * w + 2)[:, None, None]
+    k += _offsets(len(live), 2 * w + 2)[:, None, None]
     return rows.take(k).sum(axis=0)
 
 
