@@ -15,8 +15,10 @@ import numpy as np
 import pytest
 
 from shared.spectra import EnergyCalibration, analyze
+from shared.spectra.analysis import band_plan_for
 from shared.spectra.library import parse_library
 from shared.spectra.presets import get_preset
+from shared.spectra.search import search_channels, search_floor
 from shared.spectra.synthetic import norm_background, nuclide_lines, synthesize
 
 _CAL = EnergyCalibration.linear(0.75)
@@ -29,13 +31,14 @@ def _background(detector: str, rng: np.random.Generator, k40: float, u: float, t
     return analyze(synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution), detector)
 
 
-@pytest.mark.parametrize(("detector", "allowed"), [("csi", 1), ("nai", 2)])
-def test_background_sweep_spectra_give_no_threat(detector: str, allowed: int) -> None:
+@pytest.mark.parametrize("detector", ["csi", "nai", "clyc"])
+def test_background_sweep_spectra_give_no_threat(detector: str) -> None:
     """The 30 background spectra of `bench/spectra.py --id-sweep` (seed 11; K/U/Th areas
     drawn in 100–3000/80–2000/50–1500). Before the joint NORM fit and the Compton-edge
-    label: 6 (CsI) and 4 (NaI) of them reported a threat; one CsI background spectrum
-    still does (Tc-99m on a 146 keV structure), two NaI ones (Y-88 on Ac-228 911 keV,
-    Na-24 on a Tl-208 2614 keV peak found 90 keV high)."""
+    label: 6 (CsI) and 4 (NaI) of them reported a threat; then still one CsI (Tc-99m on the
+    backscatter bump of Pb-214 352 keV at ~148 keV), two NaI (Y-88 on Ac-228 911 keV, Na-24
+    on a Tl-208 2614 keV peak fitted 90 keV high in a region chained from K-40 1461 keV) and
+    three CLYC ones."""
     rng = np.random.default_rng(11)
     alarms = []
     for k in range(30):
@@ -44,20 +47,63 @@ def test_background_sweep_spectra_give_no_threat(detector: str, allowed: int) ->
         threats = [t for t in threats if t not in ("K40", "Ra226", "Th232", "Be7", "Lu176")]
         if threats:
             alarms.append((k, threats))
-    assert len(alarms) <= allowed, alarms
+    assert not alarms
+
+
+def test_backscatter_bump_is_labelled_and_a_source_there_is_not() -> None:
+    """CsI background 24 of the seed-11 sweep: the U-chain lines' backscatter piles up near
+    148 keV into a 4σ peak, which passed for Tc-99m (140 keV). It is labelled now; a real
+    Tc-99m source on the same background is still the first threat."""
+    preset = get_preset("csi")
+    rng = np.random.default_rng(11)
+    for _ in range(25):
+        areas = rng.uniform(100, 3000), rng.uniform(80, 2000), rng.uniform(50, 1500)
+        lines = norm_background(*map(float, areas), preset.efficiency)
+        spectrum = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)
+    result = analyze(spectrum, "csi")
+    labels = [
+        label
+        for p, label in zip(result.peaks, result.peak_labels, strict=True)
+        if 130.0 < p.energy_keV < 160.0
+    ]
+    assert labels and all((label or "").startswith("backscatter") for label in labels)
+    assert not [n.name for n in result.nuclides if not n.is_norm]
+    for seed in range(4):
+        rng = np.random.default_rng(400 + seed)
+        lines = nuclide_lines("Tc99m", float(rng.uniform(1500, 6000)), preset.efficiency)
+        lines += norm_background(*map(float, areas), preset.efficiency)
+        spectrum = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)
+        threats = [n.name for n in analyze(spectrum, "csi").nuclides if not n.is_norm]
+        assert threats[:1] == ["Tc99m"], (seed, threats)
 
 
 def test_k40_compton_edge_is_not_co60() -> None:
     """Strong K-40 with little U: its 1243 keV Compton edge makes a 6–8σ lobe near 1160 keV
     at CsI resolution (7.5 %), which was reported as Co-60 (1173 keV, its 1332 keV "hidden"
-    1.5 FWHM below K-40's 1461) or Zn-65 (1115 keV): 4 of these 12 spectra before."""
-    edge_labels, threats = 0, []
+    1.5 FWHM below K-40's 1461) or Zn-65 (1115 keV): 4 of these 12 spectra before. The search
+    does find the lobe; the fit's edge test drops it (in its own region, not chained to K-40
+    1461 keV), or the identification labels it: never an unlabelled peak there."""
+    preset = get_preset("csi")
+    found, threats, unlabelled = 0, [], []
     for seed in range(12):
-        result = _background("csi", np.random.default_rng(seed), 2600.0, 120.0, 600.0)
+        rng = np.random.default_rng(seed)
+        lines = norm_background(2600.0, 120.0, 600.0, preset.efficiency)
+        spectrum = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)
+        plan = band_plan_for(spectrum.counts.size, _CAL, preset.resolution)
+        floor = search_floor(spectrum.counts, plan.fwhm_ch)
+        cand = search_channels(spectrum.counts, plan.fwhm_ch, threshold=3.0, floor=floor, plan=plan)
+        e_cand = _CAL.energy(cand.centroid_ch + 0.5)
+        found += bool(((e_cand > 1100.0) & (e_cand < 1260.0)).any())
+        result = analyze(spectrum, "csi")
         threats += [n.name for n in result.nuclides if not n.is_norm]
-        edge_labels += any(lab and lab.startswith("Compton edge") for lab in result.peak_labels)
+        unlabelled += [
+            (seed, round(p.energy_keV, 1))
+            for p, label in zip(result.peaks, result.peak_labels, strict=True)
+            if 1100.0 < p.energy_keV < 1260.0 and not (label or "").startswith("Compton edge")
+        ]
     assert not threats
-    assert edge_labels >= 4  # the lobe is found and labelled, not merely missed
+    assert found >= 4  # the scenario makes lobes: the checks above are not vacuous
+    assert not unlabelled
 
 
 def test_co60_source_is_not_labelled_a_compton_edge() -> None:
