@@ -228,57 +228,65 @@ def _compton_edge_keV(e: float) -> float:
 
 def _peak_model_at(peaks: Sequence[FittedPeak], points: np.ndarray) -> np.ndarray | None:
     """The fitted Gaussians (without their backgrounds) summed over the channels below each
-    of ``points`` (a 2-D array of indices into ``fit.cumulative``), or None without a peak of
-    positive height: what the counts less the fitted peaks lack at those boundaries.
+    of ``points`` (indices into ``fit.cumulative``), or None without a peak of positive
+    height: what the counts less the fitted peaks lack at those boundaries.
 
-    Each peak on ±4 of the largest FWHM around its centroid channel, cumulated along its own
-    row and read at the points: no per-channel model nor its cumulative over the whole
-    spectrum. Uncut beyond ±4 of its own FWHM (there it adds below 1e-19 of its height),
-    and channels below 0 add the same to every point (only differences are used)."""
+    Each peak on the channels within ±4 of its FWHM (rounded out) around its centroid
+    channel, all peaks in one flat array, added up and cumulated only over the channels the
+    peaks cover (not over the whole spectrum, nor the counts less the model). Channels below
+    0 add the same to every point (only differences are used).
+    """
     live = [p for p in peaks if p.height > 0.0]
     if not live:
         return None
-    w = math.ceil(4.0 * max([p.fwhm_ch for p in live]))
-    # First channel of each peak's row (``round``: to even at .5, as ``np.rint``), and per
-    # peak its offset from the centroid, channels per σ and height, in one conversion.
-    starts = [round(p.centroid_ch) - w for p in live]
-    pk = np.array(
-        [
-            (s - p.centroid_ch, _FWHM_PER_SIGMA / p.fwhm_ch, p.height)
-            for s, p in zip(starts, live, strict=True)
-        ]
+    # Per peak its half-width and first channel (``round``: to even at .5, as ``np.rint``).
+    half = [math.ceil(4.0 * p.fwhm_ch) for p in live]
+    starts = [round(p.centroid_ch) - w for p, w in zip(live, half, strict=True)]
+    lo = min(starts)
+    # Per channel of the flat array: its offset in its row, and its peak's offset from the
+    # centroid, channels per σ, height and first channel (from ``lo``).
+    rows = np.repeat(
+        np.array(
+            (
+                [s - p.centroid_ch for s, p in zip(starts, live, strict=True)],
+                [_FWHM_PER_SIGMA / p.fwhm_ch for p in live],
+                [p.height for p in live],
+                [s - lo for s in starts],
+            )
+        ),
+        [2 * w + 1 for w in half],
+        axis=1,
     )
-    d = (_offsets(2 * w + 1) + pk[:, 0:1]) * pk[:, 1:2]
+    offsets = np.concatenate([_offsets(2 * w + 1) for w in half])
+    d = (offsets + rows[0]) * rows[1]
     d *= d
     d *= -0.5
     g = np.exp(d, out=d)
-    g *= pk[:, 2:3]
-    rows = np.zeros((len(live), 2 * w + 2))
-    np.cumsum(g, axis=1, out=rows[:, 1:])
-    # Per peak (first axis: the sum over peaks adds whole arrays) where each point falls in
-    # its row, clamped to the row (0 below, the whole peak above), as flat indices.
-    k = points - np.array(starts)[:, None, None]
+    g *= rows[2]
+    # Channels from ``lo`` on: the model there and its running sum with a leading 0.
+    span = max(s + 2 * w + 1 for s, w in zip(starts, half, strict=True)) - lo
+    offsets += rows[3]
+    cum = np.zeros(span + 1)
+    np.cumsum(np.bincount(offsets.astype(np.intp), g, span), out=cum[1:])
+    k = points - lo
     np.maximum(k, 0, out=k)
-    np.minimum(k, 2 * w + 1, out=k)
-    k += _offsets(len(live), 2 * w + 2)[:, None, None]
-    return rows.take(k).sum(axis=0)
+    np.minimum(k, span, out=k)
+    return cum.take(k)
 
 
-def _offsets(n: int, step: int = 1) -> np.ndarray:
-    """0, step, …, (n − 1)·step as floats (step 1) or ints, cached: the same few sizes
-    recur (the peaks' widths and counts)."""
-    key = (n, step)
-    got = _OFFSETS.get(key)
+def _offsets(n: int) -> np.ndarray:
+    """0, 1, …, n − 1 as floats, cached: the same few widths recur."""
+    got = _OFFSETS.get(n)
     if got is None:
         if len(_OFFSETS) >= 64:
             _OFFSETS.clear()
-        got = np.arange(n, dtype=float) if step == 1 else np.arange(0, n * step, step)
+        got = np.arange(n, dtype=float)
         got.setflags(write=False)
-        _OFFSETS[key] = got
+        _OFFSETS[n] = got
     return got
 
 
-_OFFSETS: dict[tuple[int, int], np.ndarray] = {}
+_OFFSETS: dict[int, np.ndarray] = {}
 _FWHM_PER_SIGMA = 2.0 * math.sqrt(2.0 * math.log(2.0))
 
 
