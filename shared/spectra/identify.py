@@ -1044,12 +1044,10 @@ def identify(
         neg_rank[n] = -(conf_l[n] * (1.0 + 0.25 * weight_l[n]))
     thr = 0.5 * min_confidence
     cand = [n for n in nucs if conf_l[n] >= thr] if thr > 0.0 else list(range(n_nuc))
-    if len({neg_rank[n] for n in cand}) == len(cand):
-        cand.sort(key=neg_rank.__getitem__)  # distinct ranks: any sort gives this order
-    else:
-        # At equal rank (nuclides seen through the same lines, e.g. Mo-99 and Tc-99m on
-        # 140 keV alone) numpy's argsort over all nuclides decides, as it always did.
-        cand = [n for n in np.argsort(np.array(neg_rank)).tolist() if conf_l[n] >= thr]
+    # A stable sort: at equal rank (nuclides seen through the same lines, e.g. Mo-99 and
+    # Tc-99m on 140 keV alone) the library's order decides, the same on every machine
+    # (numpy's argsort, used before, orders ties differently on AVX-512, AVX2 and ARM).
+    cand.sort(key=neg_rank.__getitem__)
     # Background first, and jointly: the NORM chains present (K-40, the Ra-226 and Th-232
     # chains, ...) share peaks at scintillator resolution (Pb-214 352 / Ac-228 338, Bi-214
     # 609 / Tl-208 583, Ac-228 911 / Bi-214 934), so their activities are fitted together and
