@@ -259,7 +259,8 @@ def analyze(
     energy calibration is calibrated from its own peaks (``auto_calibrate``).
     """
     explicit = get_preset(detector) if isinstance(detector, str) else detector
-    preset = explicit or preset_for_kind(spectrum.detector_kind) or get_preset("czt")
+    of_kind = preset_for_kind(spectrum.detector_kind)
+    preset = explicit or of_kind or get_preset("czt")
     counts = spectrum.counts
     cal_tol = 0.0015
     if spectrum.calibration is not None:
@@ -275,8 +276,7 @@ def analyze(
     elif spectrum.resolution is not None:
         res, res_src = spectrum.resolution, "file"
     else:
-        kind = preset_for_kind(spectrum.detector_kind)
-        est = estimate_resolution(counts, cal, kind.resolution if kind else None)
+        est = estimate_resolution(counts, cal, of_kind.resolution if of_kind else None)
         res, res_src = (est, "estimated") if est else (preset.resolution, f"preset {preset.name}")
     plan = band_plan_for(counts.size, cal, res)
     floor_ch = search_floor(counts, plan.fwhm_ch)

@@ -49,10 +49,15 @@ from itertools import pairwise
 import numpy as np
 
 from shared.spectra.currie import currie_geometry, currie_net_and_ld
-from shared.spectra.fit import FittedPeak
+from shared.spectra.fit import _FWHM_PER_SIGMA, FittedPeak
 from shared.spectra.fit import cumulative as fit_cumulative
 from shared.spectra.library import NORM_CATEGORIES, LineLibrary, load_library
-from shared.spectra.model import EnergyCalibration, ResolutionModel
+from shared.spectra.model import (
+    EnergyCalibration,
+    ResolutionModel,
+    backscatter_keV,
+    compton_edge_keV,
+)
 from shared.spectra.presets import DetectorPreset
 
 __all__ = ["Identification", "NuclideMatch", "identify"]
@@ -119,7 +124,6 @@ def _label_peaks(
     # x-rays that escape at its energy (``_escape_fraction``).
     a_max = max(a_l)
     escapes = preset.escape_keV
-    res_a, res_b, res_c = resolution.a_keV2, resolution.b_keV, resolution.c
     last = n_pk - 1
     # With escape energies > 0, when even the highest target sits nearer this peak than the
     # next one up (which lies higher), every target's nearest peak is this one: no parent.
@@ -133,18 +137,11 @@ def _label_peaks(
             if abs(target - e_l[i]) <= abs(e_l[i + 1] - target):
                 continue
         for d in escapes:
-            # The nearest peak to the target (``_nearest_one`` inline: the lower one at a tie).
             target = e_l[i] + d
-            if last:
-                j = min(max(bisect_left(e_l, target), 1), last)
-                dist, d_left = abs(target - e_l[j]), abs(target - e_l[j - 1])
-                if d_left <= dist:
-                    j, dist = j - 1, d_left
-            else:
-                j, dist = 0, abs(target - e_l[0])
+            j, dist = _nearest_one(e_l, target)
             if j == i or a_l[i] > _escape_fraction(e_l[j]) * a_l[j]:
                 continue
-            f = math.sqrt(max(res_a + res_b * target + res_c * target * target, 1e-6))
+            f = _fwhm(resolution, target)
             if dist <= min(0.5 * f + rel * target, 1.5 * f):
                 labels[i] = f"escape ({d:g} keV below {e_l[j]:.1f})"
                 avail[i] = False
@@ -158,7 +155,7 @@ def _label_peaks(
     # its other lines.
     strong = [i for i, s in enumerate(psig_l) if s >= _STRONG_SIGMA]
     for j in strong:
-        e_c = _compton_edge_keV(e_l[j])
+        e_c = compton_edge_keV(e_l[j])
         f_c = _fwhm(resolution, e_c)
         lo, hi = e_c - 1.3 * f_c, e_c + 0.25 * f_c
         for i in range(bisect_left(e_l, lo), n_pk):
@@ -182,8 +179,8 @@ def _label_peaks(
         if not avail[i]:
             continue
         if e_back is None:
-            e_back = [_backscatter_keV(e) for e in e_l]
-        f_i = math.sqrt(max(res_a + res_b * e_i + res_c * e_i * e_i, 1e-6))
+            e_back = [backscatter_keV(e) for e in e_l]
+        f_i = _fwhm(resolution, e_i)
         parents = [
             j for j, e_b in enumerate(e_back) if j != i and abs(e_i - e_b) <= 0.5 * f_i + 0.02 * e_b
         ]
@@ -197,7 +194,7 @@ def _label_peaks(
     for ka, i_a in enumerate(strong):
         for i_b in strong[ka:]:
             es = e_l[i_a] + e_l[i_b]
-            f = math.sqrt(max(res_a + res_b * es + res_c * es * es, 1e-6))
+            f = _fwhm(resolution, es)
             if es - 1.5 * f > e_top:
                 continue  # beyond the reach of the last peak (the nearest one)
             j, dist = _nearest_one(e_l, es)
@@ -215,15 +212,10 @@ def _label_peaks(
             if label is None:
                 continue
             e = e_l[i]
-            f = math.sqrt(max(res_a + res_b * e + res_c * e * e, 1e-6))
+            f = _fwhm(resolution, e)
             if dist <= min(0.5 * f + rel * e, 1.5 * f) + 2.0 * unc:
                 labels[i] = label
     return labels, avail
-
-
-def _compton_edge_keV(e: float) -> float:
-    """Maximum energy one Compton scatter deposits from a photon of energy ``e``."""
-    return e * (1.0 - 1.0 / (1.0 + 2.0 * e / 510.999))
 
 
 def _peak_model_at(peaks: Sequence[FittedPeak], points: np.ndarray) -> np.ndarray | None:
@@ -287,7 +279,6 @@ def _offsets(n: int) -> np.ndarray:
 
 
 _OFFSETS: dict[int, np.ndarray] = {}
-_FWHM_PER_SIGMA = 2.0 * math.sqrt(2.0 * math.log(2.0))
 
 
 def _superset_first(
@@ -340,11 +331,6 @@ def _escape_fraction(e: float) -> float:
     U-235's 143.8 keV line (a quarter of 185.7 keV) for the Cs escape peak of 185.7 keV.
     """
     return min(1.0 / 3.0, 0.33 * (60.0 / e) ** 2)
-
-
-def _backscatter_keV(e: float) -> float:
-    """Energy of a photon of energy ``e`` after scattering through 180°."""
-    return e / (1.0 + 2.0 * e / 510.999)
 
 
 # No backscatter peak lies above mₑc²/2 (the limit of E/(1 + 2E/mₑc²)) plus a FWHM.
@@ -976,8 +962,8 @@ def identify(
     net = np.maximum(net_area, zeros)
     ln_r, miss_r = rows[_R_R], rows[_R_MISS_R]  # (``rows`` is this call's copy)
     # A shield absorbs low energies first: a missing line below 200 keV and below every
-    # line of its nuclide that is seen may have been shielded away, so it costs as little as
-    # one below 100 keV (Ba-133 behind 2 cm of steel keeps 356 keV and loses 81 keV). In
+    # line of its nuclide that is seen may have been shielded away, so it costs only
+    # 0.1 of its share (Ba-133 behind 2 cm of steel keeps 356 keV and loses 81 keV). In
     # floats over the few such lines.
     low_k = (table.energy[sel] < _SHIELDED_KEV).nonzero()[0].tolist()
     if low_k:

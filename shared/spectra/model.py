@@ -15,7 +15,27 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["EnergyCalibration", "ResolutionModel", "Spectrum"]
+__all__ = [
+    "EnergyCalibration",
+    "ResolutionModel",
+    "Spectrum",
+    "backscatter_keV",
+    "compton_edge_keV",
+]
+
+_ME_KEV = 510.999  # electron rest energy
+
+
+def compton_edge_keV(energy_keV: float) -> float:
+    """Maximum energy one Compton scatter deposits from a photon of ``energy_keV``: where a
+    line's continuum ends (synthetic spectra draw it, identification labels the lobe the
+    search makes of its step)."""
+    return energy_keV * (1.0 - 1.0 / (1.0 + 2.0 * energy_keV / _ME_KEV))
+
+
+def backscatter_keV(energy_keV: float) -> float:
+    """Energy of a photon of ``energy_keV`` scattered through 180° (the backscatter peak)."""
+    return energy_keV / (1.0 + 2.0 * energy_keV / _ME_KEV)
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
+from shared.spectra.model import (
+    EnergyCalibration,
+    ResolutionModel,
+    Spectrum,
+    backscatter_keV,
+    compton_edge_keV,
+)
 from shared.spectra.presets import DetectorPreset, get_preset
 from shared.spectra.special import erf, erfc
 
@@ -26,7 +32,6 @@ __all__ = [
     "synthesize",
 ]
 
-_ME_KEV = 510.999
 _FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
 
 
@@ -73,16 +78,6 @@ SOURCE_NUCLIDES: tuple[str, ...] = (
 )
 """Field, medical, industrial and special nuclides the identification sweeps use as sources
 (the test of identification quality and `bench/spectra.py --id-sweep` draw from one list)."""
-
-
-def compton_edge_keV(energy_keV: float) -> float:
-    """Maximum energy deposited by one Compton scatter."""
-    return energy_keV * (1.0 - 1.0 / (1.0 + 2.0 * energy_keV / _ME_KEV))
-
-
-def backscatter_keV(energy_keV: float) -> float:
-    """Energy of a photon scattered through 180° (the backscatter peak)."""
-    return energy_keV / (1.0 + 2.0 * energy_keV / _ME_KEV)
 
 
 def nuclide_lines(
