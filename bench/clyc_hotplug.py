@@ -26,9 +26,9 @@ from pathlib import Path
 import zenoh
 from hotplug_anchor import ms, token_anchor
 
-from services.sensor_clyc.driver import USB_PID, USB_VID
-from services.sensor_clyc.emulator import EmulatedEmorpho, PtyEmorpho
+from services.sim.emulators.emorpho import EmulatedEmorpho, PtyEmorpho
 from shared import keys
+from shared.devices.emorpho.protocol import USB_PID, USB_VID
 from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
 from shared.mesh.profiles import client_config, router_locators, test_router_config
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime

@@ -19,10 +19,10 @@ import sys
 import time
 
 from services.sensor_clyc.driver import Statistics
-from services.sensor_clyc.emulator.capture import generate_capture
-from services.sensor_clyc.emulator.model import ClycModel
-from services.sensor_clyc.listmode import BUFFER_BYTES, decode_buffers
 from services.sensor_clyc.pipeline import ClycPipeline, PipelineConfig
+from services.sim.emulators.emorpho.capture import generate_capture
+from services.sim.emulators.emorpho.model import ClycModel
+from shared.devices.emorpho.listmode import BUFFER_BYTES, decode_buffers
 from shared.spectra import analyze
 
 WINDOW_S = 0.1

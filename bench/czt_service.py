@@ -28,7 +28,7 @@ from pathlib import Path
 import zenoh
 from hotplug_anchor import ms, token_anchor
 
-from services.sensor_czt.emulator import EmulatedGR1
+from services.sim.emulators.gr1 import EmulatedGR1
 from services.sim.gamma_response import GammaLine
 from shared import keys
 from shared.mesh.bridge import Subscription

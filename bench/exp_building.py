@@ -35,7 +35,7 @@ def make_building_grid(path: Path = GRID, step_m: float = 1.0) -> Path:
     """Write the building field grid (0–100 m both axes) to `path`."""
     from scipy.ndimage import gaussian_filter
 
-    from services.sim.field import BoxObstacle, Field, PointSource
+    from shared.radiation_field import BoxObstacle, Field, PointSource
 
     field = Field(
         sources=tuple(PointSource(p, s) for p, s in SOURCES),

@@ -21,14 +21,18 @@ def load_table(name: str) -> dict[str, Any]:
 
 def run_table(table: dict[str, Any], base_dir: Path = SCENARIOS) -> tuple[dict[str, Any], Any]:
     """Run a scenario table; returns (metrics, SimResult)."""
-    from services.sim.output import compute_metrics
     from services.sim.runner import run
-    from services.sim.scenario import build_field, controller_config, parse_scenario
+    from shared.mission_outputs import compute_metrics
+    from shared.scenario import build_field, controller_config, parse_scenario
 
     scenario = parse_scenario(table)
     field = build_field(scenario, base_dir)
     result = run(scenario, field, controller_config(scenario))
-    return compute_metrics(scenario, field, result), (scenario, field, result)
+    return compute_metrics(scenario, field, result, result.decisions, result.wall_s), (
+        scenario,
+        field,
+        result,
+    )
 
 
 def run_named(name: str, seed: int | None = None, **sections: dict[str, Any]):
@@ -51,7 +55,7 @@ def plot_run(
     title: str | None = None,
     **sections: dict[str, Any],
 ) -> dict[str, Any]:
-    from services.sim.output import write_plot
+    from shared.mission_outputs import write_plot
 
     metrics, (scenario, field, result) = run_named(name, seed, **sections)
     out.parent.mkdir(parents=True, exist_ok=True)

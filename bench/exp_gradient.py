@@ -25,7 +25,7 @@ BACKGROUND = 3.0
 
 def direction_errors_deg(d_m, n, r_m, trials, rng, counts_window_s=None, log_space=True):
     """Errors (deg) of the estimated gradient direction at the formation centre."""
-    from services.swarm_ctrl.gradient import circle_gradient
+    from shared.swarm.gradient import circle_gradient
 
     out = []
     for _ in range(trials):

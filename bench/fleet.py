@@ -272,9 +272,9 @@ def world_only(n_drones: int, duration_s: float) -> dict:
     import numpy as np
 
     from services.fleet.demo import default_scenario_path
-    from services.sensor_clyc import protocol
-    from services.sim.scenario import build_field, load_scenario
     from services.sim.world import World
+    from shared.devices.emorpho import protocol
+    from shared.scenario import build_field, load_scenario
 
     scenario, base_dir = load_scenario(default_scenario_path())
     world = World(

@@ -31,9 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from services.sensor_czt import gr1_protocol as proto
 from services.sensor_czt.accumulator import Accumulator, default_rois
-from services.sensor_czt.hid import HELLO_CTRL, HELLO_DATA, SeqpacketTransport
+from shared.devices.gr1 import protocol as proto
+from shared.devices.gr1.hid import HELLO_CTRL, HELLO_DATA, SeqpacketTransport
 from shared.hotplug import DeviceDescriptor, DirectorySource, remove_descriptor, write_descriptor
 
 TARGET_DECODE_EVENTS_PER_S = 1e6
@@ -110,8 +110,8 @@ async def _hotplug_latency(cycles: int) -> list[float]:
 
 async def _end_to_end(source_cps: float, duration_s: float) -> dict[str, float]:
     """Emulator → socket → driver stream → accumulator in real time, like the service."""
-    from services.sensor_czt.emulator import EmulatedGR1
     from services.sensor_czt.gr1 import GR1, DeviceGone
+    from services.sim.emulators.gr1 import EmulatedGR1
     from services.sim.gamma_response import GammaLine
 
     with tempfile.TemporaryDirectory(prefix="gr1e-") as d:

@@ -21,11 +21,11 @@ import time
 import numpy as np
 
 from services.sensor_clyc.analysis import analyze, classify_chunk
-from services.sensor_clyc.emulator.capture import generate_capture
-from services.sensor_clyc.emulator.model import ClycModel
-from services.sensor_clyc.listmode import BUFFER_WORDS, MAX_EVENTS, decode_buffers
-from services.sensor_clyc.psd import PsdHistogram, estimate
-from services.sensor_clyc.timeline import TimelineUnwrapper
+from services.sim.emulators.emorpho.capture import generate_capture
+from services.sim.emulators.emorpho.model import ClycModel
+from shared.devices.emorpho.listmode import BUFFER_WORDS, MAX_EVENTS, decode_buffers
+from shared.devices.emorpho.psd import PsdHistogram, estimate
+from shared.devices.emorpho.timeline import TimelineUnwrapper
 
 TARGET_EVENTS_PER_S = 10e6
 CHUNK_BUFFERS = 4096

@@ -32,12 +32,12 @@ from pathlib import Path
 
 import zenoh
 
-from services.sensor_clyc.driver import USB_PID, USB_VID
-from services.sensor_clyc.emulator import EmulatedEmorpho, PtyEmorpho
-from services.sensor_czt.emulator import EmulatedGR1
+from services.sim.emulators.emorpho import EmulatedEmorpho, PtyEmorpho
+from services.sim.emulators.gr1 import EmulatedGR1
 from services.sim.gamma_response import Background
 from services.sim.world import CLYC_POLL_S, CLYC_SCENE, CLYC_STEP_NS, GR1_TICK_S
 from shared import keys
+from shared.devices.emorpho.protocol import USB_PID, USB_VID
 from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
 from shared.mesh.profiles import client_config, router_locators, test_router_config
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime

@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 def _loop_wall_s() -> tuple[float, float]:
     from services.sim.runner import run
-    from services.sim.scenario import build_field, controller_config, load_scenario
+    from shared.scenario import build_field, controller_config, load_scenario
 
     scenario, base = load_scenario(ROOT / "services/sim/scenarios/cs137_contour.toml")
     field = build_field(scenario, base)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from services.commands._args import add_onboard_arguments
+from shared.cli_args import add_onboard_arguments
 
 
 def autopilot_connection(text: str) -> str:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.commands._args import positive_int
 from services.ground_station.dashboard.address import DEFAULT_DEMO_HTTP, http_address
+from shared.cli_args import positive_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -47,9 +47,9 @@ def main(args: argparse.Namespace) -> int:
 
     from services.fleet.demo import DemoOptions, run_demo
     from services.ground_station.dashboard.server import DashboardBindError, check_bindable
-    from services.sim.scenario import ScenarioError
     from shared.ids import InvalidIdError, validate_id
     from shared.mesh.runtime import run_event_loop
+    from shared.scenario import ScenarioError
 
     if args.duration is not None and not 0 < args.duration <= 86400:
         print("radswarm demo: --duration must be in (0, 86400] s", file=sys.stderr)

@@ -10,7 +10,7 @@ import argparse
 import math
 from pathlib import Path
 
-from services.commands._args import add_onboard_arguments, seconds_up_to
+from shared.cli_args import add_onboard_arguments, seconds_up_to
 
 
 def parse_datum(text: str) -> tuple[float, float, float]:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.commands._args import add_pki_arguments, endpoint, identifier
 from services.ground_station.dashboard.address import http_address
+from shared.cli_args import add_pki_arguments, endpoint, identifier
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.commands._args import identifier, positive_int
+from shared.cli_args import identifier, positive_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -116,9 +116,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _analyze(args: argparse.Namespace) -> int:
     from services.sensor_clyc.analysis import analyze
-    from services.sensor_clyc.psd import DEFAULT_WINDOW_FRAC
     from services.sensor_clyc.recorder import CaptureError, open_capture
-    from services.sensor_clyc.timeline import DEFAULT_DEAD_TIME_NS
+    from shared.devices.emorpho.psd import DEFAULT_WINDOW_FRAC
+    from shared.devices.emorpho.timeline import DEFAULT_DEAD_TIME_NS
 
     try:
         cap = open_capture(args.capture)
@@ -176,8 +176,8 @@ def _summary(o: dict) -> str:
 
 
 def _generate(args: argparse.Namespace) -> int:
-    from services.sensor_clyc.emulator.capture import generate_capture
-    from services.sensor_clyc.emulator.model import ClycModel
+    from services.sim.emulators.emorpho.capture import generate_capture
+    from services.sim.emulators.emorpho.model import ClycModel
 
     model = ClycModel(kev_per_bin=args.kev_per_bin, fom=args.fom)
     data, truth = generate_capture(

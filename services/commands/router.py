@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from services.commands._args import endpoint, identifier
+from shared.cli_args import endpoint, identifier
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

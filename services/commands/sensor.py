@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-from services.commands._args import add_onboard_arguments
+from shared.cli_args import add_onboard_arguments
 
 SENSOR_SERVICES: dict[str, str] = {
     "clyc": "services.sensor_clyc.service",

@@ -97,9 +97,10 @@ def _resolve(name: str) -> Path:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from services.sim.output import compute_metrics, write_metrics, write_plot, write_track
     from services.sim.runner import run
-    from services.sim.scenario import ScenarioError, build_field, controller_config, load_scenario
+    from shared.mission_outputs import compute_metrics, write_metrics, write_plot
+    from shared.scenario import ScenarioError, build_field, controller_config, load_scenario
+    from shared.tracks import write_track
 
     path = _resolve(args.scenario)
     try:
@@ -115,7 +116,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"radswarm sim run: cannot create {args.out}: {exc}", file=sys.stderr)
         return 2
     result = run(scenario, field, config)
-    metrics = compute_metrics(scenario, field, result)
+    metrics = compute_metrics(scenario, field, result, result.decisions, result.wall_s)
     write_track(args.out / "track.csv", result)
     write_metrics(args.out / "metrics.json", metrics)
     if not args.no_plot:

@@ -29,8 +29,6 @@ import zenoh
 from services.fleet.processes import Child, ProcessGroup, radswarm
 from services.fleet.secure_demo import BRAIN, GROUND_ROUTER, GROUND_STATION, DemoPki
 from services.fleet.view import FleetView
-from services.sim.field import Field
-from services.sim.scenario import Scenario, build_field, load_scenario
 from services.sim.world import WorldManifest, load_manifest, mission_from_scenario
 from shared import keys
 from shared.geo import Datum
@@ -38,6 +36,8 @@ from shared.mesh.codec import ANY_DECODER, DecodeError
 from shared.mesh.profiles import client_config
 from shared.mesh.proxy import LinkProxy
 from shared.mission import write_mission
+from shared.radiation_field import Field
+from shared.scenario import Scenario, build_field, load_scenario
 
 log = logging.getLogger(__name__)
 
@@ -349,7 +349,7 @@ def _contour_distance(field: Field, level_cps: float) -> Callable[[float, float]
     """Distance (m) from a point to the true contour (at t = 0), from a grid evaluated once."""
     import numpy as np
 
-    from services.sim.metrics import contour_lines, distance_to_polylines, evaluation_grid
+    from shared.mapping.contours import contour_lines, distance_to_polylines, evaluation_grid
 
     sources = field.source_positions(0.0)
     centre = sources.mean(axis=0) if sources.size else np.zeros(2)

@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from services.ground_station.maps import RateMap
 from shared.geo import Datum
+from shared.mapping.rate_map import RateMap
 
 KML_NS = "http://www.opengis.net/kml/2.2"
 COORD_DECIMALS = 8

@@ -26,12 +26,12 @@ from typing import Any
 
 import numpy as np
 
-from services.ground_station.maps import MapOptions, RateMap, contour_enu, rate_map, samples
 from services.ground_station.recording import Recording
 from services.ground_station.track import track_from_fixes, write_measurements
-from services.sim.runner import SimResult
 from shared.geo import Datum
+from shared.mapping.rate_map import MapOptions, RateMap, contour_enu, rate_map, samples
 from shared.messages import Mission
+from shared.tracks import Track, write_track
 
 log = logging.getLogger(__name__)
 
@@ -120,7 +120,7 @@ def write_products(
         "fused_duplicates": recording.duplicates,
         "uas": sorted(recording.fixes),
     }
-    result: SimResult | None = None
+    result: Track | None = None
     try:
         result, t0_ns = track_from_fixes(recording)
     except ValueError as error:
@@ -170,7 +170,7 @@ def write_products(
         lambda: _write_report(out_dir, recording, survey, result, truth, metrics, source),
     )
     metrics["products_skipped"] = writer.skipped
-    from services.sim.output import write_metrics
+    from shared.mission_outputs import write_metrics
 
     write_metrics(out_dir / "metrics.json", metrics)
     listing = sorted(str(p.relative_to(out_dir)) for p in out_dir.rglob("*") if p.is_file())
@@ -210,7 +210,7 @@ class _Truth:
 
     @classmethod
     def load(cls, path: Path) -> _Truth:
-        from services.sim.scenario import ScenarioError, build_field, load_scenario
+        from shared.scenario import ScenarioError, build_field, load_scenario
 
         try:
             scenario, base_dir = load_scenario(path)
@@ -219,15 +219,9 @@ class _Truth:
             raise _Skip(str(error)) from error
 
 
-def write_track(path: Path, result: SimResult) -> None:
-    from services.sim.output import write_track as write
-
-    write(path, result)
-
-
-def _track_metrics(result: SimResult, truth: _Truth | None) -> dict[str, Any]:
-    from services.sim.metrics import path_lengths_m
-    from services.sim.output import compute_metrics
+def _track_metrics(result: Track, truth: _Truth | None) -> dict[str, Any]:
+    from shared.mapping.contours import path_lengths_m
+    from shared.mission_outputs import compute_metrics
 
     if truth is None:
         return {"path_length_m": [float(v) for v in path_lengths_m(result.members_m)]}
@@ -240,13 +234,13 @@ def _track_metrics(result: SimResult, truth: _Truth | None) -> dict[str, Any]:
     return metrics
 
 
-def _write_truth_plot(out_dir: Path, truth: _Truth, result: SimResult) -> None:
-    from services.sim.output import write_plot
+def _write_truth_plot(out_dir: Path, truth: _Truth, result: Track) -> None:
+    from shared.mission_outputs import write_plot
 
     write_plot(out_dir / "plot.png", truth.scenario, truth.field, result, "radswarm demo (mesh)")
 
 
-def _present(result: SimResult) -> SimResult:
+def _present(result: Track) -> Track:
     """Trim leading and trailing rows where no drone has a position.
 
     Time 0 is then the first recorded fix, a few seconds after the world started: for a
@@ -257,16 +251,16 @@ def _present(result: SimResult) -> SimResult:
     if not ok.any():
         return result
     first, last = int(np.argmax(ok)), len(ok) - int(np.argmax(ok[::-1]))
-    return SimResult(
+    return Track(
         t_s=result.t_s[first:last] - result.t_s[first],
         members_m=result.members_m[first:last],
         ids=result.ids,
     )
 
 
-def _true_contour(truth: _Truth, survey: Survey, result: SimResult | None) -> list[np.ndarray]:
+def _true_contour(truth: _Truth, survey: Survey, result: Track | None) -> list[np.ndarray]:
     """The scenario's contour at the mission's level, on the map's grid, at the mission's end."""
-    from services.sim.metrics import contour_lines
+    from shared.mapping.contours import contour_lines
 
     if survey.level_cps is None:
         return []
@@ -276,7 +270,7 @@ def _true_contour(truth: _Truth, survey: Survey, result: SimResult | None) -> li
     return contour_lines(survey.rate.east_m, survey.rate.north_m, z, survey.level_cps)
 
 
-def _map_metrics(survey: Survey, truth: _Truth | None, result: SimResult | None) -> dict[str, Any]:
+def _map_metrics(survey: Survey, truth: _Truth | None, result: Track | None) -> dict[str, Any]:
     out: dict[str, Any] = {
         "n_measurements": survey.rate.n_measurements,
         "cell_m": survey.rate.cell_m,
@@ -287,7 +281,7 @@ def _map_metrics(survey: Survey, truth: _Truth | None, result: SimResult | None)
         ),
     }
     if truth is not None and survey.lines_enu:
-        from services.sim.metrics import distance_to_polylines
+        from shared.mapping.contours import distance_to_polylines
 
         true_lines = _true_contour(truth, survey, result)
         if true_lines:
@@ -350,7 +344,7 @@ def _write_report(
     out_dir: Path,
     recording: Recording,
     survey: Survey | None,
-    result: SimResult | None,
+    result: Track | None,
     truth: _Truth | None,
     metrics: dict[str, Any],
     source: tuple[float, float, str] | None,

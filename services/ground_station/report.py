@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from services.ground_station.maps import RateMap, is_sensor_kind
 from services.ground_station.recording import Recording
+from shared.mapping.rate_map import RateMap, is_sensor_kind
 
 
 @dataclass(frozen=True)

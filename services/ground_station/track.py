@@ -15,15 +15,15 @@ from pathlib import Path
 import numpy as np
 
 from services.ground_station.recording import Recording
-from services.sim.runner import SimResult
+from shared.tracks import Track
 
 TRACK_DT_S = 0.05
 MAX_FIX_GAP_S = 1.0
 """Do not interpolate across a longer gap in a drone's fixes (its link or GPS was out)."""
 
 
-def track_from_fixes(recording: Recording) -> tuple[SimResult, int]:
-    """The recorded tracks as a `SimResult` (t = 0 at the first fix) and that epoch in ns."""
+def track_from_fixes(recording: Recording) -> tuple[Track, int]:
+    """The recorded tracks as a `Track` (t = 0 at the first fix) and that epoch in ns."""
     ids = sorted(u for u, fixes in recording.fixes.items() if fixes)
     if not ids:
         raise ValueError("no navigation fixes were recorded")
@@ -48,7 +48,7 @@ def track_from_fixes(recording: Recording) -> tuple[SimResult, int]:
         gap[inside] = (t[idx[inside]] - t[idx[inside] - 1]) > MAX_FIX_GAP_S * 1e9
         members[gap, k, :] = np.nan
     t_s = (grid_ns - t0) / 1e9
-    return SimResult(t_s=t_s, members_m=members, ids=ids), int(t0)
+    return Track(t_s=t_s, members_m=members, ids=ids), int(t0)
 
 
 MEASUREMENT_COLUMNS = [

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from services.sensor_clyc.listmode import MCA_BINS, DecodeCounts, decode_buffers
-from services.sensor_clyc.psd import (
+from shared.devices.emorpho.listmode import MCA_BINS, DecodeCounts, decode_buffers
+from shared.devices.emorpho.psd import (
     DEFAULT_WINDOW_FRAC,
     PsdEstimate,
     PsdHistogram,
@@ -25,7 +25,7 @@ from services.sensor_clyc.psd import (
     estimate,
     psd_ratio,
 )
-from services.sensor_clyc.timeline import (
+from shared.devices.emorpho.timeline import (
     CLOCK_NS,
     DEFAULT_DEAD_TIME_NS,
     TimelineUnwrapper,

@@ -22,13 +22,11 @@ from dataclasses import dataclass
 
 import serial
 
-from services.sensor_clyc import protocol as p
-from services.sensor_clyc.listmode import BUFFER_BYTES, BUFFER_WORDS
 from services.sensor_clyc.recorder import ListModeRecorder
-from services.sensor_clyc.timeline import CLOCK_NS, ROLLOVER_CLOCKS
+from shared.devices.emorpho import protocol as p
+from shared.devices.emorpho.listmode import BUFFER_BYTES, BUFFER_WORDS
+from shared.devices.emorpho.timeline import CLOCK_NS, ROLLOVER_CLOCKS
 
-USB_VID = 0x1FA4
-USB_PID = 0x6001
 _IO_ERRORS = (serial.SerialException, OSError, termios.error)
 """What a vanished tty raises: pyserial wraps reads, but tcflush raises termios.error."""
 

@@ -29,9 +29,9 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from services.sensor_clyc.driver import DeviceInfo, Statistics
-from services.sensor_clyc.listmode import MCA_BINS, DecodeCounts
-from services.sensor_clyc.psd import PsdEstimate
 from services.sensor_clyc.stream import ClycStream, CountWindow
+from shared.devices.emorpho.listmode import MCA_BINS, DecodeCounts
+from shared.devices.emorpho.psd import PsdEstimate
 from shared.messages import (
     CountBatch,
     NuclideId,

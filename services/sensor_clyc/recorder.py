@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from services.sensor_clyc.listmode import BUFFER_BYTES, BUFFER_WORDS, tail_words_plausible
+from shared.devices.emorpho.listmode import BUFFER_BYTES, BUFFER_WORDS, tail_words_plausible
 
 
 class ListModeRecorder:

@@ -30,7 +30,6 @@ from services.sensor_clyc.acquisition import (
     Item,
     Opened,
 )
-from services.sensor_clyc.driver import USB_PID, USB_VID
 from services.sensor_clyc.pipeline import (
     ClycPipeline,
     PipelineConfig,
@@ -39,6 +38,7 @@ from services.sensor_clyc.pipeline import (
     sensor_info,
 )
 from services.sensor_clyc.recorder import ListModeRecorder
+from shared.devices.emorpho.protocol import USB_PID, USB_VID
 from shared.hotplug import DeviceEvent
 from shared.hotswap import Plug
 from shared.ids import sensor_id as make_sensor_id

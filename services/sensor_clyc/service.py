@@ -19,7 +19,7 @@ import math
 import sys
 from pathlib import Path
 
-from services.commands._args import roi, seconds
+from shared.cli_args import roi, seconds
 
 
 def _kev_per_bin(text: str) -> float:

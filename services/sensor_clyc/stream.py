@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.sensor_clyc.analysis import ENERGY_TO_BIN_SHIFT
-from services.sensor_clyc.listmode import MCA_BINS, DecodeCounts, decode_buffers
-from services.sensor_clyc.psd import DEFAULT_WINDOW_FRAC, PsdEstimate, PsdTracker
-from services.sensor_clyc.timeline import (
+from shared.devices.emorpho.listmode import MCA_BINS, DecodeCounts, decode_buffers
+from shared.devices.emorpho.psd import DEFAULT_WINDOW_FRAC, PsdEstimate, PsdTracker
+from shared.devices.emorpho.timeline import (
     CLOCK_NS,
     DEFAULT_DEAD_TIME_NS,
     TimelineUnwrapper,

@@ -29,7 +29,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from services.sensor_czt import gr1_protocol as proto
 from services.sensor_czt.accumulator import (
     DEFAULT_ROI_LINES_KEV,
     Accumulator,
@@ -42,8 +41,9 @@ from services.sensor_czt.gr1 import (
     DeviceGone,
     GR1Settings,
 )
-from services.sensor_czt.hid import ReportError
 from services.sensor_czt.peaks import Chunk, PeakAnalyzer, WindowAnalysis, peak_report
+from shared.devices.gr1 import protocol as proto
+from shared.devices.gr1.hid import ReportError
 from shared.hotplug import DeviceEvent
 from shared.hotswap import Plug
 

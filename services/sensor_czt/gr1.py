@@ -26,9 +26,9 @@ import time
 from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass
 
-from services.sensor_czt import gr1_protocol as proto
 from services.sensor_czt.accumulator import Accumulator, Roi, default_rois
-from services.sensor_czt.hid import (
+from shared.devices.gr1 import protocol as proto
+from shared.devices.gr1.hid import (
     DeviceGone,
     HidDeviceInfo,
     HidTransport,

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 
-from services.commands._args import roi, seconds
+from shared.cli_args import roi, seconds
 
 ROI_HALF_WIDTH_FWHM = 1.5
 
@@ -29,7 +29,7 @@ def _byte(text: str) -> int:
 
 
 def _channel(text: str) -> int:
-    from services.sensor_czt.gr1_protocol import MIN_LLD_CHANNEL, N_CHANNELS
+    from shared.devices.gr1.protocol import MIN_LLD_CHANNEL, N_CHANNELS
 
     try:
         value = int(text, 0)

@@ -16,28 +16,21 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from services.sim.dynamics import DoubleIntegrator
-from services.sim.field import Field
-from services.sim.scenario import Scenario
 from services.sim.sensor import PoissonSensor, RadiusJitterSensor
-from services.swarm_ctrl.config import ControllerConfig
-from services.swarm_ctrl.controller import SwarmController
-from services.swarm_ctrl.types import MemberReading, SwarmDecision
+from shared.radiation_field import Field
+from shared.scenario import Scenario
+from shared.swarm.config import ControllerConfig
+from shared.swarm.controller import SwarmController
+from shared.swarm.types import MemberReading, SwarmDecision
+from shared.tracks import Track
 
 
 @dataclass
-class SimResult:
-    """True trajectories (one row per step, t = 0 included) and the controller's log."""
+class SimResult(Track):
+    """True trajectories (NaN after a member is lost) and the controller's log."""
 
-    t_s: np.ndarray  # (steps + 1,)
-    members_m: np.ndarray  # (steps + 1, n, 2); NaN after a member is lost
-    ids: list[str]
     decisions: list[SwarmDecision] = field(default_factory=list)
     wall_s: float = 0.0
-
-    @property
-    def centers_m(self) -> np.ndarray:
-        """Mean of the true positions of the members present."""
-        return np.nanmean(self.members_m, axis=1)
 
 
 def start_positions(n: int, center_m: tuple[float, float], radius_m: float) -> np.ndarray:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.sim.field import Field
+from shared.radiation_field import Field
 
 
 @dataclass(frozen=True)

@@ -29,19 +29,19 @@ from typing import Literal
 
 import msgspec
 
-from services.sensor_clyc.driver import USB_PID, USB_VID
-from services.sensor_clyc.emulator.device import EmulatedEmorpho
-from services.sensor_clyc.emulator.model import ClycModel
-from services.sensor_clyc.emulator.pty_device import PtyEmorpho
-from services.sensor_czt.emulator import EmulatedGR1
 from services.sim.autopilot import AutopilotEmulator
-from services.sim.field import Field, PointSource
+from services.sim.emulators.emorpho.device import EmulatedEmorpho
+from services.sim.emulators.emorpho.model import ClycModel
+from services.sim.emulators.emorpho.pty_device import PtyEmorpho
+from services.sim.emulators.gr1 import EmulatedGR1
 from services.sim.gamma_response import Background
 from services.sim.runner import start_positions
-from services.sim.scenario import PlugEventSpec, Scenario
+from shared.devices.emorpho.protocol import USB_PID, USB_VID
 from shared.geo import Datum
 from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
 from shared.messages import Geofence, Mission
+from shared.radiation_field import Field, PointSource
+from shared.scenario import PlugEventSpec, Scenario
 
 log = logging.getLogger(__name__)
 

@@ -40,11 +40,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     import sys
 
-    from services.sim.scenario import ScenarioError, build_field, load_scenario
     from services.sim.world import World
     from shared.geo import Datum
     from shared.log import setup_logging
     from shared.mesh.runtime import run_event_loop
+    from shared.scenario import ScenarioError, build_field, load_scenario
 
     setup_logging("world", level=args.log_level)
     try:

@@ -10,7 +10,7 @@ A member's reading is used for the estimate only while it is fresh (≤ `FRESH_S
 ("RTK lost on one drone: its measurements are not used for control, the formation holds").
 
 Replicas: several brains (`--id brain-a`, `--id brain-b`) may run at once; exactly one is
-active, chosen by `LeaderElection` over liveliness tokens (`services/swarm_ctrl/election.py`:
+active, chosen by `LeaderElection` over liveliness tokens (`shared/swarm/election.py`:
 candidates `rs/{f}/swarm/candidate/{id}`, the active one holds `rs/{f}/swarm/leader/{id}`).
 Only the active replica publishes. A standby runs the same controller on the same readings
 without publishing, and adopts the active one's commanded centre and velocity from
@@ -27,10 +27,6 @@ from dataclasses import dataclass, field
 
 import msgspec
 
-from services.swarm_ctrl.config import ControllerConfig
-from services.swarm_ctrl.controller import SwarmController
-from services.swarm_ctrl.election import LeaderElection, candidate_key, leader_key, parse_token
-from services.swarm_ctrl.types import MemberReading, Mode, SwarmDecision
 from shared import keys
 from shared.mesh.bridge import LivelinessWatch, Subscription, TypedPublisher
 from shared.mesh.runtime import ServiceRuntime
@@ -44,6 +40,10 @@ from shared.messages import (
 )
 from shared.messages import Slot as WireSlot
 from shared.mission import MissionWatch
+from shared.swarm.config import ControllerConfig
+from shared.swarm.controller import SwarmController
+from shared.swarm.election import LeaderElection, candidate_key, leader_key, parse_token
+from shared.swarm.types import MemberReading, Mode, SwarmDecision
 
 log = logging.getLogger(__name__)
 

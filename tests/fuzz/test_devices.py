@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 
 from services.fusion.mavlink_nav import MavlinkNavDecoder
 from services.fusion.sbp_nav import SbpNavDecoder
-from services.sensor_clyc import listmode
-from services.sensor_czt import gr1_protocol as gr1
+from shared.devices.emorpho import listmode
+from shared.devices.gr1 import protocol as gr1
 from shared.geo import Datum
 
 from .conftest import TIMEOUT_S, fuzz_settings, mutated

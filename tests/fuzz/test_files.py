@@ -12,9 +12,9 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from services.fusion.align import FusionConfig
-from services.sim.scenario import ScenarioError, load_scenario
 from shared.config import ConfigError, load_config
 from shared.mission import load_mission
+from shared.scenario import ScenarioError, load_scenario
 from shared.spectra import EnergyCalibration, Spectrum, read_spectrum
 from shared.spectra.io import SpectrumFileError, write_n42
 

@@ -22,12 +22,12 @@ import numpy as np
 import pytest
 import zenoh
 
-from services.sensor_clyc.driver import USB_PID, USB_VID
-from services.sensor_clyc.emulator import ClycModel, EmulatedEmorpho, PtyEmorpho
-from services.sensor_clyc.listmode import BUFFER_WORDS, TAIL_INDEX
 from services.sensor_clyc.pipeline import PipelineConfig
 from services.sensor_clyc.sensor import ClycServiceConfig, EmorphoSensor
+from services.sim.emulators.emorpho import ClycModel, EmulatedEmorpho, PtyEmorpho
 from shared import keys
+from shared.devices.emorpho.listmode import BUFFER_WORDS, TAIL_INDEX
+from shared.devices.emorpho.protocol import USB_PID, USB_VID
 from shared.hotplug import DeviceDescriptor, DirectorySource, remove_descriptor, write_descriptor
 from shared.hotswap import HotSwap
 from shared.mesh.bridge import Subscription

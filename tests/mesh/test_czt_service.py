@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 import zenoh
 
-from services.sensor_czt.emulator import EmulatedGR1
-from services.sensor_czt.gr1_protocol import DEFAULT_LLD_CHANNEL
+from services.sim.emulators.gr1 import EmulatedGR1
 from services.sim.gamma_response import GammaLine
 from shared import keys
+from shared.devices.gr1.protocol import DEFAULT_LLD_CHANNEL
 from shared.mesh.bridge import Subscription
 from shared.mesh.profiles import client_config
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime

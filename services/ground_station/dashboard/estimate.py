@@ -1,6 +1,6 @@
 """The contour the dashboard draws, estimated live from the followed rate's measurements. Pure.
 
-The same estimator as the mission products (`services.ground_station.maps`: binned kernel map,
+The same estimator as the mission products (`shared.mapping.rate_map`: binned kernel map,
 local-linear log-rate regression, marching squares), so the line the operator watches during
 the mission is the one `contour.geojson` will hold at the end. The server runs it every few
 seconds in a worker thread on a copy of the measurements (O(cells), a few ms).
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from services.ground_station.maps import MapOptions, contour_enu, rate_map, samples
+from shared.mapping.rate_map import MapOptions, contour_enu, rate_map, samples
 from shared.messages import FusedMeasurement
 
 MIN_MEASUREMENTS = 20

@@ -21,8 +21,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from services.ground_station.maps import follow_counts, is_sensor_kind
 from shared.keys import UnknownKeyError, parse_key
+from shared.mapping.rate_map import follow_counts, is_sensor_kind
 from shared.messages import (
     CountBatch,
     FusedMeasurement,

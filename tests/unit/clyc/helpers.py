@@ -6,9 +6,9 @@ import functools
 
 import numpy as np
 
-from services.sensor_clyc.emulator.capture import CaptureTruth, generate_capture
-from services.sensor_clyc.emulator.model import ClycModel
-from services.sensor_clyc.listmode import BUFFER_WORDS, MAX_EVENTS, TAIL_INDEX
+from services.sim.emulators.emorpho.capture import CaptureTruth, generate_capture
+from services.sim.emulators.emorpho.model import ClycModel
+from shared.devices.emorpho.listmode import BUFFER_WORDS, MAX_EVENTS, TAIL_INDEX
 
 
 def buffer_words(events: list[tuple[int, int, int]], tail: int | None = None) -> np.ndarray:

@@ -6,13 +6,13 @@ import queue
 from collections import Counter
 from pathlib import Path
 
-from services.sensor_clyc import protocol as p
 from services.sensor_clyc.acquisition import Acquisition, Chunk, Ended, Item, Opened
-from services.sensor_clyc.driver import USB_PID, USB_VID
-from services.sensor_clyc.emulator import EmulatedEmorpho, PtyEmorpho
 from services.sensor_clyc.pipeline import PipelineConfig
 from services.sensor_clyc.recorder import ListModeRecorder
 from services.sensor_clyc.sensor import ClycServiceConfig, EmorphoSensor
+from services.sim.emulators.emorpho import EmulatedEmorpho, PtyEmorpho
+from shared.devices.emorpho import protocol as p
+from shared.devices.emorpho.protocol import USB_PID, USB_VID
 from shared.hotplug import DeviceEvent
 
 

@@ -120,7 +120,7 @@ def test_bad_arguments_exit_2(tmp_path: Path) -> None:
 
 
 def test_record_from_emulated_device(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from services.sensor_clyc.emulator import EmulatedEmorpho, PtyEmorpho
+    from services.sim.emulators.emorpho import EmulatedEmorpho, PtyEmorpho
 
     out = tmp_path / "rec.bin"
     with PtyEmorpho(EmulatedEmorpho(serial="EMU-REC", seed=5)) as emu:

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import pytest
 
-from services.sensor_clyc import protocol as p
 from services.sensor_clyc.driver import DeviceGone, DeviceRejected, EmorphoDriver, EmorphoError
-from services.sensor_clyc.emulator.device import EmulatedEmorpho
-from services.sensor_clyc.emulator.pty_device import PtyEmorpho
-from services.sensor_clyc.listmode import BUFFER_BYTES, decode_buffers
 from services.sensor_clyc.recorder import ListModeRecorder, open_capture
+from services.sim.emulators.emorpho.device import EmulatedEmorpho
+from services.sim.emulators.emorpho.pty_device import PtyEmorpho
+from shared.devices.emorpho import protocol as p
+from shared.devices.emorpho.listmode import BUFFER_BYTES, decode_buffers
 
 
 @pytest.fixture

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from services.sensor_clyc import protocol as p
-from services.sensor_clyc.emulator.capture import ListModePacker, pack_full_buffers
-from services.sensor_clyc.emulator.device import EmulatedEmorpho
-from services.sensor_clyc.emulator.model import ClycModel, EventSource
-from services.sensor_clyc.listmode import BUFFER_BYTES, MAX_EVENTS, decode_buffers
+from services.sim.emulators.emorpho.capture import ListModePacker, pack_full_buffers
+from services.sim.emulators.emorpho.device import EmulatedEmorpho
+from services.sim.emulators.emorpho.model import ClycModel, EventSource
+from shared.devices.emorpho import protocol as p
+from shared.devices.emorpho.listmode import BUFFER_BYTES, MAX_EVENTS, decode_buffers
 
 S = 1_000_000_000
 

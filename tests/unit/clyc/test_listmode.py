@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from services.sensor_clyc.listmode import (
+from shared.devices.emorpho.listmode import (
     BUFFER_BYTES,
     as_buffer_words,
     decode_buffers,

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from services.sensor_clyc.driver import DeviceInfo, Statistics
-from services.sensor_clyc.listmode import BUFFER_BYTES, decode_buffers
 from services.sensor_clyc.pipeline import (
     ClycPipeline,
     DeviceClock,
@@ -16,7 +15,8 @@ from services.sensor_clyc.pipeline import (
     roi_windows,
     sensor_info,
 )
-from services.sensor_clyc.psd import PsdEstimate
+from shared.devices.emorpho.listmode import BUFFER_BYTES, decode_buffers
+from shared.devices.emorpho.psd import PsdEstimate
 from shared.spectra import analyze
 from tests.unit.clyc.helpers import as_bytes, buffer_words, capture
 

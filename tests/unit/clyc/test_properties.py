@@ -6,8 +6,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.sensor_clyc import protocol as p
-from services.sensor_clyc.listmode import BUFFER_BYTES, BUFFER_WORDS, MAX_EVENTS, decode_buffers
+from shared.devices.emorpho import protocol as p
+from shared.devices.emorpho.listmode import BUFFER_BYTES, BUFFER_WORDS, MAX_EVENTS, decode_buffers
 
 _buffer = st.binary(min_size=BUFFER_BYTES, max_size=BUFFER_BYTES)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from services.sensor_clyc import protocol as p
+from shared.devices.emorpho import protocol as p
 
 
 def test_read_request_round_trip() -> None:

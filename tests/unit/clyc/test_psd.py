@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from services.sensor_clyc.emulator.model import ClycModel
-from services.sensor_clyc.listmode import decode_buffers
-from services.sensor_clyc.psd import (
+from services.sim.emulators.emorpho.model import ClycModel
+from shared.devices.emorpho.listmode import decode_buffers
+from shared.devices.emorpho.psd import (
     NEUTRON_PEAK_KEVEE,
     PsdHistogram,
     PsdTracker,

@@ -7,8 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from services.sensor_clyc.listmode import BUFFER_BYTES
 from services.sensor_clyc.stream import ClycStream
+from shared.devices.emorpho.listmode import BUFFER_BYTES
 
 from .helpers import as_bytes, buffer_words, capture
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from services.sensor_clyc.emulator.capture import generate_capture
-from services.sensor_clyc.emulator.model import ClycModel
-from services.sensor_clyc.listmode import decode_buffers
-from services.sensor_clyc.timeline import (
+from services.sim.emulators.emorpho.capture import generate_capture
+from services.sim.emulators.emorpho.model import ClycModel
+from shared.devices.emorpho.listmode import decode_buffers
+from shared.devices.emorpho.timeline import (
     CLOCK_NS,
     ROLLOVER_CLOCKS,
     TimelineUnwrapper,

@@ -10,9 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from services.sensor_czt import gr1_protocol as proto
-from services.sensor_czt.emulator import ControlRefused, EmulatedGR1, GR1Device
-from services.sensor_czt.emulator.server import EmulatorServer
 from services.sensor_czt.gr1 import (
     GR1,
     NOMINAL_ENERGY_CAL_KEV,
@@ -20,8 +17,11 @@ from services.sensor_czt.gr1 import (
     DeviceGone,
     NotAGR1Error,
 )
-from services.sensor_czt.hid import ReportError, ReportType, SeqpacketTransport
+from services.sim.emulators.gr1 import ControlRefused, EmulatedGR1, GR1Device
+from services.sim.emulators.gr1.server import EmulatorServer
 from services.sim.gamma_response import GammaLine, gr1_czt
+from shared.devices.gr1 import protocol as proto
+from shared.devices.gr1.hid import ReportError, ReportType, SeqpacketTransport
 
 
 @pytest.fixture

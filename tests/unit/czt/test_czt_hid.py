@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from services.sensor_czt import hid
+from shared.devices.gr1 import hid
 
 
 def test_ioctl_numbers_match_the_kernel_headers() -> None:

@@ -12,7 +12,7 @@ from typing import Any
 import msgspec
 import pytest
 
-from services.sensor_czt.emulator import EmulatedGR1
+from services.sim.emulators.gr1 import EmulatedGR1
 from shared.hotplug import (
     DeviceDescriptor,
     DeviceEvent,

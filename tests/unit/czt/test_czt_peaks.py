@@ -8,8 +8,6 @@ import math
 import numpy as np
 import pytest
 
-from services.sensor_czt import gr1_protocol as proto
-from services.sensor_czt.emulator import GR1Device
 from services.sensor_czt.gr1 import NOMINAL_ENERGY_CAL_KEV, NOMINAL_FWHM_MODEL_KEV
 from services.sensor_czt.peaks import (
     Chunk,
@@ -19,7 +17,9 @@ from services.sensor_czt.peaks import (
     corrected_calibration,
     peak_report,
 )
+from services.sim.emulators.gr1 import GR1Device
 from services.sim.gamma_response import Background, GammaLine, gr1_czt
+from shared.devices.gr1 import protocol as proto
 from shared.mesh.codec import encode
 from shared.spectra import GainCorrection
 from shared.spectra.analysis import Analysis

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.sensor_czt import gr1_protocol as proto
+from shared.devices.gr1 import protocol as proto
 
 
 def _slot(channel: int) -> bytes:

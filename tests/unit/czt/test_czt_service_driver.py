@@ -13,15 +13,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from services.commands._args import roi as parse_roi
-from services.sensor_czt import gr1_protocol as proto
 from services.sensor_czt.driver import DriverConfig, GR1Driver, _Session
-from services.sensor_czt.emulator import EmulatedGR1
 from services.sensor_czt.gr1 import GR1
-from services.sensor_czt.hid import ReportError
 from services.sensor_czt.service import add_arguments, build_config
+from services.sim.emulators.gr1 import EmulatedGR1
 from services.sim.gamma_response import GammaLine
+from shared.cli_args import roi as parse_roi
 from shared.clock import ManualClock
+from shared.devices.gr1 import protocol as proto
+from shared.devices.gr1.hid import ReportError
 from shared.hotplug import DeviceEvent
 from shared.messages import CountBatch, PeakReport, SensorInfo, Spectrum
 

@@ -18,8 +18,8 @@ from services.ground_station.geo_out import (
     lines_lonlat,
     write_geotiff,
 )
-from services.ground_station.maps import RateMap
 from shared.geo import Datum
+from shared.mapping.rate_map import RateMap
 from tests.unit.ground.synthetic import DATUM
 
 PROPS = {"level_cps": 500.0, "roi": "gross", "mission_id": "m1", "n_measurements": 12}

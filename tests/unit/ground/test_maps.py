@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
-from services.ground_station.maps import MapOptions, Samples, contour_enu, rate_map, samples
+from shared.mapping.rate_map import MapOptions, Samples, contour_enu, rate_map, samples
 from tests.unit.ground.synthetic import LEVEL_CPS, SOURCE_M, spiral_recording, true_radius_m
 
 

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from services.ground_station.geo_out import rasterio_available
-from services.ground_station.maps import MapOptions
 from services.ground_station.mcap_log import McapLog
 from services.ground_station.products import ProductOptions, map_survey, write_products
 from services.ground_station.recording import Recording
 from shared.geo import Datum
+from shared.mapping.rate_map import MapOptions
 from shared.messages import SourceEstimate, SwarmState
 from shared.spectra import read_spectrum
 from tests.unit.ground.synthetic import (
@@ -183,7 +183,7 @@ def test_contour_is_logged_in_the_mcap(tmp_path: Path) -> None:
 
 
 def test_simulated_mission_is_scored_against_its_field(tmp_path: Path) -> None:
-    from services.sim.scenario import build_field, load_scenario
+    from shared.scenario import build_field, load_scenario
 
     scenario_path = Path("services/sim/scenarios/cs137_contour.toml")
     scenario, base = load_scenario(scenario_path)

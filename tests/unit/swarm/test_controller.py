@@ -6,10 +6,10 @@ import msgspec
 import numpy as np
 import pytest
 
-from services.sim.field import Field, PointSource
-from services.swarm_ctrl.config import ControllerConfig
-from services.swarm_ctrl.controller import SwarmController
-from services.swarm_ctrl.types import MemberReading
+from shared.radiation_field import Field, PointSource
+from shared.swarm.config import ControllerConfig
+from shared.swarm.controller import SwarmController
+from shared.swarm.types import MemberReading
 
 
 def _readings(field, slots_or_pos, rng, window_s=0.5, t=0.0):

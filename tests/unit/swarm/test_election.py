@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from services.swarm_ctrl.election import LeaderElection, candidate_key, leader_key, parse_token
 from shared import keys
+from shared.swarm.election import LeaderElection, candidate_key, leader_key, parse_token
 
 
 def _pair() -> tuple[LeaderElection, LeaderElection]:

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from services.swarm_ctrl.filters import AngleMovingAverage, InformationAverage
-from services.swarm_ctrl.gradient import circle_gradient, information, log_rate, plane_fit
-from services.swarm_ctrl.kalman import CooperativeKalman
-from services.swarm_ctrl.types import MemberReading
+from shared.swarm.filters import AngleMovingAverage, InformationAverage
+from shared.swarm.gradient import circle_gradient, information, log_rate, plane_fit
+from shared.swarm.kalman import CooperativeKalman
+from shared.swarm.types import MemberReading
 
 
 def _circle(n, r, phase=0.3):

@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from services.swarm_ctrl.formation import Formation
-from services.swarm_ctrl.geofence import Geofence
-from services.swarm_ctrl.heading import control_angle, heading
-from services.swarm_ctrl.pid import PID
-from services.swarm_ctrl.spin import AdaptiveSpin, PathCurvature, circumradius_m
+from shared.swarm.formation import Formation
+from shared.swarm.geofence import Geofence
+from shared.swarm.heading import control_angle, heading
+from shared.swarm.pid import PID
+from shared.swarm.spin import AdaptiveSpin, PathCurvature, circumradius_m
 
 
 def test_pid_anti_windup_bounds_integral_and_recovers_at_once():

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from services.cli import main
-from services.sim.field import BoxObstacle, Field, FieldError, GridField, PointSource
-from services.sim.metrics import contour_lines, distance_to_polylines, equivalent_radius_m
-from services.sim.scenario import ScenarioError, build_field, load_scenario
+from shared.mapping.contours import contour_lines, distance_to_polylines, equivalent_radius_m
+from shared.radiation_field import BoxObstacle, Field, FieldError, GridField, PointSource
+from shared.scenario import ScenarioError, build_field, load_scenario
 
 BASE = """
 seed = 1

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from services.sensor_czt.emulator import EmulatedGR1
+from services.sim.emulators.gr1 import EmulatedGR1
 from services.sim.world import WorldDrone
 
 

@@ -18,16 +18,16 @@ import math
 from collections import deque
 from collections.abc import Sequence
 
-from services.swarm_ctrl.config import ControllerConfig
-from services.swarm_ctrl.filters import AngleMovingAverage, InformationAverage
-from services.swarm_ctrl.formation import Formation
-from services.swarm_ctrl.geofence import Geofence
-from services.swarm_ctrl.gradient import circle_gradient, information, log_rate, plane_fit
-from services.swarm_ctrl.heading import control_angle, heading
-from services.swarm_ctrl.kalman import CooperativeKalman
-from services.swarm_ctrl.pid import PID
-from services.swarm_ctrl.spin import AdaptiveSpin, PathCurvature
-from services.swarm_ctrl.types import MemberReading, Mode, SwarmDecision
+from shared.swarm.config import ControllerConfig
+from shared.swarm.filters import AngleMovingAverage, InformationAverage
+from shared.swarm.formation import Formation
+from shared.swarm.geofence import Geofence
+from shared.swarm.gradient import circle_gradient, information, log_rate, plane_fit
+from shared.swarm.heading import control_angle, heading
+from shared.swarm.kalman import CooperativeKalman
+from shared.swarm.pid import PID
+from shared.swarm.spin import AdaptiveSpin, PathCurvature
+from shared.swarm.types import MemberReading, Mode, SwarmDecision
 
 
 class SwarmController:
@@ -343,7 +343,7 @@ class SwarmController:
     def _refit_source(self, d_est: float) -> None:
         import numpy as np
 
-        from services.swarm_ctrl.source_fit import fit_point_source
+        from shared.swarm.source_fit import fit_point_source
 
         assert self.center_m is not None
         if len(self._history) < 8:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from services.swarm_ctrl.types import MemberReading
+from shared.swarm.types import MemberReading
 
 COUNTS_FLOOR = 0.5  # a zero-count window still says "low": ln((0 + ½)/t)
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
-from services.swarm_ctrl.types import Slot
+from shared.swarm.types import Slot
 
 
 class Formation:

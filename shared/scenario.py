@@ -15,9 +15,9 @@ from typing import Annotated, Any, Literal
 import msgspec
 from msgspec import Meta
 
-from services.sim.field import BoxObstacle, Field, FieldError, GridField, PointSource
-from services.swarm_ctrl.config import ControllerConfig, Direction, Estimator
-from services.swarm_ctrl.types import Mode
+from shared.radiation_field import BoxObstacle, Field, FieldError, GridField, PointSource
+from shared.swarm.config import ControllerConfig, Direction, Estimator
+from shared.swarm.types import Mode
 
 Positive = Annotated[float, Meta(gt=0.0, le=1e12)]
 NonNegative = Annotated[float, Meta(ge=0.0, le=1e12)]

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.sensor_clyc.listmode import MCA_BINS
+from shared.devices.emorpho.listmode import MCA_BINS
 
 NEUTRON_PEAK_KEVEE = 3200.0
 """Thermal-neutron peak of CLYC in electron-equivalent keV (seed §2.2)."""

@@ -25,11 +25,11 @@ from collections import deque
 
 import numpy as np
 
-from services.sensor_clyc import protocol as p
-from services.sensor_clyc.emulator.capture import ListModePacker
-from services.sensor_clyc.emulator.model import ClycModel, EventSource
-from services.sensor_clyc.listmode import BUFFER_BYTES, encode_buffer
-from services.sensor_clyc.timeline import CLOCK_NS, ROLLOVER_CLOCKS
+from services.sim.emulators.emorpho.capture import ListModePacker
+from services.sim.emulators.emorpho.model import ClycModel, EventSource
+from shared.devices.emorpho import protocol as p
+from shared.devices.emorpho.listmode import BUFFER_BYTES, encode_buffer
+from shared.devices.emorpho.timeline import CLOCK_NS, ROLLOVER_CLOCKS
 
 _EMPTY_BUFFER = encode_buffer(np.empty(0), np.empty(0), np.empty(0))
 _WRITABLE = {p.Address.MA_CONTROLS, p.Address.MA_ACTIONS}

@@ -30,6 +30,10 @@ import struct
 from dataclasses import dataclass
 from enum import IntEnum
 
+USB_VID = 0x1FA4
+USB_PID = 0x6001
+"""The eMorpho's USB ids (Bridgeport's vendor id, not FTDI's): how a plugged one is recognised."""
+
 REQUEST_SYNC = 0x5AA5
 REPLY_SYNC = 0xA55A
 HEADER_WORDS = 4

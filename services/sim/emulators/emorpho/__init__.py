@@ -6,10 +6,10 @@
 - `pty_device`: the device on a raw pty, opened by the driver like /dev/ttyUSB0.
 """
 
-from services.sensor_clyc.emulator.capture import CaptureTruth, ListModePacker, generate_capture
-from services.sensor_clyc.emulator.device import EmulatedEmorpho
-from services.sensor_clyc.emulator.model import ClycModel, Events, EventSource
-from services.sensor_clyc.emulator.pty_device import PtyEmorpho
+from services.sim.emulators.emorpho.capture import CaptureTruth, ListModePacker, generate_capture
+from services.sim.emulators.emorpho.device import EmulatedEmorpho
+from services.sim.emulators.emorpho.model import ClycModel, Events, EventSource
+from services.sim.emulators.emorpho.pty_device import PtyEmorpho
 
 __all__ = [
     "CaptureTruth",

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from services.sim.field import Field
+from shared.radiation_field import Field
 
 
 def contour_lines(

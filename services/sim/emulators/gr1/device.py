@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.sensor_czt import gr1_protocol as proto
 from services.sim.gamma_response import (
     Background,
     DetectorResponse,
@@ -28,6 +27,7 @@ from services.sim.gamma_response import (
     SpectrumBasis,
     gr1_czt,
 )
+from shared.devices.gr1 import protocol as proto
 
 DEFAULT_BACKGROUND = Background()
 CS137_KEV = 661.657

@@ -5,7 +5,7 @@ if the emulator shared the driver's event loop, a request would wait for a reply
 never send. One thread per device with a `selectors` loop keeps each emulator independent of
 whoever hosts it (the world process, a test).
 
-Framing: see `services.sensor_czt.hid` (hello packet per connection, one packet per input
+Framing: see `shared.devices.gr1.hid` (hello packet per connection, one packet per input
 report on data connections, request/reply on control connections).
 """
 
@@ -22,8 +22,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from services.sensor_czt.emulator.device import ControlRefused, GR1Device
-from services.sensor_czt.hid import HELLO_CTRL, HELLO_DATA, MAX_REPORT_BYTES, ReportType
+from services.sim.emulators.gr1.device import ControlRefused, GR1Device
+from shared.devices.gr1.hid import HELLO_CTRL, HELLO_DATA, MAX_REPORT_BYTES, ReportType
 
 log = logging.getLogger(__name__)
 

@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from services.sensor_clyc.listmode import ENERGY_PER_BIN
-from services.sensor_clyc.psd import FWHM_PER_SIGMA, NEUTRON_PEAK_KEVEE
-from services.sensor_clyc.timeline import CLOCK_NS, DEFAULT_DEAD_TIME_NS, ROLLOVER_CLOCKS
+from shared.devices.emorpho.listmode import ENERGY_PER_BIN
+from shared.devices.emorpho.psd import FWHM_PER_SIGMA, NEUTRON_PEAK_KEVEE
+from shared.devices.emorpho.timeline import CLOCK_NS, DEFAULT_DEAD_TIME_NS, ROLLOVER_CLOCKS
 
 ELECTRON_MASS_KEV = 510.999
 DEFAULT_LINES: tuple[tuple[float, float], ...] = (

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.sensor_clyc.emulator.model import ClycModel, Events, EventSource
-from services.sensor_clyc.listmode import (
+from services.sim.emulators.emorpho.model import ClycModel, Events, EventSource
+from shared.devices.emorpho.listmode import (
     BUFFER_WORDS,
     EVENT_WORDS,
     MAX_EVENTS,

@@ -10,16 +10,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from services.sensor_czt import gr1_protocol as proto
-from services.sensor_czt.emulator.device import (
+from services.sim.emulators.gr1.device import (
     DEFAULT_BACKGROUND,
     ControlRefused,
     DeviceCounters,
     GR1Device,
     nonparalyzable_keep,
 )
-from services.sensor_czt.emulator.server import EmulatorServer
+from services.sim.emulators.gr1.server import EmulatorServer
 from services.sim.gamma_response import Background, DetectorResponse, GammaLine
+from shared.devices.gr1 import protocol as proto
 from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
 from shared.ids import sensor_id
 

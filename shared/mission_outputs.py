@@ -1,37 +1,37 @@
-"""Writing a run's outputs: track.csv, metrics.json and plot.png (matplotlib, Agg backend)."""
+"""A mission's scored outputs, simulated or flown: metrics.json and plot.png (matplotlib, Agg)."""
 
 from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from services.sim.field import Field
-from services.sim.metrics import contour_lines, contour_metrics, evaluation_grid, path_lengths_m
-from services.sim.runner import SimResult
-from services.sim.scenario import Scenario
+from shared.mapping.contours import contour_lines, contour_metrics, evaluation_grid, path_lengths_m
+from shared.radiation_field import Field
+from shared.scenario import Scenario
+from shared.swarm.types import SwarmDecision
+from shared.tracks import Track
 
 
-def write_track(path: Path, result: SimResult) -> None:
-    """`t_s,center_x_m,center_y_m,uas0_x_m,uas0_y_m,...`: one row per step, true positions."""
-    header = ["t_s", "center_x_m", "center_y_m"]
-    for u in result.ids:
-        header += [f"{u}_x_m", f"{u}_y_m"]
-    n = result.members_m.shape[1]
-    table = np.column_stack(
-        [result.t_s, result.centers_m, result.members_m.reshape(len(result.t_s), 2 * n)]
-    )
-    np.savetxt(path, table, delimiter=",", header=",".join(header), comments="", fmt="%.4f")
+def compute_metrics(
+    scenario: Scenario,
+    field: Field,
+    result: Track,
+    decisions: Sequence[SwarmDecision] = (),
+    wall_s: float = 0.0,
+) -> dict[str, Any]:
+    """What metrics.json holds: contour metrics (contour missions), source error (seek).
 
-
-def compute_metrics(scenario: Scenario, field: Field, result: SimResult) -> dict[str, Any]:
-    """What metrics.json holds: contour metrics (contour missions), source error (seek)."""
+    `decisions` and `wall_s` are a simulation's controller log and run time; a recorded
+    mission has neither (its source estimate and real-time factor are then None).
+    """
     centers = result.centers_m
     lengths = path_lengths_m(result.members_m)
-    last = result.decisions[-1] if result.decisions else None
+    last = decisions[-1] if decisions else None
     out: dict[str, Any] = {
         "mode": scenario.mission.mode,
         "n_uas": scenario.swarm.n_uas,
@@ -40,8 +40,8 @@ def compute_metrics(scenario: Scenario, field: Field, result: SimResult) -> dict
         "path_length_m": [float(v) for v in lengths],
         "center_path_length_m": float(np.nansum(np.hypot(*np.diff(centers, axis=0).T))),
         "final_center_m": [float(v) for v in centers[-1]],
-        "sim_wall_s": result.wall_s,
-        "realtime_factor": scenario.duration_s / result.wall_s if result.wall_s > 0 else None,
+        "sim_wall_s": wall_s,
+        "realtime_factor": scenario.duration_s / wall_s if wall_s > 0 else None,
         "time_to_contour_s": None,
         "contour_rmse_m": None,
         "contour_rel_rmse": None,
@@ -71,7 +71,7 @@ def write_metrics(path: Path, metrics: dict[str, Any]) -> None:
     path.write_text(json.dumps(clean, indent=2) + "\n", encoding="utf-8")
 
 
-def write_plot(path: Path, scenario: Scenario, field: Field, result: SimResult, title: str) -> None:
+def write_plot(path: Path, scenario: Scenario, field: Field, result: Track, title: str) -> None:
     """The field (log colour), the true contour, the centre's path and the members' paths."""
     # Figure + the Agg canvas directly: importing pyplot would double the plotting cost.
     from matplotlib.backends.backend_agg import FigureCanvasAgg

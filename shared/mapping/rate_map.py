@@ -21,7 +21,7 @@ of measurements.
    to the local mean across the line).
 
 Cells farther than `mask_radius_m` from every measurement are NaN: the map says nothing where
-nobody flew. The contour is marching squares (contourpy, via `services.sim.metrics`) on the log
+nobody flew. The contour is marching squares (contourpy, via `shared.mapping.contours`) on the log
 rate. Measured on a spiral survey of a 1/R² source (tests/unit/ground): the estimated 500 cps
 contour is within 1 % (rms) of the true one for 5 m between turns, 1.2 % for 8 m.
 """
@@ -205,7 +205,7 @@ def _deposit(local: np.ndarray, values: np.ndarray | float, shape: tuple[int, in
 
 def contour_enu(rate: RateMap, level_cps: float) -> list[np.ndarray]:
     """Polylines (each (k, 2), east/north m) of the map's level set; closed ones repeat p0."""
-    from services.sim.metrics import contour_lines
+    from shared.mapping.contours import contour_lines
 
     if not level_cps > 0.0:
         raise ValueError(f"contour level must be > 0 cps, got {level_cps}")

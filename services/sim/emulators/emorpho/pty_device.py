@@ -22,8 +22,8 @@ import time
 import tty
 from collections.abc import Callable
 
-from services.sensor_clyc.emulator.device import EmulatedEmorpho
-from services.sensor_clyc.protocol import ProtocolError, RequestDecoder
+from services.sim.emulators.emorpho.device import EmulatedEmorpho
+from shared.devices.emorpho.protocol import ProtocolError, RequestDecoder
 
 _WRITE_TIMEOUT_S = 1.0
 

@@ -1,0 +1,1 @@
+"""Emulated devices the simulator's world plugs in: the GR1 and the eMorpho."""

@@ -1,0 +1,1 @@
+"""Device protocols (pure codecs, transports), shared by the sensor services and emulators."""
