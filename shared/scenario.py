@@ -8,6 +8,7 @@ one field with a default. The format is documented in docs/swarm.md.
 
 from __future__ import annotations
 
+import time
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -15,6 +16,8 @@ from typing import Annotated, Any, Literal
 import msgspec
 from msgspec import Meta
 
+from shared.geo import Datum
+from shared.messages import Geofence, Mission
 from shared.radiation_field import BoxObstacle, Field, FieldError, GridField, PointSource
 from shared.swarm.config import ControllerConfig, Direction, Estimator
 from shared.swarm.types import Mode
@@ -197,3 +200,36 @@ def controller_config(scenario: Scenario, where: str = "scenario") -> Controller
         return msgspec.convert({**base, **scenario.controller}, ControllerConfig)
     except msgspec.ValidationError as exc:
         raise ScenarioError(f"{where}: [controller]/[swarm]/[mission]: {exc}") from exc
+
+
+def mission_from_scenario(
+    scenario: Scenario, datum: Datum, fleet: str, mission_id: str, altitude_m: float = 10.0
+) -> Mission:
+    """The mission a scenario describes, as the ground station will serve it.
+
+    The geofence is the scenario's, or a 400 m square about the start (the field of a demo).
+    """
+    sw, mi = scenario.swarm, scenario.mission
+    cx, cy = sw.start_center_m
+    lo = sw.geofence_min_m or (cx - 200.0, cy - 200.0)
+    hi = sw.geofence_max_m or (cx + 200.0, cy + 200.0)
+    return Mission(
+        t_ns=time.time_ns(),
+        seq=0,
+        fleet_id=fleet,
+        mission_id=mission_id,
+        mode=mi.mode,
+        datum_lat_deg=datum.lat_deg,
+        datum_lon_deg=datum.lon_deg,
+        datum_alt_m=datum.alt_m,
+        altitude_m=altitude_m,
+        contour_cps=mi.contour_cps or 0.0,
+        radius_m=sw.radius_m,
+        max_speed_mps=sw.max_speed_mps,
+        max_accel_mps2=sw.max_accel_mps2,
+        spin_min_radps=sw.spin_min_radps,
+        spin_max_radps=sw.spin_max_radps,
+        geofence=Geofence(lo[0], lo[1], hi[0], hi[1]),
+        start_east_m=cx,
+        start_north_m=cy,
+    )

@@ -29,7 +29,6 @@ import zenoh
 from services.fleet.processes import Child, ProcessGroup, radswarm
 from services.fleet.secure_demo import BRAIN, GROUND_ROUTER, GROUND_STATION, DemoPki
 from services.fleet.view import FleetView
-from services.sim.world import WorldManifest, load_manifest, mission_from_scenario
 from shared import keys
 from shared.geo import Datum
 from shared.mesh.codec import ANY_DECODER, DecodeError
@@ -37,7 +36,8 @@ from shared.mesh.profiles import client_config
 from shared.mesh.proxy import LinkProxy
 from shared.mission import write_mission
 from shared.radiation_field import Field
-from shared.scenario import Scenario, build_field, load_scenario
+from shared.scenario import Scenario, build_field, load_scenario, mission_from_scenario
+from shared.world_manifest import WorldManifest, load_manifest
 
 log = logging.getLogger(__name__)
 

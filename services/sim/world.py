@@ -39,9 +39,9 @@ from services.sim.runner import start_positions
 from shared.devices.emorpho.protocol import USB_PID, USB_VID
 from shared.geo import Datum
 from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
-from shared.messages import Geofence, Mission
 from shared.radiation_field import Field, PointSource
 from shared.scenario import PlugEventSpec, Scenario
+from shared.world_manifest import DroneManifest, WorldManifest
 
 log = logging.getLogger(__name__)
 
@@ -79,28 +79,6 @@ def neutron_field(scenario: Scenario) -> Field:
         background_cps=spec.background_cps,
         air_mu_per_m=spec.air_mu_per_m,
     )
-
-
-class DroneManifest(msgspec.Struct, frozen=True):
-    """What the orchestrator needs to start one drone's services."""
-
-    uas_id: str
-    sysid: int
-    autopilot_port: int
-    """The autopilot's own UDP port: the agent connects with `udpout:127.0.0.1:PORT`."""
-    telemetry_port: int
-    """Where the autopilot streams telemetry: fusion listens with `udpin:127.0.0.1:PORT`."""
-    device_dir: str
-    home_lat_deg: float
-    home_lon_deg: float
-    home_alt_m: float
-
-
-class WorldManifest(msgspec.Struct, frozen=True):
-    datum_lat_deg: float
-    datum_lon_deg: float
-    datum_alt_m: float
-    drones: list[DroneManifest]
 
 
 @dataclass
@@ -373,41 +351,3 @@ class World:
                 drone.czt.unplug()
                 drone.clyc.unplug()
                 await drone.autopilot.stop()
-
-
-def load_manifest(run_dir: Path) -> WorldManifest:
-    """Read the world's manifest (written atomically by `World.build`)."""
-    return msgspec.json.decode((run_dir / "world.json").read_bytes(), type=WorldManifest)
-
-
-def mission_from_scenario(
-    scenario: Scenario, datum: Datum, fleet: str, mission_id: str, altitude_m: float = 10.0
-) -> Mission:
-    """The mission a scenario describes, as the ground station will serve it.
-
-    The geofence is the scenario's, or a 400 m square about the start (the field of a demo).
-    """
-    sw, mi = scenario.swarm, scenario.mission
-    cx, cy = sw.start_center_m
-    lo = sw.geofence_min_m or (cx - 200.0, cy - 200.0)
-    hi = sw.geofence_max_m or (cx + 200.0, cy + 200.0)
-    return Mission(
-        t_ns=time.time_ns(),
-        seq=0,
-        fleet_id=fleet,
-        mission_id=mission_id,
-        mode=mi.mode,
-        datum_lat_deg=datum.lat_deg,
-        datum_lon_deg=datum.lon_deg,
-        datum_alt_m=datum.alt_m,
-        altitude_m=altitude_m,
-        contour_cps=mi.contour_cps or 0.0,
-        radius_m=sw.radius_m,
-        max_speed_mps=sw.max_speed_mps,
-        max_accel_mps2=sw.max_accel_mps2,
-        spin_min_radps=sw.spin_min_radps,
-        spin_max_radps=sw.spin_max_radps,
-        geofence=Geofence(lo[0], lo[1], hi[0], hi[1]),
-        start_east_m=cx,
-        start_north_m=cy,
-    )

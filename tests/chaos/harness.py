@@ -40,12 +40,12 @@ import zenoh
 
 from services.fleet.demo import Demo, DemoOptions, default_scenario_path
 from services.fleet.processes import Child, ProcessGroup, radswarm
-from services.sim.world import WorldManifest
 from shared import keys
 from shared.mesh.codec import ANY_DECODER, DecodeError
 from shared.mesh.profiles import client_config
 from shared.messages import CountBatch, FusedMeasurement, Health, SwarmCommand
 from shared.scenario import load_scenario
+from shared.world_manifest import WorldManifest
 from tests.chaos.netns import NetnsLink
 
 FLEET = "chaos"

@@ -14,12 +14,11 @@ import pytest
 
 from services.fleet.fleetfile import load_fleet, missing_certificates
 from services.fleet.up import plan
-from services.sim.world import mission_from_scenario
 from shared import pki
 from shared.config import ConfigError
 from shared.geo import Datum
 from shared.mission import write_mission
-from shared.scenario import load_scenario
+from shared.scenario import load_scenario, mission_from_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 

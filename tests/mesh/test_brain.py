@@ -9,7 +9,6 @@ import time
 import pytest
 import zenoh
 
-from services.sim.world import mission_from_scenario
 from services.swarm_ctrl.brain import Brain, reading_of
 from shared import keys
 from shared.geo import Datum
@@ -17,7 +16,7 @@ from shared.mesh.profiles import client_config
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime
 from shared.messages import FusedMeasurement, SwarmCommand, SwarmState
 from shared.mission import MissionServer
-from shared.scenario import load_scenario
+from shared.scenario import load_scenario, mission_from_scenario
 from tests.mesh.conftest import REPO
 
 pytestmark = pytest.mark.mesh

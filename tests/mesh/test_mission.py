@@ -9,13 +9,12 @@ import msgspec
 import pytest
 import zenoh
 
-from services.sim.world import mission_from_scenario
 from shared.config import ConfigError
 from shared.geo import Datum
 from shared.mesh.profiles import client_config
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime
 from shared.mission import MissionServer, MissionWatch, load_mission, write_mission
-from shared.scenario import load_scenario
+from shared.scenario import load_scenario, mission_from_scenario
 
 pytestmark = pytest.mark.mesh
 
