@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import os
+import tempfile
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -27,3 +29,10 @@ def _no_inherited_pki() -> Iterator[None]:
                 os.environ.pop(name, None)
             else:
                 os.environ[name] = value
+
+
+@pytest.fixture
+def short_dir() -> Iterator[Path]:
+    """A fresh directory under /tmp with a short path (AF_UNIX paths are ≤ 107 bytes)."""
+    with tempfile.TemporaryDirectory(prefix="czt-") as d:
+        yield Path(d)

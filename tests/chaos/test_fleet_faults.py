@@ -21,6 +21,7 @@ from tests.chaos.harness import ChaosFleet, FaultResult
 
 pytestmark = [
     pytest.mark.chaos,
+    pytest.mark.mesh,
     pytest.mark.slow,
     pytest.mark.timeout(240),
     pytest.mark.asyncio(loop_scope="module"),

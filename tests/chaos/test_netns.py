@@ -20,6 +20,7 @@ from tests.chaos.netns import NetnsLink, NetnsUnavailable
 
 pytestmark = [
     pytest.mark.chaos,
+    pytest.mark.mesh,
     pytest.mark.slow,
     pytest.mark.timeout(240),
     pytest.mark.asyncio(loop_scope="module"),

@@ -38,6 +38,8 @@ LAUNCH_ARGS = [
 UNPLUG_AT_S = 15.0
 
 pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.mesh,
     pytest.mark.slow,
     pytest.mark.timeout(300),
     pytest.mark.skipif(not CHROMIUM.exists(), reason="needs Debian chromium at /usr/bin/chromium"),

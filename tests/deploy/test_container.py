@@ -44,7 +44,7 @@ UNITS = ["radswarm-router", "radswarm-sensor@czt", "radswarm-fusion", "radswarm-
 READY_TIMEOUT_S = 180.0
 """Python services start in 2-20 s here; the 2-core machine is shared with other work."""
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
+pytestmark = [pytest.mark.container, pytest.mark.slow, pytest.mark.timeout(900)]
 
 DRONE_TOML = """\
 fleet = "ct"

@@ -14,7 +14,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.mesh, pytest.mark.timeout(60)]
 
 
 def test_router_sends_ready_then_watchdog(tmp_path: Path) -> None:

@@ -155,6 +155,7 @@ def test_missing_certificates_are_listed_before_anything_starts(tmp_path: Path) 
     assert not (tmp_path / "logs").exists()
 
 
+@pytest.mark.mesh
 @pytest.mark.slow
 def test_fleet_up_runs_every_part_and_stops_cleanly(tmp_path: Path) -> None:
     ground_port = _free_port()

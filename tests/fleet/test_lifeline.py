@@ -15,6 +15,8 @@ from shared.lifeline import PARENT_PID_ENV, die_with_parent
 
 REPO = Path(__file__).resolve().parents[2]
 
+pytestmark = pytest.mark.mesh  # a real router child process
+
 ORCHESTRATOR = """
 import sys, time
 from pathlib import Path
