@@ -21,9 +21,10 @@ of measurements.
    to the local mean across the line).
 
 Cells farther than `mask_radius_m` from every measurement are NaN: the map says nothing where
-nobody flew. The contour is marching squares (contourpy, via `shared.mapping.contours`) on the log
-rate. Measured on a spiral survey of a 1/R² source (tests/unit/ground): the estimated 500 cps
-contour is within 1 % (rms) of the true one for 5 m between turns, 1.2 % for 8 m.
+nobody flew. The contour is marching squares (contourpy, via `shared.mapping.contours`) on the
+log rate. Measured on a spiral survey of a 1/R² source (tests/shared/mapping/test_rate_map.py):
+the estimated 500 cps contour is within 1 % (rms) of the true one for 5 m between turns, 1.2 %
+for 8 m.
 """
 
 from __future__ import annotations

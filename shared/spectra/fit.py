@@ -227,7 +227,7 @@ def _fit(
     Jacobian row block contiguous; the work arrays are allocated once and written in place;
     ``exp`` runs only on the peak slots in use; and what is known per region before the fit
     is computed in plain floats. Every value is the same IEEE operation on the same operands
-    as in the straightforward array code (``tests/unit/spectra/test_fit_fast.py``).
+    as in the straightforward array code (``tests/shared/spectra/test_fit_fast.py``).
     """
     counts = np.asarray(counts, dtype=float)
     c0 = np.asarray(centroid_ch, dtype=float)
