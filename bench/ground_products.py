@@ -31,7 +31,7 @@ from services.ground_station.products import (  # noqa: E402
 )
 from services.ground_station.track import track_from_fixes, write_measurements  # noqa: E402
 from shared.tracks import write_track  # noqa: E402
-from tests.unit.ground.synthetic import spiral_recording  # noqa: E402
+from tests.services.ground_station.synthetic import spiral_recording  # noqa: E402
 
 
 def _time(fn, runs: int) -> list[float]:
