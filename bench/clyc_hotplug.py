@@ -28,8 +28,8 @@ from hotplug_anchor import ms, token_anchor
 
 from services.sim.emulators.emorpho import EmulatedEmorpho, PtyEmorpho
 from shared import keys
+from shared.device_events import DeviceDescriptor, remove_descriptor, write_descriptor
 from shared.devices.emorpho.protocol import USB_PID, USB_VID
-from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
 from shared.mesh.profiles import client_config, router_locators, test_router_config
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime
 from shared.messages import CountBatch

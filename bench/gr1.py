@@ -32,9 +32,14 @@ from pathlib import Path
 import numpy as np
 
 from services.sensor_czt.accumulator import Accumulator, default_rois
+from shared.device_events import (
+    DeviceDescriptor,
+    DirectorySource,
+    remove_descriptor,
+    write_descriptor,
+)
 from shared.devices.gr1 import protocol as proto
 from shared.devices.gr1.hid import HELLO_CTRL, HELLO_DATA, SeqpacketTransport
-from shared.hotplug import DeviceDescriptor, DirectorySource, remove_descriptor, write_descriptor
 
 TARGET_DECODE_EVENTS_PER_S = 1e6
 

@@ -37,8 +37,8 @@ from services.sim.emulators.gr1 import EmulatedGR1
 from services.sim.gamma_response import Background
 from services.sim.world import CLYC_POLL_S, CLYC_SCENE, CLYC_STEP_NS, GR1_TICK_S
 from shared import keys
+from shared.device_events import DeviceDescriptor, remove_descriptor, write_descriptor
 from shared.devices.emorpho.protocol import USB_PID, USB_VID
-from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
 from shared.mesh.profiles import client_config, router_locators, test_router_config
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime
 from shared.messages import CountBatch

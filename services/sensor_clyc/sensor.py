@@ -38,11 +38,11 @@ from services.sensor_clyc.pipeline import (
     sensor_info,
 )
 from services.sensor_clyc.recorder import ListModeRecorder
+from shared.device_events import DeviceEvent
 from shared.devices.emorpho.protocol import USB_PID, USB_VID
-from shared.hotplug import DeviceEvent
-from shared.hotswap import Plug
 from shared.ids import sensor_id as make_sensor_id
 from shared.messages import HealthStatus
+from shared.plug_sessions import Plug
 from shared.spectra import Analysis, analyze
 from shared.spectra import Spectrum as AnalysisSpectrum
 

@@ -78,10 +78,10 @@ def main(args: argparse.Namespace) -> int:
 
     from services.sensor_clyc.pipeline import DEFAULT_ROI_LINES_KEV, PipelineConfig
     from services.sensor_clyc.sensor import ClycServiceConfig, EmorphoSensor
-    from shared.hotplug import DirectorySource, HotplugSource, UdevSource
-    from shared.hotswap import HotSwap
+    from shared.device_events import DirectorySource, HotplugSource, UdevSource
     from shared.log import setup_logging
     from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
+    from shared.plug_sessions import HotSwap
 
     try:
         pipeline = PipelineConfig(

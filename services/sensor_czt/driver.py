@@ -42,10 +42,10 @@ from services.sensor_czt.gr1 import (
     GR1Settings,
 )
 from services.sensor_czt.peaks import Chunk, PeakAnalyzer, WindowAnalysis, peak_report
+from shared.device_events import DeviceEvent
 from shared.devices.gr1 import protocol as proto
 from shared.devices.gr1.hid import ReportError
-from shared.hotplug import DeviceEvent
-from shared.hotswap import Plug
+from shared.plug_sessions import Plug
 
 log = logging.getLogger(__name__)
 

@@ -97,10 +97,10 @@ def main(args: argparse.Namespace) -> int:
     import sys
 
     from services.sensor_czt.driver import GR1Driver
-    from shared.hotplug import DirectorySource, UdevSource
-    from shared.hotswap import HotSwap
+    from shared.device_events import DirectorySource, UdevSource
     from shared.log import setup_logging
     from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
+    from shared.plug_sessions import HotSwap
 
     try:
         config = build_config(args)

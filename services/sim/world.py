@@ -36,9 +36,9 @@ from services.sim.emulators.emorpho.pty_device import PtyEmorpho
 from services.sim.emulators.gr1 import EmulatedGR1
 from services.sim.gamma_response import Background
 from services.sim.runner import start_positions
+from shared.device_events import DeviceDescriptor, remove_descriptor, write_descriptor
 from shared.devices.emorpho.protocol import USB_PID, USB_VID
 from shared.geo import Datum
-from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
 from shared.radiation_field import Field, PointSource
 from shared.scenario import PlugEventSpec, Scenario
 from shared.world_manifest import DroneManifest, WorldManifest

@@ -26,14 +26,19 @@ from services.sensor_clyc.pipeline import PipelineConfig
 from services.sensor_clyc.sensor import ClycServiceConfig, EmorphoSensor
 from services.sim.emulators.emorpho import ClycModel, EmulatedEmorpho, PtyEmorpho
 from shared import keys
+from shared.device_events import (
+    DeviceDescriptor,
+    DirectorySource,
+    remove_descriptor,
+    write_descriptor,
+)
 from shared.devices.emorpho.listmode import BUFFER_WORDS, TAIL_INDEX
 from shared.devices.emorpho.protocol import USB_PID, USB_VID
-from shared.hotplug import DeviceDescriptor, DirectorySource, remove_descriptor, write_descriptor
-from shared.hotswap import HotSwap
 from shared.mesh.bridge import Subscription
 from shared.mesh.profiles import client_config
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime
 from shared.messages import CountBatch, Health, PeakReport, PsdSummary, SensorInfo, Spectrum
+from shared.plug_sessions import HotSwap
 
 pytestmark = pytest.mark.mesh
 

@@ -11,9 +11,9 @@ from services.sensor_clyc.pipeline import PipelineConfig
 from services.sensor_clyc.recorder import ListModeRecorder
 from services.sensor_clyc.sensor import ClycServiceConfig, EmorphoSensor
 from services.sim.emulators.emorpho import EmulatedEmorpho, PtyEmorpho
+from shared.device_events import DeviceEvent
 from shared.devices.emorpho import protocol as p
 from shared.devices.emorpho.protocol import USB_PID, USB_VID
-from shared.hotplug import DeviceEvent
 
 
 def _chunks(items: queue.Queue[Item], n: int) -> list[Chunk]:

@@ -20,9 +20,9 @@ from services.sim.emulators.gr1 import EmulatedGR1
 from services.sim.gamma_response import GammaLine
 from shared.cli_args import roi as parse_roi
 from shared.clock import ManualClock
+from shared.device_events import DeviceEvent
 from shared.devices.gr1 import protocol as proto
 from shared.devices.gr1.hid import ReportError
-from shared.hotplug import DeviceEvent
 from shared.messages import CountBatch, PeakReport, SensorInfo, Spectrum
 
 
@@ -50,7 +50,7 @@ class Runtime:
 
 
 class FakePlug:
-    """What the driver uses of `shared.hotswap.Plug`, recording instead of publishing."""
+    """What the driver uses of `shared.plug_sessions.Plug`, recording instead of publishing."""
 
     def __init__(self, event: DeviceEvent) -> None:
         self.event = event

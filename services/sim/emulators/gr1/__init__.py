@@ -19,8 +19,8 @@ from services.sim.emulators.gr1.device import (
 )
 from services.sim.emulators.gr1.server import EmulatorServer
 from services.sim.gamma_response import Background, DetectorResponse, GammaLine
+from shared.device_events import DeviceDescriptor, remove_descriptor, write_descriptor
 from shared.devices.gr1 import protocol as proto
-from shared.hotplug import DeviceDescriptor, remove_descriptor, write_descriptor
 from shared.ids import sensor_id
 
 __all__ = [

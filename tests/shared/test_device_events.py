@@ -13,7 +13,7 @@ import msgspec
 import pytest
 
 from services.sim.emulators.gr1 import EmulatedGR1
-from shared.hotplug import (
+from shared.device_events import (
     DeviceDescriptor,
     DeviceEvent,
     DirectorySource,

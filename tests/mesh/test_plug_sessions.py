@@ -10,17 +10,17 @@ import pytest
 import zenoh
 
 from shared import keys
-from shared.hotplug import (
+from shared.device_events import (
     DeviceDescriptor,
     DeviceEvent,
     DirectorySource,
     remove_descriptor,
     write_descriptor,
 )
-from shared.hotswap import HotSwap, Plug
 from shared.mesh.profiles import client_config
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime
 from shared.messages import CountBatch, SensorInfo
+from shared.plug_sessions import HotSwap, Plug
 
 pytestmark = pytest.mark.mesh
 

@@ -22,7 +22,7 @@ from typing import Protocol
 import zenoh
 
 from shared import keys
-from shared.hotplug import DeviceEvent, HotplugSource
+from shared.device_events import DeviceEvent, HotplugSource
 from shared.mesh.bridge import TypedPublisher
 from shared.mesh.codec import encode
 from shared.mesh.runtime import ServiceRuntime
