@@ -96,14 +96,28 @@ def add_pki_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_onboard_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags every onboard service takes: `--uas`, `--fleet`, `--router` (its drone's
-    router), the secure-mesh flags and `--log-level`."""
+    router), the secure-mesh flags and `--log-level`. Values are checked by the service's
+    config (`shared.service_config.OnboardConfig`), which also holds the defaults."""
     from shared.mesh.profiles import DEFAULT_ROUTER
 
-    parser.add_argument("--uas", required=True, type=identifier, metavar="ID")
-    parser.add_argument("--fleet", default="default", type=identifier, metavar="F")
-    parser.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
+    parser.add_argument("--uas", required=True, metavar="ID")
+    parser.add_argument("--fleet", metavar="F", help="default: default")
+    parser.add_argument("--router", metavar="ENDPOINT", help=f"default: {DEFAULT_ROUTER}")
     add_pki_arguments(parser)
-    parser.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
+    add_log_level_argument(parser)
+
+
+def add_log_level_argument(parser: argparse.ArgumentParser) -> None:
+    """`--log-level {debug,info,warning}` (default info; checked by the service's config)."""
+    parser.add_argument("--log-level", metavar="{debug,info,warning}", help="default: info")
+
+
+def integer(text: str) -> int:
+    """argparse type for an integer, decimal or with a 0x/0o/0b prefix."""
+    try:
+        return int(text, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
 
 
 def seconds_up_to(max_s: float) -> Callable[[str], float]:
@@ -126,19 +140,12 @@ seconds = seconds_up_to(3600.0)
 
 
 def roi(text: str) -> tuple[str, float]:
-    """argparse type for `NAME:KEV` (an ROI of KEV ± 1.5 FWHM); the name is an id."""
-    from shared.ids import InvalidIdError, validate_id
-
+    """argparse type for `NAME:KEV` (an ROI of KEV ± 1.5 FWHM), split into its name and
+    energy; the service's config checks both."""
     name, sep, kev_text = text.rpartition(":")
     if not sep or not name:
         raise argparse.ArgumentTypeError(f"ROI {text!r} must be NAME:KEV, e.g. cs137_662:661.66")
     try:
-        validate_id(name, "ROI name")
-        energy_keV = float(kev_text)
-    except InvalidIdError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
+        return name, float(kev_text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"ROI {text!r}: {kev_text!r} is not keV") from None
-    if not (math.isfinite(energy_keV) and 0.0 < energy_keV <= 10_000.0):
-        raise argparse.ArgumentTypeError(f"ROI {text!r}: energy must be in (0, 10000] keV")
-    return name, energy_keV

@@ -56,7 +56,8 @@ REJECT_REASONS = ("wrong_report_id", "wrong_length", "slot_after_gap", "channel_
 
 @dataclass(frozen=True)
 class DriverConfig:
-    """What the service's flags set; validated here so a bad value names itself."""
+    """What a plug session runs with, derived from the service's `CztConfig` (validated
+    there, services/sensor_czt/config.py) or set directly by tests and benches."""
 
     window_ns: int = 100_000_000
     spectrum_period_ns: int = 5_000_000_000
@@ -69,25 +70,6 @@ class DriverConfig:
     fwhm_model_keV: tuple[float, ...] = NOMINAL_FWHM_MODEL_KEV
     max_gain_drift: float = 0.06
     max_gain_unc: float = 0.005
-
-    def __post_init__(self) -> None:
-        if not 1_000_000 <= self.window_ns <= 60_000_000_000:
-            raise ValueError(f"count window {self.window_ns * 1e-9} s must be in [0.001, 60]")
-        if self.spectrum_period_ns < self.window_ns:
-            raise ValueError("the spectrum period must be at least one count window")
-        if self.peaks_window_s * 1e9 < self.spectrum_period_ns:
-            raise ValueError("the peak window must be at least one spectrum period")
-        if len(self.roi_lines_keV) > 64:
-            raise ValueError(f"at most 64 ROIs fit a count batch, got {len(self.roi_lines_keV)}")
-        if self.gain is not None and not 0 <= self.gain <= 255:
-            raise ValueError(f"gain {self.gain} must be in 0..255")
-        if self.lld_channel is not None and not (
-            proto.MIN_LLD_CHANNEL <= self.lld_channel < proto.N_CHANNELS
-        ):
-            raise ValueError(
-                f"LLD channel {self.lld_channel} must be in "
-                f"{proto.MIN_LLD_CHANNEL}..{proto.N_CHANNELS - 1}"
-            )
 
     @property
     def period_windows(self) -> int:

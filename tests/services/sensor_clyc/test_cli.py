@@ -149,8 +149,12 @@ def test_record_unopenable_port_exits_2(tmp_path: Path, capsys: pytest.CaptureFi
 def test_sensor_clyc_rejects_bad_flag_combinations(
     capsys: pytest.CaptureFixture[str], extra: list[str], message: str
 ) -> None:
-    rc, _, err = _run(capsys, "sensor", "clyc", "--uas", "u1", *extra)
-    assert rc == 2 and message in err
+    try:
+        rc = main(["sensor", "clyc", "--uas", "u1", *extra])
+    except SystemExit as exit_:  # a bad value: argparse's exit, naming the flag
+        rc = exit_.code
+    err = capsys.readouterr().err
+    assert rc == 2 and message in err and f"{extra[0]} " in err
 
 
 @pytest.mark.parametrize(

@@ -13,9 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from services.commands._config import config_from_flags
+from services.commands.sensor import add_czt_arguments
+from services.sensor_czt.config import CztConfig
 from services.sensor_czt.driver import DriverConfig, GR1Driver, _Session
 from services.sensor_czt.gr1 import GR1
-from services.sensor_czt.service import add_arguments, build_config
 from services.sim.emulators.gr1 import EmulatedGR1
 from services.sim.gamma_response import GammaLine
 from shared.cli_args import roi as parse_roi
@@ -189,41 +191,99 @@ async def test_unreadable_settings_fall_back_to_usb_identity(emulator, monkeypat
     assert plug.runtime.counters["czt_settings_unreadable"] == 1
 
 
-def _parse(*argv: str) -> argparse.Namespace:
+def _config(*argv: str) -> CztConfig:
     parser = argparse.ArgumentParser()
-    add_arguments(parser)
-    return parser.parse_args(argv)
+    add_czt_arguments(parser)
+    return config_from_flags(parser, CztConfig, parser.parse_args(["--uas", "u1", *argv]))
 
 
 def test_flags_build_the_driver_config() -> None:
-    config = build_config(
-        _parse("--window-s", "0.25", "--spectrum-period-s", "2", "--peaks-window-s", "10",
-               "--roi", "cs137_662:661.66", "--roi", "i131:364.5", "--lld", "40")
-    )  # fmt: skip
+    config = _config(
+        "--window-s", "0.25", "--spectrum-period-s", "2", "--peaks-window-s", "10",
+        "--roi", "cs137_662:661.66", "--roi", "i131:364.5", "--lld", "40",
+    ).driver_config()  # fmt: skip
     assert config.window_ns == 250_000_000 and config.spectrum_period_ns == 2_000_000_000
     assert config.peak_chunks == 5
     assert config.roi_lines_keV == (("cs137_662", 661.66), ("i131", 364.5))
     assert config.lld_channel == 40 and config.gain is None
-    assert [name for name, _ in build_config(_parse()).roi_lines_keV][:2] == [
+    assert [name for name, _ in _config().driver_config().roi_lines_keV][:2] == [
         "am241_60",
         "cs137_662",
     ]
+    assert _config("--gain", "0x28").gain == 40
 
 
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (("--roi", "a:1", "--roi", "a:2"), "unique"),
-        (("--spectrum-period-s", "5", "--peaks-window-s", "1"), "peak window"),
-        (("--window-s", "2", "--spectrum-period-s", "1"), "spectrum period"),
+        (("--roi", "a:1", "--roi", "a:2"), "argument --roi: ROI names must be unique"),
+        (
+            ("--spectrum-period-s", "5", "--peaks-window-s", "1"),
+            "--peaks-window-s: the peak window",
+        ),
+        (
+            ("--window-s", "2", "--spectrum-period-s", "1"),
+            "--spectrum-period-s: the spectrum period",
+        ),
+        (
+            (
+                "--window-s",
+                "0.0001",
+            ),
+            "argument --window-s: count window",
+        ),
+        (
+            (
+                "--gain",
+                "256",
+            ),
+            "argument --gain: Expected `int` <= 255",
+        ),
+        (
+            (
+                "--lld",
+                "5000",
+            ),
+            "argument --lld",
+        ),
+        (
+            (
+                "--roi",
+                "cs 137:662",
+            ),
+            "argument --roi: not an id",
+        ),
+        (
+            (
+                "--roi",
+                "x:-1",
+            ),
+            "argument --roi: Expected `float` > 0.0",
+        ),
+        (
+            (
+                "--roi",
+                "x:nan",
+            ),
+            "argument --roi",
+        ),
+        (
+            (
+                "--uas",
+                "u/1",
+            ),
+            "argument --uas: not an id",
+        ),
     ],
 )
-def test_bad_flag_combinations_name_themselves(argv, message) -> None:
-    with pytest.raises(ValueError, match=message):
-        build_config(_parse(*argv))
+def test_bad_flags_exit_2_naming_the_flag(argv, message, capsys) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        _config(*argv)
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("text", ["cs137", ":662", "cs 137:662", "x:abc", "x:-1", "x:nan"])
+@pytest.mark.parametrize("text", ["cs137", ":662", "x:abc"])
 def test_bad_roi_flags_are_refused(text: str) -> None:
     with pytest.raises(argparse.ArgumentTypeError):
         parse_roi(text)
@@ -232,7 +292,7 @@ def test_bad_roi_flags_are_refused(text: str) -> None:
 @pytest.mark.parametrize("argv", [("--lld", "2"), ("--gain", "256"), ("--window-s", "0")])
 def test_out_of_range_flags_are_refused(argv, capsys) -> None:
     with pytest.raises(SystemExit):
-        _parse(*argv)
+        _config(*argv)
 
 
 async def test_a_device_gone_before_open_ends_the_session_quietly(short_dir: Path) -> None:
