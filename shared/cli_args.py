@@ -149,3 +149,15 @@ def roi(text: str) -> tuple[str, float]:
         return name, float(kev_text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"ROI {text!r}: {kev_text!r} is not keV") from None
+
+
+def geodetic(text: str) -> tuple[float, float, float]:
+    """argparse type for `LAT,LON,ALT` (degrees, degrees, ellipsoidal metres), split into
+    numbers; the service's config checks their ranges."""
+    try:
+        lat, lon, alt = (float(p) for p in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected LAT,LON,ALT, e.g. 47.3977,8.5456,488.0"
+        ) from None
+    return lat, lon, alt

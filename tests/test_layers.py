@@ -19,6 +19,7 @@ KNOWN_CROSSINGS = {
     ("services/swarm_ctrl/agent.py", "services.fusion.mavlink_nav"),
     ("services/swarm_ctrl/agent.py", "services.fusion.mavlink_source"),
     ("services/swarm_ctrl/autopilot_link.py", "services.fusion.mavlink_source"),
+    ("services/swarm_ctrl/config.py", "services.fusion.transport"),
 }
 
 

@@ -7,21 +7,34 @@ handler.
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
+from services.commands._config import Entry
 from shared.cli_args import add_onboard_arguments
 
 
-def autopilot_connection(text: str) -> str:
-    """argparse type for a MAVLink connection string (validated, kept as text)."""
-    from services.fusion.transport import ConnectionStringError, parse_connection
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Every flag of `radswarm agent`."""
+    parser.add_argument(
+        "--autopilot", required=True, metavar="URL",
+        help="MAVLink connection string of the autopilot, e.g. udpout:127.0.0.1:5762",
+    )  # fmt: skip
+    add_onboard_arguments(parser)
 
-    try:
-        endpoint_ = parse_connection(text)
-    except ConnectionStringError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
-    if endpoint_.protocol != "mavlink":
-        raise argparse.ArgumentTypeError(f"--autopilot {text!r}: an autopilot speaks MAVLink")
-    return text
+
+def _config_type() -> type:
+    from services.swarm_ctrl.config import AgentConfig
+
+    return AgentConfig
+
+
+def _run(config: Any) -> int:
+    from services.swarm_ctrl.agent import run
+
+    return run(config)
+
+
+ENTRY = Entry(add_arguments, _config_type, _run)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -36,15 +49,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "or return on abort; leave the vehicle in LOITER/HOLD on SIGTERM."
         ),
     )
-    parser.add_argument(
-        "--autopilot", required=True, type=autopilot_connection, metavar="URL",
-        help="MAVLink connection string of the autopilot, e.g. udpout:127.0.0.1:5762",
-    )  # fmt: skip
-    add_onboard_arguments(parser)
-    parser.set_defaults(handler=_run)
-
-
-def _run(args: argparse.Namespace) -> int:
-    from services.swarm_ctrl.agent import main
-
-    return main(args)
+    add_arguments(parser)
+    parser.set_defaults(handler=ENTRY.handler(parser))

@@ -1,7 +1,8 @@
 """The fusion service: navigation fixes and count batches in, geotagged measurements out.
 
 `radswarm fusion --uas U [--fleet F] --nav URL [--router E] [--store PATH] [--datum LAT,LON,ALT]
-[--max-gap-s S]` (flags: `services/commands/fusion.py`), one per drone:
+[--max-gap-s S]` (flags: `services/commands/fusion.py`, settings: `FusionServiceConfig`), one
+per drone:
 
 - reads the navigation source named by `--nav` (MAVLink `udpin:`/`udpout:`/`tcp:`/serial, or
   SBP `sbp+tcp:`…, see docs/navigation.md) and publishes every fix on `rs/{f}/uas/{u}/nav/fix`
@@ -34,7 +35,6 @@ service counters (`nav:crc_errors`, `engine:stale`, `store:appended`, …).
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
 import logging
@@ -48,6 +48,7 @@ from pathlib import Path
 import zenoh
 
 from services.fusion.align import FusionConfig, FusionEngine
+from services.fusion.config import FusionServiceConfig
 from services.fusion.history import MAX_REPLIES, HistoryParamError, capped_range, parse_history
 from services.fusion.sources import open_source
 from services.fusion.store import FusedStore, StoreError
@@ -76,19 +77,19 @@ def default_store_path(uas: str, environ: dict[str, str] | None = None) -> Path:
     return base / f"fused-{uas}.sqlite"
 
 
-def main(args: argparse.Namespace) -> int:
+def run(config: FusionServiceConfig) -> int:
     """Run the service until SIGTERM/SIGINT; 0 on a clean stop, 2 when the store is unusable."""
-    path = args.store or default_store_path(args.uas)
+    path = Path(config.store) if config.store is not None else default_store_path(config.uas)
     try:
         store = FusedStore(path, max_rows=MAX_REPLIES)
     except (StoreError, OSError) as error:
         print(f"radswarm fusion: {error}", file=sys.stderr)
         return 2
-    setup_logging("fusion", args.uas, args.log_level)
+    setup_logging("fusion", config.uas, config.log_level)
     try:
-        service = FusionService(args, store)
-        identity = ServiceIdentity("fusion", args.fleet, args.uas)
-        return run_event_loop(serve(identity, service.run, router=args.router))
+        service = FusionService(config, store)
+        identity = ServiceIdentity("fusion", config.fleet, config.uas)
+        return run_event_loop(serve(identity, service.run, router=config.router))
     finally:
         store.close()
 
@@ -96,11 +97,11 @@ def main(args: argparse.Namespace) -> int:
 class FusionService:
     """The wiring: source → `nav/fix`; counts → engine → store → `fused`; store → queries."""
 
-    def __init__(self, args: argparse.Namespace, store: FusedStore) -> None:
-        self.args = args
+    def __init__(self, config: FusionServiceConfig, store: FusedStore) -> None:
+        self.config = config
         self.store = store
-        self.fleet: str = args.fleet
-        self.uas: str = args.uas
+        self.fleet: str = config.fleet
+        self.uas: str = config.uas
         self.key = keys.fused(self.fleet, self.uas)
         self.engine: FusionEngine | None = None
         self.last_fix: NavFix | None = None
@@ -114,8 +115,8 @@ class FusionService:
         """The service's main coroutine (see the module docstring)."""
         rt.add_health_check(self.health)
         watch = None
-        if self.args.datum is not None:
-            datum = Datum(*self.args.datum)
+        if self.config.datum is not None:
+            datum = Datum(*self.config.datum)
         else:
             watch = MissionWatch(rt, self.fleet)
             mission = await watch.current()
@@ -124,7 +125,7 @@ class FusionService:
         engine = FusionEngine(
             FusionConfig(
                 uas_id=self.uas,
-                max_gap_ns=round(self.args.max_gap_s * 1e9),
+                max_gap_ns=round(self.config.max_gap_s * 1e9),
                 batch_clock="companion",
             ),
             datum,
@@ -138,7 +139,7 @@ class FusionService:
         rt.queryable(self.key, self.answer_history)
         batches = rt.subscribe(keys.sensor_counts(self.fleet, self.uas, keys.ANY), CountBatch)
         clock = SystemClock()
-        source = open_source(self.args.nav, self.uas, datum, clock, nav_only=True)
+        source = open_source(self.config.nav, self.uas, datum, clock, nav_only=True)
         self.started_mono = time.monotonic()
         log.info(
             "fusion running",

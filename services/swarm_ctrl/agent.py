@@ -1,7 +1,7 @@
 """The per-UAS agent service: mission and swarm commands in, MAVLink setpoints out.
 
 `radswarm agent --uas U [--fleet F] --autopilot URL [--router E]` (flags:
-`services/commands/agent.py`), one per drone:
+`services/commands/agent.py`, settings: `AgentConfig`), one per drone:
 
 1. waits for the mission (`MissionWatch`: datum, altitude, geofence, speeds, `on_abort`);
 2. opens the autopilot link (`--autopilot`, a MAVLink connection string, e.g.
@@ -29,7 +29,6 @@ once; the datum is fixed for the process (a new one is reported in health).
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
 import logging
@@ -39,6 +38,7 @@ from collections.abc import Awaitable
 from services.fusion.mavlink_nav import CONTROL_MESSAGES
 from services.fusion.mavlink_source import MavlinkSource
 from services.swarm_ctrl.autopilot_link import AutopilotError, AutopilotLink
+from services.swarm_ctrl.config import AgentConfig
 from services.swarm_ctrl.setpoints import Setpoint, SetpointPlanner
 from shared import keys
 from shared.clock import SystemClock
@@ -60,20 +60,20 @@ SAFE_MODE_TIMEOUT_S = 4.0
 COUNTER_SYNC_S = 0.5
 
 
-def main(args: argparse.Namespace) -> int:
+def run(config: AgentConfig) -> int:
     """Run the agent until SIGTERM/SIGINT; exit code 0 on a clean stop."""
-    setup_logging("agent", args.uas, args.log_level)
-    identity = ServiceIdentity("agent", args.fleet, args.uas)
-    return run_event_loop(serve(identity, Agent(args).run, router=args.router))
+    setup_logging("agent", config.uas, config.log_level)
+    identity = ServiceIdentity("agent", config.fleet, config.uas)
+    return run_event_loop(serve(identity, Agent(config).run, router=config.router))
 
 
 class Agent:
     """The wiring of one UAS: mission → flight phases; swarm commands → planner → autopilot."""
 
-    def __init__(self, args: argparse.Namespace) -> None:
-        self.args = args
-        self.fleet: str = args.fleet
-        self.uas: str = args.uas
+    def __init__(self, config: AgentConfig) -> None:
+        self.config = config
+        self.fleet: str = config.fleet
+        self.uas: str = config.uas
         self.phase = "waiting for the mission"
         self.error = ""
         self.datum_note = ""
@@ -93,7 +93,7 @@ class Agent:
         datum = Datum(mission.datum_lat_deg, mission.datum_lon_deg, mission.datum_alt_m)
         clock = SystemClock()
         source = MavlinkSource(
-            self.args.autopilot,
+            self.config.autopilot,
             self.uas,
             datum,
             clock,
@@ -312,7 +312,7 @@ class Agent:
                     details.append(f"no autopilot heartbeat for {silent_s:.1f} s")
             elif self.phase == "connecting to the autopilot":
                 status = "degraded"
-                details.append(f"no autopilot heartbeat on {self.args.autopilot}")
+                details.append(f"no autopilot heartbeat on {self.config.autopilot}")
             sp = link.last_setpoint
             if self.phase == "flying" and sp is not None and sp.hold:
                 status = "degraded"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from services.commands.fusion import parse_datum
+from services.cli import main
 from services.fusion.history import (
     SEQ_MAX,
     HistoryParamError,
@@ -53,7 +53,11 @@ def test_store_path_and_datum_argument() -> None:
     assert str(default_store_path("u1", {"STATE_DIRECTORY": "/var/lib/rs:/x"})) == (
         "/var/lib/rs/fused-u1.sqlite"
     )
-    assert parse_datum("47.5,8.25,488") == (47.5, 8.25, 488.0)
-    for bad in ("47.5,8.25", "91,0,0", "nan,0,0", "a,b,c"):
-        with pytest.raises(Exception, match="--datum"):
-            parse_datum(bad)
+
+
+@pytest.mark.parametrize("bad", ["47.5,8.25", "91,0,0", "nan,0,0", "a,b,c", "0,181,0"])
+def test_a_bad_datum_exits_2_naming_the_flag(bad: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["fusion", "--uas", "u1", "--nav", "udpin:127.0.0.1:1", "--datum", bad])
+    assert exit_info.value.code == 2
+    assert "argument --datum" in capsys.readouterr().err

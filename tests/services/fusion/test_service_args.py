@@ -11,7 +11,10 @@ from services.cli import main
     ("argv", "message"),
     [
         (["fusion", "--uas", "u1", "--nav", "udpin:nohost"], "connection 'udpin:nohost'"),
-        (["fusion", "--uas", "u1", "--nav", "udpin:127.0.0.1:1", "--max-gap-s", "0"], "(0, 10]"),
+        (
+            ["fusion", "--uas", "u1", "--nav", "udpin:127.0.0.1:1", "--max-gap-s", "0"],
+            "argument --max-gap-s",
+        ),
         (["fusion", "--uas", "u/1", "--nav", "udpin:127.0.0.1:1"], "--uas"),
         (["agent", "--uas", "u1", "--autopilot", "sbp+tcp:127.0.0.1:1"], "speaks MAVLink"),
         (["agent", "--uas", "u1"], "--autopilot"),
