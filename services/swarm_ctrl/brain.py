@@ -27,9 +27,11 @@ from dataclasses import dataclass, field
 
 import msgspec
 
+from services.swarm_ctrl.config import BrainConfig
 from shared import keys
+from shared.log import setup_logging
 from shared.mesh.bridge import LivelinessWatch, Subscription, TypedPublisher
-from shared.mesh.runtime import ServiceRuntime
+from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
 from shared.messages import (
     FusedMeasurement,
     HealthStatus,
@@ -347,3 +349,19 @@ class Brain:
             f"{role}: {d.mode}/{d.phase}: {d.n_usable} usable of {len(self.members)} members, "
             f"T_avg {d.t_avg_cps:.0f} cps"
         )
+
+
+def run(config: BrainConfig) -> int:
+    """Run one brain replica until SIGTERM/SIGINT; exit code 0 on a clean stop."""
+    setup_logging("brain", level=config.log_level)
+    tuning = config.tuning_values()
+
+    async def main(runtime: ServiceRuntime) -> None:
+        brain = Brain(
+            runtime, config.fleet, config.id, config.sensor, config.estimator, config.rate_hz,
+            tuning,
+        )  # fmt: skip
+        await brain.run()
+
+    identity = ServiceIdentity(config.id, config.fleet)
+    return run_event_loop(serve(identity, main, router=config.router))
