@@ -65,13 +65,21 @@ def pki_identity(value: str) -> str:
     return value
 
 
-def pki_dir(value: str) -> str:
-    """argparse type for `--pki DIR`: an existing directory holding the fleet's `ca.pem`."""
+def check_pki_dir(value: str) -> str:
+    """`value` if it is an existing directory holding the fleet's `ca.pem`, else ValueError."""
     from pathlib import Path
 
     if not (Path(value) / "ca.pem").is_file():
-        raise argparse.ArgumentTypeError(f"{value!r} is not a PKI directory (no ca.pem in it)")
+        raise ValueError(f"{value!r} is not a PKI directory (no ca.pem in it)")
     return value
+
+
+def pki_dir(value: str) -> str:
+    """argparse type for `--pki DIR`: an existing directory holding the fleet's `ca.pem`."""
+    try:
+        return check_pki_dir(value)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def add_pki_arguments(parser: argparse.ArgumentParser) -> None:

@@ -2,22 +2,24 @@
 
 A deployed service is started by systemd as `radswarm service NAME --config FILE`: the file
 holds what differs between machines (fleet and UAS ids, router endpoints, device and
-navigation URLs), and `service_argv` turns the part of it that service needs into the flags of
-its ordinary verb. So a unit never repeats a setting, the verbs keep one set of flags, and a
-config value is checked twice: here (errors name the file and field) and by the verb's own
-argparse types. (`radswarm fleet up FLEET.toml`, services/fleet/fleetfile.py, is the other
-way to start a fleet: one file for every host, processes instead of units.)
+navigation URLs). `node_service` picks the part of it one service needs as the values of that
+service's config fields (`NodeService`), each with the TOML key it came from; the launcher
+validates them, with the table's `args`, into the same config the service's flags build. So a
+unit never repeats a setting and a value is checked once, by the service's config, with the
+file and the key in the error. (`radswarm fleet up FLEET.toml`, services/fleet/fleetfile.py,
+is the other way to start a fleet: one file for every host, processes instead of units.)
 
 The secure profile is the default (docs/security.md): `[security] pki` (default
-`/etc/radswarm/pki`) gives the router `--pki --role --id --fleet` and every service `--pki
---identity`, and every endpoint must be tls/. `[security] insecure = true` runs the plain tcp/
-mesh instead; it has to be written down, a config never falls back to it by omission.
+`/etc/radswarm/pki`) gives the router its PKI, role, id and fleet and every service the PKI
+and its identity, and every endpoint must be tls/. `[security] insecure = true` runs the plain
+tcp/ mesh instead; it has to be written down, a config never falls back to it by omission.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import msgspec
 
@@ -189,7 +191,7 @@ def check_endpoints(config: DroneConfig | GroundConfig) -> None:
     fields = [("router.listen", config.router_listen), ("router.connect", config.router.connect)]
     if isinstance(config, GroundConfig):
         fields.append(("service_router", [config.service_router]))
-    for field, endpoints in fields:
+    for key, endpoints in fields:
         for endpoint in endpoints:
             if endpoint.startswith(f"{scheme}/"):
                 continue
@@ -197,75 +199,107 @@ def check_endpoints(config: DroneConfig | GroundConfig) -> None:
                 why = "the secure profile uses tls/ only (or set [security] insecure = true)"
             else:
                 why = "[security] insecure = true has no certificates: use tcp/"
-            raise ConfigError(f"{field}: {endpoint!r}: {why}")
+            raise ConfigError(f"{key}: {endpoint!r}: {why}")
 
 
-def service_argv(
+@dataclass(frozen=True)
+class NodeService:
+    """What one service of a node config runs with, before its config validates it."""
+
+    table: str
+    """The TOML table of the service (`fusion`, `sensor.czt`, `brain`, …)."""
+    fields: dict[str, Any]
+    """The service config's field values read from the file."""
+    keys: dict[str, str]
+    """Each field's TOML key, for errors."""
+    args: list[str] = field(default_factory=list)
+    """The table's `args`: more flags of the verb, verbatim."""
+    pki: str | None = None
+    """The secure profile's PKI directory for a service (None: insecure, or a router, which
+    takes its PKI as fields)."""
+    identity: str | None = None
+    """The certificate the service connects with (`ROLE-ID`)."""
+
+
+def node_service(
     service: str, config: DroneConfig | GroundConfig, state_directory: str = ""
-) -> list[str]:
-    """The `radswarm` argv (verb and flags) that runs `service` as `config` says.
+) -> NodeService:
+    """What runs `service` as `config` says.
 
     `state_directory` is systemd's `$STATE_DIRECTORY` (first entry): default place of the
     ground station's products (fusion finds its own store there by itself).
     """
     check_endpoints(config)
     if isinstance(config, DroneConfig):
-        return _drone_argv(service, config)
-    return _ground_argv(service, config, state_directory)
+        return _drone_service(service, config)
+    return _ground_service(service, config, state_directory)
 
 
-def _router_argv(config: DroneConfig | GroundConfig, role: str, ident: str) -> list[str]:
-    argv = ["router"]
-    for endpoint in config.router_listen:
-        argv += ["--listen", endpoint]
-    for endpoint in config.router.connect:
-        argv += ["--connect", endpoint]
+def _router(config: DroneConfig | GroundConfig, role: str, ident: str) -> NodeService:
+    fields: dict[str, Any] = {"listen": config.router_listen, "connect": config.router.connect}
+    keys = {"listen": "router.listen", "connect": "router.connect"}
     sec = config.security
     if not sec.insecure:
-        argv += ["--pki", sec.pki, "--role", role, "--id", ident, "--fleet", config.fleet]
-    return [*argv, *config.router.args]
+        fields |= {"pki": sec.pki, "role": role, "id": ident, "fleet": config.fleet}
+        keys |= {"pki": "security.pki", "fleet": "fleet", "id": "uas" if role == "drone" else "id"}
+    return NodeService("router", fields, keys, list(config.router.args))
 
 
-def _identity(security: SecuritySection, role: str, ident: str) -> list[str]:
-    """A service's `--pki DIR --identity ROLE-ID` (none in the insecure profile)."""
-    return [] if security.insecure else ["--pki", security.pki, "--identity", f"{role}-{ident}"]
+def _secure(config: DroneConfig | GroundConfig, role: str, ident: str) -> dict[str, str]:
+    """A service's PKI and identity (none in the insecure profile)."""
+    if config.security.insecure:
+        return {}
+    return {"pki": config.security.pki, "identity": f"{role}-{ident}"}
 
 
-def _drone_argv(service: str, config: DroneConfig) -> list[str]:
+def _drone_service(service: str, config: DroneConfig) -> NodeService:
     if service == "router":
-        return _router_argv(config, "drone", config.uas)
-    common = ["--uas", config.uas, "--fleet", config.fleet, "--router", config.service_router,
-              *_identity(config.security, "drone", config.uas)]  # fmt: skip
+        return _router(config, "drone", config.uas)
+    fields: dict[str, Any] = {
+        "uas": config.uas, "fleet": config.fleet, "router": config.service_router,
+    }  # fmt: skip
+    keys = {"uas": "uas", "fleet": "fleet", "router": "router.listen"}
+    secure = _secure(config, "drone", config.uas)
     if service.startswith("sensor-"):
         kind = service.removeprefix("sensor-")
         section = config.sensor.get(kind)  # type: ignore[call-overload]
         if section is None:
             raise ConfigError(f"no [sensor.{kind}] table: this drone carries no {kind} sensor")
-        devices = ["--devices", section.devices] if section.devices else []
-        return ["sensor", kind, *common, *devices, *section.args]
+        if section.devices:
+            fields["devices"] = section.devices
+        keys["devices"] = f"sensor.{kind}.devices"
+        return NodeService(f"sensor.{kind}", fields, keys, list(section.args), **secure)
     if service == "fusion":
         f = config.fusion
-        argv = ["fusion", *common, "--nav", f.nav, "--max-gap-s", repr(f.max_gap_s)]
-        return [*argv, *(["--store", f.store] if f.store else []), *f.args]
+        fields |= {"nav": f.nav, "max_gap_s": f.max_gap_s}
+        if f.store:
+            fields["store"] = f.store
+        keys |= {"nav": "fusion.nav", "max_gap_s": "fusion.max_gap_s", "store": "fusion.store"}
+        return NodeService("fusion", fields, keys, list(f.args), **secure)
     if service == "agent":
-        return ["agent", *common, "--autopilot", config.agent.autopilot, *config.agent.args]
+        fields["autopilot"] = config.agent.autopilot
+        keys["autopilot"] = "agent.autopilot"
+        return NodeService("agent", fields, keys, list(config.agent.args), **secure)
     raise ConfigError(f"{service!r} is not a drone service (one of {', '.join(DRONE_SERVICES)})")
 
 
-def _ground_argv(service: str, config: GroundConfig, state_directory: str) -> list[str]:
+def _ground_service(service: str, config: GroundConfig, state_directory: str) -> NodeService:
     if service == "ground-router":
-        return _router_argv(config, "ground", config.id)
-    common = ["--fleet", config.fleet, "--router", config.service_router]
+        return _router(config, "ground", config.id)
+    fields: dict[str, Any] = {"fleet": config.fleet, "router": config.service_router}
+    keys = {"fleet": "fleet", "router": "service_router"}
     if service == "brain":
         b = config.brain
-        argv = ["swarm", *common, "--id", b.id, "--estimator", b.estimator, "--sensor", b.sensor]
-        argv += _identity(config.security, "brain", b.id)
-        return [*argv, "--rate-hz", repr(b.rate_hz), *b.args]
+        fields |= {"id": b.id, "estimator": b.estimator, "sensor": b.sensor, "rate_hz": b.rate_hz}
+        keys |= {k: f"brain.{k}" for k in ("id", "estimator", "sensor", "rate_hz")}
+        return NodeService("brain", fields, keys, list(b.args), **_secure(config, "brain", b.id))
     if service == "ground-station":
         g = config.ground_station
         out = g.out or (f"{state_directory}/products" if state_directory else "")
         if not out:
             raise ConfigError("[ground_station] out is not set and there is no $STATE_DIRECTORY")
-        argv = ["ground", *common, "--mission", g.mission, "--out", out]
-        return [*argv, *_identity(config.security, "ground", config.id), *g.args]
+        fields |= {"mission": g.mission, "out": out}
+        keys |= {"mission": "ground_station.mission", "out": "ground_station.out"}
+        secure = _secure(config, "ground", config.id)
+        return NodeService("ground_station", fields, keys, list(g.args), **secure)
     raise ConfigError(f"{service!r} is not a ground service (one of {', '.join(GROUND_SERVICES)})")

@@ -3,8 +3,73 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
-from shared.cli_args import endpoint, identifier
+from services.commands._config import Entry
+from shared.cli_args import add_log_level_argument
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Every flag of `radswarm router`."""
+    parser.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help="endpoint to listen on, repeatable (default tcp/127.0.0.1:7447, with --pki "
+        "tls/127.0.0.1:7447)",
+    )
+    parser.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help="router to dial (a drone router dials the ground router), repeatable",
+    )
+    secure = parser.add_argument_group("secure profile")
+    secure.add_argument("--pki", metavar="DIR", help="PKI directory (radswarm pki init/issue)")
+    secure.add_argument("--role", metavar="{ground,drone}", help="this router's role")
+    secure.add_argument("--id", metavar="ID", help="its id (certificate ROLE-ID)")
+    secure.add_argument("--fleet", metavar="F", help="the fleet it serves")
+    add_log_level_argument(parser)
+
+
+def _config_type() -> type:
+    from shared.mesh.router_config import RouterConfig
+
+    return RouterConfig
+
+
+def run(config: Any) -> int:
+    """Run the router of `config` (a `RouterConfig`) until SIGTERM/SIGINT."""
+    import datetime as dt
+    import sys
+
+    from shared.log import setup_logging
+    from shared.mesh.router import run_router
+    from shared.mesh.runtime import run_event_loop
+
+    setup_logging("router", level=config.log_level)
+    connect = list(config.connect)
+    if config.pki is None:
+        from shared.mesh.profiles import DEFAULT_ROUTER
+
+        return run_event_loop(run_router(list(config.listen or [DEFAULT_ROUTER]), connect))
+
+    from shared.mesh.secure import secure_router_config
+    from shared.pki import PkiError
+
+    listen = list(config.listen or ["tls/127.0.0.1:7447"])
+    try:
+        zenoh_config = secure_router_config(
+            config.pki, config.role, config.id, config.fleet, listen, connect,
+            now=dt.datetime.now(dt.UTC),
+        )  # fmt: skip
+    except PkiError as error:
+        print(f"radswarm router: {error}", file=sys.stderr)
+        return 2
+    return run_event_loop(run_router(listen, connect, config=zenoh_config))
+
+
+ENTRY = Entry(add_arguments, _config_type, run)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -19,64 +84,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "fleet CA and access control by certificate (docs/security.md)."
         ),
     )
-    parser.add_argument(
-        "--listen",
-        action="append",
-        type=endpoint,
-        metavar="ENDPOINT",
-        help="endpoint to listen on, repeatable (default tcp/127.0.0.1:7447, with --pki "
-        "tls/127.0.0.1:7447)",
-    )
-    parser.add_argument(
-        "--connect",
-        action="append",
-        type=endpoint,
-        default=[],
-        metavar="ENDPOINT",
-        help="router to dial (a drone router dials the ground router), repeatable",
-    )
-    secure = parser.add_argument_group("secure profile")
-    secure.add_argument("--pki", metavar="DIR", help="PKI directory (radswarm pki init/issue)")
-    secure.add_argument("--role", choices=["ground", "drone"], help="this router's role")
-    secure.add_argument("--id", type=identifier, metavar="ID", help="its id (certificate ROLE-ID)")
-    secure.add_argument("--fleet", type=identifier, metavar="F", help="the fleet it serves")
-    parser.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
-    parser.set_defaults(handler=main)
-
-
-def main(args: argparse.Namespace) -> int:
-    import datetime as dt
-    import sys
-
-    from shared.log import setup_logging
-    from shared.mesh.router import run_router
-    from shared.mesh.runtime import run_event_loop
-
-    setup_logging("router", level=args.log_level)
-    secure_flags = {"--role": args.role, "--id": args.id, "--fleet": args.fleet}
-    if args.pki is None:
-        given = [flag for flag, value in secure_flags.items() if value is not None]
-        if given:
-            print(f"radswarm router: {', '.join(given)} need --pki DIR", file=sys.stderr)
-            return 2
-        from shared.mesh.profiles import DEFAULT_ROUTER
-
-        return run_event_loop(run_router(args.listen or [DEFAULT_ROUTER], args.connect))
-
-    from shared.mesh.secure import secure_router_config
-    from shared.pki import PkiError
-
-    missing = [flag for flag, value in secure_flags.items() if value is None]
-    if missing:
-        print(f"radswarm router: --pki needs {', '.join(missing)}", file=sys.stderr)
-        return 2
-    listen = args.listen or ["tls/127.0.0.1:7447"]
-    try:
-        config = secure_router_config(
-            args.pki, args.role, args.id, args.fleet, listen, args.connect,
-            now=dt.datetime.now(dt.UTC),
-        )  # fmt: skip
-    except PkiError as error:
-        print(f"radswarm router: {error}", file=sys.stderr)
-        return 2
-    return run_event_loop(run_router(listen, args.connect, config=config))
+    add_arguments(parser)
+    parser.set_defaults(handler=ENTRY.handler(parser))

@@ -1,17 +1,15 @@
-"""`radswarm service NAME --config FILE`: the config file becomes the ordinary verb's flags."""
+"""`radswarm service NAME --config FILE`: the config file becomes the service's config."""
 
 from __future__ import annotations
 
-import datetime as dt
-import shlex
+import json
 from pathlib import Path
 
 import pytest
 
-from services.cli import build_parser, main
-from shared import pki
+from services.cli import main
 from shared.config import ConfigError, load_config
-from shared.node_config import DroneConfig, GroundConfig, load_node_config, service_argv
+from shared.node_config import DroneConfig, GroundConfig, load_node_config, node_service
 
 REPO = Path(__file__).resolve().parents[2]
 DRONE = REPO / "deploy/etc/drone.toml"
@@ -24,16 +22,28 @@ def _service(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, 
     return code, out, err
 
 
-def test_print_shows_the_verb_with_overrides(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, err = _service(
-        capsys, "fusion", "--config", str(DRONE), "--set", "fusion.max_gap_s=0.5", "--print"
-    )
+def _printed(capsys: pytest.CaptureFixture[str], *args: str) -> dict:
+    code, out, err = _service(capsys, *args, "--print")
     assert code == 0, err
-    assert shlex.split(out) == [
-        "radswarm", "fusion", "--uas", "uas1", "--fleet", "alpha",
-        "--router", "tls/127.0.0.1:7447", "--pki", "/etc/radswarm/pki", "--identity", "drone-uas1",
-        "--nav", "udpin:0.0.0.0:14550", "--max-gap-s", "0.5",
-    ]  # fmt: skip
+    return json.loads(out)
+
+
+def test_print_shows_the_validated_config_with_overrides(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    shown = _printed(
+        capsys, "fusion", "--config", str(DRONE), "--set", "fusion.max_gap_s=0.5",
+        "--set", 'fusion.args=["--datum", "47.5,8.25,488", "--log-level", "debug"]',
+    )  # fmt: skip
+    assert shown == {
+        "service": "fusion",
+        "config": {
+            "uas": "uas1", "fleet": "alpha", "router": "tls/127.0.0.1:7447", "log_level": "debug",
+            "nav": "udpin:0.0.0.0:14550", "store": None, "datum": [47.5, 8.25, 488.0],
+            "max_gap_s": 0.5,
+        },
+        "environment": {"RADSWARM_PKI": "/etc/radswarm/pki", "RADSWARM_IDENTITY": "drone-uas1"},
+    }  # fmt: skip
 
 
 def test_bad_config_value_exits_2_naming_file_and_field(
@@ -44,62 +54,70 @@ def test_bad_config_value_exits_2_naming_file_and_field(
     assert "drone.toml" in err and "$.uas" in err
 
 
-def test_a_value_the_verb_rejects_exits_2_naming_the_flag(
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ('fusion.nav="bogus"', "drone.toml: fusion.nav: connection 'bogus'"),
+        ("fusion.max_gap_s=20", "drone.toml: fusion.max_gap_s: Expected `float` <= 10.0"),
+        ('fusion.args=["--max-gap-s", "0"]', "[fusion] args: argument --max-gap-s: Expected"),
+        ('fusion.args=["--bogus"]', "[fusion] args: unrecognized arguments: --bogus"),
+    ],
+)
+def test_a_value_the_service_rejects_exits_2_naming_key_or_flag(
+    capsys: pytest.CaptureFixture[str], override: str, message: str
+) -> None:
+    code, _, err = _service(capsys, "fusion", "--config", str(DRONE), "--set", override)
+    assert code == 2
+    assert message in err
+
+
+def test_a_missing_pki_exits_2_naming_the_key(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    pki.init_ca(tmp_path, "alpha", now=dt.datetime.now(dt.UTC))  # so that --pki is accepted
     code, _, err = _service(
-        capsys, "fusion", "--config", str(DRONE), "--set", 'fusion.nav="bogus"',
-        "--set", f'security.pki="{tmp_path}"',
-    )  # fmt: skip
-    assert code == 2
-    assert "argument --nav" in err and "were rejected" in err
-
-
-def test_every_argv_parses_with_the_real_verbs(tmp_path: Path) -> None:
-    """What the file produces is accepted by the verbs' own argparse (types included)."""
-    pki.init_ca(tmp_path, "alpha", now=dt.datetime.now(dt.UTC))  # --pki needs a ca.pem
-    parser = build_parser()
-    where = (f'security.pki="{tmp_path}"',)
-    drone = load_config(DroneConfig, DRONE, where)
-    ground = load_config(GroundConfig, GROUND, where)
-    for service in ("router", "sensor-czt", "sensor-clyc", "fusion", "agent"):
-        args = parser.parse_args(service_argv(service, drone))
-        assert callable(args.handler)
-    for service in ("ground-router", "brain", "ground-station"):
-        args = parser.parse_args(service_argv(service, ground, "/var/lib/radswarm/ground"))
-        assert callable(args.handler)
-    assert parser.parse_args(service_argv("ground-station", ground, "/s")).out == Path(
-        "/s/products"
+        capsys, "agent", "--config", str(DRONE), "--set", f'security.pki="{tmp_path}"'
     )
+    assert code == 2
+    assert "drone.toml: security.pki:" in err and "no ca.pem" in err
+
+
+def test_every_service_gets_a_valid_config_from_the_examples(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The shipped files give every service a config its own validation accepts."""
+    monkeypatch.setenv("STATE_DIRECTORY", "/var/lib/radswarm/ground")
+    for service in ("router", "sensor-czt", "sensor-clyc", "fusion", "agent"):
+        assert _printed(capsys, service, "--config", str(DRONE))["service"] == service
+    for service in ("ground-router", "brain", "ground-station"):
+        assert _printed(capsys, service, "--config", str(GROUND))["service"] == service
+    station = _printed(capsys, "ground-station", "--config", str(GROUND))["config"]
+    assert station["out"] == "/var/lib/radswarm/ground/products"
 
 
 def test_sensor_without_table_and_ground_station_without_out_are_errors(tmp_path: Path) -> None:
     only_czt = tmp_path / "drone.toml"
     only_czt.write_text(DRONE.read_text().replace("[sensor.clyc]\nargs = []\n", ""))
     drone = load_config(DroneConfig, only_czt)
-    assert service_argv("sensor-czt", drone)[:2] == ["sensor", "czt"]
+    assert node_service("sensor-czt", drone).table == "sensor.czt"
     with pytest.raises(ConfigError, match=r"no \[sensor.clyc\] table"):
-        service_argv("sensor-clyc", drone)
+        node_service("sensor-clyc", drone)
     with pytest.raises(ConfigError, match="STATE_DIRECTORY"):
-        service_argv("ground-station", load_config(GroundConfig, GROUND), "")
+        node_service("ground-station", load_config(GroundConfig, GROUND), "")
 
 
 def test_secure_by_default_every_service_gets_its_identity() -> None:
     drone = load_config(DroneConfig, DRONE)
     ground = load_config(GroundConfig, GROUND)
-
-    def flags(argv: list[str], *wanted: str) -> list[str]:
-        return [argv[argv.index(flag) + 1] for flag in wanted]
-
-    router = service_argv("router", drone)
-    assert flags(router, "--pki", "--role", "--id", "--fleet") == [
+    router = node_service("router", drone).fields
+    assert [router[k] for k in ("pki", "role", "id", "fleet")] == [
         "/etc/radswarm/pki", "drone", "uas1", "alpha"]  # fmt: skip
-    assert flags(service_argv("ground-router", ground), "--role", "--id") == ["ground", "gs"]
+    ground_router = node_service("ground-router", ground).fields
+    assert (ground_router["role"], ground_router["id"]) == ("ground", "gs")
     for service in ("sensor-czt", "sensor-clyc", "fusion", "agent"):
-        assert flags(service_argv(service, drone), "--identity") == ["drone-uas1"]
-    assert flags(service_argv("brain", ground), "--identity") == ["brain-brain"]
-    assert flags(service_argv("ground-station", ground, "/s"), "--identity") == ["ground-gs"]
+        node = node_service(service, drone)
+        assert (node.pki, node.identity) == ("/etc/radswarm/pki", "drone-uas1")
+    assert node_service("brain", ground).identity == "brain-brain"
+    assert node_service("ground-station", ground, "/s").identity == "ground-gs"
 
 
 def test_tcp_needs_an_explicit_insecure(tmp_path: Path) -> None:
@@ -113,7 +131,8 @@ def test_tcp_needs_an_explicit_insecure(tmp_path: Path) -> None:
         load_node_config("router", path)
     path.write_text(tcp.replace("insecure = false", "insecure = true"))
     config = load_node_config("router", path)
-    assert not any("--pki" in service_argv(s, config) for s in ("router", "agent", "fusion"))
+    assert "pki" not in node_service("router", config).fields
+    assert all(node_service(s, config).pki is None for s in ("agent", "fusion"))
     ground = tmp_path / "ground.toml"
     ground.write_text(
         GROUND.read_text().replace('service_router = "tls/', 'service_router = "tcp/')

@@ -29,7 +29,7 @@ from shared.node_config import (
     DroneConfig,
     GroundConfig,
     load_node_config,
-    service_argv,
+    node_service,
 )
 
 REPO = Path(__file__).resolve().parents[2]
@@ -158,10 +158,9 @@ def test_example_configs_load_and_run_every_service() -> None:
     drone = load_config(DroneConfig, DEPLOY / "etc/drone.toml")
     ground = load_config(GroundConfig, DEPLOY / "etc/ground.toml")
     for service in DRONE_SERVICES:
-        argv = service_argv(service, drone, "/var/lib/radswarm/x")
-        assert argv[0] in ("router", "sensor", "fusion", "agent")
+        assert node_service(service, drone, "/var/lib/radswarm/x").fields
     for service in GROUND_SERVICES:
-        assert service_argv(service, ground, "/var/lib/radswarm/ground")
+        assert node_service(service, ground, "/var/lib/radswarm/ground").fields
     mission = load_mission(DEPLOY / "etc/mission.toml")
     assert mission.fleet_id == ground.fleet == drone.fleet
 
