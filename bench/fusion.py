@@ -189,11 +189,7 @@ def bench_cpu(seconds: float, tmp: Path) -> dict:
     }
 
 
-_EMULATOR = (
-    "import argparse, sys; from services.sim import autopilot_cli as c; "
-    "p = argparse.ArgumentParser(); c.add_arguments(p); "
-    "raise SystemExit(c.main(p.parse_args(sys.argv[1:])))"
-)
+_EMULATOR = "import sys; from services.cli import main; raise SystemExit(main(sys.argv[1:]))"
 
 
 async def _live(seconds: float, tmp: Path) -> dict:
@@ -213,6 +209,8 @@ async def _live(seconds: float, tmp: Path) -> dict:
             sys.executable,
             "-c",
             _EMULATOR,
+            "sim",
+            "autopilot",
             "--out",
             f"127.0.0.1:{port}",
             "--home",

@@ -1,7 +1,9 @@
 """`radswarm sim`: the fast in-process simulator (`sim run SCENARIO.toml --out DIR`).
 
-Sub-verbs live in one sub-subparser; each is a `_register_<name>(subparsers)` function here,
-so `sim world` and `sim autopilot` are one function each.
+Sub-verbs live in one sub-subparser; each is a `_register_<name>(subparsers)` function here.
+`sim world` and `sim autopilot` define their flags here and validate them into the
+simulator's `WorldConfig` / `AutopilotConfig` (services/sim/config.py); the simulator is
+imported only when one runs, so `sim run` starts fast.
 """
 
 from __future__ import annotations
@@ -9,6 +11,10 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
+
+from services.commands._config import Entry
+from shared.cli_args import add_log_level_argument, geodetic
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -28,44 +34,106 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _register_autopilot(sub)
 
 
+def _host_port(text: str) -> tuple[str, int]:
+    """argparse type for `HOST:PORT` (a `udpout:`/`udp:`/`udpin:` prefix is dropped), split
+    into host and port; the config checks the port's range."""
+    s = text.removeprefix("udpout:").removeprefix("udp:").removeprefix("udpin:")
+    host, sep, port = s.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise argparse.ArgumentTypeError(f"{text!r}: expected HOST:PORT")
+    return host, int(port)
+
+
+def add_autopilot_arguments(parser: argparse.ArgumentParser) -> None:
+    """Every flag of `radswarm sim autopilot`."""
+    parser.add_argument("--sysid", type=int, help="MAVLink system id (1..255, default 1)")
+    parser.add_argument(
+        "--out", type=_host_port, action="append", metavar="HOST:PORT",
+        help="send telemetry to this UDP endpoint (repeatable)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--home", type=geodetic, metavar="LAT,LON,ALT",
+        help="home / EKF origin, WGS-84 degrees and ellipsoidal height (m) "
+        "(default 47.3977,8.5456,488)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--bind", type=_host_port, metavar="HOST:PORT",
+        help="local UDP address for commands (default 127.0.0.1, any free port)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--sbp", type=_host_port, metavar="HOST:PORT",
+        help="also serve an emulated Swift RTK receiver (SBP over TCP) on the same antenna",
+    )  # fmt: skip
+    parser.add_argument("--seed", type=int, help="GPS noise seed (default 0)")
+    parser.add_argument("--rate-hz", type=float, help="telemetry rate (default 20)")
+    parser.add_argument(
+        "--geoid-undulation-m", type=float,
+        help="ellipsoid − MSL height at home (GPS_RAW_INT.alt is MSL; default 0)",
+    )  # fmt: skip
+    parser.add_argument("--duration", type=float, help="stop after N s (default 0: run)")
+
+
+def add_world_arguments(parser: argparse.ArgumentParser) -> None:
+    """Every flag of `radswarm sim world`."""
+    parser.add_argument("--scenario", required=True, metavar="FILE", help="scenario TOML")
+    parser.add_argument("--run-dir", required=True, metavar="DIR", help="manifest, devices, truth")
+    parser.add_argument("--drones", type=int, metavar="N", help="default: the scenario's n_uas")
+    parser.add_argument(
+        "--datum", type=geodetic, metavar="LAT,LON,ALT",
+        help="fleet datum (local ENU origin), WGS-84 degrees and ellipsoidal metres "
+        "(default 36,-115,700)",
+    )  # fmt: skip
+    parser.add_argument("--seed", type=int, metavar="K", help="default: the scenario's seed")
+    add_log_level_argument(parser)
+
+
+def _autopilot_config() -> type:
+    from services.sim.config import AutopilotConfig
+
+    return AutopilotConfig
+
+
+def _run_autopilot(config: Any) -> int:
+    from services.sim.autopilot_cli import run
+
+    return run(config)
+
+
+def _world_config() -> type:
+    from services.sim.config import WorldConfig
+
+    return WorldConfig
+
+
+def _run_world(config: Any) -> int:
+    from services.sim.world_cli import run
+
+    return run(config)
+
+
+AUTOPILOT = Entry(add_autopilot_arguments, _autopilot_config, _run_autopilot)
+WORLD = Entry(add_world_arguments, _world_config, _run_world)
+
+
 def _register_world(sub: argparse._SubParsersAction) -> None:
-    _register_lazy(
-        sub,
-        "world",
-        "the laptop fleet's emulated drones, devices and radiation field",
-        "services.sim.world_cli",
-    )
+    help_text = "the laptop fleet's emulated drones, devices and radiation field"
+    p = sub.add_parser("world", help=help_text, description=help_text)
+    WORLD.add_arguments(p)
+    p.set_defaults(handler=WORLD.handler(p))
 
 
 def _register_autopilot(sub: argparse._SubParsersAction) -> None:
-    _register_lazy(
-        sub,
+    p = sub.add_parser(
         "autopilot",
-        "an ArduPilot-Copter MAVLink 2 emulator over UDP",
-        "services.sim.autopilot_cli",
+        help="an ArduPilot-Copter MAVLink 2 emulator over UDP",
+        description=(
+            "Run one ArduPilot-Copter emulator: telemetry to every --out (UDP) and to any peer "
+            "that sends it MAVLink on --bind; prints one JSON line with the bound addresses "
+            "once it runs; stops on SIGINT/SIGTERM or after --duration seconds."
+        ),
     )
-
-
-def _register_lazy(sub: argparse._SubParsersAction, name: str, help_text: str, module: str) -> None:
-    """A sub-verb whose options are built only when it runs.
-
-    Why: building `sim world`'s options imports the whole emulated fleet (~1 s); doing that for
-    every `radswarm` invocation would cost `sim run` its start-up budget. The stub takes the
-    remaining words verbatim (`prefix_chars` that no option uses) and the handler parses them
-    with the module's own `add_arguments`, so `--help`, errors and defaults are unchanged.
-    """
-    p = sub.add_parser(name, help=help_text, add_help=False, prefix_chars="\x00")
-    p.add_argument("words", nargs=argparse.REMAINDER)
-
-    def handler(args: argparse.Namespace) -> int:
-        import importlib
-
-        mod = importlib.import_module(module)
-        full = argparse.ArgumentParser(prog=f"radswarm sim {name}", description=mod.__doc__)
-        mod.add_arguments(full)
-        return int(mod.main(full.parse_args(args.words)) or 0)
-
-    p.set_defaults(handler=handler)
+    AUTOPILOT.add_arguments(p)
+    p.set_defaults(handler=AUTOPILOT.handler(p))
 
 
 def _register_run(sub: argparse._SubParsersAction) -> None:

@@ -1,8 +1,7 @@
-"""`sim autopilot` handler: argument checks and a short real run in a subprocess."""
+"""`radswarm sim autopilot`: argument checks and a short real run in a subprocess."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import socket
 import subprocess
@@ -11,36 +10,24 @@ import sys
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from services.sim import autopilot_cli
-
-
-def parse(argv: list[str]) -> argparse.Namespace:
-    p = argparse.ArgumentParser()
-    autopilot_cli.add_arguments(p)
-    return p.parse_args(argv)
+from services.cli import main
 
 
 @pytest.mark.parametrize(
-    "argv", [["--out", "nohost"], ["--home", "1,2"], ["--home", "95,0,0"], ["--bind", "h:99999"]]
-)
-def test_bad_arguments_are_rejected(argv, capsys) -> None:
+    "argv",
+    [
+        ["--out", "nohost"], ["--home", "1,2"], ["--home", "95,0,0"], ["--bind", "h:99999"],
+        ["--sysid", "300"], ["--rate-hz", "0"], ["--duration", "-1"],
+    ],
+)  # fmt: skip
+def test_bad_arguments_are_rejected_naming_the_flag(argv, capsys) -> None:
     with pytest.raises(SystemExit) as exc:
-        parse(argv)
+        main(["sim", "autopilot", *argv])
     assert exc.value.code == 2
-    assert argv[0] in capsys.readouterr().err
+    assert f"argument {argv[0]}:" in capsys.readouterr().err
 
 
-def test_bad_sysid_and_rate(capsys) -> None:
-    assert autopilot_cli.main(parse(["--sysid", "300"])) == 2
-    assert autopilot_cli.main(parse(["--rate-hz", "0"])) == 2
-    assert "--sysid 300" in capsys.readouterr().err
-
-
-_RUN = (
-    "import argparse, sys; from services.sim import autopilot_cli as c; "
-    "p = argparse.ArgumentParser(); c.add_arguments(p); "
-    "raise SystemExit(c.main(p.parse_args(sys.argv[1:])))"
-)
+_RUN = "import sys; from services.cli import main; raise SystemExit(main(sys.argv[1:]))"
 
 
 def test_runs_and_streams_to_every_out() -> None:
@@ -56,6 +43,8 @@ def test_runs_and_streams_to_every_out() -> None:
             sys.executable,
             "-c",
             _RUN,
+            "sim",
+            "autopilot",
             "--sysid",
             "7",
             "--duration",
