@@ -1,10 +1,9 @@
-"""Argument types shared by the verbs: validated at parse time, so errors name the flag."""
+"""Argument types and flag groups the commands share. The types turn text into values; a
+service's values are then validated by its config (`shared.service_config`), once."""
 
 from __future__ import annotations
 
 import argparse
-import math
-from collections.abc import Callable
 
 
 def endpoint(value: str) -> str:
@@ -126,25 +125,6 @@ def integer(text: str) -> int:
         return int(text, 0)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-
-
-def seconds_up_to(max_s: float) -> Callable[[str], float]:
-    """argparse type for a duration in (0, `max_s`] s."""
-
-    def parse(value: str) -> float:
-        try:
-            number = float(value)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{value!r} is not a number of seconds") from None
-        if not (math.isfinite(number) and 0.0 < number <= max_s):
-            raise argparse.ArgumentTypeError(f"{value!r} must be in (0, {max_s:g}] s")
-        return number
-
-    return parse
-
-
-seconds = seconds_up_to(3600.0)
-"""argparse type for a duration in (0, 3600] s."""
 
 
 def roi(text: str) -> tuple[str, float]:
