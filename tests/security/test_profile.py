@@ -90,10 +90,15 @@ def test_a_service_fails_fast_on_a_missing_certificate(
 
 
 def test_router_verb_flag_errors(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    assert cli(["router", "--role", "ground"]) == 2
-    assert "need --pki" in capsys.readouterr().err
-    assert cli(["router", "--pki", str(tmp_path), "--role", "ground", "--fleet", "f"]) == 2
-    assert "--pki needs --id" in capsys.readouterr().err
+    for argv, message in [
+        (["--role", "ground"], "argument --role: only in the secure profile, which needs pki"),
+        (["--pki", str(tmp_path), "--role", "ground", "--fleet", "f"], "argument --pki: the "
+         "secure profile needs id as well"),
+    ]:  # fmt: skip
+        with pytest.raises(SystemExit) as exit_info:
+            cli(["router", *argv])
+        assert exit_info.value.code == 2
+        assert message in capsys.readouterr().err
     args = ["router", "--pki", str(tmp_path), "--role", "ground", "--id", "g0", "--fleet", "f"]
     assert cli(args) == 2
     assert "ca.pem not found" in capsys.readouterr().err
