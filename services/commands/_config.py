@@ -13,14 +13,12 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
-import msgspec
+if TYPE_CHECKING:  # msgspec and the configs are imported when a service runs, not for --help
+    import msgspec
 
-from shared.config import ConfigError
-from shared.service_config import decode_config, error_field
-
-C = TypeVar("C", bound=msgspec.Struct)
+C = TypeVar("C", bound="msgspec.Struct")
 
 AddArguments = Callable[[argparse.ArgumentParser], None]
 
@@ -45,20 +43,25 @@ def config_from_flags(
     parser: argparse.ArgumentParser, config_type: type[C], args: argparse.Namespace
 ) -> C:
     """Validate the parsed flags into `config_type`; a bad value exits 2 naming its flag."""
+    from shared.service_config import decode_config, error_field
+
     try:
         return decode_config(config_type, given_flags(config_type, args))
-    except (msgspec.ValidationError, ValueError) as error:
+    except ValueError as error:  # msgspec.ValidationError is a ValueError
         field, reason = error_field(error)
         flag = flag_of(parser, field)
         parser.error(f"argument {flag}: {reason}" if flag else reason)
-        raise AssertionError("unreachable: parser.error exits") from error
+
+
+class FlagError(ValueError):
+    """A flag from a file that argparse refuses (unknown, or not a value of its type)."""
 
 
 class _RaisingParser(argparse.ArgumentParser):
     """An argparse parser whose errors are exceptions (the flags come from a file)."""
 
     def error(self, message: str) -> Any:  # type: ignore[override]
-        raise ConfigError(message)
+        raise FlagError(message)
 
 
 def parse_extra_flags(add_arguments: AddArguments, argv: Sequence[str]) -> dict[str, Any]:
@@ -85,14 +88,17 @@ def config_from_node(
     `toml_keys` maps a config field to the TOML key it was read from, for the error message;
     raises `ConfigError` naming the file and the key, or the flag in `[table] args`.
     """
+    from shared.config import ConfigError
+    from shared.service_config import decode_config, error_field
+
     try:
         extra = parse_extra_flags(add_arguments, extra_args)
-    except ConfigError as error:
+    except FlagError as error:
         raise ConfigError(f"{where}: [{table}] args: {error}") from error
     extra = {k: v for k, v in extra.items() if k in config_type.__struct_fields__}
     try:
         return decode_config(config_type, {**fields, **extra})
-    except (msgspec.ValidationError, ValueError) as error:
+    except ValueError as error:  # msgspec.ValidationError is a ValueError
         field, reason = error_field(error)
         if field is not None and field in extra:
             parser = _RaisingParser(add_help=False)
