@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import msgspec
 import pytest
 
 from services.cli import main
@@ -142,3 +143,45 @@ def test_tcp_needs_an_explicit_insecure(tmp_path: Path) -> None:
     # with no listen given, the default follows the profile
     ground.write_text(GROUND.read_text().replace('listen = ["tls/0.0.0.0:7447"]\n', ""))
     assert load_node_config("ground-router", ground).router_listen == ["tls/0.0.0.0:7447"]
+
+
+@pytest.mark.parametrize(
+    ("service", "table", "argv"),
+    [
+        ("fusion", "fusion", ["fusion", "--uas", "uas1", "--fleet", "alpha", "--router",
+                              "tcp/127.0.0.1:7447", "--nav", "udpin:0.0.0.0:14550",
+                              "--max-gap-s", "0.25", "--datum", "47.5,8.25,488"]),
+        ("sensor-czt", "sensor.czt", ["sensor", "czt", "--uas", "uas1", "--fleet", "alpha",
+                                      "--router", "tcp/127.0.0.1:7447",
+                                      "--roi", "cs137_662:661.66", "--gain", "40"]),
+        ("agent", "agent", ["agent", "--uas", "uas1", "--fleet", "alpha", "--router",
+                            "tcp/127.0.0.1:7447", "--autopilot", "serial:/dev/ttyAMA0,921600"]),
+    ],
+)  # fmt: skip
+def test_flags_and_the_node_file_give_the_same_config(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, service: str, table: str, argv: list[str]
+) -> None:
+    """One config type, two sources: the verb's flags and drone.toml (+ its table's args)."""
+    import argparse
+
+    from services.commands import agent, fusion, sensor
+    from services.commands._config import config_from_flags
+
+    entry = {"fusion": fusion.ENTRY, "sensor-czt": sensor.CZT, "agent": agent.ENTRY}[service]
+    parser = argparse.ArgumentParser()
+    entry.add_arguments(parser)
+    verb_argv = argv[2:] if service.startswith("sensor-") else argv[1:]
+    from_flags = config_from_flags(parser, entry.config_type(), parser.parse_args(verb_argv))
+    extra = {
+        "fusion": '["--datum", "47.5,8.25,488"]',
+        "sensor-czt": '["--roi", "cs137_662:661.66", "--gain", "40"]',
+        "agent": "[]",
+    }[service]
+    insecure = tmp_path / "drone.toml"
+    insecure.write_text(
+        DRONE.read_text().replace('"tls/', '"tcp/').replace("insecure = false", "insecure = true")
+    )
+    shown = _printed(capsys, service, "--config", str(insecure), "--set", f"{table}.args={extra}")[
+        "config"
+    ]
+    assert shown == json.loads(msgspec.json.encode(from_flags))
