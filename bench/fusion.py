@@ -41,11 +41,11 @@ import msgspec
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from services.fusion.align import FusionConfig, FusionEngine
-from services.fusion.mavlink_nav import MavlinkNavDecoder
 from services.fusion.store import FusedStore
 from services.sim.autopilot import AutopilotEmulator
 from shared.clock import ManualClock
 from shared.geo import Datum
+from shared.mavlink.nav import MavlinkNavDecoder
 from shared.messages import CountBatch, NavFix, RoiCounts
 
 DATUM = Datum(47.3977, 8.5456, 488.0)
@@ -201,8 +201,8 @@ async def _live(seconds: float, tmp: Path) -> dict:
     import subprocess
     import sys
 
-    from services.fusion.mavlink_source import MavlinkSource
     from shared.clock import SystemClock
+    from shared.mavlink.source import MavlinkSource
 
     clock = SystemClock()
     src = MavlinkSource("udpin:127.0.0.1:0", "uas1", DATUM, clock)

@@ -13,7 +13,7 @@ from services.commands._args import add_onboard_arguments
 
 def autopilot_connection(text: str) -> str:
     """argparse type for a MAVLink connection string (validated, kept as text)."""
-    from services.fusion.transport import ConnectionStringError, parse_connection
+    from shared.transport import ConnectionStringError, parse_connection
 
     try:
         endpoint_ = parse_connection(text)

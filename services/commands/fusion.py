@@ -32,7 +32,7 @@ def parse_datum(text: str) -> tuple[float, float, float]:
 
 def nav_connection(text: str) -> str:
     """argparse type for a navigation connection string (validated, kept as text)."""
-    from services.fusion.transport import ConnectionStringError, parse_connection
+    from shared.transport import ConnectionStringError, parse_connection
 
     try:
         parse_connection(text)

@@ -2,28 +2,28 @@
 
 `open_source("udpin:0.0.0.0:14550", ...)` gives a `MavlinkSource`, `open_source("sbp+tcp:
 192.168.0.222:55555", ...)` an `SbpSource`; both have `async fixes()` (or an `on_fix` callback
-instead), `counters`, `start()`, `stop()` and are async context managers. Syntax:
-`services/fusion/transport.py`.
+instead), `counters`, `start()`, `stop()` and are async context managers (`shared.lifecycle.
+Component`). Syntax: `shared/transport.py`.
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 from collections.abc import AsyncIterator, Callable
 
-from services.fusion.mavlink_nav import NAV_MESSAGES
-from services.fusion.mavlink_source import MavlinkSource
-from services.fusion.transport import Endpoint, open_link, parse_connection
 from shared.clock import Clock
 from shared.geo import Datum
+from shared.lifecycle import Component
+from shared.mavlink.nav import NAV_MESSAGES
+from shared.mavlink.source import MavlinkSource
 from shared.messages import NavFix
+from shared.transport import Endpoint, open_link, parse_connection
 
 log = logging.getLogger(__name__)
 
 
-class SbpSource:
+class SbpSource(Component):
     """Reads a Swift receiver; yields `NavFix` per MSG_POS_LLH (no battery, no vehicle mode)."""
 
     def __init__(
@@ -36,6 +36,7 @@ class SbpSource:
         reconnect_s: float = 1.0,
         queue: int = 256,
     ) -> None:
+        super().__init__()
         self.endpoint = parse_connection(connection) if isinstance(connection, str) else connection
         if self.endpoint.protocol != "sbp":
             raise ValueError(f"{self.endpoint}: not an SBP connection (prefix sbp+)")
@@ -50,30 +51,22 @@ class SbpSource:
         self.on_fix: Callable[[NavFix], None] | None = None
         """Set, each fix is handed to it instead of being queued for `fixes()`."""
         self._link = None
-        self._task: asyncio.Task | None = None
         self.link_counters = {"link_errors": 0, "fixes_dropped": 0}
 
-    async def start(self) -> None:
-        if self._task is None:
-            self._link = await open_link(self.endpoint)
-            self._task = asyncio.create_task(self._reader(), name=f"sbp-reader {self.endpoint}")
+    @property
+    def component_name(self) -> str:
+        return f"sbp {self.endpoint}"
 
-    async def stop(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._task
-            self._task = None
+    async def open(self) -> None:
+        self._link = await open_link(self.endpoint)
+
+    def run(self, group: asyncio.TaskGroup) -> None:
+        group.create_task(self._reader(), name=f"sbp-reader {self.endpoint}")
+
+    async def close(self) -> None:
         if self._link is not None:
             self._link.close()
             self._link = None
-
-    async def __aenter__(self) -> SbpSource:
-        await self.start()
-        return self
-
-    async def __aexit__(self, *exc: object) -> None:
-        await self.stop()
 
     @property
     def counters(self) -> dict[str, int]:

@@ -19,14 +19,14 @@ damped PD position loop with velocity feed-forward — the same model the fast s
 The world reads the truth with `true_position_enu(datum)` (noise-free), the GPS sees it noisy.
 Fault injection for tests: `set_gps("rtk_fixed" | "rtk_float" | "3d" | "lost")`, `silent`.
 Time: `clock` is the GPS/UTC truth (SYSTEM_TIME.time_unix_usec); boot time starts at `start()`.
+Bytes in and out go through the fleet's MAVLink codec (`shared.mavlink.codec`), the same one
+fusion and the agent read and write with; `start()`/`stop()` or `async with` (a `Component`).
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import math
-import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +34,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from shared.clock import Clock, SystemClock
 from shared.geo import Datum
+from shared.lifecycle import Component
+from shared.mavlink.codec import FrameEncoder, FrameParser
 
 MODES = {"STABILIZE": 0, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
 MODE_NAMES = {v: k for k, v in MODES.items()}
@@ -54,6 +56,8 @@ RTL_ALT_M = 15.0
 MAX_PEERS = 16
 """Telemetry also goes to this many peers that sent us MAVLink (beyond the fixed outs)."""
 LAND_SPEED_MPS = 0.5
+HANDLED = ("COMMAND_LONG", "SET_MODE", "SET_POSITION_TARGET_LOCAL_NED", "TIMESYNC")
+"""What the emulator acts on; any other valid message only makes its sender a peer."""
 
 
 @dataclass
@@ -68,7 +72,7 @@ class VehicleLimits:
     """Natural frequency of the position loop (critically damped)."""
 
 
-class AutopilotEmulator:
+class AutopilotEmulator(Component):
     """One simulated Copter. `await start()`, then it streams until `await stop()`."""
 
     def __init__(
@@ -85,6 +89,7 @@ class AutopilotEmulator:
         geoid_undulation_m: float = 0.0,
         battery_drain_per_s: float = 1.0 / 1200.0,
     ) -> None:
+        super().__init__()
         if not 1 <= sysid <= 255:
             raise ValueError(f"autopilot sysid {sysid} must be 1..255")
         self.sysid = sysid
@@ -97,8 +102,11 @@ class AutopilotEmulator:
         self.limits = limits or VehicleLimits()
         self.geoid_undulation_m = geoid_undulation_m
         self.battery_drain_per_s = battery_drain_per_s
-        self.mav = mav2.MAVLink(None, srcSystem=sysid, srcComponent=1)
-        self.mav.robust_parsing = True
+        self.encoder = FrameEncoder(sysid, 1)
+        self.mav = self.encoder.mav
+        """pymavlink's codec with our ids, for its `*_encode` message constructors."""
+        self._rx_counters: dict[str, int] = {}
+        self.parser = FrameParser(HANDLED, counters=self._rx_counters)
         # truth, local NED about home (= EKF origin)
         self.pos_ned = np.zeros(3)
         self.vel_ned = np.zeros(3)
@@ -117,7 +125,6 @@ class AutopilotEmulator:
         self._t_s = 0.0
         self._to_datum: dict[Datum, tuple[tuple[float, float, float], ...]] = {}
         self._transport: asyncio.DatagramTransport | None = None
-        self._task: asyncio.Task | None = None
         self.peers: set[tuple[str, int]] = set()
         self._tick_frames: list[bytes] | None = None
         """While a telemetry tick is being built: its packed frames, sent as one datagram."""
@@ -282,23 +289,20 @@ class AutopilotEmulator:
     # --- MAVLink in ---------------------------------------------------------------------------
 
     def on_bytes(self, data: bytes, addr: tuple[str, int]) -> None:
-        """Parse datagram bytes from `addr` and act on every message."""
-        try:
-            msgs = self.mav.parse_buffer(data) or []
-        except (mav2.MAVError, struct.error, ValueError, IndexError, TypeError):
-            self.counters["rx_bad_data"] += 1
-            self.mav.buf, self.mav.buf_index = bytearray(), 0
-            return
+        """Parse one datagram from `addr` and act on every valid message in it (a partial
+        frame at its end is garbage, as MAVLink never splits a frame across datagrams)."""
+        rx = self._rx_counters
+        bad, truncated = rx["bad_data"], rx["truncated_bytes"]
+        msgs = self.parser.parse(data, packet=True)
+        self.counters["rx_bad_data"] += rx["bad_data"] - bad + (rx["truncated_bytes"] > truncated)
         for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                self.counters["rx_bad_data"] += 1
-                continue
             self.counters["rx_messages"] += 1
             if addr not in self.peers and len(self.peers) < MAX_PEERS:
                 self.peers.add(addr)
             self.handle(msg)
 
-    def handle(self, msg: mav2.MAVLink_message) -> None:
+    def handle(self, msg) -> None:
+        """Act on one decoded message (codec `Fields` or a pymavlink message object)."""
         kind = msg.get_type()
         if kind == "COMMAND_LONG":
             if msg.target_system in (0, self.sysid):
@@ -382,8 +386,7 @@ class AutopilotEmulator:
         """Pack one message and send it (or add it to the tick's datagram while one is built)."""
         if self.silent or self._transport is None:
             return
-        data = msg.pack(self.mav)
-        self.mav.seq = (self.mav.seq + 1) % 256
+        data = self.encoder.encode(msg)
         self.counters["tx_messages"] += 1
         if self._tick_frames is not None:
             self._tick_frames.append(data)
@@ -500,9 +503,13 @@ class AutopilotEmulator:
         unix_us = self.clock.time_ns() // 1000
         self.send(self.mav.system_time_encode(unix_us, self.boot_ns() // 1_000_000))
 
-    # --- lifecycle ----------------------------------------------------------------------------
+    # --- lifecycle (`Component`: start/stop, async with) --------------------------------------
 
-    async def start(self) -> None:
+    @property
+    def component_name(self) -> str:
+        return f"autopilot-emulator {self.sysid}"
+
+    async def open(self) -> None:
         loop = asyncio.get_running_loop()
         emu = self
 
@@ -512,7 +519,14 @@ class AutopilotEmulator:
 
         self._transport, _ = await loop.create_datagram_endpoint(_Proto, local_addr=self.bind)
         self._boot_ns = self.clock.time_ns()
-        self._task = asyncio.create_task(self._run(), name=f"autopilot-emulator {self.sysid}")
+
+    def run(self, group: asyncio.TaskGroup) -> None:
+        group.create_task(self._run(), name=f"autopilot-emulator {self.sysid}")
+
+    async def close(self) -> None:
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
 
     @property
     def local_address(self) -> tuple[str, int]:
@@ -538,20 +552,3 @@ class AutopilotEmulator:
             if due < now:
                 due = now + period
             await asyncio.sleep(max(0.0, due - loop.time()))
-
-    async def stop(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._task
-            self._task = None
-        if self._transport is not None:
-            self._transport.close()
-            self._transport = None
-
-    async def __aenter__(self) -> AutopilotEmulator:
-        await self.start()
-        return self
-
-    async def __aexit__(self, *exc: object) -> None:
-        await self.stop()

@@ -6,12 +6,12 @@ comes from a callable (e.g. an `AutopilotEmulator`, whose antenna it is), the no
 RTK model (10 mm horizontal RMS, 15 mm vertical σ when fixed). Fault injection for tests:
 `mode` ("rtk_fixed", "rtk_float", "spp", "none"), `inject(bytes)` raw bytes into the stream
 (garbage), `corrupt_next` flips a payload byte of the next POS_LLH after its CRC is computed.
+`start()`/`stop()` or `async with` (a `Component`).
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import math
 from collections.abc import Callable
 
@@ -20,6 +20,7 @@ from sbp.navigation import MsgBaselineNED, MsgGPSTime, MsgPosLLH, MsgVelNED
 
 from shared.clock import Clock, SystemClock
 from shared.geo import Datum
+from shared.lifecycle import Component
 
 MODES: dict[str, tuple[int, float, float]] = {
     "rtk_fixed": (4, 0.010, 0.015),
@@ -38,7 +39,7 @@ def static_truth(lat: float, lon: float, height: float) -> Truth:
     return lambda: ((lat, lon, height), (0.0, 0.0, 0.0))
 
 
-class SbpReceiverEmulator:
+class SbpReceiverEmulator(Component):
     """A TCP server streaming SBP solutions to every connected client."""
 
     def __init__(
@@ -53,6 +54,7 @@ class SbpReceiverEmulator:
         seed: int = 0,
         sender: int = 0x1234,
     ) -> None:
+        super().__init__()
         self.truth = truth
         self.base = Datum(*base)
         self.host, self.port = host, port
@@ -66,7 +68,6 @@ class SbpReceiverEmulator:
         self._writers: set[asyncio.StreamWriter] = set()
         self._clients: set[asyncio.Task] = set()
         self._server: asyncio.Server | None = None
-        self._task: asyncio.Task | None = None
         self.epochs = 0
         self.client_resets = 0
 
@@ -132,10 +133,28 @@ class SbpReceiverEmulator:
             ).to_binary()
         return bytes(out)
 
-    async def start(self) -> None:
+    # --- lifecycle (`Component`: start/stop, async with) --------------------------------------
+
+    @property
+    def component_name(self) -> str:
+        return "sbp-receiver-emulator"
+
+    async def open(self) -> None:
         self._server = await asyncio.start_server(self._client, self.host, self.port)
         self.port = self._server.sockets[0].getsockname()[1]
-        self._task = asyncio.create_task(self._run(), name="sbp-receiver-emulator")
+
+    def run(self, group: asyncio.TaskGroup) -> None:
+        group.create_task(self._run(), name="sbp-receiver-emulator")
+
+    async def close(self) -> None:
+        for w in list(self._writers):
+            w.close()  # the client handlers see EOF and return (cancelling them trips asyncio)
+        if self._clients:
+            await asyncio.wait(list(self._clients), timeout=1.0)
+        if self._server is not None:
+            self._server.close()
+            await self._server.wait_closed()
+            self._server = None
 
     async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         self._writers.add(writer)
@@ -163,25 +182,3 @@ class SbpReceiverEmulator:
                 w.write(data)
             self.epochs += 1
             await asyncio.sleep((epoch + period_ns - self.clock.time_ns()) / 1e9)
-
-    async def stop(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._task
-            self._task = None
-        for w in list(self._writers):
-            w.close()  # the client handlers see EOF and return (cancelling them trips asyncio)
-        if self._clients:
-            await asyncio.wait(list(self._clients), timeout=1.0)
-        if self._server is not None:
-            self._server.close()
-            await self._server.wait_closed()
-            self._server = None
-
-    async def __aenter__(self) -> SbpReceiverEmulator:
-        await self.start()
-        return self
-
-    async def __aexit__(self, *exc: object) -> None:
-        await self.stop()

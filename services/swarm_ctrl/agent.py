@@ -36,14 +36,14 @@ import logging
 import time
 from collections.abc import Awaitable
 
-from services.fusion.mavlink_nav import CONTROL_MESSAGES
-from services.fusion.mavlink_source import MavlinkSource
 from services.swarm_ctrl.autopilot_link import AutopilotError, AutopilotLink
 from services.swarm_ctrl.setpoints import Setpoint, SetpointPlanner
 from shared import keys
 from shared.clock import SystemClock
 from shared.geo import Datum
 from shared.log import setup_logging
+from shared.mavlink.nav import CONTROL_MESSAGES
+from shared.mavlink.source import MavlinkSource
 from shared.mesh.bridge import Subscription
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
 from shared.messages import HealthStatus, Mission, SwarmCommand

@@ -17,17 +17,17 @@ it with `keep_fixes=False` when nothing iterates its fixes); the decisions are i
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import statistics
 from collections.abc import AsyncIterator
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from services.fusion.mavlink_source import MavlinkSource
 from services.swarm_ctrl.setpoints import FrameMap, Setpoint, SetpointPlanner
 from shared.clock import Clock
 from shared.geo import Datum
+from shared.lifecycle import running
+from shared.mavlink.source import MavlinkSource
 from shared.messages import AbortAction, SwarmCommand
 
 log = logging.getLogger(__name__)
@@ -313,15 +313,10 @@ class AutopilotLink:
                     self.send_setpoint(hold)
                     await asyncio.sleep(1.0 / self.rate_hz)
 
-            streamer = asyncio.create_task(keep_streaming())
-            try:
+            async with running(keep_streaming()):
                 await asyncio.sleep(1.0)  # > 2 Hz for a while before PX4 accepts OFFBOARD
                 await self.set_mode("OFFBOARD")
                 await self.arm()
-            finally:
-                streamer.cancel()
-                with contextlib.suppress(asyncio.CancelledError):
-                    await streamer
 
     async def fly_mission(
         self, altitude_m: float, commands: AsyncIterator[SwarmCommand] | None = None
@@ -337,14 +332,8 @@ class AutopilotLink:
                 if reason is not None:
                     log.debug("swarm command seq %d rejected: %s", cmd.seq, reason)
 
-        feeder = asyncio.create_task(feed()) if commands is not None else None
-        try:
+        async with running(*([feed()] if commands is not None else [])):
             return await self.stream()
-        finally:
-            if feeder is not None:
-                feeder.cancel()
-                with contextlib.suppress(asyncio.CancelledError):
-                    await feeder
 
 
 def _cmd_name(command: int) -> str:

@@ -10,11 +10,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from services.fusion.mavlink_nav import MavlinkNavDecoder
 from services.fusion.sbp_nav import SbpNavDecoder
 from services.sensor_clyc import listmode
 from services.sensor_czt import gr1_protocol as gr1
 from shared.geo import Datum
+from shared.mavlink.nav import MavlinkNavDecoder
 
 from .conftest import TIMEOUT_S, fuzz_settings, mutated
 

@@ -132,11 +132,11 @@ def test_no_command_stream_puts_a_setpoint_outside_the_fence(stream) -> None:
 
 
 async def test_replayed_and_forged_commands_do_not_move_the_emulated_vehicle() -> None:
-    from services.fusion.mavlink_source import MavlinkSource
     from services.sim.autopilot import AutopilotEmulator
     from services.swarm_ctrl.autopilot_link import AutopilotLink
     from shared.clock import SystemClock
     from shared.geo import Datum
+    from shared.mavlink.source import MavlinkSource
 
     datum = Datum(36.1, -115.1, 600.0)
     home = tuple(float(x) for x in datum.from_enu([0.0, 0.0, 0.0]))

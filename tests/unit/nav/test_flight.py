@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from services.fusion.align import FusionConfig, FusionEngine
-from services.fusion.mavlink_source import MavlinkSource
 from services.sim.autopilot import AutopilotEmulator
 from services.swarm_ctrl.autopilot_link import AutopilotError, AutopilotLink
 from services.swarm_ctrl.setpoints import SetpointPlanner
 from shared.clock import OffsetClock, SystemClock
+from shared.mavlink.source import MavlinkSource
 from shared.messages import Geofence, Slot, SwarmCommand
 
 from .helpers import DATUM, UAS, make_batch

@@ -6,8 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from sbp.navigation import MsgGPSTime, MsgPosLLH
 
-from services.fusion.mavlink_nav import MavlinkNavDecoder
 from services.fusion.sbp_nav import SbpNavDecoder
+from shared.mavlink.nav import MavlinkNavDecoder
 
 from .helpers import DATUM, UAS
 from .test_mavlink_nav import UNIX0_US, FakeAutopilot

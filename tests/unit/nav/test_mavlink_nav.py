@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from services.fusion.mavlink_nav import MavlinkNavDecoder, TimeSync
+from shared.mavlink.nav import MavlinkNavDecoder, TimeSync
 
 from .helpers import DATUM, UAS
 
@@ -228,7 +228,7 @@ def test_own_decoding_matches_pymavlink_for_every_handled_type() -> None:
     """Every field of every handled type, MAVLink 2 (trimmed payloads) and MAVLink 1 frames."""
     from pymavlink.dialects.v10 import ardupilotmega as mav1
 
-    from services.fusion.mavlink_nav import HANDLED_MESSAGES
+    from shared.mavlink.nav import HANDLED_MESSAGES
 
     def build(m) -> list:
         return [
@@ -265,7 +265,7 @@ def test_own_decoding_matches_pymavlink_for_every_handled_type() -> None:
 
 
 def test_unused_types_and_other_systems_are_skipped_undecoded() -> None:
-    from services.fusion.mavlink_nav import CONTROL_MESSAGES, NAV_MESSAGES
+    from shared.mavlink.nav import CONTROL_MESSAGES, NAV_MESSAGES
 
     ap = FakeAutopilot()
     local = ap.pack(ap.mav.local_position_ned_encode(1000, 1.0, 2.0, -3.0, 0.0, 0.0, 0.0))
@@ -292,7 +292,7 @@ def test_a_false_start_claiming_an_unused_type_cannot_swallow_good_frames() -> N
     """Garbage whose 'header' says LOCAL_POSITION_NED (unused by fusion), 40 bytes long, then a
     good GPS frame inside those 40 bytes: the skip is not trusted (no frame starts where it
     ends), the CRC rejects it, and the rescan finds the fix."""
-    from services.fusion.mavlink_nav import NAV_MESSAGES
+    from shared.mavlink.nav import NAV_MESSAGES
 
     dec = MavlinkNavDecoder(UAS, DATUM, messages=NAV_MESSAGES)
     ap = FakeAutopilot()
@@ -308,7 +308,7 @@ def test_a_false_start_claiming_an_unused_type_cannot_swallow_good_frames() -> N
 def test_x25_crc_is_mavlinks() -> None:
     import numpy as np
 
-    from services.fusion.mavlink_nav import x25_crc
+    from shared.mavlink.codec import x25_crc
 
     rng = np.random.default_rng(2)
     for n in range(0, 300, 7):

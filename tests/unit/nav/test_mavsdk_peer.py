@@ -32,10 +32,10 @@ from mavsdk.plugins.telemetry_server import (  # noqa: E402
     VelocityNed,
 )
 
-from services.fusion.mavlink_source import MavlinkSource  # noqa: E402
 from services.swarm_ctrl.autopilot_link import AutopilotLink  # noqa: E402
 from services.swarm_ctrl.setpoints import SetpointPlanner  # noqa: E402
 from shared.clock import SystemClock  # noqa: E402
+from shared.mavlink.source import MavlinkSource  # noqa: E402
 from shared.messages import Geofence, Slot, SwarmCommand  # noqa: E402
 
 from .helpers import DATUM, UAS  # noqa: E402

@@ -6,7 +6,7 @@ import asyncio
 
 import pytest
 
-from services.fusion.transport import ConnectionStringError, Endpoint, open_link, parse_connection
+from shared.transport import ConnectionStringError, Endpoint, open_link, parse_connection
 
 
 @pytest.mark.parametrize(

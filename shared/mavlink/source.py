@@ -12,22 +12,22 @@ is injected: it is the companion clock whose offset to GPS time the fixes report
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 from collections.abc import AsyncIterator, Callable, Iterable
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from services.fusion.mavlink_nav import HANDLED_MESSAGES, MavlinkNavDecoder, VehicleState
-from services.fusion.transport import Endpoint, UdpLink, open_link, parse_connection
 from shared.clock import Clock
 from shared.geo import Datum
+from shared.lifecycle import Component
+from shared.mavlink.nav import HANDLED_MESSAGES, MavlinkNavDecoder, VehicleState
 from shared.messages import NavFix
+from shared.transport import Endpoint, UdpLink, open_link, parse_connection
 
 log = logging.getLogger(__name__)
 
 
-class MavlinkSource:
+class MavlinkSource(Component):
     """Reads an autopilot; yields `NavFix` per GPS epoch (20 Hz with RTK); counts what it drops."""
 
     def __init__(
@@ -45,6 +45,7 @@ class MavlinkSource:
         keep_fixes: bool = True,
         messages: Iterable[str] = HANDLED_MESSAGES,
     ) -> None:
+        super().__init__()
         self.endpoint = parse_connection(connection) if isinstance(connection, str) else connection
         if self.endpoint.protocol != "mavlink":
             raise ValueError(f"{self.endpoint}: not a MAVLink connection (use SbpSource)")
@@ -67,45 +68,30 @@ class MavlinkSource:
         """Set, each fix is handed to it as it is decoded instead of being queued for
         `fixes()` (fusion: no queue and no task switch per fix). It must not block."""
         self._link = None
-        self._tasks: list[asyncio.Task] = []
         self._heartbeat = asyncio.Event()
         self.link_counters: dict[str, int] = {"link_errors": 0, "fixes_dropped": 0}
 
-    # --- lifecycle --------------------------------------------------------------------------
+    # --- lifecycle (`Component`: start/stop, async with) --------------------------------------
 
-    async def start(self) -> None:
-        """Open the link and start reading; idempotent."""
-        if self._tasks:
-            return
+    @property
+    def component_name(self) -> str:
+        return f"mavlink {self.endpoint}"
+
+    async def open(self) -> None:
         self._link = await open_link(self.endpoint)
-        self._tasks = [
-            asyncio.create_task(self._pinger(), name=f"mavlink-timesync {self.endpoint}")
-        ]
         if isinstance(self._link, UdpLink):
             # datagrams are decoded in the socket's callback: no reader task, no queue
             self._link.set_receiver(self._on_datagram)
-        else:
-            self._tasks.append(
-                asyncio.create_task(self._reader(), name=f"mavlink-reader {self.endpoint}")
-            )
 
-    async def stop(self) -> None:
-        for t in self._tasks:
-            t.cancel()
-        for t in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError):
-                await t
-        self._tasks = []
+    def run(self, group: asyncio.TaskGroup) -> None:
+        group.create_task(self._pinger(), name=f"mavlink-timesync {self.endpoint}")
+        if not isinstance(self._link, UdpLink):
+            group.create_task(self._reader(), name=f"mavlink-reader {self.endpoint}")
+
+    async def close(self) -> None:
         if self._link is not None:
             self._link.close()
             self._link = None
-
-    async def __aenter__(self) -> MavlinkSource:
-        await self.start()
-        return self
-
-    async def __aexit__(self, *exc: object) -> None:
-        await self.stop()
 
     # --- API --------------------------------------------------------------------------------
 

@@ -1,0 +1,1 @@
+"""MAVLink for radswarm: the codec, time sync, navigation state and the autopilot link."""
