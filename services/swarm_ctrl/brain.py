@@ -32,6 +32,7 @@ from services.swarm_ctrl.controller import SwarmController
 from services.swarm_ctrl.election import LeaderElection, candidate_key, leader_key, parse_token
 from services.swarm_ctrl.types import MemberReading, Mode, SwarmDecision
 from shared import keys
+from shared.lifecycle import running
 from shared.mesh.bridge import LivelinessWatch, Subscription, TypedPublisher
 from shared.mesh.runtime import ServiceRuntime
 from shared.messages import (
@@ -267,12 +268,9 @@ class Brain:
             group.create_task(self._control(commands, states))
 
     async def _follow_mission(self, watch: MissionWatch) -> None:
-        follower = asyncio.create_task(watch.follow())
-        try:
+        async with running(watch.follow()):
             while True:
                 self.apply_mission(await watch.changed())
-        finally:
-            follower.cancel()
 
     async def _take_fused(self, fused: Subscription[FusedMeasurement]) -> None:
         async for received in fused:

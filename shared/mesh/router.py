@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 import zenoh
 
+from shared.lifecycle import running
 from shared.mesh.profiles import router_config, router_locators
 from shared.mesh.systemd import Notifier
 
@@ -66,11 +67,8 @@ async def run_router(
             },
         )
         notifier.ready(f"router up on {', '.join(locators)}")
-        watchdog = asyncio.create_task(_feed_watchdog(session, notifier))
-        try:
+        async with running(_feed_watchdog(session, notifier)):
             await stop.wait()
-        finally:
-            watchdog.cancel()
         log.info("router stopping")
         notifier.stopping()
         return 0

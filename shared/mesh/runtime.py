@@ -29,6 +29,7 @@ import uvloop
 import zenoh
 
 from shared import keys
+from shared.lifecycle import running
 from shared.mesh.bridge import (
     DEFAULT_QUEUE,
     LivelinessWatch,
@@ -335,8 +336,7 @@ class ServiceRuntime:
         period = self.health_period_s
         if self.notifier.watchdog_interval_s:
             period = min(period, self.notifier.watchdog_interval_s / 3)
-        lag_task = asyncio.create_task(self._lag.run())
-        try:
+        async with running(self._lag.run()):
             while True:
                 message = self.health_message(publisher.next_seq())
                 publisher.put(message)
@@ -351,8 +351,6 @@ class ServiceRuntime:
                         extra={"fields": {"status": message.status, "detail": message.detail}},
                     )
                 await asyncio.sleep(period)
-        finally:
-            lag_task.cancel()
 
     # --- shutdown ----------------------------------------------------------------------------
 
