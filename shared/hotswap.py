@@ -23,6 +23,7 @@ import zenoh
 
 from shared import keys
 from shared.hotplug import DeviceEvent, HotplugSource
+from shared.lifecycle import task_group
 from shared.mesh.bridge import TypedPublisher
 from shared.mesh.codec import encode
 from shared.mesh.runtime import ServiceRuntime
@@ -166,33 +167,40 @@ class HotSwap:
     """Devices the source says are plugged (a session may have ended while one stays)."""
     _reopen_delay_s: dict[str, float] = field(default_factory=dict)
     _reopens: set[asyncio.Task[None]] = field(default_factory=set)
+    _group: asyncio.TaskGroup | None = None
+    """The TaskGroup of `run`, owner of every session and reopen task."""
 
     async def run(self) -> None:
-        """Follow device events forever; each plug session runs as its own task."""
+        """Follow device events forever; each plug session runs as its own task (in one
+        TaskGroup: a session's errors end that session only, see `_session`)."""
         self.runtime.add_health_check(self.health)
-        try:
-            async for event in self.source.events():
-                if not self.driver.accepts(event):
-                    continue
-                device = event.key or event.devnode
-                if event.action == "add":
-                    self.present[device] = event
-                    self._reopen_delay_s.pop(device, None)
-                    if device not in self.sessions:
-                        self._start(device, event)
-                elif event.action == "remove":
-                    self.present.pop(device, None)
+        async with task_group() as group:
+            self._group = group
+            try:
+                async for event in self.source.events():
+                    if not self.driver.accepts(event):
+                        continue
+                    device = event.key or event.devnode
+                    if event.action == "add":
+                        self.present[device] = event
+                        self._reopen_delay_s.pop(device, None)
+                        if device not in self.sessions:
+                            self._start(device, event)
+                    elif event.action == "remove":
+                        self.present.pop(device, None)
+                        await self._stop(device)
+            finally:
+                self._group = None
+                for task in list(self._reopens):
+                    task.cancel()
+                for device in list(self.sessions):
                     await self._stop(device)
-        finally:
-            for task in list(self._reopens):
-                task.cancel()
-            for device in list(self.sessions):
-                await self._stop(device)
 
     def _start(self, device: str, event: DeviceEvent) -> None:
         plug = Plug(self.runtime, self.fleet, self.uas, event)
         self.plugs[device] = plug
-        task = asyncio.create_task(self._session(device, plug), name=f"plug:{device}")
+        assert self._group is not None, "HotSwap._start outside run()"
+        task = self._group.create_task(self._session(device, plug), name=f"plug:{device}")
         self.sessions[device] = task
 
     async def _stop(self, device: str) -> None:
@@ -235,7 +243,9 @@ class HotSwap:
                 log.info("reopening a device still plugged", extra={"fields": {"device": device}})
                 self._start(device, event)
 
-        task = asyncio.create_task(reopen(), name=f"reopen:{device}")
+        if self._group is None:
+            return  # shutting down: nothing is reopened
+        task = self._group.create_task(reopen(), name=f"reopen:{device}")
         self._reopens.add(task)
         task.add_done_callback(self._reopens.discard)
 

@@ -17,7 +17,8 @@ Two shapes, both on `asyncio.TaskGroup`:
 
 * `running(*coros)`, for tasks that live while a block runs (a setpoint stream during the
   takeoff sequence): cancelled and awaited when the block ends; a failing task cancels the block
-  and its error is raised.
+  and its error is raised. `task_group()` is the TaskGroup under it, for a block that starts
+  tasks as it goes (a plug session per device).
 
 Errors come out as they were raised (a single error is taken out of the TaskGroup's
 ExceptionGroup), so callers keep catching `OSError`, `AutopilotError`, … as before.
@@ -37,18 +38,25 @@ def _unwrapped(group: BaseExceptionGroup) -> BaseException:
 
 
 @contextlib.asynccontextmanager
-async def running(*coros: Coroutine[Any, Any, object]) -> AsyncIterator[list[asyncio.Task]]:
-    """Run `coros` as tasks for the duration of the block; they are cancelled at its end."""
+async def task_group() -> AsyncIterator[asyncio.TaskGroup]:
+    """An `asyncio.TaskGroup` whose single error comes out as it was raised."""
     try:
         async with asyncio.TaskGroup() as group:
-            tasks = [group.create_task(coro) for coro in coros]
-            try:
-                yield tasks
-            finally:
-                for task in tasks:
-                    task.cancel()
+            yield group
     except BaseExceptionGroup as errors:
         raise _unwrapped(errors) from None
+
+
+@contextlib.asynccontextmanager
+async def running(*coros: Coroutine[Any, Any, object]) -> AsyncIterator[list[asyncio.Task]]:
+    """Run `coros` as tasks for the duration of the block; they are cancelled at its end."""
+    async with task_group() as group:
+        tasks = [group.create_task(coro) for coro in coros]
+        try:
+            yield tasks
+        finally:
+            for task in tasks:
+                task.cancel()
 
 
 class Component:
@@ -127,13 +135,10 @@ class Component:
     # --- inside -------------------------------------------------------------------------------
 
     async def _supervise(self, started: asyncio.Future[None]) -> None:
-        try:
-            async with asyncio.TaskGroup() as group:
-                self.run(group)
-                started.set_result(None)
-                await asyncio.Future()  # until stop() cancels, or a task fails
-        except BaseExceptionGroup as errors:
-            raise _unwrapped(errors) from None
+        async with task_group() as group:
+            self.run(group)
+            started.set_result(None)
+            await asyncio.Future()  # until stop() cancels, or a task fails
 
     def _on_supervisor_done(self, supervisor: asyncio.Task) -> None:
         """A task failed (not stopped by us): cancel the owner, as a TaskGroup cancels its

@@ -46,6 +46,7 @@ from services.sensor_czt.hid import ReportError
 from services.sensor_czt.peaks import Chunk, PeakAnalyzer, WindowAnalysis, peak_report
 from shared.hotplug import DeviceEvent
 from shared.hotswap import Plug
+from shared.lifecycle import task_group
 
 log = logging.getLogger(__name__)
 
@@ -238,6 +239,8 @@ class _Session:
         )
         self.pending: list[Chunk] = []
         self.analysis: asyncio.Task[None] | None = None
+        self._group: asyncio.TaskGroup | None = None
+        """The session's TaskGroup while `run` runs: owner of the ticker and the analyses."""
         self._staged: list[bytes] = []
         """Raw reports read in one count window and not decoded yet."""
         self._staged_t_ns = 0
@@ -253,21 +256,25 @@ class _Session:
         reader: asyncio.Future[None] = loop.create_future()
         fd = self.gr1.fileno()
         loop.add_reader(fd, self._on_readable, reader)
-        ticker = asyncio.create_task(self._tick(), name=f"tick:{self.sensor_id}")
-        try:
-            done, _ = await asyncio.wait({reader, ticker}, return_when=asyncio.FIRST_COMPLETED)
-        finally:
-            loop.remove_reader(fd)
-            # Count what was read before the end, also when the unplug event cancelled the
-            # session first (the window never closes; its events are in the health counters).
-            self._add_staged()
-            tasks = [ticker, *([self.analysis] if self.analysis else [])]
-            for task in tasks:
-                task.cancel()
-            reader.cancel()
-            await asyncio.gather(*tasks, return_exceptions=True)
-        for task in done:
-            task.result()  # a driver error ends the session as an error
+        # The ticker and the analyses run in the session's TaskGroup: a failing ticker ends
+        # the session with its error, and leaving cancels whatever still runs.
+        async with task_group() as group:
+            self._group = group
+            ticker = group.create_task(self._tick(), name=f"tick:{self.sensor_id}")
+            try:
+                await asyncio.wait({reader, ticker}, return_when=asyncio.FIRST_COMPLETED)
+            finally:
+                loop.remove_reader(fd)
+                # Count what was read before the end, also when the unplug event cancelled the
+                # session first (the window never closes; its events are in the health counters).
+                self._add_staged()
+                self._group = None
+                ticker.cancel()
+                if self.analysis is not None:
+                    self.analysis.cancel()
+                reader.cancel()
+        if not reader.cancelled():
+            reader.result()  # a driver error ends the session as an error
 
     # --- reader ------------------------------------------------------------------------------
 
@@ -368,8 +375,9 @@ class _Session:
         )
         acc.reset_spectrum(now)
         if self.analysis is None or self.analysis.done():
+            assert self._group is not None, "periods close in the ticker, inside run's group"
             chunks, self.pending = self.pending, []
-            self.analysis = asyncio.create_task(self._analyze(chunks))
+            self.analysis = self._group.create_task(self._analyze(chunks))
         else:
             plug.runtime.count("czt_analysis_behind")
 

@@ -9,7 +9,8 @@ how the laptop fleet gives each drone its own breakable link. Three states:
 - `fade`: a silent fade — connections stay open but every byte is swallowed, so only the
   Zenoh lease notices (the harder case).
 
-Healing returns to `up`; the Zenoh sessions on both sides reconnect by themselves.
+Healing returns to `up`; the Zenoh sessions on both sides reconnect by themselves. The relay
+tasks of every connection run in the proxy's TaskGroup (`shared.lifecycle.Component`).
 """
 
 from __future__ import annotations
@@ -18,18 +19,21 @@ import asyncio
 import logging
 from typing import Literal
 
+from shared.lifecycle import Component
+
 log = logging.getLogger(__name__)
 
 LinkState = Literal["up", "cut", "fade"]
 _CHUNK = 65536
 
 
-class LinkProxy:
+class LinkProxy(Component):
     """Relays `127.0.0.1:listen_port` to `upstream_host:upstream_port` with link faults."""
 
     def __init__(
         self, upstream_host: str, upstream_port: int, *, listen_host: str = "127.0.0.1"
     ) -> None:
+        super().__init__()
         self.upstream = (upstream_host, upstream_port)
         self.listen_host = listen_host
         self.state: LinkState = "up"
@@ -39,7 +43,8 @@ class LinkProxy:
         self.connections_refused = 0
         self._server: asyncio.Server | None = None
         self._writers: set[asyncio.StreamWriter] = set()
-        self._tasks: set[asyncio.Task[None]] = set()
+        self._group: asyncio.TaskGroup | None = None
+        self._listen_port = 0
 
     @property
     def port(self) -> int:
@@ -53,16 +58,24 @@ class LinkProxy:
         return f"tcp/{self.listen_host}:{self.port}"
 
     async def start(self, listen_port: int = 0) -> None:
-        self._server = await asyncio.start_server(self._accept, self.listen_host, listen_port)
+        self._listen_port = listen_port
+        await super().start()
+
+    async def open(self) -> None:
+        self._server = await asyncio.start_server(self._accept, self.listen_host, self._listen_port)
+
+    def run(self, group: asyncio.TaskGroup) -> None:
+        self._group = group  # owner of the relay tasks
 
     async def stop(self) -> None:
+        """Refuse new connections, close the open ones, end their relays."""
+        self._group = None
         if self._server is not None:
             self._server.close()
         self._close_all()
-        for task in list(self._tasks):
-            task.cancel()
-        if self._tasks:
-            await asyncio.gather(*self._tasks, return_exceptions=True)
+        await super().stop()
+
+    async def close(self) -> None:
         if self._server is not None:
             await self._server.wait_closed()
 
@@ -89,7 +102,7 @@ class LinkProxy:
         self._writers.clear()
 
     async def _accept(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        if self.state == "cut":
+        if self.state == "cut" or self._group is None:
             self.connections_refused += 1
             writer.close()
             return
@@ -99,11 +112,13 @@ class LinkProxy:
             log.info("upstream unreachable", extra={"fields": {"reason": str(error)}})
             writer.close()
             return
+        if self._group is None:  # stopped while connecting upstream
+            writer.close()
+            up_writer.close()
+            return
         self._writers.update((writer, up_writer))
         for source, sink in ((reader, up_writer), (up_reader, writer)):
-            task = asyncio.create_task(self._pump(source, sink))
-            self._tasks.add(task)
-            task.add_done_callback(self._tasks.discard)
+            self._group.create_task(self._pump(source, sink))
 
     async def _pump(self, source: asyncio.StreamReader, sink: asyncio.StreamWriter) -> None:
         try:

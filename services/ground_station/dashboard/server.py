@@ -38,6 +38,7 @@ from services.ground_station.dashboard.address import url_of
 from services.ground_station.dashboard.estimate import estimate_contour
 from services.ground_station.dashboard.state import DashboardState
 from shared import keys
+from shared.lifecycle import Component, running
 from shared.messages import Message
 
 if TYPE_CHECKING:
@@ -80,8 +81,8 @@ class _Client:
         self.wake.set()
 
 
-@dataclass
-class DashboardServer:
+@dataclass(eq=False)  # a Component: identity, as its tasks refer to it
+class DashboardServer(Component):
     """Serves `state` on (host, port); `start()` returns the URL actually bound."""
 
     state: DashboardState
@@ -93,8 +94,8 @@ class DashboardServer:
     errors: int = 0
 
     def __post_init__(self) -> None:
+        super().__init__()
         self._runner: web.AppRunner | None = None
-        self._tasks: list[asyncio.Task[None]] = []
         self._encoder = msgspec.json.Encoder()
         self.url = ""
 
@@ -106,9 +107,14 @@ class DashboardServer:
     def observe_liveliness(self, key: str, alive: bool) -> None:
         self.state.on_liveliness(key, alive, self.clock_ns())
 
-    # --- lifecycle -------------------------------------------------------------------------
+    # --- lifecycle (`Component`: the server, then its two loops in a TaskGroup) -------------
 
     async def start(self) -> str:
+        """Bind, serve and start the push and contour loops; returns the URL."""
+        await super().start()
+        return self.url
+
+    async def open(self) -> None:
         app = web.Application()
         app.router.add_get("/", self._index)
         app.router.add_get("/api/state", self._api_state)
@@ -130,17 +136,13 @@ class DashboardServer:
         self._runner = runner
         host, port = runner.addresses[0][:2]
         self.url = url_of(str(host), int(port))
-        loop = asyncio.get_running_loop()
-        self._tasks = [loop.create_task(self._push_loop()), loop.create_task(self._contour_loop())]
         log.info("dashboard up", extra={"fields": {"url": self.url}})
-        return self.url
 
-    async def stop(self) -> None:
-        for task in self._tasks:
-            task.cancel()
-        for task in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
+    def run(self, group: asyncio.TaskGroup) -> None:
+        group.create_task(self._push_loop(), name="dashboard-push")
+        group.create_task(self._contour_loop(), name="dashboard-contour")
+
+    async def close(self) -> None:
         if self._runner is not None:
             await self._runner.cleanup()
             self._runner = None
@@ -219,16 +221,13 @@ class DashboardServer:
         client = _Client(ws)
         self.clients.add(client)
         client.offer(self._encode(self.clock_ns()))
-        sender = asyncio.get_running_loop().create_task(self._send(client))
         try:
-            async for message in ws:  # the page sends nothing; this waits for close
-                if message.type == WSMsgType.ERROR:
-                    break
+            async with running(self._send(client)):
+                async for message in ws:  # the page sends nothing; this waits for close
+                    if message.type == WSMsgType.ERROR:
+                        break
         finally:
             self.clients.discard(client)
-            sender.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await sender
         return ws
 
     async def _send(self, client: _Client) -> None:
