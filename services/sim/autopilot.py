@@ -47,7 +47,7 @@ GPS_MODELS: dict[str, tuple[int, float, float]] = {
     "3d": (3, 1.5, 2.5),
     "lost": (1, 0.0, 0.0),
 }
-"""fix_type, horizontal RMS (m), vertical σ (m): seed §2.3 RTK is 10 mm / 15 mm at 20 Hz."""
+"""fix_type, horizontal RMS (m), vertical σ (m): fixed RTK is 10 mm / 15 mm at 20 Hz."""
 
 MASK_POS = 0b000_000_111
 MASK_VEL = 0b000_111_000

@@ -127,7 +127,7 @@ class MavlinkSource(Component):
         self._link.send(self.decoder.encode(msg))
 
     def send_packed(self, kind: str, *values: float) -> None:
-        """Send one message built by `MavlinkNavDecoder.pack` (no pymavlink object: the
+        """Send one message built by `FrameEncoder.pack` (no pymavlink object: the
         setpoint stream's path); dropped, counted, when no link."""
         if self._link is None:
             self.link_counters["link_errors"] += 1
