@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from shared.mavlink.nav import MavlinkNavDecoder, TimeSync
+from shared.mavlink.nav import MavlinkNavDecoder
+from shared.mavlink.timesync import TimeSync
 
 from .helpers import DATUM, UAS
 
