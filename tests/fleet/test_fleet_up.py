@@ -14,12 +14,11 @@ import pytest
 
 from services.fleet.fleetfile import load_fleet, missing_certificates
 from services.fleet.up import plan
-from services.sim.scenario import load_scenario
-from services.sim.world import mission_from_scenario
 from shared import pki
 from shared.config import ConfigError
 from shared.geo import Datum
 from shared.mission import write_mission
+from shared.scenario import load_scenario, mission_from_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -156,6 +155,7 @@ def test_missing_certificates_are_listed_before_anything_starts(tmp_path: Path) 
     assert not (tmp_path / "logs").exists()
 
 
+@pytest.mark.mesh
 @pytest.mark.slow
 def test_fleet_up_runs_every_part_and_stops_cleanly(tmp_path: Path) -> None:
     ground_port = _free_port()
