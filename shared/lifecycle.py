@@ -88,7 +88,7 @@ class Component:
     # --- the lifecycle ----------------------------------------------------------------------
 
     @property
-    def running(self) -> bool:
+    def is_running(self) -> bool:
         return self._supervisor is not None
 
     async def start(self) -> None:
@@ -105,7 +105,7 @@ class Component:
         self._supervisor = asyncio.create_task(self._supervise(started), name=self.component_name)
         self._supervisor.add_done_callback(self._on_supervisor_done)
         await asyncio.wait([started, self._supervisor], return_when=asyncio.FIRST_COMPLETED)
-        if not started.done():  # `run` itself raised: nothing is running
+        if self._supervisor.done():  # `run` raised, or a task failed at once: stop raises it
             await self.stop()
         self._owner = asyncio.current_task()
 

@@ -51,10 +51,10 @@ class Ticker(Component):
 async def test_async_with_runs_tasks_and_stops_them_on_exit() -> None:
     ticker = Ticker()
     async with ticker as t:
-        assert t is ticker and t.running
+        assert t is ticker and t.is_running
         await asyncio.sleep(0.02)
         assert t.ticks > 0
-    assert not ticker.running
+    assert not ticker.is_running
     assert sorted(ticker.cancelled) == ["idle", "tick"]
     assert ticker.events == ["open", "close"]
     ticks = ticker.ticks
@@ -109,7 +109,19 @@ async def test_open_failing_starts_nothing_and_closes() -> None:
     broken = Broken()
     with pytest.raises(OSError, match="port busy"):
         await broken.start()
-    assert not broken.running and broken.events == ["open", "close"] and broken.ticks == 0
+    assert not broken.is_running and broken.events == ["open", "close"] and broken.ticks == 0
+
+
+async def test_run_failing_starts_nothing_raises_and_closes() -> None:
+    class Misconfigured(Ticker):
+        def run(self, group: asyncio.TaskGroup) -> None:
+            raise ValueError("no tasks for this link kind")
+
+    bad = Misconfigured()
+    with pytest.raises(ValueError, match="no tasks"):
+        await bad.start()
+    assert not bad.is_running and bad.events == ["open", "close"]
+    assert asyncio.current_task().cancelling() == 0
 
 
 async def test_running_cancels_its_tasks_when_the_block_ends() -> None:
