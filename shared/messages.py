@@ -380,6 +380,16 @@ class Geofence(msgspec.Struct, frozen=True, gc=False, forbid_unknown_fields=True
             raise ValueError("geofence min must be below max on both axes")
 
 
+class Recall(msgspec.Struct, frozen=True, gc=False, forbid_unknown_fields=False):
+    """One drone sent back by the operator while the rest of the swarm flies on."""
+
+    uas_id: Id
+    action: AbortAction
+
+    def __post_init__(self) -> None:
+        validate_id(self.uas_id, "uas_id")
+
+
 class Mission(Message, tag="mission", kw_only=True):
     """Mission parameters: what the fleet does, put by the ground and served by a queryable."""
 
@@ -402,8 +412,23 @@ class Mission(Message, tag="mission", kw_only=True):
     start_east_m: LocalM = 0.0
     start_north_m: LocalM = 0.0
     on_abort: AbortAction = "land"
+    recalled: Annotated[list[Recall], Meta(max_length=64)] = msgspec.field(default_factory=list)
+    """Drones the operator sent back (`rtl`) or down (`land`): their agents leave the formation
+    and the brain gives them no slot; the others go on with the mission."""
+    issued_by: Annotated[str, Meta(max_length=64)] = ""
+    """The operator whose action produced this revision ("" for a mission file at start)."""
+
+    def recall_of(self, uas_id: str) -> AbortAction | None:
+        """The action this drone was recalled with, or None while it flies with the swarm."""
+        for recall in self.recalled:
+            if recall.uas_id == uas_id:
+                return recall.action
+        return None
 
     def __post_init__(self) -> None:
+        Message.__post_init__(self)  # the fleet and mission ids, as for every message
+        if len({r.uas_id for r in self.recalled}) != len(self.recalled):
+            raise ValueError("a drone is recalled at most once")
         if self.mode == "contour" and self.contour_cps <= 0.0:
             raise ValueError("a contour mission needs contour_cps > 0")
         if self.spin_min_radps > self.spin_max_radps:

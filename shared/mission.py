@@ -72,7 +72,7 @@ def load_mission(path: str | Path, overrides: tuple[str, ...] = ()) -> Mission:
 def write_mission(path: str | Path, mission: Mission) -> None:
     """Write a `Mission` as `mission.toml` (for the demo and for operators to edit)."""
     data = msgspec.to_builtins(mission)
-    for header in ("schema", "version", "t_ns", "seq"):
+    for header in ("schema", "version", "t_ns", "seq", "recalled", "issued_by"):  # not the plan
         data.pop(header, None)
     fence = data.pop("geofence")
     lines = [f"{name} = {_toml(value)}" for name, value in data.items()]

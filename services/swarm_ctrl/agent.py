@@ -14,8 +14,10 @@
    where the vehicle is (zero velocity), and health says "holding: no swarm command for N s";
 4. mission `hold`: the stream goes on with the position where the hold began (so PX4's
    offboard failsafe never trips and `seek` resumes at once); mission `abort` (or a swarm
-   command with mode `abort`): LAND or RTL per `mission.on_abort`. After touchdown it waits
-   for a later mission to fly again;
+   command with mode `abort`): LAND or RTL per `mission.on_abort`. A mission that lists this
+   drone in `recalled` (the operator's per-drone return or land) is an abort for this drone
+   alone, with the recall's action; the brain gives it no slot. After touchdown it waits for a
+   later mission to fly again;
 5. SIGTERM/SIGINT: the stream stops and, if the vehicle is armed in GUIDED/OFFBOARD, it is put
    in LOITER (ArduPilot) / HOLD (PX4). Why that and not LAND: a service restart (an update, a
    crash loop of systemd) must not bring the swarm down in the middle of a field, and an
@@ -46,7 +48,7 @@ from shared.geo import Datum
 from shared.log import setup_logging
 from shared.mesh.bridge import Subscription
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
-from shared.messages import HealthStatus, Mission, SwarmCommand
+from shared.messages import AbortAction, HealthStatus, Mission, SwarmCommand
 from shared.mission import MissionWatch
 
 log = logging.getLogger(__name__)
@@ -187,7 +189,7 @@ class Agent:
             if interrupted:
                 current = watch.mission
                 assert current is not None
-                link.request_abort(current.on_abort)
+                link.request_abort(self.abort_action(current))
                 action = await link.stream()
             else:
                 action = await self.airborne(link, watch, datum)
@@ -209,18 +211,19 @@ class Agent:
                 mission = watch.mission
                 assert mission is not None
                 self.apply(link, mission, datum)
-                if mission.mode == "abort":
+                mode = self.mode_of(mission)
+                if mode == "abort":
                     if holding is not None:
                         holding.cancel()
                         stream = asyncio.ensure_future(link.stream())
-                    link.request_abort(mission.on_abort)
+                    link.request_abort(self.abort_action(mission))
                     return await stream
-                if mission.mode == "hold" and holding is None:
+                if mode == "hold" and holding is None:
                     stop.set()
                     await stream
                     holding = asyncio.ensure_future(self.hold_here(link))
                     self.phase = "holding: mission hold"
-                elif mission.mode in FLY_MODES and holding is not None:
+                elif mode in FLY_MODES and holding is not None:
                     holding.cancel()
                     holding = None
                     stop = asyncio.Event()
@@ -250,13 +253,21 @@ class Agent:
             link.send_setpoint(hold)
             await asyncio.sleep(1.0 / link.rate_hz)
 
+    def mode_of(self, mission: Mission) -> str:
+        """The mission's mode for this drone: `abort` once the operator recalled it."""
+        return "abort" if mission.recall_of(self.uas) is not None else mission.mode
+
+    def abort_action(self, mission: Mission) -> AbortAction:
+        """How this drone ends an abort: its recall's action, else the mission's `on_abort`."""
+        return mission.recall_of(self.uas) or mission.on_abort
+
     def apply(self, link: AutopilotLink, mission: Mission, datum: Datum) -> None:
         """Mission parameters that may change in flight go to the planner at once."""
         planner = link.planner
         planner.geofence = mission.geofence
         planner.max_speed_mps = mission.max_speed_mps
         planner.mission_id = mission.mission_id
-        planner.on_abort = mission.on_abort
+        planner.on_abort = self.abort_action(mission)
         new = (mission.datum_lat_deg, mission.datum_lon_deg, mission.datum_alt_m)
         running = (datum.lat_deg, datum.lon_deg, datum.alt_m)
         self.datum_note = "" if new == running else f"mission datum {new}: restart to apply"
@@ -265,7 +276,7 @@ class Agent:
         """The current mission once its mode is `seek` or `contour` (on the ground meanwhile)."""
         while True:
             mission = watch.mission
-            if mission is not None and mission.mode in FLY_MODES:
+            if mission is not None and self.mode_of(mission) in FLY_MODES:
                 return mission
             self.phase = "on the ground"
             await self._next_mission(watch, mission.t_ns if mission else 0)
@@ -285,7 +296,7 @@ class Agent:
         try:
             while not task.done():
                 mission = watch.mission
-                if mission is not None and mission.mode not in modes:
+                if mission is not None and self.mode_of(mission) not in modes:
                     return True
                 await asyncio.wait({task}, timeout=MISSION_POLL_S)
             task.result()

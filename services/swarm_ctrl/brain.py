@@ -8,6 +8,8 @@ heading, radius, spin phase and rate, a slot per member) and `swarm/state`.
 A member's reading is used for the estimate only while it is fresh (≤ `FRESH_S`), RTK-fixed or
 -float and not flagged stale; otherwise the member stays in formation but out of the estimate
 ("RTK lost on one drone: its measurements are not used for control, the formation holds").
+A drone the mission lists in `recalled` (sent back by the operator) gets no slot and adds no
+reading: the formation re-spaces over the others, as for a lost drone.
 
 Replicas: several brains (`--id brain-a`, `--id brain-b`) may run at once; exactly one is
 active, chosen by `LeaderElection` over liveliness tokens (`services/swarm_ctrl/election.py`:
@@ -160,7 +162,7 @@ class Brain:
         return [
             reading_of(m, self.mission.roi, received, now_s)
             for uas, (m, received) in sorted(self.latest.items())
-            if uas in self.members
+            if uas in self.members and self.mission.recall_of(uas) is None
         ]
 
     def on_command(self, command: SwarmCommand) -> None:
