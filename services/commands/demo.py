@@ -39,6 +39,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"serve the live dashboard here (default {DEFAULT_DEMO_HTTP}, or a free port when "
         "that one is taken; port 0: any free port; 'off': none); the URL is printed",
     )  # fmt: skip
+    parser.add_argument(
+        "--staged", action="store_true",
+        help="the drones wait on the ground until the mission is started from the dashboard "
+        "(or `radswarm mission start`)",
+    )  # fmt: skip
     parser.set_defaults(handler=main)
 
 
@@ -67,6 +72,7 @@ def main(args: argparse.Namespace) -> int:
             live=not args.no_live,
             http=http,
             secure=args.secure,
+            staged=args.staged,
         )
         if http is not None:
             check_bindable(*http)  # before starting any process

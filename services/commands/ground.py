@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from services.commands._args import add_pki_arguments, endpoint, identifier
 from services.ground_station.dashboard.address import http_address
+
+if TYPE_CHECKING:
+    from services.ground_station.dashboard.server import ConsoleOptions
+    from shared.messages import Mission
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -38,8 +43,56 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="serve the live dashboard here (port 0: any free port; the URL is logged as "
         "'dashboard up'); default: no dashboard",
     )  # fmt: skip
+    console = parser.add_argument_group("console (docs/dashboard.md)")
+    console.add_argument(
+        "--staged", action="store_true",
+        help="serve the mission in mode hold until an operator starts it from the console",
+    )  # fmt: skip
+    console.add_argument(
+        "--operators", type=Path, metavar="FILE",
+        help="operators file (radswarm operator add); without it only a one-time login works",
+    )  # fmt: skip
+    console.add_argument(
+        "--one-time-login", action="store_true",
+        help="log a one-time login URL with 'dashboard up' (radswarm demo prints it)",
+    )  # fmt: skip
+    console.add_argument("--tls-cert", type=Path, metavar="PEM", help="serve HTTPS: certificate")
+    console.add_argument("--tls-key", type=Path, metavar="KEY", help="serve HTTPS: private key")
     parser.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
     parser.set_defaults(handler=main)
+
+
+def console_options(args: argparse.Namespace, mission: Mission) -> ConsoleOptions:
+    """The console's operators, TLS and mission control from the flags (raises ValueError).
+
+    HTTPS: `--tls-cert/--tls-key`; else, with `--pki` on a non-loopback address, the ground's
+    own certificate from the fleet PKI (`--identity`), so deployed fleets serve HTTPS."""
+    import os
+
+    from services.ground_station.console.control import MissionControl
+    from services.ground_station.console.operators import OperatorStore
+    from services.ground_station.console.routes import is_loopback
+    from services.ground_station.console.tls import pki_files, server_context
+    from services.ground_station.dashboard.server import ConsoleOptions
+    from shared.mesh.secure import ENV_IDENTITY, ENV_PKI
+
+    if (args.tls_cert is None) != (args.tls_key is None):
+        raise ValueError("--tls-cert and --tls-key go together")
+    context = None
+    if args.tls_cert is not None:
+        context = server_context(args.tls_cert, args.tls_key)
+    elif os.environ.get(ENV_PKI) and not is_loopback(args.http[0]):
+        identity = os.environ.get(ENV_IDENTITY, "")
+        if not identity.startswith("ground-"):
+            raise ValueError("HTTPS from the fleet PKI needs --identity ground-ID")
+        context = server_context(*pki_files(Path(os.environ[ENV_PKI]), identity))
+    operators = OperatorStore.load(args.operators) if args.operators else OperatorStore()
+    return ConsoleOptions(
+        operators=operators,
+        ssl_context=context,
+        one_time_login=args.one_time_login,
+        control=MissionControl(mission, staged=args.staged),
+    )
 
 
 def main(args: argparse.Namespace) -> int:
@@ -66,6 +119,23 @@ def main(args: argparse.Namespace) -> int:
         )
         return 2
 
+    options = None
+    if args.http is not None:
+        from services.ground_station.console.operators import OperatorError
+        from services.ground_station.console.tls import TlsError
+
+        try:
+            options = console_options(args, mission)
+        except (ValueError, OperatorError, TlsError) as error:
+            print(f"radswarm ground: {error}", file=sys.stderr)
+            return 2
+        assert options.control is not None
+        mission = options.control.current  # staged: the plan in mode hold
+    elif args.staged:
+        print("radswarm ground: --staged needs --http (the console starts the mission)",
+              file=sys.stderr)  # fmt: skip
+        return 2
+
     async def run(runtime: ServiceRuntime) -> None:
         station = GroundStation(runtime, mission, args.out, ProductOptions(args.scenario))
         if args.http is None:
@@ -73,7 +143,7 @@ def main(args: argparse.Namespace) -> int:
             return
         from services.ground_station.dashboard.server import serve_dashboard
 
-        async with serve_dashboard(station, *args.http):
+        async with serve_dashboard(station, *args.http, options):
             await station.run()
 
     if args.http is not None:

@@ -58,9 +58,11 @@ class DemoOptions:
     fleet: str = "demo"
     live: bool = True
     http: tuple[str, int] | None = None
+    """Where the ground station serves the dashboard (host, port 0 = any); None: no dashboard."""
     secure: bool = False
     """Run every link over mutual TLS with access control (a fresh PKI in the run directory)."""
-    """Where the ground station serves the dashboard (host, port 0 = any); None: no dashboard."""
+    staged: bool = False
+    """The ground serves the mission in mode hold until an operator starts it."""
 
 
 def default_scenario_path() -> Path:
@@ -77,6 +79,8 @@ class Demo:
     ground_endpoint: str = ""
     pki: DemoPki | None = None
     dashboard_url: str = ""
+    login_url: str = ""
+    """The dashboard's one-time login URL (an operator session without setup, as Jupyter's)."""
 
     def __post_init__(self) -> None:
         self.out = self.options.out_dir
@@ -152,6 +156,9 @@ class Demo:
         if self.options.http is not None:
             host, port = self.options.http
             ground_args += ["--http", f"[{host}]:{port}" if ":" in host else f"{host}:{port}"]
+            ground_args += ["--one-time-login"]
+        if self.options.staged:
+            ground_args += ["--staged"]
         ground = self.group.start("ground-station", radswarm(*ground_args))
         brain_args = ["swarm", "--fleet", fleet, "--router", ground_endpoint]
         self.group.start("brain", radswarm(*brain_args, *self.pki_args("service", *BRAIN)))
@@ -189,6 +196,7 @@ class Demo:
         if self.options.http is not None:  # the bound URL (port 0 too), from its log line
             record = await ground.wait_for_log("dashboard up", timeout_s=60.0)
             self.dashboard_url = str(record.get("url", ""))
+            self.login_url = str(record.get("login_url", ""))
         self.ground_endpoint = ground_endpoint
         self.started_monotonic = time.monotonic()
 
@@ -335,6 +343,9 @@ async def run_demo(options: DemoOptions) -> int:
         )
         if demo.dashboard_url:
             print(f"radswarm demo: dashboard at {demo.dashboard_url}", flush=True)
+            print(
+                f"radswarm demo: to command the mission, log in with {demo.login_url}", flush=True
+            )
         await demo.follow()
     finally:
         print("radswarm demo: stopping the fleet (the ground station writes the products)…")

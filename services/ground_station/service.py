@@ -62,6 +62,7 @@ class GroundStation:
     """Called with every liveliness change under the fleet (key, alive)."""
 
     def __post_init__(self) -> None:
+        self.mission_server: MissionServer | None = None
         self.fleet = self.mission.fleet_id
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.log = McapLog(_keep_previous(self.out_dir / "mission.mcap"))
@@ -115,6 +116,17 @@ class GroundStation:
             rt.subscribe(keys.swarm_cmd(f), SwarmCommand),
             rt.subscribe(keys.swarm_state(f), SwarmState),
         ]
+
+    def put_mission(self, mission: Mission, event: dict[str, Any]) -> None:
+        """Serve a new revision of the mission (an operator's action), recording it on its key
+        and the action on `/events` in `mission.mcap`."""
+        if self.mission_server is None:
+            raise RuntimeError("the ground station is not serving the mission yet")
+        self.mission = mission
+        self.mission_server.put(mission)
+        self.log.event(time.time_ns(), event)
+        self.record(keys.mission(self.fleet), mission)
+        log.info("mission control", extra={"fields": event})
 
     async def _consume(self, subscription: Subscription) -> None:
         async for received in subscription:
@@ -172,8 +184,9 @@ class GroundStation:
 
     async def run(self) -> None:
         """Serve, record and fill until cancelled; then finish (final fill, products)."""
-        server = MissionServer(self.runtime, self.mission)
-        server.put()
+        self.mission_server = MissionServer(self.runtime, self.mission)
+        self.mission_server.put()
+        self.record(keys.mission(self.fleet), self.mission)
         watch = self.runtime.watch_liveliness(keys.fleet_all(self.fleet))
         self.runtime.add_health_check(self._health)
         try:

@@ -38,7 +38,7 @@ def http_address(text: str) -> tuple[str, int] | None:
         raise argparse.ArgumentTypeError(str(error)) from None
 
 
-def url_of(host: str, port: int) -> str:
+def url_of(host: str, port: int, https: bool = False) -> str:
     """The page's URL for a bound (host, port)."""
     shown = f"[{host}]" if ":" in host else host
-    return f"http://{shown}:{port}/"
+    return f"{'https' if https else 'http'}://{shown}:{port}/"

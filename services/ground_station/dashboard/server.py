@@ -7,6 +7,8 @@ Routes:
   `PUSH_HZ`, only when it changed (and once a second regardless, so ages and alarms move
   while the mesh is quiet);
 - `GET /api/state` the same snapshot as JSON, for scripts and tests;
+- the console's routes (`services/ground_station/console/routes.py`): session, login, logout,
+  the mission-control API, and the access policy in front of all of these;
 - `GET /products/` a JSON list of the mission products present in the station's `--out`
   directory, and `GET /products/{name}` one of them, read-only. Only the names the ground
   station writes are served (`PRODUCT_NAME`), resolved inside the directory: nothing else that
@@ -25,6 +27,7 @@ import contextlib
 import logging
 import re
 import socket
+import ssl
 import time
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, field
@@ -34,6 +37,10 @@ from typing import TYPE_CHECKING, Any
 import msgspec
 from aiohttp import WSMsgType, web
 
+from services.ground_station.console.control import MissionControl
+from services.ground_station.console.desk import MissionDesk
+from services.ground_station.console.operators import OperatorStore
+from services.ground_station.console.routes import Console
 from services.ground_station.dashboard.address import url_of
 from services.ground_station.dashboard.estimate import estimate_contour
 from services.ground_station.dashboard.state import DashboardState
@@ -91,6 +98,12 @@ class DashboardServer:
     clock_ns: Callable[[], int] = time.time_ns
     clients: set[_Client] = field(default_factory=set)
     errors: int = 0
+    console: Console | None = None
+    """Logins and mission control; None: a read-only page with no login (tests, tools)."""
+    ssl_context: ssl.SSLContext | None = None
+    """HTTPS with this context (the fleet PKI's certificate in deployed fleets)."""
+    one_time_login: bool = False
+    """Log a one-time login URL with `dashboard up` (`radswarm demo` prints it)."""
 
     def __post_init__(self) -> None:
         self._runner: web.AppRunner | None = None
@@ -109,7 +122,9 @@ class DashboardServer:
     # --- lifecycle -------------------------------------------------------------------------
 
     async def start(self) -> str:
-        app = web.Application()
+        app = web.Application(client_max_size=64 * 1024)  # the API takes small JSON bodies
+        if self.console is not None:
+            self.console.routes(app)
         app.router.add_get("/", self._index)
         app.router.add_get("/api/state", self._api_state)
         app.router.add_get("/ws", self._websocket)
@@ -120,7 +135,7 @@ class DashboardServer:
         runner = web.AppRunner(app, access_log=None, handle_signals=False)
         await runner.setup()
         try:
-            await web.TCPSite(runner, self.host, self.port).start()
+            await web.TCPSite(runner, self.host, self.port, ssl_context=self.ssl_context).start()
         except OSError as error:
             await runner.cleanup()
             raise DashboardBindError(
@@ -129,10 +144,18 @@ class DashboardServer:
             ) from error
         self._runner = runner
         host, port = runner.addresses[0][:2]
-        self.url = url_of(str(host), int(port))
+        self.url = url_of(str(host), int(port), https=self.ssl_context is not None)
         loop = asyncio.get_running_loop()
         self._tasks = [loop.create_task(self._push_loop()), loop.create_task(self._contour_loop())]
-        log.info("dashboard up", extra={"fields": {"url": self.url}})
+        fields = {"url": self.url}
+        if self.console is not None and self.console.login_required and not self.console.https:
+            log.warning(
+                "dashboard on a non-loopback address without HTTPS: logins are refused",
+                extra={"fields": fields},
+            )
+        if self.console is not None and self.one_time_login:
+            fields["login_url"] = f"{self.url}login?token={self.console.one_time_login()}"
+        log.info("dashboard up", extra={"fields": fields})
         return self.url
 
     async def stop(self) -> None:
@@ -197,6 +220,8 @@ class DashboardServer:
             "dropped": sum(c.dropped for c in self.clients),
             "errors": self.errors,
         }
+        if self.console is not None:
+            snapshot["console"] = self.console.snapshot()
         return self._encoder.encode(snapshot).decode()
 
     # --- handlers --------------------------------------------------------------------------
@@ -311,13 +336,32 @@ def check_bindable(host: str, port: int) -> None:
             ) from error
 
 
+@dataclass(frozen=True)
+class ConsoleOptions:
+    """How `radswarm ground` opens the console (see docs/dashboard.md, "Access")."""
+
+    operators: OperatorStore = field(default_factory=OperatorStore)
+    ssl_context: ssl.SSLContext | None = None
+    one_time_login: bool = False
+    control: MissionControl | None = None
+    """Mission control from the page; None: the dashboard only watches."""
+
+
 @contextlib.asynccontextmanager
 async def serve_dashboard(
-    station: GroundStation, host: str, port: int
+    station: GroundStation, host: str, port: int, options: ConsoleOptions | None = None
 ) -> AsyncIterator[DashboardServer]:
     """The dashboard of `station` on (host, port), fed by its observer hooks, while inside."""
+    options = options or ConsoleOptions()
     state = DashboardState(station.fleet)
-    server = DashboardServer(state, station.out_dir, host, port)
+    desk = None
+    if options.control is not None:
+        desk = MissionDesk(station, options.control, drones=lambda: _agents_up(state))
+    console = Console(host, options.ssl_context is not None, options.operators, desk)
+    server = DashboardServer(
+        state, station.out_dir, host, port, console=console, ssl_context=options.ssl_context,
+        one_time_login=options.one_time_login,
+    )  # fmt: skip
     server.observe_message(keys.mission(station.fleet), station.mission)
     station.observers.append(server.observe_message)
     station.liveliness_observers.append(server.observe_liveliness)
@@ -326,3 +370,7 @@ async def serve_dashboard(
         yield server
     finally:
         await server.stop()
+
+
+def _agents_up(state: DashboardState) -> list[str]:
+    return sorted(u for u, d in state.drones.items() if d.agent_alive)

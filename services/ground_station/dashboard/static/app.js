@@ -64,6 +64,7 @@ function render() {
   renderAlarms();
   renderTable();
   renderSpectra();
+  renderConsole();
   const server = state.server || {};
   $("status").textContent = `updates ${updates}, revision ${state.revision}, `
     + `${state.heat_map.cells.length} heat cells, contour from ${state.contour.n_measurements} `
@@ -106,7 +107,8 @@ function renderTable() {
       + `<td class="${linkCls}">${esc(u.link)}</td><td>${age}</td>`
       + `<td class="${fixCls}">${esc(u.fix)}</td><td class="${batCls}">${bat}</td>`
       + `<td>${esc(u.mode)}${u.armed ? " armed" : ""}</td>`
-      + `<td class="sensors">${sensors || "none"}</td></tr>`;
+      + `<td class="sensors">${sensors || "none"}</td>`
+      + `<td class="cmd">${droneCommands(u.id)}</td></tr>`;
   });
   $("drones").tBodies[0].innerHTML = rows.join("");
 }
@@ -443,7 +445,170 @@ async function refreshProducts() {
   }
 }
 
-connect();
+// --- console: login and mission control (docs/dashboard.md, "Access" and the API) -----------
+
+let session = { operator: null, role: null, csrf_token: null, login_required: false,
+  login_allowed: true, mission_control: false };
+let live = false;
+
+const canCommand = () => session.role === "operator" && session.mission_control;
+const control = () => (state && state.console && state.console.control) || null;
+
+function droneCommands(uasId) {
+  const c = control();
+  if (!canCommand() || !c || !(c.state === "running" || c.state === "paused")) return "";
+  if (c.recalled[uasId]) return `<span class="note">${c.recalled[uasId] === "rtl" ? "returning" : "landing"}</span>`;
+  return `<button type="button" data-recall="return" data-uas="${esc(uasId)}">return</button> `
+    + `<button type="button" data-recall="land" data-uas="${esc(uasId)}">land</button>`;
+}
+
+async function loadSession() {
+  try {
+    const response = await fetch("/api/session", { cache: "no-store" });
+    session = await response.json();
+  } catch (error) {
+    $("login-msg").textContent = `session unavailable: ${error.message}`;
+  }
+  renderConsole();
+  if (!session.login_required || session.operator) startLive();
+}
+
+function startLive() {
+  if (live) return;
+  live = true;
+  connect();
+  refreshProducts();
+  setInterval(refreshProducts, 5000);
+}
+
+function renderConsole() {
+  const loggedIn = Boolean(session.operator);
+  $("login-form").hidden = loggedIn;
+  $("login-button").disabled = !session.login_allowed;
+  if (!session.login_allowed) {
+    $("login-msg").textContent = "logins are refused: this console is served without HTTPS "
+      + "on a network address";
+  }
+  $("who").hidden = !loggedIn;
+  $("who-text").textContent = loggedIn ? `${session.operator} (${session.role})`
+    + (session.role === "viewer" ? ": watching only" : "") : "";
+  const c = control();
+  $("control").hidden = !(session.mission_control && c);
+  if (c) {
+    $("control-state").textContent = c.state;
+    $("control-state").dataset.state = c.state;
+    $("control-revision").textContent = `revision ${c.revision.seq}: ${c.revision.mode}`
+      + (c.revision.issued_by ? ` by ${c.revision.issued_by}` : "");
+    const allowed = { start: ["staged", "aborted"], pause: ["running"], resume: ["paused"],
+      abort: ["running", "paused"] };
+    for (const button of $("control").querySelectorAll("button[data-action]")) {
+      button.disabled = !canCommand() || !allowed[button.dataset.action].includes(c.state);
+    }
+    $("plan-save").disabled = !canCommand();
+    $("btn-override").disabled = !canCommand();
+  }
+  const board = (state && state.console && state.console.preflight) || [];
+  $("preflight").querySelector("ul").innerHTML = board.length
+    ? board.map((v) => `<li data-uas="${esc(v.uas_id)}" data-verdict="${esc(v.verdict)}">`
+      + `${esc(v.uas_id)}: <b class="${v.verdict === "go" ? "ok" : v.verdict === "warn" ? "warn" : "bad"}">`
+      + `${esc(v.verdict)}</b> ${esc(v.reasons.join("; "))}</li>`).join("")
+    : "<li>no drone up</li>";
+  const events = (state && state.console && state.console.events) || [];
+  $("events").innerHTML = events.slice().reverse().map((e) => `<li>${esc(e.operator)}: ${esc(e.action)}`
+    + (e.uas_id ? ` ${esc(e.uas_id)}` : "") + ` → ${esc(e.mode)}`
+    + (e.override_reason ? ` (override: ${esc(e.override_reason)})` : "") + "</li>").join("");
+}
+
+async function command(path, body) {
+  $("control-msg").textContent = "…";
+  let response, answer;
+  try {
+    response = await fetch(path, { method: "POST", cache: "no-store",
+      headers: { "Content-Type": "application/json", "X-CSRF-Token": session.csrf_token || "" },
+      body: JSON.stringify(body || {}) });
+    answer = await response.json();
+  } catch (error) {
+    $("control-msg").textContent = `failed: ${error.message}`;
+    return null;
+  }
+  if (response.status === 428) {  // preflight not go: the operator may override with a reason
+    $("override").hidden = false;
+    $("override-why").textContent = answer.error;
+  }
+  if (response.status === 401) {  // the session expired: log in again
+    session = { ...session, operator: null, role: null, csrf_token: null };
+    renderConsole();
+  }
+  $("control-msg").textContent = response.ok ? `done: ${answer.event ? answer.event.action : "ok"}` : `refused: ${answer.error}`;
+  $("control-msg").dataset.status = String(response.status);
+  if (response.ok) {
+    $("override").hidden = true;
+    if (state && state.console) state.console.control = answer.control;  // before the next push
+    renderConsole();
+  }
+  return response.ok ? answer : null;
+}
+
+$("login-form").addEventListener("submit", async (event) => {
+  event.preventDefault();
+  $("login-msg").textContent = "…";
+  const response = await fetch("/api/login", { method: "POST", cache: "no-store",
+    headers: { "Content-Type": "application/json" },
+    body: JSON.stringify({ name: $("login-name").value, password: $("login-password").value }) });
+  const answer = await response.json();
+  $("login-password").value = "";
+  $("login-msg").dataset.status = String(response.status);
+  if (!response.ok) { $("login-msg").textContent = `login refused: ${answer.error}`; return; }
+  $("login-msg").textContent = "";
+  session = { ...session, ...answer };
+  renderConsole();
+  startLive();
+});
+
+$("logout").addEventListener("click", async () => {
+  await command("/api/logout", {});
+  session = { ...session, operator: null, role: null, csrf_token: null };
+  renderConsole();
+});
+
+$("control").addEventListener("click", (event) => {
+  const button = event.target.closest("button[data-action]");
+  if (!button) return;
+  const body = button.dataset.abort ? { action: button.dataset.abort } : {};
+  command(`/api/mission/${button.dataset.action}`, body);
+});
+
+$("btn-override").addEventListener("click", () => {
+  command("/api/mission/start", { override_reason: $("override-reason").value });
+});
+
+$("drones").addEventListener("click", (event) => {
+  const button = event.target.closest("button[data-recall]");
+  if (button) command(`/api/uas/${encodeURIComponent(button.dataset.uas)}/${button.dataset.recall}`, {});
+});
+
+const FENCE = ["min_east_m", "max_east_m", "min_north_m", "max_north_m", "max_up_m"];
+$("plan-editor").addEventListener("toggle", () => {
+  const c = control();
+  if (!$("plan-editor").open || !c) return;
+  const form = $("plan-form");
+  for (const input of form.elements) {
+    if (!input.name) continue;
+    const value = FENCE.includes(input.name) ? c.plan.geofence[input.name] : c.plan[input.name];
+    if (value !== undefined) input.value = value;
+  }
+});
+
+$("plan-form").addEventListener("submit", (event) => {
+  event.preventDefault();
+  const body = { geofence: {} };
+  for (const input of $("plan-form").elements) {
+    if (!input.name || input.value === "") continue;
+    const value = input.type === "number" ? Number(input.value) : input.value;
+    if (FENCE.includes(input.name)) body.geofence[input.name] = value; else body[input.name] = value;
+  }
+  command("/api/mission", body);
+});
+
 requestAnimationFrame(frame);
-refreshProducts();
-setInterval(refreshProducts, 5000);
+loadSession();
