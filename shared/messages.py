@@ -386,8 +386,7 @@ class Recall(msgspec.Struct, frozen=True, gc=False, forbid_unknown_fields=False)
     uas_id: Id
     action: AbortAction
 
-    def __post_init__(self) -> None:
-        validate_id(self.uas_id, "uas_id")
+    __post_init__ = Message.__post_init__
 
 
 class Mission(Message, tag="mission", kw_only=True):
@@ -487,7 +486,7 @@ def _id_field_names(struct_type: type[msgspec.Struct]) -> tuple[str, ...]:
     )
 
 
-for _struct_type in (*ALL_MESSAGES, Slot):
+for _struct_type in (*ALL_MESSAGES, Slot, Recall):
     _ID_FIELDS[_struct_type] = _names = _id_field_names(_struct_type)
     if _names and all(get_origin(_hint(_struct_type, n)) is not list for n in _names):
         # attrgetter of one name returns the value itself, of two or more a tuple: ask for the

@@ -96,6 +96,8 @@ def _fix_cross_field_rules(name: str, value: dict[str, Any]) -> dict[str, Any]:
         value["spin_min_radps"], value["spin_max_radps"] = lo, hi
         if value["mode"] == "contour" and value["contour_cps"] <= 0.0:
             value["contour_cps"] = 1.0
+        recalled = {r["uas_id"]: r for r in value.get("recalled", [])}  # one recall per drone
+        value["recalled"] = list(recalled.values())
         ceiling_m = value["geofence"].get("max_up_m", 120.0)
         value["altitude_m"] = min(value["altitude_m"], ceiling_m)
     return value

@@ -44,6 +44,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="the drones wait on the ground until the mission is started from the dashboard "
         "(or `radswarm mission start`)",
     )  # fmt: skip
+    parser.add_argument(
+        "--operators", type=Path, metavar="FILE",
+        help="operators file for the dashboard's logins (radswarm operator add), besides the "
+        "printed one-time login URL",
+    )  # fmt: skip
     parser.set_defaults(handler=main)
 
 
@@ -73,6 +78,7 @@ def main(args: argparse.Namespace) -> int:
             http=http,
             secure=args.secure,
             staged=args.staged,
+            operators=args.operators,
         )
         if http is not None:
             check_bindable(*http)  # before starting any process

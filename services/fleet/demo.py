@@ -63,6 +63,8 @@ class DemoOptions:
     """Run every link over mutual TLS with access control (a fresh PKI in the run directory)."""
     staged: bool = False
     """The ground serves the mission in mode hold until an operator starts it."""
+    operators: Path | None = None
+    """The dashboard's operators file (else only the one-time login URL logs in)."""
 
 
 def default_scenario_path() -> Path:
@@ -159,6 +161,8 @@ class Demo:
             ground_args += ["--one-time-login"]
         if self.options.staged:
             ground_args += ["--staged"]
+        if self.options.operators is not None:
+            ground_args += ["--operators", str(self.options.operators.resolve())]
         ground = self.group.start("ground-station", radswarm(*ground_args))
         brain_args = ["swarm", "--fleet", fleet, "--router", ground_endpoint]
         self.group.start("brain", radswarm(*brain_args, *self.pki_args("service", *BRAIN)))
