@@ -360,6 +360,7 @@ def _swarm(cmd: SwarmCommand | None, state: SwarmState | None) -> dict[str, Any]
             "radius_m": cmd.radius_m,
             "spin_rate_radps": round(cmd.spin_rate_radps, 4),
             "brain_id": cmd.brain_id,
+            "slots": [slot.uas_id for slot in cmd.slots],
         }
     if state is not None:
         source = state.source

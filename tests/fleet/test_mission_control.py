@@ -1,0 +1,171 @@
+"""Mission control on a loopback fleet, from a shell: `radswarm demo --staged` (three emulated
+drones, every service its own process over Zenoh), an operator made with `radswarm operator
+add`, and `radswarm mission start|pause|resume|abort` through the ground station's console.
+
+The drones must stay on the ground until the start, take off on it, hold on pause (the
+formation's centre stops), fly on after resume, one drone returns to launch on its own recall
+while the others fly on, and the abort lands the rest; `mission.mcap` records every action with
+the operator's name. What the drones do is read from the autopilot emulators' telemetry, via
+the dashboard's `/api/state` (mode, armed, height).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+REPO = Path(__file__).resolve().parents[2]
+PASSWORD = "alice-password"
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(480)]
+
+
+def _radswarm(*args: str, stdin: str | None = None, env: dict[str, str] | None = None):
+    return subprocess.run(
+        [sys.executable, "-m", "services", *args], cwd=REPO, input=stdin, capture_output=True,
+        text=True, timeout=120, env={**os.environ, **(env or {})},
+    )  # fmt: skip
+
+
+@pytest.fixture
+def fleet(tmp_path: Path) -> Iterator[tuple[str, Path, Callable[[], None]]]:
+    tmp = tmp_path
+    operators = tmp / "operators.json"
+    added = _radswarm("operator", "add", "alice", "--role", "operator", "--password-stdin",
+                      "--file", str(operators), stdin=PASSWORD + "\n")  # fmt: skip
+    assert added.returncode == 0, added.stderr
+    out = tmp / "out"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "services", "demo", "--staged", "--drones", "3",
+         "--duration", "400", "--out", str(out), "--no-live", "--http", "127.0.0.1:0",
+         "--operators", str(operators)],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    lines: list[str] = []
+    found = threading.Event()
+
+    def read() -> None:
+        assert process.stdout is not None
+        for line in process.stdout:
+            lines.append(line)
+            if "log in with" in line:
+                found.set()
+
+    def stop() -> None:  # Ctrl-C: the fleet stops in order, the station closes mission.mcap
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+        try:
+            process.wait(150)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+    threading.Thread(target=read, daemon=True).start()
+    try:
+        assert found.wait(180), "no dashboard from radswarm demo:\n" + "".join(lines)
+        url = re.search(r"dashboard at (http://\S+)", "".join(lines)).group(1)  # type: ignore[union-attr]
+        yield url, out, stop
+    finally:
+        stop()
+
+
+def _state(url: str) -> dict:
+    with urllib.request.urlopen(url + "api/state", timeout=30) as response:
+        return json.loads(response.read())
+
+
+def _until(url: str, what: str, predicate: Callable[[dict], bool], timeout_s: float) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        state = _state(url)
+        if predicate(state):
+            return state
+        time.sleep(0.5)
+    raise AssertionError(f"{what}: not within {timeout_s} s; last state: "
+                         + json.dumps({u["id"]: [u["mode"], u["armed"], u["position"]]
+                                       for u in state["uas"]}))  # fmt: skip
+
+
+def _mission(url: str, *args: str) -> dict:
+    done = _radswarm("mission", *args, "--console", url, "--operator", "alice",
+                     env={"RADSWARM_PASSWORD": PASSWORD})  # fmt: skip
+    assert done.returncode == 0, done.stdout + done.stderr
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def _up(u: dict) -> float:
+    return u["position"]["up_m"] if u["position"] else 0.0
+
+
+def test_start_pause_resume_recall_abort(fleet: tuple[str, Path, Callable[[], None]]) -> None:
+    url, out, stop = fleet
+    _until(url, "three agents up", lambda s: sum(u["agent"] for u in s["uas"]) == 3, 120)
+    time.sleep(3.0)
+    assert all(not u["armed"] and _up(u) < 1.0 for u in _state(url)["uas"]), "flew before start"
+    refused = _radswarm("mission", "start", "--console", url, "--operator", "alice",
+                        env={"RADSWARM_PASSWORD": PASSWORD})  # fmt: skip
+    assert refused.returncode == 1 and "preflight is not go" in refused.stderr
+
+    event = _mission(url, "start", "--override", "preflight checks not available")
+    assert event["action"] == "start" and event["mode"] == "contour"
+    _until(url, "airborne", lambda s: all(u["armed"] and _up(u) > 8.0 for u in s["uas"]), 120)
+
+    _mission(url, "pause")
+    state = _until(url, "brain holds", lambda s: s["swarm"]["command"]["mode"] == "hold", 30)
+    time.sleep(2.0)  # the centre the brain commands stands still while held
+    held = state["swarm"]["command"]["center_m"]
+    time.sleep(3.0)
+    later = _state(url)["swarm"]["command"]["center_m"]
+    assert abs(later[0] - held[0]) < 0.05 and abs(later[1] - held[1]) < 0.05
+
+    _mission(url, "resume")
+    _until(url, "flying again", lambda s: s["swarm"]["command"]["mode"] == "contour", 30)
+
+    recall = _mission(url, "abort", "--uas", "uas2", "--action", "rtl")
+    assert recall["action"] == "return" and recall["uas_id"] == "uas2"
+    _until(url, "uas2 returns", lambda s: _drone(s, "uas2")["mode"] == "RTL", 60)
+    state = _until(url, "slots without uas2",
+                   lambda s: _slots(s) == ["uas0", "uas1"], 30)  # fmt: skip
+    assert all(_drone(state, u)["mode"] == "GUIDED" for u in ("uas0", "uas1"))
+
+    _mission(url, "abort", "--action", "land")
+    _until(url, "uas0 and uas1 land",
+           lambda s: all(_drone(s, u)["mode"] == "LAND" or not _drone(s, u)["armed"]
+                         for u in ("uas0", "uas1")), 60)  # fmt: skip
+    _until(url, "everyone down", lambda s: all(not u["armed"] for u in s["uas"]), 240)
+
+    stop()
+    events = _control_events(out / "mission.mcap")
+    assert [e["action"] for e in events] == ["start", "pause", "resume", "return", "abort"]
+    assert all(e["operator"] == "alice" for e in events)
+    assert events[0]["override_reason"] == "preflight checks not available"
+
+
+def _drone(state: dict, uas: str) -> dict:
+    return next(u for u in state["uas"] if u["id"] == uas)
+
+
+def _slots(state: dict) -> list[str]:
+    return sorted(state["swarm"]["command"]["slots"]) if state["swarm"]["command"] else []
+
+
+def _control_events(path: Path) -> list[dict]:
+    with path.open("rb") as handle:
+        events = [
+            json.loads(m.data)
+            for _, c, m in make_reader(handle).iter_messages()
+            if c.topic == "/events"
+        ]
+    return [e for e in events if e.get("kind") == "mission_control"]
