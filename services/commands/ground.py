@@ -6,8 +6,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from services.commands._args import add_pki_arguments, endpoint, identifier
 from services.ground_station.dashboard.address import http_address
+from shared.cli_args import add_pki_arguments, endpoint, identifier
 
 if TYPE_CHECKING:
     from services.ground_station.dashboard.server import ConsoleOptions

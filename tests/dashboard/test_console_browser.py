@@ -36,6 +36,8 @@ EXPECTED_REFUSALS = re.compile(
 """The refusals this test provokes: Chromium logs each refused fetch as a console error."""
 
 pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.mesh,
     pytest.mark.slow,
     pytest.mark.timeout(420),
     pytest.mark.skipif(not CHROMIUM.exists(), reason="needs Debian chromium at /usr/bin/chromium"),

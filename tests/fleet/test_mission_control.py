@@ -29,7 +29,7 @@ from mcap.reader import make_reader
 REPO = Path(__file__).resolve().parents[2]
 PASSWORD = "alice-password"
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(480)]
+pytestmark = [pytest.mark.mesh, pytest.mark.slow, pytest.mark.timeout(480)]
 
 
 def _radswarm(*args: str, stdin: str | None = None, env: dict[str, str] | None = None):
