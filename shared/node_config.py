@@ -126,6 +126,13 @@ class GroundStationSection(_Section, frozen=True):
     mission: str = "/etc/radswarm/mission.toml"
     out: str = ""
     """Default: `$STATE_DIRECTORY/products` (the unit's StateDirectory)."""
+    http: str = ""
+    """`HOST:PORT` of the dashboard and operator's console; "" for none. Off loopback it is
+    served over HTTPS with the ground's certificate (docs/dashboard.md, "Access")."""
+    operators: str = ""
+    """The console's operators file (`radswarm operator add`); "" for none."""
+    staged: bool = False
+    """Serve the mission in mode hold until an operator starts it from the console."""
 
 
 class GroundConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, frozen=True):
@@ -267,5 +274,11 @@ def _ground_argv(service: str, config: GroundConfig, state_directory: str) -> li
         if not out:
             raise ConfigError("[ground_station] out is not set and there is no $STATE_DIRECTORY")
         argv = ["ground", *common, "--mission", g.mission, "--out", out]
+        if g.http:
+            argv += ["--http", g.http]
+        if g.operators:
+            argv += ["--operators", g.operators]
+        if g.staged:
+            argv += ["--staged"]
         return [*argv, *_identity(config.security, "ground", config.id), *g.args]
     raise ConfigError(f"{service!r} is not a ground service (one of {', '.join(GROUND_SERVICES)})")

@@ -123,3 +123,22 @@ def test_tcp_needs_an_explicit_insecure(tmp_path: Path) -> None:
     # with no listen given, the default follows the profile
     ground.write_text(GROUND.read_text().replace('listen = ["tls/0.0.0.0:7447"]\n', ""))
     assert load_node_config("ground-router", ground).router_listen == ["tls/0.0.0.0:7447"]
+
+
+def test_ground_station_console_keys_become_flags(tmp_path: Path) -> None:
+    pki.init_ca(tmp_path, "alpha", now=dt.datetime.now(dt.UTC))
+    where = (
+        f'security.pki="{tmp_path}"',
+        'ground_station.http="10.0.0.5:8443"',
+        'ground_station.operators="/etc/radswarm/operators.json"',
+        "ground_station.staged=true",
+    )
+    args = build_parser().parse_args(
+        service_argv("ground-station", load_config(GroundConfig, GROUND, where), "/s")
+    )
+    assert args.http == ("10.0.0.5", 8443) and args.staged
+    assert args.operators == Path("/etc/radswarm/operators.json")
+    plain = build_parser().parse_args(
+        service_argv("ground-station", load_config(GroundConfig, GROUND, where[:1]), "/s")
+    )
+    assert plain.http is None and not plain.staged and plain.operators is None
