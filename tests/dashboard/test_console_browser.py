@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.dashboard.test_browser import CHROMIUM, LAUNCH_ARGS
+from tests.dashboard.test_browser import ARTIFACTS, CHROMIUM, LAUNCH_ARGS
 
 REPO = Path(__file__).resolve().parents[2]
 PASSWORDS = {"alice": "alice-password", "victor": "victor-password"}
@@ -214,6 +214,8 @@ def test_operator_starts_pauses_resumes_aborts(browser: object, fleet: Fleet) ->
     assert {e["operator"] for e in events} == {"alice"}
     assert events[0]["override_reason"] == "preflight checks not available on the laptop fleet"
     assert "alice: abort" in tab.text_content("#events")  # type: ignore[attr-defined]
+    ARTIFACTS.mkdir(exist_ok=True)
+    tab.screenshot(path=str(ARTIFACTS / "console.png"), full_page=True)  # type: ignore[attr-defined]
     assert errors == []
 
 

@@ -123,12 +123,11 @@ def test_start_pause_resume_recall_abort(fleet: tuple[str, Path, Callable[[], No
     _until(url, "airborne", lambda s: all(u["armed"] and _up(u) > 8.0 for u in s["uas"]), 120)
 
     _mission(url, "pause")
-    state = _until(url, "brain holds", lambda s: s["swarm"]["command"]["mode"] == "hold", 30)
-    time.sleep(2.0)  # the centre the brain commands stands still while held
-    held = state["swarm"]["command"]["center_m"]
+    _until(url, "brain holds", lambda s: s["swarm"]["command"]["mode"] == "hold", 30)
+    held = _stopped_centre(url, 20.0)  # the centre decelerates (accel-limited), then stands
     time.sleep(3.0)
     later = _state(url)["swarm"]["command"]["center_m"]
-    assert abs(later[0] - held[0]) < 0.05 and abs(later[1] - held[1]) < 0.05
+    assert abs(later[0] - held[0]) < 0.02 and abs(later[1] - held[1]) < 0.02
 
     _mission(url, "resume")
     _until(url, "flying again", lambda s: s["swarm"]["command"]["mode"] == "contour", 30)
@@ -151,6 +150,19 @@ def test_start_pause_resume_recall_abort(fleet: tuple[str, Path, Callable[[], No
     assert [e["action"] for e in events] == ["start", "pause", "resume", "return", "abort"]
     assert all(e["operator"] == "alice" for e in events)
     assert events[0]["override_reason"] == "preflight checks not available"
+
+
+def _stopped_centre(url: str, timeout_s: float) -> list[float]:
+    """The brain's commanded centre once it moved less than 1 cm in a second."""
+    deadline = time.monotonic() + timeout_s
+    last = _state(url)["swarm"]["command"]["center_m"]
+    while time.monotonic() < deadline:
+        time.sleep(1.0)
+        now = _state(url)["swarm"]["command"]["center_m"]
+        if abs(now[0] - last[0]) < 0.01 and abs(now[1] - last[1]) < 0.01:
+            return now
+        last = now
+    raise AssertionError(f"the centre did not stop within {timeout_s} s of the pause")
 
 
 def _drone(state: dict, uas: str) -> dict:

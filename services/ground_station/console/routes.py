@@ -45,7 +45,7 @@ CSRF_HEADER = "X-CSRF-Token"
 OPEN_PATHS = ("/", "/api/session", "/api/login", "/login")
 ACTIONS = ("start", "pause", "resume", "abort")
 KDF_CONCURRENCY = 2
-"""scrypt takes 32 MiB and ~0.1 s per check: at most this many at once, off the event loop."""
+"""scrypt takes 32 MiB and is slow by design: at most this many checks at once, off the loop."""
 Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
 SESSION_KEY = web.RequestKey("session", object)
 
