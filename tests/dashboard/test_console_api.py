@@ -4,6 +4,7 @@ HTTPS, the one-time login, and mission-control actions reaching the mission path
 
 from __future__ import annotations
 
+import asyncio
 import datetime as dt
 import itertools
 import json
@@ -18,6 +19,7 @@ import pytest
 import pytest_asyncio
 from mcap.reader import make_reader
 
+from services.ground_station.console.client import ConsoleClient, ConsoleError
 from services.ground_station.console.control import MissionControl
 from services.ground_station.console.operators import OperatorStore
 from services.ground_station.console.routes import COOKIE
@@ -253,6 +255,17 @@ async def test_https_with_a_fleet_pki_certificate(make_console, tmp_path: Path) 
         async with _client() as untrusting:
             with pytest.raises(aiohttp.ClientConnectorCertificateError):
                 await untrusting.get(console.url + "api/session")
+        # the client `radswarm mission` uses, trusting the fleet CA (--ca)
+        client = ConsoleClient(console.url, ca=tmp_path / "pki" / "ca.pem")
+        await asyncio.to_thread(client.login, "alice", PASSWORDS["alice"])
+        answer = await asyncio.to_thread(
+            client.post, "api/mission/start", {"override_reason": "test"}
+        )
+        assert answer["event"]["operator"] == "alice"
+        with pytest.raises(ConsoleError, match="409: cannot start"):
+            await asyncio.to_thread(client.post, "api/mission/start", {})
+        with pytest.raises(ConsoleError, match="cannot reach the console"):
+            await asyncio.to_thread(ConsoleClient(console.url).post, "api/login", ALICE)
 
 
 async def test_one_time_login_url_works_once(

@@ -39,21 +39,14 @@ class ConsoleClient:
         self.csrf_token = ""
 
     def login(self, name: str, password: str) -> dict[str, Any]:
-        answer = self._call("api/login", {"name": name, "password": password})
+        answer = self.post("api/login", {"name": name, "password": password})
         self.csrf_token = str(answer.get("csrf_token", ""))
         return answer
 
     def post(self, path: str, body: dict[str, Any]) -> dict[str, Any]:
-        return self._call(path, body)
-
-    def get(self, path: str) -> dict[str, Any]:
-        return self._call(path, None)
-
-    def _call(self, path: str, body: dict[str, Any] | None) -> dict[str, Any]:
-        data = None if body is None else json.dumps(body).encode()
-        request = urllib.request.Request(
-            self.url + path, data=data, method="GET" if body is None else "POST"
-        )
+        """POST `body` as JSON to `path`; the answer, or `ConsoleError` naming the refusal."""
+        data = json.dumps(body).encode()
+        request = urllib.request.Request(self.url + path, data=data, method="POST")
         request.add_header("Content-Type", "application/json")
         if self.csrf_token:
             request.add_header("X-CSRF-Token", self.csrf_token)

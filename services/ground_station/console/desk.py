@@ -47,7 +47,6 @@ class MissionDesk:
     sign_mission: MissionSigner = unsigned
     clock_ns: Callable[[], int] = time.time_ns
     events: deque[dict[str, Any]] = field(default_factory=lambda: deque(maxlen=RECENT_EVENTS))
-    refused: int = 0
 
     def verdicts(self) -> dict[str, DroneVerdict]:
         return self.preflight.verdicts(sorted(self.drones()), self.clock_ns())
@@ -80,7 +79,6 @@ class MissionDesk:
             else:
                 raise ControlError(f"unknown action {action!r}", 404)
         except ControlError as error:
-            self.refused += 1
             log.warning(
                 "mission control refused",
                 extra={"fields": {"action": action, "operator": operator, "reason": str(error)}},
