@@ -203,7 +203,9 @@ def test_operator_starts_pauses_resumes_aborts(browser: object, fleet: Fleet) ->
         ("#btn-resume", "running", "contour"),
         ("#btn-abort-land", "aborted", "abort"),
     ):
-        if button is not None:
+        if button is None:
+            tab.wait_for_selector("#override", state="hidden")  # type: ignore[attr-defined]
+        else:
             tab.wait_for_selector(f"{button}:not([disabled])")  # type: ignore[attr-defined]
             tab.click(button)  # type: ignore[attr-defined]
         tab.wait_for_selector(f'#control-state[data-state="{expected}"]', timeout=30_000)  # type: ignore[attr-defined]
