@@ -128,6 +128,13 @@ class GroundStationSection(_Section, frozen=True):
     mission: str = "/etc/radswarm/mission.toml"
     out: str = ""
     """Default: `$STATE_DIRECTORY/products` (the unit's StateDirectory)."""
+    http: str = ""
+    """`HOST:PORT` of the dashboard and operator's console; "" for none. Off loopback it is
+    served over HTTPS with the ground's certificate (docs/dashboard.md, "Access")."""
+    operators: str = ""
+    """The console's operators file (`radswarm operator add`); "" for none."""
+    staged: bool = False
+    """Serve the mission in mode hold until an operator starts it from the console."""
 
 
 class GroundConfig(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, frozen=True):
@@ -299,7 +306,15 @@ def _ground_service(service: str, config: GroundConfig, state_directory: str) ->
         if not out:
             raise ConfigError("[ground_station] out is not set and there is no $STATE_DIRECTORY")
         fields |= {"mission": g.mission, "out": out}
-        keys |= {"mission": "ground_station.mission", "out": "ground_station.out"}
+        if g.http:
+            fields["http"] = g.http
+        if g.operators:
+            fields["operators"] = g.operators
+        if g.staged:
+            fields["staged"] = True
+        keys |= {
+            k: f"ground_station.{k}" for k in ("mission", "out", "http", "operators", "staged")
+        }
         secure = _secure(config, "ground", config.id)
         return NodeService("ground_station", fields, keys, list(g.args), **secure)
     raise ConfigError(f"{service!r} is not a ground service (one of {', '.join(GROUND_SERVICES)})")

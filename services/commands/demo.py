@@ -39,6 +39,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"serve the live dashboard here (default {DEFAULT_DEMO_HTTP}, or a free port when "
         "that one is taken; port 0: any free port; 'off': none); the URL is printed",
     )  # fmt: skip
+    parser.add_argument(
+        "--staged", action="store_true",
+        help="the drones wait on the ground until the mission is started from the dashboard "
+        "(or `radswarm mission start`)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--operators", type=Path, metavar="FILE",
+        help="operators file for the dashboard's logins (radswarm operator add), besides the "
+        "printed one-time login URL",
+    )  # fmt: skip
     parser.set_defaults(handler=main)
 
 
@@ -67,6 +77,8 @@ def main(args: argparse.Namespace) -> int:
             live=not args.no_live,
             http=http,
             secure=args.secure,
+            staged=args.staged,
+            operators=args.operators,
         )
         if http is not None:
             check_bindable(*http)  # before starting any process

@@ -6,8 +6,13 @@ import argparse
 from typing import Any
 
 from services.commands._config import Entry
-from services.ground_station.dashboard.address import http_address
+from services.ground_station.dashboard.address import OFF
 from shared.cli_args import add_log_level_argument, add_pki_arguments
+
+
+def _http(text: str) -> str | None:
+    """argparse type for `--http`: `HOST:PORT` (checked by the config), or `off` (None)."""
+    return None if text == OFF else text
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,10 +30,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", dest="overrides", metavar="KEY=VALUE",
                         help="override a mission.toml value")  # fmt: skip
     parser.add_argument(
-        "--http", type=http_address, metavar="HOST:PORT",
+        "--http", type=_http, metavar="HOST:PORT",
         help="serve the live dashboard here (port 0: any free port; the URL is logged as "
         "'dashboard up'); default: no dashboard",
     )  # fmt: skip
+    console = parser.add_argument_group("console (docs/dashboard.md)")
+    console.add_argument(
+        "--staged", action="store_true", default=None,
+        help="serve the mission in mode hold until an operator starts it from the console",
+    )  # fmt: skip
+    console.add_argument(
+        "--operators", metavar="FILE",
+        help="operators file (radswarm operator add); without it only a one-time login works",
+    )  # fmt: skip
+    console.add_argument(
+        "--one-time-login", action="store_true", default=None,
+        help="log a one-time login URL with 'dashboard up' (radswarm demo prints it)",
+    )  # fmt: skip
+    console.add_argument("--tls-cert", metavar="PEM", help="serve HTTPS: certificate")
+    console.add_argument("--tls-key", metavar="KEY", help="serve HTTPS: private key")
     add_log_level_argument(parser)
 
 

@@ -6,8 +6,8 @@ from typing import Annotated
 
 import msgspec
 
-from services.fusion.transport import ConnectionStringError, parse_connection
 from shared.service_config import Geodetic, OnboardConfig, invalid
+from shared.transport import ConnectionStringError, parse_connection
 
 
 class FusionServiceConfig(OnboardConfig, frozen=True):

@@ -7,9 +7,9 @@ from typing import Annotated, Any, Literal
 
 import msgspec
 
-from services.fusion.transport import ConnectionStringError, parse_connection
 from shared.config import ConfigError, apply_overrides
 from shared.service_config import Id, OnboardConfig, ServiceConfig, invalid
+from shared.transport import ConnectionStringError, parse_connection
 
 
 class AgentConfig(OnboardConfig, frozen=True):

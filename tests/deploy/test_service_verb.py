@@ -185,3 +185,23 @@ def test_flags_and_the_node_file_give_the_same_config(
         "config"
     ]
     assert shown == json.loads(msgspec.json.encode(from_flags))
+
+
+def test_ground_station_console_keys_reach_its_config(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("STATE_DIRECTORY", "/s")
+    console = (
+        'ground_station.http="10.0.0.5:8443"',
+        'ground_station.operators="/etc/radswarm/operators.json"',
+        "ground_station.staged=true",
+    )
+    sets = [a for override in console for a in ("--set", override)]
+    shown = _printed(capsys, "ground-station", "--config", str(GROUND), *sets)["config"]
+    assert shown["http"] == "10.0.0.5:8443" and shown["staged"] is True
+    assert shown["operators"] == "/etc/radswarm/operators.json"
+    plain = _printed(capsys, "ground-station", "--config", str(GROUND))["config"]
+    assert plain["http"] is None and plain["staged"] is False and plain["operators"] is None
+    code, _, err = _service(capsys, "ground-station", "--config", str(GROUND), "--set",
+                            'ground_station.http="nohost:1"')  # fmt: skip
+    assert code == 2 and "ground.toml: ground_station.http: host must be an IP address" in err
