@@ -28,11 +28,17 @@ class FieldError(ValueError):
 
 @dataclass(frozen=True)
 class PointSource:
-    """An isotropic point source, optionally moving at constant velocity (positions at t = 0)."""
+    """An isotropic point source, optionally moving at constant velocity (positions at t = 0).
+
+    `nuclide` names its lines (the line library's key); `air_mu_per_m`, when set, replaces
+    the field's air attenuation for this source (a nuclide other than Cs-137).
+    """
 
     position_m: tuple[float, float]
     strength_cps_at_1m: float
     velocity_mps: tuple[float, float] = (0.0, 0.0)
+    nuclide: str = "Cs137"
+    air_mu_per_m: float | None = None
 
     def position_at(self, t_s: float) -> tuple[float, float]:
         """Where the source is at time `t_s` (straight line, constant velocity)."""
@@ -182,19 +188,37 @@ class Field:
         x = np.asarray(x_m, dtype=float)
         y = np.asarray(y_m, dtype=float)
         total = np.full(np.broadcast(x, y).shape, float(self.background_cps))
-        for k, src in enumerate(self.sources):
-            sx, sy = src.position_at(t_s)
-            d = np.hypot(x - sx, y - sy)
-            if distance_offsets_m is not None:
-                d = d + distance_offsets_m[k]
-            d = np.maximum(d, self.min_distance_m)
-            exponent = -self.air_mu_per_m * d
-            for box in self.obstacles:
-                exponent = exponent - box.mu_per_m * box.path_length_m(sx, sy, x, y)
-            total = total + src.strength_cps_at_1m * np.exp(exponent) / (d * d)
+        for k in range(len(self.sources)):
+            offsets = None if distance_offsets_m is None else distance_offsets_m[k]
+            total = total + self._source_rate(k, x, y, t_s, offsets)
         if self.grid is not None:
             total = total + self.grid.rate(x, y)
         return total
+
+    def source_rates_cps(self, x_m: ArrayLike, y_m: ArrayLike, t_s: float = 0.0) -> np.ndarray:
+        """Each point source's own rate at the points, shape (n_sources, *points)."""
+        x = np.asarray(x_m, dtype=float)
+        y = np.asarray(y_m, dtype=float)
+        shape = np.broadcast(x, y).shape
+        out = np.empty((len(self.sources), *shape))
+        for k in range(len(self.sources)):
+            out[k] = self._source_rate(k, x, y, t_s, None)
+        return out
+
+    def _source_rate(
+        self, k: int, x: np.ndarray, y: np.ndarray, t_s: float, offsets: np.ndarray | None
+    ) -> np.ndarray:
+        src = self.sources[k]
+        sx, sy = src.position_at(t_s)
+        d = np.hypot(x - sx, y - sy)
+        if offsets is not None:
+            d = d + offsets
+        d = np.maximum(d, self.min_distance_m)
+        mu = self.air_mu_per_m if src.air_mu_per_m is None else src.air_mu_per_m
+        exponent = -mu * d
+        for box in self.obstacles:
+            exponent = exponent - box.mu_per_m * box.path_length_m(sx, sy, x, y)
+        return src.strength_cps_at_1m * np.exp(exponent) / (d * d)
 
     def source_positions(self, t_s: float = 0.0) -> np.ndarray:
         """(n_sources, 2) positions at time t_s."""

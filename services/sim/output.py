@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from services.sim.field import Field
+from services.sim.localize import estimate_run
 from services.sim.metrics import contour_lines, contour_metrics, evaluation_grid, path_lengths_m
 from services.sim.runner import SimResult
 from services.sim.scenario import Scenario
@@ -28,10 +29,10 @@ def write_track(path: Path, result: SimResult) -> None:
 
 
 def compute_metrics(scenario: Scenario, field: Field, result: SimResult) -> dict[str, Any]:
-    """What metrics.json holds: contour metrics (contour missions), source error (seek)."""
+    """What metrics.json holds: contour metrics (contour missions), source error (seek), the
+    estimated sources (every mode; the strongest gives `source_estimate_m`), survey progress."""
     centers = result.centers_m
     lengths = path_lengths_m(result.members_m)
-    last = result.decisions[-1] if result.decisions else None
     out: dict[str, Any] = {
         "mode": scenario.mission.mode,
         "n_uas": scenario.swarm.n_uas,
@@ -56,9 +57,14 @@ def compute_metrics(scenario: Scenario, field: Field, result: SimResult) -> dict
     if scenario.mission.mode == "seek" and sources.size:
         d = np.hypot(*(sources - centers[-1]).T)
         out["source_error_m"] = float(d.min())
-        if last is not None and last.source_east_m is not None and last.source_north_m is not None:
-            est = np.array([last.source_east_m, last.source_north_m])
-            out["source_estimate_m"] = [float(v) for v in est]
+    if result.survey is not None:
+        out["survey"] = result.survey
+    out.update(estimate_run(scenario, field, result))
+    found = out["sources_estimated"]
+    if found:
+        est = np.array([found[0]["east_m"], found[0]["north_m"]])
+        out["source_estimate_m"] = [float(v) for v in est]
+        if sources.size:
             out["source_estimate_error_m"] = float(np.hypot(*(sources - est).T).min())
     return out
 

@@ -15,13 +15,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from services.sim.channels import GROSS, sim_channels
 from services.sim.dynamics import DoubleIntegrator
 from services.sim.field import Field
+from services.sim.measurements import LogBuilder, MeasurementLog
 from services.sim.scenario import Scenario
 from services.sim.sensor import PoissonSensor, RadiusJitterSensor
 from services.swarm_ctrl.config import ControllerConfig
 from services.swarm_ctrl.controller import SwarmController
 from services.swarm_ctrl.types import MemberReading, SwarmDecision
+from shared.swarm.survey import SurveyPlan, plan_lanes
 
 
 @dataclass
@@ -33,6 +36,8 @@ class SimResult:
     ids: list[str]
     decisions: list[SwarmDecision] = field(default_factory=list)
     wall_s: float = 0.0
+    log: MeasurementLog | None = None  # per-step counts (Poisson sensor model only)
+    survey: dict[str, float | int | bool | None] | None = None  # survey progress
 
     @property
     def centers_m(self) -> np.ndarray:
@@ -67,6 +72,12 @@ def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> Sim
     else:
         sensor = RadiusJitterSensor(scenario.sensor.window_s, scenario.sensor.jitter_m, rng)
     controller = SwarmController(config)
+    survey = _survey_plan(scenario, ids)
+    t_covered: float | None = None
+    channels = sim_channels(field_model)
+    nuclide_channels = [c for c in channels if c.nuclide is not None]
+    channel_rng = np.random.default_rng([scenario.seed, 1])  # gross draws stay as before
+    log = LogBuilder(dt, [c.name for c in channels]) if isinstance(sensor, PoissonSensor) else None
     members = np.full((n_steps + 1, n, 2), np.nan)
     members[0] = vehicles.positions_m
     slot_pos = vehicles.positions_m.copy()
@@ -76,12 +87,22 @@ def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> Sim
     all_alive = True
     decisions: list[SwarmDecision] = []
     index = {u: k for k, u in enumerate(ids)}
+    steps_run = n_steps
     for i in range(n_steps):
         t = i * dt
         if all_alive and sw.lose_uas_at_s is not None and t >= sw.lose_uas_at_s and n > 1:
             alive[-1] = False
             all_alive = False
-        if i > 0 and i % every == 0:
+            if survey is not None:
+                survey.lose(ids[-1])
+        if survey is not None:
+            if i % every == 0:
+                if survey.complete:
+                    t_covered, steps_run = t, i
+                    break
+                _survey_slots(survey, ids, alive, vehicles.positions_m, slot_pos, slot_vel)
+                t_tick = t
+        elif i > 0 and i % every == 0:
             window = sensor.read(field_model, t)
             readings = [
                 MemberReading(
@@ -103,9 +124,64 @@ def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> Sim
                 slot_vel[k] = (s.vel_east_mps, s.vel_north_mps)
             t_tick = t
         sensor.step(field_model, t, vehicles.positions_m)
+        if log is not None:
+            assert isinstance(sensor, PoissonSensor)
+            counts = {GROSS: sensor.last_counts}
+            if nuclide_channels:
+                pos = vehicles.positions_m
+                rates = field_model.source_rates_cps(pos[:, 0], pos[:, 1], t)
+                for c in nuclide_channels:
+                    counts[c.name] = channel_rng.poisson(
+                        dt * (c.weights @ rates + c.background_cps)
+                    )
+            log.add(vehicles.positions_m, alive, counts)
         vehicles.step(slot_pos + slot_vel * (t - t_tick), slot_vel, dt)
         members[i + 1] = vehicles.positions_m
         if not all_alive:
             members[i + 1, ~alive] = np.nan
-    t_s = np.arange(n_steps + 1) * dt
-    return SimResult(t_s, members, ids, decisions, time.perf_counter() - wall0)
+    members = members[: steps_run + 1]
+    t_s = np.arange(steps_run + 1) * dt
+    progress = None
+    if survey is not None:
+        progress = {
+            "lanes_total": len(survey.lanes),
+            "lanes_done": len(survey.done),
+            "covered": survey.complete,
+            "time_to_cover_s": t_covered,
+        }
+    return SimResult(
+        t_s,
+        members,
+        ids,
+        decisions,
+        time.perf_counter() - wall0,
+        log.build() if log is not None else None,
+        progress,
+    )
+
+
+def _survey_plan(scenario: Scenario, ids: list[str]) -> SurveyPlan | None:
+    mi = scenario.mission
+    if mi.mode != "survey":
+        return None
+    assert mi.area_min_m is not None and mi.area_max_m is not None
+    assert mi.line_spacing_m is not None
+    return SurveyPlan(plan_lanes(mi.area_min_m, mi.area_max_m, mi.line_spacing_m), ids)
+
+
+def _survey_slots(
+    plan: SurveyPlan,
+    ids: list[str],
+    alive: np.ndarray,
+    positions_m: np.ndarray,
+    slot_pos: np.ndarray,
+    slot_vel: np.ndarray,
+) -> None:
+    """Each live member's slot is its waypoint (hover in place when it has none left)."""
+    here = {
+        ids[k]: (float(positions_m[k, 0]), float(positions_m[k, 1])) for k in np.flatnonzero(alive)
+    }
+    for uid, wp in plan.update(here).items():
+        k = ids.index(uid)
+        slot_pos[k] = here[uid] if wp is None else (wp.east_m, wp.north_m)
+        slot_vel[k] = 0.0

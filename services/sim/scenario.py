@@ -38,6 +38,15 @@ class SourceSpec(_Section):
     position_m: Point
     strength_cps_at_1m: Positive
     velocity_mps: tuple[Speed, Speed] = (0.0, 0.0)
+    nuclide: str = "Cs137"
+    """A key of the line library (`shared/spectra/data/lines.json`), e.g. "Co60"."""
+
+    def __post_init__(self) -> None:
+        from shared.spectra.library import load_library
+
+        known = load_library().names
+        if self.nuclide not in known:
+            raise ValueError(f"nuclide {self.nuclide!r} is not in the line library")
 
 
 class ObstacleSpec(_Section):
@@ -75,14 +84,28 @@ class SwarmSpec(_Section):
 
 
 class MissionSpec(_Section):
-    mode: Mode
+    mode: Mode | Literal["survey"]
     contour_cps: Positive | None = None
     spin_rate_radps: Annotated[float, Meta(ge=-10.0, le=10.0)] | None = None
     contour_direction: Direction = 1
+    area_min_m: Point | None = None  # survey: the rectangle's south-west corner
+    area_max_m: Point | None = None  # survey: its north-east corner
+    line_spacing_m: Annotated[float, Meta(ge=0.1, le=1e4)] | None = None  # survey lanes
 
     def __post_init__(self) -> None:
         if self.mode == "contour" and self.contour_cps is None:
             raise ValueError("mission mode 'contour' requires contour_cps")
+        if self.mode == "survey":
+            from shared.swarm.survey import SurveyError, plan_lanes
+
+            if None in (self.area_min_m, self.area_max_m, self.line_spacing_m):
+                raise ValueError(
+                    "mission mode 'survey' requires area_min_m, area_max_m and line_spacing_m"
+                )
+            try:
+                plan_lanes(self.area_min_m, self.area_max_m, self.line_spacing_m)  # type: ignore[arg-type]
+            except SurveyError as exc:
+                raise ValueError(str(exc)) from exc
 
 
 class SensorSpec(_Section):
@@ -162,7 +185,14 @@ def build_field(scenario: Scenario, base_dir: Path) -> Field:
             raise ScenarioError(f"[field] grid: {exc}") from exc
     return Field(
         sources=tuple(
-            PointSource(s.position_m, s.strength_cps_at_1m, s.velocity_mps) for s in spec.sources
+            PointSource(
+                s.position_m,
+                s.strength_cps_at_1m,
+                s.velocity_mps,
+                nuclide=s.nuclide,
+                air_mu_per_m=None if s.nuclide == "Cs137" else nuclide_air_mu_per_m(s.nuclide),
+            )
+            for s in spec.sources
         ),
         obstacles=tuple(BoxObstacle(o.min_m, o.max_m, o.mu_per_m) for o in spec.obstacles),
         background_cps=spec.background_cps,
@@ -171,11 +201,20 @@ def build_field(scenario: Scenario, base_dir: Path) -> Field:
     )
 
 
+def nuclide_air_mu_per_m(nuclide: str) -> float:
+    """Air attenuation at a nuclide's lines (the Cs-137 default stays the field's value)."""
+    from shared.localization.air import mu_per_m_of_lines
+    from shared.spectra.library import load_library
+
+    lines = [(e, i) for e, i in load_library().lines_of(nuclide) if e >= 100.0]
+    return mu_per_m_of_lines(lines or load_library().lines_of(nuclide))
+
+
 def controller_config(scenario: Scenario, where: str = "scenario") -> ControllerConfig:
     """Map the scenario's swarm and mission sections (and [controller]) to the controller."""
     sw, mi = scenario.swarm, scenario.mission
     base: dict[str, Any] = {
-        "mode": mi.mode,
+        "mode": "hold" if mi.mode == "survey" else mi.mode,  # survey lanes bypass the controller
         "contour_cps": mi.contour_cps,
         "radius_m": sw.radius_m,
         "max_speed_mps": sw.max_speed_mps,

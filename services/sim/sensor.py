@@ -38,11 +38,13 @@ class PoissonSensor:
         self._pos = np.zeros((self._n_slots, n_members, 2))
         self._filled = 0
         self._index = 0
+        self.last_counts = np.zeros(n_members)
 
     def step(self, field: Field, t_s: float, positions_m: np.ndarray) -> None:
         """Count for one step of length dt at the members' current positions."""
         lam = field.rate_cps(positions_m[:, 0], positions_m[:, 1], t_s)
-        self._counts[self._index] = self._rng.poisson(lam * self._dt_s)
+        self.last_counts = self._rng.poisson(lam * self._dt_s).astype(float)
+        self._counts[self._index] = self.last_counts
         self._pos[self._index] = positions_m
         self._index = (self._index + 1) % self._n_slots
         self._filled = min(self._filled + 1, self._n_slots)
