@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from shared.localization.obstacles import box_path_length_m
+
 ArrayLike = float | np.ndarray
 
 
@@ -62,24 +64,7 @@ class BoxObstacle:
 
     def path_length_m(self, sx: float, sy: float, px: np.ndarray, py: np.ndarray) -> np.ndarray:
         """Length of each segment source (sx, sy) → point (px, py) inside the box (slab method)."""
-        t_lo = np.zeros(np.broadcast(px, py).shape)
-        t_hi = np.ones_like(t_lo)
-        for s, p, lo, hi in (
-            (sx, px, self.min_m[0], self.max_m[0]),
-            (sy, py, self.min_m[1], self.max_m[1]),
-        ):
-            d = p - s
-            parallel = d == 0.0
-            safe = np.where(parallel, 1.0, d)
-            t1 = (lo - s) / safe
-            t2 = (hi - s) / safe
-            inside_slab = lo <= s <= hi
-            near = np.where(parallel, -np.inf if inside_slab else np.inf, np.minimum(t1, t2))
-            far = np.where(parallel, np.inf if inside_slab else -np.inf, np.maximum(t1, t2))
-            t_lo = np.maximum(t_lo, near)
-            t_hi = np.minimum(t_hi, far)
-        length = np.hypot(px - sx, py - sy)
-        return np.clip(t_hi - t_lo, 0.0, None) * length
+        return box_path_length_m(self.min_m, self.max_m, sx, sy, px, py)
 
 
 @dataclass(frozen=True)

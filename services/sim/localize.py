@@ -26,6 +26,7 @@ from shared.localization import (
     estimate_sources,
 )
 from shared.localization.activity import activity_mbq, dose_rate_usv_h_per_mbq_at_1m
+from shared.localization.obstacles import Box
 
 K_MAX = 6
 
@@ -49,13 +50,15 @@ def mission_starts(result: SimResult) -> list[tuple[float, float]]:
 
 
 def channel_model(scenario: Scenario, field: Field, channel: SimChannel) -> Channel:
-    """The estimator's view of a channel: air attenuation at its nuclide's lines."""
+    """The estimator's view of a channel: air attenuation at its nuclide's lines, and the
+    scenario's buildings (known to the operator, as a map would give them)."""
     nuclide = channel.nuclide
     if nuclide is None:
         nuclides = {s.nuclide for s in field.sources}
         nuclide = nuclides.pop() if len(nuclides) == 1 else "Cs137"
     mu = scenario.field.air_mu_per_m if nuclide == "Cs137" else nuclide_air_mu_per_m(nuclide)
-    return Channel(air_mu_per_m=mu, min_distance_m=field.min_distance_m)
+    boxes = tuple(Box(o.min_m, o.max_m, o.mu_per_m) for o in field.obstacles)
+    return Channel(air_mu_per_m=mu, min_distance_m=field.min_distance_m, obstacles=boxes)
 
 
 def estimate_run(scenario: Scenario, field: Field, result: SimResult) -> dict[str, Any]:

@@ -18,7 +18,7 @@ from typing import Literal
 
 import numpy as np
 
-from shared.localization.fit import Bounds, FitResult, maximize_likelihood
+from shared.localization.fit import Bounds, FitResult, fit_from_starts, maximize_likelihood
 from shared.localization.model import Channel, Data, mean_counts
 from shared.localization.scan import scan_candidates
 from shared.localization.uncertainty import (
@@ -96,6 +96,8 @@ class EstimatorConfig:
     scan_grid_points: int = 900
     scan_cells: int = 40
     """The scan bins the survey into about this many cells across its larger side."""
+    race_cells: int = 150
+    """Starts race on the survey binned this finely (the winner is polished on all data)."""
     starts_per_source: int = 3
     profile_check: bool = True
 
@@ -189,6 +191,7 @@ def estimate_sources(
     scan_e = (float(data.east_m.min()) - scan_margin, float(data.east_m.max()) + scan_margin)
     scan_n = (float(data.north_m.min()) - scan_margin, float(data.north_m.max()) + scan_margin)
     coarse = data.binned(extent / config.scan_cells)
+    race = data.binned(extent / config.race_cells)
     fit_bg = background_cps is None
     rate0 = float(data.counts.sum() / data.live_time_s.sum())
     theta = np.array([math.log(max(rate0, 1e-9))]) if fit_bg else np.zeros(0)
@@ -216,7 +219,7 @@ def estimate_sources(
                 starts.append((e, n, max(rate0, 1.0) * 25.0))
         if not starts:
             break
-        trial = _best_of(data, coarse, best, starts, channel, background_cps, bounds)
+        trial = _best_of(data, race, best, starts, channel, background_cps, bounds)
         trail.append(trial.nll)
         if not 2.0 * (best.nll - trial.nll) > penalty:
             break
@@ -241,7 +244,7 @@ def estimate_sources(
 
 def _best_of(
     data: Data,
-    coarse: Data,
+    race: Data,
     base: FitResult,
     starts: list[tuple[float, float, float]],
     channel: Channel,
@@ -250,21 +253,15 @@ def _best_of(
 ) -> FitResult:
     """The best K-source fit over starts that add one source to the (K − 1)-source optimum.
 
-    The starts race on the binned survey (cheap); the winner is polished on every measurement,
-    then its new source is also tried mirrored through the nearest measurement position (a
+    The starts race on the finely binned survey; the winner is polished on every measurement,
+    then each source is also tried mirrored through the nearest measurement position (a
     source beside a straight lane has a mirror image across it that fits that lane alike).
     """
     k = base.n_sources + 1
     src = base.theta[: 3 * base.n_sources]
     rest = base.theta[3 * base.n_sources :]
-    best: FitResult | None = None
-    for e, n, s in starts:
-        theta0 = np.concatenate([src, [e, n, math.log(max(s, 1e-6))], rest])
-        res = maximize_likelihood(coarse, theta0, k, channel, background_cps, bounds, max_iter=25)
-        if best is None or res.nll < best.nll:
-            best = res
-    assert best is not None
-    polished = maximize_likelihood(data, best.theta, k, channel, background_cps, bounds)
+    thetas = [np.concatenate([src, [e, n, math.log(max(s, 1e-6))], rest]) for e, n, s in starts]
+    polished = fit_from_starts(data, race, thetas, k, channel, background_cps, bounds)
     return _try_mirrors(data, polished, range(k), channel, background_cps, bounds)
 
 

@@ -122,3 +122,30 @@ def maximize_likelihood(
             if lam > 1e8:
                 break
     return FitResult(theta, value, hess, n_sources, converged, it)
+
+
+def fit_from_starts(
+    data: Data,
+    race: Data,
+    starts: list[np.ndarray],
+    n_sources: int,
+    channel: Channel,
+    background_cps: float | None,
+    bounds: Bounds,
+) -> FitResult:
+    """Best of several starts: each is fitted on `race` (the survey binned into small cells,
+    a few hundred to a few thousand rows), the winner is polished on every measurement.
+
+    Why: the starts differ by metres, the cells by decimetres, so the race picks the right
+    basin at a fraction of the cost; the polish removes the binning's small bias.
+    """
+    best: FitResult | None = None
+    for theta0 in starts:
+        res = maximize_likelihood(
+            race, theta0, n_sources, channel, background_cps, bounds, max_iter=25
+        )
+        if best is None or res.nll < best.nll:
+            best = res
+    if best is None:
+        raise ValueError("fit_from_starts needs at least one start")
+    return maximize_likelihood(data, best.theta, n_sources, channel, background_cps, bounds)

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shared.localization.obstacles import Box, transmission
+
 PARAMS_PER_SOURCE = 3
 
 
@@ -35,6 +37,10 @@ class Channel:
 
     air_mu_per_m: float
     min_distance_m: float = 0.1
+    obstacles: tuple[Box, ...] = ()
+    """Known attenuating boxes. Their transmission multiplies g; in the derivatives it is held
+    constant at the current source position (exact away from shadow edges, where a box is
+    either crossed by a long chord or not at all; the value of L is always exact)."""
 
 
 @dataclass(frozen=True)
@@ -91,6 +97,11 @@ def _geometry(
     np.maximum(d2, d_min2, out=d2)
     d = np.sqrt(d2)
     g = np.exp(-channel.air_mu_per_m * d) / d2
+    if channel.obstacles:
+        for k in range(src.shape[0]):
+            g[k] *= transmission(
+                channel.obstacles, float(src[k, 0]), float(src[k, 1]), data.east_m, data.north_m
+            )
     return dx, dy, d, free, g
 
 

@@ -6,7 +6,7 @@ side (a perimeter around several sources, a source outside the surveyed hull): t
 ellipse from the Hessian is too small. Along each semi-axis, in both directions, the source's
 position is fixed at the ellipse boundary and every other parameter re-fitted; the profile
 deviance there should be χ²₂(0.95) = 5.991. Where it is lower, the axis is stretched
-(s ← s·√(5.991/ΔD), a few times, the fixed point of a quadratic profile) until it is reached;
+(s ← s·√(5.991/ΔD), at most doubling, a few times: the fixed point of a quadratic profile);
 the reported semi-axis is the larger of its two directions. A region that is still open at
 eight times the Hessian's axis is reported as unbounded.
 """
@@ -97,7 +97,9 @@ def profile_axis_scales(
                 ratio = CHI2_2DOF_95 / max(delta, 1e-9)
                 if abs(ratio - 1.0) < 0.1:
                     break
-                s = float(np.clip(s * math.sqrt(ratio), MIN_SCALE, MAX_SCALE))
+                # At most doubling per round: a flat or not-quite-converged profile (ΔD ≤ 0)
+                # must not jump straight to "unbounded".
+                s = float(np.clip(s * min(math.sqrt(ratio), 2.0), MIN_SCALE, MAX_SCALE))
             worst = max(worst, s)
         scales.append(worst)
     return scales[0], scales[1]
