@@ -6,8 +6,9 @@ nuclide c and per step, from the emulators' CZT response (`gamma_response.gr1_cz
 
 * gross counts: the field's rate (unchanged: `strength_cps_at_1m` is the gross rate at 1 m);
 * channel c: the net full-energy-peak counts of c's main lines (≥ 100 keV and ≥ 10 % of its
-  strongest line) — Poisson with mean f_c · λ_k dt from c's sources only, f_c = Σ I ε P /
-  Σ I ε over its lines (ε interaction probability, P peak-to-total), plus a small net
+  strongest line) — Poisson with mean f_c · λ_k dt from c's sources only, f_c the ratio of
+  the photopeak counts of those lines to all counts of all c's lines in the CZT spectrum
+  model (interaction probability × peak-to-total, as the emulators draw them), plus a small net
   background (5 % of the gross background). The continuum under each peak, including other
   nuclides' Compton continua, is taken as removed by side-window subtraction; the extra
   variance that subtraction adds is NOT modelled (the channel is Poisson).
@@ -16,11 +17,12 @@ nuclide c and per step, from the emulators' CZT response (`gamma_response.gr1_cz
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from services.sim.field import Field
-from services.sim.gamma_response import DetectorResponse, gr1_czt
+from services.sim.gamma_response import GammaLine, expected_spectrum, gr1_czt
 from shared.spectra.library import load_library
 
 GROSS = "gross"
@@ -48,11 +50,20 @@ def main_lines(nuclide: str) -> list[tuple[float, float]]:
     ]
 
 
-def photopeak_fraction(nuclide: str, detector: DetectorResponse | None = None) -> float:
-    """Photopeak counts of the main lines per gross count of the nuclide in this detector."""
-    det = detector or gr1_czt()
-    gross = sum(i * det.efficiency_at(e) for e, i in load_library().lines_of(nuclide))
-    peak = sum(i * det.efficiency_at(e) * det.peak_to_total_at(e) for e, i in main_lines(nuclide))
+@lru_cache(maxsize=64)
+def counts_per_photon(energy_keV: float, photopeak: bool) -> float:
+    """Counts per incident photon in the emulators' CZT spectrum model: all counts in its
+    channels (gross) or the full-energy-peak component (photopeak)."""
+    spectrum = expected_spectrum(gr1_czt(), [GammaLine(energy_keV, 1.0)])
+    if photopeak:
+        return float(spectrum.components["photopeak"].sum())
+    return spectrum.total_rate_cps
+
+
+def photopeak_fraction(nuclide: str) -> float:
+    """Photopeak counts of the main lines per gross count of the nuclide in the CZT."""
+    gross = sum(i * counts_per_photon(e, False) for e, i in load_library().lines_of(nuclide))
+    peak = sum(i * counts_per_photon(e, True) for e, i in main_lines(nuclide))
     return peak / gross
 
 

@@ -12,9 +12,15 @@ from typing import Any
 
 import numpy as np
 
-from services.sim.channels import GROSS, SimChannel, main_lines, photopeak_fraction, sim_channels
+from services.sim.channels import (
+    GROSS,
+    SimChannel,
+    counts_per_photon,
+    main_lines,
+    photopeak_fraction,
+    sim_channels,
+)
 from services.sim.field import Field
-from services.sim.gamma_response import gr1_czt
 from services.sim.runner import SimResult
 from services.sim.scenario import Scenario, nuclide_air_mu_per_m
 from shared.localization import (
@@ -108,11 +114,8 @@ def _entries(ch: SimChannel, est: Estimate) -> list[dict[str, Any]]:
 def _entry(ch: SimChannel, s: SourceEstimate, to_gross: float) -> dict[str, Any]:
     activity = dose = None
     if ch.nuclide is not None:
-        det = gr1_czt()
         activity = activity_mbq(
-            s.strength_cps_at_1m,
-            main_lines(ch.nuclide),
-            lambda e: det.efficiency_at(e) * det.peak_to_total_at(e),
+            s.strength_cps_at_1m, main_lines(ch.nuclide), lambda e: counts_per_photon(e, True)
         )
         dose = activity * dose_rate_usv_h_per_mbq_at_1m(_all_lines(ch.nuclide))
     return {

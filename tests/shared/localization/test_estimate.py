@@ -1,0 +1,113 @@
+"""The estimator on counts drawn from the simulator's field model (services/sim/field.py).
+
+The field is the simulator's own implementation of the counting physics, written apart from
+the estimator's model; Poisson draws from it are the test data.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from services.sim.field import Field, PointSource
+from shared.localization import (
+    Channel,
+    EstimatorConfig,
+    MeasurementError,
+    Measurements,
+    estimate_sources,
+)
+
+MU = 0.0093
+DT = 0.05
+
+
+def lawnmower(e_max: float, n_max: float, spacing: float, step: float = 0.1):
+    xs, ys = [], []
+    for i, row in enumerate(np.arange(spacing / 2, n_max, spacing)):
+        x = np.arange(0.0, e_max, step)
+        xs.append(x if i % 2 == 0 else x[::-1])
+        ys.append(np.full(x.size, row))
+    return np.concatenate(xs), np.concatenate(ys)
+
+
+def draw(sources, e, n, seed=0, background=2.0):
+    field = Field(
+        sources=tuple(PointSource(p, s) for p, s in sources), background_cps=background,
+        air_mu_per_m=MU,
+    )  # fmt: skip
+    rng = np.random.default_rng(seed)
+    return rng.poisson(field.rate_cps(e, n) * DT).astype(float)
+
+
+def fit(e, n, counts, **kw):
+    meas = Measurements.from_arrays(
+        e, n, np.full(e.size, DT), counts, usable=kw.pop("usable", None)
+    )
+    return estimate_sources(meas, Channel(MU), EstimatorConfig(k_max=4), **kw)
+
+
+def test_one_source_found_once_not_split():
+    e, n = lawnmower(40, 40, 5.0)
+    est = fit(e, n, draw([((21.3, 18.7), 5e4)], e, n, seed=1))
+    assert est.status == "ok"
+    assert len(est.sources) == 1
+    s = est.sources[0]
+    assert math.hypot(s.east_m - 21.3, s.north_m - 18.7) < 0.2
+    assert s.strength_cps_at_1m == pytest.approx(5e4, rel=0.05)
+    assert not s.open
+    # Next to a 5e4 cps source, 2 cps of background is weakly determined: within 3 σ.
+    assert est.background_unc_cps is not None
+    assert abs(est.background_cps - 2.0) < 3.0 * est.background_unc_cps
+
+
+def test_weak_second_source_not_swallowed():
+    e, n = lawnmower(50, 40, 5.0)
+    sources = [((15.0, 20.0), 8e4), ((33.0, 21.0), 8e3)]  # 18 m apart, ten times weaker
+    est = fit(e, n, draw(sources, e, n, seed=2))
+    assert len(est.sources) == 2
+    weak = est.sources[1]
+    assert math.hypot(weak.east_m - 33.0, weak.north_m - 21.0) < 1.0
+    assert weak.strength_cps_at_1m == pytest.approx(8e3, rel=0.25)
+
+
+def test_unusable_measurements_are_left_out():
+    e, n = lawnmower(40, 40, 5.0)
+    counts = draw([((20.0, 20.0), 5e4)], e, n, seed=3)
+    bad = np.zeros(e.size, bool)
+    bad[::3] = True
+    counts[bad] = 5000.0  # garbage where RTK was lost: must not be used
+    est = fit(e, n, counts, usable=~bad)
+    assert est.n_excluded == int(bad.sum())
+    assert len(est.sources) == 1
+    assert math.hypot(est.sources[0].east_m - 20.0, est.sources[0].north_m - 20.0) < 0.3
+
+
+def test_source_outside_the_survey_is_flagged_open():
+    e, n = lawnmower(30, 30, 5.0)
+    est = fit(e, n, draw([((45.0, 15.0), 2e5)], e, n, seed=4))
+    assert len(est.sources) == 1
+    s = est.sources[0]
+    assert "outside_hull" in s.flags and s.open
+
+
+@pytest.mark.parametrize(
+    ("e", "n", "counts", "why"),
+    [
+        (np.zeros(0), np.zeros(0), np.zeros(0), "usable measurements"),
+        (np.full(50, 3.0), np.full(50, 4.0), np.ones(50), "span"),
+        (np.linspace(0, 20, 50), np.zeros(50), np.zeros(50), "no counts"),
+    ],
+)
+def test_degenerate_surveys_say_not_enough_data(e, n, counts, why):
+    est = fit(e, n, counts)
+    assert est.status == "not_enough_data"
+    assert why in est.message
+    assert est.sources == ()
+
+
+def test_bad_arrays_are_rejected_with_their_name():
+    with pytest.raises(MeasurementError, match="counts"):
+        Measurements.from_arrays([0.0, 1.0], [0.0, 1.0], [1.0, 1.0], [1.0])

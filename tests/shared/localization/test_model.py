@@ -1,0 +1,59 @@
+"""The likelihood's analytic gradient and Hessian against central finite differences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from shared.localization.model import Channel, Data, mean_counts, nll, nll_grad_hess
+from shared.localization.obstacles import box_path_length_m
+
+
+def _data(rng: np.random.Generator, height_m: float) -> Data:
+    n = 400
+    e = rng.uniform(0, 40, n)
+    no = rng.uniform(0, 40, n)
+    return Data(e, no, np.full(n, height_m), np.full(n, 0.5), rng.poisson(20, n).astype(float))
+
+
+@pytest.mark.parametrize("height_m", [0.0, 5.0])
+@pytest.mark.parametrize("fit_background", [True, False])
+def test_gradient_and_hessian_match_finite_differences(height_m, fit_background):
+    rng = np.random.default_rng(3)
+    data = _data(rng, height_m)
+    ch = Channel(0.0093)
+    theta = np.array([18.3, 21.7, np.log(2e4), 9.1, 31.2, np.log(7e3)])
+    bg = None
+    if fit_background:
+        theta = np.append(theta, np.log(3.0))
+    else:
+        bg = 3.0
+    _, grad, hess = nll_grad_hess(data, theta, 2, ch, bg)
+    eps = 1e-5
+    eye = np.eye(theta.size)
+    num_g = np.array(
+        [(nll(data, theta + eps * u, 2, ch, bg) - nll(data, theta - eps * u, 2, ch, bg)) / (2 * eps)
+         for u in eye]
+    )  # fmt: skip
+    num_h = np.array(
+        [(nll_grad_hess(data, theta + eps * u, 2, ch, bg)[1]
+          - nll_grad_hess(data, theta - eps * u, 2, ch, bg)[1]) / (2 * eps) for u in eye]
+    )  # fmt: skip
+    assert np.allclose(grad, num_g, rtol=1e-5, atol=1e-4 * np.abs(grad).max())
+    assert np.allclose(hess, num_h, rtol=1e-4, atol=1e-5 * np.abs(hess).max())
+
+
+def test_mean_counts_is_inverse_square_with_air():
+    # One detector 10 m from a 1e4 cps@1m source, 2 s live, 1 cps background: by hand.
+    data = Data(np.array([10.0]), np.array([0.0]), np.array([0.0]), np.array([2.0]), np.zeros(1))
+    m = mean_counts(data, np.array([0.0, 0.0, np.log(1e4)]), 1, Channel(0.01), 1.0)
+    assert m[0] == pytest.approx(2.0 * (1.0 + 1e4 * np.exp(-0.1) / 100.0))
+
+
+def test_box_path_length_by_hand():
+    # A ray along y = 5 through the box [2, 4] × [0, 10] crosses 2 m of it; a ray above misses.
+    px, py = np.array([10.0, 10.0]), np.array([5.0, 12.0])
+    z = box_path_length_m((2.0, 0.0), (4.0, 10.0), 0.0, 5.0, px, py)
+    assert z[0] == pytest.approx(2.0)
+    # (0, 5) → (10, 12): y = 5 + 0.7 x, inside x ∈ [2, 4] while y ≤ 10 → chord over x ∈ [2, 4]
+    assert z[1] == pytest.approx(2.0 * np.hypot(1.0, 0.7))
