@@ -30,7 +30,7 @@ from services.fleet.processes import Child, ProcessGroup, radswarm
 from services.fleet.secure_demo import BRAIN, GROUND_ROUTER, GROUND_STATION, DemoPki
 from services.fleet.view import FleetView
 from services.sim.field import Field
-from services.sim.scenario import Scenario, build_field, load_scenario
+from services.sim.scenario import Scenario, ScenarioError, build_field, load_scenario
 from services.sim.world import WorldManifest, load_manifest, mission_from_scenario
 from shared import keys
 from shared.geo import Datum
@@ -320,6 +320,10 @@ class _RichRenderer:
 async def run_demo(options: DemoOptions) -> int:
     scenario_path = options.scenario or default_scenario_path()
     scenario, base_dir = load_scenario(scenario_path)
+    if scenario.mission.mode == "survey":  # the brain does not fly survey lanes yet
+        raise ScenarioError(
+            f"{scenario_path}: mission mode 'survey' runs in `radswarm sim run` only"
+        )
     demo = Demo(options, scenario, scenario_path)
     field = build_field(scenario, base_dir)
     if scenario.mission.mode == "contour" and scenario.mission.contour_cps:
