@@ -344,7 +344,7 @@ def _summarise(
                 sa, sb = profile_axis_scales(data, fit, j, c2, channel, background_cps, bounds)
                 if max(sa, sb) >= MAX_SCALE:
                     flags.append("unbounded")
-                elif max(sa, sb) > NON_ELLIPTICAL or min(sa, sb) < 1.0 / NON_ELLIPTICAL:
+                elif max(sa, sb) > NON_ELLIPTICAL:
                     flags.append("non_elliptical")
                 ma, mi = ell.major_m * sa, ell.minor_m * sb
                 if mi > ma:

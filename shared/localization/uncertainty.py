@@ -23,8 +23,8 @@ from shared.localization.model import Channel, Data
 
 CHI2_2DOF_95 = 5.991464547107979
 MAX_SCALE = 8.0
-MIN_SCALE = 0.25
-NON_ELLIPTICAL = 1.5  # an axis stretched (or shrunk) by more than this is flagged
+MIN_SCALE = 1.0  # never shrink: a re-fit stopped early overstates ΔD, never understates it
+NON_ELLIPTICAL = 1.5  # an axis stretched by more than this is flagged
 
 
 @dataclass(frozen=True)
