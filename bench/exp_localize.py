@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from services.sim.output import compute_metrics
+from services.sim.localize import sim_metrics
 from services.sim.runner import run
-from services.sim.scenario import build_field, controller_config, load_scenario
+from shared.scenario import build_field, controller_config, load_scenario
 
 SCENARIOS = (
     "cs137_contour",
@@ -72,7 +72,7 @@ def score(name: str, seed_offset: int) -> dict:
     scenario = msgspec.structs.replace(scenario, seed=scenario.seed + seed_offset)
     field = build_field(scenario, base)
     result = run(scenario, field, controller_config(scenario))
-    m = compute_metrics(scenario, field, result)
+    m = sim_metrics(scenario, field, result)
     truth = [(s.position_m, s.strength_cps_at_1m, s.nuclide) for s in field.sources]
     est = m["sources_estimated"]
     cost = np.full((len(truth), len(est)), 1e9)

@@ -1,7 +1,7 @@
 """Speed of the source fit: Levenberg–Marquardt on the exact Hessian vs Nelder–Mead.
 
 10 000 measurements (a lawnmower survey at 0.1 m steps, 0.05 s each) over three Cs-137
-sources, Poisson counts drawn from the simulator's field model (services/sim/field.py). Both
+sources, Poisson counts drawn from the simulator's field model (shared/radiation_field.py). Both
 optimisers minimise the same likelihood (shared.localization.model.nll) of the 3-source model
 with fitted background, from the same three start vectors (each source moved 2 m in a random
 direction, strengths halved); each keeps the best of its three results. Ours is the
@@ -28,10 +28,10 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from services.sim.field import Field, PointSource
 from shared.localization import Channel, EstimatorConfig, Measurements, estimate_sources
 from shared.localization.fit import Bounds, fit_from_starts
 from shared.localization.model import Data, nll
+from shared.radiation_field import Field, PointSource
 
 TRUTH = ((20.0, 20.0, 1.0e5), (35.0, 28.0, 8.0e4), (26.0, 38.0, 6.0e4))
 BACKGROUND_CPS = 2.0

@@ -21,8 +21,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from services.sim.field import Field
 from services.sim.gamma_response import GammaLine, expected_spectrum, gr1_czt
+from shared.radiation_field import Field
 from shared.spectra.library import load_library
 
 GROSS = "gross"

@@ -20,9 +20,7 @@ from services.sim.channels import (
     photopeak_fraction,
     sim_channels,
 )
-from services.sim.field import Field
 from services.sim.runner import SimResult
-from services.sim.scenario import Scenario, nuclide_air_mu_per_m
 from shared.localization import (
     Channel,
     Estimate,
@@ -33,6 +31,9 @@ from shared.localization import (
 )
 from shared.localization.activity import activity_mbq, dose_rate_usv_h_per_mbq_at_1m
 from shared.localization.obstacles import Box
+from shared.mission_outputs import compute_metrics
+from shared.radiation_field import Field
+from shared.scenario import Scenario, nuclide_air_mu_per_m
 
 K_MAX = 6
 
@@ -65,6 +66,19 @@ def channel_model(scenario: Scenario, field: Field, channel: SimChannel) -> Chan
     mu = scenario.field.air_mu_per_m if nuclide == "Cs137" else nuclide_air_mu_per_m(nuclide)
     boxes = tuple(Box(o.min_m, o.max_m, o.mu_per_m) for o in field.obstacles)
     return Channel(air_mu_per_m=mu, min_distance_m=field.min_distance_m, obstacles=boxes)
+
+
+def sim_metrics(scenario: Scenario, field: Field, result: SimResult) -> dict[str, Any]:
+    """metrics.json of a fast-sim run: the mission's scores plus its source estimates."""
+    return compute_metrics(
+        scenario,
+        field,
+        result,
+        result.decisions,
+        result.wall_s,
+        estimates=estimate_run(scenario, field, result),
+        survey=result.survey,
+    )
 
 
 def estimate_run(scenario: Scenario, field: Field, result: SimResult) -> dict[str, Any]:

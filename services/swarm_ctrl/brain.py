@@ -8,9 +8,11 @@ heading, radius, spin phase and rate, a slot per member) and `swarm/state`.
 A member's reading is used for the estimate only while it is fresh (≤ `FRESH_S`), RTK-fixed or
 -float and not flagged stale; otherwise the member stays in formation but out of the estimate
 ("RTK lost on one drone: its measurements are not used for control, the formation holds").
+A drone the mission lists in `recalled` (sent back by the operator) gets no slot and adds no
+reading: the formation re-spaces over the others, as for a lost drone.
 
 Replicas: several brains (`--id brain-a`, `--id brain-b`) may run at once; exactly one is
-active, chosen by `LeaderElection` over liveliness tokens (`services/swarm_ctrl/election.py`:
+active, chosen by `LeaderElection` over liveliness tokens (`shared/swarm/election.py`:
 candidates `rs/{f}/swarm/candidate/{id}`, the active one holds `rs/{f}/swarm/leader/{id}`).
 Only the active replica publishes. A standby runs the same controller on the same readings
 without publishing, and adopts the active one's commanded centre and velocity from
@@ -27,11 +29,8 @@ from dataclasses import dataclass, field
 
 import msgspec
 
-from services.swarm_ctrl.config import ControllerConfig
-from services.swarm_ctrl.controller import SwarmController
-from services.swarm_ctrl.election import LeaderElection, candidate_key, leader_key, parse_token
-from services.swarm_ctrl.types import MemberReading, Mode, SwarmDecision
 from shared import keys
+from shared.lifecycle import running
 from shared.mesh.bridge import LivelinessWatch, Subscription, TypedPublisher
 from shared.mesh.runtime import ServiceRuntime
 from shared.messages import (
@@ -44,6 +43,10 @@ from shared.messages import (
 )
 from shared.messages import Slot as WireSlot
 from shared.mission import MissionWatch
+from shared.swarm.config import ControllerConfig
+from shared.swarm.controller import SwarmController
+from shared.swarm.election import LeaderElection, candidate_key, leader_key, parse_token
+from shared.swarm.types import MemberReading, Mode, SwarmDecision
 
 log = logging.getLogger(__name__)
 
@@ -160,7 +163,7 @@ class Brain:
         return [
             reading_of(m, self.mission.roi, received, now_s)
             for uas, (m, received) in sorted(self.latest.items())
-            if uas in self.members
+            if uas in self.members and self.mission.recall_of(uas) is None
         ]
 
     def on_command(self, command: SwarmCommand) -> None:
@@ -267,12 +270,9 @@ class Brain:
             group.create_task(self._control(commands, states))
 
     async def _follow_mission(self, watch: MissionWatch) -> None:
-        follower = asyncio.create_task(watch.follow())
-        try:
+        async with running(watch.follow()):
             while True:
                 self.apply_mission(await watch.changed())
-        finally:
-            follower.cancel()
 
     async def _take_fused(self, fused: Subscription[FusedMeasurement]) -> None:
         async for received in fused:

@@ -1,1 +1,1 @@
-"""Pure swarm logic shared by the brain and the fast simulator (no I/O, no clock)."""
+"""The swarm's pure logic: the controller and its parts, shared by the brain and the simulator."""

@@ -21,8 +21,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from services.ground_station.maps import follow_counts, is_sensor_kind
 from shared.keys import UnknownKeyError, parse_key
+from shared.mapping.rate_map import follow_counts, is_sensor_kind
 from shared.messages import (
     CountBatch,
     FusedMeasurement,
@@ -360,6 +360,7 @@ def _swarm(cmd: SwarmCommand | None, state: SwarmState | None) -> dict[str, Any]
             "radius_m": cmd.radius_m,
             "spin_rate_radps": round(cmd.spin_rate_radps, 4),
             "brain_id": cmd.brain_id,
+            "slots": [slot.uas_id for slot in cmd.slots],
         }
     if state is not None:
         source = state.source

@@ -1,4 +1,4 @@
-"""The estimator on counts drawn from the simulator's field model (services/sim/field.py).
+"""The estimator on counts drawn from the simulator's field model (shared/radiation_field.py).
 
 The field is the simulator's own implementation of the counting physics, written apart from
 the estimator's model; Poisson draws from it are the test data.
@@ -11,7 +11,6 @@ import math
 import numpy as np
 import pytest
 
-from services.sim.field import Field, PointSource
 from shared.localization import (
     Channel,
     EstimatorConfig,
@@ -19,6 +18,7 @@ from shared.localization import (
     Measurements,
     estimate_sources,
 )
+from shared.radiation_field import Field, PointSource
 
 MU = 0.0093
 DT = 0.05
