@@ -28,14 +28,16 @@ from pathlib import Path
 from typing import Literal
 
 import msgspec
+import numpy as np
 
 from services.sim.autopilot import AutopilotEmulator
 from services.sim.emulators.emorpho.device import EmulatedEmorpho
 from services.sim.emulators.emorpho.model import ClycModel
 from services.sim.emulators.emorpho.pty_device import PtyEmorpho
 from services.sim.emulators.gr1 import EmulatedGR1
-from services.sim.gamma_response import Background
+from services.sim.gamma_response import Background, GammaLine
 from services.sim.runner import start_positions
+from services.sim.scene import SceneLines, rates_by_nuclide, scene_lines
 from shared.device_events import DeviceDescriptor, remove_descriptor, write_descriptor
 from shared.devices.emorpho.protocol import USB_PID, USB_VID
 from shared.geo import Datum
@@ -47,8 +49,8 @@ log = logging.getLogger(__name__)
 
 TICK_S = 0.1
 CLYC_SCENE = ClycModel(lines=((661.657, 0.9), (1460.82, 0.1)))
-"""What the CLYCs see: the scenario's Cs-137 and the K-40 of the ground (the emulator's default
-line list also has Co-60, which this scene does not contain)."""
+"""A CLYC scene of Cs-137 and the ground's K-40 (the benches'); the world builds its own from
+the scenario's nuclides (`services/sim/scene.py`)."""
 GR1_TICK_S = 0.02
 """The emulated GR1s' report tick in the world (the emulator's own default is 5 ms).
 
@@ -88,8 +90,10 @@ class ClycUnit:
     serial: str
     device_dir: Path
     seed: int
+    model: ClycModel = CLYC_SCENE
     pty: PtyEmorpho | None = None
     rates: tuple[float, float] = (0.0, 0.0)
+    line_weights: tuple[float, ...] | None = None
 
     @property
     def descriptor_name(self) -> str:
@@ -103,10 +107,10 @@ class ClycUnit:
         if self.pty is not None:
             return
         device = EmulatedEmorpho(
-            CLYC_SCENE, serial=self.serial, seed=self.seed, min_advance_ns=CLYC_STEP_NS
+            self.model, serial=self.serial, seed=self.seed, min_advance_ns=CLYC_STEP_NS
         )
         self.pty = PtyEmorpho(device, poll_s=CLYC_POLL_S)
-        self.pty.set_rates(*self.rates)
+        self.pty.set_rates(*self.rates, self.line_weights)
         self.pty.start()
         write_descriptor(
             self.device_dir,
@@ -128,10 +132,13 @@ class ClycUnit:
         self.pty.vanish()
         self.pty = None
 
-    def set_rates(self, gamma_cps: float, neutron_cps: float) -> None:
+    def set_rates(
+        self, gamma_cps: float, neutron_cps: float, line_weights: tuple[float, ...] | None = None
+    ) -> None:
         self.rates = (gamma_cps, neutron_cps)
+        self.line_weights = line_weights
         if self.pty is not None:
-            self.pty.set_rates(gamma_cps, neutron_cps)
+            self.pty.set_rates(gamma_cps, neutron_cps, line_weights)
 
 
 class DroneFaults(msgspec.Struct, forbid_unknown_fields=True):
@@ -155,6 +162,8 @@ class WorldDrone:
     manifest: DroneManifest
     _counted: tuple[int, float, float] | None = None
     """(LLD channel, source fraction, background fraction) of `counted_fractions`."""
+    _per_decay: tuple[int, np.ndarray] | None = None
+    """(LLD channel, counted CZT counts per decay of each scene nuclide) of `counted_per_decay`."""
 
     def counted_fractions(self) -> tuple[float, float]:
         """Fractions of the emulated GR1's source and background counts that land above its
@@ -177,6 +186,35 @@ class WorldDrone:
                 fractions.append(float(expected[lld:].sum() / expected.sum()))
             self._counted = (lld, fractions[0], fractions[1])
         return self._counted[1], self._counted[2]
+
+    def counted_per_decay(self, scene: SceneLines) -> np.ndarray:
+        """Counts the GR1 reports (above its LLD) per unit incident decay rate of each of the
+        scene's nuclides: the scale from the field's counted rate to incident photons."""
+        lld = self.czt.device.lld_channel
+        if self._per_decay is None or self._per_decay[0] != lld:
+            per = []
+            for row in scene.intensity:
+                lines = zip(scene.energies_keV, row, strict=True)
+                self.czt.set_rates([GammaLine(e, float(i)) for e, i in lines], background=None)
+                per.append(float(self.czt.device.expected_cps[lld:].sum()))
+            self._per_decay = (lld, np.array(per))
+        return self._per_decay[1]
+
+    def set_czt_scene(
+        self, scene: SceneLines, counted_cps: np.ndarray, background_cps: float
+    ) -> np.ndarray:
+        """Make the GR1 count `counted_cps` per scene nuclide (the field's rates at the drone,
+        background excluded) over `background_cps` of continuum; returns the decay rates."""
+        decays = np.asarray(counted_cps, dtype=float) / self.counted_per_decay(scene)
+        incident = scene.incident_per_decay(decays)
+        _, background_fraction = self.counted_fractions()
+        self.czt.set_rates(
+            [GammaLine(e, float(r)) for e, r in zip(scene.energies_keV, incident, strict=True)],
+            background=Background(
+                continuum_cps=background_cps / background_fraction, k40_incident_cps=0.0
+            ),
+        )
+        return decays
 
     def set_czt_counted(self, total_cps: float, background_cps: float) -> None:
         """Make the GR1 report `total_cps` (field rate incl. `background_cps`) on average."""
@@ -203,6 +241,10 @@ class World:
 
     def __post_init__(self) -> None:
         self.neutrons = neutron_field(self.scenario)
+        self.source_nuclides = [s.nuclide for s in self.gamma_field.sources]
+        grid_nuclide = ["Cs137"] if self.gamma_field.grid is not None else []  # as before
+        self.scene = scene_lines(self.source_nuclides + grid_nuclide or ["Cs137"])
+        self.clyc_model = ClycModel(lines=self.scene.clyc_lines())
         self._pending_events: list[PlugEventSpec] = sorted(
             self.scenario.plug_events, key=lambda e: e.t_s
         )
@@ -234,7 +276,9 @@ class World:
                 seed=self.seed * 100 + 10 + k,
                 tick_s=GR1_TICK_S,
             )
-            clyc = ClycUnit(f"EMO-{k + 1:04d}", device_dir, seed=self.seed * 100 + 20 + k)
+            clyc = ClycUnit(
+                f"EMO-{k + 1:04d}", device_dir, seed=self.seed * 100 + 20 + k, model=self.clyc_model
+            )
             manifest = DroneManifest(
                 uas_id, k + 1, autopilot_port, telemetry_port, str(device_dir), lat, lon, alt
             )
@@ -262,10 +306,23 @@ class World:
             east, north, up = drone.autopilot.true_position_enu(self.datum)
             gamma = float(self.gamma_field.rate_cps(east, north, t_s))
             neutron = float(self.neutrons.rate_cps(east, north, t_s))
-            drone.set_czt_counted(gamma, background)
-            drone.clyc.set_rates(gamma * clyc_scale, neutron)
+            counted = self.counted_by_nuclide(east, north, t_s, gamma)
+            decays = drone.set_czt_scene(self.scene, counted, background)
+            drone.clyc.set_rates(gamma * clyc_scale, neutron, self.scene.clyc_line_weights(decays))
             truth.append((east, north, up, gamma, neutron))
         return truth
+
+    def counted_by_nuclide(
+        self, east_m: float, north_m: float, t_s: float, total_cps: float
+    ) -> np.ndarray:
+        """The field's counted rate at a point split by the scene's nuclides (background out;
+        a grid's rate, which names no nuclide, counts as Cs-137 as it always has)."""
+        per_source = self.gamma_field.source_rates_cps(east_m, north_m, t_s)
+        counted = rates_by_nuclide(per_source, self.source_nuclides, self.scene.nuclides)
+        rest = total_cps - self.gamma_field.background_cps - float(counted.sum())
+        if rest > 0.0 and "Cs137" in self.scene.nuclides:
+            counted[self.scene.nuclides.index("Cs137")] += rest
+        return counted
 
     def apply_faults(self) -> None:
         """Apply `faults.json` when it changed (see the module docstring)."""

@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import threading
 from collections import deque
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -54,6 +55,7 @@ class EmulatedEmorpho:
         self._lock = threading.Lock()
         self._gamma_cps = 0.0
         self._neutron_cps = 0.0
+        self._line_weights: tuple[float, ...] | None = None
         self.max_buffer_age_ns = int(max_buffer_age_ns)
         if min_advance_ns < 0:
             raise ValueError(f"min_advance_ns must be >= 0, got {min_advance_ns}")
@@ -94,13 +96,21 @@ class EmulatedEmorpho:
             info[p.INFO_GAIN_WORD : p.INFO_GAIN_WORD + 2] = p.u32_to_words([micro])
 
     # -- simulator hooks -------------------------------------------------------------
-    def set_rates(self, gamma_cps: float, neutron_cps: float) -> None:
-        """Set the incident rates; takes effect from the next time the device advances."""
+    def set_rates(
+        self,
+        gamma_cps: float,
+        neutron_cps: float,
+        line_weights: Sequence[float] | None = None,
+    ) -> None:
+        """Set the incident rates (and, optionally, the intensities of the model's gamma lines);
+        takes effect from the next time the device advances."""
         if gamma_cps < 0 or neutron_cps < 0:
             raise ValueError(f"rates must be >= 0, got {gamma_cps}, {neutron_cps}")
+        weights = None if line_weights is None else self.model.check_line_weights(line_weights)
         with self._lock:
             self._gamma_cps = float(gamma_cps)
             self._neutron_cps = float(neutron_cps)
+            self._line_weights = weights
 
     def inject_buffer(self, raw: bytes) -> None:
         """Fault injection: queue 2048 raw bytes as the next list-mode buffer, whatever they say
@@ -126,7 +136,7 @@ class EmulatedEmorpho:
         t_rel = float(now_ns - self._t0_ns)
         due = t_rel - self._source.t_now_ns >= self.min_advance_ns
         if t_rel > self._source.t_now_ns and (due or force):
-            ev = self._source.advance(t_rel, self._gamma_cps, self._neutron_cps)
+            ev = self._source.advance(t_rel, self._gamma_cps, self._neutron_cps, self._line_weights)
             if len(ev):
                 if self._pending_since_ns is None:
                     self._pending_since_ns = float(ev.t_ns[0])

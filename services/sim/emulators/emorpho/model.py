@@ -21,6 +21,7 @@ Physics and detector numbers (seed §2.2, DESIGN §3):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -89,6 +90,13 @@ class ClycModel:
         """σγ = σn at the neutron peak that give the requested FOM."""
         return (self.mu_neutron - self.mu_gamma) / (FWHM_PER_SIGMA * self.fom) / 2.0
 
+    def check_line_weights(self, line_weights: Sequence[float]) -> tuple[float, ...]:
+        """Validated replacement intensities for `lines` (one per line, finite, >= 0)."""
+        weights = tuple(float(w) for w in line_weights)
+        if len(weights) != len(self.lines) or not all(math.isfinite(w) and w >= 0 for w in weights):
+            raise ValueError(f"need {len(self.lines)} finite line weights >= 0, got {weights}")
+        return weights
+
     def fwhm_keV(self, energy_keV: np.ndarray) -> np.ndarray:
         rel = self.fwhm_662 * (np.maximum(energy_keV, 1.0) / 661.657) ** self.fwhm_exponent
         return np.minimum(rel, 0.5) * energy_keV
@@ -120,9 +128,19 @@ class Events:
         return int(self.energy.size)
 
 
-def _sample_gamma_energy(model: ClycModel, rng: np.random.Generator, n: int) -> np.ndarray:
-    """Deposited energies (keV, before resolution) of n gamma events."""
-    weights = np.array([w for _, w in model.lines] + [0.0], dtype=float)
+def _sample_gamma_energy(
+    model: ClycModel,
+    rng: np.random.Generator,
+    n: int,
+    line_weights: Sequence[float] | None = None,
+) -> np.ndarray:
+    """Deposited energies (keV, before resolution) of n gamma events.
+
+    `line_weights` replaces the model's line intensities (same order as `model.lines`): the
+    world sets them from the mix of sources a drone sees where it is.
+    """
+    own = [w for _, w in model.lines] if line_weights is None else list(line_weights)
+    weights = np.array([*own, 0.0], dtype=float)
     if weights[:-1].sum() > 0:
         weights *= (1.0 - model.background_fraction) / weights[:-1].sum()
     weights[-1] = model.background_fraction
@@ -147,7 +165,12 @@ def _sample_gamma_energy(model: ClycModel, rng: np.random.Generator, n: int) -> 
     return out
 
 
-def _sample(model: ClycModel, rng: np.random.Generator, is_neutron: np.ndarray) -> tuple:
+def _sample(
+    model: ClycModel,
+    rng: np.random.Generator,
+    is_neutron: np.ndarray,
+    line_weights: Sequence[float] | None = None,
+) -> tuple:
     """Measured energy (keV) and PSD ratio for each event, redrawing gammas below LLD."""
     n = is_neutron.size
     energy = np.empty(n)
@@ -156,7 +179,7 @@ def _sample(model: ClycModel, rng: np.random.Generator, is_neutron: np.ndarray) 
     energy[is_neutron] = rng.normal(model.neutron_peak_keVee, sig_n, nn)
     todo = np.nonzero(~is_neutron)[0]
     while todo.size:
-        dep = _sample_gamma_energy(model, rng, todo.size)
+        dep = _sample_gamma_energy(model, rng, todo.size, line_weights)
         meas = dep + rng.normal(0.0, 1.0, todo.size) * model.fwhm_keV(dep) / FWHM_PER_SIGMA
         energy[todo] = meas
         todo = todo[meas < model.lld_keV]
@@ -202,8 +225,14 @@ class EventSource:
     def t_now_ns(self) -> float:
         return self._t_now
 
-    def advance(self, t_end_ns: float, gamma_cps: float, neutron_cps: float) -> Events:
-        """Events accepted in [now, t_end) at the given incident rates."""
+    def advance(
+        self,
+        t_end_ns: float,
+        gamma_cps: float,
+        neutron_cps: float,
+        line_weights: Sequence[float] | None = None,
+    ) -> Events:
+        """Events accepted in [now, t_end) at the given incident rates (and gamma line mix)."""
         if gamma_cps < 0 or neutron_cps < 0 or not math.isfinite(gamma_cps + neutron_cps):
             raise ValueError(f"rates must be finite and >= 0: {gamma_cps}, {neutron_cps}")
         rate = (gamma_cps + neutron_cps) * 1e-9  # per ns
@@ -233,7 +262,7 @@ class EventSource:
         is_neutron = self.rng.random(t_ns.size) < (
             neutron_cps / (gamma_cps + neutron_cps) if rate > 0 else 0.0
         )
-        energy_keV, r = _sample(self.model, self.rng, is_neutron)
+        energy_keV, r = _sample(self.model, self.rng, is_neutron, line_weights)
         e_word, s_word = to_words(self.model, energy_keV, r)
         clocks = np.floor(t_ns / CLOCK_NS).astype(np.int64)
         time_raw = (clocks & (ROLLOVER_CLOCKS - 1)).astype(np.uint16)

@@ -20,7 +20,7 @@ import termios
 import threading
 import time
 import tty
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from services.sim.emulators.emorpho.device import EmulatedEmorpho
 from shared.devices.emorpho.protocol import ProtocolError, RequestDecoder
@@ -66,9 +66,12 @@ class PtyEmorpho:
     def start(self) -> None:
         self._thread.start()
 
-    def set_rates(self, gamma_cps: float, neutron_cps: float) -> None:
-        """Incident gamma and thermal-neutron rates, settable at run time by the simulator."""
-        self.device.set_rates(gamma_cps, neutron_cps)
+    def set_rates(
+        self, gamma_cps: float, neutron_cps: float, line_weights: Sequence[float] | None = None
+    ) -> None:
+        """Incident gamma and thermal-neutron rates (and gamma line mix), settable at run time
+        by the simulator."""
+        self.device.set_rates(gamma_cps, neutron_cps, line_weights)
 
     def vanish(self, after_bytes: int | None = None) -> None:
         """Unplug: now, or part-way (after `after_bytes`) through the next longer reply."""
