@@ -133,6 +133,13 @@ class RoiCounts(msgspec.Struct, frozen=True, gc=False, forbid_unknown_fields=Fal
     hi_keV: EnergyKeV
     counts: Annotated[int, Meta(ge=0)]
     rate_cps: NonNegative
+    net_counts: Finite = 0.0
+    """Photopeak counts: `counts` minus the continuum under the peak, estimated linearly from
+    two side windows (docs/czt.md); may be negative. 0 with `net_var` 0: not measured."""
+    net_var: NonNegative = 0.0
+    """Variance of `net_counts` (the Poisson counts of the ROI and side windows, propagated)."""
+    net_rate_cps: Finite = 0.0
+    """`net_counts` per live second."""
 
 
 class CountBatch(Message, tag="count_batch", kw_only=True):

@@ -1,4 +1,5 @@
-"""Histogram, ROI counts, live time and 10 Hz count windows from GR1 events. Pure.
+"""Histogram, ROI counts (gross and net photopeak), live time and 10 Hz count windows from GR1
+events. Pure.
 
 The GR1 sends events, not spectra: the host builds the 4096-channel histogram. This module does
 that and cuts the event stream into fixed windows [t0 + k·W, t0 + (k+1)·W) that become
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from services.sensor_czt.net_roi import net_windows
 from shared.messages import CountBatch, RoiCounts, Spectrum
 
 DEFAULT_WINDOW_NS = 100_000_000
@@ -122,10 +124,13 @@ class Accumulator:
         if not energy_cal_keV:
             raise ValueError("an energy calibration is needed to place ROIs")
         self.energy_cal_keV = tuple(float(c) for c in energy_cal_keV)
-        energies = np.polynomial.polynomial.polyval(np.arange(self.n_channels), self.energy_cal_keV)
-        self._roi_masks = np.array(
-            [(energies >= r.lo_keV) & (energies < r.hi_keV) for r in self.rois], dtype=np.int64
-        ).reshape(len(self.rois), self.n_channels)
+        self._net = net_windows(self.rois, self.energy_cal_keV, self.n_channels)
+
+    def set_rois(self, rois: Sequence[Roi]) -> None:
+        """Report these ROIs from the open window on (it is counted in full, so its batch
+        already has them)."""
+        self.rois = tuple(rois)
+        self._net = net_windows(self.rois, self.energy_cal_keV, self.n_channels)
 
     @property
     def window_start_ns(self) -> int:
@@ -173,7 +178,7 @@ class Accumulator:
         gross = int(counts.sum())
         real_s = self.window_ns * 1e-9
         live = self.live_time_s(real_s, gross)
-        roi_counts = self._roi_masks @ counts if self.rois else np.zeros(0, dtype=np.int64)
+        roi_counts, net, net_var = self._net.net(counts)
         rate = gross / live if live > 0 else 0.0
         batch = CountBatch(
             t_ns=self._window_start_ns,
@@ -191,8 +196,11 @@ class Accumulator:
                     hi_keV=roi.hi_keV,
                     counts=int(n),
                     rate_cps=int(n) / live if live > 0 else 0.0,
+                    net_counts=float(n_net),
+                    net_var=float(v),
+                    net_rate_cps=float(n_net) / live if live > 0 else 0.0,
                 )
-                for roi, n in zip(self.rois, roi_counts, strict=True)
+                for roi, n, n_net, v in zip(self.rois, roi_counts, net, net_var, strict=True)
             ],
             gamma_counts=gross,
             gamma_rate_cps=rate,

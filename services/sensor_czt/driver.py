@@ -42,6 +42,7 @@ from services.sensor_czt.gr1 import (
     GR1Settings,
 )
 from services.sensor_czt.peaks import Chunk, PeakAnalyzer, WindowAnalysis, peak_report
+from services.sensor_czt.roi_set import RoiSet
 from shared.device_events import DeviceEvent
 from shared.devices.gr1 import protocol as proto
 from shared.devices.gr1.hid import ReportError
@@ -88,9 +89,16 @@ class GR1Driver:
 
     kind = "czt"
 
-    def __init__(self, config: DriverConfig, clock_ns: Callable[[], int] = time.time_ns) -> None:
+    def __init__(
+        self,
+        config: DriverConfig,
+        clock_ns: Callable[[], int] = time.time_ns,
+        rois: RoiSet | None = None,
+    ) -> None:
         self.config = config
         self.clock_ns = clock_ns
+        self.rois = rois if rois is not None else RoiSet(config.roi_lines_keV)
+        """The ROI lines every session reports (grown by the service, see `roi_set.py`)."""
 
     def accepts(self, event: DeviceEvent) -> bool:
         """hidraw nodes with Microchip's vendor id, a GR1 product id and a matching serial."""
@@ -127,7 +135,7 @@ class GR1Driver:
             # Reports buffered while configuring predate the first window: drop them, counted.
             early, _ = gr1.read_events()
             plug.runtime.count("czt_events_before_start", early.counters.events)
-            await _Session(plug, gr1, self.config, self.clock_ns).run()
+            await _Session(plug, gr1, self.config, self.clock_ns, self.rois).run()
         except DeviceGone as gone:  # unplugged while configuring: a normal end
             _log_gone(plug.event.devnode, gone)
         finally:
@@ -193,7 +201,12 @@ class _Session:
     """The streaming state of one plugged unit (lives on the event loop)."""
 
     def __init__(
-        self, plug: Plug, gr1: GR1, config: DriverConfig, clock_ns: Callable[[], int]
+        self,
+        plug: Plug,
+        gr1: GR1,
+        config: DriverConfig,
+        clock_ns: Callable[[], int],
+        rois: RoiSet | None = None,
     ) -> None:
         assert plug.counts is not None and plug.peaks is not None and plug.spectra is not None
         self.plug = plug
@@ -202,12 +215,13 @@ class _Session:
         self.clock_ns = clock_ns
         self.sensor_id = plug.sensor_id
         start = clock_ns()
+        rois = rois if rois is not None else RoiSet(config.roi_lines_keV)
         self.acc = Accumulator(
             uas_id=plug.uas,
             sensor_id=self.sensor_id,
             start_t_ns=start,
             energy_cal_keV=config.energy_cal_keV,
-            rois=rois_around(config.roi_lines_keV, config.fwhm_model_keV),
+            rois=rois_around(rois.lines, config.fwhm_model_keV),
             window_ns=config.window_ns,
             dead_time_s=proto.DEAD_TIME_PER_EVENT_S,
         )
@@ -219,6 +233,8 @@ class _Session:
             max_drift=config.max_gain_drift,
             max_gain_unc=config.max_gain_unc,
         )
+        self.rois = rois
+        self._rois_version = rois.version
         self.pending: list[Chunk] = []
         self.analysis: asyncio.Task[None] | None = None
         self._group: asyncio.TaskGroup | None = None
@@ -277,12 +293,19 @@ class _Session:
         if reports:
             self._on_reports(t_ns, reports)
 
+    def _sync_rois(self) -> None:
+        """Take up ROIs the fleet's identifications added, before the next window closes."""
+        if self.rois.version != self._rois_version:
+            self._rois_version = self.rois.version
+            self.acc.set_rois(rois_around(self.rois.lines, self.config.fwhm_model_keV))
+
     def _window_index(self, t_ns: int) -> int:
         return (t_ns - self.acc.window_start_ns) // self.acc.window_ns
 
     def _on_reports(self, t_ns: int, reports: list[bytes]) -> None:
         """Stage reports read at `t_ns`; a read in a later window first adds the staged ones."""
         self.plug.data_arrived()
+        self._sync_rois()
         if self._staged and self._window_index(t_ns) != self._staged_window:
             self._add_staged()
         if not self._staged:
@@ -309,6 +332,7 @@ class _Session:
 
     def _close_windows(self, now: int) -> None:
         """Add what is staged, then publish every window that ended by `now`."""
+        self._sync_rois()
         self._add_staged()
         self._publish(self.acc.flush(now))
 

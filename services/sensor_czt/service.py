@@ -9,12 +9,21 @@ Thin wiring: the work is in `driver.py` (plug sessions), `accumulator.py` and `p
 
 from __future__ import annotations
 
+import asyncio
+import logging
+
 from services.sensor_czt.config import CztConfig
 from services.sensor_czt.driver import GR1Driver
+from services.sensor_czt.roi_set import RoiSet
+from shared import keys
 from shared.device_events import DirectorySource, HotplugSource, UdevSource
 from shared.log import setup_logging
+from shared.mesh.bridge import Subscription
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
+from shared.messages import PeakReport
 from shared.plug_sessions import HotSwap
+
+log = logging.getLogger(__name__)
 
 
 class CztService:
@@ -25,12 +34,44 @@ class CztService:
         self.source: HotplugSource = (
             DirectorySource(config.devices) if config.devices else UdevSource(("hidraw",))
         )
-        self.driver = GR1Driver(config.driver_config())
+        driver_config = config.driver_config()
+        self.rois = RoiSet(driver_config.roi_lines_keV)
+        self.driver = GR1Driver(driver_config, rois=self.rois)
 
     async def main(self, runtime: ServiceRuntime) -> None:
-        """The service's main coroutine: plug sessions until the runtime stops."""
+        """The service's main coroutine: plug sessions (and the fleet's identifications, which
+        grow the ROI set) until the runtime stops."""
         c = self.config
-        await HotSwap(runtime, c.fleet, c.uas, self.source, self.driver).run()
+        peaks = runtime.subscribe(keys.sensor_peaks(c.fleet, keys.ANY, keys.ANY), PeakReport)
+        async with asyncio.TaskGroup() as group:
+            group.create_task(self.follow_identifications(runtime, peaks))
+            await HotSwap(runtime, c.fleet, c.uas, self.source, self.driver).run()
+
+    async def follow_identifications(
+        self, runtime: ServiceRuntime, peaks: Subscription[PeakReport]
+    ) -> None:
+        """Add the main lines of every nuclide a fleet member identifies (`roi_set.py`)."""
+        async for received in peaks:
+            report = received.message
+            for nuclide in report.nuclides:
+                self.add_nuclide(runtime, nuclide.name, report.uas_id)
+
+    def add_nuclide(self, runtime: ServiceRuntime, nuclide: str, found_by: str) -> None:
+        try:
+            added = self.rois.add_nuclide(nuclide)
+        except KeyError:
+            runtime.count("czt_roi_unknown_nuclide")
+            fields = {"nuclide": nuclide, "uas": found_by}
+            log.warning("identified nuclide not in the line library", extra={"fields": fields})
+            return
+        except ValueError as full:
+            runtime.count("czt_roi_set_full")
+            log.warning("ROI set full", extra={"fields": {"nuclide": nuclide, "reason": str(full)}})
+            return
+        if added:
+            runtime.count("czt_rois_added", len(added))
+            fields = {"nuclide": nuclide, "uas": found_by, "rois": added}
+            log.info("ROIs added", extra={"fields": fields})
 
 
 def run(config: CztConfig) -> int:

@@ -24,11 +24,10 @@ import numpy as np
 from services.sim.gamma_response import GammaLine, expected_spectrum, gr1_czt
 from shared.radiation_field import Field
 from shared.spectra.library import load_library
+from shared.spectra.roi_lines import main_lines
 
 GROSS = "gross"
 NET_BACKGROUND_FRACTION = 0.05
-MAIN_LINE_MIN_KEV = 100.0
-MAIN_LINE_MIN_RELATIVE = 0.10
 
 
 @dataclass(frozen=True)
@@ -39,15 +38,6 @@ class SimChannel:
     nuclide: str | None
     weights: np.ndarray  # (n_sources,): fraction of each source's gross rate it counts
     background_cps: float
-
-
-def main_lines(nuclide: str) -> list[tuple[float, float]]:
-    """The lines a nuclide's photopeak channel counts: (keV, photons per decay)."""
-    lines = load_library().lines_of(nuclide)
-    top = max(i for _, i in lines)
-    return [
-        (e, i) for e, i in lines if e >= MAIN_LINE_MIN_KEV and i >= MAIN_LINE_MIN_RELATIVE * top
-    ]
 
 
 @lru_cache(maxsize=64)
