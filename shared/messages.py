@@ -53,7 +53,7 @@ Coefficients = Annotated[list[Finite], Meta(max_length=8)]
 SchemaVersion = Literal[1]
 SensorKind = Literal["czt", "clyc"]
 FixQuality = Literal["none", "2d", "3d", "dgps", "rtk_float", "rtk_fixed"]
-MissionMode = Literal["seek", "contour", "hold", "abort"]
+MissionMode = Literal["seek", "contour", "hold", "abort", "survey"]
 AbortAction = Literal["land", "rtl"]
 HealthStatus = Literal["starting", "ok", "degraded", "failed"]
 
@@ -368,6 +368,9 @@ class SwarmState(Message, tag="swarm_state", kw_only=True):
     curvature_per_m: Finite = 0.0
     source: SourceEstimate | None = None
     on_contour: bool = False
+    survey_lanes_done: Annotated[int, Meta(ge=0, le=10_000)] = 0
+    survey_lanes_total: Annotated[int, Meta(ge=0, le=10_000)] = 0
+    """Survey progress: lanes flown of the plan's (0 of 0 before the plan is made)."""
 
 
 # --- mission ---------------------------------------------------------------------------------
@@ -418,6 +421,12 @@ class Mission(Message, tag="mission", kw_only=True):
     start_east_m: LocalM = 0.0
     start_north_m: LocalM = 0.0
     on_abort: AbortAction = "land"
+    area_min_m: tuple[LocalM, LocalM] = (0.0, 0.0)
+    """Survey: the area's south-west corner (east, north)."""
+    area_max_m: tuple[LocalM, LocalM] = (0.0, 0.0)
+    """Survey: the area's north-east corner (east, north)."""
+    line_spacing_m: Annotated[float, Meta(ge=0.0, le=1e4)] = 0.0
+    """Survey: the distance between lawnmower lanes (east–west lanes, docs/swarm.md)."""
     recalled: Annotated[list[Recall], Meta(max_length=64)] = msgspec.field(default_factory=list)
     """Drones the operator sent back (`rtl`) or down (`land`): their agents leave the formation
     and the brain gives them no slot; the others go on with the mission."""
@@ -439,6 +448,12 @@ class Mission(Message, tag="mission", kw_only=True):
             raise ValueError("a contour mission needs contour_cps > 0")
         if self.spin_min_radps > self.spin_max_radps:
             raise ValueError("spin_min_radps must not exceed spin_max_radps")
+        if self.mode == "survey":
+            (e0, n0), (e1, n1) = self.area_min_m, self.area_max_m
+            if not (e0 < e1 and n0 < n1):
+                raise ValueError("a survey needs area_min_m below area_max_m")
+            if self.line_spacing_m < 0.1 or (n1 - n0) / self.line_spacing_m > 10_000:
+                raise ValueError("a survey needs line_spacing_m >= 0.1 and at most 10000 lanes")
         if self.altitude_m > self.geofence.max_up_m:
             # the agent clamps every setpoint into the fence: such a mission could never
             # reach its altitude, so it is refused where it is written, not discovered in flight

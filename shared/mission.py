@@ -48,6 +48,9 @@ class MissionFile(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, froz
     start_east_m: float = 0.0
     start_north_m: float = 0.0
     on_abort: AbortAction = "land"
+    area_min_m: tuple[float, float] = (0.0, 0.0)
+    area_max_m: tuple[float, float] = (0.0, 0.0)
+    line_spacing_m: float = 0.0
 
     def to_message(self, t_ns: int, seq: int) -> Mission:
         """The validated `Mission` message (ranges checked by decoding, as on the wire)."""
@@ -82,6 +85,8 @@ def write_mission(path: str | Path, mission: Mission) -> None:
 
 
 def _toml(value: object) -> str:
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, bool):

@@ -271,4 +271,7 @@ def mission_from_scenario(
         geofence=Geofence(lo[0], lo[1], hi[0], hi[1]),
         start_east_m=cx,
         start_north_m=cy,
+        area_min_m=mi.area_min_m or (0.0, 0.0),
+        area_max_m=mi.area_max_m or (0.0, 0.0),
+        line_spacing_m=mi.line_spacing_m or 0.0,
     )

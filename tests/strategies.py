@@ -67,6 +67,8 @@ def strategy_for(info: mi.Type) -> st.SearchStrategy[Any]:
         return st.sampled_from(info.values)
     if isinstance(info, mi.ListType):
         return st.lists(strategy_for(info.item_type), max_size=min(info.max_length or 8, 8))
+    if isinstance(info, mi.TupleType):
+        return st.tuples(*(strategy_for(t) for t in info.item_types))
     if isinstance(info, mi.DictType):
         return st.dictionaries(
             strategy_for(info.key_type), strategy_for(info.value_type), max_size=4
@@ -96,6 +98,12 @@ def _fix_cross_field_rules(name: str, value: dict[str, Any]) -> dict[str, Any]:
         value["spin_min_radps"], value["spin_max_radps"] = lo, hi
         if value["mode"] == "contour" and value["contour_cps"] <= 0.0:
             value["contour_cps"] = 1.0
+        if value["mode"] == "survey":  # a valid area whatever was drawn
+            (e0, n0), (e1, n1) = value["area_min_m"], value["area_max_m"]
+            value["area_min_m"] = (min(e0, e1), min(n0, n1))
+            value["area_max_m"] = (max(e0, e1) + 1.0, max(n0, n1) + 1.0)
+            span = value["area_max_m"][1] - value["area_min_m"][1]
+            value["line_spacing_m"] = max(value["line_spacing_m"], 0.1, span / 10_000)
         recalled = {r["uas_id"]: r for r in value.get("recalled", [])}  # one recall per drone
         value["recalled"] = list(recalled.values())
         ceiling_m = value["geofence"].get("max_up_m", 120.0)

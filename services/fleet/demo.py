@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import csv
 import json
 import logging
 import signal
@@ -38,7 +39,6 @@ from shared.mission import write_mission
 from shared.radiation_field import Field
 from shared.scenario import (
     Scenario,
-    ScenarioError,
     build_field,
     load_scenario,
     mission_from_scenario,
@@ -52,6 +52,9 @@ SUCCESS_REL_RMSE = 0.08
 """A contour mission succeeds when the centre stayed within 8 % of the contour's equivalent
 radius after reaching it (the seed's own indoor result), a seek when it ends within 2 m."""
 SUCCESS_SOURCE_ERROR_M = 2.0
+SUCCESS_SURVEY_COVERAGE = 0.95
+"""A survey succeeds when every lane was flown and the true tracks passed ≥ 95 % of the area's
+line-spacing cells (`shared/swarm/coverage.py`)."""
 
 
 @dataclass(frozen=True)
@@ -253,6 +256,9 @@ class Demo:
         last_line = 0.0
         with renderer or contextlib.nullcontext():
             while not self.stop.is_set() and time.monotonic() < deadline:
+                if self.survey_complete():
+                    print("radswarm demo: survey complete: every lane flown", flush=True)
+                    return
                 failed = [c for c in self.group.failed() if c.exit_code() not in (0, None)]
                 if failed:
                     names = ", ".join(f"{c.name} (exit {c.exit_code()})" for c in failed)
@@ -276,12 +282,59 @@ class Demo:
         for proxy in self.proxies.values():
             await proxy.stop()
 
+    def survey_complete(self) -> bool:
+        """The brain reports every lane of a survey flown."""
+        state = self.view.swarm
+        return (
+            self.scenario.mission.mode == "survey"
+            and state is not None
+            and state.survey_lanes_total > 0
+            and state.survey_lanes_done == state.survey_lanes_total
+        )
+
+    def survey_coverage(self) -> float:
+        """Fraction of the survey area's cells the drones' true tracks passed (truth.csv)."""
+        import numpy as np
+
+        from shared.swarm.coverage import area_coverage
+
+        mi = self.scenario.mission
+        assert mi.area_min_m is not None and mi.area_max_m is not None and mi.line_spacing_m
+        points = []
+        try:
+            with (self.run_dir / "truth.csv").open(newline="") as handle:
+                rows = csv.reader(handle)
+                header = next(rows)
+                pairs = [
+                    (i, header.index(name[:-4] + "_y_m"))
+                    for i, name in enumerate(header)
+                    if name.endswith("_x_m")
+                ]
+                for row in rows:
+                    points += [(float(row[i]), float(row[j])) for i, j in pairs]
+        except (OSError, StopIteration, ValueError, IndexError) as error:
+            log.error("truth.csv unreadable", extra={"fields": {"reason": str(error)}})
+            return 0.0
+        return area_coverage(np.array(points), mi.area_min_m, mi.area_max_m, mi.line_spacing_m)
+
     def verdict(self) -> tuple[bool, str]:
-        """Did the mission succeed? From the ground station's metrics.json."""
+        """Did the mission succeed? From the ground station's metrics.json (a survey: from the
+        area its true tracks covered, which is added to metrics.json as `survey_coverage`)."""
         path = self.out / "metrics.json"
         if not path.exists():
             return False, f"no {path} (see {self.out / 'logs'})"
         metrics = json.loads(path.read_text())
+        if self.scenario.mission.mode == "survey":
+            coverage = self.survey_coverage()
+            state = self.view.swarm
+            done = state.survey_lanes_done if state is not None else 0
+            total = state.survey_lanes_total if state is not None else 0
+            metrics.update(
+                survey_coverage=coverage, survey_lanes_done=done, survey_lanes_total=total
+            )
+            path.write_text(json.dumps(metrics, indent=2) + "\n")
+            ok = coverage >= SUCCESS_SURVEY_COVERAGE and done == total > 0
+            return ok, f"{done}/{total} lanes flown, {coverage * 100:.1f} % of the area's cells"
         if self.scenario.mission.mode == "contour":
             rel = metrics.get("contour_rel_rmse")
             if rel is None:
@@ -338,10 +391,6 @@ class _RichRenderer:
 async def run_demo(options: DemoOptions) -> int:
     scenario_path = options.scenario or default_scenario_path()
     scenario, base_dir = load_scenario(scenario_path)
-    if scenario.mission.mode == "survey":  # the brain does not fly survey lanes yet
-        raise ScenarioError(
-            f"{scenario_path}: mission mode 'survey' runs in `radswarm sim run` only"
-        )
     demo = Demo(options, scenario, scenario_path)
     field = build_field(scenario, base_dir)
     if scenario.mission.mode == "contour" and scenario.mission.contour_cps:

@@ -121,10 +121,16 @@ class FleetView:
         return out
 
     def summary(self) -> str:
-        """The swarm line: mode, T_avg, error, spin, and the contour error when known."""
+        """The swarm line: mode, T_avg, error, spin, and the contour error when known (a
+        survey: its lanes flown)."""
         s = self.swarm
         if s is None:
             return "swarm: waiting for the brain"
+        if s.mode == "survey":
+            return (
+                f"swarm survey: {s.survey_lanes_done}/{s.survey_lanes_total} lanes flown, "
+                f"members {len(s.members)}"
+            )
         line = (
             f"swarm {s.mode}: T_avg {s.t_avg_cps:.0f} cps, e_s {s.error_cps:+.0f} cps, "
             f"spin {s.spin_rate_radps:.2f} rad/s, members {len(s.members)}"

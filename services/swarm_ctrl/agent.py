@@ -6,9 +6,9 @@
 1. waits for the mission (`MissionWatch`: datum, altitude, geofence, speeds, `on_abort`);
 2. opens the autopilot link (`--autopilot`, a MAVLink connection string, e.g.
    `udpout:127.0.0.1:5762`) and, at the first HEARTBEAT, declares `rs/{f}/uas/{u}/alive`;
-3. while the mission mode is `seek` or `contour`: establishes the frame (EKF origin in fleet
-   ENU), GUIDED/OFFBOARD, arms, takes off to `mission.altitude_m`, then streams setpoints at
-   20 Hz from `rs/{f}/swarm/cmd` (`SwarmCommand`, plain subscription) through the
+3. while the mission mode is `seek`, `contour` or `survey`: establishes the frame (EKF origin
+   in fleet ENU), GUIDED/OFFBOARD, arms, takes off to `mission.altitude_m`, then streams
+   setpoints at 20 Hz from `rs/{f}/swarm/cmd` (`SwarmCommand`, plain subscription) through the
    `SetpointPlanner` (stale / replayed / impossible / no-slot commands are rejected and
    counted, setpoints clamped to the geofence). Without a fresh command for 1 s the setpoint is
    where the vehicle is (zero velocity), and health says "holding: no swarm command for N s";
@@ -53,7 +53,7 @@ from shared.mission import MissionWatch
 
 log = logging.getLogger(__name__)
 
-FLY_MODES = ("seek", "contour")
+FLY_MODES = ("seek", "contour", "survey")
 SETPOINT_RATE_HZ = 20.0
 HEARTBEAT_LOST_S = 3.0
 HOLD_AFTER_S = 1.0
@@ -273,7 +273,7 @@ class Agent:
         self.datum_note = "" if new == running else f"mission datum {new}: restart to apply"
 
     async def _flying_mission(self, watch: MissionWatch) -> Mission:
-        """The current mission once its mode is `seek` or `contour` (on the ground meanwhile)."""
+        """The current mission once its mode is one of FLY_MODES (on the ground meanwhile)."""
         while True:
             mission = watch.mission
             if mission is not None and self.mode_of(mission) in FLY_MODES:

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import msgspec
 
 from services.swarm_ctrl.config import BrainConfig
+from services.swarm_ctrl.survey_flight import SurveyFlight, SurveyStatus
 from shared import keys
 from shared.lifecycle import running
 from shared.log import setup_logging
@@ -132,6 +133,8 @@ class Brain:
         self.last_decision: SwarmDecision | None = None
         self.election = LeaderElection(self.brain_id, settle_s=ELECTION_SETTLE_S)
         self.adopted = 0
+        self.survey: SurveyFlight | None = None
+        self.last_survey: SurveyStatus | None = None
         self._t0 = time.monotonic()
 
     def now_s(self) -> float:
@@ -148,6 +151,17 @@ class Brain:
             self.controller = SwarmController(config)
         else:
             self.controller.set_mission(config.mode, config.contour_cps)
+        if mission.mode != "survey":
+            self.survey = None
+        elif (
+            self.survey is None
+            or self.mission is None
+            or (self.mission.mission_id != mission.mission_id)
+        ):
+            self.survey = SurveyFlight(
+                mission.area_min_m, mission.area_max_m, mission.line_spacing_m,
+                speed_mps=mission.max_speed_mps,
+            )  # fmt: skip
         self.mission = mission
         log.info(
             "mission applied", extra={"fields": {"mode": config.mode, "id": mission.mission_id}}
@@ -167,6 +181,71 @@ class Brain:
             for uas, (m, received) in sorted(self.latest.items())
             if uas in self.members and self.mission.recall_of(uas) is None
         ]
+
+    def survey_tick(self) -> SurveyStatus | None:
+        """One survey step: slots from the flying members' fresh positions (None: no one yet)."""
+        assert self.survey is not None and self.mission is not None
+        now = self.now_s()
+        flying = {u for u in self.members if self.mission.recall_of(u) is None}
+        positions = {
+            uas: (m.east_m, m.north_m)
+            for uas, (m, received) in sorted(self.latest.items())
+            if uas in flying and now - received <= FRESH_S
+        }
+        if not positions and self.survey.plan is None:
+            return None
+        was_complete = self.last_survey is not None and self.last_survey.complete
+        status = self.survey.step(now, positions, flying)
+        if status.complete and not was_complete:
+            log.info("survey complete", extra={"fields": {"lanes": status.lanes_total}})
+        self.last_survey = status
+        return status
+
+    def survey_command(self, status: SurveyStatus, seq: int, t_ns: int) -> SwarmCommand:
+        """Every flying member's carrot as its slot; no velocity, no spin (docs/swarm.md)."""
+        assert self.mission is not None
+        n = max(len(status.slots), 1)
+        return SwarmCommand(
+            t_ns=t_ns,
+            seq=seq,
+            brain_id=self.brain_id,
+            mission_id=self.mission.mission_id,
+            mode="survey",
+            center_east_m=sum(s.east_m for s in status.slots) / n,
+            center_north_m=sum(s.north_m for s in status.slots) / n,
+            altitude_m=self.mission.altitude_m,
+            vel_east_mps=0.0,
+            vel_north_mps=0.0,
+            heading_rad=0.0,
+            radius_m=0.0,
+            spin_phase_rad=0.0,
+            spin_rate_radps=0.0,
+            slots=[
+                WireSlot(slot.uas_id, index, slot.east_m, slot.north_m)
+                for index, slot in enumerate(status.slots)
+            ],
+            valid_for_s=COMMAND_VALID_S,
+        )
+
+    def survey_state(self, status: SurveyStatus, seq: int, t_ns: int) -> SwarmState:
+        return SwarmState(
+            t_ns=t_ns,
+            seq=seq,
+            brain_id=self.brain_id,
+            mode="survey",
+            members=sorted(self.members),
+            t_avg_cps=0.0,
+            grad_east_cps_per_m=0.0,
+            grad_north_cps_per_m=0.0,
+            theta_h_rad=0.0,
+            heading_rad=0.0,
+            error_cps=0.0,
+            r_c=0.0,
+            spin_rate_radps=0.0,
+            estimator="survey",
+            survey_lanes_done=status.lanes_done,
+            survey_lanes_total=status.lanes_total,
+        )
 
     def on_command(self, command: SwarmCommand) -> None:
         """A standby follows the active replica's centre, so a takeover continues from it."""
@@ -327,6 +406,15 @@ class Brain:
         next_tick = time.monotonic()
         while True:
             active = self._elect()
+            if self.survey is not None:
+                status = self.survey_tick()
+                if status is not None and status.slots and active:
+                    t_ns = time.time_ns()
+                    commands.put(self.survey_command(status, commands.next_seq(), t_ns))
+                    states.put(self.survey_state(status, states.next_seq(), t_ns))
+                next_tick += period
+                await asyncio.sleep(max(0.0, next_tick - time.monotonic()))
+                continue
             decision = self.tick()  # a standby ticks too (warm filters), without publishing
             if decision is not None and active:
                 t_ns = time.time_ns()
@@ -342,6 +430,11 @@ class Brain:
         d = self.last_decision
         if not self.election.active:
             return "ok", role
+        if self.survey is not None:
+            sv = self.last_survey
+            if sv is None:
+                return "ok", f"{role}: survey: waiting for members"
+            return "ok", f"{role}: survey: {sv.lanes_done}/{sv.lanes_total} lanes"
         if d is None:
             return "ok", f"waiting for members ({len(self.members)} agents up)"
         status: HealthStatus = "ok" if d.n_usable >= 3 or d.mode == "hold" else "degraded"

@@ -1,0 +1,122 @@
+"""The brain's survey flight: lawnmower lanes shared among the drones, flown by moving slots.
+
+Pure (positions and time in, slots out). The lane bookkeeping — which drone flies which lane,
+in which direction, and who takes a lost drone's lanes — is `shared.swarm.survey.SurveyPlan`,
+the same as in the fast simulator. This module adds what flying it over the mesh needs:
+
+* the plan is made once the members reporting positions have been the same set for
+  `settle_s` (the drones come up one by one; a plan made at the first one would give it every
+  lane); a drone that joins later gets no lanes and hovers where it is;
+* each drone's slot is a carrot that moves towards its waypoint at the mission's speed, but
+  never more than `lead_m` ahead of the drone: the agents fly to their slot (the command's
+  velocity and spin are zero), so the drone flies the lane at about the mission speed, and a
+  drone held back (wind, a slow link) is waited for instead of cut loose;
+* a member whose liveliness token is gone, or whom the operator recalled, is lost to the
+  plan: its unfinished lane and its queue go to the others at once;
+* a drone with no lane left, or whose position is stale, hovers at its last position.
+
+The agents still gate every command (freshness, fence, replay): a survey slot is an ordinary
+slot of a `SwarmCommand`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Set
+from dataclasses import dataclass, field
+
+from shared.swarm.survey import SurveyPlan, plan_lanes
+
+REACH_M = 1.0
+"""A lane end counts as reached within this distance (the vehicle's tracking error is ~0.3 m)."""
+LEAD_M = 3.0
+SETTLE_S = 3.0
+
+
+@dataclass(frozen=True)
+class SurveySlot:
+    uas_id: str
+    east_m: float
+    north_m: float
+
+
+@dataclass(frozen=True)
+class SurveyStatus:
+    """One step's outcome: a slot per flying member, and the plan's progress."""
+
+    slots: list[SurveySlot]
+    lanes_done: int
+    lanes_total: int
+
+    @property
+    def complete(self) -> bool:
+        return self.lanes_total > 0 and self.lanes_done == self.lanes_total
+
+
+@dataclass
+class SurveyFlight:
+    area_min_m: tuple[float, float]
+    area_max_m: tuple[float, float]
+    line_spacing_m: float
+    speed_mps: float
+    settle_s: float = SETTLE_S
+    lead_m: float = LEAD_M
+    plan: SurveyPlan | None = None
+    carrots: dict[str, tuple[float, float]] = field(default_factory=dict)
+    lost: set[str] = field(default_factory=set)
+    _candidates: frozenset[str] = frozenset()
+    _since_s: float = 0.0
+    _last_s: float | None = None
+
+    def __post_init__(self) -> None:
+        self.lanes = plan_lanes(self.area_min_m, self.area_max_m, self.line_spacing_m)
+
+    def step(
+        self, now_s: float, positions: Mapping[str, tuple[float, float]], members: Set[str]
+    ) -> SurveyStatus:
+        """Slots for `positions` (fresh positions of flying members) at time `now_s`."""
+        dt = 0.0 if self._last_s is None else max(0.0, now_s - self._last_s)
+        self._last_s = now_s
+        if self.plan is None and not self._settled(now_s, frozenset(positions)):
+            return self._hover(positions)
+        if self.plan is None:
+            self.plan = SurveyPlan(self.lanes, sorted(positions), reach_m=REACH_M)
+            self.carrots = dict(positions)
+        plan = self.plan
+        for uid in sorted(set(self.carrots) - set(members) - self.lost):
+            plan.lose(uid)
+            self.lost.add(uid)
+        ours = {uid: p for uid, p in positions.items() if uid in self.carrots}
+        waypoints = plan.update(ours)
+        slots = []
+        for uid, (east, north) in sorted(positions.items()):
+            waypoint = waypoints.get(uid)
+            if waypoint is None:
+                carrot = self.carrots.setdefault(uid, (east, north))
+            else:
+                carrot = self._advance(uid, (east, north), (waypoint.east_m, waypoint.north_m), dt)
+            slots.append(SurveySlot(uid, *carrot))
+        return SurveyStatus(slots, len(plan.done), len(self.lanes))
+
+    def _settled(self, now_s: float, ids: frozenset[str]) -> bool:
+        if ids != self._candidates:
+            self._candidates, self._since_s = ids, now_s
+        return bool(ids) and now_s - self._since_s >= self.settle_s
+
+    def _hover(self, positions: Mapping[str, tuple[float, float]]) -> SurveyStatus:
+        slots = [SurveySlot(uid, e, n) for uid, (e, n) in sorted(positions.items())]
+        return SurveyStatus(slots, 0, len(self.lanes))
+
+    def _advance(
+        self, uid: str, drone: tuple[float, float], target: tuple[float, float], dt: float
+    ) -> tuple[float, float]:
+        """Move the carrot towards `target` by speed·dt, at most `lead_m` ahead of the drone."""
+        ce, cn = self.carrots.get(uid, drone)
+        de, dn = target[0] - ce, target[1] - cn
+        dist = math.hypot(de, dn)
+        ahead = math.hypot(ce - drone[0], cn - drone[1])
+        step = min(dist, self.speed_mps * dt) if ahead < self.lead_m else 0.0
+        if dist > 0 and step > 0:
+            ce, cn = ce + de / dist * step, cn + dn / dist * step
+        self.carrots[uid] = (ce, cn)
+        return ce, cn
