@@ -25,6 +25,10 @@ from shared.plug_sessions import HotSwap
 
 log = logging.getLogger(__name__)
 
+MIN_CONFIDENCE = 0.5
+"""An identification adds ROIs from this confidence on: an early, low-statistics guess (a
+Cs-137 Compton edge read as Be-7's 478 keV line) should not add a channel to every drone."""
+
 
 class CztService:
     """One plug session per GR1 that appears, on the source the config names."""
@@ -54,7 +58,10 @@ class CztService:
         async for received in peaks:
             report = received.message
             for nuclide in report.nuclides:
-                self.add_nuclide(runtime, nuclide.name, report.uas_id)
+                if nuclide.confidence >= MIN_CONFIDENCE:
+                    self.add_nuclide(runtime, nuclide.name, report.uas_id)
+                else:
+                    runtime.count("czt_roi_low_confidence")
 
     def add_nuclide(self, runtime: ServiceRuntime, nuclide: str, found_by: str) -> None:
         try:
