@@ -31,13 +31,14 @@ from services.ground_station.console.preflight import DroneVerdict, blockers
 from shared.messages import AbortAction, Mission, MissionMode, Recall
 
 State = Literal["staged", "running", "paused", "aborted"]
-FLY_MODES = ("seek", "contour")
+FLY_MODES = ("seek", "contour", "survey")
 MAX_REASON_CHARS = 500
 EDITABLE = frozenset(
     {
         "mission_id", "mode", "contour_cps", "roi", "altitude_m", "radius_m", "max_speed_mps",
         "max_accel_mps2", "spin_min_radps", "spin_max_radps", "start_east_m", "start_north_m",
         "on_abort", "geofence", "datum_lat_deg", "datum_lon_deg", "datum_alt_m",
+        "area_min_m", "area_max_m", "line_spacing_m",
     }
 )  # fmt: skip
 """The plan's fields an edit may change (the header, the fleet and the recalls it may not)."""
