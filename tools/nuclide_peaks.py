@@ -70,8 +70,23 @@ def roi_peaks(fused: list[dict], cell_m: float) -> dict[str, dict]:
             "net_rate_cps": net / live,
             "net_rate_sigma_cps": math.sqrt(var) / live,
             "cells": len(usable),
+            "_cells": usable,
         }
     return out
+
+
+def rate_near(peak: dict, point: tuple[float, float], cell_m: float) -> float | None:
+    """The ROI's net rate in the usable cell whose centre is nearest `point`."""
+    cells = peak["_cells"]
+    if not cells:
+        return None
+
+    def distance(k: tuple[int, int]) -> float:
+        return math.hypot((k[0] + 0.5) * cell_m - point[0], (k[1] + 0.5) * cell_m - point[1])
+
+    key = min(cells, key=distance)
+    net, _, live, _ = cells[key]
+    return round(net / live, 1)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -108,6 +123,11 @@ def main(argv: list[str] | None = None) -> int:
             )
             for nuc, pos in sources
         }
+        peak["net_rate_at_sources_cps"] = {
+            f"{nuc}@{pos[0]:g},{pos[1]:g}": rate_near(peak, pos, args.cell_m)
+            for nuc, pos in sources
+        }
+        del peak["_cells"]
     result = {
         "fused_czt": len(fused),
         "identified": {k: sorted(v) for k, v in sorted(found.items())},
@@ -121,7 +141,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{name:>10}: net peak {p['net_rate_cps']:8.1f} ± {p['net_rate_sigma_cps']:.1f} cps at "
             f"({p['east_m']:.1f}, {p['north_m']:.1f}) m over {p['cells']} cells; "
-            f"to sources {p['distance_to_sources_m']}"
+            f"to sources {p['distance_to_sources_m']}; rate at sources "
+            f"{p['net_rate_at_sources_cps']}"
         )
     return 0
 
