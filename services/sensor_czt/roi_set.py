@@ -4,7 +4,8 @@ Why: a drone reports net photopeak counts only for the ROIs it has, and a nuclid
 identifies (say Ir-192, seen from its side of the area) must be mapped by every drone, also by
 those that never saw enough of it to identify it themselves. So each CZT service listens to the
 peak reports of the whole fleet (`rs/{fleet}/uas/*/sensor/*/peaks`) and adds the main lines of
-every identified nuclide (`shared/spectra/roi_lines.py`) to its ROI set. Every drone hears the
+every nuclide a CZT names in two successive reports (`ConfirmedIdentifications`;
+`shared/spectra/roi_lines.py` for the lines) to its ROI set. Every drone hears the
 same reports, so the sets converge without a coordinator; a set only grows (an ROI that came
 and went would leave holes in the maps), up to the wire's 64 ROIs.
 """
@@ -17,6 +18,32 @@ from shared.spectra.roi_lines import roi_lines
 
 MAX_ROIS = 64
 """`CountBatch.rois` holds at most 64."""
+MAX_SENSORS = 256
+"""Sensors whose last report the gate remembers (a bound on what the mesh can make it hold)."""
+
+
+class ConfirmedIdentifications:
+    """Nuclides a CZT sensor named in two successive peak reports.
+
+    Why two: a single report of a nuclide is often a passing guess from a spectrum of few
+    counts or a mixture (Zn-65's 1116 keV read in a Co-60 continuum, once); a nuclide that is
+    there stays in the sliding window's reports. Only CZT reports count: the ROIs are CZT
+    windows, and the CLYC's 5 % resolution mistakes mixtures (Cs-137 next to Co-60 read as
+    Ag-110m's 658 keV) more often.
+    """
+
+    def __init__(self) -> None:
+        self._last: dict[str, frozenset[str]] = {}
+
+    def confirm(self, sensor_id: str, names: frozenset[str]) -> frozenset[str]:
+        """The names of this report that the sensor's previous report also had."""
+        if not sensor_id.startswith("czt-"):
+            return frozenset()
+        previous = self._last.pop(sensor_id, frozenset())
+        if len(self._last) >= MAX_SENSORS:
+            self._last.pop(next(iter(self._last)))
+        self._last[sensor_id] = names
+        return names & previous
 
 
 class RoiSet:

@@ -14,7 +14,7 @@ import logging
 
 from services.sensor_czt.config import CztConfig
 from services.sensor_czt.driver import GR1Driver
-from services.sensor_czt.roi_set import RoiSet
+from services.sensor_czt.roi_set import ConfirmedIdentifications, RoiSet
 from shared import keys
 from shared.device_events import DirectorySource, HotplugSource, UdevSource
 from shared.log import setup_logging
@@ -40,6 +40,7 @@ class CztService:
         )
         driver_config = config.driver_config()
         self.rois = RoiSet(driver_config.roi_lines_keV)
+        self.confirmed = ConfirmedIdentifications()
         self.driver = GR1Driver(driver_config, rois=self.rois)
 
     async def main(self, runtime: ServiceRuntime) -> None:
@@ -54,14 +55,13 @@ class CztService:
     async def follow_identifications(
         self, runtime: ServiceRuntime, peaks: Subscription[PeakReport]
     ) -> None:
-        """Add the main lines of every nuclide a fleet member identifies (`roi_set.py`)."""
+        """Add the main lines of every nuclide a fleet member's CZT identifies with a confidence
+        of at least MIN_CONFIDENCE in two successive reports (`roi_set.py`)."""
         async for received in peaks:
             report = received.message
-            for nuclide in report.nuclides:
-                if nuclide.confidence >= MIN_CONFIDENCE:
-                    self.add_nuclide(runtime, nuclide.name, report.uas_id)
-                else:
-                    runtime.count("czt_roi_low_confidence")
+            confident = frozenset(n.name for n in report.nuclides if n.confidence >= MIN_CONFIDENCE)
+            for name in sorted(self.confirmed.confirm(report.sensor_id, confident)):
+                self.add_nuclide(runtime, name, report.uas_id)
 
     def add_nuclide(self, runtime: ServiceRuntime, nuclide: str, found_by: str) -> None:
         try:
