@@ -114,8 +114,12 @@ def _run(args: argparse.Namespace) -> int:
     except OSError as exc:
         print(f"radswarm sim run: cannot create {args.out}: {exc}", file=sys.stderr)
         return 2
-    result = run(scenario, field, config)
-    metrics = compute_metrics(scenario, field, result)
+    try:
+        result = run(scenario, field, config)
+        metrics = compute_metrics(scenario, field, result)
+    except MemoryError:  # the cost check's estimate is below the limit, yet it did not fit
+        print(f"radswarm sim run: {path}: out of memory running the scenario", file=sys.stderr)
+        return 2
     write_track(args.out / "track.csv", result)
     write_metrics(args.out / "metrics.json", metrics)
     if not args.no_plot:

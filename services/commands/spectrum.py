@@ -1,7 +1,8 @@
 """`radswarm spectrum analyze PATH...`: peaks and nuclides of spectrum files, one JSON line each.
 
-A file that cannot be read gives an error line for that file and the others are still
-analysed; the exit code is 1 if any file failed.
+Each file is isolated: a file that cannot be read, or whose analysis fails in any way (an
+unexpected exception or running out of memory included), gives one error line for that file
+and the others are still analysed; the exit code is 1 if any file failed.
 """
 
 from __future__ import annotations
@@ -67,6 +68,13 @@ def _analyze(args: argparse.Namespace) -> int:
         except (SpectrumFileError, ValueError) as exc:
             failed += 1
             result = {"path": path, "error": str(exc)}
+        except MemoryError:
+            failed += 1
+            result = {"path": path, "error": f"{path}: out of memory analysing the spectrum"}
+        except Exception as exc:  # one bad file must not stop the batch: reported, not hidden
+            failed += 1
+            why = f"{path}: analysis failed: {type(exc).__name__}: {exc}"
+            result = {"path": path, "error": why}
         if args.json:
             print(json.dumps(result), flush=True)
         else:

@@ -171,6 +171,47 @@ def missing_certificates(
     return list(dict.fromkeys(problems))  # a missing ca.pem once, not once per identity
 
 
+def fleet_problems(fleet: FleetFile, base: Path, only: str | None) -> list[str]:
+    """Everything else that would make a process of the selected part fail at start, checked
+    before any starts (empty: nothing found): the mission the ground station serves, each
+    drone's device directory, navigation and autopilot links, and two routers of this host on
+    one listen endpoint. Certificates are `missing_certificates`."""
+    from services.fusion.transport import ConnectionStringError, parse_connection
+    from shared.mission import load_mission
+
+    problems: list[str] = []
+    g = fleet.ground
+    listens: list[tuple[str, str]] = []
+    if only in (None, "ground"):
+        listens += [(endpoint, "ground.listen") for endpoint in g.listen or []]
+        if g.ground_station:
+            try:
+                load_mission(base / fleet.mission)
+            except ConfigError as error:
+                problems.append(f"mission: {error}")
+    for k, drone in enumerate(fleet.drones):
+        if only not in (None, drone.uas):
+            continue
+        where = f"drones[{k}] ({drone.uas})"
+        listens += [(endpoint, f"{where}.listen") for endpoint in drone.listen or []]
+        if drone.devices != "udev" and not (base / drone.devices).is_dir():
+            problems.append(f"{where}.devices: {base / drone.devices} is not a directory")
+        for name, text in (("nav", drone.nav), ("autopilot", drone.autopilot)):
+            try:
+                endpoint = parse_connection(text)
+            except ConnectionStringError as error:
+                problems.append(f"{where}.{name}: {error}")
+                continue
+            if name == "autopilot" and endpoint.protocol != "mavlink":
+                problems.append(f"{where}.autopilot: {text!r}: the autopilot link is MAVLink")
+    seen: dict[str, str] = {}
+    for endpoint, where in listens:
+        if endpoint in seen:
+            problems.append(f"{where}: {endpoint} is also {seen[endpoint]} (one router per port)")
+        seen.setdefault(endpoint, where)
+    return problems
+
+
 def local_endpoint(listen: list[str] | None) -> str:
     """Where a local client reaches a router listening on `listen` (0.0.0.0 → 127.0.0.1)."""
     if not listen:

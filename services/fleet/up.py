@@ -21,7 +21,13 @@ import signal
 import sys
 from pathlib import Path
 
-from services.fleet.fleetfile import DroneSpec, FleetFile, local_endpoint, missing_certificates
+from services.fleet.fleetfile import (
+    DroneSpec,
+    FleetFile,
+    fleet_problems,
+    local_endpoint,
+    missing_certificates,
+)
 from services.fleet.processes import ProcessGroup, radswarm
 
 
@@ -92,11 +98,12 @@ def _drone(fleet: str, drone: DroneSpec, base: Path, pki: _Pki) -> list[tuple[st
 
 
 async def run_fleet(fleet: FleetFile, base: Path, only: str | None, log_dir: Path) -> int:
-    """Start the part, wait for a signal or a dead child, stop it; the exit code (2: a
-    certificate the part needs is missing or unusable, nothing was started)."""
-    problems = missing_certificates(fleet, base, only, now=dt.datetime.now(dt.UTC))
+    """Start the part, wait for a signal, stop it; the exit code (2: the fleet file does not
+    hold together or a certificate the part needs is missing or unusable, nothing started)."""
+    problems = fleet_problems(fleet, base, only)
+    problems += missing_certificates(fleet, base, only, now=dt.datetime.now(dt.UTC))
     if problems:
-        print("radswarm fleet up: certificates missing or unusable, nothing started:",
+        print(f"radswarm fleet up: {len(problems)} problem(s), nothing started:",
               *(f"  {problem}" for problem in problems), sep="\n", file=sys.stderr)  # fmt: skip
         return 2
     group = ProcessGroup(log_dir)

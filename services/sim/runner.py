@@ -17,7 +17,7 @@ import numpy as np
 
 from services.sim.dynamics import DoubleIntegrator
 from services.sim.field import Field
-from services.sim.scenario import Scenario
+from services.sim.scenario import Scenario, check_cost
 from services.sim.sensor import PoissonSensor, RadiusJitterSensor
 from services.swarm_ctrl.config import ControllerConfig
 from services.swarm_ctrl.controller import SwarmController
@@ -49,6 +49,7 @@ def start_positions(n: int, center_m: tuple[float, float], radius_m: float) -> n
 
 def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> SimResult:
     """Simulate the scenario; deterministic for a given seed."""
+    check_cost(scenario)  # before allocating: a programmatic scenario skips load_scenario
     wall0 = time.perf_counter()
     sw = scenario.swarm
     rng = np.random.default_rng(scenario.seed)

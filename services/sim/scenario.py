@@ -9,6 +9,7 @@ one field with a default. The format is documented in docs/swarm.md.
 from __future__ import annotations
 
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -18,6 +19,7 @@ from msgspec import Meta
 from services.sim.field import BoxObstacle, Field, FieldError, GridField, PointSource
 from services.swarm_ctrl.config import ControllerConfig, Direction, Estimator
 from services.swarm_ctrl.types import Mode
+from shared.config import ConfigError, loads_bounded, read_text
 
 Positive = Annotated[float, Meta(gt=0.0, le=1e12)]
 NonNegative = Annotated[float, Meta(ge=0.0, le=1e12)]
@@ -133,11 +135,11 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
     """Read and validate a scenario; returns it with the directory relative paths start from."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read scenario: {exc.strerror or exc}") from exc
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        data = loads_bounded(read_text(path), str(path))
+    except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
+    except ConfigError as exc:
+        raise ScenarioError(f"scenario {exc}") from None
     scenario = parse_scenario(data, where=str(path))
     controller_config(scenario, where=str(path))  # validate the [controller] keys now
     return scenario, path.parent
@@ -146,9 +148,77 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
 def parse_scenario(data: dict[str, Any], where: str = "scenario") -> Scenario:
     """Validate a decoded TOML table; errors name `where` and the key path."""
     try:
-        return msgspec.convert(data, Scenario)
+        scenario = msgspec.convert(data, Scenario)
     except msgspec.ValidationError as exc:
         raise ScenarioError(f"{where}: {exc}") from exc
+    except (RecursionError, MemoryError) as exc:
+        raise ScenarioError(f"{where}: cannot decode ({type(exc).__name__})") from None
+    check_cost(scenario, where)
+    return scenario
+
+
+MAX_STEPS = 5_000_000
+"""Most simulation steps (duration_s / dt_s) of one run: 69 h at the default 50 ms."""
+MAX_WINDOW_SLOTS = 1_000_000
+"""Most time steps in the sensor's counting window (window_s / dt_s)."""
+MAX_ESTIMATED_BYTES = 2 * 1024**3
+"""Most memory a run may need by the estimate below (the machine is shared; CI has 24 GiB)."""
+_BYTES_PER_MEMBER_STEP = 2 * 2 * 8
+"""Each step stores every member's position (two float64), and the track reductions copy it."""
+_BYTES_PER_TICK = 800
+_BYTES_PER_SLOT_TICK = 200
+"""A control decision and its slots, as Python objects (tracemalloc: ~1.4 kB a tick, 3 slots)."""
+_BYTES_PER_WINDOW_SLOT = 3 * 8
+"""The Poisson sensor's ring buffer: counts and a position per member per step."""
+
+
+@dataclass(frozen=True)
+class ScenarioCost:
+    """What a `radswarm sim run` of a scenario allocates, known before allocating any of it."""
+
+    steps: int
+    control_ticks: int
+    window_slots: int
+    estimated_bytes: int
+
+
+def scenario_cost(scenario: Scenario) -> ScenarioCost:
+    """Steps, control ticks, sensor-window slots and a memory estimate (pure arithmetic)."""
+    steps = round(scenario.duration_s / scenario.dt_s)
+    every = max(1, round(1.0 / (scenario.swarm.control_rate_hz * scenario.dt_s)))
+    ticks = steps // every
+    n = scenario.swarm.n_uas
+    slots = max(1, round(scenario.sensor.window_s / scenario.dt_s))
+    if scenario.sensor.model != "poisson":
+        slots = 1
+    estimate = (
+        (steps + 1) * n * _BYTES_PER_MEMBER_STEP
+        + ticks * (_BYTES_PER_TICK + n * _BYTES_PER_SLOT_TICK)
+        + slots * n * _BYTES_PER_WINDOW_SLOT
+    )
+    return ScenarioCost(steps, ticks, slots, estimate)
+
+
+def check_cost(scenario: Scenario, where: str = "scenario") -> ScenarioCost:
+    """Refuse a scenario whose run would not fit, with the numbers, before anything is made."""
+    cost = scenario_cost(scenario)
+    if cost.steps > MAX_STEPS:
+        raise ScenarioError(
+            f"{where}: duration_s / dt_s = {scenario.duration_s:g} / {scenario.dt_s:g} = "
+            f"{cost.steps:.3g} steps, more than {MAX_STEPS:.3g}"
+        )
+    if cost.window_slots > MAX_WINDOW_SLOTS:
+        raise ScenarioError(
+            f"{where}: [sensor] window_s / dt_s = {scenario.sensor.window_s:g} / "
+            f"{scenario.dt_s:g} = {cost.window_slots:.3g} slots, more than {MAX_WINDOW_SLOTS:.3g}"
+        )
+    if cost.estimated_bytes > MAX_ESTIMATED_BYTES:
+        raise ScenarioError(
+            f"{where}: the run would need about {cost.estimated_bytes / 1024**3:.1f} GiB "
+            f"({cost.steps} steps, {scenario.swarm.n_uas} UAS), more than "
+            f"{MAX_ESTIMATED_BYTES / 1024**3:.0f} GiB"
+        )
+    return cost
 
 
 def build_field(scenario: Scenario, base_dir: Path) -> Field:

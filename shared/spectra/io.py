@@ -1,11 +1,14 @@
 """Spectrum files: read N42-2012, N42-2006, IAEA SPE and two-column CSV; write N42-2012.
 
-Only the standard library (xml.etree) is used, so this runs on the drones' aarch64 boards
-where SpecUtils has no wheel. Every reader validates and raises ``SpectrumFileError`` naming
-the file and what is wrong; nothing else escapes for malformed input. Documents declaring
-entities are refused (no entity-expansion tricks). N42 files with several gamma spectra
-(portal panels, several detectors) are summed after rebinning onto the first spectrum's
-calibration.
+XML is parsed with defusedxml (pure Python over the standard library's expat, so it runs on
+the drones' aarch64 boards where SpecUtils has no wheel): any DOCTYPE, entity declaration or
+external reference is refused wherever it sits in the document and in whatever encoding the
+document declares (UTF-16 included), so no entity expansion or external fetch can happen.
+Every reader validates and raises ``SpectrumFileError`` naming the file and what is wrong;
+nothing else escapes for malformed input. An energy calibration must give finite, increasing
+channel edges below ``MAX_ENERGY_KEV`` over the spectrum's channels. N42 files with several
+gamma spectra (portal panels, several detectors) are summed after rebinning onto the first
+spectrum's calibration.
 """
 
 from __future__ import annotations
@@ -18,7 +21,9 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
+import defusedxml.ElementTree as SafeET
 import numpy as np
+from defusedxml import DefusedXmlException
 
 from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
 
@@ -26,6 +31,9 @@ __all__ = ["GeoPosition", "SpectrumFileError", "read_spectrum", "write_n42"]
 
 MAX_FILE_BYTES = 64 * 1024 * 1024
 MAX_CHANNELS = 1 << 17
+MAX_ENERGY_KEV = 1e5
+"""Highest channel-edge energy accepted (100 MeV: far above any gamma line)."""
+_XML_BOMS = (b"\xef\xbb\xbf", b"\xff\xfe", b"\xfe\xff")
 N42_2012_NS = "http://physics.nist.gov/N42/2011/N42"
 _DURATION = re.compile(
     r"^\s*-?P(?:(\d+(?:\.\d+)?)D)?(?:T(?:(\d+(?:\.\d+)?)H)?(?:(\d+(?:\.\d+)?)M)?(?:(\d+(?:\.\d+)?)S)?)?\s*$"
@@ -183,21 +191,31 @@ def _kind_from_text(text: str) -> str | None:
 
 
 def _parse_xml(path: Path, data: bytes) -> ET.Element:
-    head = data[:4096].lower()
-    if b"<!entity" in head or b"<!doctype" in head:
-        raise SpectrumFileError(path, "XML with DOCTYPE/ENTITY declarations is refused")
     try:
-        return ET.fromstring(data)
-    except LookupError as exc:  # <?xml encoding="..."?> names an encoding Python lacks
-        raise SpectrumFileError(path, f"XML declares an unknown encoding ({exc})") from None
+        return _safe_fromstring(data)
     except ET.ParseError as exc:
         fixed = _declare_prefixes(data) if "unbound prefix" in str(exc) else None
         if fixed is None:
             raise SpectrumFileError(path, f"not well-formed XML ({exc})") from None
+    except (DefusedXmlException, LookupError) as exc:
+        raise SpectrumFileError(path, _xml_refusal(exc)) from None
     try:
-        return ET.fromstring(fixed)
+        return _safe_fromstring(fixed)
     except ET.ParseError as exc:
         raise SpectrumFileError(path, f"not well-formed XML ({exc})") from None
+    except (DefusedXmlException, LookupError) as exc:
+        raise SpectrumFileError(path, _xml_refusal(exc)) from None
+
+
+def _safe_fromstring(data: bytes) -> ET.Element:
+    """defusedxml with DTDs forbidden too: N42 has no DTD, so any DOCTYPE is an attack."""
+    return SafeET.fromstring(data, forbid_dtd=True, forbid_entities=True, forbid_external=True)
+
+
+def _xml_refusal(exc: Exception) -> str:
+    if isinstance(exc, LookupError):  # <?xml encoding="..."?> names an encoding Python lacks
+        return f"XML declares an unknown encoding ({exc})"
+    return f"XML with DOCTYPE/ENTITY declarations is refused ({type(exc).__name__})"
 
 
 def _declare_prefixes(data: bytes) -> bytes | None:
@@ -405,14 +423,13 @@ def read_spectrum(path: str | Path) -> Spectrum:
     if not data.strip():
         raise SpectrumFileError(p, "file is empty")
     try:
-        head = data.lstrip()[:1]
-        if head == b"<":
+        if data.lstrip()[:1] == b"<" or data.startswith(_XML_BOMS):
             root = _parse_xml(p, data)
             tag = _local(root.tag)
             if tag == "RadInstrumentData":
-                return _read_n42_2012(root)
+                return _checked(_read_n42_2012(root))
             if tag in ("N42InstrumentData", "Measurement"):
-                return _read_n42_2006(root)
+                return _checked(_read_n42_2006(root))
             raise ValueError(f"XML root <{tag}> is not N42 (RadInstrumentData/N42InstrumentData)")
         try:
             text = data.decode("utf-8")
@@ -421,16 +438,37 @@ def read_spectrum(path: str | Path) -> Spectrum:
         if "\x00" in text:
             raise ValueError("binary file (not N42, SPE or CSV)")
         if text.lstrip().startswith("$"):
-            return _read_spe(text)
+            return _checked(_read_spe(text))
         if p.suffix.lower() in (".csv", ".txt", ".tsv") or re.match(
             r"^[\s\w#,;.\-+]*$", text[:200]
         ):
-            return _read_csv(text)
+            return _checked(_read_csv(text))
         raise ValueError("unknown format (expected N42 XML, IAEA SPE or two-column CSV)")
     except SpectrumFileError:
         raise
     except (ValueError, TypeError, OverflowError) as exc:
         raise SpectrumFileError(p, str(exc)) from None
+
+
+def _checked(spectrum: Spectrum) -> Spectrum:
+    """Refuse a calibration whose channel edges overflow, run backwards or leave the gamma
+    range (`0 1e300 1e300` is finite as coefficients but not as energies): the analysis
+    would otherwise fail deep inside with an OverflowError or a meaningless result."""
+    cal = spectrum.calibration
+    if cal is None:
+        return spectrum
+    with np.errstate(over="ignore", invalid="ignore"):
+        edges = cal.edges_keV(spectrum.n_channels)
+    if not np.all(np.isfinite(edges)):
+        raise ValueError(f"energy calibration {cal.coeffs} overflows over the channels")
+    if not np.all(np.diff(edges) > 0):
+        raise ValueError(f"energy calibration {cal.coeffs} does not increase over the channels")
+    if edges[-1] > MAX_ENERGY_KEV:
+        raise ValueError(
+            f"energy calibration {cal.coeffs} reaches {edges[-1]:.3g} keV, "
+            f"above {MAX_ENERGY_KEV:g} keV"
+        )
+    return spectrum
 
 
 def _iso_duration(seconds: float) -> str:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from services.fleet.fleetfile import load_fleet, missing_certificates
+from services.fleet.fleetfile import fleet_problems, load_fleet, missing_certificates
 from services.fleet.up import plan
 from services.sim.scenario import load_scenario
 from services.sim.world import mission_from_scenario
@@ -153,6 +153,37 @@ def test_missing_certificates_are_listed_before_anything_starts(tmp_path: Path) 
     )  # fmt: skip
     assert result.returncode == 2
     assert "nothing started" in result.stderr and "drone-uas0.key" in result.stderr
+    assert not (tmp_path / "logs").exists()
+
+
+def test_the_whole_fleet_file_is_checked_before_anything_starts(tmp_path: Path) -> None:
+    """A bad mission, a missing device directory, a bad link and two routers on one port are
+    all listed at once, with a certificate problem, and no process is started."""
+    path = _fleet_file(tmp_path, 7447, scheme="tcp")
+    text = path.read_text()
+    nav = text.split("nav = ")[1].split("\n")[0]
+    drone_listen = text.split("[[drones]]")[1].split("listen = ")[1].split("\n")[0]
+    text = text.replace(f"nav = {nav}", 'nav = "udpin:127.0.0.1:notaport"')
+    text = text.replace(f"listen = {drone_listen}", 'listen = ["tcp/127.0.0.1:7447"]')
+    text = text.replace('devices = "devices"', 'devices = "no-such-dir"')
+    path.write_text(text)
+    (tmp_path / "mission.toml").write_text('fleet_id = "alpha"\n')
+    fleet, base = load_fleet(path)
+    problems = fleet_problems(fleet, base, None)
+    assert len(problems) == 4, problems
+    assert problems[0].startswith("mission: ") and "mission.toml" in problems[0]
+    assert "no-such-dir is not a directory" in problems[1]
+    assert "drones[0] (uas0).nav" in problems[2] and "notaport" in problems[2]
+    assert "tcp/127.0.0.1:7447 is also ground.listen" in problems[3]
+    assert fleet_problems(fleet, base, "ground") == problems[:1]
+    result = subprocess.run(
+        [sys.executable, "-m", "services", "fleet", "up", str(path), "--logs",
+         str(tmp_path / "logs")],
+        cwd=REPO, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert "4 problem(s), nothing started" in result.stderr, result.stderr
+    assert "Traceback" not in result.stderr
     assert not (tmp_path / "logs").exists()
 
 
