@@ -16,7 +16,7 @@ from typing import IO, Any
 import msgspec
 from mcap.writer import CompressionType, Writer
 
-from shared.messages import Message, NavFix, json_schemas
+from shared.messages import Message, Mission, NavFix, json_schemas
 
 LOCATION_FIX_SCHEMA: dict[str, Any] = {
     "title": "foxglove.LocationFix",
@@ -50,6 +50,8 @@ GEOJSON_SCHEMA: dict[str, Any] = {
     "properties": {"geojson": {"type": "string"}},
 }
 COVARIANCE_DIAGONAL_KNOWN = 2
+MISSION_METADATA = "radswarm.mission"
+"""The metadata record naming the file's mission (`mission_id`, `fleet_id`)."""
 _JSON = msgspec.json.Encoder()
 
 
@@ -74,11 +76,15 @@ def location_fix(fix: NavFix) -> dict[str, Any]:
 class McapLog:
     """Writes messages to one MCAP file; channels and schemas are registered on first use."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, mission: Mission | None = None) -> None:
         self.path = path
         self._stream: IO[bytes] = path.open("wb")
         self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="radswarm")
+        if mission is not None:  # which mission the file is of, read back after a restart
+            meta = {"mission_id": mission.mission_id, "fleet_id": mission.fleet_id}
+            self._writer.add_metadata(MISSION_METADATA, meta)
+        self._writer.flush()
         self._definitions = json_schemas()["$defs"]
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -132,6 +138,10 @@ class McapLog:
         schema = {"title": "radswarm.Event", "type": "object"}
         channel = self._channel("/events", "radswarm.Event", schema)
         self._write(channel, t_ns, t_ns, what)
+
+    def flush(self) -> None:
+        """Write the open chunk and everything buffered to the file (readable after a crash)."""
+        self._writer.flush()
 
     def close(self) -> None:
         self._writer.finish()

@@ -2,9 +2,12 @@
 
 Pure: messages go in with `add`; `missing_ranges` says, per UAS, which `seq` ranges of the
 fused stream have not arrived (gaps between received seqs, and the tail up to the newest seq a
-drone reports), so the service can fetch them from the drones' history queryables. Spectra are
-kept as the latest message and as a per-sensor running sum over the mission (`spectrum_sums`,
-see `spectrum_sum.py`), for the mission's N42 files.
+drone reports; `ledger.py`). Spectra are kept as the latest message and as a per-sensor running
+sum over the mission (`spectrum_sums`, see `spectrum_sum.py`), for the mission's N42 files.
+
+The live ground station does not keep one of these (it would grow with the mission): it keeps
+a `FusedLedger` and writes everything to the recording on disk; at the end the products are
+computed from a `Recording` read back from the mission's MCAP files (`replay.py`).
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 from collections import defaultdict
 from dataclasses import dataclass, field
 
+from services.ground_station.ledger import FusedLedger
 from services.ground_station.spectrum_sum import SpectrumSum
 from shared.messages import (
     FusedMeasurement,
@@ -42,18 +46,22 @@ class Recording:
     peaks: dict[SensorKey, PeakReport] = field(default_factory=dict)
     psd: dict[SensorKey, PsdSummary] = field(default_factory=dict)
     swarm: list[SwarmState] = field(default_factory=list)
-    newest_seq: dict[str, int] = field(default_factory=dict)
-    duplicates: int = 0
+    ledger: FusedLedger = field(default_factory=FusedLedger)
+
+    @property
+    def newest_seq(self) -> dict[str, int]:
+        return self.ledger.newest_seq
+
+    @property
+    def duplicates(self) -> int:
+        return self.ledger.duplicates
 
     def add(self, message: Message) -> bool:
         """Keep a message; returns False for a fused measurement already held (a duplicate)."""
         if isinstance(message, FusedMeasurement):
-            held = self.fused[message.uas_id]
-            if message.seq in held:
-                self.duplicates += 1
+            if not self.ledger.add(message.uas_id, message.seq):
                 return False
-            held[message.seq] = message
-            self.note_newest(message.uas_id, message.seq)
+            self.fused[message.uas_id][message.seq] = message
         elif isinstance(message, NavFix):
             self.fixes[message.uas_id].append(message)
         elif isinstance(message, Spectrum):
@@ -72,31 +80,15 @@ class Recording:
 
     def note_newest(self, uas_id: str, seq: int) -> None:
         """A drone's fused stream reached `seq` (from a sample or from a `last` query)."""
-        self.newest_seq[uas_id] = max(seq, self.newest_seq.get(uas_id, -1))
+        self.ledger.note_newest(uas_id, seq)
 
     def missing_ranges(self, uas_id: str, first_seq: int = 0) -> list[tuple[int, int]]:
         """Half-open [lo, hi) seq ranges of this UAS's fused stream not yet held."""
-        newest = self.newest_seq.get(uas_id, -1)
-        held = self.fused.get(uas_id, {})
-        ranges: list[tuple[int, int]] = []
-        start: int | None = None
-        for seq in range(first_seq, newest + 1):
-            if seq in held:
-                if start is not None:
-                    ranges.append((start, seq))
-                    start = None
-            elif start is None:
-                start = seq
-        if start is not None:
-            ranges.append((start, newest + 1))
-        return ranges
+        return self.ledger.missing_ranges(uas_id, first_seq)
 
     def lost(self, first_seq: dict[str, int] | None = None) -> int:
         """How many fused measurements are still missing, over all UAS."""
-        first = first_seq or {}
-        return sum(
-            hi - lo for u in self.newest_seq for lo, hi in self.missing_ranges(u, first.get(u, 0))
-        )
+        return self.ledger.lost(first_seq)
 
     def sorted_fused(self) -> list[FusedMeasurement]:
         """All fused measurements in time order."""

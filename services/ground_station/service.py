@@ -6,6 +6,13 @@ the end, it asks each drone's fusion service for its newest `seq` (`?last`) and 
 missing range from the history queryable (`?seq_lo=A;seq_hi=B`), so that a link outage loses
 nothing. On SIGTERM it does the final fill, logs the contour estimated from the measurements
 (`/contour`, foxglove.GeoJSON), closes the recording and writes the products.
+
+Memory stays bounded however long the mission: what is received goes to the recording on disk
+(flushed every `FLUSH_PERIOD_S`), and the station keeps only which fused seqs it holds
+(`FusedLedger`, a few intervals per drone) plus what the live dashboard shows (bounded by
+itself). The products are computed from the recording read back at the end — every file of
+this mission, including one a crash cut off and the restart recovered (`replay.py`), so they
+are always made from what was recorded.
 """
 
 from __future__ import annotations
@@ -20,9 +27,17 @@ from typing import Any
 
 import msgspec
 
+from services.ground_station.ledger import FusedLedger
 from services.ground_station.mcap_log import McapLog
 from services.ground_station.products import ProductOptions, map_survey, write_products
 from services.ground_station.recording import Recording
+from services.ground_station.replay import (
+    fused_seqs,
+    is_complete,
+    mission_of,
+    recording_from_files,
+    recover,
+)
 from shared import keys
 from shared.mesh.bridge import LivelinessWatch, Subscription
 from shared.mesh.runtime import ServiceRuntime
@@ -44,6 +59,9 @@ from shared.mission import MissionServer
 log = logging.getLogger(__name__)
 
 GAP_FILL_PERIOD_S = 5.0
+FLUSH_PERIOD_S = 2.0
+"""How often the recording's open chunk is written out: what a crash can lose of it."""
+RECORDING = "mission.mcap"
 FIRST_SEQ_FILE = "fused_first_seq.json"
 HISTORY_PAGE = 1000
 
@@ -54,7 +72,7 @@ class GroundStation:
     mission: Mission
     out_dir: Path
     products: ProductOptions
-    recording: Recording = field(default_factory=Recording)
+    ledger: FusedLedger = field(default_factory=FusedLedger)
     first_seq: dict[str, int] = field(default_factory=dict)
     observers: list[Callable[[str, Message], None]] = field(default_factory=list)
     """Called with every message recorded (not with duplicates): the live dashboard."""
@@ -64,17 +82,32 @@ class GroundStation:
     def __post_init__(self) -> None:
         self.fleet = self.mission.fleet_id
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.log = McapLog(_keep_previous(self.out_dir / "mission.mcap"))
-        self.recording.add(self.mission)
+        self.log = McapLog(_keep_previous(self.out_dir / RECORDING), self.mission)
+        self.recording: Recording | None = None
+        """The mission read back from disk by `finish` (None until then)."""
         self.first_seq_path = self.out_dir / FIRST_SEQ_FILE
         self.first_seq.update(_load_first_seq(self.first_seq_path, self.mission.mission_id))
+        self._seed_ledger()
+
+    def _seed_ledger(self) -> None:
+        """A restarted station knows what its earlier runs recorded of this mission, so its
+        gap fill fetches only what they missed (the tail a crash cut off, the outage)."""
+        for path in mission_files(self.out_dir, self.mission.mission_id):
+            if path != self.log.path:
+                for uas, seq in fused_seqs(path):
+                    self.ledger.add(uas, seq)
+        if self.ledger.count:
+            fields = {"fused": self.ledger.count, "intervals": self.ledger.intervals()}
+            log.info("earlier recordings of this mission", extra={"fields": fields})
 
     def record(self, key: str, message: Message) -> None:
         """Keep and log one message (duplicates of fused measurements are dropped)."""
         if isinstance(message, FusedMeasurement) and message.uas_id not in self.first_seq:
             self.first_seq[message.uas_id] = message.seq
             self._save_first_seq()
-        if self.recording.add(message):
+        if not isinstance(message, FusedMeasurement) or self.ledger.add(
+            message.uas_id, message.seq
+        ):
             self.log.message(key, message, time.time_ns())
             for observer in self.observers:
                 self._notify(observer, key, message)
@@ -130,13 +163,13 @@ class GroundStation:
     async def fill_gaps(self) -> int:
         """Fetch what is missing from every drone's fused history; returns how many arrived."""
         fetched = 0
-        uas_ids = set(self.recording.newest_seq) | await self._drones_with_history()
+        uas_ids = set(self.ledger.newest_seq) | await self._drones_with_history()
         for uas in sorted(uas_ids):
             key = keys.fused(self.fleet, uas)
             for reply in await self.runtime.get(f"{key}?last", FusedMeasurement):
-                self.recording.note_newest(uas, reply.message.seq)
+                self.ledger.note_newest(uas, reply.message.seq)
             first = self.first_seq.get(uas, 0)
-            for lo, hi in self.recording.missing_ranges(uas, first):
+            for lo, hi in self.ledger.missing_ranges(uas, first):
                 while lo < hi:
                     replies = await self.runtime.get(
                         f"{key}?seq_lo={lo};seq_hi={hi}", FusedMeasurement, timeout_s=5.0
@@ -159,7 +192,7 @@ class GroundStation:
             f"{keys.fused(self.fleet, keys.ANY)}?last", FusedMeasurement
         )
         for reply in replies:
-            self.recording.note_newest(reply.message.uas_id, reply.message.seq)
+            self.ledger.note_newest(reply.message.uas_id, reply.message.seq)
             if reply.message.uas_id not in self.first_seq:
                 self.first_seq[reply.message.uas_id] = 0
                 self._save_first_seq()
@@ -169,6 +202,12 @@ class GroundStation:
         while True:
             await asyncio.sleep(GAP_FILL_PERIOD_S)
             await self.fill_gaps()
+
+    async def _flush_loop(self) -> None:
+        """Write the open chunk out, so a crash loses at most this period of the recording."""
+        while True:
+            await asyncio.sleep(FLUSH_PERIOD_S)
+            self.log.flush()
 
     async def run(self) -> None:
         """Serve, record and fill until cancelled; then finish (final fill, products)."""
@@ -182,43 +221,85 @@ class GroundStation:
                     group.create_task(self._consume(subscription))
                 group.create_task(self._events(watch))
                 group.create_task(self._gap_loop())
+                group.create_task(self._flush_loop())
         finally:
             await self.finish()
 
     async def finish(self) -> None:
-        """Final gap fill, the estimated contour into the MCAP, close it, write the products."""
+        """Final gap fill, the mission read back from its recordings, the estimated contour
+        into the MCAP, close it, write the products."""
         survey = None
+        recording = Recording()
+        recording.add(self.mission)
         try:
-            await self.fill_gaps()
             try:
-                survey = map_survey(self.recording, self.products.map)
+                await self.fill_gaps()
+            finally:  # even a failed fill leaves the recording to make the products from
+                self.log.flush()
+                recording = self._read_back()
+            try:
+                survey = map_survey(recording, self.products.map)
             except Exception:  # the products below must still be written; they retry and report
                 log.exception("contour estimate failed")
             if survey is not None and survey.geojson is not None:
                 self.log.geojson("/contour", time.time_ns(), survey.geojson)
         finally:
             self.log.close()
-        lost = self.recording.lost(self.first_seq)
-        write_products(self.recording, self.out_dir, self.products, lost=lost, survey=survey)
+        self.recording = recording
+        lost = self.ledger.lost(self.first_seq)
+        write_products(recording, self.out_dir, self.products, lost=lost, survey=survey)
         log.info(
             "mission products written",
             extra={"fields": {"out": str(self.out_dir), "fused_lost": lost}},
         )
 
+    def _read_back(self) -> Recording:
+        """This mission's recordings, oldest first (earlier runs' files, then this one)."""
+        paths = mission_files(self.out_dir, self.mission.mission_id)
+        recording, stats = recording_from_files(paths, self.mission, live=self.log.path)
+        fields = {"files": [s.path.name for s in stats], "messages": sum(s.messages for s in stats)}
+        log.info("recordings read back", extra={"fields": fields})
+        return recording
+
     def _health(self) -> tuple[str, str]:
-        held = sum(len(v) for v in self.recording.fused.values())
+        held = self.ledger.count
         return "ok", f"recording: {held} fused, {self.log.messages} messages"
+
+
+def mission_files(out_dir: Path, mission_id: str) -> list[Path]:
+    """The recordings of one mission in `out_dir`, oldest first: the ones earlier runs of the
+    station left (`mission.1.mcap`, `mission.2.mcap`, …), then `mission.mcap`."""
+    found: list[tuple[int, Path]] = []
+    for path in out_dir.glob("mission*.mcap"):
+        middle = path.name[len("mission") : -len(".mcap")]
+        if middle == "":
+            order = 1 << 30
+        elif middle.startswith(".") and middle[1:].isdigit():
+            order = int(middle[1:])
+        else:
+            continue
+        if mission_of(path) == mission_id:
+            found.append((order, path))
+    return [path for _, path in sorted(found)]
 
 
 def _keep_previous(path: Path) -> Path:
     """A restarted ground station (a crash, SIGKILL, systemd) must not overwrite what it had
-    recorded: an existing recording is moved aside to `mission.1.mcap`, `mission.2.mcap`, …"""
+    recorded: an existing recording is moved aside to `mission.1.mcap`, `mission.2.mcap`, …
+    One that a crash cut off (no footer) is recovered instead: its readable messages are
+    copied into the fresh, indexed `mission.N.mcap` and the cut file is removed."""
     if path.exists() and path.stat().st_size > 0:
         k = 1
         while (aside := path.with_suffix(f".{k}{path.suffix}")).exists():
             k += 1
-        path.replace(aside)
-        log.warning("previous recording kept", extra={"fields": {"moved_to": str(aside)}})
+        if is_complete(path):
+            path.replace(aside)
+            log.warning("previous recording kept", extra={"fields": {"moved_to": str(aside)}})
+        else:
+            stats = recover(path, aside)
+            path.unlink()
+            fields = {"moved_to": str(aside), "messages": stats.messages, "cut": stats.stopped_by}
+            log.warning("previous recording was cut off: recovered", extra={"fields": fields})
     return path
 
 

@@ -36,6 +36,6 @@ def test_observers_see_recorded_messages_and_a_failing_one_is_counted(tmp_path: 
     try:
         assert seen == [(key, 0), (fx.fix("uas0", 0, 0)[0], 5)]
         assert runtime.counters["observer_errors"] == 2
-        assert len(station.recording.fused["uas0"]) == 1  # the recorder went on
+        assert station.ledger.count == 1  # the recorder went on
     finally:
         station.log.close()
