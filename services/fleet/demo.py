@@ -8,6 +8,11 @@ fusion and the agent. Services talk only over Zenoh. A live view follows the mis
 end (duration, Ctrl-C or a failure) everything stops in an order that loses nothing — commands
 first, then sensors, then the ground station (it fills gaps from the drones' history queryables
 and writes the mission products while fusion still serves them), then the rest.
+
+A service that exits meanwhile is restarted as systemd would (`ProcessGroup.supervise`; a
+restarted ground station recovers its recording and refills from the drones' history); the
+fleet stops as failed only when one is given up (or the world, the emulated hardware, exits).
+The closing lines list only the products that exist.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from pathlib import Path
 
 import zenoh
 
-from services.fleet.processes import Child, ProcessGroup, radswarm
+from services.fleet.processes import Child, ProcessGroup, pin_listen, radswarm
 from services.fleet.secure_demo import BRAIN, GROUND_ROUTER, GROUND_STATION, DemoPki
 from services.fleet.view import FleetView
 from services.sim.field import Field
@@ -114,6 +119,7 @@ class Demo:
         listen = record.get("listen")
         if not isinstance(listen, list) or not listen:
             raise RuntimeError(f"{name} did not report its endpoint")
+        child.argv = pin_listen(child.argv, str(listen[0]))  # a restart keeps the port
         return child, str(listen[0])
 
     async def wait_for_world(self, world: Child, timeout_s: float = 20.0) -> WorldManifest:
@@ -139,7 +145,7 @@ class Demo:
         world_args += ["--run-dir", str(self.run_dir), "--drones", str(n)]
         if self.options.seed is not None:
             world_args += ["--seed", str(self.options.seed)]
-        world = self.group.start("world", radswarm(*world_args))
+        world = self.group.start("world", radswarm(*world_args), restartable=False)
         manifest = await self.wait_for_world(world)
         datum = Datum(manifest.datum_lat_deg, manifest.datum_lon_deg, manifest.datum_alt_m)
         mission = mission_from_scenario(self.scenario, datum, fleet, f"demo-{int(time.time())}")
@@ -189,6 +195,10 @@ class Demo:
         if self.options.http is not None:  # the bound URL (port 0 too), from its log line
             record = await ground.wait_for_log("dashboard up", timeout_s=60.0)
             self.dashboard_url = str(record.get("url", ""))
+            port = self.dashboard_url.rstrip("/").rsplit(":", 1)[-1]
+            if port.isdigit():  # a restarted station serves the same URL
+                index = ground.argv.index("--http") + 1
+                ground.argv[index] = ground.argv[index].rsplit(":", 1)[0] + f":{port}"
         self.ground_endpoint = ground_endpoint
         self.started_monotonic = time.monotonic()
 
@@ -235,10 +245,12 @@ class Demo:
         last_line = 0.0
         with renderer or contextlib.nullcontext():
             while not self.stop.is_set() and time.monotonic() < deadline:
-                failed = [c for c in self.group.failed() if c.exit_code() not in (0, None)]
-                if failed:
-                    names = ", ".join(f"{c.name} (exit {c.exit_code()})" for c in failed)
-                    print(f"radswarm demo: stopping, a process failed: {names}", file=sys.stderr)
+                supervision = self.group.supervise(time.monotonic())
+                for line in supervision.lines:
+                    print(f"radswarm demo: {line}", file=sys.stderr, flush=True)
+                if supervision.given_up:
+                    names = ", ".join(c.name for c in supervision.given_up)
+                    print(f"radswarm demo: stopping, given up: {names}", file=sys.stderr)
                     self.failed = True
                     return
                 now = time.monotonic()
@@ -341,8 +353,37 @@ async def run_demo(options: DemoOptions) -> int:
         await demo.shutdown()
     ok, why = demo.verdict()
     print(f"radswarm demo: mission {'succeeded' if ok else 'FAILED'}: {why}")
-    print(f"radswarm demo: products in {demo.out} (report.html, track.csv, measurements.csv, …)")
-    return 0 if ok and not demo.failed else 1
+    products = existing_products(demo.out)
+    if products:
+        print(f"radswarm demo: products in {demo.out}: {', '.join(products)}")
+    else:
+        log_path = demo.out / "logs" / "ground-station.log"
+        print(f"radswarm demo: no mission products were written (see {log_path})")
+    return 0 if ok and products and not demo.failed else 1
+
+
+MAIN_PRODUCTS = ("report.html", "mission.mcap", "track.csv", "measurements.csv", "metrics.json",
+                 "contour.geojson", "contour.kml", "map.tif", "map.png", "plot.png")  # fmt: skip
+"""The products the closing line names first, in this order (docs/fleet.md has them all)."""
+
+
+def existing_products(out: Path) -> list[str]:
+    """The products the ground station listed in `products.json` that exist now: the main
+    ones in `MAIN_PRODUCTS` order, then a count of the rest (N42 spectra, earlier recordings)."""
+    try:
+        listed = json.loads((out / "products.json").read_text())
+    except (OSError, ValueError):
+        return []
+    if not isinstance(listed, list):
+        return []
+    present = {
+        name for name in listed
+        if isinstance(name, str) and not name.startswith(("logs/", "run/"))
+        and (out / name).is_file()
+    }  # fmt: skip
+    main = [name for name in MAIN_PRODUCTS if name in present]
+    rest = len(present) - len(main) - (1 if "products.json" in present else 0)
+    return [*main, f"{rest} more"] if rest > 0 else main
 
 
 def _contour_distance(field: Field, level_cps: float) -> Callable[[float, float], float]:

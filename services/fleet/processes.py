@@ -4,11 +4,19 @@ Services are separate processes that talk only over Zenoh. They are started with
 (fork immediately followed by exec of a fresh interpreter, so no Zenoh state is ever shared).
 Each child's stdout/stderr go to `logs/{name}.log`; routers announce their bound endpoint there
 as a JSON line, which is how port-0 routers tell the orchestrator their port.
+
+The group supervises its children as systemd supervises the deployed units (`Restart=always`,
+`RestartSec`, `StartLimitBurst`/`StartLimitIntervalSec`, `RestartPreventExitStatus=2`): a child
+that exits is started again with the same argv (a router on the port it had bound) after a
+backoff, unless it is not restartable (the world: it is the hardware), exited with 2 (its
+configuration is wrong; starting it again cannot help) or was started too often too quickly;
+then it is given up and the orchestrator stops the fleet.
 """
 
 from __future__ import annotations
 
 import asyncio
+import collections
 import json
 import os
 import signal
@@ -34,6 +42,45 @@ SHUTDOWN_ORDER: tuple[tuple[str, float], ...] = (
 """Child-name markers in stop order, with how long each stage may take."""
 
 
+CONFIG_ERROR_EXIT = 2
+"""Every verb's exit code for a bad argument or configuration (never restarted)."""
+
+
+@dataclass(frozen=True)
+class RestartPolicy:
+    """When to start an exited child again (the deploy units' numbers, docs/reliability.md)."""
+
+    backoff_initial_s: float = 0.5
+    """Delay before the first restart; doubled for each further start within the interval."""
+    backoff_max_s: float = 8.0
+    burst: int = 10
+    """At most this many starts within `interval_s` (StartLimitBurst)..."""
+    interval_s: float = 120.0
+    """...(StartLimitIntervalSec); one more and the child is given up."""
+
+
+@dataclass
+class Restarts:
+    """One child's restart bookkeeping (pure: the caller passes the time)."""
+
+    policy: RestartPolicy = field(default_factory=RestartPolicy)
+    starts: collections.deque[float] = field(default_factory=collections.deque)
+    count: int = 0
+
+    def started(self, now_s: float) -> None:
+        self.starts.append(now_s)
+        while self.starts and now_s - self.starts[0] > self.policy.interval_s:
+            self.starts.popleft()
+
+    def delay_s(self, now_s: float) -> float | None:
+        """Seconds to wait before starting again, or None: the start limit is reached."""
+        recent = [t for t in self.starts if now_s - t <= self.policy.interval_s]
+        if len(recent) >= self.policy.burst:
+            return None
+        doublings = max(0, len(recent) - 1)
+        return min(self.policy.backoff_max_s, self.policy.backoff_initial_s * 2.0**doublings)
+
+
 @dataclass
 class Child:
     """One child process and its log."""
@@ -43,6 +90,10 @@ class Child:
     log_path: Path
     process: subprocess.Popen[bytes] | None = None
     started_monotonic: float = 0.0
+    restartable: bool = True
+    restarts: Restarts = field(default_factory=Restarts)
+    restart_at: float | None = None
+    """When a pending restart is due (monotonic s); None when none is pending."""
 
     def start(self, env: dict[str, str] | None = None) -> None:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -56,6 +107,7 @@ class Child:
                 start_new_session=True,  # Ctrl-C reaches the orchestrator, which stops us in order
             )
         self.started_monotonic = time.monotonic()
+        self.restarts.started(self.started_monotonic)
 
     @property
     def pid(self) -> int:
@@ -107,6 +159,23 @@ class Child:
         raise TimeoutError(f"{self.name}: no {predicate!r} within {timeout_s} s ({self.log_path})")
 
 
+def pin_listen(argv: list[str], endpoint: str) -> list[str]:
+    """A router's argv listening on the endpoint it bound (a restart keeps its port, so its
+    clients and the routers dialling it reconnect, as under systemd)."""
+    out = list(argv)
+    index = out.index("--listen")
+    out[index + 1] = endpoint
+    return out
+
+
+@dataclass
+class Supervision:
+    """What one supervision pass did: lines to tell the operator, children given up."""
+
+    lines: list[str] = field(default_factory=list)
+    given_up: list[Child] = field(default_factory=list)
+
+
 def radswarm(*args: str) -> list[str]:
     """argv of a `radswarm` verb run with this interpreter (works without the console script)."""
     return [sys.executable, "-m", "services", *args]
@@ -118,12 +187,47 @@ class ProcessGroup:
 
     log_dir: Path
     children: list[Child] = field(default_factory=list)
+    policy: RestartPolicy = field(default_factory=RestartPolicy)
+    stopping: bool = False
+    """Set by `shutdown`: children that exit now are not restarted."""
 
-    def start(self, name: str, argv: list[str]) -> Child:
-        child = Child(name, argv, self.log_dir / f"{name}.log")
+    def start(self, name: str, argv: list[str], *, restartable: bool = True) -> Child:
+        child = Child(name, argv, self.log_dir / f"{name}.log", restartable=restartable)
+        child.restarts = Restarts(self.policy)
         child.start()
         self.children.append(child)
         return child
+
+    def supervise(self, now_s: float) -> Supervision:
+        """Restart children that exited (after their backoff); report those given up."""
+        report = Supervision()
+        if self.stopping:
+            return report
+        for child in self.children:
+            if child.process is None or child.alive():
+                continue
+            code = child.exit_code()
+            if child.restart_at is None:
+                delay = child.restarts.delay_s(now_s) if child.restartable else None
+                if not child.restartable or code == CONFIG_ERROR_EXIT or delay is None:
+                    why = (
+                        "it is not restarted" if not child.restartable
+                        else "a configuration error" if code == CONFIG_ERROR_EXIT
+                        else f"started {self.policy.burst} times in {self.policy.interval_s:g} s"
+                    )  # fmt: skip
+                    report.lines.append(f"{child.name} exited with {code}: {why}, giving up")
+                    report.given_up.append(child)
+                    continue
+                child.restart_at = now_s + delay
+                child.restarts.count += 1
+                report.lines.append(
+                    f"{child.name} exited with {code}: restart {child.restarts.count} "
+                    f"in {delay:.1f} s (see {child.log_path})"
+                )
+            elif now_s >= child.restart_at:
+                child.restart_at = None
+                child.start()
+        return report
 
     def failed(self) -> list[Child]:
         """Children that exited on their own."""
@@ -135,6 +239,7 @@ class ProcessGroup:
 
     async def shutdown(self) -> None:
         """Stop everything in the order that loses nothing (see `SHUTDOWN_ORDER`)."""
+        self.stopping = True
         names = [c.name for c in self.children]
         for marker, timeout_s in SHUTDOWN_ORDER:
             stage = [n for n in names if marker in n]

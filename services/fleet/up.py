@@ -3,8 +3,9 @@
 Each part is the same set of processes the demo starts — the ground router, ground station and
 brain; per drone its router, sensor services, fusion and agent — with the endpoints and devices
 the fleet file names. It runs until SIGTERM/SIGINT, then stops in the order that loses nothing
-(commands, sensors, ground station, fusion, routers). A child that dies is reported and the
-fleet is stopped (under systemd, deploy/ restarts units one by one instead).
+(commands, sensors, ground station, fusion, routers). A child that exits is restarted after a
+backoff, as the deploy units are under systemd (`ProcessGroup.supervise`); one that is given
+up (start limit, or exit code 2: its configuration is wrong) stops the fleet with exit code 1.
 
 With the fleet file's `pki` (the default profile) every router gets `--pki DIR --role ROLE
 --id ID --fleet F` and every service `--pki DIR --identity ROLE-ID`: ground-{ground.id} for
@@ -19,6 +20,7 @@ import contextlib
 import datetime as dt
 import signal
 import sys
+import time
 from pathlib import Path
 
 from services.fleet.fleetfile import (
@@ -119,10 +121,12 @@ async def run_fleet(fleet: FleetFile, base: Path, only: str | None, log_dir: Pat
                 await group.children[-1].wait_for_log("router up")
         print(f"radswarm fleet: {len(group.children)} processes up; logs in {log_dir}", flush=True)
         while not stop.is_set():
-            dead = group.failed()
-            if dead:
-                names = ", ".join(f"{c.name} (exit {c.exit_code()})" for c in dead)
-                print(f"radswarm fleet: stopping, a process ended: {names}", file=sys.stderr)
+            supervision = group.supervise(time.monotonic())
+            for line in supervision.lines:
+                print(f"radswarm fleet: {line}", file=sys.stderr, flush=True)
+            if supervision.given_up:
+                names = ", ".join(c.name for c in supervision.given_up)
+                print(f"radswarm fleet: stopping, given up: {names}", file=sys.stderr)
                 code = 1
                 break
             with contextlib.suppress(TimeoutError):
