@@ -23,7 +23,7 @@ from numpy.polynomial import Polynomial
 from services.ground_station.recording import Recording, SensorKey
 from services.ground_station.spectrum_sum import SpectrumSum
 from shared.spectra import EnergyCalibration, ResolutionModel, Spectrum, write_n42
-from shared.spectra.io import GeoPosition
+from shared.spectra.io import GeoPosition, calibration_problem
 
 log = logging.getLogger(__name__)
 
@@ -38,16 +38,24 @@ class N42Written:
     accumulations: int
 
 
-def edge_calibration(coeffs: list[float]) -> EnergyCalibration | None:
-    """The wire's channel-index polynomial as an edge-coordinate calibration (None if unusable)."""
+def edge_calibration(coeffs: list[float], n_channels: int) -> EnergyCalibration | None:
+    """The wire's channel-index polynomial as an edge-coordinate calibration (None if unusable:
+    the N42 is then written without one, so it still reads back, rather than with energies
+    no reader accepts)."""
     if not coeffs:
         return None
-    shifted = Polynomial([float(c) for c in coeffs])(Polynomial([-0.5, 1.0]))
+    with np.errstate(over="ignore", invalid="ignore"):
+        shifted = Polynomial([float(c) for c in coeffs])(Polynomial([-0.5, 1.0]))
     try:
-        return EnergyCalibration(tuple(float(c) for c in shifted.coef))
+        cal = EnergyCalibration(tuple(float(c) for c in shifted.coef))
     except ValueError as error:
         log.warning("spectrum calibration not usable", extra={"fields": {"reason": str(error)}})
         return None
+    problem = calibration_problem(cal, n_channels)
+    if problem is not None:
+        log.warning("spectrum calibration not usable", extra={"fields": {"reason": problem}})
+        return None
+    return cal
 
 
 def resolution(fwhm_model_keV: list[float]) -> ResolutionModel | None:
@@ -81,12 +89,13 @@ def summed_spectrum(key: SensorKey, total: SpectrumSum, mission_id: str) -> Spec
     if latest is None:
         raise ValueError(f"no spectrum recorded for {key[0]}/{key[1]}")
     kind = key[1].split("-", 1)[0]
+    counts = total.counts().astype(float)
     return Spectrum(
-        total.counts().astype(float),
+        counts,
         total.live_time_s,
         max(total.real_time_s, total.live_time_s),
         total.first_start_ns,
-        edge_calibration(latest.energy_cal_keV),
+        edge_calibration(latest.energy_cal_keV, counts.size),
         resolution(latest.fwhm_model_keV),
         DETECTOR_KINDS.get(kind, kind or None),
         f"{key[0]} {key[1]} mission {mission_id}: sum of {total.accumulations} accumulations",

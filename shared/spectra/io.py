@@ -27,7 +27,13 @@ from defusedxml import DefusedXmlException
 
 from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
 
-__all__ = ["GeoPosition", "SpectrumFileError", "read_spectrum", "write_n42"]
+__all__ = [
+    "GeoPosition",
+    "SpectrumFileError",
+    "calibration_problem",
+    "read_spectrum",
+    "write_n42",
+]
 
 MAX_FILE_BYTES = 64 * 1024 * 1024
 MAX_CHANNELS = 1 << 17
@@ -450,24 +456,31 @@ def read_spectrum(path: str | Path) -> Spectrum:
         raise SpectrumFileError(p, str(exc)) from None
 
 
-def _checked(spectrum: Spectrum) -> Spectrum:
-    """Refuse a calibration whose channel edges overflow, run backwards or leave the gamma
-    range (`0 1e300 1e300` is finite as coefficients but not as energies): the analysis
-    would otherwise fail deep inside with an OverflowError or a meaningless result."""
-    cal = spectrum.calibration
-    if cal is None:
-        return spectrum
+def calibration_problem(cal: EnergyCalibration, n_channels: int) -> str | None:
+    """Why a calibration is unusable over `n_channels` (None: it is fine): channel edges that
+    overflow, run backwards or leave the gamma range (`0 1e300 1e300` is finite as
+    coefficients but not as energies) would make the analysis fail deep inside with an
+    OverflowError or give a meaningless result. Readers and writers check it alike."""
     with np.errstate(over="ignore", invalid="ignore"):
-        edges = cal.edges_keV(spectrum.n_channels)
+        edges = cal.edges_keV(n_channels)
     if not np.all(np.isfinite(edges)):
-        raise ValueError(f"energy calibration {cal.coeffs} overflows over the channels")
+        return f"energy calibration {cal.coeffs} overflows over the channels"
     if not np.all(np.diff(edges) > 0):
-        raise ValueError(f"energy calibration {cal.coeffs} does not increase over the channels")
+        return f"energy calibration {cal.coeffs} does not increase over the channels"
     if edges[-1] > MAX_ENERGY_KEV:
-        raise ValueError(
+        return (
             f"energy calibration {cal.coeffs} reaches {edges[-1]:.3g} keV, "
             f"above {MAX_ENERGY_KEV:g} keV"
         )
+    return None
+
+
+def _checked(spectrum: Spectrum) -> Spectrum:
+    """The spectrum, if its calibration is usable (`calibration_problem`)."""
+    cal = spectrum.calibration
+    problem = None if cal is None else calibration_problem(cal, spectrum.n_channels)
+    if problem is not None:
+        raise ValueError(problem)
     return spectrum
 
 

@@ -34,8 +34,8 @@ def test_uncalibrated_and_bad_spectra(tmp_path: Path) -> None:
 
 
 def test_channel_index_polynomial_becomes_edge_coordinates() -> None:
-    cal = edge_calibration([1.0, 2.0, 0.01])  # E(ch) = 1 + 2ch + 0.01ch² at channel centres
+    cal = edge_calibration([1.0, 2.0, 0.01], 1024)  # E(ch) = 1 + 2ch + 0.01ch² at channel centres
     assert cal is not None
     for ch in (0, 10, 100):
         assert cal.energy(ch + 0.5) == pytest.approx(1 + 2 * ch + 0.01 * ch * ch)
-    assert edge_calibration([]) is None
+    assert edge_calibration([], 1024) is None
