@@ -13,7 +13,8 @@ noise on this machine); `ratio_to_bound` is each slope over the bound.
 
     python bench/soak.py [--json] [--drones 10] [--duration 1800] [--warmup 60] [--bound 20]
 
-Exit code 1 (and `"ok": false`) when any process's slope is above `--bound` MB/h (20 by
+Every sample is written to `OUT/soak_series.json` (t_s, rss_mb per process). Exit code 1
+(and `"ok": false`) when any process's slope is above `--bound` MB/h (20 by
 default) or the demo itself failed.
 """
 
@@ -93,6 +94,8 @@ def main() -> int:
     stdout, _ = demo.communicate()
     anchor.stdin.close()
     anchor.wait()
+    series_path = out / "soak_series.json"  # every sample, to look at the curves
+    series_path.write_text(json.dumps({"anchor": anchor_series, **series}))
 
     def steady(samples: list[tuple[float, float]]) -> list[tuple[float, float]]:
         first = samples[0][0] if samples else 0.0
@@ -136,6 +139,7 @@ def main() -> int:
         "demo_exit": demo.returncode,
         "demo_tail": stdout.strip().splitlines()[-3:],
         "out": str(out),
+        "series": str(series_path),
         "ok": ok,
     }
     if args.json:

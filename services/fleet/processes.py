@@ -33,7 +33,7 @@ SHUTDOWN_ORDER: tuple[tuple[str, float], ...] = (
     ("brain", 10.0),  # no new commands: agents hold
     ("-agent", 10.0),
     ("-sensor-", 10.0),  # no new measurements
-    ("ground-station", 60.0),  # final gap fill from fusion's history, then the products
+    ("ground-station", 180.0),  # final gap fill, the recording read back, the products
     ("-fusion", 10.0),
     ("world", 10.0),
     ("router-uas", 10.0),

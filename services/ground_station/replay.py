@@ -45,10 +45,12 @@ log = logging.getLogger(__name__)
 
 RECORD_SIZE_LIMIT = 256 * 1024 * 1024
 """Largest record read (a chunk is ~1 MiB): a corrupt length is an error, not an allocation."""
-PRODUCT_TYPES: dict[str, type[Any]] = {
-    t.__name__: t for t in (FusedMeasurement, NavFix, Spectrum, PeakReport, PsdSummary, SwarmState)
-}
-"""The message types the products are made from (counts and health are only recorded)."""
+TRACK_TYPES = (FusedMeasurement, NavFix, SwarmState)
+"""Read back at the end: the many small messages the track, tables, map and source use."""
+SENSOR_TYPES = (Spectrum, PeakReport, PsdSummary)
+"""Kept live instead (a running sum and the latest of each per sensor: bounded) and read back
+only from an earlier run's files at a restart (a spectrum is a 4096-channel list: reading a
+whole mission's back would cost far more than the sum)."""
 
 
 _CUT_ERRORS = (McapError, EOFError, ValueError, OSError, struct.error, ZstdError)
@@ -170,13 +172,16 @@ def fused_seqs(path: Path) -> Iterator[tuple[str, int]]:
 
 
 def recording_from_files(
-    paths: list[Path], mission: Mission, live: Path | None = None
+    paths: list[Path],
+    mission: Mission,
+    types: tuple[type[Any], ...] = TRACK_TYPES,
+    live: Path | None = None,
 ) -> tuple[Recording, list[ReadStats]]:
-    """The products' `Recording`, from the mission's files in the order given (`live`: the
-    file still being written, read up to its last flushed chunk without a warning)."""
+    """A `Recording` of the messages of `types` in the mission's files, in the order given
+    (`live`: the file still being written, read up to its last flushed chunk quietly)."""
     recording = Recording()
     recording.add(mission)
-    decoders = {name: msgspec.json.Decoder(t) for name, t in PRODUCT_TYPES.items()}
+    decoders = {t.__name__: msgspec.json.Decoder(t) for t in types}
     all_stats: list[ReadStats] = []
     undecodable = 0
     for path in paths:

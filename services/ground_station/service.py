@@ -32,6 +32,7 @@ from services.ground_station.mcap_log import McapLog
 from services.ground_station.products import ProductOptions, map_survey, write_products
 from services.ground_station.recording import Recording
 from services.ground_station.replay import (
+    SENSOR_TYPES,
     fused_seqs,
     is_complete,
     mission_of,
@@ -83,6 +84,8 @@ class GroundStation:
         self.fleet = self.mission.fleet_id
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.log = McapLog(_keep_previous(self.out_dir / RECORDING), self.mission)
+        self.sensors = Recording()
+        """Per sensor the spectrum sum and the latest spectrum, peaks and PSD (bounded)."""
         self.recording: Recording | None = None
         """The mission read back from disk by `finish` (None until then)."""
         self.first_seq_path = self.out_dir / FIRST_SEQ_FILE
@@ -92,10 +95,14 @@ class GroundStation:
     def _seed_ledger(self) -> None:
         """A restarted station knows what its earlier runs recorded of this mission, so its
         gap fill fetches only what they missed (the tail a crash cut off, the outage)."""
-        for path in mission_files(self.out_dir, self.mission.mission_id):
-            if path != self.log.path:
-                for uas, seq in fused_seqs(path):
-                    self.ledger.add(uas, seq)
+        earlier = [
+            p for p in mission_files(self.out_dir, self.mission.mission_id) if p != self.log.path
+        ]
+        for path in earlier:
+            for uas, seq in fused_seqs(path):
+                self.ledger.add(uas, seq)
+        if earlier:
+            self.sensors, _ = recording_from_files(earlier, self.mission, SENSOR_TYPES)
         if self.ledger.count:
             fields = {"fused": self.ledger.count, "intervals": self.ledger.intervals()}
             log.info("earlier recordings of this mission", extra={"fields": fields})
@@ -108,6 +115,8 @@ class GroundStation:
         if not isinstance(message, FusedMeasurement) or self.ledger.add(
             message.uas_id, message.seq
         ):
+            if isinstance(message, SENSOR_TYPES):
+                self.sensors.add(message)
             self.log.message(key, message, time.time_ns())
             for observer in self.observers:
                 self._notify(observer, key, message)
@@ -257,6 +266,11 @@ class GroundStation:
         """This mission's recordings, oldest first (earlier runs' files, then this one)."""
         paths = mission_files(self.out_dir, self.mission.mission_id)
         recording, stats = recording_from_files(paths, self.mission, live=self.log.path)
+        recording.spectra, recording.spectrum_sums = (
+            self.sensors.spectra,
+            self.sensors.spectrum_sums,
+        )
+        recording.peaks, recording.psd = self.sensors.peaks, self.sensors.psd
         fields = {"files": [s.path.name for s in stats], "messages": sum(s.messages for s in stats)}
         log.info("recordings read back", extra={"fields": fields})
         return recording
