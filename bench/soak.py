@@ -67,17 +67,21 @@ def main() -> int:
     )
     assert anchor.stdout is not None and anchor.stdin is not None
     anchor.stdout.readline()
-    demo = subprocess.Popen(
-        [sys.executable, "-m", "services", "demo", "--drones", str(args.drones),
-         "--duration", str(args.duration), "--out", str(out), "--no-live", "--http", "off"],
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    console = out / "soak_demo.log"
+    with console.open("w") as sink:
+        demo = subprocess.Popen(
+            [sys.executable, "-m", "services", "demo", "--drones", str(args.drones),
+             "--duration", str(args.duration), "--out", str(out), "--no-live", "--http", "off"],
+            cwd=REPO, stdout=sink, stderr=subprocess.STDOUT, text=True,
+        )  # fmt: skip
     t0 = time.monotonic()
     series: dict[str, list[tuple[float, float]]] = {}
     anchor_series: list[tuple[float, float]] = []
     names: dict[int, str] = {}
-    stop_sampling_at = t0 + args.duration + 30.0  # start-up included; not the shutdown
-    while demo.poll() is None and time.monotonic() < stop_sampling_at:
+    # the mission only: sampling stops when the demo starts stopping the fleet (the station's
+    # products, read back from the recording, are a one-off at the end, not a slope)
+    while demo.poll() is None and "stopping the fleet" not in console.read_text():
         now = time.monotonic() - t0
         for pid in descendants(demo.pid):
             name = names.get(pid) or service_name(pid)
@@ -91,7 +95,8 @@ def main() -> int:
         if value is not None:
             anchor_series.append((now, value))
         time.sleep(args.period)
-    stdout, _ = demo.communicate()
+    demo.wait()
+    stdout = console.read_text()
     anchor.stdin.close()
     anchor.wait()
     series_path = out / "soak_series.json"  # every sample, to look at the curves
