@@ -43,4 +43,12 @@ def main(args: argparse.Namespace) -> int:
     except (ConfigError, ValueError) as error:
         print(f"radswarm fleet up: {error}", file=sys.stderr)
         return 2
-    return run_event_loop(run_fleet(fleet, base, args.only, args.logs))
+    return run_event_loop(run_fleet(fleet, base, args.only, args.logs, link_protocol))
+
+
+def link_protocol(text: str) -> str:
+    """The protocol of a nav or autopilot connection string (fusion's and the agent's parser);
+    a `ConnectionStringError` (a ValueError) says what is wrong with it."""
+    from services.fusion.transport import parse_connection
+
+    return parse_connection(text).protocol

@@ -35,6 +35,7 @@ autopilot = "udpout:127.0.0.1:14551"  # the agent's command link
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -171,12 +172,18 @@ def missing_certificates(
     return list(dict.fromkeys(problems))  # a missing ca.pem once, not once per identity
 
 
-def fleet_problems(fleet: FleetFile, base: Path, only: str | None) -> list[str]:
+LinkParser = Callable[[str], str]
+"""Parses a connection string into its protocol (`mavlink`, `sbp`) or raises ValueError: the
+launcher passes fusion's parser (a service package does not import another service)."""
+
+
+def fleet_problems(
+    fleet: FleetFile, base: Path, only: str | None, parse_link: LinkParser | None = None
+) -> list[str]:
     """Everything else that would make a process of the selected part fail at start, checked
     before any starts (empty: nothing found): the mission the ground station serves, each
-    drone's device directory, navigation and autopilot links, and two routers of this host on
-    one listen endpoint. Certificates are `missing_certificates`."""
-    from services.fusion.transport import ConnectionStringError, parse_connection
+    drone's device directory, navigation and autopilot links (with `parse_link`), and two
+    routers of this host on one listen endpoint. Certificates are `missing_certificates`."""
     from shared.mission import load_mission
 
     problems: list[str] = []
@@ -196,13 +203,15 @@ def fleet_problems(fleet: FleetFile, base: Path, only: str | None) -> list[str]:
         listens += [(endpoint, f"{where}.listen") for endpoint in drone.listen or []]
         if drone.devices != "udev" and not (base / drone.devices).is_dir():
             problems.append(f"{where}.devices: {base / drone.devices} is not a directory")
-        for name, text in (("nav", drone.nav), ("autopilot", drone.autopilot)):
+        links = (("nav", drone.nav), ("autopilot", drone.autopilot)) if parse_link else ()
+        for name, text in links:
+            assert parse_link is not None
             try:
-                endpoint = parse_connection(text)
-            except ConnectionStringError as error:
+                protocol = parse_link(text)
+            except ValueError as error:
                 problems.append(f"{where}.{name}: {error}")
                 continue
-            if name == "autopilot" and endpoint.protocol != "mavlink":
+            if name == "autopilot" and protocol != "mavlink":
                 problems.append(f"{where}.autopilot: {text!r}: the autopilot link is MAVLink")
     seen: dict[str, str] = {}
     for endpoint, where in listens:

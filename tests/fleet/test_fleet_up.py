@@ -12,14 +12,14 @@ from pathlib import Path
 
 import pytest
 
+from services.commands.fleet import link_protocol
 from services.fleet.fleetfile import fleet_problems, load_fleet, missing_certificates
 from services.fleet.up import plan
-from services.sim.scenario import load_scenario
-from services.sim.world import mission_from_scenario
 from shared import pki
 from shared.config import ConfigError
 from shared.geo import Datum
 from shared.mission import write_mission
+from shared.scenario import load_scenario, mission_from_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -169,13 +169,13 @@ def test_the_whole_fleet_file_is_checked_before_anything_starts(tmp_path: Path) 
     path.write_text(text)
     (tmp_path / "mission.toml").write_text('fleet_id = "alpha"\n')
     fleet, base = load_fleet(path)
-    problems = fleet_problems(fleet, base, None)
+    problems = fleet_problems(fleet, base, None, link_protocol)
     assert len(problems) == 4, problems
     assert problems[0].startswith("mission: ") and "mission.toml" in problems[0]
     assert "no-such-dir is not a directory" in problems[1]
     assert "drones[0] (uas0).nav" in problems[2] and "notaport" in problems[2]
     assert "tcp/127.0.0.1:7447 is also ground.listen" in problems[3]
-    assert fleet_problems(fleet, base, "ground") == problems[:1]
+    assert fleet_problems(fleet, base, "ground", link_protocol) == problems[:1]
     result = subprocess.run(
         [sys.executable, "-m", "services", "fleet", "up", str(path), "--logs",
          str(tmp_path / "logs")],
@@ -187,6 +187,7 @@ def test_the_whole_fleet_file_is_checked_before_anything_starts(tmp_path: Path) 
     assert not (tmp_path / "logs").exists()
 
 
+@pytest.mark.mesh
 @pytest.mark.slow
 def test_fleet_up_runs_every_part_and_stops_cleanly(tmp_path: Path) -> None:
     ground_port = _free_port()

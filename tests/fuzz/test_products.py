@@ -33,8 +33,8 @@ from shared.messages import (
     SwarmState,
 )
 from shared.spectra import read_spectrum
+from tests.services.ground_station.synthetic import mission, spiral_recording
 from tests.strategies import messages
-from tests.unit.ground.synthetic import mission, spiral_recording
 
 from .conftest import EXAMPLES, TIMEOUT_S, fuzz_settings
 
