@@ -84,10 +84,10 @@ class _ChaosGroup(ProcessGroup):
 
     netns: NetnsLink | None = None
 
-    def start(self, name: str, argv: list[str]) -> Child:
+    def start(self, name: str, argv: list[str], *, restartable: bool = True) -> Child:
         if self.netns is not None and name.startswith("router-"):
             argv = self._on_netns(name, argv)
-        child = _PatientChild(name, argv, self.log_dir / f"{name}.log")
+        child = _PatientChild(name, argv, self.log_dir / f"{name}.log", restartable=restartable)
         child.start()
         self.children.append(child)
         return child
