@@ -178,6 +178,9 @@ def contour_metrics(
         return out
     first = int(hits[0])
     tail = dist[first:]
+    tail = tail[np.isfinite(tail)]  # rows where no member's position is known (a gap)
+    if tail.size == 0:
+        return out
     rmse = float(np.sqrt(np.mean(tail * tail)))
     out.update(
         time_to_contour_s=float(t_s[first]),
