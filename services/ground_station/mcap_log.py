@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import IO, Any
 
 import msgspec
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from shared.messages import Message, Mission, NavFix, json_schemas
 
@@ -50,6 +50,11 @@ GEOJSON_SCHEMA: dict[str, Any] = {
     "properties": {"geojson": {"type": "string"}},
 }
 COVARIANCE_DIAGONAL_KNOWN = 2
+INDEXES = IndexType.CHUNK | IndexType.ATTACHMENT | IndexType.METADATA
+"""The summary's indexes: the chunk index (by time) but no per-channel message indexes. The
+writer keeps every chunk's index in memory until it closes the file, and a message index
+entry per channel per chunk (4.5 kB a chunk with 60 channels, a chunk every 2 s: 8 MB per
+hour for 10 drones) is most of it; readers find messages by decompressing the (small) chunks."""
 MISSION_METADATA = "radswarm.mission"
 """The metadata record naming the file's mission (`mission_id`, `fleet_id`)."""
 _JSON = msgspec.json.Encoder()
@@ -79,7 +84,7 @@ class McapLog:
     def __init__(self, path: Path, mission: Mission | None = None) -> None:
         self.path = path
         self._stream: IO[bytes] = path.open("wb")
-        self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
+        self._writer = Writer(self._stream, compression=CompressionType.ZSTD, index_types=INDEXES)
         self._writer.start(profile="", library="radswarm")
         if mission is not None:  # which mission the file is of, read back after a restart
             meta = {"mission_id": mission.mission_id, "fleet_id": mission.fleet_id}
