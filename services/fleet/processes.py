@@ -94,6 +94,8 @@ class Child:
     restarts: Restarts = field(default_factory=Restarts)
     restart_at: float | None = None
     """When a pending restart is due (monotonic s); None when none is pending."""
+    given_up: bool = False
+    """Exited and not to be restarted (reported once)."""
 
     def start(self, env: dict[str, str] | None = None) -> None:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -108,6 +110,7 @@ class Child:
             )
         self.started_monotonic = time.monotonic()
         self.restarts.started(self.started_monotonic)
+        self.given_up = False
 
     @property
     def pid(self) -> int:
@@ -204,7 +207,7 @@ class ProcessGroup:
         if self.stopping:
             return report
         for child in self.children:
-            if child.process is None or child.alive():
+            if child.process is None or child.alive() or child.given_up:
                 continue
             code = child.exit_code()
             if child.restart_at is None:
@@ -217,6 +220,7 @@ class ProcessGroup:
                     )  # fmt: skip
                     report.lines.append(f"{child.name} exited with {code}: {why}, giving up")
                     report.given_up.append(child)
+                    child.given_up = True
                     continue
                 child.restart_at = now_s + delay
                 child.restarts.count += 1

@@ -42,12 +42,15 @@ def test_pin_listen_keeps_the_bound_port() -> None:
 
 
 def _supervise_until(group: ProcessGroup, done, timeout_s: float = 30.0) -> list[str]:
+    """Supervise until `done(children given up so far)`; every line reported meanwhile."""
     lines: list[str] = []
+    given_up: list[object] = []
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         report = group.supervise(time.monotonic())
         lines += report.lines
-        if done(report):
+        given_up += report.given_up
+        if done(given_up):
             return lines
         time.sleep(0.02)
     raise AssertionError(f"not done in {timeout_s} s: {lines}")
@@ -57,7 +60,7 @@ def test_a_crashing_child_is_restarted_until_the_start_limit(tmp_path: Path) -> 
     policy = RestartPolicy(backoff_initial_s=0.05, backoff_max_s=0.2, burst=3, interval_s=60.0)
     group = ProcessGroup(tmp_path / "logs", policy=policy)
     crash = group.start("crash", [sys.executable, "-c", "print('up'); raise SystemExit(1)"])
-    lines = _supervise_until(group, lambda r: r.given_up)
+    lines = _supervise_until(group, bool)
     assert [line.split(":")[0] for line in lines] == ["crash exited with 1"] * 3
     assert "restart 1 in 0.1 s" in lines[0] and "restart 2 in 0.1 s" in lines[1]
     assert "started 3 times in 60 s, giving up" in lines[2]
@@ -69,7 +72,8 @@ def test_config_errors_and_unrestartable_children_are_given_up_at_once(tmp_path:
     group = ProcessGroup(tmp_path / "logs", policy=RestartPolicy(backoff_initial_s=0.01))
     group.start("bad-config", [sys.executable, "-c", "raise SystemExit(2)"])
     group.start("world", [sys.executable, "-c", "raise SystemExit(0)"], restartable=False)
-    lines = _supervise_until(group, lambda r: len(r.given_up) == 2)
+    lines = _supervise_until(group, lambda given_up: len(given_up) == 2)
+    assert group.supervise(time.monotonic()).lines == []  # each is reported once
     assert sorted(lines) == [
         "bad-config exited with 2: a configuration error, giving up",
         "world exited with 0: it is not restarted, giving up",
