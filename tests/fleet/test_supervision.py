@@ -147,3 +147,16 @@ def test_a_sigkilled_ground_station_restarts_and_the_products_are_complete(
     assert rows == metrics["fused_measurements"] > 0
     log = (out / "logs" / "ground-station.log").read_text()
     assert "previous recording was cut off: recovered" in log
+
+
+def test_the_closing_line_names_only_products_that_exist(tmp_path: Path) -> None:
+    from services.fleet.demo import existing_products
+
+    assert existing_products(tmp_path) == []  # no products.json: nothing to name
+    listed = ["report.html", "track.csv", "metrics.json", "products.json", "logs/x.log",
+              "spectra/uas0_czt-A1.n42", "spectra/uas0_clyc-B1.n42"]  # fmt: skip
+    (tmp_path / "products.json").write_text(json.dumps(listed))
+    for name in ("report.html", "metrics.json", "spectra/uas0_czt-A1.n42", "logs/x.log"):
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text("x")
+    assert existing_products(tmp_path) == ["report.html", "metrics.json", "1 more"]
