@@ -78,16 +78,16 @@ def main() -> int:
     t0 = time.monotonic()
     series: dict[str, list[tuple[float, float]]] = {}
     anchor_series: list[tuple[float, float]] = []
-    names: dict[int, str] = {}
     # the mission only: sampling stops when the demo starts stopping the fleet (the station's
     # products, read back from the recording, are a one-off at the end, not a slope)
     while demo.poll() is None and "stopping the fleet" not in console.read_text():
         now = time.monotonic() - t0
         for pid in descendants(demo.pid):
-            name = names.get(pid) or service_name(pid)
-            if name is None:
+            # named at every sample: a child caught between fork and exec still has the
+            # demo's command line
+            name = service_name(pid)
+            if name is None or name == "demo":
                 continue
-            names[pid] = name
             value = rss_mb(pid)
             if value is not None:
                 series.setdefault(f"{name}", []).append((now, value))
