@@ -2,7 +2,7 @@
 
 Why one type: a sensor service waits for "a device with this vendor/product/serial appeared at
 this devnode" and opens it; whether udev said so or the laptop fleet's world process did must
-not matter (DESIGN §1: real and emulated meet at the same boundary).
+not matter (docs/design.md §1: real and emulated meet at the same boundary).
 
 * `UdevSource`: pyudev's netlink monitor on the hidraw and tty subsystems; devices already
   present are reported first as `add`; vendor, product and serial come from the USB device

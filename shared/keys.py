@@ -1,4 +1,6 @@
-"""The key-expression layout of the mesh (DESIGN §2): one function per key, and the parser back.
+"""The key-expression layout of the mesh: one function per key, and the parser back.
+
+The table of keys is in docs/architecture.md.
 
 Every function validates its ids (see `shared.ids`), so a bad id is an error here and can never
 produce a key that matches more than it should. Wildcards are only produced on purpose, by

@@ -1,4 +1,4 @@
-"""The radswarm wire schema: one msgspec Struct per stream of the key table (DESIGN §2).
+"""The radswarm wire schema: one msgspec Struct per stream of the key table (docs/architecture.md).
 
 Why msgspec Structs: decoding *is* validation. Every range and length below is declared with
 `msgspec.Meta`, so a receiver that decodes a payload into its type has checked it, and a bad

@@ -1,4 +1,6 @@
-"""The hot-swap sensor framework shared by both sensor services (seed §2.3, "plug and play").
+"""The hot-swap sensor framework shared by both sensor services ("plug and play").
+
+Sensors are swapped in the field (Barzilov et al. §2.3).
 
 A sensor service runs all the time. When its device appears (a `DeviceEvent` from udev or from
 the emulator's device directory) the framework starts a *plug session*: the driver opens the

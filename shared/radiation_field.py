@@ -5,10 +5,10 @@ three points per step, the true-contour computation and the plots ask for a mill
 fleet's world process will ask "rate at (x, y, t)" for emulated devices. The same code answers
 all of them, so what is scored is what is flown.
 
-Counting physics (DESIGN §6): λ = Σ_k S_k e^(−μ d_k)/d_k² × e^(−Σ_j μ_j z_jk) + background + grid,
-with S_k in cps at 1 m, μ the air attenuation, z_jk the path length of the ray source k → point
-through attenuating box j. Distances are clipped at `min_distance_m` so that a drone passing over
-a source sees a large but finite rate (the detector is never at the source itself).
+Counting physics (docs/design.md §6): λ = Σ_k S_k e^(−μ d_k)/d_k² × e^(−Σ_j μ_j z_jk) + background
++ grid, with S_k in cps at 1 m, μ the air attenuation, z_jk the path length of the ray source k →
+point through attenuating box j. Distances are clipped at `min_distance_m` so that a drone passing
+over a source sees a large but finite rate (the detector is never at the source itself).
 """
 
 from __future__ import annotations

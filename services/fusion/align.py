@@ -4,9 +4,9 @@ A count batch covers [t_ns, t_ns + duration_ns) of one sensor. Its geotag is the
 the window's mid-time, interpolated linearly in local ENU between the two fixes that bracket it.
 At 20 Hz RTK a fix is 50 ms away at most, so linear interpolation errs by a·Δt²/8 ≈ 0.6 mm at
 2 m/s² — far below the RTK noise. What dominates is the clock: the batch is stamped by the
-companion computer, the fix by the GPS, and 10 ms of offset is 1 cm at 1 m/s (DESIGN §5). So the
-engine maps batch times into the fleet timebase with the offset the navigation source measured
-(`NavFix.clock_offset_ns`) and charges its uncertainty times the speed to `pos_unc_m`.
+companion computer, the fix by the GPS, and 10 ms of offset is 1 cm at 1 m/s (docs/design.md §5).
+So the engine maps batch times into the fleet timebase with the offset the navigation source
+measured (`NavFix.clock_offset_ns`) and charges its uncertainty times the speed to `pos_unc_m`.
 
 Never silent extrapolation: a batch newer than the newest fix waits (`pending`) until a later fix
 arrives or `flush(now)` declares it stale; a stale measurement holds the nearest fix's position

@@ -2,8 +2,8 @@
 
 The driver holds a `HidTransport` and never asks whether it is hidraw or the emulator. Report
 types follow Kromek's SDK (sets as HID output reports, gets as input-report requests); pass
-`set_type=get_type=ReportType.FEATURE` for firmware that wants feature reports (DESIGN §3 calls
-them "feature reports"; no public source confirms which, see docs/czt.md).
+`set_type=get_type=ReportType.FEATURE` for firmware that wants feature reports (the protocol notes
+in docs/design.md §3 call them "feature reports"; no public source confirms which, see docs/czt.md).
 
 The SDK takes serial and firmware from the USB descriptors rather than the device's 0x88/0x8A
 reports; so does `read_settings` when the hot-plug event supplied them (`usb_serial`,

@@ -1,8 +1,8 @@
 """UAS dynamics: a double integrator with speed and acceleration limits tracking setpoints.
 
-Why a double integrator (seed §4.1): kinematic points turn instantly and make any controller
-look good; a vehicle with bounded acceleration lags its slot, which is what the brain must cope
-with. The tracking law is a critically damped PD on position with velocity feed-forward.
+Why a double integrator (Barzilov et al. §4.1): kinematic points turn instantly and make any
+controller look good; a vehicle with bounded acceleration lags its slot, which is what the brain
+must cope with. The tracking law is a critically damped PD on position with velocity feed-forward.
 """
 
 from __future__ import annotations

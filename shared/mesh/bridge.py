@@ -8,8 +8,8 @@ item (fresh telemetry matters more than stale) and counts it; a payload that fai
 is counted and logged with its key and reason, and the subscriber goes on.
 
 Publishers use congestion control DROP, so `put()` never blocks the event loop on a stalled
-link (BLOCK froze `put()` for 5 s in DESIGN §2's measurement). Streams that must survive a link
-drop use `zenoh.ext`'s AdvancedPublisher (a cache) and AdvancedSubscriber (recovery).
+link (BLOCK froze `put()` for 5 s in the measurement of docs/design.md §2). Streams that must
+survive a link drop use `zenoh.ext`'s AdvancedPublisher (a cache) and AdvancedSubscriber (recovery).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Zenoh session profiles: ground router, drone router, service client and the hermetic test router.
 
-The topology is fixed by a fact measured on zenoh 1.10 (DESIGN §2): a router no longer relays
-between peers behind it, so every drone runs one small router, every onboard service is a
+The topology is fixed by a fact measured on zenoh 1.10 (docs/design.md §2): a router no longer
+relays between peers behind it, so every drone runs one small router, every onboard service is a
 *client* of it, and only the drone router dials the ground router. On-drone traffic keeps
 flowing while the radio link is down.
 

@@ -1,6 +1,6 @@
 """A TCP link proxy that can cut, fade and heal: the radio link between a drone and the ground.
 
-toxiproxy and `tc netem` are not available here (DESIGN §7), and a proxy in the path is also
+toxiproxy and `tc netem` are not available here (docs/design.md §7), and a proxy in the path is also
 how the laptop fleet gives each drone its own breakable link. Three states:
 
 - `up`: bytes flow both ways (optionally after a fixed delay);

@@ -50,7 +50,7 @@ PRESETS: dict[str, DetectorPreset] = {
         (23.2, 27.5),
         "CZT (GR1-class, 1 cm³), 1.9 % FWHM at 662 keV",
     ),
-    # CLYC (Cs2LiYCl6:Ce): 5 % at 662 keV, 3.3 % at 1332 keV (DESIGN §3).
+    # CLYC (Cs2LiYCl6:Ce): 5 % at 662 keV, 3.3 % at 1332 keV (docs/design.md §3).
     "clyc": DetectorPreset(
         "clyc",
         _model_through(661.7, 0.05 * 661.7, 1332.5, 0.033 * 1332.5),

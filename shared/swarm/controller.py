@@ -1,6 +1,6 @@
 """The swarm controller: one pure `step(t_s, readings) -> SwarmDecision` per brain tick.
 
-Pipeline per tick (seed §3–4, DESIGN §6):
+Pipeline per tick (Barzilov et al. §3–4, docs/design.md §6):
 1. readings → ln T_i with Poisson weights, at offsets from the readings' centroid;
 2. level T_avg and gradient by the selected estimator (circle, LSQ plane, or cooperative
    Kalman with curvature), moving averages on level and gradient (not for Kalman);

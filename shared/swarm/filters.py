@@ -1,4 +1,4 @@
-"""Moving averages over a time window (seed §4.1: on the gradient and on the heading).
+"""Moving averages over a time window (Barzilov et al. §4.1: on the gradient and on the heading).
 
 Why a time window rather than a sample count: the brain's tick is nominally 10 Hz but ticks
 jitter and stall on a lossy link; a window in seconds keeps the same smoothing. Headings are

@@ -1,4 +1,4 @@
-"""Average level and gradient from the members' readings (seed §3.1, constant corrected).
+"""Average level and gradient from the members' readings (Barzilov et al. §3.1, constant corrected).
 
 Why log space: counts are Poisson, so ln(rate) has variance ≈ 1/counts whatever the source
 strength, and ∇ln T = ∇T / T has the gradient's direction. The level estimate is the mean of

@@ -1,8 +1,8 @@
 """Spinning formation: adaptive spin rate from the radius of curvature of the centre's path.
 
-Why (seed §4.1, Fig. 12): spinning turns the formation relative to the field, so the direction-
-dependent error of a 3-member gradient estimate averages out; but spinning lengthens every
-member's path. On a straight approach the direction to the goal barely changes, so spin is
+Why (Barzilov et al. §4.1, Fig. 12): spinning turns the formation relative to the field, so the
+direction- dependent error of a 3-member gradient estimate averages out; but spinning lengthens
+every member's path. On a straight approach the direction to the goal barely changes, so spin is
 minimal; on a curved contour the gradient turns and spin pays. The rate is k / ρ (ρ = radius of
 curvature, k in m·rad/s) bounded to [ω_min, ω_max], slew-limited so slots never jump.
 """

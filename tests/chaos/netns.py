@@ -1,5 +1,5 @@
 """A drone's radio link as a real network path: a network namespace joined by a veth pair,
-with nftables rules for random loss and silent fades (DESIGN §7: no `tc netem` here).
+with nftables rules for random loss and silent fades (docs/design.md §7: no `tc netem` here).
 
 The drone's router runs inside the namespace (`ip netns exec`); everything else stays in the
 root namespace. The ground router listens on the root end of the veth, the drone router on the

@@ -1,4 +1,4 @@
-"""The namespace variant (DESIGN §7): a real network path with nftables loss and fades.
+"""The namespace variant (docs/design.md §7): a real network path with nftables loss and fades.
 
 One drone whose router runs in its own network namespace, joined to the ground by a veth pair;
 nftables drops 30 % of the link's packets at random, then all of them (a silent fade). Every

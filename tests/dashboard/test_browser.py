@@ -7,7 +7,7 @@ update, show the unplug as an alarm, raise no JavaScript error; `/api/state` mus
 what the mesh's liveliness tokens say (`radswarm ls --json`). A screenshot goes to
 artifacts/dashboard.png.
 
-Debian's chromium with Playwright's Python package (DESIGN §7); never `playwright install`.
+Debian's chromium with Playwright's Python package (docs/design.md §7); never `playwright install`.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The drone units under a real systemd: a Debian container booted with systemd-nspawn.
 
-What it shows (DESIGN §7): deploy/install.sh installs the project (a venv in /opt/radswarm
+What it shows (docs/design.md §7): deploy/install.sh installs the project (a venv in /opt/radswarm
 from a wheelhouse, the units, rules, group and config) into a minimal Debian rootfs; booted,
 the router, the CZT sensor service (on an emulator device directory), fusion and the agent
 reach READY (`ActiveState=active` with their STATUS= text) in the default secure profile

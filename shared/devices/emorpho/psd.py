@@ -39,7 +39,7 @@ import numpy as np
 from shared.devices.emorpho.listmode import MCA_BINS
 
 NEUTRON_PEAK_KEVEE = 3200.0
-"""Thermal-neutron peak of CLYC in electron-equivalent keV (seed §2.2)."""
+"""Thermal-neutron peak of CLYC in electron-equivalent keV (Barzilov et al. §2.2)."""
 E_SHIFT = 6
 E_ROWS = 65536 >> E_SHIFT
 BINS_PER_ROW = MCA_BINS // E_ROWS

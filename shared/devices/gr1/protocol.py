@@ -23,7 +23,8 @@ From Kromek's public SDK (`IntervalCountProcessor.cpp`, `DeviceBase.cpp`, `krome
 Assumed (not in the SDK): the byte order of the firmware report 0x8A (big endian, like the other
 16-bit values; the SDK itself takes firmware and serial from the USB descriptors) and that it
 holds a BCD version (`0x0102` → "1.02"). A read of 64 bytes (ID + 62 slot bytes + one pad
-byte, what DESIGN §3 expects) is accepted with the same 31 slots; any other length is counted.
+byte, the length docs/design.md §3 describes) is accepted with the same 31 slots; any other length
+is counted.
 """
 
 from __future__ import annotations

@@ -114,7 +114,7 @@ def test_components_add_up_to_the_detected_rate() -> None:
 
 
 def test_design_rate_check_1ci_cs137_at_10m() -> None:
-    # DESIGN §6: ~800 cps in a 1 cm³ CZT at 10 m from 1 Ci Cs-137.
+    # docs/design.md §6: ~800 cps in a 1 cm³ CZT at 10 m from 1 Ci Cs-137.
     photons = 3.7e10 * 0.851 / (4 * np.pi * 1000.0**2) * np.exp(-0.0093 * 10)  # per cm²
     s = expected_spectrum(DET, [GammaLine(CS137, photons)])
     main = s.total_rate_cps - s.components["backscatter"].sum()

@@ -1,6 +1,6 @@
 """CLYC pulse model: gamma and thermal-neutron events as list-mode words. No I/O, no clock.
 
-Physics and detector numbers (seed §2.2, DESIGN §3):
+Physics and detector numbers (Barzilov et al. §2.2, docs/design.md §3):
 - Gamma FWHM 5 % at 662 keV and 3.3 % at 1332 keV; between and beyond, the power law
   through those points, FWHM/E = 5 % · (E/662)^−0.594.
 - Each gamma line deposits its full energy with the photofraction
