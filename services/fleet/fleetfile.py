@@ -35,7 +35,6 @@ autopilot = "udpout:127.0.0.1:14551"  # the agent's command link
 from __future__ import annotations
 
 import datetime as dt
-from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -172,19 +171,13 @@ def missing_certificates(
     return list(dict.fromkeys(problems))  # a missing ca.pem once, not once per identity
 
 
-LinkParser = Callable[[str], str]
-"""Parses a connection string into its protocol (`mavlink`, `sbp`) or raises ValueError: the
-launcher passes fusion's parser (a service package does not import another service)."""
-
-
-def fleet_problems(
-    fleet: FleetFile, base: Path, only: str | None, parse_link: LinkParser | None = None
-) -> list[str]:
+def fleet_problems(fleet: FleetFile, base: Path, only: str | None) -> list[str]:
     """Everything else that would make a process of the selected part fail at start, checked
     before any starts (empty: nothing found): the mission the ground station serves, each
-    drone's device directory, navigation and autopilot links (with `parse_link`), and two
-    routers of this host on one listen endpoint. Certificates are `missing_certificates`."""
+    drone's device directory, navigation and autopilot links, and two routers of this host on
+    one listen endpoint. Certificates are `missing_certificates`."""
     from shared.mission import load_mission
+    from shared.transport import ConnectionStringError, parse_connection
 
     problems: list[str] = []
     g = fleet.ground
@@ -203,12 +196,10 @@ def fleet_problems(
         listens += [(endpoint, f"{where}.listen") for endpoint in drone.listen or []]
         if drone.devices != "udev" and not (base / drone.devices).is_dir():
             problems.append(f"{where}.devices: {base / drone.devices} is not a directory")
-        links = (("nav", drone.nav), ("autopilot", drone.autopilot)) if parse_link else ()
-        for name, text in links:
-            assert parse_link is not None
+        for name, text in (("nav", drone.nav), ("autopilot", drone.autopilot)):
             try:
-                protocol = parse_link(text)
-            except ValueError as error:
+                protocol = parse_connection(text).protocol
+            except ConnectionStringError as error:
                 problems.append(f"{where}.{name}: {error}")
                 continue
             if name == "autopilot" and protocol != "mavlink":

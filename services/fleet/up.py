@@ -26,7 +26,6 @@ from pathlib import Path
 from services.fleet.fleetfile import (
     DroneSpec,
     FleetFile,
-    LinkParser,
     fleet_problems,
     local_endpoint,
     missing_certificates,
@@ -100,16 +99,10 @@ def _drone(fleet: str, drone: DroneSpec, base: Path, pki: _Pki) -> list[tuple[st
     return procs
 
 
-async def run_fleet(
-    fleet: FleetFile,
-    base: Path,
-    only: str | None,
-    log_dir: Path,
-    parse_link: LinkParser | None = None,
-) -> int:
+async def run_fleet(fleet: FleetFile, base: Path, only: str | None, log_dir: Path) -> int:
     """Start the part, wait for a signal, stop it; the exit code (2: the fleet file does not
     hold together or a certificate the part needs is missing or unusable, nothing started)."""
-    problems = fleet_problems(fleet, base, only, parse_link)
+    problems = fleet_problems(fleet, base, only)
     problems += missing_certificates(fleet, base, only, now=dt.datetime.now(dt.UTC))
     if problems:
         print(f"radswarm fleet up: {len(problems)} problem(s), nothing started:",

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pytest
 
-from services.commands.fleet import link_protocol
 from services.fleet.fleetfile import fleet_problems, load_fleet, missing_certificates
 from services.fleet.up import plan
 from shared import pki
@@ -169,13 +168,13 @@ def test_the_whole_fleet_file_is_checked_before_anything_starts(tmp_path: Path) 
     path.write_text(text)
     (tmp_path / "mission.toml").write_text('fleet_id = "alpha"\n')
     fleet, base = load_fleet(path)
-    problems = fleet_problems(fleet, base, None, link_protocol)
+    problems = fleet_problems(fleet, base, None)
     assert len(problems) == 4, problems
     assert problems[0].startswith("mission: ") and "mission.toml" in problems[0]
     assert "no-such-dir is not a directory" in problems[1]
     assert "drones[0] (uas0).nav" in problems[2] and "notaport" in problems[2]
     assert "tcp/127.0.0.1:7447 is also ground.listen" in problems[3]
-    assert fleet_problems(fleet, base, "ground", link_protocol) == problems[:1]
+    assert fleet_problems(fleet, base, "ground") == problems[:1]
     result = subprocess.run(
         [sys.executable, "-m", "services", "fleet", "up", str(path), "--logs",
          str(tmp_path / "logs")],
