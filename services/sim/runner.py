@@ -18,7 +18,7 @@ import numpy as np
 from services.sim.dynamics import DoubleIntegrator
 from services.sim.sensor import PoissonSensor, RadiusJitterSensor
 from shared.radiation_field import Field
-from shared.scenario import Scenario
+from shared.scenario import Scenario, check_cost
 from shared.swarm.config import ControllerConfig
 from shared.swarm.controller import SwarmController
 from shared.swarm.types import MemberReading, SwarmDecision
@@ -42,6 +42,7 @@ def start_positions(n: int, center_m: tuple[float, float], radius_m: float) -> n
 
 def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> SimResult:
     """Simulate the scenario; deterministic for a given seed."""
+    check_cost(scenario)  # before allocating: a programmatic scenario skips load_scenario
     wall0 = time.perf_counter()
     sw = scenario.swarm
     rng = np.random.default_rng(scenario.seed)
