@@ -100,8 +100,11 @@ def _fix_cross_field_rules(name: str, value: dict[str, Any]) -> dict[str, Any]:
             value["contour_cps"] = 1.0
         if value["mode"] == "survey":  # a valid area whatever was drawn
             (e0, n0), (e1, n1) = value["area_min_m"], value["area_max_m"]
-            value["area_min_m"] = (min(e0, e1), min(n0, n1))
-            value["area_max_m"] = (max(e0, e1) + 1.0, max(n0, n1) + 1.0)
+            lo, hi = [min(e0, e1), min(n0, n1)], [max(e0, e1), max(n0, n1)]
+            for k in (0, 1):
+                if lo[k] == hi[k]:  # widen inwards from whichever bound has room
+                    lo[k], hi[k] = (lo[k] - 1.0, hi[k]) if lo[k] > 0 else (lo[k], hi[k] + 1.0)
+            value["area_min_m"], value["area_max_m"] = tuple(lo), tuple(hi)
             span = value["area_max_m"][1] - value["area_min_m"][1]
             value["line_spacing_m"] = max(value["line_spacing_m"], 0.1, span / 10_000)
         recalled = {r["uas_id"]: r for r in value.get("recalled", [])}  # one recall per drone
