@@ -34,6 +34,7 @@ from shared.localization.obstacles import Box
 from shared.mission_outputs import compute_metrics
 from shared.radiation_field import Field
 from shared.scenario import Scenario, nuclide_air_mu_per_m
+from shared.spectra.library import load_library
 
 K_MAX = 6
 
@@ -131,7 +132,7 @@ def _entry(ch: SimChannel, s: SourceEstimate, to_gross: float) -> dict[str, Any]
         activity = activity_mbq(
             s.strength_cps_at_1m, main_lines(ch.nuclide), lambda e: counts_per_photon(e, True)
         )
-        dose = activity * dose_rate_usv_h_per_mbq_at_1m(_all_lines(ch.nuclide))
+        dose = activity * dose_rate_usv_h_per_mbq_at_1m(load_library().lines_of(ch.nuclide))
     return {
         "east_m": s.east_m,
         "north_m": s.north_m,
@@ -151,9 +152,3 @@ def _entry(ch: SimChannel, s: SourceEstimate, to_gross: float) -> dict[str, Any]
         "activity_MBq": activity,
         "dose_uSv_h_at_1m": dose,
     }
-
-
-def _all_lines(nuclide: str) -> list[tuple[float, float]]:
-    from shared.spectra.library import load_library
-
-    return load_library().lines_of(nuclide)

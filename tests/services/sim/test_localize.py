@@ -93,7 +93,9 @@ def test_two_nuclides_each_in_its_own_channel():
     assert set(by) == {"Cs137", "Co60"}
     assert math.hypot(by["Cs137"]["east_m"] - 8.0, by["Cs137"]["north_m"] - 10.0) < 1.0
     assert math.hypot(by["Co60"]["east_m"] - 30.0, by["Co60"]["north_m"] - 10.0) < 1.0
-    assert by["Co60"]["activity_MBq"] > 0 and by["Co60"]["dose_uSv_h_at_1m"] > 0
+    for nuc in ("Cs137", "Co60"):  # the channel's strength converted back to the gross rate
+        assert by[nuc]["strength_cps_at_1m"] == pytest.approx(2.0e4, rel=0.15)
+        assert by[nuc]["activity_MBq"] > 0 and by[nuc]["dose_uSv_h_at_1m"] > 0
 
 
 def test_nuclide_defaults_to_cs137_and_unknown_ones_are_refused():
