@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 
 from shared.localization.fit import Bounds, FitResult, fit_from_starts, maximize_likelihood
-from shared.localization.model import Channel, Data, mean_counts
+from shared.localization.model import Channel, Data, mean_counts, nll
 from shared.localization.scan import scan_candidates
 from shared.localization.uncertainty import (
     MAX_SCALE,
@@ -262,19 +262,25 @@ def _best_of(
     rest = base.theta[3 * base.n_sources :]
     thetas = [np.concatenate([src, [e, n, math.log(max(s, 1e-6))], rest]) for e, n, s in starts]
     polished = fit_from_starts(data, race, thetas, k, channel, background_cps, bounds)
-    return _try_mirrors(data, polished, range(k), channel, background_cps, bounds)
+    return _try_mirrors(data, race, polished, range(k), channel, background_cps, bounds)
 
 
 def _try_mirrors(
     data: Data,
+    race: Data,
     fit: FitResult,
     which: Sequence[int],
     channel: Channel,
     background_cps: float | None,
     bounds: Bounds,
 ) -> FitResult:
-    """Re-fit with each listed source reflected through its nearest measurement; keep the best."""
+    """Re-fit with each listed source reflected through its nearest measurement; keep the best.
+
+    Each mirror is tried on the binned survey first; only one that beats the current fit there
+    is polished on every measurement (most mirrors are clearly worse, and cheaply so).
+    """
     best = fit
+    best_race = nll(race, best.theta, best.n_sources, channel, background_cps)
     for j in which:
         e, n = best.theta[3 * j], best.theta[3 * j + 1]
         i = int(np.argmin((data.east_m - e) ** 2 + (data.north_m - n) ** 2))
@@ -283,9 +289,14 @@ def _try_mirrors(
         theta0 = best.theta.copy()
         theta0[3 * j] = 2.0 * data.east_m[i] - e
         theta0[3 * j + 1] = 2.0 * data.north_m[i] - n
-        res = maximize_likelihood(data, theta0, best.n_sources, channel, background_cps, bounds)
+        k = best.n_sources
+        trial = maximize_likelihood(race, theta0, k, channel, background_cps, bounds, max_iter=25)
+        if not trial.nll < best_race - 1e-6:
+            continue
+        res = maximize_likelihood(data, trial.theta, k, channel, background_cps, bounds)
         if res.nll < best.nll - 1e-6:
             best = res
+            best_race = nll(race, best.theta, k, channel, background_cps)
     return best
 
 
