@@ -230,7 +230,11 @@ def steel_transmission(energy_keV: float, thickness_cm: float) -> float:
 
 
 def id_sweep(
-    detectors: list[str], seed: int, as_files: bool = False, shield_cm: float = 0.0
+    detectors: list[str],
+    seed: int,
+    as_files: bool = False,
+    shield_cm: float = 0.0,
+    analyze_fn=analyze,
 ) -> dict[str, object]:
     """Identification quality on synthetic spectra (4096 channels, 0.75 keV/ch, the preset's
     resolution): background only (30 spectra, K/U/Th areas drawn in 100–3000/80–2000/50–1500)
@@ -240,7 +244,8 @@ def id_sweep(
     ``as_files``: analysed as `radswarm spectrum analyze` does a file that names its detector
     kind but not its resolution (no preset given; the resolution estimated from the spectrum).
     ``shield_cm``: each source behind that much steel (its strongest line after the shield
-    still gets the drawn area)."""
+    still gets the drawn area). ``analyze_fn`` stands in for ``analyze`` (same signature):
+    `tools/spectra_corpus.py` records every analysis of the sweep through it."""
     from shared.spectra.synthetic import nuclide_lines
 
     cal = EnergyCalibration.linear(0.75)
@@ -251,8 +256,8 @@ def id_sweep(
         def run(sp, det=det):
             if as_files:
                 sp = dataclasses.replace(sp, resolution=None, detector_kind=_KIND[det])
-                return analyze(sp).nuclides
-            return analyze(sp, det).nuclides
+                return analyze_fn(sp).nuclides
+            return analyze_fn(sp, det).nuclides
 
         rng = np.random.default_rng(seed)
         false = []
@@ -301,13 +306,13 @@ def _sweep_summary(false: list, wrong: list) -> dict[str, object]:
     }
 
 
-def gr1_sweep(seed: int, live_time_s: float = 300.0) -> dict[str, object]:
+def gr1_sweep(seed: int, live_time_s: float = 300.0, analyze_fn=analyze) -> dict[str, object]:
     """The sweep through the emulator's physical GR1 response (services/sim/gamma_response:
     CZT hole-trapping tail, CdTe escape peaks, Klein–Nishina continuum, backscatter, and a
     resolution that differs from the CZT preset at low energy), analysed with the `czt`
     preset: 30 backgrounds (continuum, K-40 and U/Th chain photons at drawn rates), and each
     source at 2–100 photons/s on the detector (log-uniform; the weakest are below detection
-    in 300 s, so not every miss is a fault)."""
+    in 300 s, so not every miss is a fault). ``analyze_fn`` as in ``id_sweep``."""
     from services.sim.gamma_response import Background, GammaLine, expected_spectrum, gr1_czt
     from shared.spectra.library import load_library
     from shared.spectra.model import Spectrum
@@ -325,7 +330,7 @@ def gr1_sweep(seed: int, live_time_s: float = 300.0) -> dict[str, object]:
         counts = rng.poisson(mu).astype(float)
         counts[: int(25.0 / 0.75)] = 0.0  # the LLD
         sp = Spectrum(counts, live_time_s, live_time_s * 1.01, 0, cal, None, "CZT", "GR1")
-        return analyze(sp, "czt").nuclides
+        return analyze_fn(sp, "czt").nuclides
 
     rng = np.random.default_rng(seed)
     false = []
