@@ -15,6 +15,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from shared.spectra.units import ELECTRON_REST_ENERGY_KEV
+
 __all__ = [
     "EnergyCalibration",
     "ResolutionModel",
@@ -23,19 +25,17 @@ __all__ = [
     "compton_edge_keV",
 ]
 
-_ME_KEV = 510.999  # electron rest energy
-
 
 def compton_edge_keV(energy_keV: float) -> float:
     """Maximum energy one Compton scatter deposits from a photon of ``energy_keV``: where a
     line's continuum ends (synthetic spectra draw it, identification labels the lobe the
     search makes of its step)."""
-    return energy_keV * (1.0 - 1.0 / (1.0 + 2.0 * energy_keV / _ME_KEV))
+    return energy_keV * (1.0 - 1.0 / (1.0 + 2.0 * energy_keV / ELECTRON_REST_ENERGY_KEV))
 
 
 def backscatter_keV(energy_keV: float) -> float:
     """Energy of a photon of ``energy_keV`` scattered through 180° (the backscatter peak)."""
-    return energy_keV / (1.0 + 2.0 * energy_keV / _ME_KEV)
+    return energy_keV / (1.0 + 2.0 * energy_keV / ELECTRON_REST_ENERGY_KEV)
 
 
 @dataclass(frozen=True)
@@ -213,6 +213,12 @@ class ResolutionModel:
         e = np.asarray(energy_keV, dtype=float)
         var = self.a_keV2 + self.b_keV * e + self.c * e * e
         return np.sqrt(np.maximum(var, 1e-6))
+
+    def fwhm_at_keV(self, energy_keV: float) -> float:
+        """``fwhm_keV`` at one energy in plain floats (same value): per-peak rules call it
+        a few hundred times per spectrum, where numpy's per-call cost would dominate."""
+        var = self.a_keV2 + self.b_keV * energy_keV + self.c * energy_keV * energy_keV
+        return math.sqrt(max(var, 1e-6))
 
     def scaled_to(self, fwhm_662_keV: float) -> ResolutionModel:
         """Same shape, scaled so that FWHM(662 keV) equals ``fwhm_662_keV``."""

@@ -9,20 +9,19 @@ Ag-110m and Y-88 when the chains explained their peaks one at a time.
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
 import pytest
 
 from shared.spectra import EnergyCalibration, analyze
 from shared.spectra.analysis import band_plan_for
+from shared.spectra.identify.norm import nnls_small, solve_small
 from shared.spectra.library import parse_library
 from shared.spectra.presets import get_preset
 from shared.spectra.search import search_channels, search_floor
 from shared.spectra.synthetic import norm_background, nuclide_lines, synthesize
 
 _CAL = EnergyCalibration.linear(0.75)
-_identify = sys.modules["shared.spectra.identify"]
 
 
 def _background(detector: str, rng: np.random.Generator, k40: float, u: float, th: float):
@@ -195,7 +194,7 @@ def test_small_nnls_matches_brute_force() -> None:
         for _ in range(50):
             a = rng.normal(size=(6, k))
             b = rng.normal(size=6)
-            x = np.array(_identify._nnls_small((a.T @ a).tolist(), (a.T @ b).tolist()))
+            x = np.array(nnls_small((a.T @ a).tolist(), (a.T @ b).tolist()))
             assert (x >= 0).all()
             # Optimal: no feasible coordinate step lowers the residual (KKT conditions).
             grad = a.T @ (a @ x - b)
@@ -208,7 +207,7 @@ def test_small_solve_matches_numpy() -> None:
     for n in (1, 2, 3, 4, 5):
         for _ in range(30):
             a, b = rng.normal(size=(n, n)), rng.normal(size=n)
-            assert _identify._solve_small(a.tolist(), b.tolist()) == pytest.approx(
+            assert solve_small(a.tolist(), b.tolist()) == pytest.approx(
                 np.linalg.solve(a, b).tolist(), rel=1e-9, abs=1e-9
             )
-    assert _identify._solve_small([[1.0, 2.0], [2.0, 4.0]], [1.0, 2.0]) is None
+    assert solve_small([[1.0, 2.0], [2.0, 4.0]], [1.0, 2.0]) is None

@@ -9,7 +9,7 @@ from shared.spectra import EnergyCalibration, analyze, get_preset, load_library
 from shared.spectra.analysis import band_plan_for, fwhm_channels
 from shared.spectra.currie import currie_arrays, currie_geometry, currie_net_and_ld
 from shared.spectra.fit import cumulative
-from shared.spectra.identify import _LAST_TABLE, _TABLES
+from shared.spectra.identify.table import clear_cache
 from shared.spectra.search import band_plan, mariscotti, search_channels
 from shared.spectra.synthetic import Line, norm_background, synthesize
 
@@ -70,8 +70,7 @@ def test_currie_from_geometry_equals_currie_arrays() -> None:
 
 
 def _clear_tables() -> None:
-    _TABLES.clear()
-    _LAST_TABLE[0] = None
+    clear_cache()
 
 
 def test_identification_tables_follow_the_detector_setup() -> None:

@@ -12,13 +12,8 @@ import pytest
 from shared.spectra import analyze
 from shared.spectra.currie import currie_geometry, currie_net_and_ld
 from shared.spectra.fit import FittedPeak, cumulative
-from shared.spectra.identify import (
-    _cell_terms,
-    _confidence,
-    _missed_sum,
-    _missed_sums,
-    _peak_model_at,
-)
+from shared.spectra.identify.missed import missed_sum, missed_sums, peak_model_at
+from shared.spectra.identify.scoring import cell_terms, confidence
 from shared.spectra.model import EnergyCalibration
 from shared.spectra.synthetic import reference_czt_spectrum
 
@@ -94,17 +89,17 @@ def test_cell_scores_match_the_table_formula(seed: int) -> None:
     rw = [x * w for x, w in zip(resid.tolist(), inv_var, strict=True)]
     part_scale = (0.2 / pu).tolist()
     for n in range(n_nuc):
-        a, credit, r_sum, s2, n_g, n_x, weight, accounted = _cell_terms(
+        a, credit, r_sum, s2, n_g, n_x, weight, accounted = cell_terms(
             cells[n], resid.tolist(), good.tolist(), rw, inv_var, bool(good.all()), part_scale
         )
-        conf = _confidence(credit, r_sum, float(m_sum[n]), s2, n_g, n_x)
+        conf = confidence(credit, r_sum, float(m_sum[n]), s2, n_g, n_x)
         assert a == pytest.approx(a_t[n], rel=1e-12, abs=1e-300)
         assert conf == pytest.approx(conf_t[n], rel=1e-12, abs=1e-300)
         assert weight == pytest.approx(weight_t[n], rel=1e-12, abs=1e-300)
         assert sorted(accounted) == accounted_t[n].nonzero()[0].tolist()
         assert all(isinstance(v, float) for v in (a, conf, weight))
         # A rescoring (no ranking) gives the same scores.
-        again = _cell_terms(cells[n], resid.tolist(), good.tolist(), rw, inv_var)
+        again = cell_terms(cells[n], resid.tolist(), good.tolist(), rw, inv_var)
         assert again[:6] == (a, credit, r_sum, s2, n_g, n_x) and again[6:] == (0.0, [])
 
 
@@ -121,13 +116,12 @@ def test_missed_sums_at_once_equal_per_nuclide(seed: int) -> None:
     hide2 = np.where(rng.random(k) < 0.3, rng.uniform(0.0, 300.0, k), -math.inf)
     net = np.maximum(rng.normal(5.0, 20.0, k), 0.0)
     miss_r = ln_r * rng.choice([0.3, 1.0], k)
-    consts = np.array([[1.0], [0.0], [1e-300]]).repeat(k, axis=1)
     act = rng.uniform(0.0, 400.0, n_nuc) * (rng.random(n_nuc) > 0.2)  # some exactly 0
-    sums = _missed_sums(act[nuclide], slope, ln_r, hide2, net, miss_r, consts, nuclide, n_nuc)
+    sums = missed_sums(act[nuclide], slope, ln_r, hide2, net, miss_r, nuclide, n_nuc)
     lines = np.array((slope, ln_r, hide2, net, miss_r))
     for n in range(n_nuc):
         own = lines[:, nuclide == n].T.tolist()
-        assert _missed_sum(own, float(act[n])) == sums[n]
+        assert missed_sum(own, float(act[n])) == sums[n]
     assert any(v > 0 for v in sums)  # the draw reaches the penalty
 
 
@@ -172,11 +166,11 @@ def test_currie_net_less_the_peak_model(seed: int) -> None:
         cumulative(counts - _peak_model(peaks, n_ch)), roi, n_roi, n_sides, one_plus
     )[0]
     got, ld = currie_net_and_ld(
-        cum, roi, n_roi, n_sides, one_plus, model_at=_peak_model_at(peaks, roi)
+        cum, roi, n_roi, n_sides, one_plus, model_at=peak_model_at(peaks, roi)
     )
     assert got == pytest.approx(want, rel=1e-9, abs=1e-6)  # sums in another order
     assert np.array_equal(ld, currie_net_and_ld(cum, roi, n_roi, n_sides, one_plus)[1])
-    assert _peak_model_at([_peak(100.0, 5.0, -1.0)], roi) is None
+    assert peak_model_at([_peak(100.0, 5.0, -1.0)], roi) is None
 
 
 def test_bench_spectrum_result_unchanged() -> None:

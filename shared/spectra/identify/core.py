@@ -1,0 +1,234 @@
+"""``identify``: the steps in order, each in its own module.
+
+1. Label the peaks (``labels``): escape peaks, Compton-edge lobes and backscatter bumps are
+   withheld from matching.
+2. Match the library's lines (``table``: prepared per detector setup) to the peaks and build
+   each nuclide's cells (``scoring.match_lines``).
+3. Score every matched nuclide (``scoring``) with its missed lines (``missed``).
+4. Fit the NORM chains present jointly and let them claim their area (``norm``).
+5. Rank the other hypotheses and let them claim in turn (``claims``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from shared.spectra.fit import FittedPeak
+from shared.spectra.fit import cumulative as fit_cumulative
+from shared.spectra.identify.claims import Residual, claim, superset_first
+from shared.spectra.identify.labels import label_peaks
+from shared.spectra.identify.missed import MissableLines
+from shared.spectra.identify.norm import chains_present, norm_claims
+from shared.spectra.identify.result import Identification, NuclideMatch
+from shared.spectra.identify.rules import (
+    AREA_AGREEMENT,
+    CANDIDATE_SHARE,
+    HOLDS_AREA_SIGMA,
+    INV_ACCOUNTED_FULL_SIGMA,
+    MIN_AREA_UNC,
+    RANK_WEIGHT_PER_PEAK,
+)
+from shared.spectra.identify.scoring import Matches, cell_terms, confidence, match_lines
+from shared.spectra.identify.table import line_table
+from shared.spectra.library import LineLibrary, load_library
+from shared.spectra.model import EnergyCalibration, ResolutionModel
+from shared.spectra.presets import DetectorPreset
+
+__all__ = ["identify"]
+
+
+class _Scorer:
+    """Rescoring of one nuclide against a residual: its cells and its missed lines."""
+
+    def __init__(self, matches: Matches, missed: MissableLines, inv_var: list[float]) -> None:
+        self.cells = matches.cells
+        self.missed = missed
+        self.inv_var = inv_var
+
+    def __call__(self, n: int, res: Residual) -> tuple[float, float]:
+        """(confidence, activity scale) of nuclide ``n`` at the residual ``res``."""
+        cells = self.cells.get(n)
+        if cells is None:
+            return 0.0, 0.0
+        t = cell_terms(cells, res.areas, res.good, res.rw, self.inv_var)
+        m_sum = self.missed.sum_for(n, t.activity)
+        return confidence(t.credit, t.response, m_sum, t.s2, t.n_gamma, t.n_xray), t.activity
+
+
+def identify(
+    peaks: Sequence[FittedPeak],
+    counts: np.ndarray,
+    calibration: EnergyCalibration,
+    resolution: ResolutionModel,
+    preset: DetectorPreset,
+    *,
+    library: LineLibrary | None = None,
+    calibration_tolerance: float = 0.0015,
+    min_confidence: float = 0.4,
+    energy_min_keV: float = 20.0,
+    cumulative_counts: np.ndarray | None = None,
+) -> Identification:
+    """Identify nuclides in fitted ``peaks`` of the spectrum ``counts``.
+
+    ``calibration_tolerance`` is the relative energy error to allow on top of half a FWHM
+    (larger when the calibration was estimated). ``cumulative_counts`` is
+    ``fit.cumulative(counts)`` when the caller has it already.
+    """
+    lib = library or load_library()
+    rel = calibration_tolerance
+    n_pk = len(peaks)
+    if n_pk == 0:
+        return Identification([], [])
+    table = line_table(lib, preset, resolution, calibration, counts.size, rel)
+    order = sorted(range(n_pk), key=lambda i: peaks[i].energy_keV)
+    by_e = [peaks[i] for i in order]
+    e_l = [p.energy_keV for p in by_e]
+    a_l = [p.net_area for p in by_e]
+    unc_l = [p.energy_unc_keV for p in by_e]
+    psig_l = [p.significance for p in by_e]
+    labels, avail = label_peaks(
+        e_l,
+        a_l,
+        psig_l,
+        unc_l,
+        resolution,
+        preset.escape_keV,
+        table.background_keV,
+        table.background_label,
+        rel,
+    )
+    out_labels: list[str | None] = [None] * n_pk
+    for k, i in enumerate(order):
+        out_labels[i] = labels[k]
+
+    # Lines in the usable range (above the LLD knee, below the last channel).
+    usable = table.usable(max(energy_min_keV, table.e_lo_keV))
+    matches = match_lines(table, usable, e_l, unc_l)
+    if matches is None:
+        return Identification([], out_labels)
+    cells, matched_on = matches.cells, matches.matched_on
+    nucs = list(cells)  # ascending: the table's lines are grouped by nuclide, ascending
+    energy_l = table.energy_l
+    cum = fit_cumulative(counts) if cumulative_counts is None else cumulative_counts
+    missed = MissableLines(
+        table,
+        usable.missable,
+        nucs,
+        matches.matched,
+        matches.nearest_peak,
+        matches.distance_keV,
+        np.array([2.0 * x for x in a_l]),
+        {n: min([energy_l[li] for li, _ in matched_on[n]]) for n in nucs},
+        peaks,
+        cum,
+    )
+
+    # Every matched nuclide scored on the peaks as fitted.
+    pu_l = [p.net_area_unc if p.net_area_unc > MIN_AREA_UNC else MIN_AREA_UNC for p in by_e]
+    inv_var = [1.0 / (u * u) for u in pu_l]
+    resid0 = [x if x > 0.0 else 0.0 for x in a_l]
+    scored = Residual(resid0, avail, pu_l, inv_var)
+    n_nuc = table.n_nuclides
+    conf_l, act_l, weight_l = [0.0] * n_nuc, [0.0] * n_nuc, [0.0] * n_nuc
+    all_good = all(scored.good)
+    part_scale = [INV_ACCOUNTED_FULL_SIGMA / u for u in pu_l]
+    terms = {
+        n: cell_terms(cells[n], resid0, scored.good, scored.rw, inv_var, all_good, part_scale)
+        for n in nucs
+    }
+    for n, t in terms.items():
+        act_l[n] = t.activity
+    m_sums = missed.sums(act_l, n_nuc)
+    for n, t in terms.items():
+        conf_l[n] = confidence(t.credit, t.response, m_sums[n], t.s2, t.n_gamma, t.n_xray)
+        weight_l[n] = t.weight
+
+    # Rank: confidence × (1 + 0.25 × peaks accounted for), so hypotheses that explain more
+    # peaks claim first. A stable sort: at equal rank (nuclides seen through the same lines,
+    # e.g. Mo-99 and Tc-99m on 140 keV alone) the library's order decides, the same on
+    # every machine.
+    neg_rank = [-0.0] * n_nuc
+    for n in nucs:
+        neg_rank[n] = -(conf_l[n] * (1.0 + RANK_WEIGHT_PER_PEAK * weight_l[n]))
+    thr = CANDIDATE_SHARE * min_confidence
+    cand = [n for n in nucs if conf_l[n] >= thr] if thr > 0.0 else list(range(n_nuc))
+    cand.sort(key=neg_rank.__getitem__)
+
+    # The background first: the NORM chains present, fitted jointly (``norm``).
+    norm_peak = [False] * n_pk  # a strong NORM line matches the peak
+    strong_norm, strong_ambient = usable.strong_norm, usable.strong_ambient
+    strong_peaks: dict[int, set[int]] = {}  # per chain the peaks of its strong lines
+    for n in nucs:
+        for li, p in matched_on[n]:
+            if strong_norm[li]:
+                norm_peak[p] = True
+            if strong_ambient[li]:
+                strong_peaks.setdefault(n, set()).add(p)
+    need = usable.need
+    chains = chains_present(cells, strong_peaks, weight_l, need, conf_l, min_confidence)
+    others = [i for i in cand if i not in chains]
+    accepted: list[tuple[int, float, list[tuple[int, int]]]] = []
+    resid_l = resid0
+    if chains:
+        r_chains = []
+        for n in chains:
+            row = [0.0] * n_pk
+            for c in cells[n]:
+                row[c[0]] = c[1] * scored.good[c[0]]
+            r_chains.append(row)
+        total = norm_claims(r_chains, resid0, inv_var, [need[n] for n in chains])
+        # Each chain claims its prediction; the whole peak when it agrees within the window.
+        resid_l = [
+            (0.0 if o <= AREA_AGREEMENT * t else o - t) if t > 0 else o
+            for o, t in zip(resid0, total, strict=True)
+        ]
+        for n in chains:
+            use = [m for m in matched_on[n] if scored.good[m[1]]]
+            if conf_l[n] >= min_confidence and use:
+                accepted.append((n, conf_l[n], use))
+
+    # Then the other hypotheses, each ahead of those whose peaks (that still hold area after
+    # the background's claims) it all accounts for.
+    left = [r >= HOLDS_AREA_SIGMA * u for r, u in zip(resid_l, pu_l, strict=True)]
+    others = superset_first(
+        others,
+        {n: {p for p in (terms[n].accounted if n in terms else ()) if left[p]} for n in others},
+        conf_l,
+        psig_l,
+        min_confidence,
+    )
+    accepted += claim(
+        others,
+        {n: (conf_l[n], act_l[n]) for n in nucs},
+        scored,
+        resid_l,
+        _Scorer(matches, missed, inv_var),
+        matched_on,
+        table.response_l,
+        table.is_norm,
+        norm_peak,
+        avail,
+        pu_l,
+        inv_var,
+        min_confidence,
+    )
+    found = [_match(lib, n, c_n, use, energy_l, e_l) for n, c_n, use in accepted]
+    # By confidence as reported (two decimals); at equal confidence a source before NORM.
+    found.sort(key=lambda m: (-round(m.confidence, 2), m.is_norm))
+    return Identification(found, out_labels)
+
+
+def _match(
+    lib: LineLibrary,
+    n: int,
+    conf: float,
+    use: list[tuple[int, int]],
+    energy_l: list[float],
+    e_l: list[float],
+) -> NuclideMatch:
+    """The reported nuclide ``n``: its lines used and the peaks they sit on (ascending)."""
+    lines = tuple(sorted([energy_l[li] for li, _ in use]))
+    at = tuple([round(e_l[p], 2) for p in sorted({p for _, p in use})])
+    return NuclideMatch(lib.names[n], lib.display[n], lib.category[n], conf, lines, at)
