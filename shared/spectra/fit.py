@@ -22,12 +22,12 @@ import numpy as np
 
 from shared.spectra.model import EnergyCalibration
 from shared.spectra.search import Candidates
+from shared.spectra.units import FWHM_PER_SIGMA
 
 __all__ = ["FittedPeak", "cumulative", "fit_channels", "fit_peaks", "fit_peaks_cum"]
 
-# Python floats, not numpy scalars: they multiply into every FittedPeak field, and a numpy
-# scalar there reaches the wire (msgspec refuses it). Same values as the numpy expressions.
-_FWHM_PER_SIGMA = float(2.0 * np.sqrt(2.0 * np.log(2.0)))
+# A Python float, not a numpy scalar: it multiplies into every FittedPeak field, and a numpy
+# scalar there reaches the wire (msgspec refuses it). Same value as the numpy expression.
 _SQRT_2PI = float(np.sqrt(2.0 * np.pi))
 _FAR = -1e9  # centroid of an unused peak slot (channels)
 _FREE_WIDTH = (0.5, 2.0)  # width scale bounds, see fit_peaks
@@ -35,42 +35,6 @@ _PRESET_WIDTH = (0.75, 1.35)
 # A peak's core: ±1.5 FWHM (±3.5σ) holds all but 0.05 % of its area.
 _CORE_FWHM = 1.5
 _SQRT_PI_2 = math.sqrt(math.pi) / 2.0  # h·σ·√(π/2)·Δerf = h·(√2σ)·(√π/2)·Δerf
-
-try:
-    # The gufuncs `np.linalg.solve` and `inv` call for float64 stacks, without the wrappers'
-    # checks and conversions (3–9 µs a call, as much as the LAPACK work on these 7 × 7
-    # systems). Private, but present since numpy 1.x; without it, the public functions.
-    from numpy.linalg import _umath_linalg
-
-    _SOLVE_GUFUNC, _INV_GUFUNC = _umath_linalg.solve, _umath_linalg.inv
-except (ImportError, AttributeError):  # pragma: no cover - depends on the numpy build
-    _SOLVE_GUFUNC = _INV_GUFUNC = None
-
-
-def _raise_singular(err: str, flag: int) -> None:
-    """The error `np.linalg` raises for a singular matrix (called by numpy's errstate)."""
-    raise np.linalg.LinAlgError("Singular matrix")
-
-
-def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.linalg.solve(a, b)`` for float64 stacks with b of shape (..., m, n): the same
-    gufunc and error handling (a singular matrix raises ``LinAlgError``), so the same values."""
-    if _SOLVE_GUFUNC is None:  # pragma: no cover - depends on the numpy build
-        return np.linalg.solve(a, b)
-    with np.errstate(
-        call=_raise_singular, invalid="call", over="ignore", divide="ignore", under="ignore"
-    ):
-        return _SOLVE_GUFUNC(a, b)
-
-
-def _inv(a: np.ndarray) -> np.ndarray:
-    """``np.linalg.inv(a)`` for a float64 stack, as ``_solve`` for ``np.linalg.solve``."""
-    if _INV_GUFUNC is None:  # pragma: no cover - depends on the numpy build
-        return np.linalg.inv(a)
-    with np.errstate(
-        call=_raise_singular, invalid="call", over="ignore", divide="ignore", under="ignore"
-    ):
-        return _INV_GUFUNC(a)
 
 
 @dataclass(frozen=True)
@@ -255,11 +219,11 @@ def _fit(
     for gi in order:
         lo, hi, cs, fs = groups[gi]
         pad = k - len(cs)
-        flat += (lo, hi, 0.5 * (lo + hi - 1), *cs, *(_FAR,) * pad, *fs, *(_FWHM_PER_SIGMA,) * pad)
+        flat += (lo, hi, 0.5 * (lo + hi - 1), *cs, *(_FAR,) * pad, *fs, *(FWHM_PER_SIGMA,) * pad)
     tab = np.array(flat).reshape(r, 3 + 2 * k)
     c_rk = tab[:, 3 : 3 + k]  # (region, slot), updated in place
-    sig_rk = tab[:, 3 + k :] / _FWHM_PER_SIGMA
-    bound = sig_rk * _FWHM_PER_SIGMA
+    sig_rk = tab[:, 3 + k :] / FWHM_PER_SIGMA
+    bound = sig_rk * FWHM_PER_SIGMA
     c_lo, c_hi = (c_rk - bound).T, (c_rk + bound).T
     c, sig = c_rk.T, sig_rk.T  # (slot, region)
     # Neighbours in a multiplet stay on their own side of the midpoint between their starts:
@@ -304,7 +268,7 @@ def _fit(
     ata = np.matmul(lin_w.transpose(1, 0, 2), jac[: i_s + 1].transpose(1, 2, 0))
     diag = ata.reshape(r, -1)[:, : i_s * (i_s + 2) : i_s + 2]
     diag += 1e-9 * np.maximum(diag, 1e-12) + 1e-12  # ridge on the diagonal
-    lin_p = _solve(ata[:, :i_s, :i_s], ata[:, :i_s, i_s:])[:, :, 0]  # B1, B2, h_k
+    lin_p = np.linalg.solve(ata[:, :i_s, :i_s], ata[:, :i_s, i_s:])[:, :, 0]  # B1, B2, h_k
     heights = lin_p[:, 2:]
     np.maximum(heights, 0.0, out=heights)
     # 2) Levenberg–Marquardt on (B1, B2, h_k, s, c_k), parameters updated in place. The
@@ -355,7 +319,7 @@ def _fit(
             break
         damped = jtj.copy()
         damped.reshape(r, -1)[:, :: p + 1] += 1e-3 * jtj_diag + 1e-9
-        step = _solve(damped, jtr)[:, :, 0]
+        step = np.linalg.solve(damped, jtr)[:, :, 0]
         lin_p += step[:, :i_s]
         np.maximum(heights, 0.0, out=heights)
         s += step[:, i_s]
@@ -372,7 +336,7 @@ def _fit(
             fill[u:, 2 + j] += 1.0
             fill[u:, i_s + 1 + j] += 1.0
     jtj_diag += fill
-    cov = _inv(jtj)
+    cov = np.linalg.inv(jtj)
     # Per used slot in plain floats (the same operations as array code, a few peaks).
     chi2_w = full[:, p, p].tolist()
     cov_d, cov_hs = cov.diagonal(axis1=1, axis2=2).tolist(), cov[:, 2:i_s, i_s].tolist()
@@ -401,7 +365,7 @@ def _fit(
                 (
                     cc,
                     math.sqrt(max(dg[i_s + 1 + j] * inflate, 0.0)),
-                    sw * _FWHM_PER_SIGMA,
+                    sw * FWHM_PER_SIGMA,
                     _SQRT_2PI * hh * sw,
                     math.sqrt(max(var_a, 0.0)),
                     hh,
@@ -484,7 +448,7 @@ def _edge_like(
     np.divide(total, width, out=mean)
     np.maximum(total, 1.0, out=var)
     var /= width * width
-    scale = np.multiply(fw, math.sqrt(2.0) / _FWHM_PER_SIGMA, out=table[20])  # √2·σ
+    scale = np.multiply(fw, math.sqrt(2.0) / FWHM_PER_SIGMA, out=table[20])  # √2·σ
     reach = _ERF_SAT * scale
     np.subtract(cen, reach, out=table[21])
     np.add(cen, reach, out=table[22])

@@ -29,20 +29,10 @@ from functools import lru_cache
 
 import numpy as np
 
-try:
-    # The C function under `np.einsum` (its Python wrapper costs ~12 k instructions a call,
-    # as much as the work here). Private: numpy 2 keeps it in `_core`, numpy 1 in `core`;
-    # without either, the public function (same results, slower).
-    from numpy._core.multiarray import c_einsum
-except ImportError:  # pragma: no cover - depends on the numpy version
-    try:
-        from numpy.core.multiarray import c_einsum
-    except ImportError:
-        c_einsum = np.einsum
+from shared.spectra.units import sigma_from_fwhm
 
 __all__ = ["BandPlan", "Candidates", "band_plan", "mariscotti", "search_channels", "search_floor"]
 
-_FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
 # Allowed odd box widths: roughly geometric so a 4096-channel spectrum has few bands.
 _WIDTHS = np.array([1, 3, 5, 7, 9, 11, 13, 15, 17, 21, 25, 29, 33, 39, 45, 51, 59, 67, 77, 87])
 _WIDTHS = np.concatenate([_WIDTHS, (_WIDTHS[-1] * 1.15 ** np.arange(1, 30)).astype(int) | 1])
@@ -165,7 +155,7 @@ def band_plan(fwhm_ch: np.ndarray, z: int = 5, w_factor: float = 0.6) -> BandPla
         r = int(np.argmax(least * (2.0 * np.arange(h + 1) + 1.0)))
         screen_r[lo:hi] = r
         screen_m[lo:hi] = least[r]
-    sigma = fwhm_ch / _FWHM_PER_SIGMA
+    sigma = sigma_from_fwhm(fwhm_ch)
     w = widths.astype(float)
     expected_w = 2.0 * np.sqrt(sigma**2 + z * (w**2 - 1.0) / 12.0 + 1.0 / 6.0)
     span = np.maximum(np.ceil(expected_w).astype(int), 2)
@@ -304,7 +294,7 @@ def _second_difference_taps(
     s = np.empty(n + 1)
     s[n] = -np.inf
     for out, taps in plan.tap_bands:
-        c_einsum("ij,j->i", g[taps], _TAPS, out=s[out])
+        np.einsum("ij,j->i", g[taps], _TAPS, out=s[out])
     return s, lead[_LEAD:], t1
 
 
@@ -317,7 +307,7 @@ def _variance_at(padded_var: np.ndarray, channels: np.ndarray, plan: BandPlan) -
     # The read-only strided view sliding_window_view makes, without its ~10 µs of checks.
     view = np.ndarray((padded_var.size - width + 1, width), float, padded_var, 0, (step, step))
     view.flags.writeable = False
-    return c_einsum("ij,ij->i", view[channels], plan.k2_rows[plan.band_of[channels]])
+    return np.einsum("ij,ij->i", view[channels], plan.k2_rows[plan.band_of[channels]])
 
 
 def _first_live_channel(counts: np.ndarray) -> int:

@@ -22,6 +22,7 @@ from shared.spectra.model import (
 )
 from shared.spectra.presets import DetectorPreset, get_preset
 from shared.spectra.special import erf, erfc
+from shared.spectra.units import sigma_from_fwhm
 
 __all__ = [
     "Line",
@@ -31,8 +32,6 @@ __all__ = [
     "nuclide_lines",
     "synthesize",
 ]
-
-_FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
 
 
 @dataclass(frozen=True)
@@ -128,15 +127,15 @@ def expected_counts(
     width = np.diff(edges)
     mu = background_per_keV * np.exp(-centers / background_scale_keV) * width
     for line in lines:
-        sigma = float(resolution.fwhm_keV(line.energy_keV)) / _FWHM_PER_SIGMA
+        sigma = sigma_from_fwhm(float(resolution.fwhm_keV(line.energy_keV)))
         cdf = 0.5 * (1.0 + erf((edges - line.energy_keV) / (np.sqrt(2.0) * sigma)))
         mu += line.area * np.diff(cdf)
         ec = compton_edge_keV(line.energy_keV)
-        sc = float(resolution.fwhm_keV(ec)) / _FWHM_PER_SIGMA
+        sc = sigma_from_fwhm(float(resolution.fwhm_keV(ec)))
         level = compton_to_peak * line.area / ec  # counts per keV on the continuum
         mu += level * 0.5 * erfc((centers - ec) / (np.sqrt(2.0) * sc)) * width
         eb = backscatter_keV(line.energy_keV)
-        sb = 3.0 * float(resolution.fwhm_keV(eb)) / _FWHM_PER_SIGMA + 8.0
+        sb = 3.0 * sigma_from_fwhm(float(resolution.fwhm_keV(eb))) + 8.0
         mu += (
             backscatter_fraction
             * line.area

@@ -19,8 +19,9 @@ from shared.spectra.analysis import band_plan_for
 from shared.spectra.presets import get_preset
 from shared.spectra.search import search_channels, search_floor
 from shared.spectra.synthetic import Line, norm_background, reference_czt_spectrum, synthesize
+from shared.spectra.units import FWHM_PER_SIGMA
 
-_F = fit._FWHM_PER_SIGMA
+_F = FWHM_PER_SIGMA
 _ROOT_2PI = math.sqrt(2.0 * math.pi)
 
 
@@ -199,19 +200,6 @@ def test_multiplets_of_several_sizes_are_covered() -> None:
         )
         sizes |= {len(g[2]) for g in groups}
     assert {1, 2, 3} <= sizes
-
-
-def test_linalg_gufuncs_match_numpy_and_raise_on_singular() -> None:
-    rng = np.random.default_rng(1)
-    a = rng.random((4, 5, 5))
-    a = a @ a.transpose(0, 2, 1) + np.eye(5)
-    b = rng.random((4, 5, 1))
-    assert np.array_equal(fit._solve(a, b), np.linalg.solve(a, b))
-    assert np.array_equal(fit._inv(a), np.linalg.inv(a))
-    with pytest.raises(np.linalg.LinAlgError):
-        fit._solve(np.zeros((2, 3, 3)), np.ones((2, 3, 1)))
-    with pytest.raises(np.linalg.LinAlgError):
-        fit._inv(np.zeros((2, 3, 3)))
 
 
 @pytest.mark.parametrize("k", [1, 2, 3, 5])
