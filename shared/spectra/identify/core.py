@@ -25,6 +25,7 @@ from shared.spectra.identify.result import Identification, NuclideMatch
 from shared.spectra.identify.rules import (
     AREA_AGREEMENT,
     CANDIDATE_SHARE,
+    HIDE_MIN_SHARE,
     HOLDS_AREA_SIGMA,
     INV_ACCOUNTED_FULL_SIGMA,
     MIN_AREA_UNC,
@@ -119,7 +120,7 @@ def identify(
         matches.matched,
         matches.nearest_peak,
         matches.distance_keV,
-        np.array([2.0 * x for x in a_l]),
+        np.array([x / HIDE_MIN_SHARE for x in a_l]),  # a line hides in ≥ half its a·r
         {n: min([energy_l[li] for li, _ in matched_on[n]]) for n in nucs},
         peaks,
         cum,

@@ -54,8 +54,9 @@ class MissableLines:
         cum: np.ndarray,
     ) -> None:
         """``matched``, ``nearest_peak`` and ``distance_keV`` per line of ``table``;
-        ``twice_area`` per peak; ``lowest_seen_keV`` per nuclide the energy of its lowest
-        matched line; ``cum`` the cumulative counts (``fit.cumulative``)."""
+        ``twice_area`` per peak its area / ``HIDE_MIN_SHARE``; ``lowest_seen_keV`` per
+        nuclide the energy of its lowest matched line; ``cum`` the cumulative counts
+        (``fit.cumulative``)."""
         cand_lines = np.concatenate([missable[n] for n in nuclides])
         sel = cand_lines[~matched[cand_lines]]
         rows = LineRows(*table.rows[:, sel])  # a copy: ``miss_response`` is changed below
@@ -71,7 +72,7 @@ class MissableLines:
         self._table = table
         self.lines = sel
         self.slope = rows.twice_response / np.maximum(ld, 1.0)
-        # Twice that area: ``hide2 >= a·r`` is ``hide >= 0.5·a·r`` exactly.
+        # Twice that area: ``hide2 >= a·r`` is ``area >= HIDE_MIN_SHARE·a·r`` exactly.
         self.hide2 = np.where(
             distance_keV[sel] <= rows.hide_window_keV, twice_area[nearest_peak[sel]], -math.inf
         )

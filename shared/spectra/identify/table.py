@@ -114,14 +114,12 @@ class LineTable:
         return got
 
 
-def match_window(
-    resolution: ResolutionModel, e: np.ndarray, rel: float, unc: np.ndarray | float = 0.0
-) -> np.ndarray:
-    """Match windows (keV) at energies ``e``: half a FWHM plus the calibration error, at
-    most 1.5 FWHM, plus two centroid uncertainties ``unc`` (the per-peak float form is
+def match_window(resolution: ResolutionModel, e: np.ndarray, rel: float) -> np.ndarray:
+    """Match windows (keV) at energies ``e`` without the centroid-uncertainty term: half a
+    FWHM plus the calibration error, at most 1.5 FWHM (the per-peak float form is
     ``labels.match_window_keV``)."""
     f = resolution.fwhm_keV(e)
-    return np.minimum(MATCH_HALF_FWHM * f + rel * e, MATCH_MAX_FWHM * f) + 2.0 * unc
+    return np.minimum(MATCH_HALF_FWHM * f + rel * e, MATCH_MAX_FWHM * f)
 
 
 _RESPONSE = LineRows._fields.index("response")
