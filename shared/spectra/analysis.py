@@ -19,6 +19,7 @@ from shared.spectra.library import LineLibrary
 from shared.spectra.model import EnergyCalibration, ResolutionModel, Spectrum
 from shared.spectra.presets import DetectorPreset, get_preset, preset_for_kind
 from shared.spectra.search import BandPlan, Candidates, band_plan, search_channels, search_floor
+from shared.spectra.units import sigma_from_fwhm
 
 __all__ = [
     "Analysis",
@@ -195,7 +196,7 @@ def residual_pass(
     n = counts.size
     model = np.zeros(n)
     for p in peaks:
-        sigma = p.fwhm_ch / 2.3548
+        sigma = sigma_from_fwhm(p.fwhm_ch)
         lo, hi = (
             max(int(p.centroid_ch - 4 * p.fwhm_ch), 0),
             min(int(p.centroid_ch + 4 * p.fwhm_ch) + 1, n),
