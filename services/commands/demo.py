@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.commands._args import positive_int
 from services.ground_station.dashboard.address import DEFAULT_DEMO_HTTP, http_address
+from shared.cli_args import positive_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -39,6 +39,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"serve the live dashboard here (default {DEFAULT_DEMO_HTTP}, or a free port when "
         "that one is taken; port 0: any free port; 'off': none); the URL is printed",
     )  # fmt: skip
+    parser.add_argument(
+        "--staged", action="store_true",
+        help="the drones wait on the ground until the mission is started from the dashboard "
+        "(or `radswarm mission start`)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--operators", type=Path, metavar="FILE",
+        help="operators file for the dashboard's logins (radswarm operator add), besides the "
+        "printed one-time login URL",
+    )  # fmt: skip
     parser.set_defaults(handler=main)
 
 
@@ -47,9 +57,9 @@ def main(args: argparse.Namespace) -> int:
 
     from services.fleet.demo import DemoOptions, run_demo
     from services.ground_station.dashboard.server import DashboardBindError, check_bindable
-    from services.sim.scenario import ScenarioError
     from shared.ids import InvalidIdError, validate_id
     from shared.mesh.runtime import run_event_loop
+    from shared.scenario import ScenarioError
 
     if args.duration is not None and not 0 < args.duration <= 86400:
         print("radswarm demo: --duration must be in (0, 86400] s", file=sys.stderr)
@@ -67,6 +77,8 @@ def main(args: argparse.Namespace) -> int:
             live=not args.no_live,
             http=http,
             secure=args.secure,
+            staged=args.staged,
+            operators=args.operators,
         )
         if http is not None:
             check_bindable(*http)  # before starting any process

@@ -29,15 +29,15 @@ import zenoh
 from services.fleet.processes import Child, ProcessGroup, radswarm
 from services.fleet.secure_demo import BRAIN, GROUND_ROUTER, GROUND_STATION, DemoPki
 from services.fleet.view import FleetView
-from services.sim.field import Field
-from services.sim.scenario import Scenario, build_field, load_scenario
-from services.sim.world import WorldManifest, load_manifest, mission_from_scenario
 from shared import keys
 from shared.geo import Datum
 from shared.mesh.codec import ANY_DECODER, DecodeError
 from shared.mesh.profiles import client_config
 from shared.mesh.proxy import LinkProxy
 from shared.mission import write_mission
+from shared.radiation_field import Field
+from shared.scenario import Scenario, build_field, load_scenario, mission_from_scenario
+from shared.world_manifest import WorldManifest, load_manifest
 
 log = logging.getLogger(__name__)
 
@@ -58,9 +58,13 @@ class DemoOptions:
     fleet: str = "demo"
     live: bool = True
     http: tuple[str, int] | None = None
+    """Where the ground station serves the dashboard (host, port 0 = any); None: no dashboard."""
     secure: bool = False
     """Run every link over mutual TLS with access control (a fresh PKI in the run directory)."""
-    """Where the ground station serves the dashboard (host, port 0 = any); None: no dashboard."""
+    staged: bool = False
+    """The ground serves the mission in mode hold until an operator starts it."""
+    operators: Path | None = None
+    """The dashboard's operators file (else only the one-time login URL logs in)."""
 
 
 def default_scenario_path() -> Path:
@@ -77,6 +81,8 @@ class Demo:
     ground_endpoint: str = ""
     pki: DemoPki | None = None
     dashboard_url: str = ""
+    login_url: str = ""
+    """The dashboard's one-time login URL (an operator session without setup, as Jupyter's)."""
 
     def __post_init__(self) -> None:
         self.out = self.options.out_dir
@@ -152,6 +158,11 @@ class Demo:
         if self.options.http is not None:
             host, port = self.options.http
             ground_args += ["--http", f"[{host}]:{port}" if ":" in host else f"{host}:{port}"]
+            ground_args += ["--one-time-login"]
+        if self.options.staged:
+            ground_args += ["--staged"]
+        if self.options.operators is not None:
+            ground_args += ["--operators", str(self.options.operators.resolve())]
         ground = self.group.start("ground-station", radswarm(*ground_args))
         brain_args = ["swarm", "--fleet", fleet, "--router", ground_endpoint]
         self.group.start("brain", radswarm(*brain_args, *self.pki_args("service", *BRAIN)))
@@ -189,6 +200,7 @@ class Demo:
         if self.options.http is not None:  # the bound URL (port 0 too), from its log line
             record = await ground.wait_for_log("dashboard up", timeout_s=60.0)
             self.dashboard_url = str(record.get("url", ""))
+            self.login_url = str(record.get("login_url", ""))
         self.ground_endpoint = ground_endpoint
         self.started_monotonic = time.monotonic()
 
@@ -335,6 +347,9 @@ async def run_demo(options: DemoOptions) -> int:
         )
         if demo.dashboard_url:
             print(f"radswarm demo: dashboard at {demo.dashboard_url}", flush=True)
+            print(
+                f"radswarm demo: to command the mission, log in with {demo.login_url}", flush=True
+            )
         await demo.follow()
     finally:
         print("radswarm demo: stopping the fleet (the ground station writes the products)…")
@@ -349,7 +364,7 @@ def _contour_distance(field: Field, level_cps: float) -> Callable[[float, float]
     """Distance (m) from a point to the true contour (at t = 0), from a grid evaluated once."""
     import numpy as np
 
-    from services.sim.metrics import contour_lines, distance_to_polylines, evaluation_grid
+    from shared.mapping.contours import contour_lines, distance_to_polylines, evaluation_grid
 
     sources = field.source_positions(0.0)
     centre = sources.mean(axis=0) if sources.size else np.zeros(2)
