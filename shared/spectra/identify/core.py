@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -20,10 +21,9 @@ from shared.spectra.fit import cumulative as fit_cumulative
 from shared.spectra.identify.claims import Residual, claim, superset_first
 from shared.spectra.identify.labels import label_peaks
 from shared.spectra.identify.missed import MissableLines
-from shared.spectra.identify.norm import chains_present, norm_claims
+from shared.spectra.identify.norm import claim_background
 from shared.spectra.identify.result import Identification, NuclideMatch
 from shared.spectra.identify.rules import (
-    AREA_AGREEMENT,
     CANDIDATE_SHARE,
     HIDE_MIN_SHARE,
     HOLDS_AREA_SIGMA,
@@ -126,90 +126,44 @@ def identify(
         cum,
     )
 
-    # Every matched nuclide scored on the peaks as fitted.
+    # Every matched nuclide scored on the peaks as fitted, then ranked.
     pu_l = [p.net_area_unc if p.net_area_unc > MIN_AREA_UNC else MIN_AREA_UNC for p in by_e]
     inv_var = [1.0 / (u * u) for u in pu_l]
     resid0 = [x if x > 0.0 else 0.0 for x in a_l]
     scored = Residual(resid0, avail, pu_l, inv_var)
     n_nuc = table.n_nuclides
-    conf_l, act_l, weight_l = [0.0] * n_nuc, [0.0] * n_nuc, [0.0] * n_nuc
-    all_good = all(scored.good)
-    part_scale = [INV_ACCOUNTED_FULL_SIGMA / u for u in pu_l]
-    terms = {
-        n: cell_terms(cells[n], resid0, scored.good, scored.rw, inv_var, all_good, part_scale)
-        for n in nucs
-    }
-    for n, t in terms.items():
-        act_l[n] = t.activity
-    m_sums = missed.sums(act_l, n_nuc)
-    for n, t in terms.items():
-        conf_l[n] = confidence(t.credit, t.response, m_sums[n], t.s2, t.n_gamma, t.n_xray)
-        weight_l[n] = t.weight
-
-    # Rank: confidence × (1 + 0.25 × peaks accounted for), so hypotheses that explain more
-    # peaks claim first. A stable sort: at equal rank (nuclides seen through the same lines,
-    # e.g. Mo-99 and Tc-99m on 140 keV alone) the library's order decides, the same on
-    # every machine.
-    neg_rank = [-0.0] * n_nuc
-    for n in nucs:
-        neg_rank[n] = -(conf_l[n] * (1.0 + RANK_WEIGHT_PER_PEAK * weight_l[n]))
-    thr = CANDIDATE_SHARE * min_confidence
-    cand = [n for n in nucs if conf_l[n] >= thr] if thr > 0.0 else list(range(n_nuc))
-    cand.sort(key=neg_rank.__getitem__)
+    first = _first_scores(matches, missed, scored, inv_var, pu_l, n_nuc)
+    conf_l = first.confidence
+    cand = _ranked(nucs, first, min_confidence, n_nuc)
 
     # The background first: the NORM chains present, fitted jointly (``norm``).
-    norm_peak = [False] * n_pk  # a strong NORM line matches the peak
-    strong_norm, strong_ambient = usable.strong_norm, usable.strong_ambient
-    strong_peaks: dict[int, set[int]] = {}  # per chain the peaks of its strong lines
-    for n in nucs:
-        for li, p in matched_on[n]:
-            if strong_norm[li]:
-                norm_peak[p] = True
-            if strong_ambient[li]:
-                strong_peaks.setdefault(n, set()).add(p)
-    need = usable.need
-    chains = chains_present(cells, strong_peaks, weight_l, need, conf_l, min_confidence)
-    others = [i for i in cand if i not in chains]
-    accepted: list[tuple[int, float, list[tuple[int, int]]]] = []
-    resid_l = resid0
-    if chains:
-        r_chains = []
-        for n in chains:
-            row = [0.0] * n_pk
-            for c in cells[n]:
-                row[c[0]] = c[1] * scored.good[c[0]]
-            r_chains.append(row)
-        total = norm_claims(r_chains, resid0, inv_var, [need[n] for n in chains])
-        # Each chain claims its prediction; the whole peak when it agrees within the window.
-        resid_l = [
-            (0.0 if o <= AREA_AGREEMENT * t else o - t) if t > 0 else o
-            for o, t in zip(resid0, total, strict=True)
-        ]
-        for n in chains:
-            use = [m for m in matched_on[n] if scored.good[m[1]]]
-            if conf_l[n] >= min_confidence and use:
-                accepted.append((n, conf_l[n], use))
+    bg = claim_background(
+        matches, usable, first.weight, conf_l, scored, inv_var, min_confidence, n_pk
+    )
+    accepted = list(bg.accepted)
+    resid_l = bg.areas
+    others = [i for i in cand if i not in bg.chains]
 
     # Then the other hypotheses, each ahead of those whose peaks (that still hold area after
     # the background's claims) it all accounts for.
     left = [r >= HOLDS_AREA_SIGMA * u for r, u in zip(resid_l, pu_l, strict=True)]
     others = superset_first(
         others,
-        {n: {p for p in (terms[n].accounted if n in terms else ()) if left[p]} for n in others},
+        {n: {p for p in first.accounted.get(n, ()) if left[p]} for n in others},
         conf_l,
         psig_l,
         min_confidence,
     )
     accepted += claim(
         others,
-        {n: (conf_l[n], act_l[n]) for n in nucs},
+        {n: (conf_l[n], first.activity[n]) for n in nucs},
         scored,
         resid_l,
         _Scorer(matches, missed, inv_var),
         matched_on,
         table.response_l,
         table.is_norm,
-        norm_peak,
+        bg.norm_peak,
         avail,
         pu_l,
         inv_var,
@@ -219,6 +173,59 @@ def identify(
     # By confidence as reported (two decimals); at equal confidence a source before NORM.
     found.sort(key=lambda m: (-round(m.confidence, 2), m.is_norm))
     return Identification(found, out_labels)
+
+
+class _FirstScores(NamedTuple):
+    """Per nuclide (table index) its confidence, activity scale and ranking weight on the
+    peaks as fitted (0 for nuclides without a matched line), and per matched nuclide the
+    peaks it accounts for."""
+
+    confidence: list[float]
+    activity: list[float]
+    weight: list[float]
+    accounted: dict[int, list[int]]
+
+
+def _first_scores(
+    matches: Matches,
+    missed: MissableLines,
+    scored: Residual,
+    inv_var: list[float],
+    pu_l: list[float],
+    n_nuc: int,
+) -> _FirstScores:
+    """Every matched nuclide at once: the cell terms per nuclide, the missed lines of all
+    nuclides in one vectorized pass (the same sums a rescoring takes line by line)."""
+    conf_l, act_l, weight_l = [0.0] * n_nuc, [0.0] * n_nuc, [0.0] * n_nuc
+    all_good = all(scored.good)
+    part_scale = [INV_ACCOUNTED_FULL_SIGMA / u for u in pu_l]
+    terms = {
+        n: cell_terms(cells, scored.areas, scored.good, scored.rw, inv_var, all_good, part_scale)
+        for n, cells in matches.cells.items()
+    }
+    for n, t in terms.items():
+        act_l[n] = t.activity
+    m_sums = missed.sums(act_l, n_nuc)
+    for n, t in terms.items():
+        conf_l[n] = confidence(t.credit, t.response, m_sums[n], t.s2, t.n_gamma, t.n_xray)
+        weight_l[n] = t.weight
+    return _FirstScores(conf_l, act_l, weight_l, {n: t.accounted for n, t in terms.items()})
+
+
+def _ranked(nucs: list[int], first: _FirstScores, min_confidence: float, n_nuc: int) -> list[int]:
+    """The candidates (at least ``CANDIDATE_SHARE`` of the reporting threshold) by rank =
+    confidence × (1 + 0.25 × peaks accounted for), so hypotheses that explain more peaks
+    claim first. A stable sort: at equal rank (nuclides seen through the same lines, e.g.
+    Mo-99 and Tc-99m on 140 keV alone) the library's order decides, the same on every
+    machine."""
+    conf_l, weight_l = first.confidence, first.weight
+    neg_rank = [-0.0] * n_nuc
+    for n in nucs:
+        neg_rank[n] = -(conf_l[n] * (1.0 + RANK_WEIGHT_PER_PEAK * weight_l[n]))
+    thr = CANDIDATE_SHARE * min_confidence
+    cand = [n for n in nucs if conf_l[n] >= thr] if thr > 0.0 else list(range(n_nuc))
+    cand.sort(key=neg_rank.__getitem__)
+    return cand
 
 
 def _match(

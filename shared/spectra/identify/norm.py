@@ -16,18 +16,88 @@ per-call cost would dominate.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
+from shared.spectra.identify.claims import Residual
 from shared.spectra.identify.rules import (
     AREA_AGREEMENT,
     CANDIDATE_SHARE,
     NORM_OVERPREDICTION,
     NORM_OVERPREDICTION_SIGMA,
 )
+from shared.spectra.identify.scoring import Matches
+from shared.spectra.identify.table import UsableLines
 
-__all__ = ["chains_present", "nnls_small", "norm_claims", "solve_small"]
+__all__ = [
+    "BackgroundClaims",
+    "chains_present",
+    "claim_background",
+    "nnls_small",
+    "norm_claims",
+    "solve_small",
+]
 
 SINGULAR_REL = 1e-12
 """A small system is singular when its determinant (or pivot) is below 1e-12 of its scale."""
+
+
+class BackgroundClaims(NamedTuple):
+    """What the background leaves: the chains fitted, those reported (nuclide, confidence,
+    (line, peak) pairs used), the residual peak areas after their claims, and per peak
+    whether a strong NORM line matches it."""
+
+    chains: list[int]
+    accepted: list[tuple[int, float, list[tuple[int, int]]]]
+    areas: list[float]
+    norm_peak: list[bool]
+
+
+def claim_background(
+    matches: Matches,
+    usable: UsableLines,
+    weight: list[float],
+    conf: list[float],
+    scored: Residual,
+    inv_var: list[float],
+    min_confidence: float,
+    n_pk: int,
+) -> BackgroundClaims:
+    """The NORM chains present claim, jointly, the area they predict on each peak (the whole
+    peak where it agrees within ``AREA_AGREEMENT``); those at or above ``min_confidence``
+    are reported. ``weight``, ``conf``: per nuclide its first ranking weight and
+    confidence; ``scored``: the residual they were scored at (the peaks as fitted)."""
+    cells, matched_on = matches.cells, matches.matched_on
+    norm_peak = [False] * n_pk
+    strong_norm, strong_ambient = usable.strong_norm, usable.strong_ambient
+    strong_peaks: dict[int, set[int]] = {}  # per chain the peaks of its strong lines
+    for n, pairs in matched_on.items():
+        for li, p in pairs:
+            if strong_norm[li]:
+                norm_peak[p] = True
+            if strong_ambient[li]:
+                strong_peaks.setdefault(n, set()).add(p)
+    need = usable.need
+    chains = chains_present(cells, strong_peaks, weight, need, conf, min_confidence)
+    if not chains:
+        return BackgroundClaims(chains, [], scored.areas, norm_peak)
+    good = scored.good
+    r_chains = []
+    for n in chains:
+        row = [0.0] * n_pk
+        for c in cells[n]:
+            row[c[0]] = c[1] * good[c[0]]
+        r_chains.append(row)
+    total = norm_claims(r_chains, scored.areas, inv_var, [need[n] for n in chains])
+    areas = [
+        (0.0 if o <= AREA_AGREEMENT * t else o - t) if t > 0 else o
+        for o, t in zip(scored.areas, total, strict=True)
+    ]
+    accepted = []
+    for n in chains:
+        use = [m for m in matched_on[n] if good[m[1]]]
+        if conf[n] >= min_confidence and use:
+            accepted.append((n, conf[n], use))
+    return BackgroundClaims(chains, accepted, areas, norm_peak)
 
 
 def chains_present(
