@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,11 +23,16 @@ def compute_metrics(
     result: Track,
     decisions: Sequence[SwarmDecision] = (),
     wall_s: float = 0.0,
+    estimates: Mapping[str, Any] | None = None,
+    survey: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """What metrics.json holds: contour metrics (contour missions), source error (seek).
 
     `decisions` and `wall_s` are a simulation's controller log and run time; a recorded
     mission has neither (its source estimate and real-time factor are then None).
+    `estimates` (`sources_estimated`, strongest first, and per-channel status; see
+    docs/localization.md) are merged in, and then the strongest gives `source_estimate_m` /
+    `source_estimate_error_m` in every mode; `survey` is a survey's lane progress.
     """
     centers = result.centers_m
     lengths = path_lengths_m(result.members_m)
@@ -60,6 +65,17 @@ def compute_metrics(
             est = np.array([last.source_east_m, last.source_north_m])
             out["source_estimate_m"] = [float(v) for v in est]
             out["source_estimate_error_m"] = float(np.hypot(*(sources - est).T).min())
+    if survey is not None:
+        out["survey"] = dict(survey)
+    if estimates is not None:
+        out.update(estimates)
+        found = out.get("sources_estimated") or []
+        out["source_estimate_m"] = out["source_estimate_error_m"] = None
+        if found:
+            est = np.array([found[0]["east_m"], found[0]["north_m"]])
+            out["source_estimate_m"] = [float(v) for v in est]
+            if sources.size:
+                out["source_estimate_error_m"] = float(np.hypot(*(sources - est).T).min())
     return out
 
 
