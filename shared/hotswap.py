@@ -51,6 +51,8 @@ class Plug:
         self.info: SensorInfo | None = None
         self.latest_spectrum: Spectrum | None = None
         self.last_data_monotonic = time.monotonic()
+        self.summary = ""
+        """What the driver wants operators to read in the service's health (e.g. a dose rate)."""
         self._publishers: list[TypedPublisher] = []
         self._queryables: list[zenoh.Queryable] = []
         self._token_key = ""
@@ -261,4 +263,10 @@ class HotSwap:
         ]
         if stale:
             return "degraded", f"no data for {STALE_AFTER_S:.0f} s from {', '.join(stale)}"
-        return "ok", f"{len(self.plugs)} {self.driver.kind} sensor(s) streaming"
+        summaries = [
+            f"{plug.info.sensor_id if plug.info else plug.event.devnode} {plug.summary}"
+            for plug in self.plugs.values()
+            if plug.summary
+        ]
+        streaming = f"{len(self.plugs)} {self.driver.kind} sensor(s) streaming"
+        return "ok", "; ".join([streaming, *summaries])

@@ -49,6 +49,7 @@ Name = Annotated[str, Meta(min_length=1, max_length=64)]
 Text = Annotated[str, Meta(max_length=1024)]
 Channels = Annotated[list[Annotated[int, Meta(ge=0, le=2**32 - 1)]], Meta(max_length=65536)]
 Coefficients = Annotated[list[Finite], Meta(max_length=8)]
+DoseRate = Annotated[float, Meta(ge=-1.0, le=1e12, description="µSv/h; -1 = not measured")]
 
 SchemaVersion = Literal[1]
 SensorKind = Literal["czt", "clyc"]
@@ -154,6 +155,11 @@ class CountBatch(Message, tag="count_batch", kw_only=True):
     neutron_counts: Annotated[int, Meta(ge=0)] = 0
     neutron_rate_cps: NonNegative = 0.0
     dropped_events: Annotated[int, Meta(ge=0)] = 0
+    dose_rate_usv_h: DoseRate = -1.0
+    """Ambient dose equivalent rate H*(10) from this window's spectrum (the sensor's G(E)
+    spectrum-to-dose function), µSv/h; -1 when the sensor has none."""
+    dose_rate_unc_usv_h: NonNegative = 0.0
+    """1σ counting uncertainty of `dose_rate_usv_h` (Poisson), µSv/h."""
 
 
 class Spectrum(Message, tag="spectrum", kw_only=True):
@@ -276,6 +282,9 @@ class FusedMeasurement(Message, tag="fused", kw_only=True):
     stale: bool = False
     """No bracketing fixes within the allowed gap: position held, not to be used for control."""
     flags: Annotated[list[Name], Meta(max_length=16)] = msgspec.field(default_factory=list)
+    dose_rate_usv_h: DoseRate = -1.0
+    """H*(10) rate of the source batch, µSv/h; -1 when its sensor has no dose function."""
+    dose_rate_unc_usv_h: NonNegative = 0.0
 
 
 # --- health ----------------------------------------------------------------------------------

@@ -271,6 +271,8 @@ class FusionEngine:
             fix=quality,
             stale=stale,
             flags=flags,
+            dose_rate_usv_h=batch.dose_rate_usv_h,
+            dose_rate_unc_usv_h=batch.dose_rate_unc_usv_h,
         )
         self.next_seq += 1
         self.counters["fused"] += 1

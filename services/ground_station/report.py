@@ -197,6 +197,35 @@ def neutron_section(recording: Recording) -> str:
     return _table(header, rows)
 
 
+def dose_section(recording: Recording) -> str:
+    """H*(10) dose rate per sensor that carries one (CZT): windows, mean, max, where the max was.
+
+    Rates at flight altitude, from each window's spectrum (docs/dose.md): a survey's worst
+    place, not the dose on the ground."""
+    per_sensor: dict[tuple[str, str], list] = {}
+    for per_uas in recording.fused.values():
+        for m in per_uas.values():
+            if m.dose_rate_usv_h >= 0.0 and not m.stale:
+                per_sensor.setdefault((m.uas_id, m.sensor_id), []).append(m)
+    if not per_sensor:
+        return "<p class='note'>No dose rate was recorded (no sensor with a dose function).</p>"
+    rows = []
+    for (uas, sensor), ms in sorted(per_sensor.items()):
+        live = sum(m.live_time_s for m in ms)
+        mean = sum(m.dose_rate_usv_h * m.live_time_s for m in ms) / live if live > 0 else None
+        top = max(ms, key=lambda m: m.dose_rate_usv_h)
+        where = f"{top.east_m:.1f}, {top.north_m:.1f}, {top.up_m:.1f}"
+        rows.append((uas, sensor, len(ms), mean, top.dose_rate_usv_h, where))
+    header = ["UAS", "sensor", "windows", "mean H*(10) (µSv/h)", "max (µSv/h)",
+              "max at E, N, U (m)"]  # fmt: skip
+    note = (
+        "<p class='note'>Ambient dose equivalent rate H*(10) at flight altitude, from each "
+        "0.1 s CZT spectrum through the detector's G(E) function (ICRP 74 coefficients); "
+        "the max of single windows includes their counting noise.</p>"
+    )
+    return _table(header, rows) + note
+
+
 def metrics_section(metrics: dict[str, Any]) -> str:
     rows = [(k, v) for k, v in metrics.items() if not isinstance(v, dict)]
     nested = "".join(
@@ -231,6 +260,7 @@ def report_html(
 <section id="mission"><h2>Mission</h2>{_table(["parameter", "value"], mission_rows)}</section>
 <section id="map"><h2>Map</h2>{figure}<p class="note">{html.escape(map_note)}</p></section>
 <section id="peaks"><h2>Peaks and nuclides</h2>{peaks_section(recording)}</section>
+<section id="dose"><h2>Dose rate</h2>{dose_section(recording)}</section>
 <section id="neutrons"><h2>Neutrons</h2>{neutron_section(recording)}</section>
 <section id="metrics"><h2>Mission numbers</h2>{metrics_section(metrics)}</section>
 <section id="files"><h2>Files</h2><ul>{listing}</ul></section>

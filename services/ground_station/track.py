@@ -54,8 +54,9 @@ def track_from_fixes(recording: Recording) -> tuple[Track, int]:
 MEASUREMENT_COLUMNS = [
     "t_ns", "t_iso", "uas_id", "sensor_id", "seq", "lat_deg", "lon_deg", "alt_m", "east_m",
     "north_m", "up_m", "pos_unc_m", "fix", "stale", "flags", "live_time_s", "gross_counts",
-    "gross_rate_cps", "neutron_counts", "neutron_rate_cps", "rois",
+    "gross_rate_cps", "neutron_counts", "neutron_rate_cps", "rois", "dose_rate_usv_h",
 ]  # fmt: skip
+"""Columns are only ever appended: readers index them by name or by their old positions."""
 
 
 def write_measurements(path: Path, recording: Recording) -> int:
@@ -77,6 +78,7 @@ def write_measurements(path: Path, recording: Recording) -> int:
                     f"{m.up_m:.3f}", f"{m.pos_unc_m:.3f}", m.fix, int(m.stale), "|".join(m.flags),
                     f"{m.live_time_s:.6f}", m.gross_counts, f"{m.gross_rate_cps:.3f}",
                     m.neutron_counts, f"{m.neutron_rate_cps:.4f}", rois,
+                    f"{m.dose_rate_usv_h:.5g}" if m.dose_rate_usv_h >= 0 else "",
                 ]
             )  # fmt: skip
     return len(rows)

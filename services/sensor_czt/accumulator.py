@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from services.sensor_czt.dose import DoseFunction
 from shared.messages import CountBatch, RoiCounts, Spectrum
 
 DEFAULT_WINDOW_NS = 100_000_000
@@ -92,6 +93,7 @@ class Accumulator:
         dead_time_s: float = 10e-6,
         n_channels: int = 4096,
         first_seq: int = 0,
+        dose: bool = False,
     ) -> None:
         if window_ns <= 0:
             raise ValueError(f"window {window_ns} ns must be > 0")
@@ -101,6 +103,9 @@ class Accumulator:
         self.dead_time_s = float(dead_time_s)
         self.n_channels = n_channels
         self.rois = tuple(rois)
+        self.with_dose = dose
+        """Weigh every window's spectrum by the GR1's G(E) into an H*(10) rate (`dose.py`)."""
+        self.dose: DoseFunction | None = None
         self.recalibrate(energy_cal_keV)
         self.seq = first_seq
         self.skipped_windows = 0
@@ -126,6 +131,8 @@ class Accumulator:
         self._roi_masks = np.array(
             [(energies >= r.lo_keV) & (energies < r.hi_keV) for r in self.rois], dtype=np.int64
         ).reshape(len(self.rois), self.n_channels)
+        if self.with_dose:
+            self.dose = DoseFunction(self.energy_cal_keV, self.n_channels)
 
     @property
     def window_start_ns(self) -> int:
@@ -175,6 +182,7 @@ class Accumulator:
         live = self.live_time_s(real_s, gross)
         roi_counts = self._roi_masks @ counts if self.rois else np.zeros(0, dtype=np.int64)
         rate = gross / live if live > 0 else 0.0
+        dose, dose_unc = (-1.0, 0.0) if self.dose is None else self.dose.rate_usv_h(counts, live)
         batch = CountBatch(
             t_ns=self._window_start_ns,
             seq=self.seq,
@@ -197,6 +205,8 @@ class Accumulator:
             gamma_counts=gross,
             gamma_rate_cps=rate,
             dropped_events=self._window_dropped,
+            dose_rate_usv_h=dose,
+            dose_rate_unc_usv_h=dose_unc,
         )
         self.seq += 1
         self._window_start_ns += self.window_ns

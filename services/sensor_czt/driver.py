@@ -26,6 +26,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -51,6 +52,8 @@ from shared.lifecycle import task_group
 log = logging.getLogger(__name__)
 
 TICK_SLACK_S = 0.002
+DOSE_SUMMARY_WINDOWS = 10
+"""The health's H*(10) rate averages this many count windows (1 s at 10 Hz)."""
 """The ticker wakes this long after a window's end, so reads stamped before it are in."""
 REJECT_REASONS = ("wrong_report_id", "wrong_length", "slot_after_gap", "channel_out_of_range")
 
@@ -228,7 +231,10 @@ class _Session:
             rois=rois_around(config.roi_lines_keV, config.fwhm_model_keV),
             window_ns=config.window_ns,
             dead_time_s=proto.DEAD_TIME_PER_EVENT_S,
+            dose=True,
         )
+        self._recent_dose: deque[tuple[float, float]] = deque(maxlen=DOSE_SUMMARY_WINDOWS)
+        """(H*(10) µSv/h, live time) of the latest windows, for the health summary."""
         self.analyzer = PeakAnalyzer(
             n_chunks=config.peak_chunks,
             n_channels=proto.N_CHANNELS,
@@ -334,6 +340,12 @@ class _Session:
         assert self.plug.counts is not None
         for batch in batches:
             self.plug.counts.put(batch)
+            if batch.dose_rate_usv_h >= 0.0:
+                self._recent_dose.append((batch.dose_rate_usv_h, batch.live_time_s))
+        if batches and self._recent_dose:
+            live = sum(t for _, t in self._recent_dose)
+            dose = sum(d * t for d, t in self._recent_dose) / live if live > 0 else 0.0
+            self.plug.summary = f"H*(10) {dose:.3g} µSv/h"
         runtime = self.plug.runtime
         if self.acc.late_events != self._late_events:
             runtime.count("czt_late_events", self.acc.late_events - self._late_events)

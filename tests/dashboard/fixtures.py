@@ -53,12 +53,14 @@ def counts(
 
 
 def fused(uas: str, sensor: str, east: float, north: float, n_counts: int, seq: int,
-          live_s: float = 0.1) -> tuple[str, FusedMeasurement]:  # fmt: skip
+          live_s: float = 0.1, dose_usv_h: float = -1.0,
+          ) -> tuple[str, FusedMeasurement]:  # fmt: skip
     message = FusedMeasurement(
         t_ns=T0_NS + seq, seq=seq, uas_id=uas, sensor_id=sensor, batch_seq=seq,
         duration_ns=S // 10, live_time_s=live_s, gross_counts=n_counts,
         gross_rate_cps=n_counts / live_s, lat_deg=36.0, lon_deg=-115.0, alt_m=710.0,
         east_m=east, north_m=north, up_m=10.0, pos_unc_m=0.02, fix="rtk_fixed",
+        dose_rate_usv_h=dose_usv_h,
     )  # fmt: skip
     return keys.fused(FLEET, uas), message
 

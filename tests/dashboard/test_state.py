@@ -143,8 +143,22 @@ def test_heat_map_pools_the_followed_rate_per_cell() -> None:
     state.on_message(*fx.fused("uas0", CLYC, 3.2, 4.7, n_counts=999, seq=1), T0_NS)  # not followed
     cells = state.snapshot(T0_NS)["heat_map"]["cells"]
     c = HEAT_CELL_M
-    assert cells == [[3.5 * c, 4.5 * c, pytest.approx(40 / 0.4)]]
+    assert cells == [[3.5 * c, 4.5 * c, pytest.approx(40 / 0.4), None]]  # no dose rate
     assert len(state.followed) == 2
+
+
+def test_heat_map_pools_the_dose_rate_by_live_time() -> None:
+    state = fed()
+    assert state.snapshot(T0_NS)["dose_calibration"] is False
+    state.on_message(*fx.fused("uas0", CZT, 3.2, 4.7, n_counts=30, seq=0, dose_usv_h=2.0), T0_NS)
+    state.on_message(
+        *fx.fused("uas1", CZT, 3.9, 4.1, n_counts=10, seq=0, live_s=0.3, dose_usv_h=6.0), T0_NS
+    )
+    snap = state.snapshot(T0_NS)
+    ((_, _, rate, dose),) = snap["heat_map"]["cells"]
+    assert rate == pytest.approx(100.0)
+    assert dose == pytest.approx((2.0 * 0.1 + 6.0 * 0.3) / 0.4)
+    assert snap["dose_calibration"] is True
 
 
 def test_other_fleets_and_foreign_keys_are_ignored() -> None:

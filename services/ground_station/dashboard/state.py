@@ -107,7 +107,8 @@ class DashboardState:
     swarm: SwarmState | None = None
     ground_services: set[str] = field(default_factory=set)
     heat: dict[tuple[int, int], list[float]] = field(default_factory=dict)
-    """(i, j) cell of HEAT_CELL_M → [counts, live time s] of the followed rate."""
+    """(i, j) cell of HEAT_CELL_M → [counts, live time s] of the followed rate, then
+    [Σ dose·live time, live time with a dose] of the H*(10) rate (µSv/h)."""
     heat_cells_dropped: int = 0
     contour_lines_m: list[list[tuple[float, float]]] = field(default_factory=list)
     contour_t_ns: int | None = None
@@ -208,9 +209,12 @@ class DashboardState:
             if len(self.heat) >= HEAT_CELLS_MAX:
                 self.heat_cells_dropped += 1
                 return
-            held = self.heat[cell] = [0.0, 0.0]
+            held = self.heat[cell] = [0.0, 0.0, 0.0, 0.0]
         held[0] += counts
         held[1] += m.live_time_s
+        if m.dose_rate_usv_h >= 0.0:
+            held[2] += m.dose_rate_usv_h * m.live_time_s
+            held[3] += m.live_time_s
 
     def set_contour(self, lines_m: list[list[tuple[float, float]]], t_ns: int) -> None:
         """The contour estimated from `followed` (computed off the loop by the server)."""
@@ -238,8 +242,9 @@ class DashboardState:
                         round((i + 0.5) * HEAT_CELL_M, 2),
                         round((j + 0.5) * HEAT_CELL_M, 2),
                         round(c / t, 3),
+                        round(d / td, 6) if td > 0.0 else None,
                     ]
-                    for (i, j), (c, t) in self.heat.items()
+                    for (i, j), (c, t, d, td) in self.heat.items()
                     if t > 0.0
                 ],
                 "cells_dropped": self.heat_cells_dropped,
@@ -251,8 +256,15 @@ class DashboardState:
                 "n_measurements": len(self.followed),
                 "estimated_from": "fused measurements (kernel map, docs/fleet.md)",
             },
-            "dose_calibration": False,
+            "dose_calibration": self._has_dose(),
         }
+
+    def _has_dose(self) -> bool:
+        """Whether any sensor reports a dose rate (the page offers µSv/h only then)."""
+        if any(held[3] > 0.0 for held in self.heat.values()):
+            return True
+        sensors = (s for d in self.drones.values() for s in d.sensors.values())
+        return any(_dose(s.counts) is not None for s in sensors)
 
     def alarms(self, drone: DroneView, now_ns: int) -> list[dict[str, str]]:
         """What needs the operator's eye on this drone, most severe first."""
@@ -320,9 +332,24 @@ class DashboardState:
             "sensors": [_sensor(s, now_ns) for s in sensors if s.plugged],
             "unplugged_sensors": [_sensor(s, now_ns) for s in sensors if not s.plugged],
             "rates": rates,
+            "dose_rate_usv_h": next(
+                (v for s in sensors if s.plugged and (v := _dose(s.counts)) is not None), None
+            ),
             "fused": d.fused,
             "alarms": self.alarms(d, now_ns),
         }
+
+
+DOSE_METHOD = "H*(10), G(E) spectrum-to-dose (ICRP 74), docs/dose.md"
+
+
+def _dose(batches: deque[CountBatch]) -> float | None:
+    """Live-time weighted H*(10) rate (µSv/h) of the batches that carry one, else None."""
+    with_dose = [b for b in batches if b.dose_rate_usv_h >= 0.0]
+    live = sum(b.live_time_s for b in with_dose)
+    if not with_dose or live <= 0.0:
+        return None
+    return round(sum(b.dose_rate_usv_h * b.live_time_s for b in with_dose) / live, 6)
 
 
 def _age_s(then_ns: int | None, now_ns: int) -> float | None:
@@ -419,7 +446,8 @@ def _sensor(s: SensorView, now_ns: int) -> dict[str, Any]:
             "batches": len(c),
             "live_time_s": round(sum(b.live_time_s for b in c), 4),
         },
-        "dose_calibration": None,
+        "dose_calibration": None if _dose(c) is None else DOSE_METHOD,
+        "dose_rate_usv_h": _dose(c),
         "spectrum": s.spectrum,
         "peaks": None
         if s.peaks is None

@@ -25,6 +25,9 @@ const esc = (text) => String(text).replace(/[&<>"']/g,
   (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]);
 const fmtRate = (cps) => (cps === null || cps === undefined ? "–"
   : cps >= 100 ? cps.toFixed(0) : cps >= 1 ? cps.toFixed(1) : cps.toFixed(3));
+const fmtDose = (usvh) => (usvh === null || usvh === undefined ? "–"
+  : usvh >= 100 ? usvh.toFixed(0) : usvh >= 1 ? usvh.toFixed(2) : usvh.toPrecision(2));
+const doseUnits = () => $("units").value === "dose" && state && state.dose_calibration;
 
 // --- connection ----------------------------------------------------------------------------
 
@@ -59,8 +62,14 @@ function render() {
       + `heading ${(s.heading_rad * 180 / Math.PI).toFixed(0)}°`
       + (s.on_contour ? ", on contour" : "") + `, ${s.members.length} members`
     : "swarm: waiting for the brain";
+  const unitsBox = $("units");
+  unitsBox.querySelector("option[value=dose]").disabled = !state.dose_calibration;
+  unitsBox.querySelector("option[value=dose]").title = state.dose_calibration
+    ? "ambient dose equivalent rate H*(10) from the CZT spectra" : "no dose calibration";
+  if (!state.dose_calibration) unitsBox.value = "cps";
   $("dose-note").textContent = state.dose_calibration
-    ? "" : "no dose calibration: rates in counts per second";
+    ? (doseUnits() ? "H*(10) from CZT spectra (G(E), ICRP 74)" : "")
+    : "no dose calibration: rates in counts per second";
   renderAlarms();
   renderTable();
   renderSpectra();
@@ -94,7 +103,9 @@ function renderTable() {
     const sensors = u.sensors.concat(u.unplugged_sensors).map((s) => {
       const r = s.rates_cps;
       let text = `${esc(s.id)}${s.plugged ? "" : " UNPLUGGED"}`;
-      if (s.plugged && r) {
+      if (s.plugged && r && doseUnits() && s.dose_rate_usv_h !== null && s.dose_rate_usv_h !== undefined) {
+        text += ` · ${fmtDose(s.dose_rate_usv_h)} µSv/h`;
+      } else if (s.plugged && r) {
         text += ` · ${fmtRate(r.gross)} cps`;
         if (s.kind === "clyc") text += ` · n ${fmtRate(r.neutron)} cps`;
       }
@@ -280,21 +291,25 @@ function drawMap() {
   }
   // heat map of measured rates (log colour scale)
   const heat = state.heat_map;
-  if (heat.cells.length) {
-    const rates = heat.cells.map((c) => c[2]).filter((r) => r > 0);
+  const dose = doseUnits();
+  const cells = dose
+    ? heat.cells.filter((c) => c[3] !== null && c[3] !== undefined).map((c) => [c[0], c[1], c[3]])
+    : heat.cells;
+  if (cells.length) {
+    const rates = cells.map((c) => c[2]).filter((r) => r > 0);
     const lo = Math.log10(Math.max(1e-3, Math.min(...rates)));
     const hi = Math.log10(Math.max(...rates));
     const size = heat.cell_m * view.scale;
-    for (const [e, n, r] of heat.cells) {
+    for (const [e, n, r] of cells) {
       const [x, y] = toScreen(e, n);
       if (x < -size || y < -size || x > w + size || y > h + size) continue;
       const t = hi > lo ? (Math.log10(Math.max(r, 1e-3)) - lo) / (hi - lo) : 0.5;
       ctx.fillStyle = PALETTE[Math.min(PALETTE.length - 1, Math.max(0, Math.floor(t * PALETTE.length)))];
       ctx.fillRect(x - size / 2, y - size / 2, size + 0.5, size + 0.5);
     }
-    legendHeat(Math.pow(10, lo), Math.pow(10, hi), heat);
+    legendHeat(Math.pow(10, lo), Math.pow(10, hi), heat, dose);
   } else {
-    legendHeat(null, null, heat);
+    legendHeat(null, null, heat, dose);
   }
   // geofence
   const fence = state.mission && state.mission.geofence;
@@ -379,9 +394,9 @@ function fenceText() {
     + `N ${f.min_north_m.toFixed(0)}…${f.max_north_m.toFixed(0)} m, up ≤ ${f.max_up_m.toFixed(0)} m` : "";
 }
 
-function legendHeat(lo, hi, heat) {
+function legendHeat(lo, hi, heat, dose) {
   const range = lo === null ? "no measurement yet"
-    : `${fmtRate(lo)} – ${fmtRate(hi)} cps`;
+    : dose ? `${fmtDose(lo)} – ${fmtDose(hi)} µSv/h H*(10)` : `${fmtRate(lo)} – ${fmtRate(hi)} cps`;
   $("legend").innerHTML =
     `<div><i style="background:linear-gradient(90deg,${heatColor(0)},${heatColor(0.5)},${heatColor(1)});width:40px;height:8px"></i>`
     + `measured ${esc(heat.kind)} ${esc(heat.roi)}: ${range}</div>`
@@ -419,6 +434,7 @@ canvas.addEventListener("wheel", (ev) => {
   dirty = true;
 }, { passive: false });
 $("fit").addEventListener("click", () => fit(false));
+$("units").addEventListener("change", () => { if (state) { render(); dirty = true; } });
 $("fit-fence").addEventListener("click", () => { $("follow").checked = false; fit(true); });
 window.addEventListener("resize", () => { dirty = true; spectrumDrawn.clear(); });
 
