@@ -15,6 +15,8 @@ passing the `ANY` sentinel instead of an id (for subscriptions and liveliness qu
     rs/{f}/uas/{u}/nav/fix                    RTK position, 20 Hz      pub/sub
     rs/{f}/uas/{u}/fused                      geotagged measurement    pub/sub + history queryable
     rs/{f}/uas/{u}/health                     service health           pub/sub
+    rs/{f}/uas/{u}/preflight                  go/no-go checks          queryable
+    rs/{f}/uas/{u}/returning                  left the formation       liveliness token
     rs/{f}/ground/svc/{name}                  a ground service is up   liveliness token
     rs/{f}/ground/health                      ground service health    pub/sub
     rs/{f}/swarm/cmd                          formation command        pub/sub
@@ -133,6 +135,17 @@ def health(fleet: IdOrAny, uas: IdOrAny) -> str:
     return f"{uas_prefix(fleet, uas)}/health"
 
 
+def preflight(fleet: IdOrAny, uas: IdOrAny) -> str:
+    """Queryable of a UAS's preflight checks (answered by its agent)."""
+    return f"{uas_prefix(fleet, uas)}/preflight"
+
+
+def uas_returning(fleet: IdOrAny, uas: IdOrAny) -> str:
+    """Liveliness token of a UAS that left the formation on its own (battery below the
+    mission's reserve): the brain gives it no slot, as for a lost drone."""
+    return f"{uas_prefix(fleet, uas)}/returning"
+
+
 def ground_health(fleet: IdOrAny) -> str:
     """Health of the ground services."""
     return f"{fleet_prefix(fleet)}/ground/health"
@@ -174,6 +187,8 @@ KeyKind = Literal[
     "nav_fix",
     "fused",
     "health",
+    "preflight",
+    "uas_returning",
     "ground_health",
     "swarm_cmd",
     "swarm_state",
@@ -210,6 +225,8 @@ _UAS_KEYS: Final[dict[tuple[str, ...], KeyKind]] = {
     ("nav", "fix"): "nav_fix",
     ("fused",): "fused",
     ("health",): "health",
+    ("preflight",): "preflight",
+    ("returning",): "uas_returning",
 }
 
 

@@ -425,6 +425,9 @@ class Mission(Message, tag="mission", kw_only=True):
     and the brain gives them no slot; the others go on with the mission."""
     issued_by: Annotated[str, Meta(max_length=64)] = ""
     """The operator whose action produced this revision ("" for a mission file at start)."""
+    battery_reserve_fraction: Fraction = 0.2
+    """A drone whose battery (as its autopilot reports it) falls below this fraction returns to
+    launch on its own and leaves the formation; the others fly on. Preflight is no-go below it."""
 
     def recall_of(self, uas_id: str) -> AbortAction | None:
         """The action this drone was recalled with, or None while it flies with the swarm."""

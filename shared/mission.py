@@ -48,6 +48,7 @@ class MissionFile(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, froz
     start_east_m: float = 0.0
     start_north_m: float = 0.0
     on_abort: AbortAction = "land"
+    battery_reserve_fraction: float = 0.2
 
     def to_message(self, t_ns: int, seq: int) -> Mission:
         """The validated `Mission` message (ranges checked by decoding, as on the wire)."""

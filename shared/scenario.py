@@ -61,6 +61,16 @@ class FieldSpec(_Section):
     obstacles: list[ObstacleSpec] = []
 
 
+class UasSpec(_Section):
+    """One drone's own settings (`[[swarm.uas]]`, by index like `[[plug_events]]`)."""
+
+    index: Annotated[int, Meta(ge=0, le=63)]
+    battery_capacity_wh: Positive | None = None
+    """This drone's battery capacity; `[swarm] battery_capacity_wh` when unset."""
+    battery_fraction: Annotated[float, Meta(ge=0.0, le=1.0)] = 1.0
+    """Charge at the start (1 = full)."""
+
+
 class SwarmSpec(_Section):
     n_uas: Annotated[int, Meta(ge=1, le=64)]
     radius_m: Positive
@@ -75,6 +85,18 @@ class SwarmSpec(_Section):
     geofence_max_m: Point | None = None
     control_rate_hz: Annotated[float, Meta(gt=0.0, le=1000.0)] = 10.0
     lose_uas_at_s: NonNegative | None = None  # drop the last member at this time (robustness)
+    battery_capacity_wh: Positive = 100.0
+    """Every emulated drone's battery (the fleet run's autopilots): 20 min of hover at 300 W."""
+    uas: list[UasSpec] = []
+
+    def __post_init__(self) -> None:
+        indices = [u.index for u in self.uas]
+        if len(set(indices)) != len(indices):
+            raise ValueError("[[swarm.uas]] lists a drone index twice")
+
+    def uas_spec(self, index: int) -> UasSpec | None:
+        """The `[[swarm.uas]]` entry of drone `index`, if any."""
+        return next((u for u in self.uas if u.index == index), None)
 
 
 class MissionSpec(_Section):
@@ -82,6 +104,8 @@ class MissionSpec(_Section):
     contour_cps: Positive | None = None
     spin_rate_radps: Annotated[float, Meta(ge=-10.0, le=10.0)] | None = None
     contour_direction: Direction = 1
+    battery_reserve_fraction: Annotated[float, Meta(ge=0.0, le=1.0)] = 0.2
+    """A drone whose battery falls below this returns to launch on its own (the fleet run)."""
 
     def __post_init__(self) -> None:
         if self.mode == "contour" and self.contour_cps is None:
@@ -232,4 +256,5 @@ def mission_from_scenario(
         geofence=Geofence(lo[0], lo[1], hi[0], hi[1]),
         start_east_m=cx,
         start_north_m=cy,
+        battery_reserve_fraction=mi.battery_reserve_fraction,
     )

@@ -7,7 +7,8 @@ NAV_RETURN_TO_LAUNCH and SET_MODE answered by COMMAND_ACK, SET_POSITION_TARGET_L
 MAV_FRAME_LOCAL_NED with the position/velocity type-mask bits (GUIDED only, armed only), the
 3 s guided timeout (no setpoint for 3 s: velocity feed-forward drops to zero and the vehicle
 stops where it is), GPS_RAW_INT with RTK noise and h/v accuracy, GLOBAL_POSITION_INT and
-LOCAL_POSITION_NED at 20 Hz, ATTITUDE, SYS_STATUS and BATTERY_STATUS with a draining battery,
+LOCAL_POSITION_NED at 20 Hz, ATTITUDE, SYS_STATUS and BATTERY_STATUS with a battery that drains
+with flight time and speed (`BatteryModel`),
 SYSTEM_TIME and TIMESYNC answers. Telemetry goes to every `--out` endpoint and to every peer
 that sent us a valid message (as MAVProxy/ArduPilot's UDP server ports do). The messages of one
 20 Hz tick go out as one datagram (MAVLink frames back to back, as a UART buffer flushed per
@@ -60,6 +61,34 @@ HANDLED = ("COMMAND_LONG", "SET_MODE", "SET_POSITION_TARGET_LOCAL_NED", "TIMESYN
 """What the emulator acts on; any other valid message only makes its sender a peer."""
 
 
+@dataclass(frozen=True)
+class BatteryModel:
+    """The flight battery: energy drawn by hover power plus a speed term, from a capacity.
+
+    P(v) = hover_power_w + speed_power_w_per_mps2 · v² (horizontal speed v): a multirotor's
+    power is dominated by hovering, and forward flight at survey speeds adds a drag term
+    (a few % at 2 m/s). Drawn only while armed. The defaults (100 Wh, 300 W) give 20 min of
+    hover, the emulator's endurance before the model existed."""
+
+    capacity_wh: float = 100.0
+    hover_power_w: float = 300.0
+    speed_power_w_per_mps2: float = 5.0
+    initial_fraction: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.capacity_wh <= 1e6:
+            raise ValueError(f"battery capacity {self.capacity_wh} Wh must be in (0, 1e6]")
+        if self.hover_power_w < 0.0 or self.speed_power_w_per_mps2 < 0.0:
+            raise ValueError("battery powers must be >= 0")
+        if not 0.0 <= self.initial_fraction <= 1.0:
+            raise ValueError(f"initial battery fraction {self.initial_fraction} not in [0, 1]")
+
+    def drain(self, fraction: float, speed_mps: float, dt_s: float) -> float:
+        """The remaining fraction after `dt_s` armed at horizontal speed `speed_mps`."""
+        power_w = self.hover_power_w + self.speed_power_w_per_mps2 * speed_mps * speed_mps
+        return max(0.0, fraction - power_w * dt_s / (self.capacity_wh * 3600.0))
+
+
 @dataclass
 class VehicleLimits:
     """Speed and acceleration limits (ArduPilot WPNAV_SPEED/ACCEL, PILOT_SPEED_UP/DN)."""
@@ -87,7 +116,7 @@ class AutopilotEmulator(Component):
         rate_hz: float = 20.0,
         limits: VehicleLimits | None = None,
         geoid_undulation_m: float = 0.0,
-        battery_drain_per_s: float = 1.0 / 1200.0,
+        battery: BatteryModel | None = None,
     ) -> None:
         super().__init__()
         if not 1 <= sysid <= 255:
@@ -101,7 +130,7 @@ class AutopilotEmulator(Component):
         self.rate_hz = rate_hz
         self.limits = limits or VehicleLimits()
         self.geoid_undulation_m = geoid_undulation_m
-        self.battery_drain_per_s = battery_drain_per_s
+        self.battery_model = battery or BatteryModel()
         self.encoder = FrameEncoder(sysid, 1)
         self.mav = self.encoder.mav
         """pymavlink's codec with our ids, for its `*_encode` message constructors."""
@@ -113,7 +142,7 @@ class AutopilotEmulator(Component):
         self.yaw_rad = 0.0
         self.mode = MODES["STABILIZE"]
         self.armed = False
-        self.battery = 1.0
+        self.battery = self.battery_model.initial_fraction
         self.gps = "rtk_fixed"
         self.silent = False
         self.pos_target: np.ndarray | None = None
@@ -206,7 +235,8 @@ class AutopilotEmulator(Component):
         self._t_s += dt
         lim = self.limits
         if self.armed:
-            self.battery = max(0.0, self.battery - self.battery_drain_per_s * dt)
+            speed = math.hypot(self.vel_ned[0], self.vel_ned[1])
+            self.battery = self.battery_model.drain(self.battery, speed, dt)
         if not self.armed:
             self.vel_ned[:] = 0.0
             return

@@ -29,7 +29,7 @@ from typing import Literal
 
 import msgspec
 
-from services.sim.autopilot import AutopilotEmulator
+from services.sim.autopilot import AutopilotEmulator, BatteryModel
 from services.sim.emulators.emorpho.device import EmulatedEmorpho
 from services.sim.emulators.emorpho.model import ClycModel
 from services.sim.emulators.emorpho.pty_device import PtyEmorpho
@@ -210,6 +210,9 @@ class World:
         bad = [e for e in self._pending_events if e.uas >= self.n_drones]
         if bad:
             raise ValueError(f"plug event for UAS index {bad[0].uas}: only {self.n_drones} drones")
+        extra = [u.index for u in self.scenario.swarm.uas if u.index >= self.n_drones]
+        if extra:
+            raise ValueError(f"[[swarm.uas]] index {extra[0]}: only {self.n_drones} drones")
 
     def build(self) -> None:
         """Create the drones (emulators not yet started) and write the manifest."""
@@ -221,12 +224,18 @@ class World:
             device_dir.mkdir(parents=True, exist_ok=True)
             lat, lon, alt = (float(v) for v in self.datum.from_enu([east, north, 0.0]))
             telemetry_port, autopilot_port = free_udp_port(), free_udp_port()
+            spec = sw.uas_spec(k)
+            battery = BatteryModel(
+                capacity_wh=(spec.battery_capacity_wh if spec else None) or sw.battery_capacity_wh,
+                initial_fraction=spec.battery_fraction if spec else 1.0,
+            )
             autopilot = AutopilotEmulator(
                 sysid=k + 1,
                 home=(lat, lon, alt),
                 outs=[("127.0.0.1", telemetry_port)],
                 bind=("127.0.0.1", autopilot_port),
                 seed=self.seed * 100 + k,
+                battery=battery,
             )
             czt = EmulatedGR1(
                 f"GR1A-{k + 1:04d}",

@@ -17,7 +17,10 @@
    command with mode `abort`): LAND or RTL per `mission.on_abort`. A mission that lists this
    drone in `recalled` (the operator's per-drone return or land) is an abort for this drone
    alone, with the recall's action; the brain gives it no slot. After touchdown it waits for a
-   later mission to fly again;
+   later mission to fly again. A battery below the mission's `battery_reserve_fraction` (for
+   3 s, `battery.py`) is the same for this drone alone, by RTL: it declares
+   `rs/{f}/uas/{u}/returning` (the brain gives it no slot, as for a lost drone), says why in its
+   health (degraded) and does not take off again below the reserve;
 5. SIGTERM/SIGINT: the stream stops and, if the vehicle is armed in GUIDED/OFFBOARD, it is put
    in LOITER (ArduPilot) / HOLD (PX4). Why that and not LAND: a service restart (an update, a
    crash loop of systemd) must not bring the swarm down in the middle of a field, and an
@@ -39,6 +42,7 @@ import time
 from collections.abc import Awaitable
 
 from services.swarm_ctrl.autopilot_link import AutopilotError, AutopilotLink
+from services.swarm_ctrl.battery import ReserveWatch, below_reserve, reserve_reason
 from services.swarm_ctrl.setpoints import Setpoint, SetpointPlanner
 from shared import keys
 from shared.clock import SystemClock
@@ -60,6 +64,7 @@ HOLD_AFTER_S = 1.0
 MISSION_POLL_S = 0.2
 SAFE_MODE_TIMEOUT_S = 4.0
 COUNTER_SYNC_S = 0.5
+BATTERY_POLL_S = 0.5
 
 
 def main(args: argparse.Namespace) -> int:
@@ -84,11 +89,15 @@ class Agent:
         self.flight_start_mono = 0.0
         self.in_control = False
         """True from takeoff until LAND/RTL is commanded: the vehicle flies on our setpoints."""
+        self.rt: ServiceRuntime | None = None
+        self.battery_note = ""
+        """Why this drone left the formation on its own (its battery), while it is out of it."""
 
     # --- lifecycle ------------------------------------------------------------------------------
 
     async def run(self, rt: ServiceRuntime) -> None:
         """The service's main coroutine (see the module docstring)."""
+        self.rt = rt
         rt.add_health_check(self.health)
         watch = MissionWatch(rt, self.fleet)
         mission = await watch.current()
@@ -100,7 +109,7 @@ class Agent:
             datum,
             clock,
             keep_fixes=False,
-            messages=CONTROL_MESSAGES,
+            messages=(*CONTROL_MESSAGES, "SYS_STATUS", "BATTERY_STATUS"),  # the reserve
         )
         planner = SetpointPlanner(
             self.uas,
@@ -172,6 +181,13 @@ class Agent:
             if mission.t_ns <= seen:  # a mission we already flew (or failed) to the end
                 await self._next_mission(watch, seen)
                 continue
+            fraction = link.source.state.battery_fraction
+            if below_reserve(fraction, mission.battery_reserve_fraction):
+                self.leave_formation(reserve_reason(fraction, mission.battery_reserve_fraction))
+                self.phase = "on the ground: no takeoff"
+                seen = mission.t_ns
+                continue
+            self.rejoin_formation()
             self.phase = "taking off"
             self.flight_start_mono = time.monotonic()
             self.in_control = True
@@ -206,17 +222,21 @@ class Agent:
         stop = asyncio.Event()
         stream = asyncio.ensure_future(link.stream(stop))
         holding: asyncio.Future[None] | None = None
+        low = asyncio.ensure_future(self._until_battery_low(link, watch))
         try:
             while True:
                 mission = watch.mission
                 assert mission is not None
                 self.apply(link, mission, datum)
                 mode = self.mode_of(mission)
+                if low.done():  # below the reserve: home alone, the others fly on
+                    self.leave_formation(low.result())
+                    mode = "abort"
                 if mode == "abort":
                     if holding is not None:
                         holding.cancel()
                         stream = asyncio.ensure_future(link.stream())
-                    link.request_abort(self.abort_action(mission))
+                    link.request_abort("rtl" if low.done() else self.abort_action(mission))
                     return await stream
                 if mode == "hold" and holding is None:
                     stop.set()
@@ -231,19 +251,47 @@ class Agent:
                 if holding is None:
                     self.phase = "flying"
                 changed = asyncio.ensure_future(self._next_mission(watch, mission.t_ns))
-                waits = {changed, stream if holding is None else holding}
+                waits = {changed, low, stream if holding is None else holding}
                 done, _ = await asyncio.wait(waits, return_when=asyncio.FIRST_COMPLETED)
                 if holding is not None and holding in done:
                     holding.result()  # the hold stream failed: raise it
+                if low in done:
+                    changed.cancel()
+                    continue
                 if changed not in done:
                     changed.cancel()
                     return stream.result()  # an abort from the swarm command stream
         finally:
-            for task in (stream, holding):
+            for task in (stream, holding, low):
                 if task is not None and not task.done():
                     task.cancel()
                     with contextlib.suppress(asyncio.CancelledError):
                         await task
+
+    async def _until_battery_low(self, link: AutopilotLink, watch: MissionWatch) -> str:
+        """Return the reason once the battery stays below the mission's reserve."""
+        reserve = ReserveWatch()
+        while True:
+            mission = watch.mission
+            assert mission is not None
+            fraction = link.source.state.battery_fraction
+            if reserve.update(fraction, mission.battery_reserve_fraction, link.clock.time_ns()):
+                return reserve_reason(fraction, mission.battery_reserve_fraction)
+            await asyncio.sleep(BATTERY_POLL_S)
+
+    def leave_formation(self, reason: str) -> None:
+        """Out of the formation on our own: the brain sees the token, the operator the reason."""
+        if not self.battery_note:
+            log.warning("leaving the formation", extra={"fields": {"reason": reason}})
+        self.battery_note = reason
+        if self.rt is not None:
+            self.rt.declare_token(keys.uas_returning(self.fleet, self.uas))
+
+    def rejoin_formation(self) -> None:
+        """A new flight with enough battery: back in the formation."""
+        if self.battery_note and self.rt is not None:
+            self.rt.undeclare_token(keys.uas_returning(self.fleet, self.uas))
+        self.battery_note = ""
 
     async def hold_here(self, link: AutopilotLink) -> None:
         """Stream the position where the hold began, zero velocity (mission `hold`)."""
@@ -337,6 +385,9 @@ class Agent:
         if self.datum_note:
             status = "degraded"
             details.append(self.datum_note)
+        if self.battery_note:
+            status = "degraded"
+            details.append(f"out of the formation: {self.battery_note}")
         return status, "; ".join(details)
 
     async def sync_counters(self, rt: ServiceRuntime, link: AutopilotLink) -> None:

@@ -8,8 +8,9 @@ heading, radius, spin phase and rate, a slot per member) and `swarm/state`.
 A member's reading is used for the estimate only while it is fresh (≤ `FRESH_S`), RTK-fixed or
 -float and not flagged stale; otherwise the member stays in formation but out of the estimate
 ("RTK lost on one drone: its measurements are not used for control, the formation holds").
-A drone the mission lists in `recalled` (sent back by the operator) gets no slot and adds no
-reading: the formation re-spaces over the others, as for a lost drone.
+A drone the mission lists in `recalled` (sent back by the operator), or that holds
+`rs/{f}/uas/{u}/returning` (its agent sent it home: battery below the mission's reserve), gets
+no slot and adds no reading: the formation re-spaces over the others, as for a lost drone.
 
 Replicas: several brains (`--id brain-a`, `--id brain-b`) may run at once; exactly one is
 active, chosen by `LeaderElection` over liveliness tokens (`shared/swarm/election.py`:
@@ -123,6 +124,8 @@ class Brain:
     tuning: dict[str, object] = field(default_factory=dict)
     members: set[str] = field(default_factory=set)
     latest: dict[str, tuple[FusedMeasurement, float]] = field(default_factory=dict)
+    returning: set[str] = field(default_factory=set)
+    """Members whose agents left the formation on their own (the `returning` tokens)."""
 
     def __post_init__(self) -> None:
         self.controller: SwarmController | None = None
@@ -163,7 +166,9 @@ class Brain:
         return [
             reading_of(m, self.mission.roi, received, now_s)
             for uas, (m, received) in sorted(self.latest.items())
-            if uas in self.members and self.mission.recall_of(uas) is None
+            if uas in self.members
+            and uas not in self.returning
+            and self.mission.recall_of(uas) is None
         ]
 
     def on_command(self, command: SwarmCommand) -> None:
@@ -249,6 +254,7 @@ class Brain:
         self.apply_mission(await watch.current())
         fused = rt.subscribe(keys.fused(self.fleet, keys.ANY), FusedMeasurement, maxsize=4096)
         agents = rt.watch_liveliness(keys.uas_alive(self.fleet, keys.ANY))
+        leaving = rt.watch_liveliness(keys.uas_returning(self.fleet, keys.ANY))
         others = rt.subscribe(keys.swarm_cmd(self.fleet), SwarmCommand)
         replicas = [
             rt.watch_liveliness(candidate_key(self.fleet, keys.ANY)),
@@ -264,6 +270,7 @@ class Brain:
             group.create_task(self._follow_mission(watch))
             group.create_task(self._take_fused(fused))
             group.create_task(self._track_members(agents))
+            group.create_task(self._track_returning(leaving))
             group.create_task(self._follow_commands(others))
             for replica_watch in replicas:
                 group.create_task(self._track_replicas(replica_watch))
@@ -283,6 +290,12 @@ class Brain:
             uas = keys.parse_key(change.key).uas
             (self.members.add if change.alive else self.members.discard)(uas)
             log.info("member", extra={"fields": {"uas": uas, "alive": change.alive}})
+
+    async def _track_returning(self, tokens: LivelinessWatch) -> None:
+        async for change in tokens:
+            uas = keys.parse_key(change.key).uas
+            (self.returning.add if change.alive else self.returning.discard)(uas)
+            log.info("returning on its own", extra={"fields": {"uas": uas, "out": change.alive}})
 
     async def _follow_commands(self, commands: Subscription[SwarmCommand]) -> None:
         async for received in commands:
@@ -343,7 +356,9 @@ class Brain:
         if d is None:
             return "ok", f"waiting for members ({len(self.members)} agents up)"
         status: HealthStatus = "ok" if d.n_usable >= 3 or d.mode == "hold" else "degraded"
+        away = sorted(self.returning & self.members)
         return status, (
             f"{role}: {d.mode}/{d.phase}: {d.n_usable} usable of {len(self.members)} members, "
             f"T_avg {d.t_avg_cps:.0f} cps"
+            + (f"; returning on their own: {', '.join(away)}" if away else "")
         )
