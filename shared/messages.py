@@ -305,6 +305,32 @@ class Health(Message, tag="health", kw_only=True):
     """Monotonic counters: messages out/in, drops, decode errors, device errors…"""
 
 
+# --- preflight -------------------------------------------------------------------------------
+
+PreflightVerdict = Literal["go", "warn", "no-go"]
+
+
+class PreflightCheck(msgspec.Struct, frozen=True, gc=False, forbid_unknown_fields=False):
+    """One preflight check of a drone: its verdict and, when not plainly go, why."""
+
+    name: Name
+    verdict: PreflightVerdict
+    reason: Text = ""
+
+
+class Preflight(Message, tag="preflight", kw_only=True):
+    """A drone's go / no-go: answered by its agent on the `uas/{u}/preflight` queryable.
+
+    `verdict` is the worst of the checks' (no-go > warn > go); a drone with no checks is no-go.
+    """
+
+    uas_id: Id
+    verdict: PreflightVerdict = "no-go"
+    checks: Annotated[list[PreflightCheck], Meta(max_length=64)] = msgspec.field(
+        default_factory=list
+    )
+
+
 # --- swarm -----------------------------------------------------------------------------------
 
 
@@ -462,6 +488,7 @@ ALL_MESSAGES: tuple[type[Message], ...] = (
     NavFix,
     FusedMeasurement,
     Health,
+    Preflight,
     SwarmCommand,
     SwarmState,
     Mission,
@@ -477,6 +504,7 @@ AnyMessage = (
     | NavFix
     | FusedMeasurement
     | Health
+    | Preflight
     | SwarmCommand
     | SwarmState
     | Mission

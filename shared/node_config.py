@@ -255,7 +255,12 @@ def _drone_argv(service: str, config: DroneConfig) -> list[str]:
         argv = ["fusion", *common, "--nav", f.nav, "--max-gap-s", repr(f.max_gap_s)]
         return [*argv, *(["--store", f.store] if f.store else []), *f.args]
     if service == "agent":
-        return ["agent", *common, "--autopilot", config.agent.autopilot, *config.agent.args]
+        # preflight expects the services this drone runs, and checks the disk of fusion's store
+        expected = [f"sensor-{kind}" for kind in sorted(config.sensor)] + ["fusion"]
+        expect = [arg for name in expected for arg in ("--expect-service", name)]
+        store = ["--store", config.fusion.store] if config.fusion.store else []
+        return ["agent", *common, "--autopilot", config.agent.autopilot, *expect, *store,
+                *config.agent.args]  # fmt: skip
     raise ConfigError(f"{service!r} is not a drone service (one of {', '.join(DRONE_SERVICES)})")
 
 

@@ -7,6 +7,7 @@ handler.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from shared.cli_args import add_onboard_arguments
 
@@ -39,6 +40,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--autopilot", required=True, type=autopilot_connection, metavar="URL",
         help="MAVLink connection string of the autopilot, e.g. udpout:127.0.0.1:5762",
+    )  # fmt: skip
+    parser.add_argument(
+        "--expect-service", action="append", metavar="NAME",
+        help="an onboard service preflight requires (repeat; default sensor-czt, sensor-clyc, "
+        "fusion); sensor-KIND also requires a plugged, calibrated, counting KIND sensor",
+    )  # fmt: skip
+    parser.add_argument(
+        "--store", type=Path, metavar="PATH",
+        help="fusion's store (preflight checks the free space where it lives; default "
+        "./fused-{uas}.sqlite, fusion's own default)",
     )  # fmt: skip
     add_onboard_arguments(parser)
     parser.set_defaults(handler=_run)

@@ -194,9 +194,10 @@ class Demo:
             self.group.start(
                 f"{uas}-agent",
                 radswarm(
-                    "agent", *common, "--autopilot", f"udpout:127.0.0.1:{drone.autopilot_port}"
+                    "agent", *common, "--autopilot", f"udpout:127.0.0.1:{drone.autopilot_port}",
+                    "--store", str(self.run_dir / uas / "fused.sqlite"),
                 ),
-            )
+            )  # fmt: skip
         if self.options.http is not None:  # the bound URL (port 0 too), from its log line
             record = await ground.wait_for_log("dashboard up", timeout_s=60.0)
             self.dashboard_url = str(record.get("url", ""))

@@ -40,9 +40,11 @@ import contextlib
 import logging
 import time
 from collections.abc import Awaitable
+from pathlib import Path
 
 from services.swarm_ctrl.autopilot_link import AutopilotError, AutopilotLink
 from services.swarm_ctrl.battery import ReserveWatch, below_reserve, reserve_reason
+from services.swarm_ctrl.preflight_probe import DEFAULT_EXPECTED_SERVICES, PreflightProbe
 from services.swarm_ctrl.setpoints import Setpoint, SetpointPlanner
 from shared import keys
 from shared.clock import SystemClock
@@ -92,6 +94,8 @@ class Agent:
         self.rt: ServiceRuntime | None = None
         self.battery_note = ""
         """Why this drone left the formation on its own (its battery), while it is out of it."""
+        self.launch_enu: tuple[float, float] | None = None
+        """Where the current flight took off (fleet ENU): the home RTL returns to."""
 
     # --- lifecycle ------------------------------------------------------------------------------
 
@@ -121,19 +125,31 @@ class Agent:
         )
         link = AutopilotLink(source, planner, datum, clock, rate_hz=SETPOINT_RATE_HZ)
         self.link = link
+        probe = PreflightProbe(
+            rt,
+            self.fleet,
+            self.uas,
+            link,
+            watch,
+            expected_services=tuple(self.args.expect_service or DEFAULT_EXPECTED_SERVICES),
+            store_path=self.args.store or Path(f"fused-{self.uas}.sqlite"),
+            home=self.home,
+            flying=lambda: self.in_control,
+        )
         await source.start()
         try:
-            self.phase = "connecting to the autopilot"
-            while True:
-                try:
-                    flavour = await link.connect(timeout_s=5.0)
-                    break
-                except TimeoutError as error:
-                    log.warning(str(error))
-            rt.declare_token(keys.uas_alive(self.fleet, self.uas))
-            log.info("autopilot link up", extra={"fields": {"flavour": flavour}})
-            commands = rt.subscribe(keys.swarm_cmd(self.fleet), SwarmCommand)
             async with asyncio.TaskGroup() as group:
+                group.create_task(probe.run())  # answers "no heartbeat" while connecting
+                self.phase = "connecting to the autopilot"
+                while True:
+                    try:
+                        flavour = await link.connect(timeout_s=5.0)
+                        break
+                    except TimeoutError as error:
+                        log.warning(str(error))
+                rt.declare_token(keys.uas_alive(self.fleet, self.uas))
+                log.info("autopilot link up", extra={"fields": {"flavour": flavour}})
+                commands = rt.subscribe(keys.swarm_cmd(self.fleet), SwarmCommand)
                 group.create_task(watch.follow())
                 group.create_task(self.feed(link, commands))
                 group.create_task(self.sync_counters(rt, link))
@@ -189,6 +205,7 @@ class Agent:
                 continue
             self.rejoin_formation()
             self.phase = "taking off"
+            self.launch_enu = self.home()
             self.flight_start_mono = time.monotonic()
             self.in_control = True
             takeoff = asyncio.ensure_future(link.start_flight(mission.altitude_m))
@@ -300,6 +317,13 @@ class Agent:
         while True:
             link.send_setpoint(hold)
             await asyncio.sleep(1.0 / link.rate_hz)
+
+    def home(self) -> tuple[float, float] | None:
+        """The launch point in flight, else where the vehicle stands now (fleet ENU)."""
+        if self.in_control and self.launch_enu is not None:
+            return self.launch_enu
+        pos = self.link.position_enu() if self.link is not None else None
+        return None if pos is None else (pos[0], pos[1])
 
     def mode_of(self, mission: Mission) -> str:
         """The mission's mode for this drone: `abort` once the operator recalled it."""

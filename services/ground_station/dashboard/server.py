@@ -40,6 +40,7 @@ from aiohttp import WSMsgType, web
 from services.ground_station.console.control import MissionControl
 from services.ground_station.console.desk import MissionDesk
 from services.ground_station.console.operators import OperatorStore
+from services.ground_station.console.preflight_poll import MeshPreflight
 from services.ground_station.console.routes import Console
 from services.ground_station.dashboard.address import url_of
 from services.ground_station.dashboard.estimate import estimate_contour
@@ -354,8 +355,11 @@ async def serve_dashboard(
     options = options or ConsoleOptions()
     state = DashboardState(station.fleet)
     desk = None
+    preflight = MeshPreflight(station.runtime, station.fleet)
     if options.control is not None:
-        desk = MissionDesk(station, options.control, drones=lambda: _agents_up(state))
+        desk = MissionDesk(
+            station, options.control, drones=lambda: _agents_up(state), preflight=preflight
+        )
     console = Console(host, options.ssl_context is not None, options.operators, desk)
     server = DashboardServer(
         state, station.out_dir, host, port, console=console, ssl_context=options.ssl_context,
@@ -366,7 +370,11 @@ async def serve_dashboard(
     station.liveliness_observers.append(server.observe_liveliness)
     await server.start()
     try:
-        yield server
+        if desk is None:
+            yield server
+        else:
+            async with running(preflight.run()):  # the board and the start gate, live
+                yield server
     finally:
         await server.stop()
 

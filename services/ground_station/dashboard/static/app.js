@@ -525,7 +525,8 @@ function renderConsole() {
   }
   const board = (state && state.console && state.console.preflight) || [];
   $("preflight").querySelector("ul").innerHTML = board.length
-    ? board.map((v) => `<li data-uas="${esc(v.uas_id)}" data-verdict="${esc(v.verdict)}">`
+    ? board.map((v) => `<li data-uas="${esc(v.uas_id)}" data-verdict="${esc(v.verdict)}" title="`
+      + `${esc((v.checks || []).map((c) => `${c.name} ${c.verdict}: ${c.reason}`).join("\n"))}">`
       + `${esc(v.uas_id)}: <b class="${v.verdict === "go" ? "ok" : v.verdict === "warn" ? "warn" : "bad"}">`
       + `${esc(v.verdict)}</b> ${esc(v.reasons.join("; "))}</li>`).join("")
     : "<li>no drone up</li>";
