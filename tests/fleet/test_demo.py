@@ -54,6 +54,11 @@ def test_track_and_measurements(demo_run: tuple[Path, subprocess.CompletedProces
     sensors = {m["sensor_id"].split("-")[0] for m in measurements}
     assert sensors == {"czt", "clyc"}
     assert all(-90 <= float(m["lat_deg"]) <= 90 for m in measurements)
+    # H*(10) for the CZT windows (the last, new column), none for the CLYC's
+    assert list(measurements[0])[-1] == "dose_rate_usv_h"
+    czt_dose = [float(m["dose_rate_usv_h"]) for m in measurements if m["sensor_id"][:3] == "czt"]
+    assert all(d >= 0.0 for d in czt_dose) and sum(czt_dose) > 0.0
+    assert all(m["dose_rate_usv_h"] == "" for m in measurements if m["sensor_id"][:4] == "clyc")
 
 
 def test_mcap_has_fixes_and_streams(demo_run: tuple[Path, subprocess.CompletedProcess]) -> None:

@@ -2,11 +2,13 @@
 drones, every service its own process over Zenoh), an operator made with `radswarm operator
 add`, and `radswarm mission start|pause|resume|abort` through the ground station's console.
 
-The drones must stay on the ground until the start, take off on it, hold on pause (the
-formation's centre stops), fly on after resume, one drone returns to launch on its own recall
-while the others fly on, and the abort lands the rest; `mission.mcap` records every action with
-the operator's name. What the drones do is read from the autopilot emulators' telemetry, via
-the dashboard's `/api/state` (mode, armed, height).
+Before the start every drone answers its preflight queryable: one whose RTK is lost shows no-go
+on the board, in `radswarm preflight` and refuses the start; once it has RTK again the start
+needs no override. The drones must stay on the ground until the start, take off on it, hold on
+pause (the formation's centre stops), fly on after resume, one drone returns to launch on its
+own recall while the others fly on, and the abort lands the rest; `mission.mcap` records every
+action with the operator's name. What the drones do is read from the autopilot emulators'
+telemetry, via the dashboard's `/api/state` (mode, armed, height).
 """
 
 from __future__ import annotations
@@ -114,11 +116,29 @@ def test_start_pause_resume_recall_abort(fleet: tuple[str, Path, Callable[[], No
     _until(url, "three agents up", lambda s: sum(u["agent"] for u in s["uas"]) == 3, 120)
     time.sleep(3.0)
     assert all(not u["armed"] and _up(u) < 1.0 for u in _state(url)["uas"]), "flew before start"
+    _until(
+        url,
+        "every drone answers preflight",
+        lambda s: _verdicts(s) == {"uas0": "warn", "uas1": "warn", "uas2": "warn"},
+        60,
+    )
+    board = _board(_state(url))  # a plain mesh: no certificate is the only warning
+    assert board["uas0"]["reasons"] == ["certificate: plain mesh: no certificate"]
+
+    _faults(out, {"uas1": {"gps": "3d"}})  # RTK lost on uas1
+    state = _until(url, "uas1 no-go", lambda s: _verdicts(s).get("uas1") == "no-go", 30)
+    assert any(r.startswith("nav: no RTK") for r in _board(state)["uas1"]["reasons"])
+    shell = _radswarm("preflight", "--fleet", "demo", "--router", _ground_router(out),
+                      "--uas", "uas1")  # fmt: skip
+    assert shell.returncode == 1, shell.stdout + shell.stderr
+    assert "uas1  NO-GO" in shell.stdout and "no RTK" in shell.stdout
     refused = _radswarm("mission", "start", "--console", url, "--operator", "alice",
                         env={"RADSWARM_PASSWORD": PASSWORD})  # fmt: skip
-    assert refused.returncode == 1 and "preflight is not go" in refused.stderr
+    assert refused.returncode == 1 and "preflight is not go for uas1 (no-go)" in refused.stderr
 
-    event = _mission(url, "start", "--override", "preflight checks not available")
+    _faults(out, {"uas1": {"gps": "rtk_fixed"}})
+    _until(url, "uas1 back to warn", lambda s: _verdicts(s).get("uas1") == "warn", 30)
+    event = _mission(url, "start")  # warnings do not block: no override
     assert event["action"] == "start" and event["mode"] == "contour"
     _until(url, "airborne", lambda s: all(u["armed"] and _up(u) > 8.0 for u in s["uas"]), 120)
 
@@ -149,7 +169,33 @@ def test_start_pause_resume_recall_abort(fleet: tuple[str, Path, Callable[[], No
     events = _control_events(out / "mission.mcap")
     assert [e["action"] for e in events] == ["start", "pause", "resume", "return", "abort"]
     assert all(e["operator"] == "alice" for e in events)
-    assert events[0]["override_reason"] == "preflight checks not available"
+    assert "override_reason" not in events[0]
+    assert events[0]["preflight"] == {"uas0": "warn", "uas1": "warn", "uas2": "warn"}
+
+
+def _board(state: dict) -> dict[str, dict]:
+    return {v["uas_id"]: v for v in state["console"]["preflight"]}
+
+
+def _verdicts(state: dict) -> dict[str, str]:
+    return {u: v["verdict"] for u, v in _board(state).items()}
+
+
+def _faults(out: Path, faults: dict) -> None:
+    """Inject faults in the emulated world (`faults.json`, written atomically)."""
+    path = out / "run" / "faults.json"
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(faults))
+    tmp.replace(path)
+
+
+def _ground_router(out: Path) -> str:
+    """The ground router's endpoint, from its `router up` log line."""
+    for line in (out / "logs" / "router-ground.log").read_text().splitlines():
+        record = json.loads(line)
+        if record.get("msg") == "router up":
+            return record["listen"][0]
+    raise AssertionError("no 'router up' line in the ground router's log")
 
 
 def _stopped_centre(url: str, timeout_s: float) -> list[float]:
