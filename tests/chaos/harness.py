@@ -244,9 +244,14 @@ class ChaosFleet:
     """The demo fleet (N drones, two brain replicas), its observers, and the fault levers."""
 
     def __init__(
-        self, out_dir: Path, drones: int = 4, seed: int = 1, netns: NetnsLink | None = None
+        self,
+        out_dir: Path,
+        drones: int = 4,
+        seed: int = 1,
+        netns: NetnsLink | None = None,
+        scenario_path: Path | None = None,
     ) -> None:
-        scenario_path = default_scenario_path()
+        scenario_path = scenario_path or default_scenario_path()
         scenario, _ = load_scenario(scenario_path)
         options = DemoOptions(
             scenario=scenario_path,

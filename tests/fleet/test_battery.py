@@ -122,5 +122,5 @@ def test_a_drone_low_on_battery_returns_and_the_others_fly_on(fleet: str) -> Non
         assert _slots(state) == ["uas0", "uas1"]
         assert state["swarm"]["command"]["mode"] == "contour"
         time.sleep(1.0)
-    reason = next(a["text"] for a in _drone(state, "uas2")["alarms"] if "battery" in a["text"])
-    assert "below the mission's reserve 20 %" in reason
+    why = [a["text"] for a in _drone(state, "uas2")["alarms"] if a["kind"] == "service_unhealthy"]
+    assert any("out of the formation: battery" in t and "reserve 20 %" in t for t in why), why

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import pytest
 
@@ -183,3 +184,25 @@ def test_console_verdict_from_an_answer() -> None:
     assert blockers({"uas1": verdict}) == [verdict]
     assert verdict_of("uas1", (answer, NOW), NOW + 7 * S, 6 * S).verdict == "unknown"
     assert verdict_of("uas1", None, NOW, 6 * S).verdict == "unknown"
+
+
+def test_certificate_days_from_the_drones_pki(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import datetime as dt
+
+    from services.swarm_ctrl.preflight_probe import cert_days_left
+    from shared.mesh.secure import ENV_IDENTITY, ENV_PKI
+    from shared.pki import init_ca, issue
+
+    issued = dt.datetime(2026, 1, 1, tzinfo=dt.UTC)
+    init_ca(tmp_path, "alpha", now=issued)
+    issue(tmp_path, "drone", "uas1", now=issued, valid_days=20)
+    monkeypatch.delenv(ENV_IDENTITY, raising=False)
+    monkeypatch.delenv(ENV_PKI, raising=False)
+    assert cert_days_left("uas1", issued) == (None, "plain mesh: no certificate")
+    monkeypatch.setenv(ENV_PKI, str(tmp_path))
+    days, note = cert_days_left("uas1", issued + dt.timedelta(days=5))
+    assert note == "" and days == pytest.approx(15.0, abs=0.01)
+    missing, why = cert_days_left("uas9", issued)
+    assert missing is None and "cannot read" in why
