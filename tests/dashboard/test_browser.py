@@ -203,13 +203,23 @@ def test_spectra_products_and_screenshot(page: tuple, fleet: Fleet) -> None:
         timeout=90_000,
     )
     assert "mission.mcap" in (tab.locator("#products").text_content() or "")
-    assert tab.locator("#units option[value=dose]").is_disabled()
+    assert not tab.locator("#units option[value=dose]").is_disabled()  # the CZTs report H*(10)
     with urllib.request.urlopen(fleet.url + "products/", timeout=30) as response:
         names = [p["name"] for p in json.loads(response.read())]
     assert "mission.mcap" in names and not any(n.startswith(("logs", "run")) for n in names)
     ARTIFACTS.mkdir(exist_ok=True)
     tab.screenshot(path=str(ARTIFACTS / "dashboard.png"), full_page=True)
     assert (ARTIFACTS / "dashboard.png").stat().st_size > 10_000
+    tab.select_option("#units", "dose")  # the table and the heat map in µSv/h
+    tab.wait_for_function(
+        "document.querySelector('#legend').textContent.includes('µSv/h')", timeout=10_000
+    )
+    assert "µSv/h" in (tab.locator("#drones").text_content() or "")
+    tab.screenshot(path=str(ARTIFACTS / "dashboard-dose.png"), full_page=True)
+    tab.select_option("#units", "cps")
+    tab.wait_for_function(
+        "!document.querySelector('#legend').textContent.includes('µSv/h')", timeout=10_000
+    )
     assert errors == []
 
 
