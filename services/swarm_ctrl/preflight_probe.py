@@ -72,6 +72,21 @@ def cert_days_left(uas: str, now: dt.datetime) -> tuple[float | None, str]:
     return (cert.not_valid_after_utc - now).total_seconds() / 86400.0, ""
 
 
+def free_disk(store_path: Path) -> tuple[Path, int | None, str]:
+    """(directory examined, free bytes or None, why not): the store's directory, or its nearest
+    ancestor this process may examine (a sandboxed agent may not enter fusion's StateDirectory;
+    the ancestor is on the same file system unless a mount lies between)."""
+    wanted = store_path.parent if str(store_path.parent) else Path(".")
+    error: OSError | None = None
+    for directory in (wanted, *wanted.parents):
+        try:
+            return directory, shutil.disk_usage(directory).free, ""
+        except OSError as failed:
+            error = error or failed
+    reason = error.strerror if error is not None and error.strerror else str(error)
+    return wanted, None, f"cannot examine {wanted}: {reason}"
+
+
 class PreflightProbe:
     """Everything the checks need, kept current from the mesh; answers the queryable."""
 
@@ -190,12 +205,7 @@ class PreflightProbe:
                 real_time_s=sum(b.duration_ns for b in recent) * 1e-9,
             )
         days, cert_note = cert_days_left(self.uas, dt.datetime.now(dt.UTC))
-        store_dir = self.store_path.parent if str(self.store_path.parent) else Path(".")
-        free, disk_note = None, ""
-        try:
-            free = shutil.disk_usage(store_dir).free
-        except OSError as error:
-            disk_note = f"cannot examine {store_dir}: {error.strerror or error}"
+        store_dir, free, disk_note = free_disk(self.store_path)
         mission = self.watch.mission
         kinds = [
             s.removeprefix("sensor-") for s in self.expected_services if s.startswith("sensor-")

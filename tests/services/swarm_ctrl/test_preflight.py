@@ -206,3 +206,10 @@ def test_certificate_days_from_the_drones_pki(
     assert note == "" and days == pytest.approx(15.0, abs=0.01)
     missing, why = cert_days_left("uas9", issued)
     assert missing is None and "cannot read" in why
+
+
+def test_free_disk_at_the_nearest_directory_that_can_be_examined(tmp_path: Path) -> None:
+    from services.swarm_ctrl.preflight_probe import free_disk
+
+    where, free, note = free_disk(tmp_path / "not" / "yet" / "fused.sqlite")
+    assert where == tmp_path and free is not None and free > 0 and note == ""
