@@ -35,6 +35,8 @@ ExtraArgs = Annotated[
 
 ROUTER_PORT = 7447
 DEFAULT_PKI = "/etc/radswarm/pki"
+FUSION_STATE_DIR = "/var/lib/radswarm/fusion"
+"""The fusion unit's StateDirectory (`radswarm-fusion.service`): its store's default home."""
 
 
 def _scheme(insecure: bool) -> str:
@@ -286,6 +288,9 @@ def _drone_service(service: str, config: DroneConfig) -> NodeService:
     if service == "agent":
         fields["autopilot"] = config.agent.autopilot
         keys["autopilot"] = "agent.autopilot"
+        # preflight expects the services this drone runs, and checks the disk of fusion's store
+        fields["expect_service"] = [f"sensor-{kind}" for kind in sorted(config.sensor)] + ["fusion"]
+        fields["store"] = config.fusion.store or f"{FUSION_STATE_DIR}/fused-{config.uas}.sqlite"
         return NodeService("agent", fields, keys, list(config.agent.args), **secure)
     raise ConfigError(f"{service!r} is not a drone service (one of {', '.join(DRONE_SERVICES)})")
 

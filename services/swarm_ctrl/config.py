@@ -17,6 +17,10 @@ class AgentConfig(OnboardConfig, frozen=True):
 
     autopilot: Annotated[str, msgspec.Meta(min_length=1, max_length=512)]
     """The autopilot's MAVLink connection string, e.g. udpout:127.0.0.1:5762."""
+    expect_service: tuple[Id, ...] = ()
+    """The onboard services preflight requires; empty: sensor-czt, sensor-clyc and fusion."""
+    store: Annotated[str, msgspec.Meta(max_length=4096)] = ""
+    """Fusion's store, where preflight checks the free disk; empty: ./fused-{uas}.sqlite."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
