@@ -72,6 +72,16 @@ class FieldSpec(_Section):
     obstacles: list[ObstacleSpec] = []
 
 
+class UasSpec(_Section):
+    """One drone's own settings (`[[swarm.uas]]`, by index like `[[plug_events]]`)."""
+
+    index: Annotated[int, Meta(ge=0, le=63)]
+    battery_capacity_wh: Positive | None = None
+    """This drone's battery capacity; `[swarm] battery_capacity_wh` when unset."""
+    battery_fraction: Annotated[float, Meta(ge=0.0, le=1.0)] = 1.0
+    """Charge at the start (1 = full)."""
+
+
 class SwarmSpec(_Section):
     n_uas: Annotated[int, Meta(ge=1, le=64)]
     radius_m: Positive
@@ -86,6 +96,18 @@ class SwarmSpec(_Section):
     geofence_max_m: Point | None = None
     control_rate_hz: Annotated[float, Meta(gt=0.0, le=1000.0)] = 10.0
     lose_uas_at_s: NonNegative | None = None  # drop the last member at this time (robustness)
+    battery_capacity_wh: Positive = 100.0
+    """Every emulated drone's battery (the fleet run's autopilots): 20 min of hover at 300 W."""
+    uas: list[UasSpec] = []
+
+    def __post_init__(self) -> None:
+        indices = [u.index for u in self.uas]
+        if len(set(indices)) != len(indices):
+            raise ValueError("[[swarm.uas]] lists a drone index twice")
+
+    def uas_spec(self, index: int) -> UasSpec | None:
+        """The `[[swarm.uas]]` entry of drone `index`, if any."""
+        return next((u for u in self.uas if u.index == index), None)
 
 
 class MissionSpec(_Section):
@@ -96,6 +118,8 @@ class MissionSpec(_Section):
     area_min_m: Point | None = None  # survey: the rectangle's south-west corner
     area_max_m: Point | None = None  # survey: its north-east corner
     line_spacing_m: Annotated[float, Meta(ge=0.1, le=1e4)] | None = None  # survey lanes
+    battery_reserve_fraction: Annotated[float, Meta(ge=0.0, le=1.0)] = 0.2
+    """A drone whose battery falls below this returns to launch on its own (the fleet run)."""
 
     def __post_init__(self) -> None:
         if self.mode == "contour" and self.contour_cps is None:
@@ -344,4 +368,5 @@ def mission_from_scenario(
         area_min_m=mi.area_min_m or (0.0, 0.0),
         area_max_m=mi.area_max_m or (0.0, 0.0),
         line_spacing_m=mi.line_spacing_m or 0.0,
+        battery_reserve_fraction=mi.battery_reserve_fraction,
     )

@@ -19,6 +19,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--autopilot", required=True, metavar="URL",
         help="MAVLink connection string of the autopilot, e.g. udpout:127.0.0.1:5762",
     )  # fmt: skip
+    parser.add_argument(
+        "--expect-service", action="append", metavar="NAME",
+        help="an onboard service preflight requires (repeat; default sensor-czt, sensor-clyc, "
+        "fusion); sensor-KIND also requires a plugged, calibrated, counting KIND sensor",
+    )  # fmt: skip
+    parser.add_argument(
+        "--store", metavar="PATH",
+        help="fusion's store (preflight checks the free space where it lives; default "
+        "./fused-{uas}.sqlite, fusion's own default)",
+    )  # fmt: skip
     add_onboard_arguments(parser)
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from services.sensor_czt.dose import DoseFunction
 from services.sensor_czt.net_roi import net_windows
 from shared.messages import CountBatch, RoiCounts, Spectrum
 
@@ -94,6 +95,7 @@ class Accumulator:
         dead_time_s: float = 10e-6,
         n_channels: int = 4096,
         first_seq: int = 0,
+        dose: bool = False,
     ) -> None:
         if window_ns <= 0:
             raise ValueError(f"window {window_ns} ns must be > 0")
@@ -103,6 +105,9 @@ class Accumulator:
         self.dead_time_s = float(dead_time_s)
         self.n_channels = n_channels
         self.rois = tuple(rois)
+        self.with_dose = dose
+        """Weigh every window's spectrum by the GR1's G(E) into an H*(10) rate (`dose.py`)."""
+        self.dose: DoseFunction | None = None
         self.recalibrate(energy_cal_keV)
         self.seq = first_seq
         self.skipped_windows = 0
@@ -125,6 +130,8 @@ class Accumulator:
             raise ValueError("an energy calibration is needed to place ROIs")
         self.energy_cal_keV = tuple(float(c) for c in energy_cal_keV)
         self._net = net_windows(self.rois, self.energy_cal_keV, self.n_channels)
+        if self.with_dose:
+            self.dose = DoseFunction(self.energy_cal_keV, self.n_channels)
 
     def set_rois(self, rois: Sequence[Roi]) -> None:
         """Report these ROIs from the open window on (it is counted in full, so its batch
@@ -180,6 +187,7 @@ class Accumulator:
         live = self.live_time_s(real_s, gross)
         roi_counts, net, net_var = self._net.net(counts)
         rate = gross / live if live > 0 else 0.0
+        dose, dose_unc = (-1.0, 0.0) if self.dose is None else self.dose.rate_usv_h(counts, live)
         batch = CountBatch(
             t_ns=self._window_start_ns,
             seq=self.seq,
@@ -205,6 +213,8 @@ class Accumulator:
             gamma_counts=gross,
             gamma_rate_cps=rate,
             dropped_events=self._window_dropped,
+            dose_rate_usv_h=dose,
+            dose_rate_unc_usv_h=dose_unc,
         )
         self.seq += 1
         self._window_start_ns += self.window_ns

@@ -11,8 +11,9 @@ the same as in the fast simulator. This module adds what flying it over the mesh
   never more than `lead_m` ahead of the drone: the agents fly to their slot (the command's
   velocity and spin are zero), so the drone flies the lane at about the mission speed, and a
   drone held back (wind, a slow link) is waited for instead of cut loose;
-* a member whose liveliness token is gone, or whom the operator recalled, is lost to the
-  plan: its unfinished lane and its queue go to the others at once;
+* a member whose liveliness token is gone, whom the operator recalled, or who returns on its
+  own (battery below the reserve) is lost to the plan: its unfinished lane and its queue go
+  to the others at once;
 * a drone with no lane left, or whose position is stale, hovers at its last position.
 
 The agents still gate every command (freshness, fence, replay): a survey slot is an ordinary
