@@ -23,6 +23,9 @@ from msgspec import Meta
 
 from shared.ids import ID_MAX_LENGTH, ID_PATTERN, validate_id
 
+SIGNATURE_MAX_BYTES = 128
+"""A raw ECDSA P-256 signature is 64 bytes; the bound leaves room for a larger curve."""
+
 # --- constrained scalar types: units are in the field names, ranges are physical ----------
 
 Id = Annotated[
@@ -47,6 +50,10 @@ Finite = Annotated[float, Meta(ge=-1e18, le=1e18)]
 EnergyKeV = Annotated[float, Meta(ge=0.0, le=100_000.0)]
 Name = Annotated[str, Meta(min_length=1, max_length=64)]
 Text = Annotated[str, Meta(max_length=1024)]
+Signer = Annotated[str, Meta(max_length=ID_MAX_LENGTH + 8)]
+"""The certificate common name (`{role}-{id}`) of a signed message's issuer; empty: unsigned."""
+Signature = Annotated[bytes, Meta(max_length=SIGNATURE_MAX_BYTES)]
+"""ECDSA P-256 over the message without `sig` (`shared.signing`); empty: unsigned."""
 Channels = Annotated[list[Annotated[int, Meta(ge=0, le=2**32 - 1)]], Meta(max_length=65536)]
 Coefficients = Annotated[list[Finite], Meta(max_length=8)]
 
@@ -332,6 +339,9 @@ class SwarmCommand(Message, tag="swarm_cmd", kw_only=True):
     spin_rate_radps: Annotated[float, Meta(ge=-10.0, le=10.0)]
     slots: Annotated[list[Slot], Meta(max_length=64)]
     valid_for_s: Annotated[float, Meta(gt=0.0, le=10.0)] = 1.0
+    signer: Signer = ""
+    """Who signed it (`brain-{brain_id}`); agents of a secure fleet accept only signed commands."""
+    sig: Signature = b""
 
 
 class SourceEstimate(msgspec.Struct, frozen=True, gc=False):
@@ -402,6 +412,9 @@ class Mission(Message, tag="mission", kw_only=True):
     start_east_m: LocalM = 0.0
     start_north_m: LocalM = 0.0
     on_abort: AbortAction = "land"
+    signer: Signer = ""
+    """Who signed it (a `ground-{id}` identity); a secure fleet accepts only signed missions."""
+    sig: Signature = b""
 
     def __post_init__(self) -> None:
         if self.mode == "contour" and self.contour_cps <= 0.0:

@@ -2,8 +2,9 @@
 
 Zenoh's TLS transport authenticates both ends of every link against the fleet CA (mutual TLS),
 and the routers' access control matches a link's *certificate common name*. So the common name
-is the identity: `{role}-{id}` with role `drone`, `brain` or `ground` (the access-control rules
-in `shared.mesh.secure` are written per role and id). Layout of a PKI directory:
+is the identity: `{role}-{id}` with role `drone`, `brain`, `ground` or `view` (the
+access-control rules in `shared.mesh.secure` are written per role and id). Layout of a PKI
+directory:
 
     ca.pem, ca.key                   the fleet CA (the key stays on the operator's machine)
     {role}-{id}.pem, {role}-{id}.key one identity (the key goes only to the machine it names)
@@ -24,11 +25,13 @@ import stat
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final, Literal, get_args
+from typing import Any, Final, Literal, get_args
 
 from shared.ids import InvalidIdError, validate_id
 
-Role = Literal["drone", "brain", "ground"]
+Role = Literal["drone", "brain", "ground", "view"]
+"""`view` is read-only (dashboards, `radswarm ls`/`tap`, the demo's live view): it may read the
+fleet's keys at the ground router, write nothing and sign nothing (`shared.signing`)."""
 ROLES: Final[tuple[str, ...]] = get_args(Role)
 CA_CERT: Final = "ca.pem"
 CA_KEY: Final = "ca.key"
@@ -389,11 +392,18 @@ def fleet_identities(pki_dir: str | Path, *, now: dt.datetime) -> list[tuple[Rol
     This is the router's list of who may do what: a certificate removed from the router's
     directory loses every permission at the router's next start (see docs/security.md).
     """
+    return [(role, ident) for role, ident, _ in fleet_certificates(pki_dir, now=now)]
+
+
+def fleet_certificates(pki_dir: str | Path, *, now: dt.datetime) -> list[tuple[Role, str, Any]]:
+    """(role, id, certificate) of every identity in `pki_dir`, each checked as in
+    `fleet_identities`: the routers' rights and the signature checks (`shared.signing`) come
+    from the same certificates, so removing one revokes both."""
     from cryptography.x509.oid import NameOID
 
     root = Path(pki_dir)
     ca_cert = _read_ca_cert(root)
-    found: list[tuple[Role, str]] = []
+    found: list[tuple[Role, str, Any]] = []
     for path in sorted(root.glob("*.pem")):
         if path.name == CA_CERT:
             continue
@@ -404,5 +414,5 @@ def fleet_identities(pki_dir: str | Path, *, now: dt.datetime) -> list[tuple[Rol
         names = [a.value for a in cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)]  # type: ignore[attr-defined]
         if names != [common_name(role, ident)]:
             raise PkiError(f"{path}: common name {names} does not match the file name")
-        found.append((role, ident))  # type: ignore[arg-type]
+        found.append((role, ident, cert))  # type: ignore[arg-type]
     return found

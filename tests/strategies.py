@@ -61,6 +61,8 @@ def strategy_for(info: mi.Type) -> st.SearchStrategy[Any]:
         return st.booleans()
     if isinstance(info, mi.StrType):
         return _strings(info)
+    if isinstance(info, mi.BytesType):
+        return st.binary(min_size=info.min_length or 0, max_size=min(info.max_length or 64, 64))
     if isinstance(info, mi.NoneType):
         return st.none()
     if isinstance(info, mi.LiteralType):

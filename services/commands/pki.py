@@ -14,8 +14,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="create the fleet CA and issue certificates for the secure mesh",
         description=(
             "`pki init DIR --fleet F` writes the fleet CA (DIR/ca.pem, DIR/ca.key); `pki issue "
-            "DIR --role drone|brain|ground --id ID` writes DIR/ROLE-ID.pem and DIR/ROLE-ID.key "
-            "(certificate common name ROLE-ID, which the routers' access control matches). "
+            "DIR --role drone|brain|ground|view --id ID` writes DIR/ROLE-ID.pem and "
+            "DIR/ROLE-ID.key (certificate common name ROLE-ID, which the routers' access "
+            "control matches; a view identity may only read). "
             "Keys are EC P-256, written 0600; nothing is overwritten without --force. "
             "See docs/security.md."
         ),
@@ -30,7 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     init.set_defaults(handler=_init)
     issue = verbs.add_parser("issue", help="issue an identity's certificate and key")
     issue.add_argument("dir", type=Path, metavar="DIR")
-    issue.add_argument("--role", required=True, choices=["drone", "brain", "ground"])
+    issue.add_argument("--role", required=True, choices=["drone", "brain", "ground", "view"])
     issue.add_argument("--id", required=True, type=identifier, metavar="ID")
     issue.add_argument("--days", type=positive_int, default=365, help="validity (default 365)")
     issue.add_argument(

@@ -47,6 +47,9 @@ class Received(msgspec.Struct, Generic[T], frozen=True, gc=False):
 
     key: str
     message: T
+    payload: bytes = b""
+    """The bytes as they arrived: a signature covers them, not a re-encoding of `message`
+    (which would drop the fields a newer publisher added; `shared.signing`)."""
 
 
 class TypedPublisher(Generic[T]):
@@ -218,7 +221,7 @@ class Subscription(Generic[T]):
                 continue
             self._taken += 1
             try:
-                return Received(key, self._decode_payload(payload))
+                return Received(key, self._decode_payload(payload), payload)
             except DecodeError as error:
                 self._count_decode_error(key, error)
 
@@ -230,7 +233,7 @@ class Subscription(Generic[T]):
             key, payload = self._items.popleft()
             self._taken += 1
             try:
-                out.append(Received(key, self._decode_payload(payload)))
+                out.append(Received(key, self._decode_payload(payload), payload))
             except DecodeError as error:
                 self._count_decode_error(key, error)
         return out

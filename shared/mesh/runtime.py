@@ -227,8 +227,9 @@ class ServiceRuntime:
                 if reply.ok is None:
                     self.counters["query_error_replies"] += 1
                     continue
+                payload = reply.ok.payload.to_bytes()
                 try:
-                    message = codec.decode(reply.ok.payload.to_bytes())
+                    message = codec.decode(payload)
                 except DecodeError as error:
                     self.counters["decode_errors_replies"] += 1
                     log.warning(
@@ -236,7 +237,7 @@ class ServiceRuntime:
                         extra={"fields": {"key": str(reply.ok.key_expr), "reason": str(error)}},
                     )
                     continue
-                results.append(Received(str(reply.ok.key_expr), message))
+                results.append(Received(str(reply.ok.key_expr), message, payload))
             return results
 
         return await asyncio.to_thread(collect)
