@@ -12,9 +12,12 @@ zeroed). Without a fresh command for `hold_after_ns` (1 s) the UAS holds: the se
 position where the hold began, zero velocity. Commands are gated first: for another mission,
 stale, from the future, replayed, physically impossible (a non-finite number, speed
 beyond the vehicle's limit, altitude above the fence) or without a slot for us are rejected
-with a counted reason (replay: `seq` not increasing for a brain; forging a command needs a
-brain's certificate, see docs/security.md). Every clamped setpoint is counted (`clamped`, in
-the agent's health) and the start of each clamping episode is logged as a warning.
+with a counted reason (replay: `seq` not increasing for a brain, or the command not newer than
+the planner's floor; a `seq` ahead of the command's own clock in ms, which no brain issues, is
+rejected rather than adopted, so one forged command cannot lock the real brain out; forging a
+command needs a brain's key, `shared.signing`, docs/security.md). Every clamped setpoint is
+counted (`clamped`, in the agent's health) and the start of each clamping episode is logged as
+a warning.
 
 Frames (see docs/navigation.md): everything here is fleet ENU about the mission datum, `up`
 above the datum. The autopilot flies local NED about its EKF origin; `FrameMap` converts.
@@ -50,7 +53,19 @@ class Setpoint:
     clamped: bool = False
 
 
-REJECT_REASONS = ("stale", "future", "replay", "impossible", "no_slot", "wrong_mission")
+REJECT_REASONS = (
+    "stale",
+    "future",
+    "replay",
+    "impossible",
+    "no_slot",
+    "wrong_mission",
+    "seq_ahead",
+)
+MAX_BRAINS = 64
+"""Brains whose last seq is remembered; the least recently heard one is forgotten beyond."""
+NS_PER_SEQ = 1_000_000
+"""A brain's seq never exceeds its clock in ms (`services/swarm_ctrl/brain.py`)."""
 
 
 class SetpointPlanner:
@@ -82,6 +97,9 @@ class SetpointPlanner:
         self.default_up_m: float | None = None
         """Height to hold at before the first command (the mission altitude after takeoff)."""
         self._last_seq: dict[str, int] = {}
+        self._not_before_ns = 0
+        self.last_t_ns = 0
+        """`t_ns` of the newest command accepted (persisted by the agent with `last_seqs`)."""
         self._hold: tuple[float, float, float] | None = None
         self._clamping = False
         self.counters: dict[str, int] = {
@@ -96,6 +114,18 @@ class SetpointPlanner:
         self.latest = None
         self._hold = None
 
+    def restore(self, last_seqs: dict[str, int], not_before_ns: int) -> None:
+        """Continue the replay gate of an earlier run: the last seq accepted per brain, and a
+        floor — no command issued at or before `not_before_ns` is accepted (the agent passes
+        its start time: a command from before it may have been executed by the last run)."""
+        self._last_seq = dict(list(last_seqs.items())[-MAX_BRAINS:])
+        self._not_before_ns = not_before_ns
+
+    @property
+    def last_seqs(self) -> dict[str, int]:
+        """The last seq accepted per brain (a copy), oldest heard first."""
+        return dict(self._last_seq)
+
     # --- gate -------------------------------------------------------------------------------
 
     def offer(self, cmd: SwarmCommand, now_ns: int) -> str | None:
@@ -104,7 +134,11 @@ class SetpointPlanner:
         if reason is not None:
             self.counters[f"rejected_{reason}"] += 1
             return reason
+        self._last_seq.pop(cmd.brain_id, None)  # re-insert: the dict stays oldest-heard first
         self._last_seq[cmd.brain_id] = cmd.seq
+        if len(self._last_seq) > MAX_BRAINS:
+            del self._last_seq[next(iter(self._last_seq))]
+        self.last_t_ns = max(self.last_t_ns, cmd.t_ns)
         self.latest = cmd
         self._hold = None  # a later hold latches where the vehicle is then
         self.counters["accepted"] += 1
@@ -118,6 +152,10 @@ class SetpointPlanner:
             return "stale"
         if -age > self.max_future_ns:
             return "future"
+        if cmd.seq > cmd.t_ns // NS_PER_SEQ:
+            return "seq_ahead"
+        if cmd.t_ns <= self._not_before_ns:
+            return "replay"
         last = self._last_seq.get(cmd.brain_id)
         if last is not None and cmd.seq <= last:
             return "replay"
