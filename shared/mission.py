@@ -4,6 +4,12 @@ The ground station owns the mission: it puts `rs/{f}/mission` and answers querie
 service that needs it (fusion for the datum, the agent for altitude, geofence and abort action,
 the brain for mode and contour level) calls `MissionWatch.current()` — a query at start, then
 the put stream for changes — and waits until one is known.
+
+In the secure profile the ground station signs every mission it serves (`MissionServer` with a
+`SigningKey`) and every watcher given a `TrustStore` accepts only missions signed by a ground
+identity (`shared.signing`); in both profiles a mission stamped further ahead of the watcher's
+clock than `MAX_FUTURE_NS` is refused, so a forged far-future `t_ns` cannot pin the fleet to
+one mission (missions are ordered by `t_ns`).
 """
 
 from __future__ import annotations
@@ -21,10 +27,13 @@ from shared.config import ConfigError, load_config
 from shared.mesh.codec import encode
 from shared.mesh.runtime import ServiceRuntime
 from shared.messages import AbortAction, Geofence, Mission, MissionMode
+from shared.signing import SigningKey, TrustStore, sign
 
 log = logging.getLogger(__name__)
 
 QUERY_RETRY_S = 0.5
+MAX_FUTURE_NS = 5_000_000_000
+"""A mission's `t_ns` may lead the watcher's clock by this much (clocks are GNSS-disciplined)."""
 
 
 class MissionFile(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, frozen=True):
@@ -72,7 +81,7 @@ def load_mission(path: str | Path, overrides: tuple[str, ...] = ()) -> Mission:
 def write_mission(path: str | Path, mission: Mission) -> None:
     """Write a `Mission` as `mission.toml` (for the demo and for operators to edit)."""
     data = msgspec.to_builtins(mission)
-    for header in ("schema", "version", "t_ns", "seq"):
+    for header in ("schema", "version", "t_ns", "seq", "signer", "sig"):
         data.pop(header, None)
     fence = data.pop("geofence")
     lines = [f"{name} = {_toml(value)}" for name, value in data.items()]
@@ -92,9 +101,12 @@ def _toml(value: object) -> str:
 class MissionServer:
     """The ground side: puts the mission and answers `rs/{f}/mission` queries."""
 
-    def __init__(self, runtime: ServiceRuntime, mission: Mission) -> None:
+    def __init__(
+        self, runtime: ServiceRuntime, mission: Mission, key: SigningKey | None = None
+    ) -> None:
         self.runtime = runtime
-        self.mission = mission
+        self.key = key
+        self.mission = self._signed(mission)
         self._publisher = runtime.publisher(keys.mission(mission.fleet_id), Mission)
         runtime.queryable(keys.mission(mission.fleet_id), self._answer)
 
@@ -104,16 +116,22 @@ class MissionServer:
     def put(self, mission: Mission | None = None) -> None:
         """Publish the (new) mission; services following it switch at once."""
         if mission is not None:
-            self.mission = mission
+            self.mission = self._signed(mission)
         self._publisher.put(self.mission)
+
+    def _signed(self, mission: Mission) -> Mission:
+        return mission if self.key is None else sign(mission, self.key)
 
 
 class MissionWatch:
     """The service side: the current mission, from a query and then the put stream."""
 
-    def __init__(self, runtime: ServiceRuntime, fleet: str) -> None:
+    def __init__(
+        self, runtime: ServiceRuntime, fleet: str, trust: TrustStore | None = None
+    ) -> None:
         self.runtime = runtime
         self.fleet = fleet
+        self.trust = trust
         self.mission: Mission | None = None
         self._changed = asyncio.Event()
         self._updates = runtime.subscribe(keys.mission(fleet), Mission)
@@ -122,12 +140,14 @@ class MissionWatch:
         """The mission, waiting (and re-querying) until the ground station serves one."""
         while self.mission is None:
             replies = await self.runtime.get(keys.mission(self.fleet), Mission, timeout_s=1.0)
-            if replies:
-                self._accept(max(replies, key=lambda r: r.message.t_ns).message)
+            for reply in sorted(replies, key=lambda r: r.message.t_ns, reverse=True):
+                if self._accept(reply.message, reply.payload):
+                    break  # the newest authentic one
+            if self.mission is not None:
                 break
             try:
                 received = await self._updates.get(timeout_s=QUERY_RETRY_S)
-                self._accept(received.message)
+                self._accept(received.message, received.payload)
             except TimeoutError:
                 continue
         return self.mission
@@ -135,15 +155,32 @@ class MissionWatch:
     async def follow(self) -> None:
         """Apply mission updates as they are put (run as a task for the service's lifetime)."""
         async for received in self._updates:
-            self._accept(received.message)
+            self._accept(received.message, received.payload)
 
-    def _accept(self, mission: Mission) -> None:
+    def _accept(self, mission: Mission, payload: bytes = b"") -> bool:
+        """Adopt `mission` if it is for this fleet, authentic and not older than the current
+        one; every refusal is counted (`mission_rejected_*`) and logged. True if adopted."""
         if mission.fleet_id != self.fleet:
             self.runtime.count("mission_wrong_fleet")
             log.warning(
                 "mission for another fleet ignored", extra={"fields": {"fleet": mission.fleet_id}}
             )
-            return
+            return False
+        now_ns = time.time_ns()
+        reason = None
+        if self.trust is not None:
+            reason = self.trust.verify(mission, payload, now_ns)
+        if reason is None and mission.t_ns > now_ns + MAX_FUTURE_NS:
+            reason = "future"
+        if reason is not None:
+            self.runtime.count(f"mission_rejected_{reason}")
+            log.warning(
+                "mission refused",
+                extra={
+                    "fields": {"reason": reason, "signer": mission.signer, "t_ns": mission.t_ns}
+                },
+            )
+            return False
         if self.mission is None or mission.t_ns >= self.mission.t_ns:
             self.mission = mission
             self._changed.set()
@@ -151,6 +188,8 @@ class MissionWatch:
                 "mission",
                 extra={"fields": {"mission_id": mission.mission_id, "mode": mission.mode}},
             )
+            return True
+        return False
 
     async def changed(self) -> Mission:
         """Wait for the next mission change."""

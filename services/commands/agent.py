@@ -7,6 +7,8 @@ handler.
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
 
 from services.commands._args import add_onboard_arguments
 
@@ -39,6 +41,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--autopilot", required=True, type=autopilot_connection, metavar="URL",
         help="MAVLink connection string of the autopilot, e.g. udpout:127.0.0.1:5762",
+    )  # fmt: skip
+    parser.add_argument(
+        "--state-dir", type=Path, default=Path(os.environ.get("STATE_DIRECTORY", ".")),
+        metavar="DIR",
+        help="where the agent keeps its replay protection across restarts (default "
+        "$STATE_DIRECTORY under systemd, else the current directory)",
     )  # fmt: skip
     add_onboard_arguments(parser)
     parser.set_defaults(handler=_run)

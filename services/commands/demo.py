@@ -29,10 +29,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, metavar="K", help="default: the scenario's seed")
     parser.add_argument("--fleet", default="demo", metavar="F")
     parser.add_argument("--no-live", action="store_true", help="plain progress lines, no table")
-    parser.add_argument(
+    security = parser.add_mutually_exclusive_group()
+    security.add_argument(
         "--secure", action="store_true",
-        help="every link over mutual TLS with access control, from a fresh fleet PKI in "
-        "OUT/run/pki (docs/security.md)",
+        help="the default: every link over mutual TLS with access control, commands and "
+        "missions signed, from a fresh fleet PKI in OUT/run/pki (docs/security.md)",
+    )  # fmt: skip
+    security.add_argument(
+        "--insecure", action="store_true",
+        help="plain tcp, no access control, nothing signed: any local process can command "
+        "the fleet (said on the terminal and the dashboard)",
     )  # fmt: skip
     parser.add_argument(
         "--http", type=http_address, default=argparse.SUPPRESS, metavar="HOST:PORT",
@@ -66,7 +72,7 @@ def main(args: argparse.Namespace) -> int:
             fleet=args.fleet,
             live=not args.no_live,
             http=http,
-            secure=args.secure,
+            secure=not args.insecure,
         )
         if http is not None:
             check_bindable(*http)  # before starting any process

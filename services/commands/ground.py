@@ -43,6 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    import os
     import sys
 
     from services.ground_station.products import ProductOptions
@@ -51,12 +52,27 @@ def main(args: argparse.Namespace) -> int:
     from shared.log import setup_logging
     from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
     from shared.mission import load_mission
+    from shared.pki import PkiError
+    from shared.signing import from_environment
 
     setup_logging("ground-station", level=args.log_level)
     try:
         mission = load_mission(args.mission, tuple(args.set))
     except ConfigError as error:
         print(f"radswarm ground: {error}", file=sys.stderr)
+        return 2
+    try:
+        security = from_environment(os.environ)
+    except PkiError as error:
+        print(f"radswarm ground: {error}", file=sys.stderr)
+        return 2
+    key = security[0] if security is not None else None
+    if key is not None and not key.common_name.startswith("ground-"):
+        print(
+            f"radswarm ground: --identity {key.common_name}: missions are signed by a ground "
+            "identity (ground-ID)",
+            file=sys.stderr,
+        )
         return 2
     if mission.fleet_id != args.fleet:
         print(
@@ -67,7 +83,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
 
     async def run(runtime: ServiceRuntime) -> None:
-        station = GroundStation(runtime, mission, args.out, ProductOptions(args.scenario))
+        station = GroundStation(runtime, mission, args.out, ProductOptions(args.scenario), key=key)
         if args.http is None:
             await station.run()
             return

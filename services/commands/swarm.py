@@ -34,12 +34,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    import os
     import sys
 
     from services.swarm_ctrl.brain import Brain
     from shared.config import ConfigError, apply_overrides
     from shared.log import setup_logging
     from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
+    from shared.pki import PkiError
+    from shared.signing import from_environment
 
     setup_logging("brain", level=args.log_level)
     if not 0.5 <= args.rate_hz <= 100:
@@ -50,11 +53,25 @@ def main(args: argparse.Namespace) -> int:
     except ConfigError as error:
         print(f"radswarm swarm: {error}", file=sys.stderr)
         return 2
+    try:
+        security = from_environment(os.environ)
+    except PkiError as error:
+        print(f"radswarm swarm: {error}", file=sys.stderr)
+        return 2
+    if security is not None and security[0].common_name != f"brain-{args.id}":
+        print(
+            f"radswarm swarm: --identity {security[0].common_name} cannot sign the commands of "
+            f"brain {args.id!r}: use --identity brain-{args.id}",
+            file=sys.stderr,
+        )
+        return 2
+    key, trust = security if security is not None else (None, None)
 
     async def run(runtime: ServiceRuntime) -> None:
         brain = Brain(
-            runtime, args.fleet, args.id, args.sensor, args.estimator, args.rate_hz, tuning
-        )
+            runtime, args.fleet, args.id, args.sensor, args.estimator, args.rate_hz, tuning,
+            key=key, trust=trust,
+        )  # fmt: skip
         await brain.run()
 
     return run_event_loop(serve(ServiceIdentity(args.id, args.fleet), run, router=args.router))

@@ -46,6 +46,10 @@ SUCCESS_REL_RMSE = 0.08
 """A contour mission succeeds when the centre stayed within 8 % of the contour's equivalent
 radius after reaching it (the seed's own indoor result), a seek when it ends within 2 m."""
 SUCCESS_SOURCE_ERROR_M = 2.0
+INSECURE_WARNING = (
+    "radswarm demo: INSECURE (--insecure): plain tcp, no access control, commands and missions "
+    "unsigned: any process on this machine can command the fleet"
+)
 
 
 @dataclass(frozen=True)
@@ -58,9 +62,10 @@ class DemoOptions:
     fleet: str = "demo"
     live: bool = True
     http: tuple[str, int] | None = None
-    secure: bool = False
-    """Run every link over mutual TLS with access control (a fresh PKI in the run directory)."""
     """Where the ground station serves the dashboard (host, port 0 = any); None: no dashboard."""
+    secure: bool = False
+    """Run every link over mutual TLS with access control and sign commands and missions (a
+    fresh PKI in the run directory); `radswarm demo` sets it unless `--insecure`."""
 
 
 def default_scenario_path() -> Path:
@@ -180,11 +185,11 @@ class Demo:
                     "--store", str(self.run_dir / uas / "fused.sqlite"),
                 ),
             )  # fmt: skip
+            autopilot = f"udpout:127.0.0.1:{drone.autopilot_port}"
+            state_dir = str(self.run_dir / uas)
             self.group.start(
                 f"{uas}-agent",
-                radswarm(
-                    "agent", *common, "--autopilot", f"udpout:127.0.0.1:{drone.autopilot_port}"
-                ),
+                radswarm("agent", *common, "--autopilot", autopilot, "--state-dir", state_dir),
             )
         if self.options.http is not None:  # the bound URL (port 0 too), from its log line
             record = await ground.wait_for_log("dashboard up", timeout_s=60.0)
@@ -327,6 +332,8 @@ async def run_demo(options: DemoOptions) -> int:
     loop = asyncio.get_running_loop()
     for signum in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(signum, demo.stop.set)
+    if not options.secure:
+        print(INSECURE_WARNING, file=sys.stderr, flush=True)
     try:
         await demo.start()
         print(

@@ -1,9 +1,12 @@
-"""`radswarm demo --secure`: a throw-away fleet PKI in the run directory and the flags that put
-every process of the demo on the secure profile (mutual TLS, access control; docs/security.md).
+"""The secure `radswarm demo` (the default; `--insecure` opts out): a throw-away fleet PKI in
+the run directory and the flags that put every process of the demo on the secure profile
+(mutual TLS, access control, signed commands and missions; docs/security.md).
 
-Identities: the ground router `ground-g0`, the ground station `ground-gs`, the demo's own live
-view `ground-view`, the brain `brain-brain` (the brain's default id) and one `drone-{uas}` per
-drone, shared by the drone's router and its onboard services.
+Identities: the ground router `ground-g0`, the ground station `ground-gs` (signs the mission),
+the demo's own live view `view-live` (read-only), the brain `brain-brain` (the brain's default
+id; signs the commands) and one `drone-{uas}` per drone, shared by the drone's router and its
+onboard services. Every process holds every certificate (one directory): each agent verifies
+the brain's and the station's signatures against them.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from shared import pki
 
 GROUND_ROUTER = ("ground", "g0")
 GROUND_STATION = ("ground", "gs")
-VIEW = ("ground", "view")
+VIEW = ("view", "live")
 BRAIN = ("brain", "brain")
 
 
@@ -46,7 +49,7 @@ class DemoPki:
     def check_drone(self, uas: str) -> None:
         """The world named a drone we issued no certificate for: say so before starting it."""
         if not (self.pki_dir / f"{pki.common_name('drone', uas)}.pem").is_file():
-            raise RuntimeError(f"demo --secure: no certificate for drone {uas!r} in {self.pki_dir}")
+            raise RuntimeError(f"demo: no certificate for drone {uas!r} in {self.pki_dir}")
 
     def router_args(self, role: str, ident: str) -> list[str]:
         return ["--pki", str(self.pki_dir), "--role", role, "--id", ident, "--fleet", self.fleet]

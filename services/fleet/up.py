@@ -99,6 +99,13 @@ async def run_fleet(fleet: FleetFile, base: Path, only: str | None, log_dir: Pat
         print("radswarm fleet up: certificates missing or unusable, nothing started:",
               *(f"  {problem}" for problem in problems), sep="\n", file=sys.stderr)  # fmt: skip
         return 2
+    if fleet.insecure:
+        print(
+            "radswarm fleet: INSECURE (insecure = true): plain tcp, no access control, commands "
+            "and missions unsigned: anyone who reaches a router can command the fleet",
+            file=sys.stderr,
+            flush=True,
+        )
     group = ProcessGroup(log_dir)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()

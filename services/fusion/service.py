@@ -59,6 +59,8 @@ from shared.mesh.codec import encode
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
 from shared.messages import CountBatch, FusedMeasurement, HealthStatus, NavFix
 from shared.mission import MissionWatch
+from shared.pki import PkiError
+from shared.signing import TrustStore, from_environment
 
 log = logging.getLogger(__name__)
 
@@ -86,7 +88,13 @@ def main(args: argparse.Namespace) -> int:
         return 2
     setup_logging("fusion", args.uas, args.log_level)
     try:
+        try:
+            security = from_environment(os.environ, uas=args.uas)
+        except PkiError as error:
+            print(f"radswarm fusion: {error}", file=sys.stderr)
+            return 2
         service = FusionService(args, store)
+        service.trust = security[1] if security is not None else None
         identity = ServiceIdentity("fusion", args.fleet, args.uas)
         return run_event_loop(serve(identity, service.run, router=args.router))
     finally:
@@ -109,6 +117,8 @@ class FusionService:
         self.store_errors = 0
         self.last_store_error_mono: float | None = None
         self.datum_mismatch = ""
+        self.trust: TrustStore | None = None
+        """Verifies the mission (the secure profile); None on the insecure mesh."""
 
     async def run(self, rt: ServiceRuntime) -> None:
         """The service's main coroutine (see the module docstring)."""
@@ -117,7 +127,7 @@ class FusionService:
         if self.args.datum is not None:
             datum = Datum(*self.args.datum)
         else:
-            watch = MissionWatch(rt, self.fleet)
+            watch = MissionWatch(rt, self.fleet, self.trust)
             mission = await watch.current()
             datum = Datum(mission.datum_lat_deg, mission.datum_lon_deg, mission.datum_alt_m)
         next_seq = 0 if self.store.last_seq is None else self.store.last_seq + 1

@@ -40,6 +40,7 @@ from shared.messages import (
     SwarmState,
 )
 from shared.mission import MissionServer
+from shared.signing import SigningKey
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +61,8 @@ class GroundStation:
     """Called with every message recorded (not with duplicates): the live dashboard."""
     liveliness_observers: list[Callable[[str, bool], None]] = field(default_factory=list)
     """Called with every liveliness change under the fleet (key, alive)."""
+    key: SigningKey | None = None
+    """Signs the mission it serves (the secure profile, `shared.signing`); None: insecure."""
 
     def __post_init__(self) -> None:
         self.fleet = self.mission.fleet_id
@@ -172,7 +175,7 @@ class GroundStation:
 
     async def run(self) -> None:
         """Serve, record and fill until cancelled; then finish (final fill, products)."""
-        server = MissionServer(self.runtime, self.mission)
+        server = MissionServer(self.runtime, self.mission, self.key)
         server.put()
         watch = self.runtime.watch_liveliness(keys.fleet_all(self.fleet))
         self.runtime.add_health_check(self._health)

@@ -25,6 +25,12 @@
 
 Mission updates while flying (geofence, speed, abort action) are applied to the planner at
 once; the datum is fixed for the process (a new one is reported in health).
+
+Authenticity (the secure profile, `--pki`): every command and mission must be signed by an
+identity allowed to issue it, whose certificate is in the PKI directory (`shared.signing`);
+the others are counted (`auth:rejected_*`, `mission_rejected_*`) and dropped before the
+planner sees them. Replay: the planner's last seq per brain is kept in `--state-dir`
+(`replay_state.py`) and restored at start, with the start time as a floor.
 """
 
 from __future__ import annotations
@@ -33,12 +39,23 @@ import argparse
 import asyncio
 import contextlib
 import logging
+import os
+import sys
 import time
+from collections import Counter
 from collections.abc import Awaitable
+from pathlib import Path
 
 from services.fusion.mavlink_nav import CONTROL_MESSAGES
 from services.fusion.mavlink_source import MavlinkSource
 from services.swarm_ctrl.autopilot_link import AutopilotError, AutopilotLink
+from services.swarm_ctrl.replay_state import (
+    ReplayFile,
+    ReplayState,
+    ReplayStateError,
+    load_state,
+    replay_path,
+)
 from services.swarm_ctrl.setpoints import Setpoint, SetpointPlanner
 from shared import keys
 from shared.clock import SystemClock
@@ -48,6 +65,8 @@ from shared.mesh.bridge import Subscription
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
 from shared.messages import HealthStatus, Mission, SwarmCommand
 from shared.mission import MissionWatch
+from shared.pki import PkiError
+from shared.signing import TrustStore, from_environment
 
 log = logging.getLogger(__name__)
 
@@ -63,15 +82,27 @@ COUNTER_SYNC_S = 0.5
 def main(args: argparse.Namespace) -> int:
     """Run the agent until SIGTERM/SIGINT; exit code 0 on a clean stop."""
     setup_logging("agent", args.uas, args.log_level)
+    try:
+        security = from_environment(os.environ, uas=args.uas)
+    except PkiError as error:
+        print(f"radswarm agent: {error}", file=sys.stderr)
+        return 2
+    trust = security[1] if security is not None else None
     identity = ServiceIdentity("agent", args.fleet, args.uas)
-    return run_event_loop(serve(identity, Agent(args).run, router=args.router))
+    agent = Agent(args, trust)
+    return run_event_loop(serve(identity, agent.run, router=args.router))
 
 
 class Agent:
     """The wiring of one UAS: mission → flight phases; swarm commands → planner → autopilot."""
 
-    def __init__(self, args: argparse.Namespace) -> None:
+    def __init__(self, args: argparse.Namespace, trust: TrustStore | None = None) -> None:
         self.args = args
+        self.trust = trust
+        """Verifies commands and missions; None on the insecure mesh (nothing is verified)."""
+        self.auth_counters: Counter[str] = Counter()
+        self.replay = ReplayFile(replay_path(Path(args.state_dir), args.uas))
+        self.started_ns = time.time_ns()
         self.fleet: str = args.fleet
         self.uas: str = args.uas
         self.phase = "waiting for the mission"
@@ -88,7 +119,7 @@ class Agent:
     async def run(self, rt: ServiceRuntime) -> None:
         """The service's main coroutine (see the module docstring)."""
         rt.add_health_check(self.health)
-        watch = MissionWatch(rt, self.fleet)
+        watch = MissionWatch(rt, self.fleet, self.trust)
         mission = await watch.current()
         datum = Datum(mission.datum_lat_deg, mission.datum_lon_deg, mission.datum_alt_m)
         clock = SystemClock()
@@ -108,6 +139,7 @@ class Agent:
             mission_id=mission.mission_id,
             on_abort=mission.on_abort,
         )
+        self.restore_replay(rt, planner)
         link = AutopilotLink(source, planner, datum, clock, rate_hz=SETPOINT_RATE_HZ)
         self.link = link
         await source.start()
@@ -124,12 +156,13 @@ class Agent:
             commands = rt.subscribe(keys.swarm_cmd(self.fleet), SwarmCommand)
             async with asyncio.TaskGroup() as group:
                 group.create_task(watch.follow())
-                group.create_task(self.feed(link, commands))
+                group.create_task(self.feed(rt, link, commands))
                 group.create_task(self.sync_counters(rt, link))
                 group.create_task(self.fly(link, watch, datum))
         finally:
             await self.make_safe(link)
             await source.stop()
+            self.save_replay(rt, planner, None)
 
     async def make_safe(self, link: AutopilotLink) -> None:
         """On the way out: an armed vehicle under our control is left in LOITER / HOLD."""
@@ -147,16 +180,53 @@ class Agent:
 
     # --- commands -------------------------------------------------------------------------------
 
-    async def feed(self, link: AutopilotLink, commands: Subscription[SwarmCommand]) -> None:
-        """Offer every swarm command to the planner (rejections are counted by it)."""
+    def restore_replay(self, rt: ServiceRuntime, planner: SetpointPlanner) -> None:
+        """The last run's replay gate, and this run's start as the floor (see the docstring)."""
+        try:
+            state = load_state(self.replay.path) or ReplayState()
+        except ReplayStateError as error:
+            rt.count("replay_state_errors")
+            log.error("replay state unusable", extra={"fields": {"reason": str(error)}})
+            state = ReplayState()
+        planner.restore(dict(state.last_seqs), max(state.last_t_ns, self.started_ns))
+
+    def save_replay(
+        self, rt: ServiceRuntime, planner: SetpointPlanner, now_s: float | None
+    ) -> None:
+        """Persist the gate (rate-bounded while flying; `now_s` None: now, at shutdown)."""
+        state = ReplayState(last_seqs=planner.last_seqs, last_t_ns=planner.last_t_ns)
+        try:
+            if now_s is None:
+                self.replay.save(state)
+            else:
+                self.replay.save_if_due(state, now_s)
+        except OSError as error:
+            rt.count("replay_state_errors")
+            log.error(
+                "cannot write the replay state",
+                extra={"fields": {"path": str(self.replay.path), "reason": str(error)}},
+            )
+
+    async def feed(
+        self, rt: ServiceRuntime, link: AutopilotLink, commands: Subscription[SwarmCommand]
+    ) -> None:
+        """Offer every authentic swarm command to the planner (rejections are counted)."""
         async for received in commands:
-            reason = link.offer(received.message)
+            cmd = received.message
+            reason = None
+            if self.trust is not None:
+                reason = self.trust.verify(cmd, received.payload, link.fleet_now_ns())
+                if reason is not None:
+                    self.auth_counters[f"rejected_{reason}"] += 1
+            if reason is None:
+                reason = link.offer(cmd)
             if reason is None:
                 self.last_command_mono = time.monotonic()
+                self.save_replay(rt, link.planner, time.monotonic())
             else:
                 log.debug(
                     "swarm command rejected",
-                    extra={"fields": {"seq": received.message.seq, "reason": reason}},
+                    extra={"fields": {"seq": cmd.seq, "signer": cmd.signer, "reason": reason}},
                 )
 
     # --- flight phases --------------------------------------------------------------------------
@@ -335,6 +405,7 @@ class Agent:
                 ("planner", link.planner.counters),
                 ("link", link.counters),
                 ("nav", link.source.counters),
+                ("auth", self.auth_counters),
             )
             for prefix, counters in groups:
                 rt.mirror_counters(prefix, counters)

@@ -16,6 +16,11 @@ Only the active replica publishes. A standby runs the same controller on the sam
 without publishing, and adopts the active one's commanded centre and velocity from
 `swarm/cmd`, so at a takeover the formation continues from where it is (re-spaced from the
 members' positions) instead of restarting.
+
+Secure profile (`--pki`, identity `brain-{id}`): every command is signed with the brain's key
+(`shared.signing`); the mission, the other replicas' commands, and the candidate, leader and
+member tokens are believed only from identities whose certificates are in the PKI directory
+(brains for the election tokens, drones for `uas/*/alive`), each refusal counted.
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ from shared.messages import (
 )
 from shared.messages import Slot as WireSlot
 from shared.mission import MissionWatch
+from shared.signing import SigningKey, TrustStore, sign
 
 log = logging.getLogger(__name__)
 
@@ -120,6 +126,10 @@ class Brain:
     tuning: dict[str, object] = field(default_factory=dict)
     members: set[str] = field(default_factory=set)
     latest: dict[str, tuple[FusedMeasurement, float]] = field(default_factory=dict)
+    key: SigningKey | None = None
+    """Signs every command (the secure profile); None on the insecure mesh."""
+    trust: TrustStore | None = None
+    """Verifies the mission, other replicas' commands and tokens; None: everything believed."""
 
     def __post_init__(self) -> None:
         self.controller: SwarmController | None = None
@@ -242,7 +252,7 @@ class Brain:
 
     async def run(self) -> None:
         rt = self.runtime
-        watch = MissionWatch(rt, self.fleet)
+        watch = MissionWatch(rt, self.fleet, self.trust)
         self.apply_mission(await watch.current())
         fused = rt.subscribe(keys.fused(self.fleet, keys.ANY), FusedMeasurement, maxsize=4096)
         agents = rt.watch_liveliness(keys.uas_alive(self.fleet, keys.ANY))
@@ -278,20 +288,36 @@ class Brain:
         async for received in fused:
             self.on_fused(received.message)
 
+    def _known(self, role: str, ident: str, what: str) -> bool:
+        """Whether a token's owner may hold it: any id on the insecure mesh; in the secure
+        profile only an identity of `role` with a certificate in the PKI directory."""
+        if self.trust is None or ident in self.trust.identities(role):
+            return True
+        self.runtime.count(f"tokens_rejected_{what}")
+        log.warning("token of an unknown identity ignored", extra={"fields": {"id": ident}})
+        return False
+
     async def _track_members(self, agents: LivelinessWatch) -> None:
         async for change in agents:
             uas = keys.parse_key(change.key).uas
+            if not self._known("drone", uas, "member"):
+                continue
             (self.members.add if change.alive else self.members.discard)(uas)
             log.info("member", extra={"fields": {"uas": uas, "alive": change.alive}})
 
     async def _follow_commands(self, commands: Subscription[SwarmCommand]) -> None:
         async for received in commands:
+            if self.trust is not None and received.message.brain_id != self.brain_id:
+                reason = self.trust.verify(received.message, received.payload, time.time_ns())
+                if reason is not None:
+                    self.runtime.count(f"commands_rejected_{reason}")
+                    continue
             self.on_command(received.message)
 
     async def _track_replicas(self, replicas: LivelinessWatch) -> None:
         async for change in replicas:
             token = parse_token(self.fleet, change.key)
-            if token is None:
+            if token is None or not self._known("brain", token[1], token[0]):
                 continue
             self.election.on_token(token[0], token[1], change.alive)
             log.info(
@@ -328,7 +354,8 @@ class Brain:
             decision = self.tick()  # a standby ticks too (warm filters), without publishing
             if decision is not None and active:
                 t_ns = time.time_ns()
-                commands.put(self.command(decision, commands.next_seq(), t_ns))
+                command = self.command(decision, commands.next_seq(), t_ns)
+                commands.put(command if self.key is None else sign(command, self.key))
                 states.put(self.state(decision, states.next_seq(), t_ns))
             next_tick += period
             await asyncio.sleep(max(0.0, next_tick - time.monotonic()))

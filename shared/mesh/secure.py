@@ -17,9 +17,10 @@ the router's PKI directory: a certificate removed there loses every right at the
 
     identity       may write (put, delete, tokens, queryables, replies)   may read
     drone-{u}      rs/{f}/uas/{u}/**                                       own, swarm/**, mission
-    brain-{b}      swarm/cmd, swarm/state, swarm/leader/*, swarm/candidate/*,
+    brain-{b}      swarm/cmd, swarm/state, swarm/leader/{b}, swarm/candidate/{b},
                    ground health/svc                                        rs/{f}/**
     ground-{g}     mission, ground health/svc                              rs/{f}/**
+    view-{v}       nothing                                                 rs/{f}/**
 
 Routers relay: on a *drone* router the upstream ground router's link carries the brain's
 commands, so there (only) ground identities may also write `swarm/**`. A drone router admits
@@ -85,7 +86,11 @@ def _write_keys(fleet: str, role: Role, ident: str, *, relay: bool) -> list[str]
     if role == "drone":
         return _with_adv([f"{f}/uas/{ident}/**"])
     if role == "brain":
-        return swarm + ground_own
+        # its own election tokens only: a brain cannot declare another one the leader
+        own = [f"{f}/swarm/cmd", f"{f}/swarm/state"]
+        return [*own, f"{f}/swarm/leader/{ident}", f"{f}/swarm/candidate/{ident}", *ground_own]
+    if role == "view":
+        return []
     return [f"{f}/mission", *ground_own, *(swarm if relay else [])]
 
 
@@ -133,14 +138,17 @@ def access_control(
         cn = common_name(role, ident)
         writes = _write_keys(fleet, role, ident, relay=relay)
         reads = _read_keys(fleet, role, ident)
+        if writes:
+            rules.append(
+                {
+                    "id": f"{cn}/write",
+                    "messages": _WRITE,
+                    "flows": ["ingress"],
+                    "permission": "allow",
+                    "key_exprs": writes,
+                }
+            )
         rules += [
-            {
-                "id": f"{cn}/write",
-                "messages": _WRITE,
-                "flows": ["ingress"],
-                "permission": "allow",
-                "key_exprs": writes,
-            },
             {
                 "id": f"{cn}/read",
                 "messages": _READ_DECLARE,
@@ -160,7 +168,12 @@ def access_control(
         policies.append(
             {
                 "id": f"{cn}/policy",
-                "rules": ["interest-out", f"{cn}/write", f"{cn}/read", f"{cn}/deliver"],
+                "rules": [
+                    "interest-out",
+                    *([f"{cn}/write"] if writes else []),
+                    f"{cn}/read",
+                    f"{cn}/deliver",
+                ],
                 "subjects": [cn],
             }
         )

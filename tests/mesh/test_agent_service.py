@@ -100,6 +100,7 @@ async def test_agent_takes_off_follows_holds_and_lands_on_abort(
     log = tmp_path / "agent.log"
     argv = [sys.executable, "-m", "services", "agent", "--uas", UAS, "--fleet", FLEET]
     argv += ["--autopilot", f"udpout:127.0.0.1:{emu.local_address[1]}", "--router", router]
+    argv += ["--state-dir", str(tmp_path)]
 
     def spawn() -> subprocess.Popen[bytes]:
         with log.open("ab") as out:

@@ -24,6 +24,7 @@ IDENTITIES = [
     ("brain", "b1"),
     ("drone", "u1"),
     ("drone", "u2"),
+    ("view", "v1"),  # a dashboard: reads, writes and signs nothing
 ]
 
 

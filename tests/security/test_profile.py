@@ -107,7 +107,7 @@ def test_the_demo_pki_has_every_identity_of_the_run(tmp_path: Path) -> None:
     ids = pki.fleet_identities(demo.pki_dir, now=now)
     assert ("drone", "uas1") in ids and ("brain", "brain") in ids and ("ground", "gs") in ids
     acl = access_control("demo", ids, router_role="ground", router_id="g0")
-    assert {"drone-uas0", "ground-view", "brain-brain"} <= {s["id"] for s in acl["subjects"]}
+    assert {"drone-uas0", "view-live", "brain-brain"} <= {s["id"] for s in acl["subjects"]}
     demo.check_drone("uas1")
     with pytest.raises(RuntimeError, match="no certificate for drone 'uas2'"):
         demo.check_drone("uas2")

@@ -316,7 +316,7 @@ async def serve_dashboard(
     station: GroundStation, host: str, port: int
 ) -> AsyncIterator[DashboardServer]:
     """The dashboard of `station` on (host, port), fed by its observer hooks, while inside."""
-    state = DashboardState(station.fleet)
+    state = DashboardState(station.fleet, secure=station.key is not None)
     server = DashboardServer(state, station.out_dir, host, port)
     server.observe_message(keys.mission(station.fleet), station.mission)
     station.observers.append(server.observe_message)

@@ -53,6 +53,10 @@ CONTOUR_MEASUREMENTS_MAX = 200_000
 RATE_BATCHES = 10
 """Rates shown are over a sensor's last 10 count batches (1 s at 10 Hz), weighted by live time:
 one window's rate flickers (a CLYC window without dead-time counters has no live time)."""
+INSECURE_NOTE = (
+    "INSECURE MESH: no TLS, no access control, commands and missions unsigned — anyone on "
+    "this network can command the fleet"
+)
 FOLLOWED_KIND = "czt"
 """The sensor kind whose rate the swarm follows and the heat map shows (the brain's T_m)."""
 
@@ -119,6 +123,9 @@ class DashboardState:
     made an age or an alarm change, which it checks once a second)."""
     ignored: int = 0
     """Messages or tokens of another fleet or of keys outside the layout."""
+    secure: bool = False
+    """The station is on the secure profile (mTLS, access control, signed missions): without
+    it the page shows a banner that anyone on the network can command the fleet."""
 
     def _drone(self, uas_id: str) -> DroneView:
         return self.drones.setdefault(uas_id, DroneView(uas_id))
@@ -224,6 +231,7 @@ class DashboardState:
         return {
             "fleet": self.fleet,
             "t_ns": now_ns,
+            "security": {"secure": self.secure, "note": "" if self.secure else INSECURE_NOTE},
             "revision": self.revision,
             "mission": _mission(self.mission),
             "swarm": _swarm(self.command, self.swarm),

@@ -49,6 +49,9 @@ function connect() {
 
 function render() {
   $("fleet").textContent = `fleet ${state.fleet}`;
+  const security = state.security || { secure: false, note: "security unknown" };
+  $("insecure").hidden = security.secure;
+  $("insecure").textContent = security.note;
   const m = state.mission;
   $("mission").textContent = m
     ? `mission ${m.mission_id}: ${m.mode}` + (m.contour_cps > 0 ? `, contour ${m.contour_cps} cps (${m.roi})` : "")
