@@ -322,6 +322,8 @@ class SwarmCommand(Message, tag="swarm_cmd", kw_only=True):
 
     An agent follows its slot, advancing it by the spin rate and the centre velocity for the
     time since `t_ns` (feed-forward between commands); `valid_for_s` bounds that extrapolation.
+    `seq` never exceeds `t_ns` in ms (a brain starts it at its clock in ms, at most 100 Hz):
+    agents refuse a command whose `seq` does, rather than adopting it as the newest.
     """
 
     brain_id: Id

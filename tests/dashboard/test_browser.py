@@ -80,7 +80,7 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
     process = subprocess.Popen(
         [sys.executable, "-m", "services", "demo", "--scenario", str(_scenario(tmp / "s.toml")),
          "--drones", "3", "--duration", "120", "--out", str(out), "--no-live",
-         "--http", "127.0.0.1:0"],
+         "--http", "127.0.0.1:0", "--insecure"],  # plain tcp: `radswarm ls` below reads it
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
     lines: list[str] = []
@@ -147,6 +147,13 @@ def test_page_shows_every_drone_and_updates(page: tuple, fleet: Fleet) -> None:
     assert tab.evaluate("JSON.stringify(state.uas.map((u) => u.position))") != first_state
     assert tab.locator("#conn").text_content() == "live"
     assert errors == []
+
+
+def test_an_insecure_fleet_shows_its_banner(page: tuple) -> None:
+    tab, _ = page
+    banner = tab.locator('[data-testid="insecure-banner"]')
+    banner.wait_for(state="visible", timeout=60_000)
+    assert "INSECURE" in banner.text_content()
 
 
 def test_unplug_shows_as_an_alarm(page: tuple, fleet: Fleet) -> None:

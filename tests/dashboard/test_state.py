@@ -59,6 +59,12 @@ def test_snapshot_has_the_api_contract_and_encodes_as_json() -> None:
     assert u0["sensors"][0]["rates_cps"]["neutron"] == 0.5
     assert snap["mission"]["geofence"]["max_east_m"] == 100.0
     assert snap["dose_calibration"] is False
+    assert snap["security"]["secure"] is False and "INSECURE" in snap["security"]["note"]
+
+
+def test_a_secure_station_shows_no_insecure_banner() -> None:
+    snap = DashboardState("f1", secure=True).snapshot(T0_NS)
+    assert snap["security"] == {"secure": True, "note": ""}
 
 
 def test_link_is_lost_after_silence_and_back_on_a_message() -> None:
