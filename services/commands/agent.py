@@ -10,7 +10,7 @@ import argparse
 import os
 from pathlib import Path
 
-from services.commands._args import add_onboard_arguments
+from shared.cli_args import add_onboard_arguments
 
 
 def autopilot_connection(text: str) -> str:
