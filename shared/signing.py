@@ -33,20 +33,16 @@ import datetime as dt
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final, TypeVar
+from typing import TYPE_CHECKING, Any, Final, TypeVar
 
 import msgspec
-from cryptography.exceptions import InvalidSignature
-from cryptography.hazmat.primitives import hashes, serialization
-from cryptography.hazmat.primitives.asymmetric import ec
-from cryptography.hazmat.primitives.asymmetric.utils import (
-    decode_dss_signature,
-    encode_dss_signature,
-)
 
 from shared.mesh.codec import encode
 from shared.messages import Message, Mission, SwarmCommand, schema_name
 from shared.pki import PkiError, fleet_certificates, load_identity
+
+if TYPE_CHECKING:
+    from cryptography.hazmat.primitives.asymmetric import ec
 
 M = TypeVar("M", SwarmCommand, Mission)
 
@@ -67,8 +63,16 @@ REASONS: Final = (
 )
 """Why `verify` refuses a message (the receivers count each as `rejected_{reason}`)."""
 _COORDINATE_BYTES: Final = 32
-_HASH: Final = ec.ECDSA(hashes.SHA256())
 _CANONICAL_ENCODER: Final = msgspec.msgpack.Encoder()
+
+
+def _ecdsa() -> Any:
+    """ECDSA with SHA-256. `cryptography` is imported when a key is used, not with this module:
+    on the insecure mesh no service pays its import (~0.1 s on a loaded flight computer)."""
+    from cryptography.hazmat.primitives import hashes
+    from cryptography.hazmat.primitives.asymmetric import ec
+
+    return ec.ECDSA(hashes.SHA256())
 
 
 def canonical(payload: bytes) -> bytes:
@@ -91,6 +95,9 @@ class SigningKey:
     def load(cls, pki_dir: str | Path, role: str, ident: str, *, now: dt.datetime) -> SigningKey:
         """The key of identity `{role}-{ident}`, checked as the mesh checks it (`load_identity`:
         certificate from the fleet CA, valid now, key not readable by others)."""
+        from cryptography.hazmat.primitives import serialization
+        from cryptography.hazmat.primitives.asymmetric import ec
+
         identity = load_identity(pki_dir, role, ident, now=now)
         try:
             key = serialization.load_pem_private_key(identity.key_path.read_bytes(), None)
@@ -103,8 +110,10 @@ class SigningKey:
 
 def sign(message: M, key: SigningKey) -> M:
     """`message` with `signer` set to the key's common name and `sig` over its canonical bytes."""
+    from cryptography.hazmat.primitives.asymmetric.utils import decode_dss_signature
+
     unsigned = msgspec.structs.replace(message, signer=key.common_name, sig=b"")
-    der = key.private_key.sign(canonical(encode(unsigned)), _HASH)
+    der = key.private_key.sign(canonical(encode(unsigned)), _ecdsa())
     r, s = decode_dss_signature(der)
     raw = r.to_bytes(_COORDINATE_BYTES, "big") + s.to_bytes(_COORDINATE_BYTES, "big")
     return msgspec.structs.replace(unsigned, sig=raw)
@@ -129,11 +138,19 @@ class TrustStore:
     """
 
     def __init__(self, issuers: Mapping[str, TrustedIssuer]) -> None:
+        from cryptography.exceptions import InvalidSignature
+        from cryptography.hazmat.primitives.asymmetric.utils import encode_dss_signature
+
         self.issuers = dict(issuers)
+        self._invalid = InvalidSignature
+        self._encode_signature = encode_dss_signature
+        self._ecdsa = _ecdsa()
 
     @classmethod
     def from_pki(cls, pki_dir: str | Path, *, now: dt.datetime) -> TrustStore:
         """Every certificate in `pki_dir` that the fleet CA issued and that is valid now."""
+        from cryptography.hazmat.primitives.asymmetric import ec
+
         issuers: dict[str, TrustedIssuer] = {}
         for role, ident, cert in fleet_certificates(pki_dir, now=now):
             public = cert.public_key()
@@ -177,8 +194,8 @@ class TrustStore:
         s = int.from_bytes(sig[_COORDINATE_BYTES:], "big")
         try:
             data = canonical(payload or encode(message))
-            issuer.public_key.verify(encode_dss_signature(r, s), data, _HASH)
-        except (InvalidSignature, ValueError, msgspec.DecodeError):
+            issuer.public_key.verify(self._encode_signature(r, s), data, self._ecdsa)
+        except (self._invalid, ValueError, msgspec.DecodeError):
             return "bad_signature"
         return None
 
