@@ -1,10 +1,9 @@
-"""Argument types shared by the verbs: validated at parse time, so errors name the flag."""
+"""Argument types and flag groups the commands share. The types turn text into values; a
+service's values are then validated by its config (`shared.service_config`), once."""
 
 from __future__ import annotations
 
 import argparse
-import math
-from collections.abc import Callable
 
 
 def endpoint(value: str) -> str:
@@ -65,13 +64,21 @@ def pki_identity(value: str) -> str:
     return value
 
 
-def pki_dir(value: str) -> str:
-    """argparse type for `--pki DIR`: an existing directory holding the fleet's `ca.pem`."""
+def check_pki_dir(value: str) -> str:
+    """`value` if it is an existing directory holding the fleet's `ca.pem`, else ValueError."""
     from pathlib import Path
 
     if not (Path(value) / "ca.pem").is_file():
-        raise argparse.ArgumentTypeError(f"{value!r} is not a PKI directory (no ca.pem in it)")
+        raise ValueError(f"{value!r} is not a PKI directory (no ca.pem in it)")
     return value
+
+
+def pki_dir(value: str) -> str:
+    """argparse type for `--pki DIR`: an existing directory holding the fleet's `ca.pem`."""
+    try:
+        return check_pki_dir(value)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def add_pki_arguments(parser: argparse.ArgumentParser) -> None:
@@ -96,49 +103,49 @@ def add_pki_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_onboard_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags every onboard service takes: `--uas`, `--fleet`, `--router` (its drone's
-    router), the secure-mesh flags and `--log-level`."""
+    router), the secure-mesh flags and `--log-level`. Values are checked by the service's
+    config (`shared.service_config.OnboardConfig`), which also holds the defaults."""
     from shared.mesh.profiles import DEFAULT_ROUTER
 
-    parser.add_argument("--uas", required=True, type=identifier, metavar="ID")
-    parser.add_argument("--fleet", default="default", type=identifier, metavar="F")
-    parser.add_argument("--router", type=endpoint, default=DEFAULT_ROUTER, metavar="ENDPOINT")
+    parser.add_argument("--uas", required=True, metavar="ID")
+    parser.add_argument("--fleet", metavar="F", help="default: default")
+    parser.add_argument("--router", metavar="ENDPOINT", help=f"default: {DEFAULT_ROUTER}")
     add_pki_arguments(parser)
-    parser.add_argument("--log-level", default="info", choices=["debug", "info", "warning"])
+    add_log_level_argument(parser)
 
 
-def seconds_up_to(max_s: float) -> Callable[[str], float]:
-    """argparse type for a duration in (0, `max_s`] s."""
-
-    def parse(value: str) -> float:
-        try:
-            number = float(value)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{value!r} is not a number of seconds") from None
-        if not (math.isfinite(number) and 0.0 < number <= max_s):
-            raise argparse.ArgumentTypeError(f"{value!r} must be in (0, {max_s:g}] s")
-        return number
-
-    return parse
+def add_log_level_argument(parser: argparse.ArgumentParser) -> None:
+    """`--log-level {debug,info,warning}` (default info; checked by the service's config)."""
+    parser.add_argument("--log-level", metavar="{debug,info,warning}", help="default: info")
 
 
-seconds = seconds_up_to(3600.0)
-"""argparse type for a duration in (0, 3600] s."""
+def integer(text: str) -> int:
+    """argparse type for an integer, decimal or with a 0x/0o/0b prefix."""
+    try:
+        return int(text, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
 
 
 def roi(text: str) -> tuple[str, float]:
-    """argparse type for `NAME:KEV` (an ROI of KEV ± 1.5 FWHM); the name is an id."""
-    from shared.ids import InvalidIdError, validate_id
-
+    """argparse type for `NAME:KEV` (an ROI of KEV ± 1.5 FWHM), split into its name and
+    energy; the service's config checks both."""
     name, sep, kev_text = text.rpartition(":")
     if not sep or not name:
         raise argparse.ArgumentTypeError(f"ROI {text!r} must be NAME:KEV, e.g. cs137_662:661.66")
     try:
-        validate_id(name, "ROI name")
-        energy_keV = float(kev_text)
-    except InvalidIdError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
+        return name, float(kev_text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"ROI {text!r}: {kev_text!r} is not keV") from None
-    if not (math.isfinite(energy_keV) and 0.0 < energy_keV <= 10_000.0):
-        raise argparse.ArgumentTypeError(f"ROI {text!r}: energy must be in (0, 10000] keV")
-    return name, energy_keV
+
+
+def geodetic(text: str) -> tuple[float, float, float]:
+    """argparse type for `LAT,LON,ALT` (degrees, degrees, ellipsoidal metres), split into
+    numbers; the service's config checks their ranges."""
+    try:
+        lat, lon, alt = (float(p) for p in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected LAT,LON,ALT, e.g. 47.3977,8.5456,488.0"
+        ) from None
+    return lat, lon, alt

@@ -8,6 +8,8 @@ heading, radius, spin phase and rate, a slot per member) and `swarm/state`.
 A member's reading is used for the estimate only while it is fresh (≤ `FRESH_S`), RTK-fixed or
 -float and not flagged stale; otherwise the member stays in formation but out of the estimate
 ("RTK lost on one drone: its measurements are not used for control, the formation holds").
+A drone the mission lists in `recalled` (sent back by the operator) gets no slot and adds no
+reading: the formation re-spaces over the others, as for a lost drone.
 
 Replicas: several brains (`--id brain-a`, `--id brain-b`) may run at once; exactly one is
 active, chosen by `LeaderElection` over liveliness tokens (`shared/swarm/election.py`:
@@ -27,14 +29,19 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
+import sys
 import time
 from dataclasses import dataclass, field
 
 import msgspec
 
+from services.swarm_ctrl.config import BrainConfig
 from shared import keys
+from shared.lifecycle import running
+from shared.log import setup_logging
 from shared.mesh.bridge import LivelinessWatch, Subscription, TypedPublisher
-from shared.mesh.runtime import ServiceRuntime
+from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
 from shared.messages import (
     FusedMeasurement,
     HealthStatus,
@@ -45,7 +52,8 @@ from shared.messages import (
 )
 from shared.messages import Slot as WireSlot
 from shared.mission import MissionWatch
-from shared.signing import SigningKey, TrustStore, sign
+from shared.pki import PkiError
+from shared.signing import SigningKey, TrustStore, from_environment, sign
 from shared.swarm.config import ControllerConfig
 from shared.swarm.controller import SwarmController
 from shared.swarm.election import LeaderElection, candidate_key, leader_key, parse_token
@@ -170,7 +178,7 @@ class Brain:
         return [
             reading_of(m, self.mission.roi, received, now_s)
             for uas, (m, received) in sorted(self.latest.items())
-            if uas in self.members
+            if uas in self.members and self.mission.recall_of(uas) is None
         ]
 
     def on_command(self, command: SwarmCommand) -> None:
@@ -277,12 +285,9 @@ class Brain:
             group.create_task(self._control(commands, states))
 
     async def _follow_mission(self, watch: MissionWatch) -> None:
-        follower = asyncio.create_task(watch.follow())
-        try:
+        async with running(watch.follow()):
             while True:
                 self.apply_mission(await watch.changed())
-        finally:
-            follower.cancel()
 
     async def _take_fused(self, fused: Subscription[FusedMeasurement]) -> None:
         async for received in fused:
@@ -374,3 +379,32 @@ class Brain:
             f"{role}: {d.mode}/{d.phase}: {d.n_usable} usable of {len(self.members)} members, "
             f"T_avg {d.t_avg_cps:.0f} cps"
         )
+
+
+def run(config: BrainConfig) -> int:
+    """Run one brain replica until SIGTERM/SIGINT; exit code 0 on a clean stop."""
+    setup_logging("brain", level=config.log_level)
+    tuning = config.tuning_values()
+    try:
+        security = from_environment(os.environ)
+    except PkiError as error:
+        print(f"radswarm swarm: {error}", file=sys.stderr)
+        return 2
+    if security is not None and security[0].common_name != f"brain-{config.id}":
+        print(
+            f"radswarm swarm: --identity {security[0].common_name} cannot sign the commands of "
+            f"brain {config.id!r}: use --identity brain-{config.id}",
+            file=sys.stderr,
+        )
+        return 2
+    key, trust = security if security is not None else (None, None)
+
+    async def main(runtime: ServiceRuntime) -> None:
+        brain = Brain(
+            runtime, config.fleet, config.id, config.sensor, config.estimator, config.rate_hz,
+            tuning, key=key, trust=trust,
+        )  # fmt: skip
+        await brain.run()
+
+    identity = ServiceIdentity(config.id, config.fleet)
+    return run_event_loop(serve(identity, main, router=config.router))

@@ -8,13 +8,13 @@ is lost or lags behind its bounded write rate.
 
 from __future__ import annotations
 
-import argparse
 from collections import Counter
 from pathlib import Path
 
 import pytest
 
 from services.swarm_ctrl.agent import Agent
+from services.swarm_ctrl.config import AgentConfig
 from services.swarm_ctrl.replay_state import (
     MAX_FILE_BYTES,
     ReplayFile,
@@ -133,9 +133,11 @@ class _Runtime:
 def test_the_agent_starts_on_a_corrupt_state_file_with_the_floor_and_counts_it(
     tmp_path: Path,
 ) -> None:
-    args = argparse.Namespace(state_dir=str(tmp_path), uas=UAS, fleet="f")
+    config = AgentConfig(
+        fleet="f", uas=UAS, autopilot="udpout:127.0.0.1:9", state_dir=str(tmp_path)
+    )
     replay_path(tmp_path, UAS).write_bytes(b"\x00garbage")
-    agent = Agent(args)
+    agent = Agent(config)
     rt = _Runtime()
     p = planner()
     agent.restore_replay(rt, p)  # type: ignore[arg-type]

@@ -6,10 +6,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from sbp.navigation import MsgGPSTime, MsgPosLLH
 
-from services.fusion.mavlink_nav import MavlinkNavDecoder
 from services.fusion.sbp_nav import SbpNavDecoder
+from shared.mavlink.nav import MavlinkNavDecoder
 from tests.nav_helpers import DATUM, UAS
-from tests.services.fusion.test_mavlink_nav import UNIX0_US, FakeAutopilot
+from tests.shared.mavlink.test_nav import UNIX0_US, FakeAutopilot
 
 
 @settings(max_examples=150, deadline=None)
