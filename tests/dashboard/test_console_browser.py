@@ -113,7 +113,8 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
     out = tmp / "out"
     process, lines = _start(
         ["demo", "--staged", "--drones", "3", "--duration", "400", "--out", str(out),
-         "--no-live", "--http", "127.0.0.1:0", "--operators", str(operators)],
+         "--no-live", "--http", "127.0.0.1:0", "--operators", str(operators),
+         "--insecure"],  # plain tcp: a second station below joins the mesh without a PKI
         "log in with", 180,
     )  # fmt: skip
     try:

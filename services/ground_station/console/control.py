@@ -156,7 +156,8 @@ class MissionControl:
     def snapshot(self) -> dict[str, Any]:
         """What the console shows: the state, the plan (to edit) and the recalled drones."""
         plan = msgspec.to_builtins(self.plan)
-        for header in ("schema", "version", "t_ns", "seq", "recalled", "issued_by"):
+        headers = ("schema", "version", "t_ns", "seq", "recalled", "issued_by", "signer", "sig")
+        for header in headers:
             plan.pop(header, None)
         return {
             "state": self.state,

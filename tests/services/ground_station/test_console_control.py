@@ -113,7 +113,7 @@ def test_new_mission_fields_round_trip_and_old_payloads_decode() -> None:
     back = Codec(Mission).decode(encode(mission))
     assert back.recall_of("uas1") == "land" and back.issued_by == "alice"
     older = msgspec.to_builtins(fx.mission())  # an older sender: no recalls, no issuer
-    del older["recalled"], older["issued_by"]
+    del older["recalled"], older["issued_by"], older["signer"], older["sig"]  # nor signature
     old = Codec(Mission).decode(msgspec.msgpack.encode(older))
     assert old.recalled == [] and old.issued_by == ""
     with pytest.raises(ValueError, match="recalled at most once"):
