@@ -165,8 +165,9 @@ def _resolve(name: str) -> Path:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from services.sim.localize import sim_metrics
     from services.sim.runner import run
-    from shared.mission_outputs import compute_metrics, write_metrics, write_plot
+    from shared.mission_outputs import write_metrics, write_plot
     from shared.scenario import ScenarioError, build_field, controller_config, load_scenario
     from shared.tracks import write_track
 
@@ -185,7 +186,7 @@ def _run(args: argparse.Namespace) -> int:
         return 2
     try:
         result = run(scenario, field, config)
-        metrics = compute_metrics(scenario, field, result, result.decisions, result.wall_s)
+        metrics = sim_metrics(scenario, field, result)
     except MemoryError:  # the cost check's estimate is below the limit, yet it did not fit
         print(f"radswarm sim run: {path}: out of memory running the scenario", file=sys.stderr)
         return 2
