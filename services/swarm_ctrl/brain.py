@@ -19,12 +19,19 @@ Only the active replica publishes. A standby runs the same controller on the sam
 without publishing, and adopts the active one's commanded centre and velocity from
 `swarm/cmd`, so at a takeover the formation continues from where it is (re-spaced from the
 members' positions) instead of restarting.
+
+Secure profile (`--pki`, identity `brain-{id}`): every command is signed with the brain's key
+(`shared.signing`); the mission, the other replicas' commands, and the candidate, leader and
+member tokens are believed only from identities whose certificates are in the PKI directory
+(brains for the election tokens, drones for `uas/*/alive`), each refusal counted.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import os
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -46,6 +53,8 @@ from shared.messages import (
 )
 from shared.messages import Slot as WireSlot
 from shared.mission import MissionWatch
+from shared.pki import PkiError
+from shared.signing import SigningKey, TrustStore, from_environment, sign
 from shared.swarm.config import ControllerConfig
 from shared.swarm.controller import SwarmController
 from shared.swarm.election import LeaderElection, candidate_key, leader_key, parse_token
@@ -128,6 +137,10 @@ class Brain:
     latest: dict[str, tuple[FusedMeasurement, float]] = field(default_factory=dict)
     returning: set[str] = field(default_factory=set)
     """Members whose agents left the formation on their own (the `returning` tokens)."""
+    key: SigningKey | None = None
+    """Signs every command (the secure profile); None on the insecure mesh."""
+    trust: TrustStore | None = None
+    """Verifies the mission, other replicas' commands and tokens; None: everything believed."""
 
     def __post_init__(self) -> None:
         self.controller: SwarmController | None = None
@@ -252,7 +265,7 @@ class Brain:
 
     async def run(self) -> None:
         rt = self.runtime
-        watch = MissionWatch(rt, self.fleet)
+        watch = MissionWatch(rt, self.fleet, self.trust)
         self.apply_mission(await watch.current())
         fused = rt.subscribe(keys.fused(self.fleet, keys.ANY), FusedMeasurement, maxsize=4096)
         agents = rt.watch_liveliness(keys.uas_alive(self.fleet, keys.ANY))
@@ -287,9 +300,20 @@ class Brain:
         async for received in fused:
             self.on_fused(received.message)
 
+    def _known(self, role: str, ident: str, what: str) -> bool:
+        """Whether a token's owner may hold it: any id on the insecure mesh; in the secure
+        profile only an identity of `role` with a certificate in the PKI directory."""
+        if self.trust is None or ident in self.trust.identities(role):
+            return True
+        self.runtime.count(f"tokens_rejected_{what}")
+        log.warning("token of an unknown identity ignored", extra={"fields": {"id": ident}})
+        return False
+
     async def _track_members(self, agents: LivelinessWatch) -> None:
         async for change in agents:
             uas = keys.parse_key(change.key).uas
+            if not self._known("drone", uas, "member"):
+                continue
             (self.members.add if change.alive else self.members.discard)(uas)
             log.info("member", extra={"fields": {"uas": uas, "alive": change.alive}})
 
@@ -301,12 +325,17 @@ class Brain:
 
     async def _follow_commands(self, commands: Subscription[SwarmCommand]) -> None:
         async for received in commands:
+            if self.trust is not None and received.message.brain_id != self.brain_id:
+                reason = self.trust.verify(received.message, received.payload, time.time_ns())
+                if reason is not None:
+                    self.runtime.count(f"commands_rejected_{reason}")
+                    continue
             self.on_command(received.message)
 
     async def _track_replicas(self, replicas: LivelinessWatch) -> None:
         async for change in replicas:
             token = parse_token(self.fleet, change.key)
-            if token is None:
+            if token is None or not self._known("brain", token[1], token[0]):
                 continue
             self.election.on_token(token[0], token[1], change.alive)
             log.info(
@@ -343,7 +372,8 @@ class Brain:
             decision = self.tick()  # a standby ticks too (warm filters), without publishing
             if decision is not None and active:
                 t_ns = time.time_ns()
-                commands.put(self.command(decision, commands.next_seq(), t_ns))
+                command = self.command(decision, commands.next_seq(), t_ns)
+                commands.put(command if self.key is None else sign(command, self.key))
                 states.put(self.state(decision, states.next_seq(), t_ns))
             next_tick += period
             await asyncio.sleep(max(0.0, next_tick - time.monotonic()))
@@ -370,11 +400,24 @@ def run(config: BrainConfig) -> int:
     """Run one brain replica until SIGTERM/SIGINT; exit code 0 on a clean stop."""
     setup_logging("brain", level=config.log_level)
     tuning = config.tuning_values()
+    try:
+        security = from_environment(os.environ)
+    except PkiError as error:
+        print(f"radswarm swarm: {error}", file=sys.stderr)
+        return 2
+    if security is not None and security[0].common_name != f"brain-{config.id}":
+        print(
+            f"radswarm swarm: --identity {security[0].common_name} cannot sign the commands of "
+            f"brain {config.id!r}: use --identity brain-{config.id}",
+            file=sys.stderr,
+        )
+        return 2
+    key, trust = security if security is not None else (None, None)
 
     async def main(runtime: ServiceRuntime) -> None:
         brain = Brain(
             runtime, config.fleet, config.id, config.sensor, config.estimator, config.rate_hz,
-            tuning,
+            tuning, key=key, trust=trust,
         )  # fmt: skip
         await brain.run()
 

@@ -353,7 +353,7 @@ async def serve_dashboard(
 ) -> AsyncIterator[DashboardServer]:
     """The dashboard of `station` on (host, port), fed by its observer hooks, while inside."""
     options = options or ConsoleOptions()
-    state = DashboardState(station.fleet)
+    state = DashboardState(station.fleet, secure=station.key is not None)
     desk = None
     preflight = MeshPreflight(station.runtime, station.fleet)
     if options.control is not None:
