@@ -42,6 +42,10 @@ class _Runtime:
     def count(self, name: str, n: int = 1) -> None:
         self.counters[name] += n
 
+    async def get(self, _selector: str, _type: object, **_: object) -> list[object]:
+        """No drone answers the console's preflight queries: every verdict is unknown."""
+        return []
+
 
 class _MissionServer:
     """Stands for `MissionServer`: what would go on `rs/{f}/mission`."""
