@@ -29,6 +29,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="fusion's store (preflight checks the free space where it lives; default "
         "./fused-{uas}.sqlite, fusion's own default)",
     )  # fmt: skip
+    parser.add_argument(
+        "--state-dir", metavar="DIR",
+        help="where the agent keeps its replay protection across restarts (default "
+        "$STATE_DIRECTORY under systemd, else the current directory)",
+    )  # fmt: skip
     add_onboard_arguments(parser)
 
 

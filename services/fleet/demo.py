@@ -60,6 +60,10 @@ SUCCESS_SOURCE_ERROR_M = 2.0
 SUCCESS_SURVEY_COVERAGE = 0.95
 """A survey succeeds when every lane was flown and the true tracks passed ≥ 95 % of the area's
 line-spacing cells (`shared/swarm/coverage.py`)."""
+INSECURE_WARNING = (
+    "radswarm demo: INSECURE (--insecure): plain tcp, no access control, commands and missions "
+    "unsigned: any process on this machine can command the fleet"
+)
 
 
 @dataclass(frozen=True)
@@ -74,7 +78,8 @@ class DemoOptions:
     http: tuple[str, int] | None = None
     """Where the ground station serves the dashboard (host, port 0 = any); None: no dashboard."""
     secure: bool = False
-    """Run every link over mutual TLS with access control (a fresh PKI in the run directory)."""
+    """Run every link over mutual TLS with access control and sign commands and missions (a
+    fresh PKI in the run directory); `radswarm demo` sets it unless `--insecure`."""
     staged: bool = False
     """The ground serves the mission in mode hold until an operator starts it."""
     operators: Path | None = None
@@ -206,11 +211,13 @@ class Demo:
                     "--store", str(self.run_dir / uas / "fused.sqlite"),
                 ),
             )  # fmt: skip
+            autopilot = f"udpout:127.0.0.1:{drone.autopilot_port}"
+            state_dir = str(self.run_dir / uas)
             self.group.start(
                 f"{uas}-agent",
                 radswarm(
-                    "agent", *common, "--autopilot", f"udpout:127.0.0.1:{drone.autopilot_port}",
-                    "--store", str(self.run_dir / uas / "fused.sqlite"),
+                    "agent", *common, "--autopilot", autopilot,
+                    "--store", str(self.run_dir / uas / "fused.sqlite"), "--state-dir", state_dir,
                 ),
             )  # fmt: skip
         if self.options.http is not None:  # the bound URL (port 0 too), from its log line
@@ -411,6 +418,8 @@ async def run_demo(options: DemoOptions) -> int:
     loop = asyncio.get_running_loop()
     for signum in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(signum, demo.stop.set)
+    if not options.secure:
+        print(INSECURE_WARNING, file=sys.stderr, flush=True)
     try:
         await demo.start()
         print(

@@ -14,6 +14,8 @@ from shared.log import setup_logging
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
 from shared.messages import Mission
 from shared.mission import load_mission
+from shared.pki import PkiError
+from shared.signing import from_environment
 
 
 def console_options(config: GroundStationConfig, mission: Mission):  # -> ConsoleOptions
@@ -64,6 +66,19 @@ def run(config: GroundStationConfig) -> int:
             file=sys.stderr,
         )
         return 2
+    try:
+        security = from_environment(os.environ)
+    except PkiError as error:
+        print(f"radswarm ground: {error}", file=sys.stderr)
+        return 2
+    key = security[0] if security is not None else None
+    if key is not None and not key.common_name.startswith("ground-"):
+        print(
+            f"radswarm ground: --identity {key.common_name}: missions are signed by a ground "
+            "identity (ground-ID)",
+            file=sys.stderr,
+        )
+        return 2
     scenario = Path(config.scenario) if config.scenario is not None else None
     http = config.http_address
 
@@ -81,7 +96,9 @@ def run(config: GroundStationConfig) -> int:
         mission = options.control.current  # staged: the plan in mode hold
 
     async def main(runtime: ServiceRuntime) -> None:
-        station = GroundStation(runtime, mission, Path(config.out), ProductOptions(scenario))
+        station = GroundStation(
+            runtime, mission, Path(config.out), ProductOptions(scenario), key=key
+        )
         if http is None:
             await station.run()
             return

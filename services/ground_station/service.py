@@ -56,6 +56,7 @@ from shared.messages import (
     SwarmState,
 )
 from shared.mission import MissionServer
+from shared.signing import SigningKey
 
 log = logging.getLogger(__name__)
 
@@ -79,6 +80,8 @@ class GroundStation:
     """Called with every message recorded (not with duplicates): the live dashboard."""
     liveliness_observers: list[Callable[[str, bool], None]] = field(default_factory=list)
     """Called with every liveliness change under the fleet (key, alive)."""
+    key: SigningKey | None = None
+    """Signs the mission it serves (the secure profile, `shared.signing`); None: insecure."""
 
     def __post_init__(self) -> None:
         self.mission_server: MissionServer | None = None
@@ -232,7 +235,7 @@ class GroundStation:
 
     async def run(self) -> None:
         """Serve, record and fill until cancelled; then finish (final fill, products)."""
-        self.mission_server = MissionServer(self.runtime, self.mission)
+        self.mission_server = MissionServer(self.runtime, self.mission, self.key)
         self.mission_server.put()
         self.record(keys.mission(self.fleet), self.mission)
         watch = self.runtime.watch_liveliness(keys.fleet_all(self.fleet))

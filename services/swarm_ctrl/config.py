@@ -21,6 +21,8 @@ class AgentConfig(OnboardConfig, frozen=True):
     """The onboard services preflight requires; empty: sensor-czt, sensor-clyc and fusion."""
     store: Annotated[str, msgspec.Meta(max_length=4096)] = ""
     """Fusion's store, where preflight checks the free disk; empty: ./fused-{uas}.sqlite."""
+    state_dir: Annotated[str, msgspec.Meta(max_length=4096)] = ""
+    """Where the replay protection is kept across restarts; "" = `$STATE_DIRECTORY` or `.`."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
