@@ -17,6 +17,7 @@ passing the `ANY` sentinel instead of an id (for subscriptions and liveliness qu
     rs/{f}/uas/{u}/health                     service health           pub/sub
     rs/{f}/ground/svc/{name}                  a ground service is up   liveliness token
     rs/{f}/ground/health                      ground service health    pub/sub
+    rs/{f}/ground/sources                     live source estimates    pub/sub
     rs/{f}/swarm/cmd                          formation command        pub/sub
     rs/{f}/swarm/state                        T_avg, gradient, mode    pub/sub
     rs/{f}/swarm/candidate/{b}                a brain replica is up    liveliness token
@@ -138,6 +139,11 @@ def ground_health(fleet: IdOrAny) -> str:
     return f"{fleet_prefix(fleet)}/ground/health"
 
 
+def ground_sources(fleet: IdOrAny) -> str:
+    """The ground station's live source estimates (`SourceEstimates`)."""
+    return f"{fleet_prefix(fleet)}/ground/sources"
+
+
 def swarm_cmd(fleet: IdOrAny) -> str:
     """Formation commands of the active brain."""
     return f"{fleet_prefix(fleet)}/swarm/cmd"
@@ -175,6 +181,7 @@ KeyKind = Literal[
     "fused",
     "health",
     "ground_health",
+    "ground_sources",
     "swarm_cmd",
     "swarm_state",
     "swarm_candidate",
@@ -204,6 +211,7 @@ _FLEET_KEYS: Final[dict[tuple[str, ...], KeyKind]] = {
     ("swarm", "state"): "swarm_state",
     ("mission",): "mission",
     ("ground", "health"): "ground_health",
+    ("ground", "sources"): "ground_sources",
 }
 _UAS_KEYS: Final[dict[tuple[str, ...], KeyKind]] = {
     ("alive",): "uas_alive",

@@ -363,6 +363,74 @@ class SwarmState(Message, tag="swarm_state", kw_only=True):
     on_contour: bool = False
 
 
+# --- ground: source estimates -----------------------------------------------------------------
+
+EstimateStatus = Literal["ok", "not_enough_data", "failed"]
+
+
+class Ellipse95(msgspec.Struct, frozen=True, gc=False):
+    """The 95 % region of a source's position: semi-axes in metres, major axis from east,
+    counter-clockwise. `None` semi-axes: the region is unbounded (not constrained)."""
+
+    major_m: NonNegative | None
+    minor_m: NonNegative | None
+    angle_deg: Annotated[float, Meta(ge=-180.0, le=180.0)]
+
+
+class EstimatedSource(msgspec.Struct, frozen=True, gc=False, kw_only=True):
+    """One point source found in one channel (local ENU about the fleet datum).
+
+    `strength_cps_at_1m` is the CZT gross-equivalent rate at 1 m (the scenario's unit) when the
+    channel's detector response is known, else the channel's own (`channel_strength_cps_at_1m`);
+    `reported` marks the sources the mission products list (docs/localization.md, ground).
+    """
+
+    channel: Name
+    nuclide: Annotated[str, Meta(max_length=64)] | None = None
+    east_m: LocalM
+    north_m: LocalM
+    strength_cps_at_1m: NonNegative
+    strength_unc: NonNegative | None = None
+    """1 sigma, in the unit of `strength_cps_at_1m`; None when not constrained."""
+    channel_strength_cps_at_1m: NonNegative
+    ellipse_95: Ellipse95
+    significance: NonNegative | None = None
+    open: bool = False
+    flags: Annotated[list[Name], Meta(max_length=8)] = msgspec.field(default_factory=list)
+    activity_MBq: NonNegative | None = None
+    dose_uSv_h_at_1m: NonNegative | None = None
+    reported: bool = False
+
+
+class ChannelEstimate(msgspec.Struct, frozen=True, gc=False, kw_only=True):
+    """How one channel's estimate went: its status, why, and what it used."""
+
+    channel: Name
+    status: EstimateStatus
+    message: Text = ""
+    n_used: Annotated[int, Meta(ge=0)] = 0
+    n_excluded: Annotated[int, Meta(ge=0)] = 0
+    background_cps: NonNegative | None = None
+
+
+class SourceEstimates(Message, tag="source_estimates", kw_only=True):
+    """The ground station's live source estimate from the fused measurements, per channel.
+
+    `t_ns` is the newest measurement used; sources are sorted strongest first.
+    """
+
+    mission_id: Annotated[str, Meta(max_length=64)] = ""
+    n_measurements: Annotated[int, Meta(ge=0)]
+    """Fused measurements considered (before binning and exclusions)."""
+    compute_ms: NonNegative
+    sources: Annotated[list[EstimatedSource], Meta(max_length=64)] = msgspec.field(
+        default_factory=list
+    )
+    channels: Annotated[list[ChannelEstimate], Meta(max_length=64)] = msgspec.field(
+        default_factory=list
+    )
+
+
 # --- mission ---------------------------------------------------------------------------------
 
 
@@ -452,6 +520,7 @@ ALL_MESSAGES: tuple[type[Message], ...] = (
     Health,
     SwarmCommand,
     SwarmState,
+    SourceEstimates,
     Mission,
 )
 """Every message type, in key-table order; `radswarm schema` and the tap decoder use it."""
@@ -467,6 +536,7 @@ AnyMessage = (
     | Health
     | SwarmCommand
     | SwarmState
+    | SourceEstimates
     | Mission
 )
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
+from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -11,6 +13,7 @@ from shared.cli_args import add_pki_arguments, endpoint, identifier
 
 if TYPE_CHECKING:
     from services.ground_station.dashboard.server import ConsoleOptions
+    from services.ground_station.source_products import SourceOptions
     from shared.messages import Mission
 
 
@@ -36,6 +39,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--scenario", type=Path, metavar="FILE", help="simulated mission: score against its field"
     )
+    parser.add_argument(
+        "--no-live-sources", action="store_true",
+        help="do not re-estimate the sources live (rs/{fleet}/ground/sources)",
+    )  # fmt: skip
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a mission.toml value")  # fmt: skip
     parser.add_argument(
@@ -95,6 +102,51 @@ def console_options(args: argparse.Namespace, mission: Mission) -> ConsoleOption
     )
 
 
+def czt_counts_per_photon(energy_keV: float, photopeak: bool) -> float:
+    """The GR1 CZT's counts per incident photon in the detector model the emulators use
+    (`services/sim/gamma_response.py`): full-energy peak only, or all the counts it reports
+    (those above its default LLD, as its gross count rate)."""
+    return _czt_counts_per_photon(round(energy_keV, 3), photopeak)
+
+
+@lru_cache(maxsize=256)
+def _czt_counts_per_photon(energy_keV: float, photopeak: bool) -> float:
+    from services.sim.gamma_response import GammaLine, expected_spectrum, gr1_czt
+    from shared.devices.gr1.protocol import DEFAULT_LLD_CHANNEL
+
+    spectrum = expected_spectrum(gr1_czt(), [GammaLine(energy_keV, 1.0)])
+    if photopeak:
+        return float(spectrum.components["photopeak"].sum())
+    return float(spectrum.total_cps[DEFAULT_LLD_CHANNEL:].sum())
+
+
+def source_options(scenario: Path | None) -> SourceOptions:
+    """The source estimate's assumptions: sources on the ground (local up 0) for a real
+    mission; for a simulated one (--scenario) the flight plane the emulated world computes its
+    field in, and the scenario's buildings as known obstacles."""
+    from services.ground_station.source_products import SourceOptions
+    from services.ground_station.sources import EstimateOptions
+    from shared.localization.obstacles import Box
+
+    if scenario is None:
+        return SourceOptions(EstimateOptions(), czt_counts_per_photon)
+    from shared.scenario import ScenarioError, build_field, load_scenario
+
+    boxes: tuple[Box, ...] = ()
+    try:
+        parsed, base_dir = load_scenario(scenario)
+        field = build_field(parsed, base_dir)
+        boxes = tuple(Box(o.min_m, o.max_m, o.mu_per_m) for o in field.obstacles)
+    except ScenarioError as error:  # the products report it too; estimate without buildings
+        import logging
+
+        logging.getLogger(__name__).warning(
+            "scenario unreadable: no known buildings", extra={"fields": {"reason": str(error)}}
+        )
+    return SourceOptions(EstimateOptions(source_plane_up_m=None, obstacles=boxes),
+                         czt_counts_per_photon)  # fmt: skip
+
+
 def main(args: argparse.Namespace) -> int:
     import sys
 
@@ -136,8 +188,20 @@ def main(args: argparse.Namespace) -> int:
               file=sys.stderr)  # fmt: skip
         return 2
 
+    sources = source_options(args.scenario)
+    products = ProductOptions(args.scenario, sources=sources)
+
     async def run(runtime: ServiceRuntime) -> None:
-        station = GroundStation(runtime, mission, args.out, ProductOptions(args.scenario))
+        from services.ground_station.live_sources import LiveOptions, LiveSources
+
+        live = None
+        if not args.no_live_sources:
+            live = LiveSources(
+                publish=lambda message: None,
+                options=LiveOptions(estimate=replace(sources.estimate, profile_check=False)),
+                counts_per_photon=sources.counts_per_photon,
+            )
+        station = GroundStation(runtime, mission, args.out, products, live_sources=live)
         if args.http is None:
             await station.run()
             return

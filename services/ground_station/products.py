@@ -9,7 +9,10 @@
 - `contour.geojson`, `contour.kml`: the T_r contour estimated from the measurements (`maps.py`,
   `geo_out.py`); `map.tif`: the estimated rate map as GeoTIFF (optional extra `geo`);
 - `spectra/{uas}_{sensor}.n42`: each sensor's spectra summed over the mission (`n42_out.py`);
-- `report.html` with `map.png`: map, tracks, contours, source, peaks, neutrons, numbers.
+- `sources.geojson`, `sources.kml`: the estimated sources with their 95 % ellipses, and
+  `maps/{channel}.png`: the rate map of each nuclide (and neutron) channel with its sources
+  (`source_products.py`);
+- `report.html` with `map.png`: map, tracks, contours, sources, peaks, neutrons, numbers.
 
 A product that cannot be made (no fixes, no CZT or CLYC data, no rasterio) is skipped with a
 log line and a `products_skipped` entry in metrics.json; the others are still written.
@@ -27,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from services.ground_station.recording import Recording
+from services.ground_station.source_products import FinalSources, SourceOptions, final_sources
 from services.ground_station.track import track_from_fixes, write_measurements
 from shared.geo import Datum
 from shared.mapping.rate_map import MapOptions, RateMap, contour_enu, rate_map, samples
@@ -45,6 +49,7 @@ class ProductOptions:
 
     scenario_path: Path | None = None
     map: MapOptions = field(default_factory=MapOptions)
+    sources: SourceOptions = field(default_factory=SourceOptions)
 
 
 @dataclass(frozen=True)
@@ -155,19 +160,29 @@ def write_products(
     else:
         metrics["spectra"] = {w.path.name: {"counts": w.counts, "live_time_s": w.live_time_s,
                               "accumulations": w.accumulations} for w in spectra}  # fmt: skip
-    source = _source(recording, survey)
+    final = writer.attempt("sources", lambda: final_sources(recording, options.sources))
+    if final is not None:
+        metrics["sources_estimated"] = final.entries
+        metrics["sources_estimate_status"] = final.status()
+        metrics["sources_estimate_message"] = final.messages()
+        metrics["sources_estimate_channels"] = final.reported
+        writer.attempt("sources.geojson", lambda: _write_sources(out_dir, recording, final))
+    source = _source(recording, survey, final)
     if source is not None:
         metrics["source_estimate_m"] = [source[0], source[1]]
         metrics["source_estimate_from"] = source[2]
-        if truth is not None and result is not None:
-            true_sources = truth.field.source_positions(float(_present(result).t_s[-1]))
+        if truth is not None:
+            t_end = float(_present(result).t_s[-1]) if result is not None else 0.0
+            true_sources = truth.field.source_positions(t_end)
             if len(true_sources):
                 d = np.hypot(*(true_sources - np.array(source[:2])).T)
                 metrics["source_estimate_error_m"] = float(d.min())
     metrics["products_skipped"] = writer.skipped
     writer.attempt(
         "report.html",
-        lambda: _write_report(out_dir, recording, survey, result, truth, metrics, source),
+        lambda: _write_report(
+            out_dir, recording, survey, result, truth, metrics, source, final, options.map
+        ),
     )
     metrics["products_skipped"] = writer.skipped
     from shared.mission_outputs import write_metrics
@@ -312,8 +327,26 @@ def _write_geotiff(out_dir: Path, survey: Survey, writer: _Writer) -> None:
     write_geotiff(out_dir / "map.tif", survey.datum, survey.rate, tags)
 
 
-def _source(recording: Recording, survey: Survey | None) -> tuple[float, float, str] | None:
-    """The brain's last source estimate, else the map's maximum."""
+def _write_sources(out_dir: Path, recording: Recording, final: FinalSources) -> None:
+    from services.ground_station.source_products import sources_geojson, sources_kml
+
+    mission = recording.mission
+    if mission is None:
+        raise _Skip("no mission recorded (no datum for WGS-84)")
+    datum = Datum(mission.datum_lat_deg, mission.datum_lon_deg, mission.datum_alt_m)
+    doc = sources_geojson(datum, final.entries, mission.mission_id)
+    (out_dir / "sources.geojson").write_text(json.dumps(doc) + "\n", encoding="utf-8")
+    name = f"radswarm {mission.mission_id}: estimated sources"
+    (out_dir / "sources.kml").write_bytes(sources_kml(datum, final.entries, name))
+
+
+def _source(
+    recording: Recording, survey: Survey | None, final: FinalSources | None = None
+) -> tuple[float, float, str] | None:
+    """The strongest estimated source, else the brain's last estimate, else the map's maximum."""
+    if final is not None and final.entries:
+        best = final.entries[0]
+        return (best["east_m"], best["north_m"], f"source estimate ({best['channel']} channel)")
     for state in reversed(recording.swarm):
         if state.source is not None:
             return (state.source.east_m, state.source.north_m, "swarm state")
@@ -348,8 +381,13 @@ def _write_report(
     truth: _Truth | None,
     metrics: dict[str, Any],
     source: tuple[float, float, str] | None,
+    final: FinalSources | None = None,
+    map_options: MapOptions | None = None,
 ) -> None:
     from services.ground_station.report import MapFigure, report_html, write_map_png
+
+    entries = final.entries if final is not None else []
+    channel_maps = _write_channel_maps(out_dir, recording, final, map_options) if final else []
 
     map_png = None
     note = ""
@@ -371,6 +409,7 @@ def _write_report(
             source_m=(source[0], source[1]) if source else None,
             source_label=f"source estimate ({source[2]})" if source else "",
             true_sources_m=sources,
+            sources=entries,
             title=f"{survey.properties['mission_id']}: estimated {survey.rate.roi} rate",
         )
         write_map_png(out_dir / "map.png", figure)
@@ -380,7 +419,8 @@ def _write_report(
             f"({survey.rate.roi} rate), {survey.rate.cell_m:.2f} m cells; red: the estimated "
             "contour"
             + ("; white dashed: the true (simulated) contour" if true_lines else "")
-            + (f"; ×: source estimate from the {source[2]}" if source else "")
+            + ("; ×: estimated sources with their 95 % ellipses" if entries else "")
+            + (f"; ×: {source[2]}" if source and not entries else "")
             + "."
         )
     mission = recording.mission
@@ -397,5 +437,34 @@ def _write_report(
         recording=recording,
         metrics=metrics,
         files=[*files, "metrics.json"] if "metrics.json" not in files else files,
+        sources=entries if final is not None else None,
+        channel_maps=channel_maps,
     )
     (out_dir / "report.html").write_text(page, encoding="utf-8")
+
+
+def _write_channel_maps(
+    out_dir: Path, recording: Recording, final: FinalSources, options: MapOptions | None
+) -> list[tuple[str, str]]:
+    """`maps/{channel}.png` for every nuclide and neutron channel; (channel, path) written."""
+    from services.ground_station.report import MapFigure, write_map_png
+    from services.ground_station.source_products import channel_samples, map_channels
+    from services.ground_station.sources import entries
+
+    by_name = {r.spec.name: r for r in final.results}
+    written = []
+    for name in map_channels(final):
+        data = channel_samples(recording, name)
+        if len(data) == 0:
+            continue
+        rate = rate_map(data, options)
+        (out_dir / "maps").mkdir(exist_ok=True)
+        path = f"maps/{name}.png"
+        figure = MapFigure(
+            rate=rate,
+            sources=entries(by_name[name]),
+            title=f"{name} channel: estimated rate and its sources",
+        )
+        write_map_png(out_dir / path, figure)
+        written.append((name, path))
+    return written

@@ -44,6 +44,8 @@ class Recording:
     swarm: list[SwarmState] = field(default_factory=list)
     newest_seq: dict[str, int] = field(default_factory=dict)
     duplicates: int = 0
+    identified: set[str] = field(default_factory=set)
+    """Every nuclide any sensor identified during the mission (the source estimate's channels)."""
 
     def add(self, message: Message) -> bool:
         """Keep a message; returns False for a fused measurement already held (a duplicate)."""
@@ -62,6 +64,7 @@ class Recording:
             self.spectrum_sums.setdefault(key, SpectrumSum()).add(message)
         elif isinstance(message, PeakReport):
             self.peaks[(message.uas_id, message.sensor_id)] = message
+            self.identified.update(n.name for n in message.nuclides)
         elif isinstance(message, PsdSummary):
             self.psd[(message.uas_id, message.sensor_id)] = message
         elif isinstance(message, SwarmState):

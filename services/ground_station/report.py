@@ -34,6 +34,8 @@ class MapFigure:
     source_m: tuple[float, float] | None = None
     source_label: str = ""
     true_sources_m: np.ndarray | None = None
+    sources: Sequence[dict[str, Any]] = ()
+    """Estimated sources (`sources_estimated` entries): a × each, and its 95 % ellipse."""
     title: str = ""
 
 
@@ -79,8 +81,9 @@ def write_map_png(path: Path, figure: MapFigure) -> None:
     if figure.true_sources_m is not None and len(figure.true_sources_m):
         src = np.asarray(figure.true_sources_m)
         ax.plot(src[:, 0], src[:, 1], "m*", ms=13, label="true source")
-    if figure.source_m is not None:
+    if figure.source_m is not None and not figure.sources:
         ax.plot(*figure.source_m, "rx", ms=11, mew=2.5, label=figure.source_label or "source")
+    _draw_sources(ax, figure.sources)
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     ax.set_aspect("equal")
@@ -91,6 +94,26 @@ def write_map_png(path: Path, figure: MapFigure) -> None:
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=4, fontsize=7, facecolor="0.8")
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.2, top=0.95)
     fig.savefig(path)
+
+
+def _draw_sources(ax: Any, sources: Sequence[dict[str, Any]]) -> None:
+    """A × per estimated source, its 95 % ellipse, and its nuclide beside it."""
+    from services.ground_station.source_products import ellipse_enu
+
+    for k, entry in enumerate(sources):
+        label = "estimated source (95 % ellipse)" if k == 0 else None
+        ax.plot(entry["east_m"], entry["north_m"], "rx", ms=11, mew=2.5, label=label)
+        ring = ellipse_enu(entry)
+        if ring is not None:
+            ax.plot(ring[:, 0], ring[:, 1], "r-", lw=1.2)
+        ax.annotate(
+            entry["nuclide"] or "gross",
+            (entry["east_m"], entry["north_m"]),
+            xytext=(6, 6),
+            textcoords="offset points",
+            color="red",
+            fontsize=8,
+        )
 
 
 CSS = """
@@ -197,8 +220,37 @@ def neutron_section(recording: Recording) -> str:
     return _table(header, rows)
 
 
+def sources_section(
+    sources: Sequence[dict[str, Any]] | None, channel_maps: Sequence[tuple[str, str]]
+) -> str:
+    """The estimated sources (one row each) and the rate map of every nuclide channel."""
+    from services.ground_station.source_products import SOURCES_HEADER, sources_rows
+
+    if sources is None:
+        return "<p class='note'>No source estimate (see products_skipped).</p>"
+    table = (
+        _table(SOURCES_HEADER, sources_rows(sources))
+        if sources
+        else "<p>No source found in the measurements.</p>"
+    )
+    maps = "".join(
+        f"<h3>{html.escape(name)} channel</h3>"
+        f'<img src="{html.escape(path)}" alt="{html.escape(name)} rate map">'
+        for name, path in channel_maps
+    )
+    note = (
+        "<p class='note'>Maximum-likelihood fit of point sources to the fused measurements "
+        "(docs/localization.md); strengths as CZT gross counts/s at 1 m, ellipses 95 %.</p>"
+    )
+    return table + note + maps
+
+
 def metrics_section(metrics: dict[str, Any]) -> str:
-    rows = [(k, v) for k, v in metrics.items() if not isinstance(v, dict)]
+    rows = [
+        (k, v)
+        for k, v in metrics.items()
+        if not isinstance(v, dict) and not (isinstance(v, list) and v and isinstance(v[0], dict))
+    ]
     nested = "".join(
         f"<h3>{html.escape(k)}</h3>" + _table([k, "value"], list(v.items()))
         for k, v in metrics.items()
@@ -216,6 +268,8 @@ def report_html(
     recording: Recording,
     metrics: dict[str, Any],
     files: Sequence[str],
+    sources: Sequence[dict[str, Any]] | None = None,
+    channel_maps: Sequence[tuple[str, str]] = (),
 ) -> str:
     """The report page (a string of self-contained HTML)."""
     figure = (
@@ -230,6 +284,7 @@ def report_html(
 <h1>{html.escape(title)}</h1>
 <section id="mission"><h2>Mission</h2>{_table(["parameter", "value"], mission_rows)}</section>
 <section id="map"><h2>Map</h2>{figure}<p class="note">{html.escape(map_note)}</p></section>
+<section id="sources"><h2>Sources</h2>{sources_section(sources, channel_maps)}</section>
 <section id="peaks"><h2>Peaks and nuclides</h2>{peaks_section(recording)}</section>
 <section id="neutrons"><h2>Neutrons</h2>{neutron_section(recording)}</section>
 <section id="metrics"><h2>Mission numbers</h2>{metrics_section(metrics)}</section>

@@ -20,6 +20,7 @@ from typing import Any
 
 import msgspec
 
+from services.ground_station.live_sources import LiveSources
 from services.ground_station.mcap_log import McapLog
 from services.ground_station.products import ProductOptions, map_survey, write_products
 from services.ground_station.recording import Recording
@@ -35,6 +36,7 @@ from shared.messages import (
     NavFix,
     PeakReport,
     PsdSummary,
+    SourceEstimates,
     Spectrum,
     SwarmCommand,
     SwarmState,
@@ -60,6 +62,8 @@ class GroundStation:
     """Called with every message recorded (not with duplicates): the live dashboard."""
     liveliness_observers: list[Callable[[str, bool], None]] = field(default_factory=list)
     """Called with every liveliness change under the fleet (key, alive)."""
+    live_sources: LiveSources | None = None
+    """The live source estimate (published on `rs/{f}/ground/sources`); None: none."""
 
     def __post_init__(self) -> None:
         self.mission_server: MissionServer | None = None
@@ -69,6 +73,10 @@ class GroundStation:
         self.recording.add(self.mission)
         self.first_seq_path = self.out_dir / FIRST_SEQ_FILE
         self.first_seq.update(_load_first_seq(self.first_seq_path, self.mission.mission_id))
+        self.sources: SourceEstimates | None = None
+        """The latest live source estimate published."""
+        if self.live_sources is not None:
+            self.observers.append(self.live_sources.observe)
 
     def record(self, key: str, message: Message) -> None:
         """Keep and log one message (duplicates of fused measurements are dropped)."""
@@ -195,8 +203,26 @@ class GroundStation:
                     group.create_task(self._consume(subscription))
                 group.create_task(self._events(watch))
                 group.create_task(self._gap_loop())
+                if self.live_sources is not None:
+                    group.create_task(self._sources_loop(self.live_sources))
         finally:
             await self.finish()
+
+    async def _sources_loop(self, live: LiveSources) -> None:
+        """Publish every live estimate on `rs/{f}/ground/sources` and record it."""
+        key = keys.ground_sources(self.fleet)
+        publisher = self.runtime.publisher(key, SourceEstimates)
+
+        def publish(message: SourceEstimates) -> None:
+            message = msgspec.structs.replace(message, seq=publisher.next_seq())
+            publisher.put(message)
+            self.sources = message
+            self.record(key, message)
+
+        live.publish = publish
+        live.count = self.runtime.count
+        live.mission_id = self.mission.mission_id
+        await live.run()
 
     async def finish(self) -> None:
         """Final gap fill, the estimated contour into the MCAP, close it, write the products."""

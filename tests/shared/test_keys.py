@@ -22,6 +22,7 @@ def test_key_table() -> None:
     assert keys.swarm_cmd("f1") == "rs/f1/swarm/cmd"
     assert keys.swarm_state("f1") == "rs/f1/swarm/state"
     assert keys.mission("f1") == "rs/f1/mission"
+    assert keys.ground_sources("f1") == "rs/f1/ground/sources"
 
 
 def test_wildcards_only_through_any() -> None:
@@ -58,6 +59,7 @@ def test_sensor_id_from_hardware_serial() -> None:
         ("rs/f1/uas/u1/nav/fix", keys.ParsedKey("nav_fix", "f1", uas="u1")),
         ("rs/f1/uas/u1/fused", keys.ParsedKey("fused", "f1", uas="u1")),
         ("rs/f1/ground/svc/brain", keys.ParsedKey("ground_service", "f1", service="brain")),
+        ("rs/f1/ground/sources", keys.ParsedKey("ground_sources", "f1")),
         ("rs/f1/swarm/cmd", keys.ParsedKey("swarm_cmd", "f1")),
         ("rs/f1/mission", keys.ParsedKey("mission", "f1")),
         ("rs/f1/swarm/leader/b1", keys.ParsedKey("swarm_leader", "f1", service="b1")),

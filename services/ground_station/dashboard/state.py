@@ -32,6 +32,7 @@ from shared.messages import (
     NavFix,
     PeakReport,
     PsdSummary,
+    SourceEstimates,
     Spectrum,
     SwarmCommand,
     SwarmState,
@@ -114,6 +115,8 @@ class DashboardState:
     followed: deque[FusedMeasurement] = field(
         default_factory=lambda: deque(maxlen=CONTOUR_MEASUREMENTS_MAX)
     )
+    sources: SourceEstimates | None = None
+    """The ground station's latest live source estimate (`rs/{f}/ground/sources`)."""
     revision: int = 0
     """Bumped by every change: the server pushes a snapshot only when it moved (or the clock
     made an age or an alarm change, which it checks once a second)."""
@@ -142,6 +145,8 @@ class DashboardState:
             self.command = message
         elif isinstance(message, SwarmState):
             self.swarm = message
+        elif isinstance(message, SourceEstimates):
+            self.sources = message
         if not parsed.uas:
             return
         drone = self._drone(parsed.uas)
@@ -251,6 +256,7 @@ class DashboardState:
                 "n_measurements": len(self.followed),
                 "estimated_from": "fused measurements (kernel map, docs/fleet.md)",
             },
+            "sources": _sources(self.sources, now_ns),
             "dose_calibration": False,
         }
 
@@ -381,6 +387,43 @@ def _swarm(cmd: SwarmCommand | None, state: SwarmState | None) -> dict[str, Any]
             else {"east_m": source.east_m, "north_m": source.north_m, "unc_m": source.unc_m},
         }
     return out
+
+
+def _sources(estimates: SourceEstimates | None, now_ns: int) -> dict[str, Any] | None:
+    """The live source estimate: every channel's sources (the products' marked `reported`)."""
+    if estimates is None:
+        return None
+    return {
+        "t_ns": estimates.t_ns,
+        "seq": estimates.seq,
+        "n_measurements": estimates.n_measurements,
+        "compute_ms": round(estimates.compute_ms, 1),
+        "sources": [
+            {
+                "channel": s.channel,
+                "nuclide": s.nuclide,
+                "east_m": round(s.east_m, 3),
+                "north_m": round(s.north_m, 3),
+                "strength_cps_at_1m": s.strength_cps_at_1m,
+                "strength_unc": s.strength_unc,
+                "activity_MBq": s.activity_MBq,
+                "dose_uSv_h_at_1m": s.dose_uSv_h_at_1m,
+                "ellipse_95": {
+                    "major_m": s.ellipse_95.major_m,
+                    "minor_m": s.ellipse_95.minor_m,
+                    "angle_deg": s.ellipse_95.angle_deg,
+                },
+                "open": s.open,
+                "flags": list(s.flags),
+                "reported": s.reported,
+            }
+            for s in estimates.sources
+        ],
+        "channels": [
+            {"channel": c.channel, "status": c.status, "message": c.message, "n_used": c.n_used}
+            for c in estimates.channels
+        ],
+    }
 
 
 def _weighted(batches: deque[CountBatch], rate: Callable[[CountBatch], float]) -> float:

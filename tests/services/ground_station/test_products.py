@@ -15,6 +15,8 @@ from services.ground_station.geo_out import rasterio_available
 from services.ground_station.mcap_log import McapLog
 from services.ground_station.products import ProductOptions, map_survey, write_products
 from services.ground_station.recording import Recording
+from services.ground_station.source_products import SourceOptions
+from services.ground_station.sources import EstimateOptions
 from shared.geo import Datum
 from shared.mapping.rate_map import MapOptions
 from shared.messages import SourceEstimate, SwarmState
@@ -77,7 +79,9 @@ def test_every_product_is_written(full: tuple[Path, dict, Recording]) -> None:
     assert "spectra/uas0_czt-A1.n42" in listed and "report.html" in listed
     saved = json.loads((out / "metrics.json").read_text())
     assert saved["map"]["n_measurements"] == 3 * 1500
-    assert saved["source_estimate_from"] == "map maximum"
+    # the strongest estimated source (Cs-137 is identified: its ROI channel)
+    assert saved["source_estimate_from"] == "source estimate (Cs137 channel)"
+    assert saved["sources_estimated"][0]["nuclide"] == "Cs137"
 
 
 def test_contour_files_follow_the_true_contour(full: tuple[Path, dict, Recording]) -> None:
@@ -207,13 +211,15 @@ def test_simulated_mission_is_scored_against_its_field(tmp_path: Path) -> None:
             source=SourceEstimate(east_m=25.5, north_m=24.0, unc_m=1.0),
         )
     )
-    metrics = write_products(rec, tmp_path, ProductOptions(scenario_path), lost=0)
+    sources = SourceOptions(EstimateOptions(source_plane_up_m=None))  # the field's flight plane
+    metrics = write_products(rec, tmp_path, ProductOptions(scenario_path, sources=sources), lost=0)
     assert set(metrics["products_skipped"]) <= {"map.tif", "spectra"}
     radius = metrics["equivalent_radius_m"]
     assert metrics["map"]["contour_vs_truth_rmse_m"] < 0.02 * radius
     assert metrics["map"]["contour_vs_truth_max_m"] < 0.06 * radius
-    assert metrics["source_estimate_from"] == "swarm state"
-    assert metrics["source_estimate_error_m"] == pytest.approx(np.hypot(0.5, 1.0))
+    # the estimated source, not the brain's (25.5, 24.0): nothing identified, gross channel
+    assert metrics["source_estimate_from"] == "source estimate (gross channel)"
+    assert metrics["source_estimate_error_m"] < 0.3
     assert (tmp_path / "plot.png").exists() and (tmp_path / "map.png").exists()
     assert "true (simulated) contour" in (tmp_path / "report.html").read_text()
 

@@ -64,6 +64,7 @@ function render() {
   renderAlarms();
   renderTable();
   renderSpectra();
+  renderSources();
   renderConsole();
   const server = state.server || {};
   $("status").textContent = `updates ${updates}, revision ${state.revision}, `
@@ -362,6 +363,7 @@ function drawMap() {
     ctx.beginPath(); ctx.arc(x, y, Math.max(3, st.source.unc_m * view.scale), 0, 2 * Math.PI); ctx.stroke();
     ctx.fillStyle = "#ff4dd2"; ctx.fillText("source estimate", x + 8, y + 14);
   }
+  drawSources();
   // scale bar
   const bar = niceStep(100 / view.scale);
   const px = bar * view.scale;
@@ -371,6 +373,48 @@ function drawMap() {
   ctx.moveTo(w - 20, h - 25); ctx.lineTo(w - 20, h - 15); ctx.stroke();
   ctx.fillText(`${bar} m`, w - 20 - px / 2 - 10, h - 28);
   ctx.fillText("E →  N ↑ (local ENU about the fleet datum)", 10, 40);
+}
+
+const SOURCE_COLOR = "#ffd24d";
+
+function drawSources() {  // the ground station's live estimate: × and 95 % ellipse per source
+  const est = state.sources;
+  if (!est) return;
+  ctx.font = "11px system-ui";
+  for (const src of est.sources) {
+    if (!src.reported) continue;
+    const [x, y] = toScreen(src.east_m, src.north_m);
+    const el = src.ellipse_95;
+    ctx.strokeStyle = SOURCE_COLOR; ctx.lineWidth = 2;
+    if (el.major_m !== null && el.minor_m !== null) {
+      ctx.setLineDash(src.open ? [5, 4] : []);
+      ctx.beginPath();
+      // screen y points down: an angle counter-clockwise from east is clockwise on screen
+      ctx.ellipse(x, y, Math.max(2, el.major_m * view.scale), Math.max(2, el.minor_m * view.scale),
+        -el.angle_deg * Math.PI / 180, 0, 2 * Math.PI);
+      ctx.stroke(); ctx.setLineDash([]);
+    }
+    ctx.beginPath(); ctx.moveTo(x - 7, y - 7); ctx.lineTo(x + 7, y + 7); ctx.moveTo(x + 7, y - 7); ctx.lineTo(x - 7, y + 7); ctx.stroke();
+    ctx.fillStyle = SOURCE_COLOR;
+    ctx.fillText(`${src.nuclide || "gross"} ${fmtRate(src.strength_cps_at_1m)} cps @1 m`, x + 9, y - 9);
+  }
+}
+
+function renderSources() {  // the table beside the map: what the products will list
+  const est = state.sources;
+  const body = $("sources").querySelector("tbody");
+  if (!est) { body.innerHTML = `<tr><td colspan="5" class="note">no estimate yet</td></tr>`; return; }
+  const rows = est.sources.filter((s) => s.reported).map((s) => {
+    const el = s.ellipse_95;
+    const axes = el.major_m === null ? "open" : `${el.major_m.toFixed(2)} × ${el.minor_m.toFixed(2)} m`;
+    return `<tr class="source" data-nuclide="${esc(s.nuclide || "")}" data-channel="${esc(s.channel)}">`
+      + `<td>${esc(s.nuclide || "gross")}</td><td>${s.east_m.toFixed(1)}, ${s.north_m.toFixed(1)}</td>`
+      + `<td>${fmtRate(s.strength_cps_at_1m)}</td>`
+      + `<td>${s.activity_MBq === null ? "–" : s.activity_MBq.toPrecision(3)}</td><td>${axes}</td></tr>`;
+  });
+  body.innerHTML = rows.join("")
+    || `<tr><td colspan="5" class="note">no source found yet (${est.n_measurements} measurements)</td></tr>`;
+  $("sources").dataset.seq = String(est.seq);
 }
 
 function fenceText() {
@@ -387,7 +431,8 @@ function legendHeat(lo, hi, heat) {
     + `measured ${esc(heat.kind)} ${esc(heat.roi)}: ${range}</div>`
     + `<div><i style="background:#fff"></i>estimated contour</div>`
     + `<div><i style="background:#5fd38d"></i>formation centre, heading</div>`
-    + `<div><i style="background:#ff4dd2"></i>source estimate</div>`
+    + `<div><i style="background:#ff4dd2"></i>brain's source estimate</div>`
+    + `<div><i style="background:${SOURCE_COLOR}"></i>estimated sources, 95 % ellipses</div>`
     + `<div><i style="background:#ff5c5c"></i>geofence${fenceText()}</div>`;
 }
 

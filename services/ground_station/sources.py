@@ -1,0 +1,390 @@
+"""Source estimates from the fused measurements the ground station holds. Pure: no I/O, no clock.
+
+Why binned per channel: the live estimate runs every second on everything received so far;
+holding each channel as counts and live time summed per spatial cell (live-time-weighted mean
+position) makes a snapshot O(cells), caps the estimator's input at `max_bins` whatever the
+mission's length, and loses little (a 0.1 s window already spans 0.2 m of flight).
+
+Channels (docs/localization.md, "At the ground station"):
+
+- `gross`: the CZT's gross counts;
+- one per nuclide whose ROIs the CZT batches carry (`cs137_662` → `Cs137`; a nuclide's ROIs are
+  summed, e.g. `co60_1173` + `co60_1332`): the counts in those energy windows as the sensors
+  send them (today the counts in the window, continuum included; net counts once the sensors
+  subtract it);
+- `neutron`: the CLYC's neutron counts.
+
+Left out: stale measurements (position held), fixes other than RTK fixed, windows without
+live time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from shared.localization import Channel, Estimate, EstimatorConfig, Measurements, estimate_sources
+from shared.localization.activity import counts_per_decay_at_1m, dose_rate_usv_h_per_mbq_at_1m
+from shared.localization.air import mu_per_m_of_lines
+from shared.localization.entries import source_entry
+from shared.localization.obstacles import Box
+from shared.mapping.rate_map import is_sensor_kind
+from shared.messages import FusedMeasurement, RoiCounts
+
+GROSS = "gross"
+NEUTRON = "neutron"
+CS137 = "Cs137"
+RTK = "rtk_fixed"
+MAIN_LINE_MIN_KEV = 100.0
+
+CountsPerPhoton = Callable[[float, bool], float]
+"""The CZT's counts per incident photon at an energy (keV): photopeak only (True) or all
+counts of its spectrum (False). The launcher passes the detector model it knows."""
+
+
+@lru_cache(maxsize=1)
+def _library_names() -> dict[str, str]:
+    from shared.spectra.library import load_library
+
+    return {name.lower(): name for name in load_library().names}
+
+
+def _lines_of(nuclide: str) -> list[tuple[float, float]]:
+    from shared.spectra.library import load_library
+
+    return load_library().lines_of(nuclide)
+
+
+def canonical_nuclides(names: Iterable[str]) -> set[str]:
+    """Identified names as line-library keys (`Cs-137`, `cs137` → `Cs137`); others dropped."""
+    library = _library_names()
+    return {n for name in names if (n := library.get(name.replace("-", "").lower()))}
+
+
+def roi_nuclide(roi_name: str) -> str | None:
+    """The line-library nuclide an ROI belongs to, from its name (`cs137_662` → `Cs137`)."""
+    return _library_names().get(roi_name.split("_", 1)[0].lower())
+
+
+@dataclass(frozen=True)
+class ChannelSpec:
+    """What the estimator and the products need to know of one channel."""
+
+    name: str
+    nuclide: str | None
+    """The nuclide its counts come from (None: gross or neutron)."""
+    air_mu_per_m: float
+    to_gross: float = 1.0
+    """Channel strength → CZT gross strength at 1 m (1 when unknown or for gross)."""
+    cps_at_1m_per_mbq: float | None = None
+    """Channel counts/s at 1 m per MBq of the nuclide (None: response unknown)."""
+    dose_uSv_h_per_mbq: float | None = None
+
+
+def channel_spec(
+    name: str,
+    roi_windows_keV: Sequence[tuple[float, float]],
+    identified: Iterable[str],
+    counts_per_photon: CountsPerPhoton | None,
+) -> ChannelSpec:
+    """The spec of a channel: air attenuation at its lines and, with a detector model, the
+    factors to the gross strength, activity and dose (docs/localization.md §5)."""
+    if name == NEUTRON:
+        return ChannelSpec(name, None, 0.0)
+    if name == GROSS:
+        found = sorted(canonical_nuclides(identified))
+        nuclide = found[0] if len(found) == 1 else CS137
+        return ChannelSpec(name, None, _air_mu(nuclide))
+    lines = _lines_of(name)
+    counted = [(e, i) for e, i in lines if any(lo <= e < hi for lo, hi in roi_windows_keV)]
+    spec = ChannelSpec(name, name, _air_mu(name))
+    if counts_per_photon is None or not counted:
+        return spec
+
+    def peak(e: float) -> float:
+        return counts_per_photon(e, True)
+
+    def gross(e: float) -> float:
+        return counts_per_photon(e, False)
+
+    per_bq = counts_per_decay_at_1m(counted, peak)
+    # the gross equivalent counts the lines a source's capsule lets out: X-rays and lines below
+    # MAIN_LINE_MIN_KEV are taken as absorbed (Cs-137's 32 keV Ba X-rays would add ~20 %)
+    emitted = [(e, i) for e, i in lines if e >= MAIN_LINE_MIN_KEV] or lines
+    gross_per_bq = counts_per_decay_at_1m(emitted, gross)
+    if per_bq <= 0:
+        return spec
+    return ChannelSpec(
+        name,
+        name,
+        spec.air_mu_per_m,
+        to_gross=gross_per_bq / per_bq,
+        cps_at_1m_per_mbq=per_bq * 1e6,
+        dose_uSv_h_per_mbq=dose_rate_usv_h_per_mbq_at_1m(lines),
+    )
+
+
+def _air_mu(nuclide: str) -> float:
+    lines = [(e, i) for e, i in _lines_of(nuclide) if e >= MAIN_LINE_MIN_KEV]
+    return mu_per_m_of_lines(lines or _lines_of(nuclide))
+
+
+def roi_channels(rois: Iterable[RoiCounts]) -> dict[str, list[RoiCounts]]:
+    """The ROIs of one measurement grouped by their nuclide's channel."""
+    out: dict[str, list[RoiCounts]] = {}
+    for roi in rois:
+        nuclide = roi_nuclide(roi.name)
+        if nuclide is not None:
+            out.setdefault(nuclide, []).append(roi)
+    return out
+
+
+def usable(m: FusedMeasurement) -> bool:
+    """RTK fixed, not stale, with live time: the measurements the estimate may use."""
+    return m.fix == RTK and not m.stale and m.live_time_s > 0.0
+
+
+def measurement_channels(m: FusedMeasurement) -> dict[str, int]:
+    """Counts per channel of one fused measurement (empty for a sensor of another kind)."""
+    if is_sensor_kind(m.sensor_id, "clyc"):
+        return {NEUTRON: m.neutron_counts}
+    if not is_sensor_kind(m.sensor_id, "czt"):
+        return {}
+    out = {GROSS: m.gross_counts}
+    for nuclide, rois in roi_channels(m.rois).items():
+        out[nuclide] = sum(r.counts for r in rois)
+    return out
+
+
+@dataclass
+class ChannelBins:
+    """One channel's measurements summed per square cell; coarsened (cell × 2) past `max_bins`.
+
+    Per cell: counts, live time, and live-time-weighted sums of east, north, up.
+    """
+
+    cell_m: float
+    max_bins: int
+    cells: dict[tuple[int, int], list[float]] = field(default_factory=dict)
+    n_added: int = 0
+    n_excluded: int = 0
+
+    def add(self, east_m: float, north_m: float, up_m: float, live_s: float, counts: int) -> None:
+        """Add one measurement (already checked usable)."""
+        key = (math.floor(east_m / self.cell_m), math.floor(north_m / self.cell_m))
+        cell = self.cells.get(key)
+        if cell is None:
+            self.cells[key] = [float(counts), live_s, east_m * live_s, north_m * live_s,
+                               up_m * live_s]  # fmt: skip
+            if len(self.cells) > self.max_bins:
+                self._coarsen()
+        else:
+            cell[0] += counts
+            cell[1] += live_s
+            cell[2] += east_m * live_s
+            cell[3] += north_m * live_s
+            cell[4] += up_m * live_s
+        self.n_added += 1
+
+    def cap(self, max_bins: int) -> None:
+        """Set the cap on cells and coarsen now if it is exceeded."""
+        self.max_bins = max_bins
+        self._coarsen()
+
+    def _coarsen(self) -> None:
+        while len(self.cells) > self.max_bins:
+            self.cell_m *= 2.0
+            merged: dict[tuple[int, int], list[float]] = {}
+            for (i, j), cell in self.cells.items():
+                key = (i // 2, j // 2)
+                into = merged.get(key)
+                if into is None:
+                    merged[key] = list(cell)
+                else:
+                    for k in range(5):
+                        into[k] += cell[k]
+            self.cells = merged
+
+    def arrays(self) -> BinnedChannel:
+        """A snapshot: one row per cell (positions are the live-time-weighted means)."""
+        table = np.array(list(self.cells.values()), dtype=float).reshape(-1, 5)
+        live = table[:, 1]
+        return BinnedChannel(
+            east_m=table[:, 2] / live,
+            north_m=table[:, 3] / live,
+            up_m=table[:, 4] / live,
+            live_time_s=live,
+            counts=table[:, 0],
+            n_measurements=self.n_added,
+            n_excluded=self.n_excluded,
+            cell_m=self.cell_m,
+        )
+
+
+@dataclass(frozen=True)
+class BinnedChannel:
+    """What the estimator gets for one channel (arrays of one row per cell)."""
+
+    east_m: np.ndarray
+    north_m: np.ndarray
+    up_m: np.ndarray
+    live_time_s: np.ndarray
+    counts: np.ndarray
+    n_measurements: int
+    n_excluded: int
+    cell_m: float
+
+
+@dataclass
+class SourceInputs:
+    """Every channel's bins, fed one fused measurement at a time (the ground station's copy)."""
+
+    cell_m: float = 0.5
+    max_bins: int = 2000
+    channels: dict[str, ChannelBins] = field(default_factory=dict)
+    roi_windows_keV: dict[str, set[tuple[float, float]]] = field(default_factory=dict)
+    n_measurements: int = 0
+    newest_t_ns: int = 0
+
+    def add(self, m: FusedMeasurement) -> None:
+        """Take one fused measurement into every channel it counts in."""
+        self.n_measurements += 1
+        self.newest_t_ns = max(self.newest_t_ns, m.t_ns)
+        counts = measurement_channels(m)
+        for nuclide, rois in roi_channels(m.rois).items():
+            self.roi_windows_keV.setdefault(nuclide, set()).update(
+                (r.lo_keV, r.hi_keV) for r in rois
+            )
+        ok = usable(m)
+        for name, n in counts.items():
+            bins = self.channels.get(name)
+            if bins is None:
+                bins = self.channels[name] = ChannelBins(self.cell_m, self.max_bins)
+            if ok:
+                bins.add(m.east_m, m.north_m, m.up_m, m.live_time_s, n)
+            else:
+                bins.n_excluded += 1
+
+    def cap(self, max_bins: int) -> None:
+        """Cap every channel (and those to come) at `max_bins` cells."""
+        self.max_bins = max_bins
+        for bins in self.channels.values():
+            bins.cap(max_bins)
+
+    def snapshot(self) -> dict[str, BinnedChannel]:
+        """Each channel's arrays now (channels with no usable measurement yet are empty)."""
+        return {name: bins.arrays() for name, bins in self.channels.items()}
+
+
+@dataclass(frozen=True)
+class EstimateOptions:
+    """How the ground station estimates: source plane, sources per channel, known buildings."""
+
+    source_plane_up_m: float | None = 0.0
+    """Height of the sources' plane (local up, m); None: the flight plane (distances in 2-D,
+    as in the planar field the emulated world computes)."""
+    k_max: int = 4
+    obstacles: tuple[Box, ...] = ()
+    profile_check: bool = True
+
+
+@dataclass(frozen=True)
+class ChannelResult:
+    """One channel's estimate, with the spec it was made with."""
+
+    spec: ChannelSpec
+    estimate: Estimate
+    n_measurements: int
+
+
+def estimate_channel(
+    spec: ChannelSpec,
+    data: BinnedChannel,
+    options: EstimateOptions,
+    starts_m: Sequence[tuple[float, float]] = (),
+) -> ChannelResult:
+    """The estimator on one channel's bins (never raises on bad or too little data)."""
+    flat = options.source_plane_up_m is None
+    meas = Measurements.from_arrays(
+        data.east_m,
+        data.north_m,
+        data.live_time_s,
+        data.counts,
+        up_m=0.0 if flat else data.up_m,
+    )
+    config = EstimatorConfig(
+        k_max=options.k_max,
+        source_plane_up_m=0.0 if flat else float(options.source_plane_up_m or 0.0),
+        profile_check=options.profile_check,
+    )
+    channel = Channel(air_mu_per_m=spec.air_mu_per_m, obstacles=options.obstacles)
+    estimate = estimate_sources(meas, channel, config, starts_m)
+    if data.n_excluded:
+        estimate = _with_excluded(estimate, data.n_excluded)
+    return ChannelResult(spec, estimate, data.n_measurements)
+
+
+def _with_excluded(estimate: Estimate, n_excluded: int) -> Estimate:
+    from dataclasses import replace
+
+    return replace(estimate, n_excluded=estimate.n_excluded + n_excluded)
+
+
+def estimate_all(
+    specs: Sequence[ChannelSpec],
+    data: dict[str, BinnedChannel],
+    options: EstimateOptions,
+    starts_m: Sequence[tuple[float, float]] = (),
+) -> list[ChannelResult]:
+    """Every channel in turn (the worker's whole job: picklable in, picklable out)."""
+    return [estimate_channel(s, data[s.name], options, starts_m) for s in specs if s.name in data]
+
+
+def entries(result: ChannelResult) -> list[dict[str, Any]]:
+    """`sources_estimated` entries of one channel (strength as CZT gross at 1 m)."""
+    spec = result.spec
+    out = []
+    for s in result.estimate.sources:
+        activity = dose = None
+        if spec.cps_at_1m_per_mbq:
+            activity = s.strength_cps_at_1m / spec.cps_at_1m_per_mbq
+            if spec.dose_uSv_h_per_mbq is not None:
+                dose = activity * spec.dose_uSv_h_per_mbq
+        out.append(
+            source_entry(
+                s,
+                channel=spec.name,
+                nuclide=spec.nuclide,
+                to_gross=spec.to_gross,
+                activity_MBq=activity,
+                dose_uSv_h_at_1m=dose,
+            )
+        )
+    return out
+
+
+def reported_channels(results: Sequence[ChannelResult], identified: Iterable[str]) -> list[str]:
+    """The channels the products list: each identified nuclide's channel that found a source;
+    the gross channel when none did (then the nuclide is unknown: null)."""
+    known = canonical_nuclides(identified)
+    chosen = [
+        r.spec.name
+        for r in results
+        if r.spec.nuclide is not None and r.spec.nuclide in known and r.estimate.sources
+    ]
+    return chosen or [GROSS]
+
+
+def reported_entries(
+    results: Sequence[ChannelResult], identified: Iterable[str]
+) -> list[dict[str, Any]]:
+    """`sources_estimated`: the reported channels' sources, strongest first."""
+    chosen = set(reported_channels(results, identified))
+    out = [e for r in results if r.spec.name in chosen for e in entries(r)]
+    out.sort(key=lambda e: -e["strength_cps_at_1m"])
+    return out
