@@ -213,6 +213,47 @@ def test_spectra_products_and_screenshot(page: tuple, fleet: Fleet) -> None:
     assert errors == []
 
 
+def test_sources_are_drawn_with_their_ellipses(page: tuple) -> None:
+    """The live estimate reaches the page: a table row per reported source, and the map's
+    pixels at the source's centre and on its ellipse are the sources' colour."""
+    tab, errors = page
+    row = tab.locator("#sources tbody tr.source")
+    row.first.wait_for(timeout=120_000)
+    assert row.first.get_attribute("data-channel") in ("gross", "Cs137")
+    tab.wait_for_function(
+        "state.sources.sources.some((s) => s.reported && s.ellipse_95.major_m !== null"
+        " && s.ellipse_95.major_m < 5)",
+        timeout=120_000,
+    )
+    src = tab.evaluate("state.sources.sources.find((s) => s.reported)")
+    assert abs(src["east_m"] - 25.0) < 2.0 and abs(src["north_m"] - 25.0) < 2.0
+    # sample the canvas where drawSources drew: the × at the centre, the ellipse on its axis
+    colours = tab.evaluate(
+        """() => {
+          drawMap();
+          const s = state.sources.sources.find((x) => x.reported);
+          const dpr = window.devicePixelRatio || 1;
+          const c = ctx.getImageData(0, 0, canvas.width, canvas.height);
+          const [x, y] = toScreen(s.east_m, s.north_m);
+          const a = Math.max(2, s.ellipse_95.major_m * view.scale);
+          const t = -s.ellipse_95.angle_deg * Math.PI / 180;
+          const near = (px, py) => {  // the closest pixel of the sources' colour within 2 px
+            let best = 1e9;
+            for (let dx = -2; dx <= 2; dx++) for (let dy = -2; dy <= 2; dy++) {
+              const i = (Math.round((py + dy) * dpr) * c.width + Math.round((px + dx) * dpr)) * 4;
+              const d = Math.abs(c.data[i] - 0xff) + Math.abs(c.data[i + 1] - 0xd2)
+                + Math.abs(c.data[i + 2] - 0x4d);
+              best = Math.min(best, d);
+            }
+            return best;
+          };
+          return [near(x, y), near(x + a * Math.cos(t), y + a * Math.sin(t))];
+        }"""
+    )
+    assert colours[0] < 60 and colours[1] < 60, colours
+    assert errors == []
+
+
 def test_no_javascript_errors_over_the_session(page: tuple) -> None:
     _, errors = page
     assert errors == []

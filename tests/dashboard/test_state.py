@@ -236,3 +236,36 @@ def test_rates_are_live_time_weighted_over_the_last_batches() -> None:
     assert u0["rates"]["clyc"] == pytest.approx((2000.0 * 0.1 + 1000.0 * 0.3) / 0.4)
     assert u0["sensors"][0]["rates_cps"]["neutron"] == pytest.approx(1.0)
     assert u0["sensors"][0]["rates_cps"]["batches"] == 3
+
+
+def test_live_source_estimates_are_in_the_snapshot() -> None:
+    from shared.messages import ChannelEstimate, Ellipse95, EstimatedSource, SourceEstimates
+
+    state = fed()
+    assert state.snapshot(T0_NS)["sources"] is None
+    source = EstimatedSource(
+        channel="Cs137", nuclide="Cs137", east_m=25.04, north_m=24.98, strength_cps_at_1m=2.0e5,
+        strength_unc=1.5e3, channel_strength_cps_at_1m=4.0e4,
+        ellipse_95=Ellipse95(major_m=0.3, minor_m=0.2, angle_deg=30.0), activity_MBq=8.0e4,
+        reported=True,
+    )  # fmt: skip
+    unbounded = msgspec.structs.replace(
+        source, channel="gross", nuclide=None, reported=False,
+        ellipse_95=Ellipse95(major_m=None, minor_m=None, angle_deg=0.0),
+    )  # fmt: skip
+    estimates = SourceEstimates(
+        t_ns=T0_NS, seq=3, n_measurements=900, compute_ms=120.0, sources=[source, unbounded],
+        channels=[ChannelEstimate(channel="gross", status="ok", n_used=40)],
+    )  # fmt: skip
+    revision = state.revision
+    state.on_message(keys.ground_sources(FLEET), estimates, T0_NS + S)
+    assert state.revision > revision
+    snap = state.snapshot(T0_NS + S)
+    msgspec.json.encode(snap)
+    got = snap["sources"]
+    assert got["seq"] == 3 and got["n_measurements"] == 900
+    first, second = got["sources"]
+    assert first["nuclide"] == "Cs137" and first["reported"] and first["east_m"] == 25.04
+    assert first["ellipse_95"] == {"major_m": 0.3, "minor_m": 0.2, "angle_deg": 30.0}
+    assert second["ellipse_95"]["major_m"] is None and not second["reported"]
+    assert got["channels"][0]["status"] == "ok"
