@@ -91,7 +91,9 @@ def write_map_png(path: Path, figure: MapFigure) -> None:
     ax.set_ylim(rate.north_m[0], rate.north_m[-1])
     ax.set_title(figure.title, fontsize=9)
     # below the axes: inside, it would hide part of the map wherever it went
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=4, fontsize=7, facecolor="0.8")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=4, fontsize=7,
+                  facecolor="0.8")  # fmt: skip
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.2, top=0.95)
     fig.savefig(path)
 
