@@ -36,7 +36,13 @@ from shared.mesh.profiles import client_config
 from shared.mesh.proxy import LinkProxy
 from shared.mission import write_mission
 from shared.radiation_field import Field
-from shared.scenario import Scenario, build_field, load_scenario, mission_from_scenario
+from shared.scenario import (
+    Scenario,
+    ScenarioError,
+    build_field,
+    load_scenario,
+    mission_from_scenario,
+)
 from shared.world_manifest import WorldManifest, load_manifest
 
 log = logging.getLogger(__name__)
@@ -332,6 +338,10 @@ class _RichRenderer:
 async def run_demo(options: DemoOptions) -> int:
     scenario_path = options.scenario or default_scenario_path()
     scenario, base_dir = load_scenario(scenario_path)
+    if scenario.mission.mode == "survey":  # the brain does not fly survey lanes yet
+        raise ScenarioError(
+            f"{scenario_path}: mission mode 'survey' runs in `radswarm sim run` only"
+        )
     demo = Demo(options, scenario, scenario_path)
     field = build_field(scenario, base_dir)
     if scenario.mission.mode == "contour" and scenario.mission.contour_cps:
