@@ -3,8 +3,9 @@
 Each part is the same set of processes the demo starts — the ground router, ground station and
 brain; per drone its router, sensor services, fusion and agent — with the endpoints and devices
 the fleet file names. It runs until SIGTERM/SIGINT, then stops in the order that loses nothing
-(commands, sensors, ground station, fusion, routers). A child that dies is reported and the
-fleet is stopped (under systemd, deploy/ restarts units one by one instead).
+(commands, sensors, ground station, fusion, routers). A child that exits is restarted after a
+backoff, as the deploy units are under systemd (`ProcessGroup.supervise`); one that is given
+up (start limit, or exit code 2: its configuration is wrong) stops the fleet with exit code 1.
 
 With the fleet file's `pki` (the default profile) every router gets `--pki DIR --role ROLE
 --id ID --fleet F` and every service `--pki DIR --identity ROLE-ID`: ground-{ground.id} for
@@ -19,9 +20,16 @@ import contextlib
 import datetime as dt
 import signal
 import sys
+import time
 from pathlib import Path
 
-from services.fleet.fleetfile import DroneSpec, FleetFile, local_endpoint, missing_certificates
+from services.fleet.fleetfile import (
+    DroneSpec,
+    FleetFile,
+    fleet_problems,
+    local_endpoint,
+    missing_certificates,
+)
 from services.fleet.processes import ProcessGroup, radswarm
 
 
@@ -92,11 +100,12 @@ def _drone(fleet: str, drone: DroneSpec, base: Path, pki: _Pki) -> list[tuple[st
 
 
 async def run_fleet(fleet: FleetFile, base: Path, only: str | None, log_dir: Path) -> int:
-    """Start the part, wait for a signal or a dead child, stop it; the exit code (2: a
-    certificate the part needs is missing or unusable, nothing was started)."""
-    problems = missing_certificates(fleet, base, only, now=dt.datetime.now(dt.UTC))
+    """Start the part, wait for a signal, stop it; the exit code (2: the fleet file does not
+    hold together or a certificate the part needs is missing or unusable, nothing started)."""
+    problems = fleet_problems(fleet, base, only)
+    problems += missing_certificates(fleet, base, only, now=dt.datetime.now(dt.UTC))
     if problems:
-        print("radswarm fleet up: certificates missing or unusable, nothing started:",
+        print(f"radswarm fleet up: {len(problems)} problem(s), nothing started:",
               *(f"  {problem}" for problem in problems), sep="\n", file=sys.stderr)  # fmt: skip
         return 2
     group = ProcessGroup(log_dir)
@@ -112,10 +121,12 @@ async def run_fleet(fleet: FleetFile, base: Path, only: str | None, log_dir: Pat
                 await group.children[-1].wait_for_log("router up")
         print(f"radswarm fleet: {len(group.children)} processes up; logs in {log_dir}", flush=True)
         while not stop.is_set():
-            dead = group.failed()
-            if dead:
-                names = ", ".join(f"{c.name} (exit {c.exit_code()})" for c in dead)
-                print(f"radswarm fleet: stopping, a process ended: {names}", file=sys.stderr)
+            supervision = group.supervise(time.monotonic())
+            for line in supervision.lines:
+                print(f"radswarm fleet: {line}", file=sys.stderr, flush=True)
+            if supervision.given_up:
+                names = ", ".join(c.name for c in supervision.given_up)
+                print(f"radswarm fleet: stopping, given up: {names}", file=sys.stderr)
                 code = 1
                 break
             with contextlib.suppress(TimeoutError):
