@@ -4,9 +4,10 @@ Why a worker process and not a thread: the estimator is numpy with Python betwee
 in a thread it would hold the GIL for most of a run and the recorder's event loop would lag by
 as much. The loop awaits each run before it may start the next (never a queue of runs), and
 starts one only when new measurements arrived and a full period has passed since the last
-start. Time per run is bounded by the input: each channel is binned to at most `max_bins`
-cells (`sources.SourceInputs`), and a run slower than `budget_s` halves that cap for the runs
-after it.
+start. Time per run is bounded by the input: each channel is held in at most `max_bins`
+cells (`sources.SourceInputs`), a run slower than `budget_s` halves the cells the next runs get
+(merged 2 × 2 in the snapshot), and a run faster than a quarter of it doubles them again (up
+to `max_bins`): a loaded machine gets coarser estimates, not a growing lag.
 """
 
 from __future__ import annotations
@@ -52,7 +53,8 @@ class LiveOptions:
 
     period_s: float = 1.0
     budget_s: float = 3.0
-    """A run slower than this halves the bins cap of the runs after it."""
+    """A run slower than this halves the bins of the runs after it; one faster than a quarter
+    of it doubles them (up to `max_bins`)."""
     cell_m: float = 0.5
     max_bins: int = 1500
     min_bins: int = 100
@@ -196,8 +198,7 @@ class LiveSources:
     async def run_once(self, executor: Executor) -> SourceEstimates | None:
         """One estimate on a snapshot of the inputs, in `executor`; publishes its message."""
         self._n_at_last_run = self.inputs.n_measurements
-        self.inputs.cap(self.max_bins)
-        data = self.inputs.snapshot()
+        data = self.inputs.snapshot(self.max_bins)
         specs = specs_for(self.inputs, self.identified, self.counts_per_photon)
         started = self.clock()
         self.last_run_s = started
@@ -218,6 +219,8 @@ class LiveSources:
             self.count("source_estimate_over_budget")
             fields = {"run_s": round(elapsed_s, 3), "max_bins": self.max_bins}
             log.warning("source estimate over budget, fewer bins", extra={"fields": fields})
+        elif elapsed_s < self.options.budget_s / 4 and self.max_bins < self.options.max_bins:
+            self.max_bins = min(self.options.max_bins, self.max_bins * 2)
         message = to_message(
             results,
             self.identified,

@@ -191,28 +191,17 @@ class ChannelBins:
             cell[4] += up_m * live_s
         self.n_added += 1
 
-    def cap(self, max_bins: int) -> None:
-        """Set the cap on cells and coarsen now if it is exceeded."""
-        self.max_bins = max_bins
-        self._coarsen()
-
     def _coarsen(self) -> None:
-        while len(self.cells) > self.max_bins:
-            self.cell_m *= 2.0
-            merged: dict[tuple[int, int], list[float]] = {}
-            for (i, j), cell in self.cells.items():
-                key = (i // 2, j // 2)
-                into = merged.get(key)
-                if into is None:
-                    merged[key] = list(cell)
-                else:
-                    for k in range(5):
-                        into[k] += cell[k]
-            self.cells = merged
+        """Keep the memory bound: merge cells 2 × 2 until at most `max_bins` are held."""
+        self.cells, self.cell_m = _merged(self.cells, self.cell_m, self.max_bins)
 
-    def arrays(self) -> BinnedChannel:
-        """A snapshot: one row per cell (positions are the live-time-weighted means)."""
-        table = np.array(list(self.cells.values()), dtype=float).reshape(-1, 5)
+    def arrays(self, max_bins: int | None = None) -> BinnedChannel:
+        """A snapshot: one row per cell (live-time-weighted mean positions), merged 2 × 2 until
+        at most `max_bins` rows (the held cells stay as they are)."""
+        cells, cell_m = self.cells, self.cell_m
+        if max_bins is not None:
+            cells, cell_m = _merged(cells, cell_m, max_bins)
+        table = np.array(list(cells.values()), dtype=float).reshape(-1, 5)
         live = table[:, 1]
         return BinnedChannel(
             east_m=table[:, 2] / live,
@@ -222,8 +211,26 @@ class ChannelBins:
             counts=table[:, 0],
             n_measurements=self.n_added,
             n_excluded=self.n_excluded,
-            cell_m=self.cell_m,
+            cell_m=cell_m,
         )
+
+
+def _merged(
+    cells: dict[tuple[int, int], list[float]], cell_m: float, max_bins: int
+) -> tuple[dict[tuple[int, int], list[float]], float]:
+    """The cells merged 2 × 2 (cell size doubled) until at most `max_bins` remain."""
+    while len(cells) > max_bins:
+        cell_m *= 2.0
+        merged: dict[tuple[int, int], list[float]] = {}
+        for (i, j), cell in cells.items():
+            into = merged.get((i // 2, j // 2))
+            if into is None:
+                merged[(i // 2, j // 2)] = list(cell)
+            else:
+                for k in range(5):
+                    into[k] += cell[k]
+        cells = merged
+    return cells, cell_m
 
 
 @dataclass(frozen=True)
@@ -270,15 +277,10 @@ class SourceInputs:
             else:
                 bins.n_excluded += 1
 
-    def cap(self, max_bins: int) -> None:
-        """Cap every channel (and those to come) at `max_bins` cells."""
-        self.max_bins = max_bins
-        for bins in self.channels.values():
-            bins.cap(max_bins)
-
-    def snapshot(self) -> dict[str, BinnedChannel]:
-        """Each channel's arrays now (channels with no usable measurement yet are empty)."""
-        return {name: bins.arrays() for name, bins in self.channels.items()}
+    def snapshot(self, max_bins: int | None = None) -> dict[str, BinnedChannel]:
+        """Each channel's arrays now, at most `max_bins` rows each (channels with no usable
+        measurement yet are empty)."""
+        return {name: bins.arrays(max_bins) for name, bins in self.channels.items()}
 
 
 @dataclass(frozen=True)

@@ -89,7 +89,7 @@ async def test_no_run_without_new_measurements() -> None:
     assert len(executor.starts) == 1, "one run for one batch of news"
 
 
-async def test_a_run_over_budget_halves_the_bins() -> None:
+async def test_a_run_over_budget_halves_the_bins_a_fast_one_doubles_them() -> None:
     options = LiveOptions(budget_s=1e-4, max_bins=400, min_bins=50, cell_m=0.25, estimate=FAST)
     live = LiveSources(lambda m: None, options=options)
     for m in spiral_recording(duration_s=60.0, clyc=False, spectra=False).sorted_fused():
@@ -103,3 +103,9 @@ async def test_a_run_over_budget_halves_the_bins() -> None:
     assert first is not None and second is not None
     assert max(c.n_used for c in second.channels) <= 200
     assert live.max_bins == 100
+    assert 100 < len(live.inputs.channels["gross"].cells) <= 400  # the held cells stay fine
+    live.options = LiveOptions(budget_s=1e3, max_bins=400, min_bins=50, estimate=FAST)
+    live.observe("k", spiral_recording(duration_s=1.0, clyc=False).sorted_fused()[0])
+    with ThreadPoolExecutor(1) as executor:
+        await live.run_once(executor)
+    assert live.max_bins == 200  # a fast run gets twice the cells back
