@@ -49,6 +49,7 @@ Name = Annotated[str, Meta(min_length=1, max_length=64)]
 Text = Annotated[str, Meta(max_length=1024)]
 Channels = Annotated[list[Annotated[int, Meta(ge=0, le=2**32 - 1)]], Meta(max_length=65536)]
 Coefficients = Annotated[list[Finite], Meta(max_length=8)]
+DoseRate = Annotated[float, Meta(ge=-1.0, le=1e12, description="µSv/h; -1 = not measured")]
 
 SchemaVersion = Literal[1]
 SensorKind = Literal["czt", "clyc"]
@@ -154,6 +155,11 @@ class CountBatch(Message, tag="count_batch", kw_only=True):
     neutron_counts: Annotated[int, Meta(ge=0)] = 0
     neutron_rate_cps: NonNegative = 0.0
     dropped_events: Annotated[int, Meta(ge=0)] = 0
+    dose_rate_usv_h: DoseRate = -1.0
+    """Ambient dose equivalent rate H*(10) from this window's spectrum (the sensor's G(E)
+    spectrum-to-dose function), µSv/h; -1 when the sensor has none."""
+    dose_rate_unc_usv_h: NonNegative = 0.0
+    """1σ counting uncertainty of `dose_rate_usv_h` (Poisson), µSv/h."""
 
 
 class Spectrum(Message, tag="spectrum", kw_only=True):
@@ -276,6 +282,9 @@ class FusedMeasurement(Message, tag="fused", kw_only=True):
     stale: bool = False
     """No bracketing fixes within the allowed gap: position held, not to be used for control."""
     flags: Annotated[list[Name], Meta(max_length=16)] = msgspec.field(default_factory=list)
+    dose_rate_usv_h: DoseRate = -1.0
+    """H*(10) rate of the source batch, µSv/h; -1 when its sensor has no dose function."""
+    dose_rate_unc_usv_h: NonNegative = 0.0
 
 
 # --- health ----------------------------------------------------------------------------------
@@ -294,6 +303,32 @@ class Health(Message, tag="health", kw_only=True):
     rates_hz: dict[Name, NonNegative] = msgspec.field(default_factory=dict)
     counters: dict[Name, Annotated[int, Meta(ge=0)]] = msgspec.field(default_factory=dict)
     """Monotonic counters: messages out/in, drops, decode errors, device errors…"""
+
+
+# --- preflight -------------------------------------------------------------------------------
+
+PreflightVerdict = Literal["go", "warn", "no-go"]
+
+
+class PreflightCheck(msgspec.Struct, frozen=True, gc=False, forbid_unknown_fields=False):
+    """One preflight check of a drone: its verdict and, when not plainly go, why."""
+
+    name: Name
+    verdict: PreflightVerdict
+    reason: Text = ""
+
+
+class Preflight(Message, tag="preflight", kw_only=True):
+    """A drone's go / no-go: answered by its agent on the `uas/{u}/preflight` queryable.
+
+    `verdict` is the worst of the checks' (no-go > warn > go); a drone with no checks is no-go.
+    """
+
+    uas_id: Id
+    verdict: PreflightVerdict = "no-go"
+    checks: Annotated[list[PreflightCheck], Meta(max_length=64)] = msgspec.field(
+        default_factory=list
+    )
 
 
 # --- swarm -----------------------------------------------------------------------------------
@@ -484,6 +519,9 @@ class Mission(Message, tag="mission", kw_only=True):
     and the brain gives them no slot; the others go on with the mission."""
     issued_by: Annotated[str, Meta(max_length=64)] = ""
     """The operator whose action produced this revision ("" for a mission file at start)."""
+    battery_reserve_fraction: Fraction = 0.2
+    """A drone whose battery (as its autopilot reports it) falls below this fraction returns to
+    launch on its own and leaves the formation; the others fly on. Preflight is no-go below it."""
 
     def recall_of(self, uas_id: str) -> AbortAction | None:
         """The action this drone was recalled with, or None while it flies with the swarm."""
@@ -518,6 +556,7 @@ ALL_MESSAGES: tuple[type[Message], ...] = (
     NavFix,
     FusedMeasurement,
     Health,
+    Preflight,
     SwarmCommand,
     SwarmState,
     SourceEstimates,
@@ -534,6 +573,7 @@ AnyMessage = (
     | NavFix
     | FusedMeasurement
     | Health
+    | Preflight
     | SwarmCommand
     | SwarmState
     | SourceEstimates

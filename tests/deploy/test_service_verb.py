@@ -155,7 +155,11 @@ def test_tcp_needs_an_explicit_insecure(tmp_path: Path) -> None:
                                       "--router", "tcp/127.0.0.1:7447",
                                       "--roi", "cs137_662:661.66", "--gain", "40"]),
         ("agent", "agent", ["agent", "--uas", "uas1", "--fleet", "alpha", "--router",
-                            "tcp/127.0.0.1:7447", "--autopilot", "serial:/dev/ttyAMA0,921600"]),
+                            "tcp/127.0.0.1:7447", "--autopilot", "serial:/dev/ttyAMA0,921600",
+                            # preflight: the drone's own services, fusion's store (its unit's)
+                            "--expect-service", "sensor-clyc", "--expect-service", "sensor-czt",
+                            "--expect-service", "fusion",
+                            "--store", "/var/lib/radswarm/fusion/fused-uas1.sqlite"]),
     ],
 )  # fmt: skip
 def test_flags_and_the_node_file_give_the_same_config(
