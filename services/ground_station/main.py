@@ -19,6 +19,8 @@ from shared.log import setup_logging
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
 from shared.messages import Mission
 from shared.mission import load_mission
+from shared.pki import PkiError
+from shared.signing import from_environment
 
 log = logging.getLogger(__name__)
 
@@ -99,6 +101,19 @@ def run(config: GroundStationConfig, counts_per_photon: CountsPerPhoton | None =
             file=sys.stderr,
         )
         return 2
+    try:
+        security = from_environment(os.environ)
+    except PkiError as error:
+        print(f"radswarm ground: {error}", file=sys.stderr)
+        return 2
+    key = security[0] if security is not None else None
+    if key is not None and not key.common_name.startswith("ground-"):
+        print(
+            f"radswarm ground: --identity {key.common_name}: missions are signed by a ground "
+            "identity (ground-ID)",
+            file=sys.stderr,
+        )
+        return 2
     scenario = Path(config.scenario) if config.scenario is not None else None
     http = config.http_address
 
@@ -126,7 +141,9 @@ def run(config: GroundStationConfig, counts_per_photon: CountsPerPhoton | None =
                 options=LiveOptions(estimate=replace(sources.estimate, profile_check=False)),
                 counts_per_photon=sources.counts_per_photon,
             )
-        station = GroundStation(runtime, mission, Path(config.out), products, live_sources=live)
+        station = GroundStation(
+            runtime, mission, Path(config.out), products, live_sources=live, key=key
+        )
         if http is None:
             await station.run()
             return

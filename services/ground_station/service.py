@@ -58,6 +58,7 @@ from shared.messages import (
     SwarmState,
 )
 from shared.mission import MissionServer
+from shared.signing import SigningKey
 
 log = logging.getLogger(__name__)
 
@@ -83,6 +84,8 @@ class GroundStation:
     """Called with every liveliness change under the fleet (key, alive)."""
     live_sources: LiveSources | None = None
     """The live source estimate (published on `rs/{f}/ground/sources`); None: none."""
+    key: SigningKey | None = None
+    """Signs the mission it serves (the secure profile, `shared.signing`); None: insecure."""
 
     def __post_init__(self) -> None:
         self.mission_server: MissionServer | None = None
@@ -240,7 +243,7 @@ class GroundStation:
 
     async def run(self) -> None:
         """Serve, record and fill until cancelled; then finish (final fill, products)."""
-        self.mission_server = MissionServer(self.runtime, self.mission)
+        self.mission_server = MissionServer(self.runtime, self.mission, self.key)
         self.mission_server.put()
         self.record(keys.mission(self.fleet), self.mission)
         watch = self.runtime.watch_liveliness(keys.fleet_all(self.fleet))
