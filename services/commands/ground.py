@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from functools import lru_cache
 from typing import Any
 
 from services.commands._config import Entry
@@ -27,6 +28,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--scenario", metavar="FILE", help="simulated mission: score against its field"
     )
+    parser.add_argument(
+        "--no-live-sources", action="store_false", dest="live_sources", default=None,
+        help="do not re-estimate the sources live (rs/{fleet}/ground/sources)",
+    )  # fmt: skip
     parser.add_argument("--set", action="append", dest="overrides", metavar="KEY=VALUE",
                         help="override a mission.toml value")  # fmt: skip
     parser.add_argument(
@@ -58,10 +63,29 @@ def _config_type() -> type:
     return GroundStationConfig
 
 
+def czt_counts_per_photon(energy_keV: float, photopeak: bool) -> float:
+    """The GR1 CZT's counts per incident photon in the detector model the emulators use
+    (`services/sim/gamma_response.py`): full-energy peak only, or all the counts it reports
+    (those above its default LLD, as its gross count rate)."""
+    return _czt_counts_per_photon(round(energy_keV, 3), photopeak)
+
+
+@lru_cache(maxsize=256)
+def _czt_counts_per_photon(energy_keV: float, photopeak: bool) -> float:
+    from services.sim.gamma_response import GammaLine, expected_spectrum, gr1_czt
+    from shared.devices.gr1.protocol import DEFAULT_LLD_CHANNEL
+
+    spectrum = expected_spectrum(gr1_czt(), [GammaLine(energy_keV, 1.0)])
+    if photopeak:
+        return float(spectrum.components["photopeak"].sum())
+    return float(spectrum.total_cps[DEFAULT_LLD_CHANNEL:].sum())
+
+
 def _run(config: Any) -> int:
     from services.ground_station.main import run
 
-    return run(config)
+    # the launcher knows the detector model (the station may not import the simulator)
+    return run(config, counts_per_photon=czt_counts_per_photon)
 
 
 ENTRY = Entry(add_arguments, _config_type, _run)
@@ -76,7 +100,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "DIR/mission.mcap, fill gaps from the drones' fused history, and on SIGTERM "
             "write the mission products into --out: track.csv, measurements.csv, "
             "metrics.json, contour.geojson, contour.kml, map.tif (with rasterio), "
-            "spectra/*.n42, report.html with map.png, plot.png (docs/fleet.md)."
+            "spectra/*.n42, sources.geojson, sources.kml, maps/*.png, report.html with "
+            "map.png, plot.png (docs/fleet.md); meanwhile publish live source estimates on "
+            "rs/{fleet}/ground/sources."
         ),
     )
     add_arguments(parser)

@@ -35,6 +35,8 @@ class GroundStationConfig(ServiceConfig, frozen=True):
     tls_cert: Path_ | None = None
     tls_key: Path_ | None = None
     """Serve the console over HTTPS with this certificate and key (given together)."""
+    live_sources: bool = True
+    """Re-estimate the sources live and publish them on `rs/{f}/ground/sources`."""
 
     @property
     def http_address(self) -> tuple[str, int] | None:
