@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from services.ground_station.config import GroundStationConfig
+from services.ground_station.live_sources import LiveOptions, LiveSources
 from services.ground_station.products import ProductOptions
 from services.ground_station.service import GroundStation
+from services.ground_station.source_products import SourceOptions
+from services.ground_station.sources import CountsPerPhoton, EstimateOptions
 from shared.config import ConfigError
 from shared.log import setup_logging
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
@@ -16,6 +21,8 @@ from shared.messages import Mission
 from shared.mission import load_mission
 from shared.pki import PkiError
 from shared.signing import from_environment
+
+log = logging.getLogger(__name__)
 
 
 def console_options(config: GroundStationConfig, mission: Mission):  # -> ConsoleOptions
@@ -50,9 +57,37 @@ def console_options(config: GroundStationConfig, mission: Mission):  # -> Consol
     )
 
 
-def run(config: GroundStationConfig) -> int:
+def source_options(
+    scenario: Path | None, counts_per_photon: CountsPerPhoton | None
+) -> SourceOptions:
+    """The source estimate's assumptions: sources on the ground (local up 0) for a real
+    mission; for a simulated one (`scenario`) the flight plane the emulated world computes its
+    field in, and the scenario's buildings as known obstacles."""
+    from shared.localization.obstacles import Box
+    from shared.scenario import ScenarioError, build_field, load_scenario
+
+    if scenario is None:
+        return SourceOptions(EstimateOptions(), counts_per_photon)
+    boxes: tuple[Box, ...] = ()
+    try:
+        parsed, base_dir = load_scenario(scenario)
+        boxes = tuple(
+            Box(o.min_m, o.max_m, o.mu_per_m) for o in build_field(parsed, base_dir).obstacles
+        )
+    except ScenarioError as error:  # the products report it too; estimate without buildings
+        log.warning(
+            "scenario unreadable: no known buildings", extra={"fields": {"reason": str(error)}}
+        )
+    return SourceOptions(EstimateOptions(source_plane_up_m=None, obstacles=boxes),
+                         counts_per_photon)  # fmt: skip
+
+
+def run(config: GroundStationConfig, counts_per_photon: CountsPerPhoton | None = None) -> int:
     """Run until SIGTERM/SIGINT (then write the products); 2 when the mission file, the
-    console's files or the dashboard address cannot be used, before joining the mesh."""
+    console's files or the dashboard address cannot be used, before joining the mesh.
+
+    `counts_per_photon` is the CZT's response (the launcher's detector model): with it the
+    source estimate gives activities, dose rates and gross strengths of nuclide channels."""
     setup_logging("ground-station", level=config.log_level)
     try:
         mission = load_mission(Path(config.mission), config.overrides)
@@ -95,9 +130,19 @@ def run(config: GroundStationConfig) -> int:
         assert options.control is not None
         mission = options.control.current  # staged: the plan in mode hold
 
+    sources = source_options(scenario, counts_per_photon)
+    products = ProductOptions(scenario, sources=sources)
+
     async def main(runtime: ServiceRuntime) -> None:
+        live = None
+        if config.live_sources:
+            live = LiveSources(
+                publish=lambda message: None,
+                options=LiveOptions(estimate=replace(sources.estimate, profile_check=False)),
+                counts_per_photon=sources.counts_per_photon,
+            )
         station = GroundStation(
-            runtime, mission, Path(config.out), ProductOptions(scenario), key=key
+            runtime, mission, Path(config.out), products, live_sources=live, key=key
         )
         if http is None:
             await station.run()

@@ -47,6 +47,8 @@ class Recording:
     psd: dict[SensorKey, PsdSummary] = field(default_factory=dict)
     swarm: list[SwarmState] = field(default_factory=list)
     ledger: FusedLedger = field(default_factory=FusedLedger)
+    identified: set[str] = field(default_factory=set)
+    """Every nuclide any sensor identified during the mission (the source estimate's channels)."""
 
     @property
     def newest_seq(self) -> dict[str, int]:
@@ -70,6 +72,7 @@ class Recording:
             self.spectrum_sums.setdefault(key, SpectrumSum()).add(message)
         elif isinstance(message, PeakReport):
             self.peaks[(message.uas_id, message.sensor_id)] = message
+            self.identified.update(n.name for n in message.nuclides)
         elif isinstance(message, PsdSummary):
             self.psd[(message.uas_id, message.sensor_id)] = message
         elif isinstance(message, SwarmState):

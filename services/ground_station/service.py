@@ -28,6 +28,7 @@ from typing import Any
 import msgspec
 
 from services.ground_station.ledger import FusedLedger
+from services.ground_station.live_sources import LiveSources
 from services.ground_station.mcap_log import McapLog
 from services.ground_station.products import ProductOptions, map_survey, write_products
 from services.ground_station.recording import Recording
@@ -51,6 +52,7 @@ from shared.messages import (
     NavFix,
     PeakReport,
     PsdSummary,
+    SourceEstimates,
     Spectrum,
     SwarmCommand,
     SwarmState,
@@ -80,6 +82,8 @@ class GroundStation:
     """Called with every message recorded (not with duplicates): the live dashboard."""
     liveliness_observers: list[Callable[[str, bool], None]] = field(default_factory=list)
     """Called with every liveliness change under the fleet (key, alive)."""
+    live_sources: LiveSources | None = None
+    """The live source estimate (published on `rs/{f}/ground/sources`); None: none."""
     key: SigningKey | None = None
     """Signs the mission it serves (the secure profile, `shared.signing`); None: insecure."""
 
@@ -94,6 +98,10 @@ class GroundStation:
         """The mission read back from disk by `finish` (None until then)."""
         self.first_seq_path = self.out_dir / FIRST_SEQ_FILE
         self.first_seq.update(_load_first_seq(self.first_seq_path, self.mission.mission_id))
+        self.sources: SourceEstimates | None = None
+        """The latest live source estimate published."""
+        if self.live_sources is not None:
+            self.observers.append(self.live_sources.observe)
         self._seed_ledger()
 
     def _seed_ledger(self) -> None:
@@ -247,8 +255,26 @@ class GroundStation:
                 group.create_task(self._events(watch))
                 group.create_task(self._gap_loop())
                 group.create_task(self._flush_loop())
+                if self.live_sources is not None:
+                    group.create_task(self._sources_loop(self.live_sources))
         finally:
             await self.finish()
+
+    async def _sources_loop(self, live: LiveSources) -> None:
+        """Publish every live estimate on `rs/{f}/ground/sources` and record it."""
+        key = keys.ground_sources(self.fleet)
+        publisher = self.runtime.publisher(key, SourceEstimates)
+
+        def publish(message: SourceEstimates) -> None:
+            message = msgspec.structs.replace(message, seq=publisher.next_seq())
+            publisher.put(message)
+            self.sources = message
+            self.record(key, message)
+
+        live.publish = publish
+        live.count = self.runtime.count
+        live.mission_id = self.mission.mission_id
+        await live.run()
 
     async def finish(self) -> None:
         """Final gap fill, the mission read back from its recordings, the estimated contour
@@ -287,6 +313,7 @@ class GroundStation:
             self.sensors.spectrum_sums,
         )
         recording.peaks, recording.psd = self.sensors.peaks, self.sensors.psd
+        recording.identified = self.sensors.identified
         fields = {"files": [s.path.name for s in stats], "messages": sum(s.messages for s in stats)}
         log.info("recordings read back", extra={"fields": fields})
         return recording

@@ -91,7 +91,7 @@ def _write_keys(fleet: str, role: Role, ident: str, *, relay: bool) -> list[str]
         return [*own, f"{f}/swarm/leader/{ident}", f"{f}/swarm/candidate/{ident}", *ground_own]
     if role == "view":
         return []
-    return [f"{f}/mission", *ground_own, *(swarm if relay else [])]
+    return [f"{f}/mission", f"{f}/ground/sources", *ground_own, *(swarm if relay else [])]
 
 
 def _read_keys(fleet: str, role: Role, ident: str) -> list[str]:
