@@ -4,9 +4,11 @@ Pure (positions and time in, slots out). The lane bookkeeping — which drone fl
 in which direction, and who takes a lost drone's lanes — is `shared.swarm.survey.SurveyPlan`,
 the same as in the fast simulator. This module adds what flying it over the mesh needs:
 
-* the plan is made once the members reporting positions have been the same set for
-  `settle_s` (the drones come up one by one; a plan made at the first one would give it every
-  lane); a drone that joins later gets no lanes and hovers where it is;
+* the plan is made once every member (agent liveliness token) reports a position and the set
+  has been the same for `settle_s` — the drones come up one by one, and a plan made at the
+  first one gives it every lane (seen in a loaded fleet: one drone flew all eight lanes) — or,
+  should a member never report, `max_wait_s` after the first position, over those that do;
+  a drone that joins after the plan gets no lanes and hovers where it is;
 * each drone's slot is a carrot that moves towards its waypoint at the mission's speed, but
   never more than `lead_m` ahead of the drone: the agents fly to their slot (the command's
   velocity and spin are zero), so the drone flies the lane at about the mission speed, and a
@@ -32,6 +34,7 @@ REACH_M = 1.0
 """A lane end counts as reached within this distance (the vehicle's tracking error is ~0.3 m)."""
 LEAD_M = 3.0
 SETTLE_S = 3.0
+MAX_WAIT_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -61,12 +64,14 @@ class SurveyFlight:
     line_spacing_m: float
     speed_mps: float
     settle_s: float = SETTLE_S
+    max_wait_s: float = MAX_WAIT_S
     lead_m: float = LEAD_M
     plan: SurveyPlan | None = None
     carrots: dict[str, tuple[float, float]] = field(default_factory=dict)
     lost: set[str] = field(default_factory=set)
     _candidates: frozenset[str] = frozenset()
     _since_s: float = 0.0
+    _first_s: float | None = None
     _last_s: float | None = None
 
     def __post_init__(self) -> None:
@@ -78,7 +83,7 @@ class SurveyFlight:
         """Slots for `positions` (fresh positions of flying members) at time `now_s`."""
         dt = 0.0 if self._last_s is None else max(0.0, now_s - self._last_s)
         self._last_s = now_s
-        if self.plan is None and not self._settled(now_s, frozenset(positions)):
+        if self.plan is None and not self._settled(now_s, frozenset(positions), members):
             return self._hover(positions)
         if self.plan is None:
             self.plan = SurveyPlan(self.lanes, sorted(positions), reach_m=REACH_M)
@@ -99,10 +104,16 @@ class SurveyFlight:
             slots.append(SurveySlot(uid, *carrot))
         return SurveyStatus(slots, len(plan.done), len(self.lanes))
 
-    def _settled(self, now_s: float, ids: frozenset[str]) -> bool:
+    def _settled(self, now_s: float, ids: frozenset[str], members: Set[str]) -> bool:
+        """Every member reports and the set is stable, or the wait for the rest is over."""
+        if not ids:
+            return False
+        if self._first_s is None:
+            self._first_s = now_s
         if ids != self._candidates:
             self._candidates, self._since_s = ids, now_s
-        return bool(ids) and now_s - self._since_s >= self.settle_s
+        stable = now_s - self._since_s >= self.settle_s
+        return (stable and ids >= members) or now_s - self._first_s >= self.max_wait_s
 
     def _hover(self, positions: Mapping[str, tuple[float, float]]) -> SurveyStatus:
         slots = [SurveySlot(uid, e, n) for uid, (e, n) in sorted(positions.items())]

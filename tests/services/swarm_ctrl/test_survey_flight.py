@@ -30,6 +30,16 @@ def test_plan_waits_for_the_members_to_settle() -> None:
     assert flight.plan.remaining("uas0") == 1 and flight.plan.remaining("uas1") == 1
 
 
+def test_plan_waits_for_every_member_then_for_at_most_max_wait() -> None:
+    flight = SurveyFlight((0.0, 0.0), (20.0, 10.0), 5.0, speed_mps=2.0, settle_s=3.0)
+    members = {"uas0", "uas1"}
+    for t_s in (0.0, 5.0, 20.0):  # uas1 is up (token) but reports no position yet
+        flight.step(t_s, {"uas0": (0.0, 0.0)}, members)
+    assert flight.plan is None
+    flight.step(31.0, {"uas0": (0.0, 0.0)}, members)  # 30 s after the first position
+    assert flight.plan is not None and flight.plan.remaining("uas0") == 2
+
+
 def test_carrot_moves_at_the_mission_speed_and_waits_for_its_drone() -> None:
     flight = SurveyFlight((0.0, 0.0), (40.0, 5.0), 5.0, speed_mps=2.0, settle_s=0.0)
     flight.step(0.0, {"uas0": (0.0, 2.5)}, {"uas0"})  # plan made; lane entry is where it is
