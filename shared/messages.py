@@ -61,7 +61,7 @@ DoseRate = Annotated[float, Meta(ge=-1.0, le=1e12, description="µSv/h; -1 = not
 SchemaVersion = Literal[1]
 SensorKind = Literal["czt", "clyc"]
 FixQuality = Literal["none", "2d", "3d", "dgps", "rtk_float", "rtk_fixed"]
-MissionMode = Literal["seek", "contour", "hold", "abort"]
+MissionMode = Literal["seek", "contour", "hold", "abort", "survey"]
 AbortAction = Literal["land", "rtl"]
 HealthStatus = Literal["starting", "ok", "degraded", "failed"]
 
@@ -141,6 +141,13 @@ class RoiCounts(msgspec.Struct, frozen=True, gc=False, forbid_unknown_fields=Fal
     hi_keV: EnergyKeV
     counts: Annotated[int, Meta(ge=0)]
     rate_cps: NonNegative
+    net_counts: Finite = 0.0
+    """Photopeak counts: `counts` minus the continuum under the peak, estimated linearly from
+    two side windows (docs/czt.md); may be negative. 0 with `net_var` 0: not measured."""
+    net_var: NonNegative = 0.0
+    """Variance of `net_counts` (the Poisson counts of the ROI and side windows, propagated)."""
+    net_rate_cps: Finite = 0.0
+    """`net_counts` per live second."""
 
 
 class CountBatch(Message, tag="count_batch", kw_only=True):
@@ -408,6 +415,9 @@ class SwarmState(Message, tag="swarm_state", kw_only=True):
     curvature_per_m: Finite = 0.0
     source: SourceEstimate | None = None
     on_contour: bool = False
+    survey_lanes_done: Annotated[int, Meta(ge=0, le=10_000)] = 0
+    survey_lanes_total: Annotated[int, Meta(ge=0, le=10_000)] = 0
+    """Survey progress: lanes flown of the plan's (0 of 0 before the plan is made)."""
 
 
 # --- ground: source estimates -----------------------------------------------------------------
@@ -526,6 +536,12 @@ class Mission(Message, tag="mission", kw_only=True):
     start_east_m: LocalM = 0.0
     start_north_m: LocalM = 0.0
     on_abort: AbortAction = "land"
+    area_min_m: tuple[LocalM, LocalM] = (0.0, 0.0)
+    """Survey: the area's south-west corner (east, north)."""
+    area_max_m: tuple[LocalM, LocalM] = (0.0, 0.0)
+    """Survey: the area's north-east corner (east, north)."""
+    line_spacing_m: Annotated[float, Meta(ge=0.0, le=1e4)] = 0.0
+    """Survey: the distance between lawnmower lanes (east–west lanes, docs/swarm.md)."""
     recalled: Annotated[list[Recall], Meta(max_length=64)] = msgspec.field(default_factory=list)
     """Drones the operator sent back (`rtl`) or down (`land`): their agents leave the formation
     and the brain gives them no slot; the others go on with the mission."""
@@ -553,6 +569,12 @@ class Mission(Message, tag="mission", kw_only=True):
             raise ValueError("a contour mission needs contour_cps > 0")
         if self.spin_min_radps > self.spin_max_radps:
             raise ValueError("spin_min_radps must not exceed spin_max_radps")
+        if self.mode == "survey":
+            (e0, n0), (e1, n1) = self.area_min_m, self.area_max_m
+            if not (e0 < e1 and n0 < n1):
+                raise ValueError("a survey needs area_min_m below area_max_m")
+            if self.line_spacing_m < 0.1 or (n1 - n0) / self.line_spacing_m > 10_000:
+                raise ValueError("a survey needs line_spacing_m >= 0.1 and at most 10000 lanes")
         if self.altitude_m > self.geofence.max_up_m:
             # the agent clamps every setpoint into the fence: such a mission could never
             # reach its altitude, so it is refused where it is written, not discovered in flight
