@@ -98,6 +98,17 @@ def _stop(process: subprocess.Popen[str]) -> None:
         process.wait()
 
 
+OVERRIDE_REASON = "uas1 flies on its 3D fix for this test"
+
+
+def _inject_faults(out: Path, faults: dict) -> None:
+    """Faults in the emulated world (`faults.json`, written atomically)."""
+    path = out / "run" / "faults.json"
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(faults))
+    tmp.replace(path)
+
+
 @pytest.fixture(scope="module")
 def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
     pytest.importorskip("playwright.sync_api", reason="needs the playwright package (test extra)")
@@ -192,11 +203,15 @@ def test_operator_starts_pauses_resumes_aborts(browser: object, fleet: Fleet) ->
     tab.wait_for_selector("#who:not([hidden])")  # type: ignore[attr-defined]
     assert _post(tab, "/api/mission/start", csrf=False) == 403  # no CSRF token: refused
     assert fleet.api_state()["console"]["control"]["state"] == "staged"
+    _inject_faults(fleet.out, {"uas1": {"gps": "3d"}})  # RTK lost on uas1: preflight no-go
+    tab.wait_for_function("((state.console || {}).preflight || []).some("  # type: ignore[attr-defined]
+                          "(v) => v.uas_id === 'uas1' && v.verdict === 'no-go')",
+                          timeout=60_000)  # fmt: skip
     tab.click("#btn-start")  # type: ignore[attr-defined]
     tab.wait_for_selector("#override:not([hidden])")  # type: ignore[attr-defined]
-    assert "unknown" in tab.text_content("#override-why")  # type: ignore[attr-defined]
+    assert "no-go" in tab.text_content("#override-why")  # type: ignore[attr-defined]
     assert tab.get_attribute("#control-msg", "data-status") == "428"  # type: ignore[attr-defined]
-    tab.fill("#override-reason", "preflight checks not available on the laptop fleet")  # type: ignore[attr-defined]
+    tab.fill("#override-reason", OVERRIDE_REASON)  # type: ignore[attr-defined]
     tab.click("#btn-override")  # type: ignore[attr-defined]
     for button, expected, mode in (
         (None, "running", "contour"),
@@ -215,7 +230,7 @@ def test_operator_starts_pauses_resumes_aborts(browser: object, fleet: Fleet) ->
     events = fleet.api_state()["console"]["events"]
     assert [e["action"] for e in events] == ["start", "pause", "resume", "abort"]
     assert {e["operator"] for e in events} == {"alice"}
-    assert events[0]["override_reason"] == "preflight checks not available on the laptop fleet"
+    assert events[0]["override_reason"] == OVERRIDE_REASON
     assert "alice: abort" in tab.text_content("#events")  # type: ignore[attr-defined]
     ARTIFACTS.mkdir(exist_ok=True)
     tab.screenshot(path=str(ARTIFACTS / "console.png"), full_page=True)  # type: ignore[attr-defined]

@@ -52,7 +52,8 @@ def fleet(tmp_path: Path) -> Iterator[tuple[str, Path, Callable[[], None]]]:
     process = subprocess.Popen(
         [sys.executable, "-m", "services", "demo", "--staged", "--drones", "3",
          "--duration", "400", "--out", str(out), "--no-live", "--http", "127.0.0.1:0",
-         "--operators", str(operators)],
+         "--operators", str(operators),
+         "--insecure"],  # plain tcp: `radswarm preflight` below reads the ground router
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
     lines: list[str] = []
