@@ -51,12 +51,13 @@ def test_background_sweep_spectra_give_no_threat(detector: str) -> None:
 
 
 def test_backscatter_bump_is_labelled_and_a_source_there_is_not() -> None:
-    """CsI background 24 of the seed-11 sweep: the U-chain lines' backscatter piles up near
-    148 keV into a 4σ peak, which passed for Tc-99m (140 keV). It is labelled now; a real
-    Tc-99m source on the same background is still the first threat."""
+    """CsI background 23 of a seed-16 background sweep (areas drawn as in the seed-11 one,
+    where the table's own lines made it background 24): the U-chain lines' backscatter piles
+    up near 142 keV into a peak, which passed for Tc-99m (140 keV). It is labelled now; a
+    real Tc-99m source on the same background is still the first threat."""
     preset = get_preset("csi")
-    rng = np.random.default_rng(11)
-    for _ in range(25):
+    rng = np.random.default_rng(16)
+    for _ in range(24):
         areas = rng.uniform(100, 3000), rng.uniform(80, 2000), rng.uniform(50, 1500)
         lines = norm_background(*map(float, areas), preset.efficiency)
         spectrum = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)

@@ -180,14 +180,15 @@ def test_currie_net_less_the_peak_model(seed: int) -> None:
 
 
 def test_bench_spectrum_result_unchanged() -> None:
-    """The bench spectrum (Cs-137, Co-60 on K/U/Th) as s3-acc (6123075) identifies it."""
+    """The bench spectrum (Cs-137, Co-60 on K/U/Th), made and read with the generated
+    line table, as identification gives it (a change here is a change of behaviour)."""
     spectrum, preset = reference_czt_spectrum()
     got = [
         (n.name, round(n.confidence, 2), n.lines_keV) for n in analyze(spectrum, preset).nuclides
     ]
     assert got == [
-        ("Co60", 1.0, (1173.2, 1332.5)),
-        ("Cs137", 1.0, (661.7,)),
-        ("K40", 1.0, (1460.8,)),
-        ("Ra226", 0.75, (242.0, 351.9, 609.3, 665.4)),
+        ("Co60", 1.0, (1173.23, 1332.49)),
+        ("Cs137", 1.0, (661.66,)),
+        ("K40", 1.0, (1460.82,)),
+        ("Ra226", 0.74, (53.23, 242.0, 295.22, 351.93, 665.45)),
     ]
