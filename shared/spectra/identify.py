@@ -1112,6 +1112,7 @@ def identify(
     # nuclide and the residual areas alone.
     at_scored = {n: (conf_l[n], act_l[n]) for n in nucs}
     norm_l, ln_r_l = table.is_norm, table.response_l
+    within = [-1] * n_nuc if lib.within_ambient is None else lib.within_ambient.tolist()
 
     def rescored(n: int) -> tuple[float, float]:
         got = at_scored.get(n)
@@ -1142,6 +1143,12 @@ def identify(
         if not norm_l[n] and use and all(norm_peak[p] for _, p in use):
             c_n *= 0.5
         if c_n < min_confidence:
+            continue
+        # A nuclide inside an ambient chain (Th-228 in Th-232) is that chain's lines alone:
+        # only a chain clearly contradicted (its other lines missing, confidence below half)
+        # leaves it as the answer, not a background whose chain merely scores a bit lower.
+        m = within[n]
+        if m >= 0 and conf_l[m] >= 0.5 * c_n:
             continue
         # Claim the peaks: a peak whose area agrees with a·r (within the ×4 the crude
         # efficiency allows) is fully explained; a larger one keeps the excess.
