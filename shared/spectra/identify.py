@@ -38,6 +38,7 @@ step) are labelled and withheld; sum peaks,
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 from bisect import bisect_left
@@ -73,6 +74,13 @@ class NuclideMatch:
     confidence: float
     lines_keV: tuple[float, ...]
     peaks_keV: tuple[float, ...]
+    # Other nuclides that account for exactly the same peaks about as well (Mo-99 beside
+    # Tc-99m on 140.5 keV alone): the spectrum cannot tell them apart, so the answer is the
+    # set, not this name alone.
+    ties: tuple[str, ...] = ()
+    # A class the evidence points to rather than a nuclide: "positron emitter" when only
+    # 511 keV annihilation radiation was seen (F-18, Ga-68, Cu-64, ... look the same).
+    group: str | None = None
 
     @property
     def is_norm(self) -> bool:
@@ -85,6 +93,8 @@ class NuclideMatch:
             "lines_keV": list(self.lines_keV),
             "category": self.category,
             "norm": self.is_norm,
+            "ties": list(self.ties),
+            "group": self.group,
         }
 
 
@@ -320,6 +330,39 @@ def _superset_first(
 _LOW_GAMMA_KEV = 100.0
 _SHIELDED_KEV = 200.0  # below it a missing line may be shielded away, see identify
 _STRONG_SIGMA = 10.0  # a peak strong enough to be a parent of labels and to reorder claims
+
+
+_POSITRON_GROUP = "positron emitter"
+# Hypotheses on the same peaks whose confidences differ by less than this share of the
+# reported one are a tie (a missed line of one of them, Na-22's 1274.5 keV, breaks it).
+_TIE_CONFIDENCE = 0.1
+
+
+def _ties(
+    accepted: list[int],
+    nucs: list[int],
+    accounted: dict[int, list[int]],
+    conf: list[float],
+    is_norm: list[bool],
+) -> dict[int, list[int]]:
+    """Per reported non-NORM nuclide, the unreported non-NORM ones that account for exactly
+    the same peaks with a confidence within ``_TIE_CONFIDENCE`` of it (first scoring): the
+    ranking among those is the library's order, not evidence."""
+    out: dict[int, list[int]] = {}
+    taken = set(accepted)
+    for n in accepted:
+        peaks = set(accounted.get(n, ()))
+        out[n] = [
+            m
+            for m in nucs
+            if m not in taken
+            and not is_norm[m]
+            and not is_norm[n]
+            and peaks
+            and set(accounted.get(m, ())) == peaks
+            and abs(conf[m] - conf[n]) <= _TIE_CONFIDENCE * conf[n]
+        ]
+    return out
 
 
 def _escape_fraction(e: float) -> float:
@@ -1074,10 +1117,17 @@ def identify(
     others = [i for i in cand if i not in chains]
     accepted: list[NuclideMatch] = []
 
+    accepted_n: list[int] = []
+
     def report(n: int, c_n: float, use: list[tuple[int, int]]) -> None:
         lines = tuple(sorted([ln_e_l[li] for li, _ in use]))
         at = tuple([round(e_l[p], 2) for p in sorted({p for _, p in use})])
-        accepted.append(NuclideMatch(lib.names[n], lib.display[n], lib.category[n], c_n, lines, at))
+        only_511 = not any(table.not_annihilation[li] for li, _ in use)
+        group = _POSITRON_GROUP if only_511 and not table.is_norm[n] else None
+        accepted_n.append(n)
+        accepted.append(
+            NuclideMatch(lib.names[n], lib.display[n], lib.category[n], c_n, lines, at, (), group)
+        )
 
     scored_l, good_s, rw_s = resid_l, good0, rw0  # the residual areas last scored
     if chains:
@@ -1161,6 +1211,11 @@ def identify(
             claimed = r_i > 0 and resid_l[i] <= 4.0 * pred
             resid_l[i] = 0.0 if claimed else max(resid_l[i] - pred, 0.0)
         report(n, c_n, use)
+    tie_of = _ties(accepted_n, nucs, accounted, conf_l, table.is_norm)
+    accepted = [
+        dataclasses.replace(m, ties=tuple(lib.names[k] for k in tie_of[n])) if tie_of[n] else m
+        for m, n in zip(accepted, accepted_n, strict=True)
+    ]
     # By confidence as reported (two decimals); at equal confidence a source before NORM.
     accepted.sort(key=lambda m: (-round(m.confidence, 2), m.is_norm))
     return Identification(accepted, out_labels)

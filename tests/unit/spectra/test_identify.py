@@ -92,3 +92,24 @@ def test_environmental_labels_use_the_nearest_background_line() -> None:
     assert near[511] is not None and near[511].startswith("annihilation")
     assert near[803] == "Pb-206(n,n')"
     assert near[140] is None or "HPGe" not in near[140]
+
+
+def test_equal_explanations_are_reported_as_a_tie_or_a_group() -> None:
+    """Tc-99m's 140.5 keV alone is Mo-99's as well (its 739.5 keV too weak to show), and 511 keV
+    alone is any positron emitter: the result names the alternatives, not a coin flip."""
+    preset, cal, n_ch = _setup("czt")
+    for src, seed in (("Tc99m", 3), ("F18", 4)):
+        rng = np.random.default_rng(seed)
+        lines = nuclide_lines(src, 3000.0, preset.efficiency)
+        lines += norm_background(300.0, 200.0, 120.0, preset.efficiency)
+        sp = synthesize(rng, lines, n_channels=n_ch, calibration=cal, resolution=preset.resolution)
+        first = next(n for n in analyze(sp, "czt").nuclides if not n.is_norm)
+        assert src in (first.name, *first.ties), (src, first)
+        d = first.to_dict()
+        assert d["ties"] == list(first.ties) and "group" in d
+    assert first.group == "positron emitter" and {"Ga68", "Cu64"} <= {first.name, *first.ties}
+    rng = np.random.default_rng(5)
+    lines = nuclide_lines("Na22", 3000.0, preset.efficiency)
+    sp = synthesize(rng, lines, n_channels=n_ch, calibration=cal, resolution=preset.resolution)
+    na = next(n for n in analyze(sp, "czt").nuclides if not n.is_norm)
+    assert (na.name, na.ties, na.group) == ("Na22", (), None)  # 1274.5 keV tells it apart
