@@ -18,7 +18,10 @@ install it (24 packages, numba and pandas among them), so by default the JSON sa
 absent. `--id-sweep czt clyc nai csi` instead prints identification sweeps (false threats on
 background, first-threat recall on sources; see `id_sweep`), `--as-files` with it analyses them
 as the CLI does a file without a resolution (no preset, resolution estimated), and
-`--gr1-sweep` runs the sweep through the emulator's physical GR1 response (`gr1_sweep`).
+`--gr1-sweep` runs the sweep through the emulator's physical GR1 response (`gr1_sweep`), and
+`--field-sweep` every nuclide of the table through it, bare and shielded (`field_sweep`;
+`--incident-lines` for incident lines independent of the table, `--compare-library` for a
+before/after against another table).
 """
 
 from __future__ import annotations
@@ -347,6 +350,192 @@ def gr1_sweep(seed: int, live_time_s: float = 300.0) -> dict[str, object]:
     return {"gr1": _sweep_summary(false, wrong)}
 
 
+# Shield conditions of `field_sweep`: material and thickness (cm) in front of the source.
+FIELD_CONDITIONS: dict[str, tuple[str, float] | None] = {
+    "bare": None,
+    "steel_2cm": ("iron", 2.0),
+    "lead_1cm": ("lead", 1.0),
+    "polyethylene_5cm": ("polyethylene", 5.0),
+    "water_10cm": ("water", 10.0),
+    "body_phantom_18cm": ("water", 18.0),
+}
+# Of the photons a shield removes, this share reaches the detector as a scattered continuum
+# (exponential, e-fold 150 keV above 30 keV): a crude stand-in for buildup, which the
+# emulator's response does not model, so shielded spectra carry a raised continuum.
+_SCATTER_SHARE, _SCATTER_E_FOLD_KEV = 0.3, 150.0
+_MIN_INCIDENT = 1e-3  # photons per decay: weaker incident lines are left out
+
+
+def _incident_from_raw(path: str) -> tuple[dict[str, list[tuple[float, float]]], str]:
+    """Photons per parent decay of every nuclide, from the build script's raw output
+    (``tools/build_line_library.py --raw-out``): ICRP-107's lines (pydecay) of each chain
+    member times its activity, ENSDF's where ICRP-107 lacks the member. Independent of the
+    shipped table: a second evaluation, every line above 20 keV and 0.1 %, x-rays
+    included, no selection, grouping or merging."""
+    raw = json.loads(Path(path).read_text())
+    out: dict[str, list[tuple[float, float]]] = {}
+    for name, members in raw["members"].items():
+        lines: list[tuple[float, float]] = []
+        for member, act in members:
+            rec = raw["icrp107"].get(member) or raw["ensdf"].get(member)
+            if rec is None:
+                continue
+            lines += [(e, i * act) for e, i, *_ in rec["photons"] if e >= 20.0]
+        out[name] = [(e, i) for e, i in lines if i >= _MIN_INCIDENT]
+    return out, "ICRP-107 via the build script's raw output (independent of the table)"
+
+
+def _incident_from_table(lib) -> tuple[dict[str, list[tuple[float, float]]], str]:
+    out = {}
+    for n, name in enumerate(lib.names):
+        sel = (lib.line_nuclide == n) & (lib.line_kind != "x") & (lib.line_intensity >= 0.005)
+        out[name] = list(
+            zip(lib.line_energy_keV[sel].tolist(), lib.line_intensity[sel].tolist(), strict=True)
+        )
+    return out, "the packaged table's own gamma lines (circular: identification reads them)"
+
+
+def field_sweep(
+    seed: int,
+    incident_path: str | None = None,
+    compare_library: str | None = None,
+    repeats: int = 2,
+    live_time_s: float = 300.0,
+) -> dict[str, object]:
+    """Identification on the emulator's physical GR1 response (services/sim/gamma_response)
+    for every non-ambient nuclide of the packaged table, bare and behind each shield of
+    ``FIELD_CONDITIONS``, on K-40/U/Th background, analysed with the `czt` preset.
+
+    Each source ``repeats`` times, its strongest incident line at 10–100 photons/s before
+    the shield (log-uniform; the same draws for every condition and library), 300 s live.
+    Reported per library (the packaged one, and ``compare_library`` as "before"): right
+    nuclide first on the bare common sources (`SOURCE_NUCLIDES`), at least one true nuclide
+    found per condition over all sources, false non-NORM nuclides per spectrum, and false
+    threats on 30 backgrounds. A true nuclide counts when it is the reported name or one
+    of its ``ties``; a reported non-NORM nuclide is false when the source is neither.
+    """
+    import sys as _sys
+
+    _sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from attenuation import transmission
+
+    from services.sim.gamma_response import Background, GammaLine, expected_spectrum, gr1_czt
+    from shared.spectra.library import load_library, parse_library
+    from shared.spectra.model import Spectrum
+
+    lib = load_library()
+    libs = {"after": lib}
+    if compare_library:
+        libs["before"] = parse_library(json.loads(Path(compare_library).read_text()))
+    incident, incident_note = (
+        _incident_from_raw(incident_path) if incident_path else _incident_from_table(lib)
+    )
+    detector, cal = gr1_czt(), EnergyCalibration.linear(0.75)
+    ambient = {lib.names[n] for n in np.flatnonzero(lib.is_ambient)}
+    sources = [n for n in lib.names if n not in ambient and incident.get(n)]
+
+    def rate_lines(name: str, decays_cps: float, shield) -> tuple[list, float]:
+        out, removed = [], 0.0
+        for e, i in incident[name]:
+            r = decays_cps * i
+            t = 1.0 if shield is None else transmission(shield[0], e, shield[1])
+            out.append(GammaLine(float(e), float(r * t)))
+            removed += r * (1.0 - t)
+        return out, removed
+
+    def chains(u_cps: float, th_cps: float) -> list:
+        return rate_lines("Ra226", u_cps, None)[0] + rate_lines("Th232", th_cps, None)[0]
+
+    base_bg = expected_spectrum(detector, chains(0.8, 0.5), Background()).total_cps
+    unit: dict[tuple[str, str], np.ndarray] = {}  # expected cps per decay/s, by condition
+    for name in sources:
+        for cond, shield in FIELD_CONDITIONS.items():
+            lines, removed = rate_lines(name, 1.0, shield)
+            scatter = Background(
+                continuum_cps=_SCATTER_SHARE * removed,
+                e_fold_keV=_SCATTER_E_FOLD_KEV,
+                min_keV=30.0,
+                k40_incident_cps=0.0,
+            )
+            unit[name, cond] = expected_spectrum(detector, lines, scatter).total_cps
+
+    def spectrum(counts: np.ndarray) -> Spectrum:
+        counts[: int(25.0 / 0.75)] = 0.0  # the LLD
+        return Spectrum(counts, live_time_s, live_time_s * 1.01, 0, cal, None, "CZT", "GR1")
+
+    rng = np.random.default_rng(seed)
+    backgrounds = []
+    for _ in range(30):
+        bg = Background(
+            continuum_cps=float(rng.uniform(1, 4)), k40_incident_cps=float(rng.uniform(0.5, 3))
+        )
+        lines = chains(float(rng.uniform(0.3, 2)), float(rng.uniform(0.2, 1.5)))
+        mu = expected_spectrum(detector, lines, bg).total_cps * live_time_s
+        backgrounds.append(spectrum(rng.poisson(mu).astype(float)))
+    draws = []  # (source, decays/s, seed of the counts) shared by conditions and libraries
+    for name in sources:
+        strongest = max(i for _, i in incident[name])
+        for _ in range(repeats):
+            photons = float(np.exp(rng.uniform(np.log(10.0), np.log(100.0))))
+            draws.append((name, photons / strongest, int(rng.integers(2**31))))
+    spectra = {
+        cond: [
+            spectrum(
+                np.random.default_rng(s)
+                .poisson((unit[name, cond] * decays + base_bg) * live_time_s)
+                .astype(float)
+            )
+            for name, decays, s in draws
+        ]
+        for cond in FIELD_CONDITIONS
+    }
+    common = set(SOURCE_NUCLIDES)
+    out: dict[str, object] = {
+        "incident": incident_note,
+        "sources": len(sources),
+        "spectra_per_condition": len(draws),
+    }
+    for label, use_lib in libs.items():
+        res: dict[str, object] = {}
+        bg_false = [
+            [k, [n.name for n in analyze(sp, "czt", library=use_lib).nuclides if not n.is_norm]]
+            for k, sp in enumerate(backgrounds)
+        ]
+        bg_false = [b for b in bg_false if b[1]]
+        res["background_false_threat"] = f"{len(bg_false)}/30"
+        for cond in FIELD_CONDITIONS:
+            first_ok = first_n = found = n_false = 0
+            false_names: dict[str, int] = {}
+            missed: list[str] = []
+            for (name, _, _), sp in zip(draws, spectra[cond], strict=True):
+                got = analyze(sp, "czt", library=use_lib).nuclides
+                threats = [n for n in got if not n.is_norm]
+                true = [n for n in got if name in (n.name, *n.ties)]
+                found += bool(true)
+                if not true:
+                    missed.append(name)
+                for n in threats:
+                    if name not in (n.name, *n.ties):
+                        n_false += 1
+                        false_names[n.name] = false_names.get(n.name, 0) + 1
+                if name in common:
+                    first_n += 1
+                    first_ok += bool(threats) and name in (threats[0].name, *threats[0].ties)
+            row = {
+                "true_found": f"{found}/{len(draws)}",
+                "true_found_frac": round(found / len(draws), 3),
+                "false_per_spectrum": round(n_false / len(draws), 3),
+                "false_most": sorted(false_names.items(), key=lambda kv: -kv[1])[:8],
+                "missed": sorted(set(missed)),
+            }
+            if cond == "bare":
+                row["common_first"] = f"{first_ok}/{first_n}"
+                row["common_first_frac"] = round(first_ok / first_n, 3)
+            res[cond] = row
+        out[label] = res
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
@@ -374,7 +563,26 @@ def main() -> None:
         action="store_true",
         help="instead: the sweep through the emulator's physical GR1 response (CZT preset)",
     )
+    ap.add_argument(
+        "--field-sweep",
+        action="store_true",
+        help="instead: every nuclide through the GR1 response, bare and shielded",
+    )
+    ap.add_argument(
+        "--incident-lines",
+        metavar="RAW.json",
+        help="--field-sweep incident lines from tools/build_line_library.py --raw-out",
+    )
+    ap.add_argument(
+        "--compare-library",
+        metavar="LINES.json",
+        help="--field-sweep also identifying with this line table (reported as 'before')",
+    )
     args = ap.parse_args()
+    if args.field_sweep:
+        sweep = field_sweep(args.seed, args.incident_lines, args.compare_library)
+        print(json.dumps(sweep) if args.json else json.dumps(sweep, indent=2))
+        return
     if args.gr1_sweep:
         sweep = gr1_sweep(args.seed)
         print(json.dumps(sweep) if args.json else json.dumps(sweep, indent=2))

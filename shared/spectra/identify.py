@@ -332,6 +332,10 @@ _SHIELDED_KEV = 200.0  # below it a missing line may be shielded away, see ident
 _STRONG_SIGMA = 10.0  # a peak strong enough to be a parent of labels and to reorder claims
 
 
+# First-scoring confidence of an ambient chain, relative to a nuclide inside it, at which
+# the chain explains that nuclide's peaks: on 120 synthetic backgrounds (CZT, CsI, NaI,
+# CLYC) Th-232 scored ≥ 0.69 of Th-228, with a Th-228 source on the GR1 0.51–0.61.
+_WITHIN_CHAIN_RATIO = 0.65
 _POSITRON_GROUP = "positron emitter"
 # Hypotheses on the same peaks whose confidences differ by less than this share of the
 # reported one are a tie (a missed line of one of them, Na-22's 1274.5 keV, breaks it).
@@ -1195,10 +1199,10 @@ def identify(
         if c_n < min_confidence:
             continue
         # A nuclide inside an ambient chain (Th-228 in Th-232) is that chain's lines alone:
-        # only a chain clearly contradicted (its other lines missing, confidence below half)
+        # only a chain clearly contradicted (its other lines missing where it predicts them)
         # leaves it as the answer, not a background whose chain merely scores a bit lower.
         m = within[n]
-        if m >= 0 and conf_l[m] >= 0.5 * c_n:
+        if m >= 0 and conf_l[m] >= _WITHIN_CHAIN_RATIO * conf_l[n]:
             continue
         # Claim the peaks: a peak whose area agrees with a·r (within the ×4 the crude
         # efficiency allows) is fully explained; a larger one keeps the excess.

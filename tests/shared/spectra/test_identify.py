@@ -113,3 +113,17 @@ def test_equal_explanations_are_reported_as_a_tie_or_a_group() -> None:
     sp = synthesize(rng, lines, n_channels=n_ch, calibration=cal, resolution=preset.resolution)
     na = next(n for n in analyze(sp, "czt").nuclides if not n.is_norm)
     assert (na.name, na.ties, na.group) == ("Na22", (), None)  # 1274.5 keV tells it apart
+
+
+def test_th228_source_is_found_but_not_on_a_thorium_background() -> None:
+    """Th-228 is the Th-232 chain below Ra-228: a source shows Pb-212/Tl-208 without Ac-228's
+    911/969 keV, a thorium background shows both (test_background_alone_is_no_threat and the
+    scintillator background sweeps check that Th-228 is not reported there)."""
+    preset, cal, n_ch = _setup("czt")
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        lines = nuclide_lines("Th228", float(rng.uniform(2000, 12000)), preset.efficiency)
+        lines += norm_background(300.0, 200.0, 120.0, preset.efficiency)
+        sp = synthesize(rng, lines, n_channels=n_ch, calibration=cal, resolution=preset.resolution)
+        threats = [n.name for n in analyze(sp, "czt").nuclides if not n.is_norm]
+        assert threats[:1] == ["Th228"], (seed, threats)
