@@ -286,19 +286,27 @@ def id_sweep(
 
 def _wrong(src: str, nuclides) -> list[list]:
     """[[src, first two threats]] when ``src`` is not the first threat (first chain for
-    Ra226/Th232), else []."""
-    chains = [n.name for n in nuclides if n.name in ("Ra226", "Th232")]
-    names = [n.name for n in nuclides if not n.is_norm]
+    Ra226/Th232), else []; [[src, first two threats, "tie"]] when the first threat names
+    ``src`` among its ties (the spectrum cannot tell them apart, and the result says so)."""
+    chains = [n for n in nuclides if n.name in ("Ra226", "Th232")]
+    first = [n for n in nuclides if not n.is_norm]
     if src in ("Ra226", "Th232") and chains:
-        names = chains
-    return [] if names and names[0] == src else [[src, names[:2]]]
+        first = chains
+    names = [n.name for n in first]
+    if names and names[0] == src:
+        return []
+    if first and src in first[0].ties:
+        return [[src, names[:2], "tie"]]
+    return [[src, names[:2]]]
 
 
 def _sweep_summary(false: list, wrong: list) -> dict[str, object]:
     n_src = 4 * len(SWEEP_SOURCES)
+    ties = [w for w in wrong if "tie" in w]
     return {
         "background_false_threat": f"{len(false)}/30",
         "source_first_correct": f"{n_src - len(wrong)}/{n_src}",
+        "source_first_tie": f"{len(ties)}/{n_src}",
         "false": false,
         "wrong": wrong,
     }

@@ -389,7 +389,7 @@ def _group_xrays(xs: list[list], element: str) -> list[list]:
     if best[0] > 0.05:
         groups = [("K-alpha", k[: best[1] + 1]), ("K-beta", k[best[1] + 1 :])]
     else:
-        groups = [("K x-ray", k)]
+        groups = [("x-ray", k)]  # no K-alpha/K-beta gap: maybe L lines only (Cf-252)
     out = []
     for label, g in groups:
         inten = sum(x[1] for x in g)
