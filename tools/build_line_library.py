@@ -446,10 +446,16 @@ def nuclide_lines(
     if not merged:
         return []
     # Gammas relative to the strongest gamma or annihilation line (an x-ray group can be
-    # stronger than every gamma, as in Ba-133, and says little behind a capsule).
+    # stronger than every gamma, as in Ba-133, and says little behind a capsule), but not
+    # below 0.1 % of the strongest line: Pd-103's 357 keV (0.02 % beside 64 % Rh x-rays)
+    # made Pd-103 a candidate for any 356 keV peak.
     top = max(ln[1] for ln in merged)
     top_g = max((ln[1] for ln in merged if ln[3] != "x"), default=top)
-    kept = [ln for ln in merged if ln[1] >= MIN_RELATIVE * (top if ln[3] == "x" else top_g)]
+
+    def floor(ln: list) -> float:
+        return MIN_RELATIVE * top if ln[3] == "x" else max(MIN_RELATIVE * top_g, 1e-3 * top)
+
+    kept = [ln for ln in merged if ln[1] >= floor(ln)]
     kept.sort(key=lambda ln: -ln[1])
     kept = kept[:MAX_LINES]
     return [[round(e, 2), _sig(i), em, k, s] for e, i, em, k, s in kept]
