@@ -1,4 +1,4 @@
-"""The radswarm wire schema: one msgspec Struct per stream of the key table (DESIGN §2).
+"""The radswarm wire schema: one msgspec Struct per stream of the key table (docs/architecture.md).
 
 Why msgspec Structs: decoding *is* validation. Every range and length below is declared with
 `msgspec.Meta`, so a receiver that decodes a payload into its type has checked it, and a bad
@@ -380,6 +380,15 @@ class Geofence(msgspec.Struct, frozen=True, gc=False, forbid_unknown_fields=True
             raise ValueError("geofence min must be below max on both axes")
 
 
+class Recall(msgspec.Struct, frozen=True, gc=False, forbid_unknown_fields=False):
+    """One drone sent back by the operator while the rest of the swarm flies on."""
+
+    uas_id: Id
+    action: AbortAction
+
+    __post_init__ = Message.__post_init__
+
+
 class Mission(Message, tag="mission", kw_only=True):
     """Mission parameters: what the fleet does, put by the ground and served by a queryable."""
 
@@ -402,8 +411,23 @@ class Mission(Message, tag="mission", kw_only=True):
     start_east_m: LocalM = 0.0
     start_north_m: LocalM = 0.0
     on_abort: AbortAction = "land"
+    recalled: Annotated[list[Recall], Meta(max_length=64)] = msgspec.field(default_factory=list)
+    """Drones the operator sent back (`rtl`) or down (`land`): their agents leave the formation
+    and the brain gives them no slot; the others go on with the mission."""
+    issued_by: Annotated[str, Meta(max_length=64)] = ""
+    """The operator whose action produced this revision ("" for a mission file at start)."""
+
+    def recall_of(self, uas_id: str) -> AbortAction | None:
+        """The action this drone was recalled with, or None while it flies with the swarm."""
+        for recall in self.recalled:
+            if recall.uas_id == uas_id:
+                return recall.action
+        return None
 
     def __post_init__(self) -> None:
+        Message.__post_init__(self)  # the fleet and mission ids, as for every message
+        if len({r.uas_id for r in self.recalled}) != len(self.recalled):
+            raise ValueError("a drone is recalled at most once")
         if self.mode == "contour" and self.contour_cps <= 0.0:
             raise ValueError("a contour mission needs contour_cps > 0")
         if self.spin_min_radps > self.spin_max_radps:
@@ -462,7 +486,7 @@ def _id_field_names(struct_type: type[msgspec.Struct]) -> tuple[str, ...]:
     )
 
 
-for _struct_type in (*ALL_MESSAGES, Slot):
+for _struct_type in (*ALL_MESSAGES, Slot, Recall):
     _ID_FIELDS[_struct_type] = _names = _id_field_names(_struct_type)
     if _names and all(get_origin(_hint(_struct_type, n)) is not list for n in _names):
         # attrgetter of one name returns the value itself, of two or more a tuple: ask for the

@@ -13,14 +13,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCHERS = ("services.commands", "services.cli", "services.__main__")
 
-# Crossings the MAVLink codec split removes (the agent and its autopilot link use fusion's
-# MAVLink source and decoder until the codec lives in shared). Delete each entry then.
-KNOWN_CROSSINGS = {
-    ("services/swarm_ctrl/agent.py", "services.fusion.mavlink_nav"),
-    ("services/swarm_ctrl/agent.py", "services.fusion.mavlink_source"),
-    ("services/swarm_ctrl/autopilot_link.py", "services.fusion.mavlink_source"),
-}
-
 
 def module_name(rel: Path) -> str:
     """`services/sim/world.py` -> `services.sim.world` (a package's `__init__` is the package)."""
@@ -83,8 +75,6 @@ def violations(root: Path) -> list[str]:
             target_layer = layer(target)
             if source is None or target_layer is None or may_import(source, target_layer):
                 continue
-            if (rel.as_posix(), target) in KNOWN_CROSSINGS:
-                continue
             out.append(f"{rel}:{lineno}: {module} imports {target} ({source} → {target_layer})")
     return sorted(set(out))
 
@@ -92,15 +82,6 @@ def violations(root: Path) -> list[str]:
 def test_imports_follow_the_layers() -> None:
     found = violations(ROOT)
     assert not found, "imports against the layer rule (docs/architecture.md):\n" + "\n".join(found)
-
-
-def test_known_crossings_still_exist() -> None:
-    """An entry left after its crossing is gone would silently allow it back."""
-    for rel, target in sorted(KNOWN_CROSSINGS):
-        path = ROOT / rel
-        package = module_name(Path(rel)).rpartition(".")[0]
-        names = {t for _, t in imported_modules(ast.parse(path.read_text()), package)}
-        assert target in names, f"{rel} no longer imports {target}: delete it from KNOWN_CROSSINGS"
 
 
 def test_the_check_names_the_offending_import(tmp_path: Path) -> None:

@@ -1,7 +1,7 @@
 """The per-UAS agent service: mission and swarm commands in, MAVLink setpoints out.
 
 `radswarm agent --uas U [--fleet F] --autopilot URL [--router E]` (flags:
-`services/commands/agent.py`), one per drone:
+`services/commands/agent.py`, settings: `AgentConfig`), one per drone:
 
 1. waits for the mission (`MissionWatch`: datum, altitude, geofence, speeds, `on_abort`);
 2. opens the autopilot link (`--autopilot`, a MAVLink connection string, e.g.
@@ -14,8 +14,10 @@
    where the vehicle is (zero velocity), and health says "holding: no swarm command for N s";
 4. mission `hold`: the stream goes on with the position where the hold began (so PX4's
    offboard failsafe never trips and `seek` resumes at once); mission `abort` (or a swarm
-   command with mode `abort`): LAND or RTL per `mission.on_abort`. After touchdown it waits
-   for a later mission to fly again;
+   command with mode `abort`): LAND or RTL per `mission.on_abort`. A mission that lists this
+   drone in `recalled` (the operator's per-drone return or land) is an abort for this drone
+   alone, with the recall's action; the brain gives it no slot. After touchdown it waits for a
+   later mission to fly again;
 5. SIGTERM/SIGINT: the stream stops and, if the vehicle is armed in GUIDED/OFFBOARD, it is put
    in LOITER (ArduPilot) / HOLD (PX4). Why that and not LAND: a service restart (an update, a
    crash loop of systemd) must not bring the swarm down in the middle of a field, and an
@@ -29,24 +31,24 @@ once; the datum is fixed for the process (a new one is reported in health).
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
 import logging
 import time
 from collections.abc import Awaitable
 
-from services.fusion.mavlink_nav import CONTROL_MESSAGES
-from services.fusion.mavlink_source import MavlinkSource
 from services.swarm_ctrl.autopilot_link import AutopilotError, AutopilotLink
+from services.swarm_ctrl.config import AgentConfig
 from services.swarm_ctrl.setpoints import Setpoint, SetpointPlanner
 from shared import keys
 from shared.clock import SystemClock
 from shared.geo import Datum
 from shared.log import setup_logging
+from shared.mavlink.nav import CONTROL_MESSAGES
+from shared.mavlink.source import MavlinkSource
 from shared.mesh.bridge import Subscription
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
-from shared.messages import HealthStatus, Mission, SwarmCommand
+from shared.messages import AbortAction, HealthStatus, Mission, SwarmCommand
 from shared.mission import MissionWatch
 
 log = logging.getLogger(__name__)
@@ -60,20 +62,20 @@ SAFE_MODE_TIMEOUT_S = 4.0
 COUNTER_SYNC_S = 0.5
 
 
-def main(args: argparse.Namespace) -> int:
+def run(config: AgentConfig) -> int:
     """Run the agent until SIGTERM/SIGINT; exit code 0 on a clean stop."""
-    setup_logging("agent", args.uas, args.log_level)
-    identity = ServiceIdentity("agent", args.fleet, args.uas)
-    return run_event_loop(serve(identity, Agent(args).run, router=args.router))
+    setup_logging("agent", config.uas, config.log_level)
+    identity = ServiceIdentity("agent", config.fleet, config.uas)
+    return run_event_loop(serve(identity, Agent(config).run, router=config.router))
 
 
 class Agent:
     """The wiring of one UAS: mission → flight phases; swarm commands → planner → autopilot."""
 
-    def __init__(self, args: argparse.Namespace) -> None:
-        self.args = args
-        self.fleet: str = args.fleet
-        self.uas: str = args.uas
+    def __init__(self, config: AgentConfig) -> None:
+        self.config = config
+        self.fleet: str = config.fleet
+        self.uas: str = config.uas
         self.phase = "waiting for the mission"
         self.error = ""
         self.datum_note = ""
@@ -93,7 +95,7 @@ class Agent:
         datum = Datum(mission.datum_lat_deg, mission.datum_lon_deg, mission.datum_alt_m)
         clock = SystemClock()
         source = MavlinkSource(
-            self.args.autopilot,
+            self.config.autopilot,
             self.uas,
             datum,
             clock,
@@ -187,7 +189,7 @@ class Agent:
             if interrupted:
                 current = watch.mission
                 assert current is not None
-                link.request_abort(current.on_abort)
+                link.request_abort(self.abort_action(current))
                 action = await link.stream()
             else:
                 action = await self.airborne(link, watch, datum)
@@ -209,18 +211,19 @@ class Agent:
                 mission = watch.mission
                 assert mission is not None
                 self.apply(link, mission, datum)
-                if mission.mode == "abort":
+                mode = self.mode_of(mission)
+                if mode == "abort":
                     if holding is not None:
                         holding.cancel()
                         stream = asyncio.ensure_future(link.stream())
-                    link.request_abort(mission.on_abort)
+                    link.request_abort(self.abort_action(mission))
                     return await stream
-                if mission.mode == "hold" and holding is None:
+                if mode == "hold" and holding is None:
                     stop.set()
                     await stream
                     holding = asyncio.ensure_future(self.hold_here(link))
                     self.phase = "holding: mission hold"
-                elif mission.mode in FLY_MODES and holding is not None:
+                elif mode in FLY_MODES and holding is not None:
                     holding.cancel()
                     holding = None
                     stop = asyncio.Event()
@@ -250,13 +253,21 @@ class Agent:
             link.send_setpoint(hold)
             await asyncio.sleep(1.0 / link.rate_hz)
 
+    def mode_of(self, mission: Mission) -> str:
+        """The mission's mode for this drone: `abort` once the operator recalled it."""
+        return "abort" if mission.recall_of(self.uas) is not None else mission.mode
+
+    def abort_action(self, mission: Mission) -> AbortAction:
+        """How this drone ends an abort: its recall's action, else the mission's `on_abort`."""
+        return mission.recall_of(self.uas) or mission.on_abort
+
     def apply(self, link: AutopilotLink, mission: Mission, datum: Datum) -> None:
         """Mission parameters that may change in flight go to the planner at once."""
         planner = link.planner
         planner.geofence = mission.geofence
         planner.max_speed_mps = mission.max_speed_mps
         planner.mission_id = mission.mission_id
-        planner.on_abort = mission.on_abort
+        planner.on_abort = self.abort_action(mission)
         new = (mission.datum_lat_deg, mission.datum_lon_deg, mission.datum_alt_m)
         running = (datum.lat_deg, datum.lon_deg, datum.alt_m)
         self.datum_note = "" if new == running else f"mission datum {new}: restart to apply"
@@ -265,7 +276,7 @@ class Agent:
         """The current mission once its mode is `seek` or `contour` (on the ground meanwhile)."""
         while True:
             mission = watch.mission
-            if mission is not None and mission.mode in FLY_MODES:
+            if mission is not None and self.mode_of(mission) in FLY_MODES:
                 return mission
             self.phase = "on the ground"
             await self._next_mission(watch, mission.t_ns if mission else 0)
@@ -285,7 +296,7 @@ class Agent:
         try:
             while not task.done():
                 mission = watch.mission
-                if mission is not None and mission.mode not in modes:
+                if mission is not None and self.mode_of(mission) not in modes:
                     return True
                 await asyncio.wait({task}, timeout=MISSION_POLL_S)
             task.result()
@@ -312,7 +323,7 @@ class Agent:
                     details.append(f"no autopilot heartbeat for {silent_s:.1f} s")
             elif self.phase == "connecting to the autopilot":
                 status = "degraded"
-                details.append(f"no autopilot heartbeat on {self.args.autopilot}")
+                details.append(f"no autopilot heartbeat on {self.config.autopilot}")
             sp = link.last_setpoint
             if self.phase == "flying" and sp is not None and sp.hold:
                 status = "degraded"
