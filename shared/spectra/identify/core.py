@@ -7,6 +7,7 @@
 3. Score every matched nuclide (``scoring``) with its missed lines (``missed``).
 4. Fit the NORM chains present jointly and let them claim their area (``norm``).
 5. Rank the other hypotheses and let them claim in turn (``claims``).
+6. Name what the spectrum cannot tell apart: ties and groups (``ties``).
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ from shared.spectra.identify.rules import (
     RANK_WEIGHT_PER_PEAK,
 )
 from shared.spectra.identify.scoring import Matches, cell_terms, confidence, match_lines
-from shared.spectra.identify.table import line_table
+from shared.spectra.identify.table import LineTable, line_table
+from shared.spectra.identify.ties import group_of, ties
 from shared.spectra.library import LineLibrary, load_library
 from shared.spectra.model import EnergyCalibration, ResolutionModel
 from shared.spectra.presets import DetectorPreset
@@ -154,6 +156,8 @@ def identify(
         psig_l,
         min_confidence,
     )
+    n_lib = len(lib.names)
+    within = [-1] * n_lib if lib.within_ambient is None else lib.within_ambient.tolist()
     accepted += claim(
         others,
         {n: (conf_l[n], first.activity[n]) for n in nucs},
@@ -168,8 +172,10 @@ def identify(
         pu_l,
         inv_var,
         min_confidence,
+        within,
     )
-    found = [_match(lib, n, c_n, use, energy_l, e_l) for n, c_n, use in accepted]
+    tie_of = ties([n for n, _, _ in accepted], nucs, first.accounted, conf_l, table.is_norm)
+    found = [_match(lib, table, n, c_n, use, e_l, tie_of[n]) for n, c_n, use in accepted]
     # By confidence as reported (two decimals); at equal confidence a source before NORM.
     found.sort(key=lambda m: (-round(m.confidence, 2), m.is_norm))
     return Identification(found, out_labels)
@@ -230,13 +236,25 @@ def _ranked(nucs: list[int], first: _FirstScores, min_confidence: float, n_nuc: 
 
 def _match(
     lib: LineLibrary,
+    table: LineTable,
     n: int,
     conf: float,
     use: list[tuple[int, int]],
-    energy_l: list[float],
     e_l: list[float],
+    tied: list[int],
 ) -> NuclideMatch:
-    """The reported nuclide ``n``: its lines used and the peaks they sit on (ascending)."""
-    lines = tuple(sorted([energy_l[li] for li, _ in use]))
+    """The reported nuclide ``n``: its lines used and the peaks they sit on (ascending), the
+    nuclides ``tied`` with it and its group."""
+    lines = tuple(sorted([table.energy_l[li] for li, _ in use]))
     at = tuple([round(e_l[p], 2) for p in sorted({p for _, p in use})])
-    return NuclideMatch(lib.names[n], lib.display[n], lib.category[n], conf, lines, at)
+    group = group_of(table.is_norm[n], [bool(table.not_annihilation[li]) for li, _ in use])
+    return NuclideMatch(
+        lib.names[n],
+        lib.display[n],
+        lib.category[n],
+        conf,
+        lines,
+        at,
+        tuple(lib.names[k] for k in tied),
+        group,
+    )

@@ -82,6 +82,15 @@ NORM_ONLY_FACTOR = 0.5
 credible: background alone must not make a threat."""
 STRONG_SIGMA = 10.0
 """A peak strong enough to be the parent of a label and to reorder claims."""
+WITHIN_CHAIN_RATIO = 0.65
+"""A nuclide inside an ambient chain (Th-228 in Th-232) is not reported while the chain's
+first-scoring confidence is at least this share of its own: the chain explains its peaks.
+On 120 synthetic backgrounds (CZT, CsI, NaI, CLYC) Th-232 scored ≥ 0.69 of Th-228; with a
+Th-228 source on the GR1, 0.51–0.61."""
+TIE_CONFIDENCE = 0.1
+"""Hypotheses on exactly the same peaks whose first-scoring confidences differ by less than
+this share of the reported one are a tie (a missed line of one of them, Na-22's
+1274.5 keV, breaks it)."""
 
 # --- the joint NORM fit --------------------------------------------------------------------
 
