@@ -108,12 +108,11 @@ def identify(
 
     # Lines in the usable range (above the LLD knee, below the last channel).
     usable = table.usable(max(energy_min_keV, table.e_lo_keV))
-    matches = match_lines(table, usable, e_l, unc_l)
+    matches = match_lines(table, usable, e_l, unc_l, psig_l)
     if matches is None:
         return Identification([], out_labels)
     cells, matched_on = matches.cells, matches.matched_on
     nucs = list(cells)  # ascending: the table's lines are grouped by nuclide, ascending
-    energy_l = table.energy_l
     cum = fit_cumulative(counts) if cumulative_counts is None else cumulative_counts
     missed = MissableLines(
         table,
@@ -123,7 +122,7 @@ def identify(
         matches.nearest_peak,
         matches.distance_keV,
         np.array([x / HIDE_MIN_SHARE for x in a_l]),  # a line hides in ≥ half its a·r
-        {n: min([energy_l[li] for li, _ in matched_on[n]]) for n in nucs},
+        matches.lowest_seen_keV,
         peaks,
         cum,
     )

@@ -55,7 +55,8 @@ class MissableLines:
     ) -> None:
         """``matched``, ``nearest_peak`` and ``distance_keV`` per line of ``table``;
         ``twice_area`` per peak its area / ``HIDE_MIN_SHARE``; ``lowest_seen_keV`` per
-        nuclide the energy of its lowest matched line; ``cum`` the cumulative counts
+        nuclide the energy below which a shield may have taken its lines
+        (``Matches.lowest_seen_keV``); ``cum`` the cumulative counts
         (``fit.cumulative``)."""
         cand_lines = np.concatenate([missable[n] for n in nuclides])
         sel = cand_lines[~matched[cand_lines]]
@@ -85,7 +86,8 @@ class MissableLines:
 
     def _shield(self, lowest_seen_keV: dict[int, float]) -> None:
         """A shield absorbs low energies first: a missing line below ``SHIELDED_KEV`` and
-        below every line of its nuclide that is seen may have been shielded away, so it
+        below every line of its nuclide that is seen (on a peak of ``SHIELD_PROOF_SIGMA``
+        where there is one) may have been shielded away, so it
         costs only ``SHIELDED_MISS_WEIGHT`` of its share. In floats over the few such
         lines."""
         low_k = (self._table.energy[self.lines] < SHIELDED_KEV).nonzero()[0].tolist()

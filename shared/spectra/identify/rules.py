@@ -33,6 +33,14 @@ shielded away (a shield absorbs low energies first): it costs only
 ``SHIELDED_MISS_WEIGHT`` of its share (Ba-133 behind 2 cm of steel keeps 356 keV and loses
 81 keV)."""
 SHIELDED_MISS_WEIGHT = 0.1
+SHIELD_PROOF_SIGMA = 5.0
+"""Only a line seen on a peak of at least 5σ shows that the shield (if any) lets its energy
+through: a spectrum of thousands of channels holds chance peaks at the 3.5σ search
+threshold, and a shield leaves weak low lines. A line below ``SHIELDED_KEV`` and below the
+nuclide's lowest line so seen, seen only on a weaker peak, is what a shield leaves: it does
+not set the activity scale, and the part of its response its peak does not show costs only
+``SHIELDED_MISS_WEIGHT``, as if it were missing (a 3.8σ chance peak on Ba-133's 53 keV
+behind 2 cm of steel pulled the activity to a third and denied the 81 keV line the rule)."""
 STRONG_LINE_SHARE = 0.3
 """A line is one of its nuclide's strong lines at ≥ 0.3 of the nuclide's strongest response
 in the usable range."""

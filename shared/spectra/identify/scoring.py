@@ -32,6 +32,9 @@ from shared.spectra.identify.rules import (
     CENTROID_UNC_FACTOR,
     EVIDENCE_SIGMA2,
     MIN_RATIO,
+    SHIELD_PROOF_SIGMA,
+    SHIELDED_KEV,
+    SHIELDED_MISS_WEIGHT,
     TINY,
     XRAY_AREA_AGREEMENT,
     XRAY_ONLY_FACTOR,
@@ -39,6 +42,8 @@ from shared.spectra.identify.rules import (
 from shared.spectra.identify.table import LineTable, UsableLines
 
 __all__ = ["CellTerms", "Matches", "cell_terms", "confidence", "match_lines"]
+
+_SHIELDABLE = 6  # index of a cell's "a shield may have taken its lines" flag
 
 ANNIHILATION_KEV = 511.0
 """A peak here is annihilation radiation (β+ emitters, pair production)."""
@@ -48,14 +53,17 @@ class Matches(NamedTuple):
     """The lines matched to peaks (peaks in ascending energy).
 
     ``cells`` per nuclide with a matched line (ascending): per peak it has a matched line
-    on, [peak, r, r × closeness, gamma r, gamma lines, x-ray lines], summed over its lines
-    there in line order; ``matched_on`` per such nuclide its (line, peak) pairs in line
-    order. Per line of the table: ``matched``, its ``nearest_peak`` and the ``distance_keV``
-    to it.
+    on, [peak, r, r × closeness, gamma r, gamma lines, x-ray lines, shieldable], summed
+    over its lines there in line order, shieldable 1.0 where a shield may have taken the
+    lines (see ``SHIELD_PROOF_SIGMA``); ``matched_on`` per such nuclide its (line, peak)
+    pairs in line order; ``lowest_seen_keV`` per such nuclide the energy below which a
+    shield may have taken its lines. Per line of the table: ``matched``, its
+    ``nearest_peak`` and the ``distance_keV`` to it.
     """
 
     cells: dict[int, list[list[float]]]
     matched_on: dict[int, list[tuple[int, int]]]
+    lowest_seen_keV: dict[int, float]
     matched: np.ndarray
     nearest_peak: np.ndarray
     distance_keV: np.ndarray
@@ -79,9 +87,10 @@ def match_lines(
     usable: UsableLines,
     e_l: list[float],
     unc_l: list[float],
+    significance: list[float],
 ) -> Matches | None:
     """Each line of the table against its nearest peak (energies ``e_l`` ascending,
-    centroid uncertainties ``unc_l``); None when no line matches."""
+    centroid uncertainties ``unc_l``, ``significance``); None when no line matches."""
     # The nearest peak to each line: one search among the midpoints between neighbouring
     # peaks (at a tie the lower one), not a comparison of both neighbours per line.
     two_unc_l = [CENTROID_UNC_FACTOR * u for u in unc_l]
@@ -125,7 +134,7 @@ def match_lines(
         lines_n.append((li, p))
         cell = cell_at.get(p)
         if cell is None:
-            cell = cell_at[p] = [p, r, r * close, 0.0 if is_x else r, float(is_g), float(is_x)]
+            cell = cell_at[p] = [p, r, r * close, 0.0 if is_x else r, float(is_g), float(is_x), 0.0]
             cells_n.append(cell)
         else:
             cell[1] += r
@@ -134,7 +143,30 @@ def match_lines(
                 cell[3] += r
             cell[4] += is_g
             cell[5] += is_x
-    return Matches(cells, matched_on, matched, nearest, dist)
+    lowest = _mark_shieldable(cells, matched_on, table.energy_l, e_l, significance)
+    return Matches(cells, matched_on, lowest, matched, nearest, dist)
+
+
+def _mark_shieldable(
+    cells: dict[int, list[list[float]]],
+    matched_on: dict[int, list[tuple[int, int]]],
+    energy_l: list[float],
+    e_l: list[float],
+    significance: list[float],
+) -> dict[int, float]:
+    """Per nuclide the energy below which a shield may have taken its lines: its lowest
+    line on a peak of at least ``SHIELD_PROOF_SIGMA``, else its lowest matched line. Its
+    cells on weaker peaks below that energy and ``SHIELDED_KEV`` are flagged shieldable."""
+    lowest: dict[int, float] = {}
+    for n, pairs in matched_on.items():
+        sure = [energy_l[li] for li, p in pairs if significance[p] >= SHIELD_PROOF_SIGMA]
+        lo = lowest[n] = min(sure) if sure else min([energy_l[li] for li, _ in pairs])
+        below = min(lo, SHIELDED_KEV)
+        for cell in cells[n]:
+            p = cell[0]
+            if e_l[p] < below and significance[p] < SHIELD_PROOF_SIGMA:
+                cell[_SHIELDABLE] = 1.0
+    return lowest
 
 
 def cell_terms(
@@ -152,16 +184,17 @@ def cell_terms(
     ranking weight and the peaks the hypothesis accounts for."""
     den = num = r_sum = n_g = n_x = 0.0
     live = cells if all_good else [c for c in cells if good[c[0]]]
-    for p, r, _, _, g, x in live:
+    # The activity scale from the lines a shield let through (all lines when none is).
+    fitted = [c for c in live if not c[_SHIELDABLE]] or live
+    for p, r, _, _, _, _, _ in fitted:
         den += r * r * inv_var[p]
         num += r * rw[p]
-        r_sum += r
-        n_g += g
-        n_x += x
     a = num / (den if den > TINY else TINY)
     credit = s2 = near_credit = n_full = 0.0
     accounted: list[int] = []
-    for p, r, r_close, r_gamma, _, _ in live:
+    for p, r, r_close, r_gamma, g, x, shieldable in live:
+        n_g += g
+        n_x += x
         pred = a * r
         res_p = resid[p]
         if pred > 0.0:
@@ -172,6 +205,8 @@ def cell_terms(
         wa = (AREA_AGREEMENT if r_gamma else XRAY_AREA_AGREEMENT) * agree
         full = wa if wa < 1.0 else 1.0
         credit += r * full
+        # What a shieldable line's peak does not show costs as a shielded missing line.
+        r_sum += r * (full + SHIELDED_MISS_WEIGHT * (1.0 - full)) if shieldable else r
         # Evidence counts only the part of each peak the hypothesis accounts for.
         shown = pred if pred < res_p else res_p
         s2 += shown * shown * inv_var[p]

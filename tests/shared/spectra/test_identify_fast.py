@@ -23,6 +23,7 @@ def _table_scores(
     close_all: np.ndarray,
     gamma_all: np.ndarray,
     kinds_all: np.ndarray,
+    shield_all: np.ndarray,
     m_sum: np.ndarray,
     resid: np.ndarray,
     good: np.ndarray,
@@ -30,16 +31,19 @@ def _table_scores(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Confidence, activity scale, ranking weight and accounted-for peaks of every nuclide
     by matrix products over (nuclides × peaks) tables, as identify scored before (missed
-    response given)."""
+    response given), with the shield rule: the activity scale from the cells not flagged
+    shieldable (all cells when every one is), and the unshown share of a shieldable cell's
+    response at 0.1."""
     gp = good.astype(float)
     inv_pu2 = 1.0 / (pu * pu)
     r_np = r_all * gp
     close = close_all * gp
     window = np.where((r_np > 0) & (gamma_all * gp == 0), 10.0, 4.0)
-    r_sum = r_np @ gp
     kinds = kinds_all @ gp
-    den = (r_np * r_np) @ inv_pu2
-    a = (r_np @ (resid * inv_pu2)) / np.maximum(den, 1e-300)
+    r_fit = r_np * (1.0 - shield_all)
+    r_fit = np.where((r_fit > 0).any(axis=1)[:, None], r_fit, r_np)
+    den = (r_fit * r_fit) @ inv_pu2
+    a = (r_fit @ (resid * inv_pu2)) / np.maximum(den, 1e-300)
     pred = a[:, None] * r_np
     has = pred > 0
     ratio = np.divide(resid, pred, out=np.zeros_like(pred), where=has)
@@ -47,6 +51,7 @@ def _table_scores(
     wa = window * agree
     full = np.minimum(wa, 1.0)
     credit = (r_np * full).sum(axis=1)
+    r_sum = (r_np * np.where(shield_all > 0, full + 0.1 * (1.0 - full), 1.0)).sum(axis=1)
     near_share = (close * full).sum(axis=1) / np.maximum(credit, 1e-300)
     accounted = wa >= 1.0
     part = np.minimum(np.minimum(pred, resid) * (0.2 / pu), 1.0)
@@ -68,7 +73,8 @@ def test_cell_scores_match_the_table_formula(seed: int) -> None:
     resid = rng.uniform(0.0, 5000.0, n_pk) * (rng.random(n_pk) > 0.15)  # some claimed away
     pu = rng.uniform(5.0, 80.0, n_pk)
     good = (rng.random(n_pk) > 0.2) & (resid >= 2.0 * pu)
-    tables = np.zeros((6, n_nuc, n_pk))  # r, r × closeness, gamma r, gamma, x-ray counts
+    # r, r × closeness, gamma r, gamma, x-ray counts, shieldable
+    tables = np.zeros((6, n_nuc, n_pk))
     cells: list[list[list[float]]] = []
     for n in range(n_nuc):
         cells_n = []
@@ -77,13 +83,13 @@ def test_cell_scores_match_the_table_formula(seed: int) -> None:
             r = float(rng.uniform(1e-3, 0.2))
             close = 1.0 if kind == "x" else float(rng.uniform(0.2, 1.0))
             cell = [int(p), r, r * close, 0.0 if kind == "x" else r]
-            cell += [float(kind == "g"), float(kind == "x")]
-            tables[:5, n, p] = cell[1:]
+            cell += [float(kind == "g"), float(kind == "x"), float(rng.random() < 0.3)]
+            tables[:, n, p] = cell[1:]
             cells_n.append(cell)
         cells.append(cells_n)
     m_sum = rng.uniform(0.0, 0.3, n_nuc)
     conf_t, a_t, weight_t, accounted_t = _table_scores(
-        tables[0], tables[1], tables[2], tables[3:5], m_sum, resid, good, pu
+        tables[0], tables[1], tables[2], tables[3:5], tables[5], m_sum, resid, good, pu
     )
     inv_var = (1.0 / (pu * pu)).tolist()
     rw = [x * w for x, w in zip(resid.tolist(), inv_var, strict=True)]
@@ -184,5 +190,5 @@ def test_bench_spectrum_result_unchanged() -> None:
         ("Co60", 1.0, (1173.23, 1332.49)),
         ("Cs137", 1.0, (661.66,)),
         ("K40", 1.0, (1460.82,)),
-        ("Ra226", 0.74, (53.23, 242.0, 295.22, 351.93, 665.45)),
+        ("Ra226", 0.73, (53.23, 242.0, 295.22, 351.93, 665.45)),
     ]
