@@ -24,6 +24,7 @@ anything else (a residual spectrum, huge counts) takes the convolution.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -446,6 +447,8 @@ def search_channels(
         strict=True,
     )
     kept, windows = [], []
+    cand_l = cand.tolist()
+    s_cand = s[cand].tolist()
     for c, run, noise, (expected_w, span) in rows:
         lo = int(ends[run - 1]) + 1 if run > 0 else 0
         hi = int(ends[run]) + 1 if run < n_ends else n
@@ -453,7 +456,7 @@ def search_channels(
             continue
         span = int(span)
         left_lo, right_hi = max(lo - span, 0), min(hi + span, n)
-        kept.append((c, noise, left_lo >= lo, right_hi <= hi))  # empty side windows
+        kept.append((c, noise, left_lo >= lo, right_hi <= hi, lo, hi, span))  # empty sides
         # max(S) in [lo − span, lo) and [hi, hi + span) (clipped), then S at c − 1, c, c + 1:
         # one reduceat over these bounds (it reduces a[i:j] where i < j, else takes a[i]).
         windows += (left_lo, lo, hi, right_hi, c - 1, c, c + 1, c + 2)
@@ -462,7 +465,7 @@ def search_channels(
     # s_ext[n] = −inf, so that a bound of n is a valid index.
     found = np.maximum.reduceat(s_ext, windows).tolist()
     index, centroid, significance = [], [], []
-    for i, (c, noise, no_left, no_right) in enumerate(kept):
+    for i, (c, noise, no_left, no_right, lo, hi, span) in enumerate(kept):
         left, _, right, _, sm, s0, sp, _ = found[8 * i : 8 * i + 8]
         if no_left:
             left = -math.inf
@@ -473,9 +476,14 @@ def search_channels(
         if low_side < side_lobe_min * depth - noise:
             continue
         # An edge is one-sided: a deep lobe on one side, little on the other. Two close peaks
-        # also give one large side lobe (theirs add up between them) but keep the outer one.
+        # also give one large side lobe (theirs add up between them) but keep the outer one,
+        # or the large lobe leads to a neighbour's minimum no deeper than this one.
         if high_side > side_lobe_max * depth + noise and (
-            not allow_doublet_lobes or low_side < lopsided_other * depth
+            not allow_doublet_lobes
+            or (
+                low_side < lopsided_other * depth
+                and not _shares_lobe(cand_l, s_cand, c, depth, right > left, lo, hi, span)
+            )
         ):
             continue
         # Parabolic refinement of the minimum.
@@ -488,6 +496,31 @@ def search_channels(
         return _empty()
     idx = np.array(index)
     return Candidates(idx, np.array(centroid), np.array(significance), plan.fwhm_ch[idx])
+
+
+def _shares_lobe(
+    cand: list[int],
+    s_cand: list[float],
+    c: int,
+    depth: float,
+    toward_high: bool,
+    lo: int,
+    hi: int,
+    span: int,
+) -> bool:
+    """Whether the side lobe of the minimum at ``c`` (negative lobe [lo, hi), side window
+    ``span``) on the side ``toward_high`` (higher channels) leads to another candidate's
+    minimum within two side windows, no deeper than ``depth``: the lobe between two peaks
+    about two FWHM apart holds both their lobes (Pb-212 238.6 keV beside Pb-214 295.2 keV at
+    CsI resolution: 0.72–0.81 of the depth on that side, 0.27–0.36 outside, where an edge's
+    is 0.03–0.17). A lobe that leads to a deeper minimum stays an edge's: the Compton edge
+    of Co-60's 1332 keV beside its 1173 keV peak."""
+    k = bisect_right(cand, c) if toward_high else bisect_left(cand, c) - 1
+    if not 0 <= k < len(cand):
+        return False
+    other = cand[k]
+    near = other - hi <= 2 * span if toward_high else lo - other <= 2 * span
+    return near and -s_cand[k] <= depth
 
 
 def _empty() -> Candidates:
