@@ -157,14 +157,26 @@ def _mark_shieldable(
     """Per nuclide the energy below which a shield may have taken its lines: its lowest
     line on a peak of at least ``SHIELD_PROOF_SIGMA``, else its lowest matched line. Its
     cells on weaker peaks below that energy and ``SHIELDED_KEV`` are flagged shieldable."""
-    lowest: dict[int, float] = {}
+    lowest = {n: min([energy_l[li] for li, _ in pairs]) for n, pairs in matched_on.items()}
+    # A nuclide without a matched weak peak below ``SHIELDED_KEV`` has nothing shieldable,
+    # and its lowest matched line decides the same as its lowest sure one for the lines
+    # below ``SHIELDED_KEV`` (both are above it or the same line).
+    weak_low = {
+        p
+        for p, (e, sig) in enumerate(zip(e_l, significance, strict=True))
+        if e < SHIELDED_KEV and sig < SHIELD_PROOF_SIGMA
+    }
+    if not weak_low:
+        return lowest
     for n, pairs in matched_on.items():
+        if not weak_low.intersection([p for _, p in pairs]):
+            continue
         sure = [energy_l[li] for li, p in pairs if significance[p] >= SHIELD_PROOF_SIGMA]
-        lo = lowest[n] = min(sure) if sure else min([energy_l[li] for li, _ in pairs])
-        below = min(lo, SHIELDED_KEV)
+        if sure:
+            lowest[n] = min(sure)
+        below = min(lowest[n], SHIELDED_KEV)
         for cell in cells[n]:
-            p = cell[0]
-            if e_l[p] < below and significance[p] < SHIELD_PROOF_SIGMA:
+            if cell[0] in weak_low and e_l[cell[0]] < below:
                 cell[_SHIELDABLE] = 1.0
     return lowest
 
@@ -182,13 +194,20 @@ def cell_terms(
     ``Matches``). ``good``: the peaks still available (``all_good`` when all are), ``rw``:
     resid / σ², ``inv_var``: 1 / σ². With ``part_scale`` (per peak 1 / (5σ)) also the
     ranking weight and the peaks the hypothesis accounts for."""
-    den = num = r_sum = n_g = n_x = 0.0
+    den = num = den_all = num_all = r_sum = n_g = n_x = 0.0
     live = cells if all_good else [c for c in cells if good[c[0]]]
     # The activity scale from the lines a shield let through (all lines when none is).
-    fitted = [c for c in live if not c[_SHIELDABLE]] or live
-    for p, r, _, _, _, _, _ in fitted:
-        den += r * r * inv_var[p]
-        num += r * rw[p]
+    through = False
+    for p, r, _, _, _, _, shieldable in live:
+        d_p, n_p = r * r * inv_var[p], r * rw[p]
+        den_all += d_p
+        num_all += n_p
+        if not shieldable:
+            through = True
+            den += d_p
+            num += n_p
+    if not through:
+        den, num = den_all, num_all
     a = num / (den if den > TINY else TINY)
     credit = s2 = near_credit = n_full = 0.0
     accounted: list[int] = []
