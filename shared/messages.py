@@ -23,6 +23,9 @@ from msgspec import Meta
 
 from shared.ids import ID_MAX_LENGTH, ID_PATTERN, validate_id
 
+SIGNATURE_MAX_BYTES = 128
+"""A raw ECDSA P-256 signature is 64 bytes; the bound leaves room for a larger curve."""
+
 # --- constrained scalar types: units are in the field names, ranges are physical ----------
 
 Id = Annotated[
@@ -47,6 +50,10 @@ Finite = Annotated[float, Meta(ge=-1e18, le=1e18)]
 EnergyKeV = Annotated[float, Meta(ge=0.0, le=100_000.0)]
 Name = Annotated[str, Meta(min_length=1, max_length=64)]
 Text = Annotated[str, Meta(max_length=1024)]
+Signer = Annotated[str, Meta(max_length=ID_MAX_LENGTH + 8)]
+"""The certificate common name (`{role}-{id}`) of a signed message's issuer; empty: unsigned."""
+Signature = Annotated[bytes, Meta(max_length=SIGNATURE_MAX_BYTES)]
+"""ECDSA P-256 over the message without `sig` (`shared.signing`); empty: unsigned."""
 Channels = Annotated[list[Annotated[int, Meta(ge=0, le=2**32 - 1)]], Meta(max_length=65536)]
 Coefficients = Annotated[list[Finite], Meta(max_length=8)]
 DoseRate = Annotated[float, Meta(ge=-1.0, le=1e12, description="µSv/h; -1 = not measured")]
@@ -54,7 +61,7 @@ DoseRate = Annotated[float, Meta(ge=-1.0, le=1e12, description="µSv/h; -1 = not
 SchemaVersion = Literal[1]
 SensorKind = Literal["czt", "clyc"]
 FixQuality = Literal["none", "2d", "3d", "dgps", "rtk_float", "rtk_fixed"]
-MissionMode = Literal["seek", "contour", "hold", "abort"]
+MissionMode = Literal["seek", "contour", "hold", "abort", "survey"]
 AbortAction = Literal["land", "rtl"]
 HealthStatus = Literal["starting", "ok", "degraded", "failed"]
 
@@ -134,6 +141,13 @@ class RoiCounts(msgspec.Struct, frozen=True, gc=False, forbid_unknown_fields=Fal
     hi_keV: EnergyKeV
     counts: Annotated[int, Meta(ge=0)]
     rate_cps: NonNegative
+    net_counts: Finite = 0.0
+    """Photopeak counts: `counts` minus the continuum under the peak, estimated linearly from
+    two side windows (docs/czt.md); may be negative. 0 with `net_var` 0: not measured."""
+    net_var: NonNegative = 0.0
+    """Variance of `net_counts` (the Poisson counts of the ROI and side windows, propagated)."""
+    net_rate_cps: Finite = 0.0
+    """`net_counts` per live second."""
 
 
 class CountBatch(Message, tag="count_batch", kw_only=True):
@@ -350,6 +364,8 @@ class SwarmCommand(Message, tag="swarm_cmd", kw_only=True):
 
     An agent follows its slot, advancing it by the spin rate and the centre velocity for the
     time since `t_ns` (feed-forward between commands); `valid_for_s` bounds that extrapolation.
+    `seq` never exceeds `t_ns` in ms (a brain starts it at its clock in ms, at most 100 Hz):
+    agents refuse a command whose `seq` does, rather than adopting it as the newest.
     """
 
     brain_id: Id
@@ -367,6 +383,9 @@ class SwarmCommand(Message, tag="swarm_cmd", kw_only=True):
     spin_rate_radps: Annotated[float, Meta(ge=-10.0, le=10.0)]
     slots: Annotated[list[Slot], Meta(max_length=64)]
     valid_for_s: Annotated[float, Meta(gt=0.0, le=10.0)] = 1.0
+    signer: Signer = ""
+    """Who signed it (`brain-{brain_id}`); agents of a secure fleet accept only signed commands."""
+    sig: Signature = b""
 
 
 class SourceEstimate(msgspec.Struct, frozen=True, gc=False):
@@ -396,6 +415,77 @@ class SwarmState(Message, tag="swarm_state", kw_only=True):
     curvature_per_m: Finite = 0.0
     source: SourceEstimate | None = None
     on_contour: bool = False
+    survey_lanes_done: Annotated[int, Meta(ge=0, le=10_000)] = 0
+    survey_lanes_total: Annotated[int, Meta(ge=0, le=10_000)] = 0
+    """Survey progress: lanes flown of the plan's (0 of 0 before the plan is made)."""
+
+
+# --- ground: source estimates -----------------------------------------------------------------
+
+EstimateStatus = Literal["ok", "not_enough_data", "failed"]
+
+
+class Ellipse95(msgspec.Struct, frozen=True, gc=False):
+    """The 95 % region of a source's position: semi-axes in metres, major axis from east,
+    counter-clockwise. `None` semi-axes: the region is unbounded (not constrained)."""
+
+    major_m: NonNegative | None
+    minor_m: NonNegative | None
+    angle_deg: Annotated[float, Meta(ge=-180.0, le=180.0)]
+
+
+class EstimatedSource(msgspec.Struct, frozen=True, gc=False, kw_only=True):
+    """One point source found in one channel (local ENU about the fleet datum).
+
+    `strength_cps_at_1m` is the CZT gross-equivalent rate at 1 m (the scenario's unit) when the
+    channel's detector response is known, else the channel's own (`channel_strength_cps_at_1m`);
+    `reported` marks the sources the mission products list (docs/localization.md, ground).
+    """
+
+    channel: Name
+    nuclide: Annotated[str, Meta(max_length=64)] | None = None
+    east_m: LocalM
+    north_m: LocalM
+    strength_cps_at_1m: NonNegative
+    strength_unc: NonNegative | None = None
+    """1 sigma, in the unit of `strength_cps_at_1m`; None when not constrained."""
+    channel_strength_cps_at_1m: NonNegative
+    ellipse_95: Ellipse95
+    significance: NonNegative | None = None
+    open: bool = False
+    flags: Annotated[list[Name], Meta(max_length=8)] = msgspec.field(default_factory=list)
+    activity_MBq: NonNegative | None = None
+    dose_uSv_h_at_1m: NonNegative | None = None
+    reported: bool = False
+
+
+class ChannelEstimate(msgspec.Struct, frozen=True, gc=False, kw_only=True):
+    """How one channel's estimate went: its status, why, and what it used."""
+
+    channel: Name
+    status: EstimateStatus
+    message: Text = ""
+    n_used: Annotated[int, Meta(ge=0)] = 0
+    n_excluded: Annotated[int, Meta(ge=0)] = 0
+    background_cps: NonNegative | None = None
+
+
+class SourceEstimates(Message, tag="source_estimates", kw_only=True):
+    """The ground station's live source estimate from the fused measurements, per channel.
+
+    `t_ns` is the newest measurement used; sources are sorted strongest first.
+    """
+
+    mission_id: Annotated[str, Meta(max_length=64)] = ""
+    n_measurements: Annotated[int, Meta(ge=0)]
+    """Fused measurements considered (before binning and exclusions)."""
+    compute_ms: NonNegative
+    sources: Annotated[list[EstimatedSource], Meta(max_length=64)] = msgspec.field(
+        default_factory=list
+    )
+    channels: Annotated[list[ChannelEstimate], Meta(max_length=64)] = msgspec.field(
+        default_factory=list
+    )
 
 
 # --- mission ---------------------------------------------------------------------------------
@@ -446,6 +536,12 @@ class Mission(Message, tag="mission", kw_only=True):
     start_east_m: LocalM = 0.0
     start_north_m: LocalM = 0.0
     on_abort: AbortAction = "land"
+    area_min_m: tuple[LocalM, LocalM] = (0.0, 0.0)
+    """Survey: the area's south-west corner (east, north)."""
+    area_max_m: tuple[LocalM, LocalM] = (0.0, 0.0)
+    """Survey: the area's north-east corner (east, north)."""
+    line_spacing_m: Annotated[float, Meta(ge=0.0, le=1e4)] = 0.0
+    """Survey: the distance between lawnmower lanes (east–west lanes, docs/swarm.md)."""
     recalled: Annotated[list[Recall], Meta(max_length=64)] = msgspec.field(default_factory=list)
     """Drones the operator sent back (`rtl`) or down (`land`): their agents leave the formation
     and the brain gives them no slot; the others go on with the mission."""
@@ -454,6 +550,9 @@ class Mission(Message, tag="mission", kw_only=True):
     battery_reserve_fraction: Fraction = 0.2
     """A drone whose battery (as its autopilot reports it) falls below this fraction returns to
     launch on its own and leaves the formation; the others fly on. Preflight is no-go below it."""
+    signer: Signer = ""
+    """Who signed it (a `ground-{id}` identity); a secure fleet accepts only signed missions."""
+    sig: Signature = b""
 
     def recall_of(self, uas_id: str) -> AbortAction | None:
         """The action this drone was recalled with, or None while it flies with the swarm."""
@@ -470,6 +569,12 @@ class Mission(Message, tag="mission", kw_only=True):
             raise ValueError("a contour mission needs contour_cps > 0")
         if self.spin_min_radps > self.spin_max_radps:
             raise ValueError("spin_min_radps must not exceed spin_max_radps")
+        if self.mode == "survey":
+            (e0, n0), (e1, n1) = self.area_min_m, self.area_max_m
+            if not (e0 < e1 and n0 < n1):
+                raise ValueError("a survey needs area_min_m below area_max_m")
+            if self.line_spacing_m < 0.1 or (n1 - n0) / self.line_spacing_m > 10_000:
+                raise ValueError("a survey needs line_spacing_m >= 0.1 and at most 10000 lanes")
         if self.altitude_m > self.geofence.max_up_m:
             # the agent clamps every setpoint into the fence: such a mission could never
             # reach its altitude, so it is refused where it is written, not discovered in flight
@@ -491,6 +596,7 @@ ALL_MESSAGES: tuple[type[Message], ...] = (
     Preflight,
     SwarmCommand,
     SwarmState,
+    SourceEstimates,
     Mission,
 )
 """Every message type, in key-table order; `radswarm schema` and the tap decoder use it."""
@@ -507,6 +613,7 @@ AnyMessage = (
     | Preflight
     | SwarmCommand
     | SwarmState
+    | SourceEstimates
     | Mission
 )
 

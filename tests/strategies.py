@@ -61,12 +61,16 @@ def strategy_for(info: mi.Type) -> st.SearchStrategy[Any]:
         return st.booleans()
     if isinstance(info, mi.StrType):
         return _strings(info)
+    if isinstance(info, mi.BytesType):
+        return st.binary(min_size=info.min_length or 0, max_size=min(info.max_length or 64, 64))
     if isinstance(info, mi.NoneType):
         return st.none()
     if isinstance(info, mi.LiteralType):
         return st.sampled_from(info.values)
     if isinstance(info, mi.ListType):
         return st.lists(strategy_for(info.item_type), max_size=min(info.max_length or 8, 8))
+    if isinstance(info, mi.TupleType):
+        return st.tuples(*(strategy_for(t) for t in info.item_types))
     if isinstance(info, mi.DictType):
         return st.dictionaries(
             strategy_for(info.key_type), strategy_for(info.value_type), max_size=4
@@ -96,6 +100,15 @@ def _fix_cross_field_rules(name: str, value: dict[str, Any]) -> dict[str, Any]:
         value["spin_min_radps"], value["spin_max_radps"] = lo, hi
         if value["mode"] == "contour" and value["contour_cps"] <= 0.0:
             value["contour_cps"] = 1.0
+        if value["mode"] == "survey":  # a valid area whatever was drawn
+            (e0, n0), (e1, n1) = value["area_min_m"], value["area_max_m"]
+            lo, hi = [min(e0, e1), min(n0, n1)], [max(e0, e1), max(n0, n1)]
+            for k in (0, 1):
+                if lo[k] == hi[k]:  # widen inwards from whichever bound has room
+                    lo[k], hi[k] = (lo[k] - 1.0, hi[k]) if lo[k] > 0 else (lo[k], hi[k] + 1.0)
+            value["area_min_m"], value["area_max_m"] = tuple(lo), tuple(hi)
+            span = value["area_max_m"][1] - value["area_min_m"][1]
+            value["line_spacing_m"] = max(value["line_spacing_m"], 0.1, span / 10_000)
         recalled = {r["uas_id"]: r for r in value.get("recalled", [])}  # one recall per drone
         value["recalled"] = list(recalled.values())
         ceiling_m = value["geofence"].get("max_up_m", 120.0)

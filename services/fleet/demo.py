@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import csv
 import json
 import logging
 import signal
@@ -43,7 +44,6 @@ from shared.mission import write_mission
 from shared.radiation_field import Field
 from shared.scenario import (
     Scenario,
-    ScenarioError,
     build_field,
     load_scenario,
     mission_from_scenario,
@@ -57,6 +57,13 @@ SUCCESS_REL_RMSE = 0.08
 """A contour mission succeeds when the centre stayed within 8 % of the contour's equivalent
 radius after reaching it (the seed's own indoor result), a seek when it ends within 2 m."""
 SUCCESS_SOURCE_ERROR_M = 2.0
+SUCCESS_SURVEY_COVERAGE = 0.95
+"""A survey succeeds when every lane was flown and the true tracks passed ≥ 95 % of the area's
+line-spacing cells (`shared/swarm/coverage.py`)."""
+INSECURE_WARNING = (
+    "radswarm demo: INSECURE (--insecure): plain tcp, no access control, commands and missions "
+    "unsigned: any process on this machine can command the fleet"
+)
 
 
 @dataclass(frozen=True)
@@ -71,7 +78,8 @@ class DemoOptions:
     http: tuple[str, int] | None = None
     """Where the ground station serves the dashboard (host, port 0 = any); None: no dashboard."""
     secure: bool = False
-    """Run every link over mutual TLS with access control (a fresh PKI in the run directory)."""
+    """Run every link over mutual TLS with access control and sign commands and missions (a
+    fresh PKI in the run directory); `radswarm demo` sets it unless `--insecure`."""
     staged: bool = False
     """The ground serves the mission in mode hold until an operator starts it."""
     operators: Path | None = None
@@ -203,11 +211,13 @@ class Demo:
                     "--store", str(self.run_dir / uas / "fused.sqlite"),
                 ),
             )  # fmt: skip
+            autopilot = f"udpout:127.0.0.1:{drone.autopilot_port}"
+            state_dir = str(self.run_dir / uas)
             self.group.start(
                 f"{uas}-agent",
                 radswarm(
-                    "agent", *common, "--autopilot", f"udpout:127.0.0.1:{drone.autopilot_port}",
-                    "--store", str(self.run_dir / uas / "fused.sqlite"),
+                    "agent", *common, "--autopilot", autopilot,
+                    "--store", str(self.run_dir / uas / "fused.sqlite"), "--state-dir", state_dir,
                 ),
             )  # fmt: skip
         if self.options.http is not None:  # the bound URL (port 0 too), from its log line
@@ -264,6 +274,9 @@ class Demo:
         last_line = 0.0
         with renderer or contextlib.nullcontext():
             while not self.stop.is_set() and time.monotonic() < deadline:
+                if self.survey_complete():
+                    print("radswarm demo: survey complete: every lane flown", flush=True)
+                    return
                 supervision = self.group.supervise(time.monotonic())
                 for line in supervision.lines:
                     print(f"radswarm demo: {line}", file=sys.stderr, flush=True)
@@ -289,12 +302,59 @@ class Demo:
         for proxy in self.proxies.values():
             await proxy.stop()
 
+    def survey_complete(self) -> bool:
+        """The brain reports every lane of a survey flown."""
+        state = self.view.swarm
+        return (
+            self.scenario.mission.mode == "survey"
+            and state is not None
+            and state.survey_lanes_total > 0
+            and state.survey_lanes_done == state.survey_lanes_total
+        )
+
+    def survey_coverage(self) -> float:
+        """Fraction of the survey area's cells the drones' true tracks passed (truth.csv)."""
+        import numpy as np
+
+        from shared.swarm.coverage import area_coverage
+
+        mi = self.scenario.mission
+        assert mi.area_min_m is not None and mi.area_max_m is not None and mi.line_spacing_m
+        points = []
+        try:
+            with (self.run_dir / "truth.csv").open(newline="") as handle:
+                rows = csv.reader(handle)
+                header = next(rows)
+                pairs = [
+                    (i, header.index(name[:-4] + "_y_m"))
+                    for i, name in enumerate(header)
+                    if name.endswith("_x_m")
+                ]
+                for row in rows:
+                    points += [(float(row[i]), float(row[j])) for i, j in pairs]
+        except (OSError, StopIteration, ValueError, IndexError) as error:
+            log.error("truth.csv unreadable", extra={"fields": {"reason": str(error)}})
+            return 0.0
+        return area_coverage(np.array(points), mi.area_min_m, mi.area_max_m, mi.line_spacing_m)
+
     def verdict(self) -> tuple[bool, str]:
-        """Did the mission succeed? From the ground station's metrics.json."""
+        """Did the mission succeed? From the ground station's metrics.json (a survey: from the
+        area its true tracks covered, which is added to metrics.json as `survey_coverage`)."""
         path = self.out / "metrics.json"
         if not path.exists():
             return False, f"no {path} (see {self.out / 'logs'})"
         metrics = json.loads(path.read_text())
+        if self.scenario.mission.mode == "survey":
+            coverage = self.survey_coverage()
+            state = self.view.swarm
+            done = state.survey_lanes_done if state is not None else 0
+            total = state.survey_lanes_total if state is not None else 0
+            metrics.update(
+                survey_coverage=coverage, survey_lanes_done=done, survey_lanes_total=total
+            )
+            path.write_text(json.dumps(metrics, indent=2) + "\n")
+            ok = coverage >= SUCCESS_SURVEY_COVERAGE and done == total > 0
+            return ok, f"{done}/{total} lanes flown, {coverage * 100:.1f} % of the area's cells"
         if self.scenario.mission.mode == "contour":
             rel = metrics.get("contour_rel_rmse")
             if rel is None:
@@ -351,10 +411,6 @@ class _RichRenderer:
 async def run_demo(options: DemoOptions) -> int:
     scenario_path = options.scenario or default_scenario_path()
     scenario, base_dir = load_scenario(scenario_path)
-    if scenario.mission.mode == "survey":  # the brain does not fly survey lanes yet
-        raise ScenarioError(
-            f"{scenario_path}: mission mode 'survey' runs in `radswarm sim run` only"
-        )
     demo = Demo(options, scenario, scenario_path)
     field = build_field(scenario, base_dir)
     if scenario.mission.mode == "contour" and scenario.mission.contour_cps:
@@ -362,6 +418,8 @@ async def run_demo(options: DemoOptions) -> int:
     loop = asyncio.get_running_loop()
     for signum in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(signum, demo.stop.set)
+    if not options.secure:
+        print(INSECURE_WARNING, file=sys.stderr, flush=True)
     try:
         await demo.start()
         print(

@@ -7,7 +7,6 @@ strength maps back to the scenario's gross `strength_cps_at_1m` are facts of the
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -30,6 +29,7 @@ from shared.localization import (
     estimate_sources,
 )
 from shared.localization.activity import activity_mbq, dose_rate_usv_h_per_mbq_at_1m
+from shared.localization.entries import source_entry
 from shared.localization.obstacles import Box
 from shared.mission_outputs import compute_metrics
 from shared.radiation_field import Field
@@ -37,10 +37,6 @@ from shared.scenario import Scenario, nuclide_air_mu_per_m
 from shared.spectra.library import load_library
 
 K_MAX = 6
-
-
-def _finite(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
 
 
 def mission_starts(result: SimResult) -> list[tuple[float, float]]:
@@ -133,22 +129,11 @@ def _entry(ch: SimChannel, s: SourceEstimate, to_gross: float) -> dict[str, Any]
             s.strength_cps_at_1m, main_lines(ch.nuclide), lambda e: counts_per_photon(e, True)
         )
         dose = activity * dose_rate_usv_h_per_mbq_at_1m(load_library().lines_of(ch.nuclide))
-    return {
-        "east_m": s.east_m,
-        "north_m": s.north_m,
-        "strength_cps_at_1m": s.strength_cps_at_1m * to_gross,
-        "ellipse_95": {
-            "major_m": _finite(s.ellipse_95.major_m),
-            "minor_m": _finite(s.ellipse_95.minor_m),
-            "angle_deg": s.ellipse_95.angle_deg,
-        },
-        "nuclide": ch.nuclide,
-        "channel": ch.name,
-        "strength_unc": _finite(s.strength_unc_cps * to_gross),
-        "channel_strength_cps_at_1m": s.strength_cps_at_1m,
-        "significance": _finite(s.significance),
-        "open": s.open,
-        "flags": list(s.flags),
-        "activity_MBq": activity,
-        "dose_uSv_h_at_1m": dose,
-    }
+    return source_entry(
+        s,
+        channel=ch.name,
+        nuclide=ch.nuclide,
+        to_gross=to_gross,
+        activity_MBq=activity,
+        dose_uSv_h_at_1m=dose,
+    )

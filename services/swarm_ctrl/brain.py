@@ -19,18 +19,26 @@ Only the active replica publishes. A standby runs the same controller on the sam
 without publishing, and adopts the active one's commanded centre and velocity from
 `swarm/cmd`, so at a takeover the formation continues from where it is (re-spaced from the
 members' positions) instead of restarting.
+
+Secure profile (`--pki`, identity `brain-{id}`): every command is signed with the brain's key
+(`shared.signing`); the mission, the other replicas' commands, and the candidate, leader and
+member tokens are believed only from identities whose certificates are in the PKI directory
+(brains for the election tokens, drones for `uas/*/alive`), each refusal counted.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import os
+import sys
 import time
 from dataclasses import dataclass, field
 
 import msgspec
 
 from services.swarm_ctrl.config import BrainConfig
+from services.swarm_ctrl.survey_flight import SurveyFlight, SurveyStatus
 from shared import keys
 from shared.lifecycle import running
 from shared.log import setup_logging
@@ -46,6 +54,8 @@ from shared.messages import (
 )
 from shared.messages import Slot as WireSlot
 from shared.mission import MissionWatch
+from shared.pki import PkiError
+from shared.signing import SigningKey, TrustStore, from_environment, sign
 from shared.swarm.config import ControllerConfig
 from shared.swarm.controller import SwarmController
 from shared.swarm.election import LeaderElection, candidate_key, leader_key, parse_token
@@ -128,6 +138,10 @@ class Brain:
     latest: dict[str, tuple[FusedMeasurement, float]] = field(default_factory=dict)
     returning: set[str] = field(default_factory=set)
     """Members whose agents left the formation on their own (the `returning` tokens)."""
+    key: SigningKey | None = None
+    """Signs every command (the secure profile); None on the insecure mesh."""
+    trust: TrustStore | None = None
+    """Verifies the mission, other replicas' commands and tokens; None: everything believed."""
 
     def __post_init__(self) -> None:
         self.controller: SwarmController | None = None
@@ -135,6 +149,8 @@ class Brain:
         self.last_decision: SwarmDecision | None = None
         self.election = LeaderElection(self.brain_id, settle_s=ELECTION_SETTLE_S)
         self.adopted = 0
+        self.survey: SurveyFlight | None = None
+        self.last_survey: SurveyStatus | None = None
         self._t0 = time.monotonic()
 
     def now_s(self) -> float:
@@ -151,6 +167,17 @@ class Brain:
             self.controller = SwarmController(config)
         else:
             self.controller.set_mission(config.mode, config.contour_cps)
+        if mission.mode != "survey":
+            self.survey = None
+        elif (
+            self.survey is None
+            or self.mission is None
+            or (self.mission.mission_id != mission.mission_id)
+        ):
+            self.survey = SurveyFlight(
+                mission.area_min_m, mission.area_max_m, mission.line_spacing_m,
+                speed_mps=mission.max_speed_mps,
+            )  # fmt: skip
         self.mission = mission
         log.info(
             "mission applied", extra={"fields": {"mode": config.mode, "id": mission.mission_id}}
@@ -172,6 +199,73 @@ class Brain:
             and uas not in self.returning
             and self.mission.recall_of(uas) is None
         ]
+
+    def survey_tick(self) -> SurveyStatus | None:
+        """One survey step: slots from the flying members' fresh positions (None: no one yet)."""
+        assert self.survey is not None and self.mission is not None
+        now = self.now_s()
+        flying = {
+            u for u in self.members if self.mission.recall_of(u) is None and u not in self.returning
+        }
+        positions = {
+            uas: (m.east_m, m.north_m)
+            for uas, (m, received) in sorted(self.latest.items())
+            if uas in flying and now - received <= FRESH_S
+        }
+        if not positions and self.survey.plan is None:
+            return None
+        was_complete = self.last_survey is not None and self.last_survey.complete
+        status = self.survey.step(now, positions, flying)
+        if status.complete and not was_complete:
+            log.info("survey complete", extra={"fields": {"lanes": status.lanes_total}})
+        self.last_survey = status
+        return status
+
+    def survey_command(self, status: SurveyStatus, seq: int, t_ns: int) -> SwarmCommand:
+        """Every flying member's carrot as its slot; no velocity, no spin (docs/swarm.md)."""
+        assert self.mission is not None
+        n = max(len(status.slots), 1)
+        return SwarmCommand(
+            t_ns=t_ns,
+            seq=seq,
+            brain_id=self.brain_id,
+            mission_id=self.mission.mission_id,
+            mode="survey",
+            center_east_m=sum(s.east_m for s in status.slots) / n,
+            center_north_m=sum(s.north_m for s in status.slots) / n,
+            altitude_m=self.mission.altitude_m,
+            vel_east_mps=0.0,
+            vel_north_mps=0.0,
+            heading_rad=0.0,
+            radius_m=0.0,
+            spin_phase_rad=0.0,
+            spin_rate_radps=0.0,
+            slots=[
+                WireSlot(slot.uas_id, index, slot.east_m, slot.north_m)
+                for index, slot in enumerate(status.slots)
+            ],
+            valid_for_s=COMMAND_VALID_S,
+        )
+
+    def survey_state(self, status: SurveyStatus, seq: int, t_ns: int) -> SwarmState:
+        return SwarmState(
+            t_ns=t_ns,
+            seq=seq,
+            brain_id=self.brain_id,
+            mode="survey",
+            members=sorted(self.members),
+            t_avg_cps=0.0,
+            grad_east_cps_per_m=0.0,
+            grad_north_cps_per_m=0.0,
+            theta_h_rad=0.0,
+            heading_rad=0.0,
+            error_cps=0.0,
+            r_c=0.0,
+            spin_rate_radps=0.0,
+            estimator="survey",
+            survey_lanes_done=status.lanes_done,
+            survey_lanes_total=status.lanes_total,
+        )
 
     def on_command(self, command: SwarmCommand) -> None:
         """A standby follows the active replica's centre, so a takeover continues from it."""
@@ -252,7 +346,7 @@ class Brain:
 
     async def run(self) -> None:
         rt = self.runtime
-        watch = MissionWatch(rt, self.fleet)
+        watch = MissionWatch(rt, self.fleet, self.trust)
         self.apply_mission(await watch.current())
         fused = rt.subscribe(keys.fused(self.fleet, keys.ANY), FusedMeasurement, maxsize=4096)
         agents = rt.watch_liveliness(keys.uas_alive(self.fleet, keys.ANY))
@@ -287,9 +381,20 @@ class Brain:
         async for received in fused:
             self.on_fused(received.message)
 
+    def _known(self, role: str, ident: str, what: str) -> bool:
+        """Whether a token's owner may hold it: any id on the insecure mesh; in the secure
+        profile only an identity of `role` with a certificate in the PKI directory."""
+        if self.trust is None or ident in self.trust.identities(role):
+            return True
+        self.runtime.count(f"tokens_rejected_{what}")
+        log.warning("token of an unknown identity ignored", extra={"fields": {"id": ident}})
+        return False
+
     async def _track_members(self, agents: LivelinessWatch) -> None:
         async for change in agents:
             uas = keys.parse_key(change.key).uas
+            if not self._known("drone", uas, "member"):
+                continue
             (self.members.add if change.alive else self.members.discard)(uas)
             log.info("member", extra={"fields": {"uas": uas, "alive": change.alive}})
 
@@ -301,12 +406,17 @@ class Brain:
 
     async def _follow_commands(self, commands: Subscription[SwarmCommand]) -> None:
         async for received in commands:
+            if self.trust is not None and received.message.brain_id != self.brain_id:
+                reason = self.trust.verify(received.message, received.payload, time.time_ns())
+                if reason is not None:
+                    self.runtime.count(f"commands_rejected_{reason}")
+                    continue
             self.on_command(received.message)
 
     async def _track_replicas(self, replicas: LivelinessWatch) -> None:
         async for change in replicas:
             token = parse_token(self.fleet, change.key)
-            if token is None:
+            if token is None or not self._known("brain", token[1], token[0]):
                 continue
             self.election.on_token(token[0], token[1], change.alive)
             log.info(
@@ -340,10 +450,21 @@ class Brain:
         next_tick = time.monotonic()
         while True:
             active = self._elect()
+            if self.survey is not None:
+                status = self.survey_tick()
+                if status is not None and status.slots and active:
+                    t_ns = time.time_ns()
+                    command = self.survey_command(status, commands.next_seq(), t_ns)
+                    commands.put(command if self.key is None else sign(command, self.key))
+                    states.put(self.survey_state(status, states.next_seq(), t_ns))
+                next_tick += period
+                await asyncio.sleep(max(0.0, next_tick - time.monotonic()))
+                continue
             decision = self.tick()  # a standby ticks too (warm filters), without publishing
             if decision is not None and active:
                 t_ns = time.time_ns()
-                commands.put(self.command(decision, commands.next_seq(), t_ns))
+                command = self.command(decision, commands.next_seq(), t_ns)
+                commands.put(command if self.key is None else sign(command, self.key))
                 states.put(self.state(decision, states.next_seq(), t_ns))
             next_tick += period
             await asyncio.sleep(max(0.0, next_tick - time.monotonic()))
@@ -355,6 +476,11 @@ class Brain:
         d = self.last_decision
         if not self.election.active:
             return "ok", role
+        if self.survey is not None:
+            sv = self.last_survey
+            if sv is None:
+                return "ok", f"{role}: survey: waiting for members"
+            return "ok", f"{role}: survey: {sv.lanes_done}/{sv.lanes_total} lanes"
         if d is None:
             return "ok", f"waiting for members ({len(self.members)} agents up)"
         status: HealthStatus = "ok" if d.n_usable >= 3 or d.mode == "hold" else "degraded"
@@ -370,11 +496,24 @@ def run(config: BrainConfig) -> int:
     """Run one brain replica until SIGTERM/SIGINT; exit code 0 on a clean stop."""
     setup_logging("brain", level=config.log_level)
     tuning = config.tuning_values()
+    try:
+        security = from_environment(os.environ)
+    except PkiError as error:
+        print(f"radswarm swarm: {error}", file=sys.stderr)
+        return 2
+    if security is not None and security[0].common_name != f"brain-{config.id}":
+        print(
+            f"radswarm swarm: --identity {security[0].common_name} cannot sign the commands of "
+            f"brain {config.id!r}: use --identity brain-{config.id}",
+            file=sys.stderr,
+        )
+        return 2
+    key, trust = security if security is not None else (None, None)
 
     async def main(runtime: ServiceRuntime) -> None:
         brain = Brain(
             runtime, config.fleet, config.id, config.sensor, config.estimator, config.rate_hz,
-            tuning,
+            tuning, key=key, trust=trust,
         )  # fmt: skip
         await brain.run()
 

@@ -82,7 +82,7 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
     process = subprocess.Popen(
         [sys.executable, "-m", "services", "demo", "--scenario", str(_scenario(tmp / "s.toml")),
          "--drones", "3", "--duration", "120", "--out", str(out), "--no-live",
-         "--http", "127.0.0.1:0"],
+         "--http", "127.0.0.1:0", "--insecure"],  # plain tcp: `radswarm ls` below reads it
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
     lines: list[str] = []
@@ -149,6 +149,13 @@ def test_page_shows_every_drone_and_updates(page: tuple, fleet: Fleet) -> None:
     assert tab.evaluate("JSON.stringify(state.uas.map((u) => u.position))") != first_state
     assert tab.locator("#conn").text_content() == "live"
     assert errors == []
+
+
+def test_an_insecure_fleet_shows_its_banner(page: tuple) -> None:
+    tab, _ = page
+    banner = tab.locator('[data-testid="insecure-banner"]')
+    banner.wait_for(state="visible", timeout=60_000)
+    assert "INSECURE" in banner.text_content()
 
 
 def test_unplug_shows_as_an_alarm(page: tuple, fleet: Fleet) -> None:
@@ -220,6 +227,51 @@ def test_spectra_products_and_screenshot(page: tuple, fleet: Fleet) -> None:
     tab.wait_for_function(
         "!document.querySelector('#legend').textContent.includes('µSv/h')", timeout=10_000
     )
+    assert errors == []
+
+
+def test_sources_are_drawn_with_their_ellipses(page: tuple) -> None:
+    """The live estimate reaches the page: a table row per reported source, and the map's
+    pixels at the source's centre and on its ellipse are the sources' colour; the estimate
+    comes within 2 m of the true source while the fleet flies."""
+    tab, errors = page
+    row = tab.locator("#sources tbody tr.source")
+    row.first.wait_for(timeout=120_000)
+    assert row.first.get_attribute("data-channel") in ("gross", "Cs137")
+    # the live estimate converges on the true source (25, 25) while the fleet flies
+    tab.wait_for_function(
+        "state.sources.sources.some((s) => s.reported && s.ellipse_95.major_m !== null"
+        " && Math.hypot(s.east_m - 25, s.north_m - 25) < 2)",
+        timeout=150_000,
+    )
+    # sample the canvas where drawSources drew: the × at the centre, the ellipse on its axis
+    colours = tab.evaluate(
+        """() => {
+          const s = state.sources.sources.find((x) => x.reported
+            && x.ellipse_95.major_m !== null && Math.hypot(x.east_m - 25, x.north_m - 25) < 2);
+          // centre the map on the source (the view may follow the fleet elsewhere), then draw
+          document.getElementById("follow").checked = false;
+          Object.assign(view, { cx: s.east_m, cy: s.north_m, scale: 40, fitted: true });
+          drawMap();
+          const dpr = window.devicePixelRatio || 1;
+          const c = ctx.getImageData(0, 0, canvas.width, canvas.height);
+          const [x, y] = toScreen(s.east_m, s.north_m);
+          const a = Math.max(2, s.ellipse_95.major_m * view.scale);
+          const t = -s.ellipse_95.angle_deg * Math.PI / 180;
+          const near = (px, py) => {  // the closest pixel of the sources' colour within 2 px
+            let best = 1e9;
+            for (let dx = -2; dx <= 2; dx++) for (let dy = -2; dy <= 2; dy++) {
+              const i = (Math.round((py + dy) * dpr) * c.width + Math.round((px + dx) * dpr)) * 4;
+              const d = Math.abs(c.data[i] - 0xff) + Math.abs(c.data[i + 1] - 0xd2)
+                + Math.abs(c.data[i + 2] - 0x4d);
+              best = Math.min(best, d);
+            }
+            return best;
+          };
+          return [near(x, y), near(x + a * Math.cos(t), y + a * Math.sin(t))];
+        }"""
+    )
+    assert colours[0] < 60 and colours[1] < 60, colours
     assert errors == []
 
 
