@@ -48,7 +48,7 @@ def test_another_drones_identification_adds_its_main_lines(tmp_path: Path) -> No
     ]
     asyncio.run(service.follow_identifications(runtime, _feed(reports)))  # type: ignore[arg-type]
     names = service.rois.names
-    assert {"ir192_316", "ir192_468"} <= names  # named twice in a row by uas2's CZT
+    assert {"ir192_317", "ir192_468"} <= names  # named twice in a row by uas2's CZT (316.51 keV)
     assert not {"be7_478", "zn65_1116", "ag110m_658"} & names
     assert "cs137_662" in names  # the configured set stays
     assert runtime.counters["czt_roi_unknown_nuclide"] == 1  # Xx999, confirmed once, unknown
