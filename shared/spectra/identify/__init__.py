@@ -10,6 +10,7 @@ within half a FWHM plus the calibration error of a line is a match. The modules,
 - ``missed``: the response a hypothesis predicts where no peak was fitted;
 - ``norm``: the ambient background chains fitted jointly, claimed first;
 - ``claims``: the other hypotheses ranked and claiming their area in turn;
+- ``ties``: what the spectrum cannot tell apart (ties, the positron-emitter group);
 - ``rules``: every rule's number, with its reason;
 - ``core``: ``identify``, the steps in order.
 """
