@@ -19,6 +19,13 @@ class NuclideMatch:
     confidence: float
     lines_keV: tuple[float, ...]
     peaks_keV: tuple[float, ...]
+    # Other nuclides that account for exactly the same peaks about as well (Mo-99 beside
+    # Tc-99m on 140.5 keV alone): the spectrum cannot tell them apart, so the answer is the
+    # set, not this name alone.
+    ties: tuple[str, ...] = ()
+    # A class the evidence points to rather than a nuclide: "positron emitter" when only
+    # 511 keV annihilation radiation was seen (F-18, Ga-68, Cu-64, ... look the same).
+    group: str | None = None
 
     @property
     def is_norm(self) -> bool:
@@ -31,6 +38,8 @@ class NuclideMatch:
             "lines_keV": list(self.lines_keV),
             "category": self.category,
             "norm": self.is_norm,
+            "ties": list(self.ties),
+            "group": self.group,
         }
 
 
