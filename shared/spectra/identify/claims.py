@@ -84,7 +84,7 @@ def claim(
     matched_on: dict[int, list[tuple[int, int]]],
     response: list[float],
     is_norm: list[bool],
-    norm_peak: list[bool],
+    norm_line: dict[int, bool],
     avail: list[bool],
     unc: list[float],
     inv_var: list[float],
@@ -96,8 +96,9 @@ def claim(
 
     ``first``: each nuclide's (confidence, activity) at the residual ``scored``; ``areas``:
     the residual areas now (after the background's claims); ``score`` rescores one nuclide;
-    per line its ``response``; per nuclide ``is_norm``; per peak ``norm_peak`` (a strong
-    NORM line matches it), ``avail``, ``unc`` (floored area uncertainty), ``inv_var``;
+    per line its ``response``; per nuclide ``is_norm``; per matched line of a source
+    ``norm_line`` (the background explains its peak as well: ``norm.norm_explained``);
+    per peak ``avail``, ``unc`` (floored area uncertainty), ``inv_var``;
     per nuclide ``within``: the ambient chain that holds it, else -1.
     """
     at_scored = dict(first)  # (confidence, activity) per nuclide scored at ``scored``
@@ -116,7 +117,7 @@ def claim(
             at_scored = {}
             c_n, a_n = _score_at(at_scored, n, score, scored)
             use = [m for m in matched_on.get(n, ()) if scored.good[m[1]]]
-        if not is_norm[n] and use and all(norm_peak[p] for _, p in use):
+        if not is_norm[n] and use and all(norm_line[li] for li, _ in use):
             c_n *= NORM_ONLY_FACTOR
         if c_n < min_confidence:
             continue

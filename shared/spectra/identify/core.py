@@ -26,6 +26,7 @@ from shared.spectra.identify.norm import claim_background
 from shared.spectra.identify.result import Identification, NuclideMatch
 from shared.spectra.identify.rules import (
     CANDIDATE_SHARE,
+    CENTROID_UNC_FACTOR,
     HIDE_MIN_SHARE,
     HOLDS_AREA_SIGMA,
     INV_ACCOUNTED_FULL_SIGMA,
@@ -43,12 +44,40 @@ __all__ = ["identify"]
 
 
 class _Scorer:
-    """Rescoring of one nuclide against a residual: its cells and its missed lines."""
+    """Rescoring of one nuclide against a residual: its cells, its missed lines, and its
+    lines on peaks that the background took.
 
-    def __init__(self, matches: Matches, missed: MissableLines, inv_var: list[float]) -> None:
+    A peak the NORM chains claimed no longer counts for or against this one, but the peak
+    as fitted still bounds what this nuclide's line there can be: where it holds less than
+    ``HIDE_MIN_SHARE`` of the a·r the rescoring predicts, the line is missing just as an
+    unmatched line without a peak to hide in (its miss weight × r), so the background
+    cannot raise a hypothesis by taking away the peak that contradicted its activity
+    (Np-237's 38.7 % 312 keV line on a 360-count Pb-214 295 keV peak left only its 4.5 %
+    340.5 keV line, at twenty times the activity, on a CLYC background). Only the
+    background's claims: it is always there, while a peak another source claimed may be
+    this nuclide's own (Nb-94 on Eu-154's 873 keV behind steel), and the claim order, not
+    this bound, decides between the two.
+    """
+
+    def __init__(
+        self,
+        matches: Matches,
+        missed: MissableLines,
+        inv_var: list[float],
+        fitted: Residual,
+        background: Residual,
+        table: LineTable,
+    ) -> None:
+        """``fitted``: the peaks as fitted (the residual of the first scoring);
+        ``background``: the residual after the background's claims."""
         self.cells = matches.cells
+        self.matched_on = matches.matched_on
         self.missed = missed
         self.inv_var = inv_var
+        self.taken = [f and not b for f, b in zip(fitted.good, background.good, strict=True)]
+        self.hide_area = [x / HIDE_MIN_SHARE for x in fitted.areas]
+        self.response_l = table.response_l
+        self.miss_response_l = table.miss_response_l
 
     def __call__(self, n: int, res: Residual) -> tuple[float, float]:
         """(confidence, activity scale) of nuclide ``n`` at the residual ``res``."""
@@ -56,8 +85,19 @@ class _Scorer:
         if cells is None:
             return 0.0, 0.0
         t = cell_terms(cells, res.areas, res.good, res.rw, self.inv_var)
-        m_sum = self.missed.sum_for(n, t.activity)
+        m_sum = self.missed.sum_for(n, t.activity) + self._claimed_away(n, t.activity, res)
         return confidence(t.credit, t.response, m_sum, t.s2, t.n_gamma, t.n_xray), t.activity
+
+    def _claimed_away(self, n: int, a: float, res: Residual) -> float:
+        """Missed response of ``n``'s lines on peaks usable as fitted but taken by the
+        background, where the fitted peak holds less than ``HIDE_MIN_SHARE`` of a·r there."""
+        r_p: dict[int, float] = {}
+        miss_p: dict[int, float] = {}
+        for li, p in self.matched_on[n]:
+            if self.taken[p]:
+                r_p[p] = r_p.get(p, 0.0) + self.response_l[li]
+                miss_p[p] = miss_p.get(p, 0.0) + self.miss_response_l[li]
+        return sum(miss_p[p] for p, r in r_p.items() if a * r > self.hide_area[p])
 
 
 def identify(
@@ -138,8 +178,10 @@ def identify(
     cand = _ranked(nucs, first, min_confidence, n_nuc)
 
     # The background first: the NORM chains present, fitted jointly (``norm``).
+    # How much nearer a NORM line must sit to a centroid to explain its peak better.
+    margin_keV = [CENTROID_UNC_FACTOR * u + rel * e for e, u in zip(e_l, unc_l, strict=True)]
     bg = claim_background(
-        matches, usable, first.weight, conf_l, scored, inv_var, min_confidence, n_pk
+        matches, table, usable, first.weight, conf_l, scored, inv_var, min_confidence, margin_keV
     )
     accepted = list(bg.accepted)
     resid_l = bg.areas
@@ -162,11 +204,11 @@ def identify(
         {n: (conf_l[n], first.activity[n]) for n in nucs},
         scored,
         resid_l,
-        _Scorer(matches, missed, inv_var),
+        _Scorer(matches, missed, inv_var, scored, Residual(resid_l, avail, pu_l, inv_var), table),
         matched_on,
         table.response_l,
         table.is_norm,
-        bg.norm_peak,
+        bg.norm_line,
         avail,
         pu_l,
         inv_var,

@@ -26,7 +26,7 @@ from shared.spectra.identify.rules import (
     NORM_OVERPREDICTION_SIGMA,
 )
 from shared.spectra.identify.scoring import Matches
-from shared.spectra.identify.table import UsableLines
+from shared.spectra.identify.table import LineTable, UsableLines
 
 __all__ = [
     "BackgroundClaims",
@@ -34,6 +34,7 @@ __all__ = [
     "claim_background",
     "nnls_small",
     "norm_claims",
+    "norm_explained",
     "solve_small",
 ]
 
@@ -43,30 +44,34 @@ SINGULAR_REL = 1e-12
 
 class BackgroundClaims(NamedTuple):
     """What the background leaves: the chains fitted, those reported (nuclide, confidence,
-    (line, peak) pairs used), the residual peak areas after their claims, and per peak
-    whether a strong NORM line matches it."""
+    (line, peak) pairs used), the residual peak areas after their claims, and per matched
+    line of a source whether the background explains its peak as well (see
+    ``norm_explained``)."""
 
     chains: list[int]
     accepted: list[tuple[int, float, list[tuple[int, int]]]]
     areas: list[float]
-    norm_peak: list[bool]
+    norm_line: dict[int, bool]
 
 
 def claim_background(
     matches: Matches,
+    table: LineTable,
     usable: UsableLines,
     weight: list[float],
     conf: list[float],
     scored: Residual,
     inv_var: list[float],
     min_confidence: float,
-    n_pk: int,
+    margin_keV: list[float],
 ) -> BackgroundClaims:
     """The NORM chains present claim, jointly, the area they predict on each peak (the whole
     peak where it agrees within ``AREA_AGREEMENT``); those at or above ``min_confidence``
     are reported. ``weight``, ``conf``: per nuclide its first ranking weight and
-    confidence; ``scored``: the residual they were scored at (the peaks as fitted)."""
+    confidence; ``scored``: the residual they were scored at (the peaks as fitted);
+    ``margin_keV`` per peak as in ``norm_explained``."""
     cells, matched_on = matches.cells, matches.matched_on
+    n_pk = len(scored.areas)
     norm_peak = [False] * n_pk
     strong_norm, strong_ambient = usable.strong_norm, usable.strong_ambient
     strong_peaks: dict[int, set[int]] = {}  # per chain the peaks of its strong lines
@@ -77,9 +82,10 @@ def claim_background(
             if strong_ambient[li]:
                 strong_peaks.setdefault(n, set()).add(p)
     need = usable.need
+    norm_line = norm_explained(matches, table, norm_peak, margin_keV)
     chains = chains_present(cells, strong_peaks, weight, need, conf, min_confidence)
     if not chains:
-        return BackgroundClaims(chains, [], scored.areas, norm_peak)
+        return BackgroundClaims(chains, [], scored.areas, norm_line)
     good = scored.good
     r_chains = []
     for n in chains:
@@ -97,7 +103,37 @@ def claim_background(
         use = [m for m in matched_on[n] if good[m[1]]]
         if conf[n] >= min_confidence and use:
             accepted.append((n, conf[n], use))
-    return BackgroundClaims(chains, accepted, areas, norm_peak)
+    return BackgroundClaims(chains, accepted, areas, norm_line)
+
+
+def norm_explained(
+    matches: Matches, table: LineTable, norm_peak: list[bool], margin_keV: list[float]
+) -> dict[int, bool]:
+    """Per matched line of a non-NORM nuclide: whether the background explains its peak at
+    least as well, so that the peak alone is no evidence for a threat.
+
+    Either a strong NORM line matches the peak, or a NORM line sits nearer the peak's
+    centroid than the source's line by more than ``margin_keV`` (per peak: the centroid's
+    uncertainty times ``CENTROID_UNC_FACTOR`` plus the calibration error): the centroid
+    itself then prefers the background line, and the background always holds the U and
+    Th chains, even where they are too weak to be reported (Cr-51's 320.1 keV line
+    13.8 keV below a 6σ NaI peak at 333.9 ± 2.2 keV, Ac-228's 338.4 keV 4.5 keV above
+    it). A source line is never farther from the centroid than a NORM line by more than
+    their spacing, so a NORM line within the margin of a source line (Ac-228's 835.7 keV by
+    Mn-54's 834.8 keV) never explains its peak, and a farther one only where the centroid
+    sits beyond the margin off the source's own line."""
+    dist, is_norm = matches.distance_keV.tolist(), table.is_norm
+    norm_offset_keV: dict[int, float] = {}  # per peak: its nearest matched NORM line
+    for n, pairs in matches.matched_on.items():
+        if is_norm[n]:
+            for li, p in pairs:
+                norm_offset_keV[p] = min(norm_offset_keV.get(p, math.inf), dist[li])
+    return {
+        li: norm_peak[p] or dist[li] - norm_offset_keV.get(p, math.inf) > margin_keV[p]
+        for n, pairs in matches.matched_on.items()
+        if not is_norm[n]
+        for li, p in pairs
+    }
 
 
 def chains_present(

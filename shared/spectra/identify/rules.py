@@ -86,8 +86,10 @@ RESCORE_SIGMA = 0.1
 """A nuclide is rescored when a peak it uses lost more than 0.1σ of area since it was scored
 (the background chains predict a few counts on many peaks, which changes no score)."""
 NORM_ONLY_FACTOR = 0.5
-"""A source seen only on peaks that strong NORM lines explain just as well is half as
-credible: background alone must not make a threat."""
+"""A source seen only on peaks the background explains just as well (a strong NORM line
+matches them, or a NORM line sits nearer their centroids than the source's lines, beyond
+the centroid uncertainty: ``norm.norm_explained``) is half as credible: background alone
+must not make a threat."""
 STRONG_SIGMA = 10.0
 """A peak strong enough to be the parent of a label and to reorder claims."""
 WITHIN_CHAIN_RATIO = 0.65

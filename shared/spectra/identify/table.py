@@ -102,6 +102,7 @@ class LineTable:
     runs: list[int]  # per nuclide and one more: where each nuclide's run of lines begins
     energy_l: list[float]  # ``energy`` and the response row as lists, for the claims
     response_l: list[float]
+    miss_response_l: list[float]  # the ``miss_response`` row as a list, for the rescoring
     ranges: dict[float, UsableLines]  # by lowest usable energy
 
     def usable(self, e_lo_keV: float) -> UsableLines:
@@ -230,6 +231,7 @@ def _build(
         runs=nuclide.searchsorted(np.arange(len(lib.names) + 1)).tolist(),
         energy_l=e.tolist(),
         response_l=r.tolist(),
+        miss_response_l=(r * miss).tolist(),
         ranges={},
     )
 

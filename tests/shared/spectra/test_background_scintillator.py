@@ -167,6 +167,54 @@ def test_np237_is_not_taken_for_lu176_background() -> None:
     assert threats[:1] == ["Np237"]
 
 
+def _sweep_background(detector: str, seed: int, index: int):
+    """Background ``index`` of the `bench/spectra.py --id-sweep` background sweep at
+    ``seed``: its K/U/Th areas and its spectrum."""
+    preset = get_preset(detector)
+    rng = np.random.default_rng(seed)
+    for _ in range(index + 1):
+        drawn = rng.uniform(100, 3000), rng.uniform(80, 2000), rng.uniform(50, 1500)
+        areas = tuple(float(a) for a in drawn)
+        lines = norm_background(*areas, preset.efficiency)
+        spectrum = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)
+    return areas, spectrum
+
+
+@pytest.mark.parametrize(
+    ("detector", "index", "source", "need"),
+    [
+        # Np-237 on its 4.5 % 340.5 keV line once the U/Th chains had claimed the 298 keV
+        # peak that held a tenth of what its 38.7 % 312 keV line then predicted. As a
+        # source at CLYC resolution Ba-133 (81/302/356 keV) takes Np-237's 86/312 keV
+        # peaks and Pb-214's 352 keV in 2 of the 6.
+        ("clyc", 17, "Np237", 4),
+        # Cr-51 on a 333.9 ± 2.2 keV peak 13.8 keV above its line, 4.5 keV below Ac-228's.
+        ("nai", 28, "Cr51", 6),
+    ],
+)
+def test_seed5_backgrounds_give_no_threat_and_the_source_still_shows(
+    detector: str, index: int, source: str, need: int
+) -> None:
+    """The two backgrounds of the seed-5 sweep that reported a threat with the evaluated
+    line library; the nuclide they reported, on top of the same background (its strongest
+    line at 3000–8000 counts, 6 spectra), is still the first threat in ``need`` of them."""
+    areas, spectrum = _sweep_background(detector, 5, index)
+    result = analyze(spectrum, detector)
+    assert not [n.name for n in result.nuclides if not n.is_norm]
+    preset = get_preset(detector)
+    firsts = []
+    for seed in range(6):
+        rng = np.random.default_rng(500 + seed)
+        lines = nuclide_lines(source, 1.0, preset.efficiency)
+        scale = float(rng.uniform(3000, 8000)) / max(x.area for x in lines)
+        lines = [type(x)(x.energy_keV, x.area * scale) for x in lines]
+        lines += norm_background(*areas, preset.efficiency)
+        spectrum = synthesize(rng, lines, calibration=_CAL, resolution=preset.resolution)
+        threats = [n.name for n in analyze(spectrum, detector).nuclides if not n.is_norm]
+        firsts.append(threats[:1])
+    assert firsts.count([source]) >= need, firsts
+
+
 def test_library_ambient_flag() -> None:
     from shared.spectra.library import load_library
 
