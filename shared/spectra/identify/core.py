@@ -48,12 +48,14 @@ class _Scorer:
     lines on peaks that the background took.
 
     A peak the NORM chains claimed no longer counts for or against this one, but the peak
-    as fitted still bounds what this nuclide's line there can be: where it holds less than
-    ``HIDE_MIN_SHARE`` of the a·r the rescoring predicts, the line is missing just as an
-    unmatched line without a peak to hide in (its miss weight × r), so the background
-    cannot raise a hypothesis by taking away the peak that contradicted its activity
+    as fitted still bounds what this nuclide's strong line there can be: where it holds
+    less than ``HIDE_MIN_SHARE`` of the a·r the rescoring predicts, the line is missing
+    just as an unmatched line without a peak to hide in (its miss weight × r), so the
+    background cannot take a nuclide's strong line and leave it standing on its weak ones
     (Np-237's 38.7 % 312 keV line on a 360-count Pb-214 295 keV peak left only its 4.5 %
-    340.5 keV line, at twenty times the activity, on a CLYC background). Only the
+    340.5 keV line, at twenty times the activity, on a CLYC background). Its weak lines
+    there are not: a weak line's share of a blended NORM peak is the least certain part
+    of a fit (Eu-154's lines beside Bi-214 and Tl-208 behind steel on CsI). Only the
     background's claims: it is always there, while a peak another source claimed may be
     this nuclide's own (Nb-94 on Eu-154's 873 keV behind steel), and the claim order, not
     this bound, decides between the two.
@@ -67,9 +69,11 @@ class _Scorer:
         fitted: Residual,
         background: Residual,
         table: LineTable,
+        strong: list[bool],
     ) -> None:
         """``fitted``: the peaks as fitted (the residual of the first scoring);
-        ``background``: the residual after the background's claims."""
+        ``background``: the residual after the background's claims; ``strong`` per line
+        (``UsableLines.strong``)."""
         self.cells = matches.cells
         self.matched_on = matches.matched_on
         self.missed = missed
@@ -78,6 +82,7 @@ class _Scorer:
         self.hide_area = [x / HIDE_MIN_SHARE for x in fitted.areas]
         self.response_l = table.response_l
         self.miss_response_l = table.miss_response_l
+        self.strong = strong
 
     def __call__(self, n: int, res: Residual) -> tuple[float, float]:
         """(confidence, activity scale) of nuclide ``n`` at the residual ``res``."""
@@ -89,12 +94,13 @@ class _Scorer:
         return confidence(t.credit, t.response, m_sum, t.s2, t.n_gamma, t.n_xray), t.activity
 
     def _claimed_away(self, n: int, a: float, res: Residual) -> float:
-        """Missed response of ``n``'s lines on peaks usable as fitted but taken by the
-        background, where the fitted peak holds less than ``HIDE_MIN_SHARE`` of a·r there."""
+        """Missed response of ``n``'s strong lines on peaks usable as fitted but taken by
+        the background, where the fitted peak holds less than ``HIDE_MIN_SHARE`` of a·r
+        there."""
         r_p: dict[int, float] = {}
         miss_p: dict[int, float] = {}
         for li, p in self.matched_on[n]:
-            if self.taken[p]:
+            if self.taken[p] and self.strong[li]:
                 r_p[p] = r_p.get(p, 0.0) + self.response_l[li]
                 miss_p[p] = miss_p.get(p, 0.0) + self.miss_response_l[li]
         return sum(miss_p[p] for p, r in r_p.items() if a * r > self.hide_area[p])
@@ -204,7 +210,15 @@ def identify(
         {n: (conf_l[n], first.activity[n]) for n in nucs},
         scored,
         resid_l,
-        _Scorer(matches, missed, inv_var, scored, Residual(resid_l, avail, pu_l, inv_var), table),
+        _Scorer(
+            matches,
+            missed,
+            inv_var,
+            scored,
+            Residual(resid_l, avail, pu_l, inv_var),
+            table,
+            usable.strong,
+        ),
         matched_on,
         table.response_l,
         table.is_norm,

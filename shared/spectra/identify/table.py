@@ -74,6 +74,7 @@ class UsableLines:
     need: list[float]  # per nuclide: peaks a NORM hypothesis must account for (as > need)
     strong_norm: list[bool]  # per line: strong, of a NORM nuclide
     strong_ambient: list[bool]  # per line: strong, of an ambient (NORM chain) nuclide
+    strong: list[bool]  # per line: strong
     missable: list[np.ndarray]  # per nuclide: its lines that can be missed
 
 
@@ -151,6 +152,7 @@ def _usable_lines(table: LineTable, e_lo_keV: float) -> UsableLines:
         need,
         (strong & table.line_norm).tolist(),
         (strong & table.line_ambient).tolist(),
+        strong.tolist(),
         [can_miss[s:e] for s, e in pairwise(bounds.tolist())],
     )
 
