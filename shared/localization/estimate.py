@@ -42,7 +42,10 @@ class Measurements:
     """Fused measurements of one channel, local ENU metres.
 
     `usable` False marks a measurement to leave out (no RTK fix, stale); it is counted in
-    `Estimate.n_excluded`. Windows must not overlap (each count is used once).
+    `Estimate.n_excluded`. Windows must not overlap (each count is used once). `offset_counts`
+    (None for zeros) are counts expected in each window from neither the channel's point
+    sources nor its flat background, treated as known: in a photopeak channel, the continuum
+    estimated under the peak.
     """
 
     east_m: np.ndarray
@@ -51,6 +54,7 @@ class Measurements:
     live_time_s: np.ndarray
     counts: np.ndarray
     usable: np.ndarray | None = None
+    offset_counts: np.ndarray | None = None
 
     @classmethod
     def from_arrays(
@@ -61,8 +65,13 @@ class Measurements:
         counts: Sequence[float] | np.ndarray,
         up_m: Sequence[float] | np.ndarray | float = 0.0,
         usable: Sequence[bool] | np.ndarray | None = None,
+        offset_counts: Sequence[float] | np.ndarray | None = None,
     ) -> Measurements:
-        """Validate and wrap; a `MeasurementError` names the array at fault."""
+        """Validate and wrap; a `MeasurementError` names the array at fault.
+
+        Offsets are checked here (finite, ≥ 0) rather than dropped row by row later: a bad
+        offset is a caller's bug, not a bad measurement.
+        """
         arrays = {
             "east_m": np.asarray(east_m, dtype=float).ravel(),
             "north_m": np.asarray(north_m, dtype=float).ravel(),
@@ -79,7 +88,20 @@ class Measurements:
             ok = np.asarray(usable, dtype=bool).ravel()
             if ok.size != n:
                 raise MeasurementError(f"measurements: `usable` has {ok.size} values, expected {n}")
-        return cls(usable=ok, **arrays)
+        off = None
+        if offset_counts is not None:
+            off = np.asarray(offset_counts, dtype=float).ravel()
+            if off.size != n:
+                raise MeasurementError(
+                    f"measurements: `offset_counts` has {off.size} values, expected {n}"
+                )
+            bad = ~(np.isfinite(off) & (off >= 0))
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise MeasurementError(
+                    f"measurements: `offset_counts`[{i}] = {off[i]!r} (must be finite and >= 0)"
+                )
+        return cls(usable=ok, offset_counts=off, **arrays)
 
 
 @dataclass(frozen=True)
@@ -155,6 +177,7 @@ def _prepare(meas: Measurements, config: EstimatorConfig) -> tuple[Data, int, st
         meas.up_m[ok] - config.source_plane_up_m,
         meas.live_time_s[ok],
         meas.counts[ok],
+        None if meas.offset_counts is None else meas.offset_counts[ok],
     )
     if data.n < config.min_measurements:
         return data, excluded, f"{data.n} usable measurements (at least {config.min_measurements})"
@@ -193,7 +216,8 @@ def estimate_sources(
     coarse = data.binned(extent / config.scan_cells)
     race = data.binned(extent / config.race_cells)
     fit_bg = background_cps is None
-    rate0 = float(data.counts.sum() / data.live_time_s.sum())
+    excess = float(data.counts.sum() - np.sum(data.offset()))
+    rate0 = max(excess, 0.0) / float(data.live_time_s.sum())
     theta = np.array([math.log(max(rate0, 1e-9))]) if fit_bg else np.zeros(0)
     if fit_bg:
         best = maximize_likelihood(data, theta, 0, channel, None, bounds)

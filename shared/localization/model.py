@@ -6,10 +6,13 @@ of finite differences (which would be slower and noisy at 10⁴ measurements).
 
 Measurement i (position p_i, live time t_i, counts y_i) is Poisson with mean
 
-    m_i = t_i (b + Σ_k S_k g(d_ik)),   g(d) = exp(−μ d) / d²,
+    m_i = o_i + t_i (b + Σ_k S_k g(d_ik)),   g(d) = exp(−μ d) / d²,
 
 d_ik = max(√(|p_i − s_k|² + h_i²), d_min) the distance from the source at s_k (east, north on
-the source plane) to the detector at height h_i above that plane. The parameters are, per
+the source plane) to the detector at height h_i above that plane, and o_i a known offset: counts
+expected from neither the point sources of this channel nor the flat background (in a
+photopeak channel, the Compton continuum other lines leave under the peak). The offset is a
+constant, so it enters the derivatives only through m_i. The parameters are, per
 source, (east_m, north_m, ln S) with S in counts/s at 1 m, then ln b when the background is
 fitted. The objective is the negative log-likelihood up to a constant, written as half the
 Poisson deviance: L = Σ m_i − y_i − y_i ln(m_i / y_i).
@@ -45,20 +48,27 @@ class Channel:
 
 @dataclass(frozen=True)
 class Data:
-    """Validated measurement arrays of one channel: positions, heights, live times, counts."""
+    """Validated measurement arrays of one channel: positions, heights, live times, counts,
+    and the known offset counts o_i (None means zeros)."""
 
     east_m: np.ndarray
     north_m: np.ndarray
     height_m: np.ndarray
     live_time_s: np.ndarray
     counts: np.ndarray
+    offset_counts: np.ndarray | None = None
+
+    def offset(self) -> np.ndarray | float:
+        """The offsets o_i, or the scalar 0 when there are none (saves an array add)."""
+        return 0.0 if self.offset_counts is None else self.offset_counts
 
     @property
     def n(self) -> int:
         return int(self.counts.size)
 
     def binned(self, cell_m: float) -> Data:
-        """Measurements summed per square cell (counts, live time; live-time-weighted position).
+        """Measurements summed per square cell (counts, offsets, live time; live-time-weighted
+        position).
 
         Why: start finding and the candidate scan need the whole survey but not every 0.05 s
         window; a cell a fraction of the source distance wide changes g by little there.
@@ -75,6 +85,11 @@ class Data:
             height_m=np.bincount(inv, self.height_m * self.live_time_s, uniq.size) / safe,
             live_time_s=t,
             counts=np.bincount(inv, self.counts, uniq.size),
+            offset_counts=(
+                None
+                if self.offset_counts is None
+                else np.bincount(inv, self.offset_counts, uniq.size)
+            ),
         )
 
 
@@ -112,7 +127,7 @@ def mean_counts(
     src, ln_b = split(theta, n_sources)
     b = background_cps if ln_b is None else float(np.exp(ln_b))
     _, _, _, _, g = _geometry(data, src, channel)
-    return data.live_time_s * (b + np.exp(src[:, 2]) @ g)
+    return data.offset() + data.live_time_s * (b + np.exp(src[:, 2]) @ g)
 
 
 def nll(
@@ -137,7 +152,8 @@ def nll_grad_hess(
 ) -> tuple[float, np.ndarray, np.ndarray]:
     """L, its gradient and its exact Hessian (the observed information) at theta.
 
-    With m_i = Σ_j m_ij, ∇L = Σ (1 − y/m) ∇m and ∇²L = Σ (y/m²) ∇m ∇mᵀ + (1 − y/m) ∇²m.
+    With m_i = o_i + Σ_j m_ij (o_i constant), ∇L = Σ (1 − y/m) ∇m and
+    ∇²L = Σ (y/m²) ∇m ∇mᵀ + (1 − y/m) ∇²m.
     For source k, m_ik = t S g(d): ∇ ln m_ik = (−f′ dx/d, −f′ dy/d, 1) in (east, north, ln S)
     with f = ln g, f′ = −μ − 2/d, f″ = 2/d², and the position block of ∇² ln m_ik is
     (f″ − f′/d) w wᵀ/d² + (f′/d) I, w = (dx, dy); ∇²m = m (∇ln m ∇ln mᵀ + ∇² ln m).
@@ -150,7 +166,7 @@ def nll_grad_hess(
     m_k = g * t * np.exp(src[:, 2:3])  # (K, n)
     b = background_cps if ln_b is None else float(np.exp(ln_b))
     m_b = t * b
-    m = m_b + m_k.sum(axis=0)
+    m = data.offset() + m_b + m_k.sum(axis=0)
     y = data.counts
     p = theta.size
     if not np.all(m > 0):

@@ -28,7 +28,9 @@ def scan_candidates(
 ) -> list[tuple[float, float, float, float]]:
     """Up to `max_candidates` (east_m, north_m, strength_cps_at_1m, gain) best first.
 
-    `current_mean` is the fitted mean counts per measurement of `data` without the new source.
+    `current_mean` is the fitted mean counts per measurement of `data` without the new source:
+    the fixed part of the model, so it must include the data's known offset counts
+    (`mean_counts` does).
     """
     (e0, e1), (n0, n1) = east_range_m, north_range_m
     aspect = max(e1 - e0, 1e-3) / max(n1 - n0, 1e-3)

@@ -111,3 +111,48 @@ def test_degenerate_surveys_say_not_enough_data(e, n, counts, why):
 def test_bad_arrays_are_rejected_with_their_name():
     with pytest.raises(MeasurementError, match="counts"):
         Measurements.from_arrays([0.0, 1.0], [0.0, 1.0], [1.0, 1.0], [1.0])
+
+
+def _continuum_case(seed: int):
+    """A photopeak channel of nuclide A beside a stronger source B of another nuclide.
+
+    Drawn from the simulator's field (`Field`), each term Poisson on its own, as a detector
+    counts them: A's full-energy peak (5e3 cps at 1 m in the ROI), B's Compton continuum in A's
+    ROI (3e3 cps at 1 m) and a flat background; the sensor's continuum estimate is an
+    independent Poisson draw of the same continuum (side windows as wide as the ROI in all).
+    """
+    e, n = lawnmower(70, 45, 5.0)
+    n = n + 10.0
+    rng = np.random.default_rng(seed)
+    peak = Field(sources=(PointSource((20.0, 31.0), 5e3),), background_cps=0.5, air_mu_per_m=MU)
+    under = Field(sources=(PointSource((50.0, 31.0), 3e3),), background_cps=0.0, air_mu_per_m=MU)
+    continuum = under.rate_cps(e, n) * DT
+    counts = rng.poisson(peak.rate_cps(e, n) * DT) + rng.poisson(continuum)
+    offset = rng.poisson(continuum).astype(float)
+    return e, n, counts.astype(float), offset
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_continuum_offset_leaves_only_the_channels_own_source(seed):
+    e, n, counts, offset = _continuum_case(seed)
+    meas = Measurements.from_arrays(e, n, np.full(e.size, DT), counts, offset_counts=offset)
+    est = estimate_sources(meas, Channel(MU), EstimatorConfig(k_max=4))
+    assert est.status == "ok"
+    assert len(est.sources) == 1
+    s = est.sources[0]
+    assert math.hypot(s.east_m - 20.0, s.north_m - 31.0) < 1.0
+    assert s.strength_cps_at_1m == pytest.approx(5e3, rel=0.15)
+    # The control: the same counts without the offset see B's continuum as a source of A.
+    gross = Measurements.from_arrays(e, n, np.full(e.size, DT), counts)
+    spurious = estimate_sources(gross, Channel(MU), EstimatorConfig(k_max=4))
+    assert any(math.hypot(x.east_m - 50.0, x.north_m - 31.0) < 3.0 for x in spurious.sources)
+
+
+@pytest.mark.parametrize(
+    ("offset", "match"),
+    [([1.0, -0.5, 0.0], r"offset_counts`\[1\]"), ([1.0, np.nan, 0.0], "offset_counts"),
+     ([1.0, 2.0], "offset_counts` has 2")],
+)  # fmt: skip
+def test_bad_offsets_are_rejected_by_name(offset, match):
+    with pytest.raises(MeasurementError, match=match):
+        Measurements.from_arrays([0, 1, 2], [0, 0, 0], [1, 1, 1], [3, 4, 5], offset_counts=offset)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -18,9 +20,12 @@ def _data(rng: np.random.Generator, height_m: float) -> Data:
 
 @pytest.mark.parametrize("height_m", [0.0, 5.0])
 @pytest.mark.parametrize("fit_background", [True, False])
-def test_gradient_and_hessian_match_finite_differences(height_m, fit_background):
+@pytest.mark.parametrize("with_offset", [False, True])
+def test_gradient_and_hessian_match_finite_differences(height_m, fit_background, with_offset):
     rng = np.random.default_rng(3)
     data = _data(rng, height_m)
+    if with_offset:  # a continuum of the order of the counts themselves
+        data = replace(data, offset_counts=rng.uniform(0.0, 15.0, data.n))
     ch = Channel(0.0093)
     theta = np.array([18.3, 21.7, np.log(2e4), 9.1, 31.2, np.log(7e3)])
     bg = None
@@ -48,6 +53,29 @@ def test_mean_counts_is_inverse_square_with_air():
     data = Data(np.array([10.0]), np.array([0.0]), np.array([0.0]), np.array([2.0]), np.zeros(1))
     m = mean_counts(data, np.array([0.0, 0.0, np.log(1e4)]), 1, Channel(0.01), 1.0)
     assert m[0] == pytest.approx(2.0 * (1.0 + 1e4 * np.exp(-0.1) / 100.0))
+
+
+def test_offset_adds_to_the_mean_and_bins_sum_it():
+    # The same detector with 7 known continuum counts: m = 7 + the value by hand above.
+    data = Data(
+        np.array([10.0]), np.array([0.0]), np.array([0.0]), np.array([2.0]), np.zeros(1),
+        offset_counts=np.array([7.0]),
+    )  # fmt: skip
+    m = mean_counts(data, np.array([0.0, 0.0, np.log(1e4)]), 1, Channel(0.01), 1.0)
+    assert m[0] == pytest.approx(7.0 + 2.0 * (1.0 + 1e4 * np.exp(-0.1) / 100.0))
+    four = Data(
+        np.array([0.1, 0.2, 5.1, 5.2]), np.zeros(4), np.zeros(4), np.ones(4), np.arange(4.0),
+        offset_counts=np.array([1.0, 2.0, 3.0, 4.0]),
+    )  # fmt: skip
+    cells = four.binned(1.0)
+    assert cells.offset_counts is not None
+    assert sorted(cells.offset_counts.tolist()) == [3.0, 7.0]
+    assert (
+        Data(four.east_m, four.north_m, four.height_m, four.live_time_s, four.counts)
+        .binned(1.0)
+        .offset_counts
+        is None
+    )
 
 
 def test_box_path_length_by_hand():
