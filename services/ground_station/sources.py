@@ -9,9 +9,11 @@ Channels (docs/localization.md, "At the ground station"):
 
 - `gross`: the CZT's gross counts;
 - one per nuclide whose ROIs the CZT batches carry (`cs137_662` → `Cs137`; a nuclide's ROIs are
-  summed, e.g. `co60_1173` + `co60_1332`): the counts in those energy windows as the sensors
-  send them (today the counts in the window, continuum included; net counts once the sensors
-  subtract it);
+  summed, e.g. `co60_1173` + `co60_1332`): the counts in those energy windows, with the
+  continuum the sensor estimated under the peaks (counts − net counts, summed, clipped at 0) as
+  the fit's known offset, so that another nuclide's Compton continuum is not taken for a
+  source of this one. A sensor that sends no net counts (net fields all 0 with counts > 0)
+  gives offset 0: gross ROI counts, as before it could;
 - `neutron`: the CLYC's neutron counts.
 
 Left out: stale measurements (position held), fixes other than RTK fixed, windows without
@@ -161,11 +163,42 @@ def measurement_channels(m: FusedMeasurement) -> dict[str, int]:
     return out
 
 
+def net_measured(roi: RoiCounts) -> bool:
+    """Whether the sensor sent net counts for this ROI: an older sensor leaves every net field
+    at 0 even when the window has counts (a measured net of exactly 0 has `net_var` > 0)."""
+    return not (
+        roi.counts > 0 and roi.net_counts == 0 and roi.net_var == 0 and roi.net_rate_cps == 0
+    )
+
+
+def continuum_counts(rois: Iterable[RoiCounts]) -> float:
+    """The continuum the sensor estimated under a nuclide's ROIs: Σ (counts − net counts),
+    clipped at 0; ROIs without net counts add 0 (their continuum is unknown, not zero, but
+    treating it as zero is what the estimator did before sensors sent it)."""
+    total = sum(r.counts - r.net_counts for r in rois if net_measured(r))
+    return max(float(total), 0.0)
+
+
+def measurement_offsets(m: FusedMeasurement) -> dict[str, float]:
+    """Known offset counts per channel of one fused measurement (the channels of
+    `measurement_channels`): the continuum for nuclide channels, 0 for gross and neutrons."""
+    channels = measurement_channels(m)
+    out = dict.fromkeys(channels, 0.0)
+    if is_sensor_kind(m.sensor_id, "czt"):
+        for nuclide, rois in roi_channels(m.rois).items():
+            out[nuclide] = continuum_counts(rois)
+    return out
+
+
+CELL_FIELDS = 6
+"""Per cell: counts, live time, east·t, north·t, up·t, offset counts."""
+
+
 @dataclass
 class ChannelBins:
     """One channel's measurements summed per square cell; coarsened (cell × 2) past `max_bins`.
 
-    Per cell: counts, live time, and live-time-weighted sums of east, north, up.
+    Per cell: counts, live time, live-time-weighted sums of east, north, up, and offset counts.
     """
 
     cell_m: float
@@ -174,13 +207,21 @@ class ChannelBins:
     n_added: int = 0
     n_excluded: int = 0
 
-    def add(self, east_m: float, north_m: float, up_m: float, live_s: float, counts: int) -> None:
+    def add(
+        self,
+        east_m: float,
+        north_m: float,
+        up_m: float,
+        live_s: float,
+        counts: int,
+        offset_counts: float = 0.0,
+    ) -> None:
         """Add one measurement (already checked usable)."""
         key = (math.floor(east_m / self.cell_m), math.floor(north_m / self.cell_m))
         cell = self.cells.get(key)
         if cell is None:
             self.cells[key] = [float(counts), live_s, east_m * live_s, north_m * live_s,
-                               up_m * live_s]  # fmt: skip
+                               up_m * live_s, offset_counts]  # fmt: skip
             if len(self.cells) > self.max_bins:
                 self._coarsen()
         else:
@@ -189,6 +230,7 @@ class ChannelBins:
             cell[2] += east_m * live_s
             cell[3] += north_m * live_s
             cell[4] += up_m * live_s
+            cell[5] += offset_counts
         self.n_added += 1
 
     def _coarsen(self) -> None:
@@ -201,7 +243,7 @@ class ChannelBins:
         cells, cell_m = self.cells, self.cell_m
         if max_bins is not None:
             cells, cell_m = _merged(cells, cell_m, max_bins)
-        table = np.array(list(cells.values()), dtype=float).reshape(-1, 5)
+        table = np.array(list(cells.values()), dtype=float).reshape(-1, CELL_FIELDS)
         live = table[:, 1]
         return BinnedChannel(
             east_m=table[:, 2] / live,
@@ -209,6 +251,7 @@ class ChannelBins:
             up_m=table[:, 4] / live,
             live_time_s=live,
             counts=table[:, 0],
+            offset_counts=table[:, 5],
             n_measurements=self.n_added,
             n_excluded=self.n_excluded,
             cell_m=cell_m,
@@ -227,7 +270,7 @@ def _merged(
             if into is None:
                 merged[(i // 2, j // 2)] = list(cell)
             else:
-                for k in range(5):
+                for k in range(CELL_FIELDS):
                     into[k] += cell[k]
         cells = merged
     return cells, cell_m
@@ -242,6 +285,8 @@ class BinnedChannel:
     up_m: np.ndarray
     live_time_s: np.ndarray
     counts: np.ndarray
+    offset_counts: np.ndarray
+    """Known counts per cell from neither this channel's sources nor its background."""
     n_measurements: int
     n_excluded: int
     cell_m: float
@@ -263,6 +308,7 @@ class SourceInputs:
         self.n_measurements += 1
         self.newest_t_ns = max(self.newest_t_ns, m.t_ns)
         counts = measurement_channels(m)
+        offsets = measurement_offsets(m)
         for nuclide, rois in roi_channels(m.rois).items():
             self.roi_windows_keV.setdefault(nuclide, set()).update(
                 (r.lo_keV, r.hi_keV) for r in rois
@@ -273,7 +319,7 @@ class SourceInputs:
             if bins is None:
                 bins = self.channels[name] = ChannelBins(self.cell_m, self.max_bins)
             if ok:
-                bins.add(m.east_m, m.north_m, m.up_m, m.live_time_s, n)
+                bins.add(m.east_m, m.north_m, m.up_m, m.live_time_s, n, offsets[name])
             else:
                 bins.n_excluded += 1
 
@@ -318,6 +364,7 @@ def estimate_channel(
         data.live_time_s,
         data.counts,
         up_m=0.0 if flat else data.up_m,
+        offset_counts=data.offset_counts,
     )
     config = EstimatorConfig(
         k_max=options.k_max,

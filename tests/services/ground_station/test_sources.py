@@ -19,6 +19,7 @@ from services.ground_station.sources import (
     SourceInputs,
     canonical_nuclides,
     measurement_channels,
+    measurement_offsets,
     roi_nuclide,
 )
 from shared.messages import FusedMeasurement, RoiCounts
@@ -61,6 +62,48 @@ def test_channels_of_a_measurement() -> None:
     clyc = _fused(sensor_id="clyc-B2", neutron_counts=5, rois=[])
     assert measurement_channels(clyc) == {"neutron": 5}
     assert canonical_nuclides(["Cs-137", "co60", "Unobtainium"]) == {"Cs137", "Co60"}
+
+
+def _net(name: str, counts: int, net: float, var: float = 5.0) -> RoiCounts:
+    lo = {"cs137_662": 640, "co60_1173": 1150, "co60_1332": 1308}[name]
+    return RoiCounts(
+        name=name, lo_keV=lo, hi_keV=lo + 45, counts=counts, rate_cps=counts / 0.1,
+        net_counts=net, net_var=var, net_rate_cps=net / 0.1,
+    )  # fmt: skip
+
+
+def test_nuclide_channels_carry_the_continuum_as_offset() -> None:
+    rois = [_net("cs137_662", 9, 2.5), _net("co60_1173", 4, 3.0), _net("co60_1332", 5, 1.0)]
+    m = _fused(rois=rois)
+    assert measurement_channels(m) == {"gross": 10, "Cs137": 9, "Co60": 9}
+    assert measurement_offsets(m) == {"gross": 0.0, "Cs137": 6.5, "Co60": 5.0}
+    # A net above the counts (the side windows fell below the ROI): the offset is clipped at 0.
+    assert measurement_offsets(_fused(rois=[_net("cs137_662", 2, 4.0)]))["Cs137"] == 0.0
+    # A measured net of exactly 0 has a variance: all 9 counts are continuum.
+    assert measurement_offsets(_fused(rois=[_net("cs137_662", 9, 0.0)]))["Cs137"] == 9.0
+    clyc = _fused(sensor_id="clyc-B2", neutron_counts=5, rois=[])
+    assert measurement_offsets(clyc) == {"neutron": 0.0}
+
+
+def test_sensors_without_net_counts_give_offset_zero() -> None:
+    # `_fused` ROIs leave every net field at 0 with counts > 0, as older sensors send them.
+    assert measurement_offsets(_fused()) == {"gross": 0.0, "Cs137": 0.0, "Co60": 0.0}
+
+
+def test_offsets_are_binned_with_their_channel() -> None:
+    inputs = SourceInputs(cell_m=0.5, max_bins=100)
+    inputs.add(_fused(rois=[_net("cs137_662", 9, 2.5)]))
+    inputs.add(_fused(seq=1, east_m=1.1, rois=[_net("cs137_662", 7, 6.0)]))
+    inputs.add(_fused(seq=2, east_m=20.0, rois=[_net("cs137_662", 3, 1.0)]))
+    inputs.add(_fused(seq=3, fix="rtk_float", rois=[_net("cs137_662", 50, 0.0)]))
+    cs = inputs.snapshot()["Cs137"]
+    assert sorted(zip(cs.counts.tolist(), cs.offset_counts.tolist(), strict=True)) == [
+        (3.0, 2.0),
+        (16.0, 7.5),
+    ]
+    assert inputs.snapshot()["gross"].offset_counts.tolist() == [0.0, 0.0]
+    coarse = inputs.snapshot(max_bins=1)["Cs137"]
+    assert coarse.offset_counts.tolist() == [9.5]
 
 
 def test_non_rtk_and_stale_measurements_are_excluded_and_counted() -> None:
