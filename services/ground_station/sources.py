@@ -13,7 +13,7 @@ Channels (docs/localization.md, "At the ground station"):
   continuum the sensor estimated under the peaks (counts − net counts, summed, clipped at 0) as
   the fit's known offset, so that another nuclide's Compton continuum is not taken for a
   source of this one. A sensor that sends no net counts (net fields all 0 with counts > 0)
-  gives offset 0: gross ROI counts, as before it could;
+  gives offset 0: its channel is gross ROI counts;
 - `neutron`: the CLYC's neutron counts.
 
 Left out: stale measurements (position held), fixes other than RTK fixed, windows without
@@ -173,8 +173,8 @@ def net_measured(roi: RoiCounts) -> bool:
 
 def continuum_counts(rois: Iterable[RoiCounts]) -> float:
     """The continuum the sensor estimated under a nuclide's ROIs: Σ (counts − net counts),
-    clipped at 0; ROIs without net counts add 0 (their continuum is unknown, not zero, but
-    treating it as zero is what the estimator did before sensors sent it)."""
+    clipped at 0. ROIs without net counts add 0: their continuum is unknown, not zero, and 0
+    leaves the channel the gross ROI counts such a sensor measures (no guessed continuum)."""
     total = sum(r.counts - r.net_counts for r in rois if net_measured(r))
     return max(float(total), 0.0)
 
