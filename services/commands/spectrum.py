@@ -104,5 +104,9 @@ def _print_table(r: dict) -> None:
         print("   nuclides: none")
     for n in r["nuclides"]:
         tag = " (NORM)" if n["norm"] else ""
+        if n["group"]:
+            tag += f" ({n['group']})"
+        if n["ties"]:
+            tag += f" (or {', '.join(n['ties'])}: same peaks)"
         lines = ", ".join(f"{e:g}" for e in n["lines_keV"])
         print(f"   {n['name']:<8} confidence {n['confidence']:.2f}{tag}  lines {lines}")

@@ -18,6 +18,7 @@ from shared.spectra.identify.rules import (
     NORM_ONLY_FACTOR,
     RESCORE_SIGMA,
     STRONG_SIGMA,
+    WITHIN_CHAIN_RATIO,
 )
 
 __all__ = ["Residual", "claim", "superset_first"]
@@ -88,6 +89,7 @@ def claim(
     unc: list[float],
     inv_var: list[float],
     min_confidence: float,
+    within: list[int],
 ) -> list[tuple[int, float, list[tuple[int, int]]]]:
     """The accepted hypotheses of ``order`` as (nuclide, confidence, the (line, peak) pairs
     it uses), in claim order.
@@ -95,7 +97,8 @@ def claim(
     ``first``: each nuclide's (confidence, activity) at the residual ``scored``; ``areas``:
     the residual areas now (after the background's claims); ``score`` rescores one nuclide;
     per line its ``response``; per nuclide ``is_norm``; per peak ``norm_peak`` (a strong
-    NORM line matches it), ``avail``, ``unc`` (floored area uncertainty), ``inv_var``.
+    NORM line matches it), ``avail``, ``unc`` (floored area uncertainty), ``inv_var``;
+    per nuclide ``within``: the ambient chain that holds it, else -1.
     """
     at_scored = dict(first)  # (confidence, activity) per nuclide scored at ``scored``
     accepted = []
@@ -116,6 +119,12 @@ def claim(
         if not is_norm[n] and use and all(norm_peak[p] for _, p in use):
             c_n *= NORM_ONLY_FACTOR
         if c_n < min_confidence:
+            continue
+        # A nuclide inside an ambient chain (Th-228 in Th-232) is that chain's lines alone:
+        # only a chain clearly contradicted (its other lines missing where it predicts them)
+        # leaves it as the answer, not a background whose chain merely scores a bit lower.
+        m = within[n]
+        if m >= 0 and first.get(m, (0.0, 0.0))[0] >= WITHIN_CHAIN_RATIO * first[n][0]:
             continue
         # Claim the peaks: a peak whose area agrees with a·r (within the window the crude
         # efficiency allows) is fully explained; a larger one keeps the excess.
