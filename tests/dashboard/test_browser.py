@@ -13,11 +13,8 @@ Debian's chromium with Playwright's Python package (docs/design.md §7); never `
 from __future__ import annotations
 
 import json
-import re
-import signal
 import subprocess
 import sys
-import threading
 import urllib.request
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -25,7 +22,8 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[2]
+from tests.radswarm_child import REPO, api_state, radswarm_child
+
 CHROMIUM = Path("/usr/bin/chromium")
 ARTIFACTS = REPO / "artifacts"
 LAUNCH_ARGS = [
@@ -61,8 +59,7 @@ class Fleet:
         raise AssertionError("the ground router did not log its endpoint")
 
     def api_state(self) -> dict:
-        with urllib.request.urlopen(self.url + "api/state", timeout=30) as response:
-            return json.loads(response.read())
+        return api_state(self.url)
 
 
 def _scenario(path: Path) -> Path:
@@ -79,35 +76,11 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
     pytest.importorskip("playwright.sync_api", reason="needs the playwright package (test extra)")
     tmp = tmp_path_factory.mktemp("dashboard")
     out = tmp / "out"
-    process = subprocess.Popen(
-        [sys.executable, "-m", "services", "demo", "--scenario", str(_scenario(tmp / "s.toml")),
-         "--drones", "3", "--duration", "120", "--out", str(out), "--no-live",
-         "--http", "127.0.0.1:0", "--insecure"],  # plain tcp: `radswarm ls` below reads it
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
-    lines: list[str] = []
-    found = threading.Event()
-
-    def read() -> None:
-        assert process.stdout is not None
-        for line in process.stdout:
-            lines.append(line)
-            if "dashboard at" in line:
-                found.set()
-
-    threading.Thread(target=read, daemon=True).start()
-    try:
-        if not found.wait(180):
-            raise AssertionError("no dashboard URL from radswarm demo:\n" + "".join(lines))
-        url = re.search(r"dashboard at (http://\S+)", "".join(lines)).group(1)  # type: ignore[union-attr]
-        yield Fleet(url, out, process, lines)
-    finally:
-        process.send_signal(signal.SIGINT)  # Ctrl-C: the fleet stops in order
-        try:
-            process.wait(120)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+    args = ["demo", "--scenario", str(_scenario(tmp / "s.toml")), "--drones", "3",
+            "--duration", "120", "--out", str(out), "--no-live", "--http", "127.0.0.1:0",
+            "--insecure"]  # fmt: skip  # plain tcp: `radswarm ls` below reads it
+    with radswarm_child(args, timeout_s=180) as demo:
+        yield Fleet(demo.dashboard_url(), out, demo.process, demo.lines)
 
 
 @pytest.fixture(scope="module")

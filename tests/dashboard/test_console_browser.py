@@ -3,9 +3,9 @@
 Operators `alice` (operator) and `victor` (viewer) from `radswarm operator add`. In the page: a
 wrong password is refused; the viewer sees the mission but cannot command (buttons disabled, and
 the API answers 403 when the page's script is bypassed); a POST without the CSRF token is
-refused; alice starts (refused on the unknown preflight, then overridden with a typed reason),
-pauses, resumes and aborts, and the revisions reach the mission (`/api/state`) and the
-recording. A second ground station bound to 0.0.0.0 without HTTPS refuses every login.
+refused; alice starts (refused while uas1 has lost RTK and is no-go, then overridden with a
+typed reason), pauses, resumes and aborts, and the revisions reach the mission (`/api/state`)
+and the recording. A second ground station bound to 0.0.0.0 without HTTPS refuses every login.
 
 Debian's chromium with Playwright's Python package; never `playwright install`.
 """
@@ -14,10 +14,8 @@ from __future__ import annotations
 
 import json
 import re
-import signal
 import subprocess
 import sys
-import threading
 import urllib.error
 import urllib.request
 from collections.abc import Iterator
@@ -27,8 +25,8 @@ from pathlib import Path
 import pytest
 
 from tests.dashboard.test_browser import ARTIFACTS, CHROMIUM, LAUNCH_ARGS
+from tests.radswarm_child import REPO, api_state, radswarm_child
 
-REPO = Path(__file__).resolve().parents[2]
 PASSWORDS = {"alice": "alice-password", "victor": "victor-password"}
 EXPECTED_REFUSALS = re.compile(
     r"Failed to load resource: the server responded with a status of (401|403|428)"
@@ -53,8 +51,7 @@ class Fleet:
     lines: list[str] = field(default_factory=list)
 
     def api_state(self) -> dict:
-        with urllib.request.urlopen(self.url + "api/state", timeout=30) as response:
-            return json.loads(response.read())
+        return api_state(self.url)
 
     def ground_router(self) -> str:
         for line in (self.out / "logs" / "router-ground.log").read_text().splitlines():
@@ -62,40 +59,6 @@ class Fleet:
             if record.get("msg") == "router up":
                 return str(record["listen"][0])
         raise AssertionError("the ground router did not log its endpoint")
-
-
-def _start(
-    args: list[str], marker: str, timeout_s: float
-) -> tuple[subprocess.Popen[str], list[str]]:
-    process = subprocess.Popen(
-        [sys.executable, "-m", "services", *args], cwd=REPO, stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
-    lines: list[str] = []
-    found = threading.Event()
-
-    def read() -> None:
-        assert process.stdout is not None
-        for line in process.stdout:
-            lines.append(line)
-            if marker in line:
-                found.set()
-
-    threading.Thread(target=read, daemon=True).start()
-    if not found.wait(timeout_s):
-        _stop(process)
-        raise AssertionError(f"no {marker!r} from radswarm {args[0]}:\n" + "".join(lines))
-    return process, lines
-
-
-def _stop(process: subprocess.Popen[str]) -> None:
-    if process.poll() is None:
-        process.send_signal(signal.SIGINT)
-    try:
-        process.wait(150)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
 
 
 OVERRIDE_REASON = "uas1 flies on its 3D fix for this test"
@@ -122,17 +85,11 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
             capture_output=True,
         )  # fmt: skip
     out = tmp / "out"
-    process, lines = _start(
-        ["demo", "--staged", "--drones", "3", "--duration", "400", "--out", str(out),
-         "--no-live", "--http", "127.0.0.1:0", "--operators", str(operators),
-         "--insecure"],  # plain tcp: a second station below joins the mesh without a PKI
-        "log in with", 180,
-    )  # fmt: skip
-    try:
-        url = re.search(r"dashboard at (http://\S+)", "".join(lines)).group(1)  # type: ignore[union-attr]
-        yield Fleet(url, out, tmp, process, lines)
-    finally:
-        _stop(process)
+    args = ["demo", "--staged", "--drones", "3", "--duration", "400", "--out", str(out),
+            "--no-live", "--http", "127.0.0.1:0", "--operators", str(operators),
+            "--insecure"]  # fmt: skip  # plain tcp: a second station below joins without a PKI
+    with radswarm_child(args, marker="log in with") as demo:
+        yield Fleet(demo.dashboard_url(), out, tmp, demo.process, demo.lines)
 
 
 @pytest.fixture(scope="module")
@@ -245,13 +202,11 @@ def test_non_loopback_bind_without_https_refuses_logins(browser: object, fleet: 
         "[geofence]\nmin_east_m = -50.0\nmin_north_m = -50.0\nmax_east_m = 50.0\n"
         "max_north_m = 50.0\n"
     )
-    process, lines = _start(
-        ["ground", "--fleet", "other", "--router", fleet.ground_router(), "--mission",
-         str(mission), "--out", str(fleet.tmp / "other"), "--http", "0.0.0.0:0", "--staged",
-         "--operators", str(fleet.tmp / "operators.json")],
-        '"dashboard up"', 120,
-    )  # fmt: skip
-    try:
+    args = ["ground", "--fleet", "other", "--router", fleet.ground_router(), "--mission",
+            str(mission), "--out", str(fleet.tmp / "other"), "--http", "0.0.0.0:0", "--staged",
+            "--operators", str(fleet.tmp / "operators.json")]  # fmt: skip
+    with radswarm_child(args, marker='"dashboard up"', timeout_s=120) as station:
+        lines = station.lines
         record = next(json.loads(x) for x in lines if '"dashboard up"' in x)
         url = record["url"].replace("0.0.0.0", "127.0.0.1")
         assert any("logins are refused" in x for x in lines)
@@ -270,5 +225,3 @@ def test_non_loopback_bind_without_https_refuses_logins(browser: object, fleet: 
             urllib.request.urlopen(url + "api/state", timeout=30)
         assert refused.value.code == 401  # not logged in: nothing to see
         assert errors == []
-    finally:
-        _stop(process)

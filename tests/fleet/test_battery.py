@@ -11,17 +11,14 @@ autopilot emulators' telemetry, via the dashboard's `/api/state`.
 from __future__ import annotations
 
 import json
-import re
-import signal
-import subprocess
-import sys
-import threading
 import time
-import urllib.request
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+
+from tests.radswarm_child import api_state as _state
+from tests.radswarm_child import radswarm_child
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIO = REPO / "services" / "sim" / "scenarios" / "cs137_contour.toml"
@@ -37,39 +34,10 @@ def fleet(tmp_path: Path) -> Iterator[str]:
     scenario.write_text(
         SCENARIO.read_text() + f"\n[[swarm.uas]]\nindex = 2\nbattery_capacity_wh = {SMALL_WH}\n"
     )
-    process = subprocess.Popen(
-        [sys.executable, "-m", "services", "demo", "--scenario", str(scenario),
-         "--duration", "360", "--out", str(tmp_path / "out"), "--no-live",
-         "--http", "127.0.0.1:0"],
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
-    lines: list[str] = []
-    found = threading.Event()
-
-    def read() -> None:
-        assert process.stdout is not None
-        for line in process.stdout:
-            lines.append(line)
-            if "dashboard at" in line:
-                found.set()
-
-    threading.Thread(target=read, daemon=True).start()
-    try:
-        assert found.wait(180), "no dashboard from radswarm demo:\n" + "".join(lines)
-        yield re.search(r"dashboard at (http://\S+)", "".join(lines)).group(1)  # type: ignore[union-attr]
-    finally:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-        try:
-            process.wait(150)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-
-
-def _state(url: str) -> dict:
-    with urllib.request.urlopen(url + "api/state", timeout=30) as response:
-        return json.loads(response.read())
+    args = ["demo", "--scenario", str(scenario), "--duration", "360",
+            "--out", str(tmp_path / "out"), "--no-live", "--http", "127.0.0.1:0"]  # fmt: skip
+    with radswarm_child(args) as demo:
+        yield demo.dashboard_url()
 
 
 def _until(url: str, what: str, predicate: Callable[[dict], bool], timeout_s: float) -> dict:

@@ -15,20 +15,18 @@ from __future__ import annotations
 
 import json
 import os
-import re
-import signal
 import subprocess
 import sys
-import threading
 import time
-import urllib.request
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
 
-REPO = Path(__file__).resolve().parents[2]
+from tests.radswarm_child import REPO, radswarm_child
+from tests.radswarm_child import api_state as _state
+
 PASSWORD = "alice-password"
 
 pytestmark = [pytest.mark.mesh, pytest.mark.slow, pytest.mark.timeout(480)]
@@ -49,44 +47,12 @@ def fleet(tmp_path: Path) -> Iterator[tuple[str, Path, Callable[[], None]]]:
                       "--file", str(operators), stdin=PASSWORD + "\n")  # fmt: skip
     assert added.returncode == 0, added.stderr
     out = tmp / "out"
-    process = subprocess.Popen(
-        [sys.executable, "-m", "services", "demo", "--staged", "--drones", "3",
-         "--duration", "400", "--out", str(out), "--no-live", "--http", "127.0.0.1:0",
-         "--operators", str(operators),
-         "--insecure"],  # plain tcp: `radswarm preflight` below reads the ground router
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
-    lines: list[str] = []
-    found = threading.Event()
-
-    def read() -> None:
-        assert process.stdout is not None
-        for line in process.stdout:
-            lines.append(line)
-            if "log in with" in line:
-                found.set()
-
-    def stop() -> None:  # Ctrl-C: the fleet stops in order, the station closes mission.mcap
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-        try:
-            process.wait(150)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-
-    threading.Thread(target=read, daemon=True).start()
-    try:
-        assert found.wait(180), "no dashboard from radswarm demo:\n" + "".join(lines)
-        url = re.search(r"dashboard at (http://\S+)", "".join(lines)).group(1)  # type: ignore[union-attr]
-        yield url, out, stop
-    finally:
-        stop()
-
-
-def _state(url: str) -> dict:
-    with urllib.request.urlopen(url + "api/state", timeout=30) as response:
-        return json.loads(response.read())
+    # --insecure: plain tcp, so that `radswarm preflight` below reads the ground router
+    args = ["demo", "--staged", "--drones", "3", "--duration", "400", "--out", str(out),
+            "--no-live", "--http", "127.0.0.1:0", "--operators", str(operators),
+            "--insecure"]  # fmt: skip
+    with radswarm_child(args, marker="log in with") as demo:
+        yield demo.dashboard_url(), out, demo.stop
 
 
 def _until(url: str, what: str, predicate: Callable[[dict], bool], timeout_s: float) -> dict:
