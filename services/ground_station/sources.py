@@ -115,10 +115,9 @@ def channel_spec(
         return counts_per_photon(e, False)
 
     per_bq = counts_per_decay_at_1m(counted, peak)
-    # the gross equivalent counts the lines a source's capsule lets out: X-rays and lines below
-    # MAIN_LINE_MIN_KEV are taken as absorbed (Cs-137's 32 keV Ba X-rays would add ~20 %)
-    emitted = [(e, i) for e, i in lines if e >= MAIN_LINE_MIN_KEV] or lines
-    gross_per_bq = counts_per_decay_at_1m(emitted, gross)
+    # the gross equivalent counts every line of the nuclide, X-rays too, as a bare source emits
+    # them and the emulated world sends them (Cs-137's 32 keV Ba X-rays add ~20 % to its gross)
+    gross_per_bq = counts_per_decay_at_1m(lines, gross)
     if per_bq <= 0:
         return spec
     return ChannelSpec(
