@@ -74,6 +74,7 @@ class UsableLines:
     need: list[float]  # per nuclide: peaks a NORM hypothesis must account for (as > need)
     strong_norm: list[bool]  # per line: strong, of a NORM nuclide
     strong_ambient: list[bool]  # per line: strong, of an ambient (NORM chain) nuclide
+    strong: list[bool]  # per line: strong
     missable: list[np.ndarray]  # per nuclide: its lines that can be missed
 
 
@@ -102,6 +103,7 @@ class LineTable:
     runs: list[int]  # per nuclide and one more: where each nuclide's run of lines begins
     energy_l: list[float]  # ``energy`` and the response row as lists, for the claims
     response_l: list[float]
+    miss_response_l: list[float]  # the ``miss_response`` row as a list, for the rescoring
     ranges: dict[float, UsableLines]  # by lowest usable energy
 
     def usable(self, e_lo_keV: float) -> UsableLines:
@@ -150,6 +152,7 @@ def _usable_lines(table: LineTable, e_lo_keV: float) -> UsableLines:
         need,
         (strong & table.line_norm).tolist(),
         (strong & table.line_ambient).tolist(),
+        strong.tolist(),
         [can_miss[s:e] for s, e in pairwise(bounds.tolist())],
     )
 
@@ -230,6 +233,7 @@ def _build(
         runs=nuclide.searchsorted(np.arange(len(lib.names) + 1)).tolist(),
         energy_l=e.tolist(),
         response_l=r.tolist(),
+        miss_response_l=(r * miss).tolist(),
         ranges={},
     )
 
