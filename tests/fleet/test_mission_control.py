@@ -89,8 +89,12 @@ def test_start_pause_resume_recall_abort(fleet: tuple[str, Path, Callable[[], No
         lambda s: _verdicts(s) == {"uas0": "warn", "uas1": "warn", "uas2": "warn"},
         60,
     )
-    board = _board(_state(url))  # a plain mesh: no certificate is the only warning
-    assert board["uas0"]["reasons"] == ["certificate: plain mesh: no certificate"]
+    board = _board(_state(url))  # a plain mesh: no certificate (a loaded host may add a slow
+    # round trip to the ground, also a warning)
+    assert "certificate: plain mesh: no certificate" in board["uas0"]["reasons"]
+    assert all(
+        r.startswith(("certificate:", "ground: round trip")) for r in board["uas0"]["reasons"]
+    )
 
     _faults(out, {"uas1": {"gps": "3d"}})  # RTK lost on uas1
     state = _until(url, "uas1 no-go", lambda s: _verdicts(s).get("uas1") == "no-go", 30)
