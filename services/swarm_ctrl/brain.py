@@ -391,12 +391,27 @@ class Brain:
         return False
 
     async def _track_members(self, agents: LivelinessWatch) -> None:
+        """The members' tokens; losing sight of every member holds the election.
+
+        Why: when the ground router restarts, every token vanishes at once, the leader's and
+        the agents' alike. A standby would see no leader and take over for a moment, and the
+        real leader would still be there once the mesh is back. So while no member is in
+        sight each replica keeps its role, and it settles again (`ELECTION_SETTLE_S`) once
+        the members come back, so that the leader's token is seen first, as at a start.
+        """
+        cut_off = False
         async for change in agents:
             uas = keys.parse_key(change.key).uas
             if not self._known("drone", uas, "member"):
                 continue
             (self.members.add if change.alive else self.members.discard)(uas)
             log.info("member", extra={"fields": {"uas": uas, "alive": change.alive}})
+            if not self.members:
+                cut_off = True
+                self.election.hold()
+            elif cut_off:
+                cut_off = False
+                self.election.start(self.now_s())
 
     async def _track_returning(self, tokens: LivelinessWatch) -> None:
         async for change in tokens:

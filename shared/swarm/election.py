@@ -61,6 +61,10 @@ class LeaderElection:
         """Candidacy declared and tokens watched from `now_s` on."""
         self.started_s = now_s
 
+    def hold(self) -> None:
+        """Decide nothing until `start` again: keep the current role (the mesh is out of sight)."""
+        self.started_s = None
+
     def on_token(self, kind: TokenKind, brain_id: str, alive: bool) -> None:
         """A candidate or leader token appeared or vanished (our own ones included)."""
         held = self.candidates if kind == "candidate" else self.leaders
