@@ -120,6 +120,11 @@ class MissionSpec(_Section):
     line_spacing_m: Annotated[float, Meta(ge=0.1, le=1e4)] | None = None  # survey lanes
     battery_reserve_fraction: Annotated[float, Meta(ge=0.0, le=1.0)] = 0.2
     """A drone whose battery falls below this returns to launch on its own (the fleet run)."""
+    refine_s: Annotated[float, Meta(ge=0.0, le=86400.0)] = 0.0
+    """Spare flight time after the mission (a contour after `duration_s`, a survey once its
+    lanes are flown), spent orbiting the least certain source estimate (docs/localization.md)."""
+    refine_orbit_cps: Annotated[float, Meta(gt=0.0, le=1e7)] = 5000.0
+    """Gross counts/s the refined source alone should give on the orbit (sets its radius)."""
 
     def __post_init__(self) -> None:
         if self.mode == "contour" and self.contour_cps is None:
