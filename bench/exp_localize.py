@@ -17,14 +17,16 @@ import argparse
 import json
 import math
 import statistics
+from collections.abc import Callable
 from pathlib import Path
 
+import msgspec
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from services.sim.localize import sim_metrics
 from services.sim.runner import run
-from shared.scenario import build_field, controller_config, load_scenario
+from shared.scenario import Scenario, build_field, controller_config, load_scenario
 
 SCENARIOS = (
     "cs137_contour",
@@ -65,11 +67,14 @@ def map_maximum(result) -> tuple[float, float] | None:
     return float(keys[best, 0] + 0.5), float(keys[best, 1] + 0.5)
 
 
-def score(name: str, seed_offset: int) -> dict:
+def score(
+    name: str, seed_offset: int, adjust: Callable[[Scenario], Scenario] | None = None
+) -> dict:
+    """One seed of a shipped scenario (`adjust` may change it, e.g. its mission), scored."""
     scenario, base = load_scenario(SHIPPED / f"{name}.toml")
-    import msgspec
-
     scenario = msgspec.structs.replace(scenario, seed=scenario.seed + seed_offset)
+    if adjust is not None:
+        scenario = adjust(scenario)
     field = build_field(scenario, base)
     result = run(scenario, field, controller_config(scenario))
     m = sim_metrics(scenario, field, result)
@@ -88,6 +93,21 @@ def score(name: str, seed_offset: int) -> dict:
     pos_err = [cost[i, j] for i, j in pairs]
     str_err = [abs(est[j]["strength_cps_at_1m"] / truth[i][1] - 1.0) for i, j in pairs]
     covered = [inside(est[j], truth[i][0]) for i, j in pairs]
+    matched = dict(pairs)
+    per_source = [
+        {
+            "strength_cps_at_1m": truth[i][1],
+            "pos_err_m": cost[i, matched[i]] if i in matched else None,
+            "strength_err": (
+                abs(est[matched[i]]["strength_cps_at_1m"] / truth[i][1] - 1.0)
+                if i in matched
+                else None
+            ),
+            "major_m": est[matched[i]]["ellipse_95"]["major_m"] if i in matched else None,
+            "covered": inside(est[matched[i]], truth[i][0]) if i in matched else None,
+        }
+        for i in range(len(truth))
+    ]
     mm = map_maximum(result)
     mm_err = min(math.hypot(mm[0] - p[0], mm[1] - p[1]) for p, _, _ in truth)
     return {
@@ -100,6 +120,7 @@ def score(name: str, seed_offset: int) -> dict:
         "open": sum(bool(est[j]["open"]) for _, j in pairs),
         "map_max_err_m": mm_err,
         "strongest_err_m": m["source_estimate_error_m"],
+        "per_source": per_source,
     }
 
 

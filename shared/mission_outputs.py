@@ -25,6 +25,7 @@ def compute_metrics(
     wall_s: float = 0.0,
     estimates: Mapping[str, Any] | None = None,
     survey: Mapping[str, Any] | None = None,
+    refine: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """What metrics.json holds: contour metrics (contour missions), source error (seek).
 
@@ -32,7 +33,8 @@ def compute_metrics(
     mission has neither (its source estimate and real-time factor are then None).
     `estimates` (`sources_estimated`, strongest first, and per-channel status; see
     docs/localization.md) are merged in, and then the strongest gives `source_estimate_m` /
-    `source_estimate_error_m` in every mode; `survey` is a survey's lane progress.
+    `source_estimate_error_m` in every mode; `survey` is a survey's lane progress; `refine`
+    the refinement pass (its start `t_start_s` and legs): the contour is scored before it.
     """
     centers = result.centers_m
     lengths = path_lengths_m(result.members_m)
@@ -46,7 +48,7 @@ def compute_metrics(
         "center_path_length_m": float(np.nansum(np.hypot(*np.diff(centers, axis=0).T))),
         "final_center_m": [float(v) for v in centers[-1]],
         "sim_wall_s": wall_s,
-        "realtime_factor": scenario.duration_s / wall_s if wall_s > 0 else None,
+        "realtime_factor": float(result.t_s[-1]) / wall_s if wall_s > 0 else None,
         "time_to_contour_s": None,
         "contour_rmse_m": None,
         "contour_rel_rmse": None,
@@ -56,7 +58,14 @@ def compute_metrics(
     }
     if scenario.mission.mode == "contour" and scenario.mission.contour_cps is not None:
         out["contour_cps"] = scenario.mission.contour_cps
-        out.update(contour_metrics(field, result.t_s, centers, scenario.mission.contour_cps))
+        flown = (
+            slice(None)
+            if refine is None
+            else slice(int(np.searchsorted(result.t_s, refine["t_start_s"], "right")))
+        )
+        out.update(
+            contour_metrics(field, result.t_s[flown], centers[flown], scenario.mission.contour_cps)
+        )
     sources = field.source_positions(float(result.t_s[-1]))
     if scenario.mission.mode == "seek" and sources.size:
         d = np.hypot(*(sources - centers[-1]).T)
@@ -67,6 +76,8 @@ def compute_metrics(
             out["source_estimate_error_m"] = float(np.hypot(*(sources - est).T).min())
     if survey is not None:
         out["survey"] = dict(survey)
+    if refine is not None:
+        out["refine"] = dict(refine)
     if estimates is not None:
         out.update(estimates)
         found = out.get("sources_estimated") or []

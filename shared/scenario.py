@@ -185,6 +185,12 @@ class Scenario(_Section):
     neutron: NeutronSpec | None = None  # the fleet run's CLYC neutron term
     plug_events: list[PlugEventSpec] = []  # the fleet run's sensor unplug/replug events
 
+    def __post_init__(self) -> None:
+        if self.mission.refine_s > 0 and self.sensor.model != "poisson":
+            raise ValueError(
+                "mission.refine_s needs [sensor] model = 'poisson' (the estimate needs counts)"
+            )
+
 
 def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
     """Read and validate a scenario; returns it with the directory relative paths start from."""
@@ -239,7 +245,9 @@ class ScenarioCost:
 
 def scenario_cost(scenario: Scenario) -> ScenarioCost:
     """Steps, control ticks, sensor-window slots and a memory estimate (pure arithmetic)."""
-    steps = round(scenario.duration_s / scenario.dt_s)
+    steps = round(scenario.duration_s / scenario.dt_s) + round(
+        scenario.mission.refine_s / scenario.dt_s
+    )
     every = max(1, round(1.0 / (scenario.swarm.control_rate_hz * scenario.dt_s)))
     ticks = steps // every
     n = scenario.swarm.n_uas
@@ -259,7 +267,8 @@ def check_cost(scenario: Scenario, where: str = "scenario") -> ScenarioCost:
     cost = scenario_cost(scenario)
     if cost.steps > MAX_STEPS:
         raise ScenarioError(
-            f"{where}: duration_s / dt_s = {scenario.duration_s:g} / {scenario.dt_s:g} = "
+            f"{where}: (duration_s + mission.refine_s) / dt_s = ({scenario.duration_s:g} + "
+            f"{scenario.mission.refine_s:g}) / {scenario.dt_s:g} = "
             f"{cost.steps:.3g} steps, more than {MAX_STEPS:.3g}"
         )
     if cost.window_slots > MAX_WINDOW_SLOTS:

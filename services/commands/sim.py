@@ -205,6 +205,8 @@ def _run(args: argparse.Namespace) -> int:
             "realtime_factor",
         )
     }
+    if "refine" in metrics:
+        summary["refine_legs"] = len(metrics["refine"]["legs"])
     print(
         " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items())
     )

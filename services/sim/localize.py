@@ -19,7 +19,7 @@ from services.sim.channels import (
     photopeak_fraction,
     sim_channels,
 )
-from services.sim.runner import SimResult
+from services.sim.result import SimResult
 from shared.localization import (
     Channel,
     Estimate,
@@ -75,6 +75,7 @@ def sim_metrics(scenario: Scenario, field: Field, result: SimResult) -> dict[str
         result.wall_s,
         estimates=estimate_run(scenario, field, result),
         survey=result.survey,
+        refine=result.refine,
     )
 
 

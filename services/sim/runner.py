@@ -4,20 +4,23 @@ Why in-process: the controller is pure, so the simulator calls exactly the code 
 thousands of times faster than real time. Each step of dt: members count at their positions
 (sensor model), every 1/control_rate the controller gets one reading per member and returns
 slots, and the double integrators track the slots (position + velocity feed-forward,
-extrapolated between ticks as the agent does).
+extrapolated between ticks as the agent does). A survey's slots come from its lane plan
+instead; after the mission, `[mission] refine_s` of orbits about the least certain source
+(`services.sim.refine`) come from the estimate on the counts logged so far.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from services.sim.channels import GROSS, sim_channels
 from services.sim.dynamics import DoubleIntegrator
-from services.sim.measurements import LogBuilder, MeasurementLog
+from services.sim.measurements import LogBuilder
+from services.sim.refine import SimRefinement
+from services.sim.result import SimResult
 from services.sim.sensor import PoissonSensor, RadiusJitterSensor
 from shared.radiation_field import Field
 from shared.scenario import Scenario, check_cost
@@ -25,17 +28,6 @@ from shared.swarm.config import ControllerConfig
 from shared.swarm.controller import SwarmController
 from shared.swarm.survey import SurveyPlan, plan_lanes
 from shared.swarm.types import MemberReading, SwarmDecision
-from shared.tracks import Track
-
-
-@dataclass
-class SimResult(Track):
-    """True trajectories (NaN after a member is lost) and the controller's log."""
-
-    decisions: list[SwarmDecision] = field(default_factory=list)
-    wall_s: float = 0.0
-    log: MeasurementLog | None = None  # per-step counts (Poisson sensor model only)
-    survey: dict[str, float | int | bool | None] | None = None  # survey progress
 
 
 def start_positions(n: int, center_m: tuple[float, float], radius_m: float) -> np.ndarray:
@@ -52,7 +44,7 @@ def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> Sim
     sw = scenario.swarm
     rng = np.random.default_rng(scenario.seed)
     dt = scenario.dt_s
-    n_steps = round(scenario.duration_s / dt)
+    n_main = round(scenario.duration_s / dt)
     every = max(1, round(1.0 / (sw.control_rate_hz * dt)))
     n = sw.n_uas
     ids = [f"uas{k}" for k in range(n)]
@@ -72,6 +64,10 @@ def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> Sim
     nuclide_channels = [c for c in channels if c.nuclide is not None]
     channel_rng = np.random.default_rng([scenario.seed, 1])  # gross draws stay as before
     log = LogBuilder(dt, [c.name for c in channels]) if isinstance(sensor, PoissonSensor) else None
+    refine_steps = round(scenario.mission.refine_s / dt)
+    n_steps = n_main + refine_steps
+    refinement: SimRefinement | None = None
+    refine_end = n_steps
     members = np.full((n_steps + 1, n, 2), np.nan)
     members[0] = vehicles.positions_m
     slot_pos = vehicles.positions_m.copy()
@@ -89,11 +85,32 @@ def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> Sim
             all_alive = False
             if survey is not None:
                 survey.lose(ids[-1])
-        if survey is not None:
-            if i % every == 0:
-                if survey.complete:
-                    t_covered, steps_run = t, i
+        if refinement is None:
+            covered = survey is not None and i % every == 0 and survey.complete
+            if covered:
+                t_covered = t
+            if covered or i >= n_main:
+                if refine_steps == 0 or log is None:
+                    steps_run = i
                     break
+                refinement = SimRefinement(scenario, field_model, t)
+                refine_end = i + refine_steps
+        if refinement is not None:
+            if i >= refine_end:
+                steps_run = i
+                break
+            if i % every == 0:
+                assert log is not None
+                if refinement.due(t):
+                    partial = SimResult(
+                        np.arange(i + 1) * dt, members[: i + 1], ids, decisions, 0.0, log.build()
+                    )
+                    centre = members[i][alive].mean(axis=0)
+                    refinement.new_leg(t, partial, (float(centre[0]), float(centre[1])))
+                _orbit_slots(refinement, ids, alive, vehicles.positions_m, t, slot_pos, slot_vel)
+                t_tick = t
+        elif survey is not None:
+            if i % every == 0:
                 _survey_slots(survey, ids, alive, vehicles.positions_m, slot_pos, slot_vel)
                 t_tick = t
         elif i > 0 and i % every == 0:
@@ -151,6 +168,7 @@ def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> Sim
         time.perf_counter() - wall0,
         log.build() if log is not None else None,
         progress,
+        refinement.summary(float(t_s[-1])) if refinement is not None else None,
     )
 
 
@@ -179,3 +197,25 @@ def _survey_slots(
         k = ids.index(uid)
         slot_pos[k] = here[uid] if wp is None else (wp.east_m, wp.north_m)
         slot_vel[k] = 0.0
+
+
+def _orbit_slots(
+    refinement: SimRefinement,
+    ids: list[str],
+    alive: np.ndarray,
+    positions_m: np.ndarray,
+    t_s: float,
+    slot_pos: np.ndarray,
+    slot_vel: np.ndarray,
+) -> None:
+    """Each live member's orbit slot (with its velocity); hold the slots once settled."""
+    if refinement.flight is None:
+        slot_vel[:] = 0.0
+        return
+    here = {
+        ids[k]: (float(positions_m[k, 0]), float(positions_m[k, 1])) for k in np.flatnonzero(alive)
+    }
+    for slot in refinement.flight.step(t_s, here).slots:
+        k = ids.index(slot.uas_id)
+        slot_pos[k] = (slot.east_m, slot.north_m)
+        slot_vel[k] = (slot.vel_east_mps, slot.vel_north_mps)
