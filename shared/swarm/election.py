@@ -7,8 +7,12 @@ candidate and *leader* tokens of the fleet; the active replica also holds
 - a replica decides nothing until it has *settled* (`settle_s` after it declared its
   candidacy and began to watch): by then the liveliness history has shown it every token that
   exists, so a replica starting next to a running leader never mistakes itself for the only one;
-- a standby takes over when no other replica holds a leader token and its id is the lowest
-  among the live candidates (so two standbys never both take over);
+- a standby takes over when no other replica has held a leader token for `takeover_grace_s`
+  and its id is the lowest among the live candidates (so two standbys never both take over).
+  The grace is for a mesh outage: when the ground router restarts, the leader's token and the
+  members' tokens vanish together but reach a replica on separate subscriber threads, the
+  leader's possibly first; within the grace the members' are gone too and the brain holds the
+  election (`hold`) instead of taking over from a leader that is only out of sight;
 - an active replica steps down when another leader token with a lower id exists (only a race
   of simultaneous starts can produce that; the lower id wins deterministically);
 - a leader is never pre-empted otherwise: a replica that restarts with a lower id stays
@@ -16,7 +20,7 @@ candidate and *leader* tokens of the fleet; the active replica also holds
 
 Liveliness tokens vanish when their session ends — at once for a killed process (its TCP
 connection closes), within the Zenoh lease for a frozen one — so the standby takes over one
-tick after the leader's token goes. Pure: tokens and time come in as arguments.
+tick after the grace once the leader's token goes. Pure: tokens and time come in as arguments.
 """
 
 from __future__ import annotations
@@ -51,7 +55,10 @@ class LeaderElection:
 
     my_id: str
     settle_s: float = 1.0
+    takeover_grace_s: float = 0.3
     started_s: float | None = None
+    vacant_since_s: float | None = None
+    """Since when no other replica's leader token is in sight (None: one is)."""
     candidates: set[str] = field(default_factory=set)
     leaders: set[str] = field(default_factory=set)
     active: bool = False
@@ -60,6 +67,7 @@ class LeaderElection:
     def start(self, now_s: float) -> None:
         """Candidacy declared and tokens watched from `now_s` on."""
         self.started_s = now_s
+        self.vacant_since_s = now_s
 
     def hold(self) -> None:
         """Decide nothing until `start` again: keep the current role (the mesh is out of sight)."""
@@ -78,11 +86,16 @@ class LeaderElection:
         if self.started_s is None or now_s - self.started_s < self.settle_s:
             return self.active
         others = self.other_leaders()
+        if others:
+            self.vacant_since_s = None
+        elif self.vacant_since_s is None:
+            self.vacant_since_s = now_s
         if self.active:
             want = not any(other < self.my_id for other in others)
         else:
             live = self.candidates | {self.my_id}
-            want = not others and self.my_id == min(live)
+            vacant_s = 0.0 if self.vacant_since_s is None else now_s - self.vacant_since_s
+            want = not others and vacant_s >= self.takeover_grace_s and self.my_id == min(live)
         if want != self.active:
             self.active = want
             self.changes += 1

@@ -42,7 +42,25 @@ def test_standby_takes_over_when_the_leader_token_goes() -> None:
     b.decide(1.1)
     b.on_token("leader", "brain-a", False)
     b.on_token("candidate", "brain-a", False)
-    assert b.decide(1.2) and b.changes == 1
+    assert not b.decide(1.2), "the grace: the rest of an outage may still be on its way"
+    assert not b.decide(1.2 + b.takeover_grace_s / 2)
+    assert b.decide(1.2 + b.takeover_grace_s) and b.changes == 1
+
+
+def test_a_mesh_outage_within_the_grace_holds_the_election() -> None:
+    a, b = _pair()
+    a.decide(1.0)
+    _publish(a, [b])
+    b.decide(1.1)
+    b.on_token("leader", "brain-a", False)  # the leader's token first ...
+    b.decide(1.2)
+    b.hold()  # ... then the members' (the brain holds when it sees none)
+    b.on_token("candidate", "brain-a", False)
+    assert not b.decide(5.0) and b.changes == 0
+    b.on_token("candidate", "brain-a", True)  # the mesh is back, the leader too
+    b.on_token("leader", "brain-a", True)
+    b.start(6.0)
+    assert not b.decide(7.5) and b.leader() == "brain-a"
 
 
 def test_a_restarted_lower_id_does_not_preempt() -> None:
