@@ -105,6 +105,28 @@ def estimate_gain(
     )
 
 
+_COUNT_DTYPES = (np.uint8, np.uint16, np.uint32)
+
+
+def compact_counts(counts: np.ndarray) -> np.ndarray:
+    """The counts in the narrowest unsigned integer type that holds them exactly, or a float64
+    copy when they are not whole non-negative numbers below 2³².
+
+    Why: the tracker keeps every part of its window until it leaves (a 600 s window of 5 s
+    spectra is 120 parts), only to subtract it then. As float64 a 4096-channel part is 32 KB,
+    3.9 MB for the window, which a sensor service fills over its first ten minutes; a
+    few-second spectrum of counts fits in one or two bytes a channel, so the same window
+    holds 0.5–1 MB, and subtracting the integers gives the same sum.
+    """
+    values = np.asarray(counts)
+    if values.size and np.all(values >= 0) and np.all(np.floor(values) == values):
+        top = values.max()
+        for dtype in _COUNT_DTYPES:
+            if top <= np.iinfo(dtype).max:
+                return values.astype(dtype)
+    return np.array(values, dtype=np.float64)
+
+
 class GainDriftTracker:
     """Sliding-window gain estimator a sensor service feeds spectra into.
 
@@ -148,7 +170,7 @@ class GainDriftTracker:
         if self._sum is not None and self._sum.size != spectrum.n_channels:
             self.reset()
         counts = spectrum.counts
-        self._parts.append((counts, spectrum.live_time_s))
+        self._parts.append((compact_counts(counts), spectrum.live_time_s))
         self._sum = counts.copy() if self._sum is None else self._sum + counts
         self._live += spectrum.live_time_s
         while len(self._parts) > 1 and self._live - self._parts[0][1] >= self._window_s:
