@@ -18,6 +18,7 @@ from typing import Literal
 
 import numpy as np
 
+from shared.localization.continuum import median_ratio
 from shared.localization.fit import Bounds, FitResult, fit_from_starts, maximize_likelihood
 from shared.localization.model import Channel, Data, mean_counts, nll
 from shared.localization.scan import scan_candidates
@@ -44,8 +45,10 @@ class Measurements:
     `usable` False marks a measurement to leave out (no RTK fix, stale); it is counted in
     `Estimate.n_excluded`. Windows must not overlap (each count is used once). `offset_counts`
     (None for zeros) are counts expected in each window from neither the channel's point
-    sources nor its flat background, treated as known: in a photopeak channel, the continuum
-    estimated under the peak.
+    sources nor its flat background: in a photopeak channel, the continuum estimated under the
+    peak. `offset_var_counts` (None for zeros) is the variance of each window's offset when it
+    is itself a noisy estimate (the side-window counts behind the continuum): the continuum is
+    then profiled out of an on/off likelihood (`continuum.py`) instead of taken as known.
     """
 
     east_m: np.ndarray
@@ -55,6 +58,7 @@ class Measurements:
     counts: np.ndarray
     usable: np.ndarray | None = None
     offset_counts: np.ndarray | None = None
+    offset_var_counts: np.ndarray | None = None
 
     @classmethod
     def from_arrays(
@@ -66,11 +70,13 @@ class Measurements:
         up_m: Sequence[float] | np.ndarray | float = 0.0,
         usable: Sequence[bool] | np.ndarray | None = None,
         offset_counts: Sequence[float] | np.ndarray | None = None,
+        offset_var_counts: Sequence[float] | np.ndarray | None = None,
     ) -> Measurements:
         """Validate and wrap; a `MeasurementError` names the array at fault.
 
-        Offsets are checked here (finite, ≥ 0) rather than dropped row by row later: a bad
-        offset is a caller's bug, not a bad measurement.
+        Offsets and their variances are checked here (finite, ≥ 0) rather than dropped row by
+        row later: a bad offset is a caller's bug, not a bad measurement. A variance needs an
+        offset (it is the offset's).
         """
         arrays = {
             "east_m": np.asarray(east_m, dtype=float).ravel(),
@@ -88,20 +94,29 @@ class Measurements:
             ok = np.asarray(usable, dtype=bool).ravel()
             if ok.size != n:
                 raise MeasurementError(f"measurements: `usable` has {ok.size} values, expected {n}")
-        off = None
-        if offset_counts is not None:
-            off = np.asarray(offset_counts, dtype=float).ravel()
-            if off.size != n:
-                raise MeasurementError(
-                    f"measurements: `offset_counts` has {off.size} values, expected {n}"
-                )
-            bad = ~(np.isfinite(off) & (off >= 0))
-            if bad.any():
-                i = int(np.argmax(bad))
-                raise MeasurementError(
-                    f"measurements: `offset_counts`[{i}] = {off[i]!r} (must be finite and >= 0)"
-                )
-        return cls(usable=ok, offset_counts=off, **arrays)
+        off = _counts_array("offset_counts", offset_counts, n)
+        var = _counts_array("offset_var_counts", offset_var_counts, n)
+        if var is not None and off is None:
+            raise MeasurementError(
+                "measurements: `offset_var_counts` given without `offset_counts`"
+            )
+        return cls(usable=ok, offset_counts=off, offset_var_counts=var, **arrays)
+
+
+def _counts_array(
+    name: str, values: Sequence[float] | np.ndarray | None, n: int
+) -> np.ndarray | None:
+    """An optional per-window array of n finite values ≥ 0 (a `MeasurementError` names it)."""
+    if values is None:
+        return None
+    a = np.asarray(values, dtype=float).ravel()
+    if a.size != n:
+        raise MeasurementError(f"measurements: `{name}` has {a.size} values, expected {n}")
+    bad = ~(np.isfinite(a) & (a >= 0))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise MeasurementError(f"measurements: `{name}`[{i}] = {a[i]!r} (must be finite and >= 0)")
+    return a
 
 
 @dataclass(frozen=True)
@@ -161,6 +176,11 @@ class Estimate:
 
 
 def _prepare(meas: Measurements, config: EstimatorConfig) -> tuple[Data, int, str | None]:
+    """The usable rows as the fit's `Data`, the number left out, and why not to fit (or None).
+
+    With offset variances the continuum is profiled (`continuum.py`); windows whose side
+    windows counted nothing take the channel's median ratio α = v / o of the others.
+    """
     ok = np.ones(meas.counts.size, bool) if meas.usable is None else meas.usable.copy()
     finite = (
         np.isfinite(meas.east_m)
@@ -171,13 +191,17 @@ def _prepare(meas: Measurements, config: EstimatorConfig) -> tuple[Data, int, st
     )
     ok &= finite & (meas.live_time_s > 0) & (meas.counts >= 0)
     excluded = int(ok.size - ok.sum())
+    offset = None if meas.offset_counts is None else meas.offset_counts[ok]
+    offset_var = None if meas.offset_var_counts is None else meas.offset_var_counts[ok]
     data = Data(
         meas.east_m[ok],
         meas.north_m[ok],
         meas.up_m[ok] - config.source_plane_up_m,
         meas.live_time_s[ok],
         meas.counts[ok],
-        None if meas.offset_counts is None else meas.offset_counts[ok],
+        offset,
+        offset_var,
+        median_ratio(offset, offset_var),
     )
     if data.n < config.min_measurements:
         return data, excluded, f"{data.n} usable measurements (at least {config.min_measurements})"

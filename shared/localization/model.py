@@ -16,6 +16,11 @@ constant, so it enters the derivatives only through m_i. The parameters are, per
 source, (east_m, north_m, ln S) with S in counts/s at 1 m, then ln b when the background is
 fitted. The objective is the negative log-likelihood up to a constant, written as half the
 Poisson deviance: L = Σ m_i − y_i − y_i ln(m_i / y_i).
+
+When the offsets come with a variance (a continuum measured in side windows), o_i is not
+taken as known: each window's continuum is a nuisance parameter profiled out of the on/off
+likelihood (`continuum.py`), and L, its gradient and Hessian are those of the profile; m_i is
+then λ_i + ĉ_i, the model plus the continuum that best fits there.
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shared.localization.continuum import profile_continuum, ratio_and_off
+from shared.localization.continuum import terms as onoff_terms
 from shared.localization.obstacles import Box, transmission
 
 PARAMS_PER_SOURCE = 3
@@ -49,7 +56,9 @@ class Channel:
 @dataclass(frozen=True)
 class Data:
     """Validated measurement arrays of one channel: positions, heights, live times, counts,
-    and the known offset counts o_i (None means zeros)."""
+    the offset counts o_i (None means zeros) and their variance (None: the offsets are
+    exact; else the continuum is profiled, with `default_ratio` the α of windows whose side
+    windows counted nothing, see `continuum.py`)."""
 
     east_m: np.ndarray
     north_m: np.ndarray
@@ -57,6 +66,8 @@ class Data:
     live_time_s: np.ndarray
     counts: np.ndarray
     offset_counts: np.ndarray | None = None
+    offset_var_counts: np.ndarray | None = None
+    default_ratio: float = 0.0
 
     def offset(self) -> np.ndarray | float:
         """The offsets o_i, or the scalar 0 when there are none (saves an array add)."""
@@ -90,7 +101,23 @@ class Data:
                 if self.offset_counts is None
                 else np.bincount(inv, self.offset_counts, uniq.size)
             ),
+            offset_var_counts=(
+                None
+                if self.offset_var_counts is None
+                else np.bincount(inv, self.offset_var_counts, uniq.size)
+            ),
+            default_ratio=self.default_ratio,
         )
+
+    def onoff(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(rows, α, B) of the windows whose continuum is profiled; None when there are none."""
+        if self.offset_counts is None or self.offset_var_counts is None:
+            return None
+        ratio, off = ratio_and_off(self.offset_counts, self.offset_var_counts, self.default_ratio)
+        rows = ratio > 0
+        if not rows.any():
+            return None
+        return rows, ratio[rows], off[rows]
 
 
 def split(theta: np.ndarray, n_sources: int) -> tuple[np.ndarray, float | None]:
@@ -123,21 +150,58 @@ def _geometry(
 def mean_counts(
     data: Data, theta: np.ndarray, n_sources: int, channel: Channel, background_cps: float | None
 ) -> np.ndarray:
-    """Expected counts m_i for parameters theta (background from theta unless given)."""
-    src, ln_b = split(theta, n_sources)
-    b = background_cps if ln_b is None else float(np.exp(ln_b))
-    _, _, _, _, g = _geometry(data, src, channel)
-    return data.offset() + data.live_time_s * (b + np.exp(src[:, 2]) @ g)
+    """Expected counts m_i for parameters theta (background from theta unless given): o_i + λ_i,
+    or λ_i + ĉ_i where the continuum is profiled."""
+    lam = _lam(data, theta, n_sources, channel, background_cps)
+    m = data.offset() + lam
+    onoff = data.onoff()
+    if onoff is not None:
+        rows, ratio, off = onoff
+        m[rows] = lam[rows] + profile_continuum(lam[rows], data.counts[rows], off, ratio)
+    return m
 
 
 def nll(
     data: Data, theta: np.ndarray, n_sources: int, channel: Channel, background_cps: float | None
 ) -> float:
-    """L = Σ m_i − y_i − y_i ln(m_i/y_i): −ln L(θ) up to a constant (half the deviance)."""
-    m = mean_counts(data, theta, n_sources, channel, background_cps)
+    """L = Σ m_i − y_i − y_i ln(m_i/y_i): −ln L(θ) up to a constant (half the deviance); with
+    profiled continua, those windows' terms are the on/off profile's (`continuum.py`)."""
+    lam = _lam(data, theta, n_sources, channel, background_cps)
+    return _terms(data, lam, data.onoff())[0]
+
+
+def _lam(
+    data: Data, theta: np.ndarray, n_sources: int, channel: Channel, background_cps: float | None
+) -> np.ndarray:
+    """λ_i = t_i (b + Σ S_k g_ik): the channel's own expected counts, without any offset."""
+    src, ln_b = split(theta, n_sources)
+    b = background_cps if ln_b is None else float(np.exp(ln_b))
+    _, _, _, _, g = _geometry(data, src, channel)
+    return data.live_time_s * (b + np.exp(src[:, 2]) @ g)
+
+
+def _terms(
+    data: Data, lam: np.ndarray, onoff: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """L and, per window, ∂L/∂λ and ∂²L/∂λ² (fixed offsets: Poisson in m = o + λ; profiled
+    continua: the on/off profile). L is inf where a fixed-offset mean is not positive."""
+    y = data.counts
+    m = data.offset() + lam
+    if onoff is not None:
+        rows = onoff[0]
+        m = np.where(rows, 1.0, m)  # the profiled rows are handled below
     if not np.all(m > 0):
-        return float("inf")
-    return _half_deviance(m, data.counts)
+        return float("inf"), np.zeros_like(lam), np.zeros_like(lam)
+    r = 1.0 - y / m
+    w2 = (1.0 - r) / m
+    if onoff is None:
+        return _half_deviance(m, y), r, w2
+    rows, ratio, off = onoff
+    plain = ~rows
+    value = _half_deviance(m[plain], y[plain])
+    _, half, d1, d2 = onoff_terms(lam[rows], y[rows], off, ratio)
+    r[rows], w2[rows] = d1, d2
+    return value + float(np.sum(half)), r, w2
 
 
 def _half_deviance(m: np.ndarray, y: np.ndarray) -> float:
@@ -166,14 +230,11 @@ def nll_grad_hess(
     m_k = g * t * np.exp(src[:, 2:3])  # (K, n)
     b = background_cps if ln_b is None else float(np.exp(ln_b))
     m_b = t * b
-    m = data.offset() + m_b + m_k.sum(axis=0)
     y = data.counts
     p = theta.size
-    if not np.all(m > 0):
+    value, r, w2 = _terms(data, m_b + m_k.sum(axis=0), data.onoff())  # ∂L/∂m, ∂²L/∂m²
+    if not np.isfinite(value):
         return float("inf"), np.zeros(p), np.eye(p)
-    value = _half_deviance(m, y)
-    r = 1.0 - y / m  # ∂L/∂m
-    w2 = (1.0 - r) / m  # ∂²L/∂m² = y/m²
     inv_d = 1.0 / d
     fp_d = np.where(free, (-channel.air_mu_per_m - 2.0 * inv_d) * inv_d, 0.0)  # f′/d
     c = np.where(free, (2.0 * inv_d - fp_d * d) * inv_d * inv_d * inv_d, 0.0)  # (f″ − f′/d)/d²

@@ -133,9 +133,14 @@ def _continuum_case(seed: int):
 
 
 @pytest.mark.parametrize("seed", [4, 5])
-def test_continuum_offset_leaves_only_the_channels_own_source(seed):
+@pytest.mark.parametrize("profiled", [False, True])
+def test_continuum_offset_leaves_only_the_channels_own_source(seed, profiled):
     e, n, counts, offset = _continuum_case(seed)
-    meas = Measurements.from_arrays(e, n, np.full(e.size, DT), counts, offset_counts=offset)
+    # Side windows as wide as the ROI: α = 1, the estimate's variance is its own counts.
+    var = offset.copy() if profiled else None
+    meas = Measurements.from_arrays(
+        e, n, np.full(e.size, DT), counts, offset_counts=offset, offset_var_counts=var
+    )
     est = estimate_sources(meas, Channel(MU), EstimatorConfig(k_max=4))
     assert est.status == "ok"
     assert len(est.sources) == 1
@@ -156,3 +161,17 @@ def test_continuum_offset_leaves_only_the_channels_own_source(seed):
 def test_bad_offsets_are_rejected_by_name(offset, match):
     with pytest.raises(MeasurementError, match=match):
         Measurements.from_arrays([0, 1, 2], [0, 0, 0], [1, 1, 1], [3, 4, 5], offset_counts=offset)
+
+
+@pytest.mark.parametrize(
+    ("var", "offset", "match"),
+    [([1.0, -0.5, 0.0], [1.0, 1.0, 1.0], r"offset_var_counts`\[1\]"),
+     ([1.0, np.inf, 0.0], [1.0, 1.0, 1.0], "offset_var_counts"),
+     ([1.0, 2.0], [1.0, 1.0, 1.0], "offset_var_counts` has 2"),
+     ([1.0, 1.0, 1.0], None, "without `offset_counts`")],
+)  # fmt: skip
+def test_bad_offset_variances_are_rejected_by_name(var, offset, match):
+    with pytest.raises(MeasurementError, match=match):
+        Measurements.from_arrays(
+            [0, 1, 2], [0, 0, 0], [1, 1, 1], [3, 4, 5], offset_counts=offset, offset_var_counts=var
+        )

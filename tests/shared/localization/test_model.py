@@ -20,12 +20,15 @@ def _data(rng: np.random.Generator, height_m: float) -> Data:
 
 @pytest.mark.parametrize("height_m", [0.0, 5.0])
 @pytest.mark.parametrize("fit_background", [True, False])
-@pytest.mark.parametrize("with_offset", [False, True])
+@pytest.mark.parametrize("with_offset", [False, True, "profiled"])
 def test_gradient_and_hessian_match_finite_differences(height_m, fit_background, with_offset):
     rng = np.random.default_rng(3)
     data = _data(rng, height_m)
     if with_offset:  # a continuum of the order of the counts themselves
         data = replace(data, offset_counts=rng.uniform(0.0, 15.0, data.n))
+    if with_offset == "profiled":  # measured in side windows: some saw nothing (o = v = 0)
+        off = np.where(rng.random(data.n) < 0.2, 0.0, rng.poisson(8.0, data.n).astype(float))
+        data = replace(data, offset_counts=off, offset_var_counts=off.copy(), default_ratio=1.0)
     ch = Channel(0.0093)
     theta = np.array([18.3, 21.7, np.log(2e4), 9.1, 31.2, np.log(7e3)])
     bg = None
