@@ -12,8 +12,10 @@ Channels (docs/localization.md, "At the ground station"):
   summed, e.g. `co60_1173` + `co60_1332`): the counts in those energy windows, with the
   continuum the sensor estimated under the peaks (counts − net counts, summed, clipped at 0) as
   the fit's known offset, so that another nuclide's Compton continuum is not taken for a
-  source of this one. A sensor that sends no net counts (net fields all 0 with counts > 0)
-  gives offset 0: its channel is gross ROI counts;
+  source of this one, and the variance of that estimate (net variance − counts: the side
+  windows' share) as the offset's variance, so that its noise is not taken for sources either.
+  A sensor that sends no net counts (net fields all 0 with counts > 0) gives offset 0 and
+  variance 0: its channel is gross ROI counts;
 - `neutron`: the CLYC's neutron counts.
 
 Left out: stale measurements (position held), fixes other than RTK fixed, windows without
@@ -178,26 +180,47 @@ def continuum_counts(rois: Iterable[RoiCounts]) -> float:
     return max(float(total), 0.0)
 
 
+def continuum_var_counts(rois: Iterable[RoiCounts]) -> float:
+    """The variance of `continuum_counts`: Σ (net variance − counts) over the ROIs with net
+    counts, the side windows' counts propagated (`docs/czt.md`), clipped at 0 per ROI (float
+    rounding). The ROI's own counts are the fit's Poisson part; this is the extra noise the
+    subtracted continuum brings, about as large as the continuum itself."""
+    return float(sum(max(r.net_var - r.counts, 0.0) for r in rois if net_measured(r)))
+
+
 def measurement_offsets(m: FusedMeasurement) -> dict[str, float]:
     """Known offset counts per channel of one fused measurement (the channels of
     `measurement_channels`): the continuum for nuclide channels, 0 for gross and neutrons."""
-    channels = measurement_channels(m)
-    out = dict.fromkeys(channels, 0.0)
+    return _per_channel(m, continuum_counts)
+
+
+def measurement_offset_vars(m: FusedMeasurement) -> dict[str, float]:
+    """The variance of each channel's offset (`measurement_offsets`): 0 but for nuclide
+    channels with net counts."""
+    return _per_channel(m, continuum_var_counts)
+
+
+def _per_channel(
+    m: FusedMeasurement, of_rois: Callable[[Iterable[RoiCounts]], float]
+) -> dict[str, float]:
+    """`of_rois` of each nuclide channel's ROIs, 0 for the other channels of `m`."""
+    out = dict.fromkeys(measurement_channels(m), 0.0)
     if is_sensor_kind(m.sensor_id, "czt"):
         for nuclide, rois in roi_channels(m.rois).items():
-            out[nuclide] = continuum_counts(rois)
+            out[nuclide] = of_rois(rois)
     return out
 
 
-CELL_FIELDS = 6
-"""Per cell: counts, live time, east·t, north·t, up·t, offset counts."""
+CELL_FIELDS = 7
+"""Per cell: counts, live time, east·t, north·t, up·t, offset counts, offset variance."""
 
 
 @dataclass
 class ChannelBins:
     """One channel's measurements summed per square cell; coarsened (cell × 2) past `max_bins`.
 
-    Per cell: counts, live time, live-time-weighted sums of east, north, up, and offset counts.
+    Per cell: counts, live time, live-time-weighted sums of east, north, up, offset counts and
+    their variance (independent windows: variances add).
     """
 
     cell_m: float
@@ -214,13 +237,14 @@ class ChannelBins:
         live_s: float,
         counts: int,
         offset_counts: float = 0.0,
+        offset_var_counts: float = 0.0,
     ) -> None:
         """Add one measurement (already checked usable)."""
         key = (math.floor(east_m / self.cell_m), math.floor(north_m / self.cell_m))
         cell = self.cells.get(key)
         if cell is None:
             self.cells[key] = [float(counts), live_s, east_m * live_s, north_m * live_s,
-                               up_m * live_s, offset_counts]  # fmt: skip
+                               up_m * live_s, offset_counts, offset_var_counts]  # fmt: skip
             if len(self.cells) > self.max_bins:
                 self._coarsen()
         else:
@@ -230,6 +254,7 @@ class ChannelBins:
             cell[3] += north_m * live_s
             cell[4] += up_m * live_s
             cell[5] += offset_counts
+            cell[6] += offset_var_counts
         self.n_added += 1
 
     def _coarsen(self) -> None:
@@ -251,6 +276,7 @@ class ChannelBins:
             live_time_s=live,
             counts=table[:, 0],
             offset_counts=table[:, 5],
+            offset_var_counts=table[:, 6],
             n_measurements=self.n_added,
             n_excluded=self.n_excluded,
             cell_m=cell_m,
@@ -286,6 +312,8 @@ class BinnedChannel:
     counts: np.ndarray
     offset_counts: np.ndarray
     """Known counts per cell from neither this channel's sources nor its background."""
+    offset_var_counts: np.ndarray
+    """Variance of `offset_counts` (0: exact)."""
     n_measurements: int
     n_excluded: int
     cell_m: float
@@ -308,6 +336,7 @@ class SourceInputs:
         self.newest_t_ns = max(self.newest_t_ns, m.t_ns)
         counts = measurement_channels(m)
         offsets = measurement_offsets(m)
+        offset_vars = measurement_offset_vars(m)
         for nuclide, rois in roi_channels(m.rois).items():
             self.roi_windows_keV.setdefault(nuclide, set()).update(
                 (r.lo_keV, r.hi_keV) for r in rois
@@ -318,7 +347,9 @@ class SourceInputs:
             if bins is None:
                 bins = self.channels[name] = ChannelBins(self.cell_m, self.max_bins)
             if ok:
-                bins.add(m.east_m, m.north_m, m.up_m, m.live_time_s, n, offsets[name])
+                bins.add(
+                    m.east_m, m.north_m, m.up_m, m.live_time_s, n, offsets[name], offset_vars[name]
+                )
             else:
                 bins.n_excluded += 1
 
@@ -364,6 +395,7 @@ def estimate_channel(
         data.counts,
         up_m=0.0 if flat else data.up_m,
         offset_counts=data.offset_counts,
+        offset_var_counts=data.offset_var_counts,
     )
     config = EstimatorConfig(
         k_max=options.k_max,

@@ -19,6 +19,7 @@ from services.ground_station.sources import (
     SourceInputs,
     canonical_nuclides,
     measurement_channels,
+    measurement_offset_vars,
     measurement_offsets,
     roi_nuclide,
 )
@@ -85,6 +86,19 @@ def test_nuclide_channels_carry_the_continuum_as_offset() -> None:
     assert measurement_offsets(clyc) == {"neutron": 0.0}
 
 
+def test_nuclide_channels_carry_the_continuums_variance() -> None:
+    # net_var = counts + the side windows' share: that share is the continuum's variance.
+    rois = [
+        _net("cs137_662", 9, 2.5, var=15.5),
+        _net("co60_1173", 4, 3.0, var=5.0),
+        _net("co60_1332", 5, 1.0, var=8.0),
+    ]
+    assert measurement_offset_vars(_fused(rois=rois)) == {"gross": 0.0, "Cs137": 6.5, "Co60": 4.0}
+    # float rounding below the counts is clipped; a sensor without net counts adds nothing
+    assert measurement_offset_vars(_fused(rois=[_net("cs137_662", 9, 9.0, var=8.9)]))["Cs137"] == 0
+    assert measurement_offset_vars(_fused()) == {"gross": 0.0, "Cs137": 0.0, "Co60": 0.0}
+
+
 def test_sensors_without_net_counts_give_offset_zero() -> None:
     # `_fused` ROIs leave every net field at 0 with counts > 0, as older sensors send them.
     assert measurement_offsets(_fused()) == {"gross": 0.0, "Cs137": 0.0, "Co60": 0.0}
@@ -92,9 +106,9 @@ def test_sensors_without_net_counts_give_offset_zero() -> None:
 
 def test_offsets_are_binned_with_their_channel() -> None:
     inputs = SourceInputs(cell_m=0.5, max_bins=100)
-    inputs.add(_fused(rois=[_net("cs137_662", 9, 2.5)]))
-    inputs.add(_fused(seq=1, east_m=1.1, rois=[_net("cs137_662", 7, 6.0)]))
-    inputs.add(_fused(seq=2, east_m=20.0, rois=[_net("cs137_662", 3, 1.0)]))
+    inputs.add(_fused(rois=[_net("cs137_662", 9, 2.5, var=12.0)]))
+    inputs.add(_fused(seq=1, east_m=1.1, rois=[_net("cs137_662", 7, 6.0, var=11.0)]))
+    inputs.add(_fused(seq=2, east_m=20.0, rois=[_net("cs137_662", 3, 1.0, var=4.0)]))
     inputs.add(_fused(seq=3, fix="rtk_float", rois=[_net("cs137_662", 50, 0.0)]))
     cs = inputs.snapshot()["Cs137"]
     assert sorted(zip(cs.counts.tolist(), cs.offset_counts.tolist(), strict=True)) == [
