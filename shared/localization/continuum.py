@@ -48,7 +48,9 @@ def ratio_and_off(
     return ratio, off
 
 
-def profile_continuum(lam: np.ndarray, y: np.ndarray, off: np.ndarray, ratio: np.ndarray):
+def profile_continuum(
+    lam: np.ndarray, y: np.ndarray, off: np.ndarray, ratio: np.ndarray
+) -> np.ndarray:
     """ĉ maximising y ln(λ + c) − (λ + c) + B ln c − c / α over c ≥ 0 (rows with α > 0).
 
     The stationary point solves β c² + (β λ − y − B) c − B λ = 0, β = 1 + 1/α; the positive
@@ -58,8 +60,8 @@ def profile_continuum(lam: np.ndarray, y: np.ndarray, off: np.ndarray, ratio: np
     p = beta * lam - y - off
     root = np.sqrt(p * p + 4.0 * beta * off * lam)
     with np.errstate(divide="ignore", invalid="ignore"):
-        big = np.where(p > 0, 2.0 * off * lam / (p + root), (root - p) / (2.0 * beta))
-    return np.maximum(np.where(np.isfinite(big), big, 0.0), 0.0)
+        c = np.where(p > 0, 2.0 * off * lam / (p + root), (root - p) / (2.0 * beta))
+    return np.maximum(np.where(np.isfinite(c), c, 0.0), 0.0)
 
 
 def terms(
