@@ -75,6 +75,11 @@ def score(
     scenario = msgspec.structs.replace(scenario, seed=scenario.seed + seed_offset)
     if adjust is not None:
         scenario = adjust(scenario)
+    return score_scenario(scenario, base)
+
+
+def score_scenario(scenario: Scenario, base: Path) -> dict:
+    """Fly `scenario` in the fast simulator and score its source estimates against its truth."""
     field = build_field(scenario, base)
     result = run(scenario, field, controller_config(scenario))
     m = sim_metrics(scenario, field, result)

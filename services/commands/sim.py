@@ -139,10 +139,12 @@ def _register_autopilot(sub: argparse._SubParsersAction) -> None:
 def _register_run(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run",
-        help="run a scenario file; write track.csv, metrics.json and plot.png",
+        help="run a scenario file; write track.csv, metrics.json, sources and plot.png",
         description=(
             "Run SCENARIO.toml in-process (field, sensors, the swarm controller, vehicle "
-            "dynamics) and write track.csv, metrics.json and plot.png into --out. "
+            "dynamics) and write track.csv, metrics.json, sources.geojson, sources.kml "
+            "(the estimated sources with their 95 %% ellipses, WGS-84 at --datum) and plot.png "
+            "into --out. "
             "Example scenarios ship in services/sim/scenarios/ (e.g. cs137_contour.toml); "
             "a bare name is looked up there."
         ),
@@ -150,7 +152,23 @@ def _register_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("scenario", help="scenario TOML file, or the name of a shipped scenario")
     p.add_argument("--out", required=True, type=Path, help="output directory (created)")
     p.add_argument("--no-plot", action="store_true", help="skip plot.png")
+    p.add_argument(
+        "--datum", type=geodetic, metavar="LAT,LON,ALT",
+        help="local ENU origin of the products, WGS-84 degrees and ellipsoidal metres "
+        "(default 36,-115,700, the emulated fleet's)",
+    )  # fmt: skip
     p.set_defaults(handler=_run)
+
+
+def _write_sources(out: Path, origin: Any, entries: list[Any], name: str) -> None:
+    """sources.geojson and sources.kml, the same writers as the ground station's products."""
+    import json
+
+    from services.ground_station.source_products import sources_geojson, sources_kml
+
+    doc = sources_geojson(origin, entries, f"sim-{name}")
+    (out / "sources.geojson").write_text(json.dumps(doc) + "\n", encoding="utf-8")
+    (out / "sources.kml").write_bytes(sources_kml(origin, entries, f"radswarm sim {name}"))
 
 
 def _resolve(name: str) -> Path:
@@ -167,6 +185,8 @@ def _resolve(name: str) -> Path:
 def _run(args: argparse.Namespace) -> int:
     from services.sim.localize import sim_metrics
     from services.sim.runner import run
+    from services.sim.world import DEFAULT_DATUM
+    from shared.geo import Datum
     from shared.mission_outputs import write_metrics, write_plot
     from shared.scenario import ScenarioError, build_field, controller_config, load_scenario
     from shared.tracks import write_track
@@ -178,6 +198,11 @@ def _run(args: argparse.Namespace) -> int:
         config = controller_config(scenario, where=str(path))
     except ScenarioError as exc:
         print(f"radswarm sim run: {exc}", file=sys.stderr)
+        return 2
+    try:
+        origin = Datum(*(args.datum or DEFAULT_DATUM))
+    except ValueError as exc:
+        print(f"radswarm sim run: --datum: {exc}", file=sys.stderr)
         return 2
     try:
         args.out.mkdir(parents=True, exist_ok=True)
@@ -192,6 +217,7 @@ def _run(args: argparse.Namespace) -> int:
         return 2
     write_track(args.out / "track.csv", result)
     write_metrics(args.out / "metrics.json", metrics)
+    _write_sources(args.out, origin, metrics["sources_estimated"], path.stem)
     if not args.no_plot:
         write_plot(args.out / "plot.png", scenario, field, result, title=path.name)
     summary = {

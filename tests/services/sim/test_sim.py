@@ -157,6 +157,24 @@ def test_short_contour_run_meets_the_error_bound(tmp_path):
     assert track.shape == (2001, 9)
     assert np.allclose(track[:, 1], track[:, 3::2].mean(axis=1), atol=1e-3)
     assert (out / "plot.png").stat().st_size > 10_000
+    # the estimated sources as WGS-84 products, at the fleet's default datum
+    from shared.geo import Datum
+
+    geo = json.loads((out / "sources.geojson").read_text())
+    points = [f for f in geo["features"] if f["properties"]["kind"] == "source"]
+    assert len(points) == len(m["sources_estimated"]) >= 1
+    lon, lat = points[0]["geometry"]["coordinates"]
+    east, north, _ = Datum(36.0, -115.0, 700.0).to_enu_xyz(lat, lon, 700.0)
+    entry = m["sources_estimated"][0]
+    assert (east, north) == pytest.approx((entry["east_m"], entry["north_m"]), abs=0.01)
+    assert b"<Placemark" in (out / "sources.kml").read_bytes()
+
+
+def test_cli_refuses_a_bad_datum(tmp_path, capsys):
+    args = ["sim", "run", str(_write(tmp_path, BASE)), "--out", str(tmp_path / "o")]
+    assert main([*args, "--datum", "95,0,0"]) == 2
+    assert "--datum" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
 
 
 def test_short_seek_run_ends_within_a_metre(tmp_path):
