@@ -1,14 +1,16 @@
-"""A CZT survey over Cs-137 and Co-60 sources, drawn through the emulators' detector physics.
+"""ROI counts of a GR1 survey over sources of several nuclides, drawn through the emulators'
+detector physics. Pure (seeded draws, no I/O).
 
-Why this data and not the estimator's model: the question is what the CZT's net photopeak
-counts do where another nuclide's Compton continuum lies under the peak. So each window's
-spectrum is the GR1 response model the emulators use (`services/sim/gamma_response.py`:
-photopeaks with their tails, Klein–Nishina continua, escape lines) to the lines of every source
-at the simulator's field there (`shared/radiation_field.py`: `strength_cps_at_1m` the counted
-gross rate, 1/R², air), scaled to incident photons as the emulated world does
-(`services/sim/scene.py`); the channels are Poisson-drawn, and the ROI, its continuum and their
-variance come from the sensor's side-window code (`services/sensor_czt/net_roi.py`). Nothing
-here uses the estimator's g(d), offsets or likelihood.
+Why: what the CZT's net photopeak counts do where another nuclide's Compton continuum lies
+under the peak cannot be seen in the fast simulator's ideal photopeak channels, and a mesh
+demo takes minutes per run. Here each window's spectrum is the GR1 response model the
+emulators use (`gamma_response.py`: photopeaks with their tails, Klein–Nishina continua,
+escape lines) to the lines of every source at the simulator's field there
+(`shared/radiation_field.py`: `strength_cps_at_1m` the counted gross rate, 1/R², air), scaled
+to incident photons as the emulated world does (`scene.py`); the channels are Poisson-drawn,
+and each ROI's counts, continuum and variance come from the sensor's side-window code
+(`services/sensor_czt/net_roi.py`). Nothing here uses the estimator's g(d) or likelihood, so
+its tests and experiments (`bench/exp_continuum.py`) can use these counts as independent data.
 """
 
 from __future__ import annotations
