@@ -26,6 +26,7 @@ then λ_i + ĉ_i, the model plus the continuum that best fits there.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -109,8 +110,10 @@ class Data:
             default_ratio=self.default_ratio,
         )
 
+    @cached_property
     def onoff(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """(rows, α, B) of the windows whose continuum is profiled; None when there are none."""
+        """(rows, α, B) of the windows whose continuum is profiled; None when there are none.
+        Computed once per data set: every likelihood evaluation needs it."""
         if self.offset_counts is None or self.offset_var_counts is None:
             return None
         ratio, off = ratio_and_off(self.offset_counts, self.offset_var_counts, self.default_ratio)
@@ -154,7 +157,7 @@ def mean_counts(
     or λ_i + ĉ_i where the continuum is profiled."""
     lam = _lam(data, theta, n_sources, channel, background_cps)
     m = data.offset() + lam
-    onoff = data.onoff()
+    onoff = data.onoff
     if onoff is not None:
         rows, ratio, off = onoff
         m[rows] = lam[rows] + profile_continuum(lam[rows], data.counts[rows], off, ratio)
@@ -167,7 +170,7 @@ def nll(
     """L = Σ m_i − y_i − y_i ln(m_i/y_i): −ln L(θ) up to a constant (half the deviance); with
     profiled continua, those windows' terms are the on/off profile's (`continuum.py`)."""
     lam = _lam(data, theta, n_sources, channel, background_cps)
-    return _terms(data, lam, data.onoff())[0]
+    return _terms(data, lam, data.onoff)[0]
 
 
 def _lam(
@@ -232,7 +235,7 @@ def nll_grad_hess(
     m_b = t * b
     y = data.counts
     p = theta.size
-    value, r, w2 = _terms(data, m_b + m_k.sum(axis=0), data.onoff())  # ∂L/∂m, ∂²L/∂m²
+    value, r, w2 = _terms(data, m_b + m_k.sum(axis=0), data.onoff)  # ∂L/∂m, ∂²L/∂m²
     if not np.isfinite(value):
         return float("inf"), np.zeros(p), np.eye(p)
     inv_d = 1.0 / d
