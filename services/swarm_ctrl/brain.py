@@ -216,6 +216,10 @@ class Brain:
             return None
         was_complete = self.last_survey is not None and self.last_survey.complete
         status = self.survey.step(now, positions, flying)
+        for uas, lanes in status.joined.items():
+            log.info("survey: joined", extra={"fields": {"uas": uas, "lanes": lanes}})
+        for uas in status.lost:
+            log.info("survey: lost, its lanes re-shared", extra={"fields": {"uas": uas}})
         if status.complete and not was_complete:
             log.info("survey complete", extra={"fields": {"lanes": status.lanes_total}})
         self.last_survey = status

@@ -8,7 +8,9 @@ the same as in the fast simulator. This module adds what flying it over the mesh
   has been the same for `settle_s` — the drones come up one by one, and a plan made at the
   first one gives it every lane (seen in a loaded fleet: one drone flew all eight lanes) — or,
   should a member never report, `max_wait_s` after the first position, over those that do;
-  a drone that joins after the plan gets no lanes and hovers where it is;
+* a flying member with a fresh position that the plan does not count on — it came up after
+  the plan was made, or it was lost and its token is back — joins it (`SurveyPlan.join`): it
+  takes a fair share of the lanes nobody has started, and its carrot starts where it is;
 * each drone's slot is a carrot that moves towards its waypoint at the mission's speed, but
   never more than `lead_m` ahead of the drone: the agents fly to their slot (the command's
   velocity and spin are zero), so the drone flies the lane at about the mission speed, and a
@@ -51,6 +53,10 @@ class SurveyStatus:
     slots: list[SurveySlot]
     lanes_done: int
     lanes_total: int
+    joined: dict[str, int] = field(default_factory=dict)
+    """Drones that joined the plan at this step, with the number of lanes each took."""
+    lost: tuple[str, ...] = ()
+    """Drones the plan lost at this step (their lanes went to the others)."""
 
     @property
     def complete(self) -> bool:
@@ -69,6 +75,7 @@ class SurveyFlight:
     plan: SurveyPlan | None = None
     carrots: dict[str, tuple[float, float]] = field(default_factory=dict)
     lost: set[str] = field(default_factory=set)
+    """Drones lost to the plan and not back (yet)."""
     _candidates: frozenset[str] = frozenset()
     _since_s: float = 0.0
     _first_s: float | None = None
@@ -89,10 +96,17 @@ class SurveyFlight:
             self.plan = SurveyPlan(self.lanes, sorted(positions), reach_m=REACH_M)
             self.carrots = dict(positions)
         plan = self.plan
-        for uid in sorted(set(self.carrots) - set(members) - self.lost):
+        gone = tuple(sorted(plan.members - set(members)))
+        for uid in gone:
             plan.lose(uid)
             self.lost.add(uid)
-        ours = {uid: p for uid, p in positions.items() if uid in self.carrots}
+        joined = {}
+        for uid in sorted(set(positions) - plan.members):
+            if uid in members:
+                joined[uid] = len(plan.join(uid, at_m=positions[uid]))
+                self.carrots[uid] = positions[uid]  # a drone back from loss: not its old carrot
+                self.lost.discard(uid)
+        ours = {uid: p for uid, p in positions.items() if uid in plan.members}
         waypoints = plan.update(ours)
         slots = []
         for uid, (east, north) in sorted(positions.items()):
@@ -102,7 +116,7 @@ class SurveyFlight:
             else:
                 carrot = self._advance(uid, (east, north), (waypoint.east_m, waypoint.north_m), dt)
             slots.append(SurveySlot(uid, *carrot))
-        return SurveyStatus(slots, len(plan.done), len(self.lanes))
+        return SurveyStatus(slots, len(plan.done), len(self.lanes), joined, gone)
 
     def _settled(self, now_s: float, ids: frozenset[str], members: Set[str]) -> bool:
         """Every member reports and the set is stable, or the wait for the rest is over."""
