@@ -77,8 +77,8 @@ def plan_lanes(
     count = max(1, math.floor((n1 - n0) / line_spacing_m + 1e-9))
     if count > MAX_LANES:
         raise SurveyError(
-            f"{count} lanes (more than {MAX_LANES}): line_spacing_m {line_spacing_m} too small "
-            f"for {n1 - n0:g} m north–south",
+            f"line_spacing_m {line_spacing_m} gives {count} lanes over {n1 - n0:g} m "
+            f"north–south (at most {MAX_LANES})",
             "line_spacing_m",
         )
     if count == 1:

@@ -28,7 +28,9 @@ from typing import Any, Literal
 import msgspec
 
 from services.ground_station.console.preflight import DroneVerdict, blockers
+from services.ground_station.console.survey_check import check_survey
 from shared.messages import AbortAction, Mission, MissionMode, Recall
+from shared.swarm.survey import SurveyError
 
 State = Literal["staged", "running", "paused", "aborted"]
 FLY_MODES = ("seek", "contour", "survey")
@@ -214,7 +216,8 @@ class MissionControl:
 
 
 def edited_plan(plan: Mission, changes: Mapping[str, Any]) -> Mission:
-    """The plan with `changes` applied, validated as a `Mission` is on the wire (400 if not)."""
+    """The plan with `changes` applied, validated as a `Mission` is on the wire (400 if not);
+    a survey's area and spacing first, field by field (the refusal's `field` names it)."""
     unknown = sorted(set(changes) - EDITABLE)
     if unknown:
         raise ControlError(f"not editable: {', '.join(unknown)}", status=400)
@@ -224,6 +227,11 @@ def edited_plan(plan: Mission, changes: Mapping[str, Any]) -> Mission:
             data["geofence"] = {**data["geofence"], **value}
         else:
             data[name] = value
+    if data.get("mode") == "survey":
+        try:
+            check_survey(data)
+        except SurveyError as error:
+            raise ControlError(str(error), status=400, field=error.field) from error
     try:
         edited = msgspec.convert(data, Mission)
     except (msgspec.ValidationError, ValueError) as error:

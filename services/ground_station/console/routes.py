@@ -284,6 +284,8 @@ class Console:
             event = self.desk.act(action, session.operator, {**body, **extra})
         except ControlError as error:
             self.counters["refused_actions"] += 1
+            if "field" in error.detail:  # which input operators get wrong (a fixed set of names)
+                self.counters[f"refused_field_{error.detail['field']}"] += 1
             return web.json_response({"error": str(error), **error.detail}, status=error.status)
         self.counters["actions"] += 1
         return web.json_response({"event": event, "control": self.desk.control.snapshot()})

@@ -388,6 +388,19 @@ def _mission(m: Mission | None) -> dict[str, Any] | None:
             "max_north_m": g.max_north_m,
             "max_up_m": g.max_up_m,
         },
+        "survey": _survey_area(m),
+    }
+
+
+def _survey_area(m: Mission) -> dict[str, Any] | None:
+    """The survey's area while a survey flies, or is paused or aborted (the plan keeps its
+    area fields when edited to another mode: a seek or contour mission shows none)."""
+    if m.line_spacing_m <= 0.0 or m.mode in ("seek", "contour"):
+        return None
+    return {
+        "area_min_m": list(m.area_min_m),
+        "area_max_m": list(m.area_max_m),
+        "line_spacing_m": m.line_spacing_m,
     }
 
 
@@ -417,11 +430,19 @@ def _swarm(cmd: SwarmCommand | None, state: SwarmState | None) -> dict[str, Any]
             ],
             "on_contour": state.on_contour,
             "estimator": state.estimator,
+            "survey": _survey_progress(state),
             "source": None
             if source is None
             else {"east_m": source.east_m, "north_m": source.north_m, "unc_m": source.unc_m},
         }
     return out
+
+
+def _survey_progress(state: SwarmState) -> dict[str, int] | None:
+    """Lanes flown of all, from the brain's state while it flies a survey."""
+    if state.mode != "survey":
+        return None
+    return {"lanes_done": state.survey_lanes_done, "lanes_total": state.survey_lanes_total}
 
 
 def _sources(estimates: SourceEstimates | None, now_ns: int) -> dict[str, Any] | None:

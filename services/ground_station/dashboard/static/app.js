@@ -57,11 +57,13 @@ function render() {
   $("insecure").textContent = security.note;
   const m = state.mission;
   $("mission").textContent = m
-    ? `mission ${m.mission_id}: ${m.mode}` + (m.contour_cps > 0 ? `, contour ${m.contour_cps} cps (${m.roi})` : "")
+    ? `mission ${m.mission_id}: ${m.mode}` + (surveyArea() ? `, survey ${fmtArea(surveyArea())}`
+      : m.contour_cps > 0 ? `, contour ${m.contour_cps} cps (${m.roi})` : "")
     : "no mission";
   const s = state.swarm.state;
-  $("swarm").textContent = s
-    ? `swarm ${s.mode}: T_avg ${fmtRate(s.t_avg_cps)} cps, e_s ${s.error_cps.toFixed(0)} cps, `
+  renderSurvey(s && s.survey);
+  $("swarm").textContent = s && s.survey ? `swarm survey: ${s.members.length} members`
+    : s ? `swarm ${s.mode}: T_avg ${fmtRate(s.t_avg_cps)} cps, e_s ${s.error_cps.toFixed(0)} cps, `
       + `heading ${(s.heading_rad * 180 / Math.PI).toFixed(0)}°`
       + (s.on_contour ? ", on contour" : "") + `, ${s.members.length} members`
     : "swarm: waiting for the brain";
@@ -232,6 +234,7 @@ function heatColor(t) {  // t in [0, 1]: dark blue -> cyan -> yellow -> red
   return `rgba(${c[0]},${c[1]},${c[2]},0.75)`;
 }
 
+const SURVEY_COLOR = "#7cc4ff";
 const PALETTE = Array.from({ length: 64 }, (_, k) => heatColor((k + 0.5) / 64));
 
 function fit(withFence = false) {
@@ -323,6 +326,14 @@ function drawMap() {
     ctx.setLineDash([6, 4]); ctx.strokeStyle = "#ff5c5c"; ctx.lineWidth = 1.5;
     ctx.strokeRect(x0, y0, x1 - x0, y1 - y0); ctx.setLineDash([]);
     ctx.fillStyle = "#ff5c5c"; ctx.fillText("geofence", x0 + 4, y0 + 12);
+  }
+  const survey = surveyArea();
+  if (survey) {
+    const [x0, y0] = toScreen(survey.area_min_m[0], survey.area_max_m[1]);
+    const [x1, y1] = toScreen(survey.area_max_m[0], survey.area_min_m[1]);
+    ctx.setLineDash([3, 3]); ctx.strokeStyle = SURVEY_COLOR; ctx.lineWidth = 1.5;
+    ctx.strokeRect(x0, y0, x1 - x0, y1 - y0); ctx.setLineDash([]);
+    ctx.fillStyle = SURVEY_COLOR; ctx.fillText("survey area", x0 + 4, y1 - 4);
   }
   // estimated contour
   ctx.strokeStyle = "#ffffff"; ctx.lineWidth = 2;
@@ -435,6 +446,21 @@ function renderSources() {  // the table beside the map: what the products will 
   $("sources").dataset.seq = String(est.seq);
 }
 
+function fmtArea(a) {
+  return `E ${a.area_min_m[0]}…${a.area_max_m[0]} m, N ${a.area_min_m[1]}…${a.area_max_m[1]} m, `
+    + `lanes ${a.line_spacing_m} m apart`;
+}
+
+function renderSurvey(progress) {  // lanes flown of all, from the brain's SwarmState
+  $("survey-progress").hidden = !progress;
+  if (!progress) return;
+  $("survey-bar").max = Math.max(progress.lanes_total, 1);
+  $("survey-bar").value = progress.lanes_done;
+  $("survey-lanes").textContent = `${progress.lanes_done} / ${progress.lanes_total} lanes`;
+  $("survey-progress").dataset.lanesDone = String(progress.lanes_done);
+  $("survey-progress").dataset.lanesTotal = String(progress.lanes_total);
+}
+
 function fenceText() {
   const f = state.mission && state.mission.geofence;
   return f ? ` E ${f.min_east_m.toFixed(0)}…${f.max_east_m.toFixed(0)} m, `
@@ -451,7 +477,16 @@ function legendHeat(lo, hi, heat, dose) {
     + `<div><i style="background:#5fd38d"></i>formation centre, heading</div>`
     + `<div><i style="background:#ff4dd2"></i>brain's source estimate</div>`
     + `<div><i style="background:${SOURCE_COLOR}"></i>estimated sources, 95 % ellipses</div>`
-    + `<div><i style="background:#ff5c5c"></i>geofence${fenceText()}</div>`;
+    + `<div><i style="background:#ff5c5c"></i>geofence${fenceText()}</div>`
+    + (surveyArea() ? `<div><i style="background:${SURVEY_COLOR}"></i>survey area, lanes `
+        + `${surveyArea().line_spacing_m} m apart</div>` : "");
+}
+
+function surveyArea() {  // the console's plan when there is one (staged or paused it is the
+  // plan, not the revision in hold, that says survey), else the mission's
+  const c = state && state.console && state.console.control;
+  if (!c) return (state && state.mission && state.mission.survey) || null;
+  return c.plan.mode === "survey" ? c.plan : null;
 }
 
 // --- interaction ---------------------------------------------------------------------------
@@ -604,6 +639,7 @@ async function command(path, body) {
     session = { ...session, operator: null, role: null, csrf_token: null };
     renderConsole();
   }
+  markInvalid(response.ok ? null : answer.field);
   $("control-msg").textContent = response.ok ? `done: ${answer.event ? answer.event.action : "ok"}` : `refused: ${answer.error}`;
   $("control-msg").dataset.status = String(response.status);
   if (response.ok) {
@@ -653,24 +689,47 @@ $("drones").addEventListener("click", (event) => {
 });
 
 const FENCE = ["min_east_m", "max_east_m", "min_north_m", "max_north_m", "max_up_m"];
+const isSurvey = () => $("plan-form").elements.mode.value === "survey";
+
+function showSurveyFields() {  // the area and spacing only mean something for a survey
+  $("survey-fields").hidden = !isSurvey();
+}
+
+function markInvalid(field) {  // the input(s) a refusal names, until the next answer
+  for (const input of $("plan-form").elements) {
+    const bad = Boolean(field) && input.name === field;
+    input.classList.toggle("invalid", bad);
+    if (bad) input.setAttribute("aria-invalid", "true"); else input.removeAttribute("aria-invalid");
+  }
+}
+
 $("plan-editor").addEventListener("toggle", () => {
   const c = control();
   if (!$("plan-editor").open || !c) return;
   const form = $("plan-form");
   for (const input of form.elements) {
     if (!input.name) continue;
-    const value = FENCE.includes(input.name) ? c.plan.geofence[input.name] : c.plan[input.name];
+    let value = FENCE.includes(input.name) ? c.plan.geofence[input.name] : c.plan[input.name];
+    if (input.dataset.index !== undefined && Array.isArray(value)) value = value[Number(input.dataset.index)];
     if (value !== undefined) input.value = value;
   }
+  showSurveyFields();
 });
+
+$("plan-form").elements.mode.addEventListener("change", showSurveyFields);
 
 $("plan-form").addEventListener("submit", (event) => {
   event.preventDefault();
   const body = { geofence: {} };
+  const survey = isSurvey();
   for (const input of $("plan-form").elements) {
     if (!input.name || input.value === "") continue;
+    if ($("survey-fields").contains(input) && !survey) continue;  // kept in the plan as they are
     const value = input.type === "number" ? Number(input.value) : input.value;
-    if (FENCE.includes(input.name)) body.geofence[input.name] = value; else body[input.name] = value;
+    if (input.dataset.index !== undefined) {  // [east, north]: an empty half is the server's to name
+      (body[input.name] = body[input.name] || [])[Number(input.dataset.index)] = value;
+    } else if (FENCE.includes(input.name)) body.geofence[input.name] = value;
+    else body[input.name] = value;
   }
   command("/api/mission", body);
 });
