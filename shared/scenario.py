@@ -96,6 +96,9 @@ class SwarmSpec(_Section):
     geofence_max_m: Point | None = None
     control_rate_hz: Annotated[float, Meta(gt=0.0, le=1000.0)] = 10.0
     lose_uas_at_s: NonNegative | None = None  # drop the last member at this time (robustness)
+    join_uas_at_s: NonNegative | None = None
+    """The last member joins at this time: it waits where it starts until then, or, with
+    `lose_uas_at_s` before it, comes back then after it was lost (the fast simulator)."""
     battery_capacity_wh: Positive = 100.0
     """Every emulated drone's battery (the fleet run's autopilots): 20 min of hover at 300 W."""
     uas: list[UasSpec] = []
@@ -104,6 +107,13 @@ class SwarmSpec(_Section):
         indices = [u.index for u in self.uas]
         if len(set(indices)) != len(indices):
             raise ValueError("[[swarm.uas]] lists a drone index twice")
+        lose, join = self.lose_uas_at_s, self.join_uas_at_s
+        if lose is not None and join is not None and join <= lose:
+            raise ValueError(
+                f"join_uas_at_s {join} must come after lose_uas_at_s {lose} (a lost drone back)"
+            )
+        if join is not None and self.n_uas < 2:
+            raise ValueError("join_uas_at_s needs n_uas >= 2 (someone must fly before it joins)")
 
     def uas_spec(self, index: int) -> UasSpec | None:
         """The `[[swarm.uas]]` entry of drone `index`, if any."""

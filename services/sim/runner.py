@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -58,7 +59,10 @@ def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> Sim
     else:
         sensor = RadiusJitterSensor(scenario.sensor.window_s, scenario.sensor.jitter_m, rng)
     controller = SwarmController(config)
-    survey = _survey_plan(scenario, ids)
+    alive = np.ones(n, dtype=bool)
+    absence = _LastMember(sw.lose_uas_at_s, sw.join_uas_at_s, n)
+    alive[-1] = absence.present(0.0)
+    survey = _survey_plan(scenario, [u for k, u in enumerate(ids) if alive[k]])
     t_covered: float | None = None
     channels = sim_channels(field_model)
     nuclide_channels = [c for c in channels if c.nuclide is not None]
@@ -70,20 +74,21 @@ def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> Sim
     refine_end = n_steps
     members = np.full((n_steps + 1, n, 2), np.nan)
     members[0] = vehicles.positions_m
+    members[0, ~alive] = np.nan
     slot_pos = vehicles.positions_m.copy()
     slot_vel = np.zeros_like(slot_pos)
     t_tick = 0.0
-    alive = np.ones(n, dtype=bool)
-    all_alive = True
     decisions: list[SwarmDecision] = []
     index = {u: k for k, u in enumerate(ids)}
     steps_run = n_steps
     for i in range(n_steps):
         t = i * dt
-        if all_alive and sw.lose_uas_at_s is not None and t >= sw.lose_uas_at_s and n > 1:
-            alive[-1] = False
-            all_alive = False
-            if survey is not None:
+        if alive[-1] != absence.present(t):
+            alive[-1] = not alive[-1]
+            if survey is not None and alive[-1]:
+                here = vehicles.positions_m[-1]
+                survey.join(ids[-1], at_m=(float(here[0]), float(here[1])))
+            elif survey is not None:
                 survey.lose(ids[-1])
         if refinement is None:
             covered = survey is not None and i % every == 0 and survey.complete
@@ -148,8 +153,7 @@ def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> Sim
             log.add(vehicles.positions_m, alive, counts)
         vehicles.step(slot_pos + slot_vel * (t - t_tick), slot_vel, dt)
         members[i + 1] = vehicles.positions_m
-        if not all_alive:
-            members[i + 1, ~alive] = np.nan
+        members[i + 1, ~alive] = np.nan
     members = members[: steps_run + 1]
     t_s = np.arange(steps_run + 1) * dt
     progress = None
@@ -170,6 +174,27 @@ def run(scenario: Scenario, field_model: Field, config: ControllerConfig) -> Sim
         progress,
         refinement.summary(float(t_s[-1])) if refinement is not None else None,
     )
+
+
+@dataclass(frozen=True)
+class _LastMember:
+    """When the last member flies with the swarm: lost at `lose_s`, joining at `join_s`
+    (from the start when it is not lost first, back after the loss when it is)."""
+
+    lose_s: float | None
+    join_s: float | None
+    n: int
+
+    def present(self, t_s: float) -> bool:
+        if self.n < 2:
+            return True
+        lost = self.lose_s is not None and t_s >= self.lose_s
+        joined = self.join_s is not None and t_s >= self.join_s
+        if self.join_s is None:
+            return not lost
+        if self.lose_s is None:
+            return joined
+        return not lost or joined
 
 
 def _survey_plan(scenario: Scenario, ids: list[str]) -> SurveyPlan | None:
