@@ -1,9 +1,10 @@
 """Mission control: the operator's actions as new revisions of the one `Mission` message.
 
 Pure (no I/O, no clock: `now_ns` comes in). The ground keeps the *plan* (the mission as
-written: mode seek or contour, contour level, altitude, geofence, speed) and a state; every
-action yields the next `Mission` revision to put on `rs/{f}/mission`, the path agents and the
-brain already follow, so the agents' freshness, fence and replay rules apply unchanged:
+written: mode seek, contour or survey, contour level or survey area, altitude, geofence,
+speed) and a state; every action yields the next `Mission` revision to put on `rs/{f}/mission`,
+the path agents and the brain already follow, so the agents' freshness, fence and replay rules
+apply unchanged:
 
 | action | from | revision put |
 |---|---|---|
@@ -95,7 +96,9 @@ class MissionControl:
     ) -> Outcome:
         self._require(("staged", "aborted"), "start")
         if self.plan.mode not in FLY_MODES:
-            raise ControlError(f"the plan's mode is {self.plan.mode}: edit it to seek or contour")
+            raise ControlError(
+                f"the plan's mode is {self.plan.mode}: edit it to {' or '.join(FLY_MODES)}"
+            )
         if not verdicts:
             raise ControlError("no drone is up: nothing to start")
         reason = _reason(override_reason)
@@ -237,7 +240,9 @@ def edited_plan(plan: Mission, changes: Mapping[str, Any]) -> Mission:
     except (msgspec.ValidationError, ValueError) as error:
         raise ControlError(f"mission: {error}", status=400) from error
     if edited.mode not in FLY_MODES:
-        raise ControlError("a plan's mode is seek or contour (pause and abort are actions)", 400)
+        raise ControlError(
+            f"a plan's mode is {' or '.join(FLY_MODES)} (pause and abort are actions)", 400
+        )
     return edited
 
 
