@@ -28,6 +28,7 @@ from shared.mesh.codec import encode
 from shared.mesh.runtime import ServiceRuntime
 from shared.messages import AbortAction, Geofence, Mission, MissionMode
 from shared.signing import SigningKey, TrustStore, sign
+from shared.swarm.survey import SurveyError, check_in_fence
 
 log = logging.getLogger(__name__)
 
@@ -66,11 +67,21 @@ class MissionFile(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, froz
         """The validated `Mission` message (ranges checked by decoding, as on the wire)."""
         fields = msgspec.to_builtins(self)
         try:
-            return msgspec.convert(
+            mission = msgspec.convert(
                 {"schema": "mission", "t_ns": t_ns, "seq": seq, **fields}, Mission
             )
         except msgspec.ValidationError as error:
             raise ConfigError(f"mission: {error}") from error
+        if mission.mode == "survey":  # the agents clamp slots into the fence: never reached
+            fence = mission.geofence
+            try:
+                check_in_fence(
+                    mission.area_min_m, mission.area_max_m,
+                    (fence.min_east_m, fence.min_north_m), (fence.max_east_m, fence.max_north_m),
+                )  # fmt: skip
+            except SurveyError as error:
+                raise ConfigError(f"mission: {error}") from error
+        return mission
 
 
 def load_mission(path: str | Path, overrides: tuple[str, ...] = ()) -> Mission:

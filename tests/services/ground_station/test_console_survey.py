@@ -1,12 +1,17 @@
 """Survey plans edited from the console: accepted within the fence, every refusal naming the
-field at fault, before anything is put on the mission path."""
+field at fault, before anything is put on the mission path; and a mission file's survey
+outside its fence refused at load."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import pytest
 
 from services.ground_station.console.control import ControlError, MissionControl
 from services.ground_station.console.survey_check import check_survey
+from shared.config import ConfigError
+from shared.mission import load_mission
 from tests.dashboard import fixtures as fx
 
 SURVEY = {"mode": "survey", "area_min_m": [0.0, 0.0], "area_max_m": [80.0, 60.0],
@@ -73,3 +78,19 @@ def test_lane_count_of_a_good_survey() -> None:
     fence = {"min_east_m": -50.0, "min_north_m": -50.0, "max_east_m": 100.0, "max_north_m": 100.0}
     assert check_survey({**SURVEY, "geofence": fence}) == 12
     assert check_survey({**SURVEY, "geofence": {"min_east_m": "?"}}) == 12  # the struct's to refuse
+
+
+def test_a_mission_file_whose_survey_leaves_the_fence_is_refused(tmp_path: Path) -> None:
+    text = (
+        'fleet_id = "t"\nmission_id = "m1"\nmode = "survey"\ndatum_lat_deg = 36.0\n'
+        "datum_lon_deg = -115.0\ndatum_alt_m = 700.0\naltitude_m = 10.0\n"
+        "area_min_m = [0.0, 0.0]\narea_max_m = [80.0, {north}]\nline_spacing_m = 5.0\n"
+        "[geofence]\nmin_east_m = -50.0\nmin_north_m = -50.0\nmax_east_m = 100.0\n"
+        "max_north_m = 100.0\n"
+    )
+    path = tmp_path / "mission.toml"
+    path.write_text(text.format(north=60.0))
+    assert load_mission(path).area_max_m == (80.0, 60.0)
+    path.write_text(text.format(north=160.0))
+    with pytest.raises(ConfigError, match=r"mission\.toml: mission: area_max_m \(80, 160\) is out"):
+        load_mission(path)
