@@ -167,21 +167,37 @@ class Brain:
             self.controller = SwarmController(config)
         else:
             self.controller.set_mission(config.mode, config.contour_cps)
-        if mission.mode != "survey":
-            self.survey = None
-        elif (
-            self.survey is None
-            or self.mission is None
-            or (self.mission.mission_id != mission.mission_id)
-        ):
-            self.survey = SurveyFlight(
-                mission.area_min_m, mission.area_max_m, mission.line_spacing_m,
-                speed_mps=mission.max_speed_mps,
-            )  # fmt: skip
+        self._follow_survey(mission)
         self.mission = mission
         log.info(
             "mission applied", extra={"fields": {"mode": config.mode, "id": mission.mission_id}}
         )
+
+    def _follow_survey(self, mission: Mission) -> None:
+        """Keep the survey's progress across a pause or an abort (mode hold / abort) of the same
+        mission; a new mission, another area or spacing, or another flying mode ends it."""
+        geometry = (mission.area_min_m, mission.area_max_m, mission.line_spacing_m)
+        flight = self.survey
+        if flight is not None and (
+            self.mission is None
+            or self.mission.mission_id != mission.mission_id
+            or mission.mode not in ("survey", "hold", "abort")
+            or (mission.mode == "survey" and flight.geometry != geometry)
+        ):
+            self.survey = self.last_survey = flight = None
+        if flight is None:
+            if mission.mode == "survey":
+                self.survey = SurveyFlight(*geometry, speed_mps=mission.max_speed_mps)
+        elif mission.mode == "survey":
+            flight.speed_mps = mission.max_speed_mps  # a speed edit applies in flight
+        else:
+            flight.suspend()  # the agents hold: no carrot runs ahead meanwhile
+
+    @property
+    def surveying(self) -> bool:
+        """A survey flies now (its progress may be kept while the mission is paused)."""
+        mission = self.mission
+        return self.survey is not None and mission is not None and mission.mode == "survey"
 
     def on_fused(self, measurement: FusedMeasurement) -> None:
         if measurement.sensor_id.split("-", 1)[0] != self.sensor_kind:
@@ -344,7 +360,15 @@ class Brain:
             curvature_per_m=decision.curvature_per_m or 0.0,
             source=source,
             on_contour=decision.phase == "track",
+            **self._paused_survey(),
         )
+
+    def _paused_survey(self) -> dict[str, int]:
+        """A paused survey's progress, so the console still shows it while the agents hold."""
+        sv = self.last_survey if self.survey is not None else None
+        if sv is None:
+            return {}
+        return {"survey_lanes_done": sv.lanes_done, "survey_lanes_total": sv.lanes_total}
 
     # --- wiring --------------------------------------------------------------------------
 
@@ -469,7 +493,7 @@ class Brain:
         next_tick = time.monotonic()
         while True:
             active = self._elect()
-            if self.survey is not None:
+            if self.surveying:
                 status = self.survey_tick()
                 if status is not None and status.slots and active:
                     t_ns = time.time_ns()
@@ -495,7 +519,7 @@ class Brain:
         d = self.last_decision
         if not self.election.active:
             return "ok", role
-        if self.survey is not None:
+        if self.surveying:
             sv = self.last_survey
             if sv is None:
                 return "ok", f"{role}: survey: waiting for members"

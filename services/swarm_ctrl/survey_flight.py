@@ -18,7 +18,9 @@ the same as in the fast simulator. This module adds what flying it over the mesh
 * a member whose liveliness token is gone, whom the operator recalled, or who returns on its
   own (battery below the reserve) is lost to the plan: its unfinished lane and its queue go
   to the others at once;
-* a drone with no lane left, or whose position is stale, hovers at its last position.
+* a drone with no lane left, or whose position is stale, hovers at its last position;
+* a pause (`suspend`) keeps the plan and its progress: after it each drone goes on with its
+  lane from where it held.
 
 The agents still gate every command (freshness, fence, replay): a survey slot is an ordinary
 slot of a `SwarmCommand`.
@@ -83,6 +85,16 @@ class SurveyFlight:
 
     def __post_init__(self) -> None:
         self.lanes = plan_lanes(self.area_min_m, self.area_max_m, self.line_spacing_m)
+
+    @property
+    def geometry(self) -> tuple[tuple[float, float], tuple[float, float], float]:
+        """What the lanes are made of: another area or spacing is another survey."""
+        return self.area_min_m, self.area_max_m, self.line_spacing_m
+
+    def suspend(self) -> None:
+        """The survey is paused (the agents hold): the next step moves no carrot, however long
+        the pause, instead of jumping it by speed × pause towards the waypoint."""
+        self._last_s = None
 
     def step(
         self, now_s: float, positions: Mapping[str, tuple[float, float]], members: Set[str]

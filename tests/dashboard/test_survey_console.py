@@ -41,7 +41,11 @@ def test_snapshot_carries_the_survey_area_and_the_lanes_flown() -> None:
     assert snapshot["swarm"]["state"]["survey"] == {"lanes_done": 3, "lanes_total": 12}
     paused = msgspec.structs.replace(survey, mode="hold", t_ns=fx.T0_NS + 1)
     state.on_message(keys.mission(fx.FLEET), paused, fx.T0_NS)
-    assert state.snapshot(fx.T0_NS)["mission"]["survey"] is not None  # the area stays shown
+    held = msgspec.structs.replace(_survey_state(3, 12), mode="hold", seq=2)
+    state.on_message(keys.swarm_state(fx.FLEET), held, fx.T0_NS)
+    snapshot = state.snapshot(fx.T0_NS)
+    assert snapshot["mission"]["survey"] is not None  # the area stays shown while paused
+    assert snapshot["swarm"]["state"]["survey"] == {"lanes_done": 3, "lanes_total": 12}
     contour = msgspec.structs.replace(survey, mode="contour", t_ns=fx.T0_NS + 2)
     state.on_message(keys.mission(fx.FLEET), contour, fx.T0_NS)
     for key, message in fx.swarm():  # a contour brain: no lanes

@@ -439,8 +439,8 @@ def _swarm(cmd: SwarmCommand | None, state: SwarmState | None) -> dict[str, Any]
 
 
 def _survey_progress(state: SwarmState) -> dict[str, int] | None:
-    """Lanes flown of all, from the brain's state while it flies a survey."""
-    if state.mode != "survey":
+    """Lanes flown of all, from the brain's state while it flies a survey or holds one."""
+    if state.mode != "survey" and state.survey_lanes_total == 0:
         return None
     return {"lanes_done": state.survey_lanes_done, "lanes_total": state.survey_lanes_total}
 

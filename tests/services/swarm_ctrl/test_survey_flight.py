@@ -130,44 +130,100 @@ def test_a_lost_drone_that_comes_back_rejoins_from_where_it_is() -> None:
     assert all(_swept(tracks["uas1"], flight, lane) for lane in lanes)
 
 
+class _BrainRig:
+    """A brain with no runtime (no I/O) on a fake clock, fed fused positions by hand."""
+
+    def __init__(self, **mission: object) -> None:
+        from services.swarm_ctrl.brain import Brain
+        from tests.dashboard import fixtures as fx
+
+        self.fx = fx
+        self.mission = msgspec.structs.replace(
+            fx.mission(), mode="survey", area_min_m=(0.0, 0.0), area_max_m=(20.0, 60.0),
+            line_spacing_m=5.0, max_speed_mps=4.0, **mission,
+        )  # fmt: skip
+        self.brain = Brain(None, fx.FLEET, "b1")  # type: ignore[arg-type]
+        self.clock = [0.0]
+        self.brain.now_s = lambda: self.clock[0]  # type: ignore[method-assign]
+        self.revise()
+        assert self.brain.survey is not None
+        self.brain.survey.settle_s = 0.0
+        self.where: dict[str, tuple[float, float]] = {}
+        self.seq = 0
+
+    def revise(self, **changes: object) -> None:
+        """The next revision of the mission, as the console would put it."""
+        self.mission = msgspec.structs.replace(
+            self.mission, t_ns=self.mission.t_ns + 1, seq=self.mission.seq + 1, **changes
+        )
+        self.brain.apply_mission(self.mission)
+
+    def tick(self, follow: bool = False):
+        """One 0.1 s step: positions in, the command out (drones reach their slots if `follow`)."""
+        self.seq += 1
+        for uas, (east, north) in self.where.items():
+            fused = self.fx.fused(uas, "czt-GR1A-0001", east, north, 10, self.seq)[1]
+            self.brain.on_fused(fused)
+        status = self.brain.survey_tick()
+        assert status is not None
+        command = self.brain.survey_command(status, self.seq, self.fx.T0_NS + self.seq)
+        if follow:
+            for slot in command.slots:
+                self.where[slot.uas_id] = (slot.east_m, slot.north_m)
+        self.clock[0] += 0.1
+        return status, command
+
+
 def test_the_brain_commands_a_late_member_along_its_own_lanes() -> None:
     """Through the brain's wiring: membership, fused positions, the command's slots."""
-    from services.swarm_ctrl.brain import Brain
-    from tests.dashboard import fixtures as fx
-
-    mission = msgspec.structs.replace(
-        fx.mission(), mode="survey", area_min_m=(0.0, 0.0), area_max_m=(20.0, 60.0),
-        line_spacing_m=5.0, max_speed_mps=4.0,
-    )  # fmt: skip
-    brain = Brain(None, fx.FLEET, "b1")  # type: ignore[arg-type]  # no runtime: no I/O here
-    clock = [0.0]
-    brain.now_s = lambda: clock[0]  # type: ignore[method-assign]
-    brain.apply_mission(mission)
-    assert brain.survey is not None
-    brain.survey.settle_s = 0.0
-    where = {"uas0": (0.0, 0.0), "uas1": (0.0, 60.0)}
-
-    def tick(seq: int):
-        for uas, (east, north) in where.items():
-            brain.on_fused(fx.fused(uas, "czt-GR1A-0001", east, north, 10, seq)[1])
-        status = brain.survey_tick()
-        assert status is not None
-        clock[0] += 0.1
-        return status, brain.survey_command(status, seq, fx.T0_NS + seq)
-
-    brain.members |= set(where)
-    tick(1)
-    status, _ = tick(2)
+    rig = _BrainRig()
+    brain = rig.brain
+    rig.where.update({"uas0": (0.0, 0.0), "uas1": (0.0, 60.0)})
+    brain.members |= set(rig.where)
+    rig.tick()
+    rig.tick()
+    assert brain.survey is not None and brain.survey.plan is not None
     assert sorted(brain.survey.plan.members) == ["uas0", "uas1"]
     brain.members.add("uas2")
-    where["uas2"] = (10.0, 30.0)
-    status, command = tick(3)
+    rig.where["uas2"] = (10.0, 30.0)
+    status, command = rig.tick()
     assert status.joined == {"uas2": 4}
     first = brain.survey.plan.assignment()["uas2"][0]
     entry_north = brain.survey.lanes[first].a_m[1]
     slots = []
-    for seq in range(4, 14):
-        _, command = tick(seq)
+    for _ in range(10):
+        _, command = rig.tick()
         slots.append(next(s for s in command.slots if s.uas_id == "uas2"))
     assert {s.uas_id for s in command.slots} == {"uas0", "uas1", "uas2"}
     assert abs(slots[-1].north_m - entry_north) < abs(slots[0].north_m - entry_north)  # on its way
+
+
+def test_a_pause_keeps_the_survey_and_it_goes_on_where_it_held() -> None:
+    rig = _BrainRig()
+    brain = rig.brain
+    rig.where["uas0"] = (0.0, 0.0)
+    brain.members.add("uas0")
+    for _ in range(200):  # 20 s at 4 m/s: past the first 20 m lane
+        status, _ = rig.tick(follow=True)
+    assert brain.survey is not None and brain.survey.plan is not None
+    plan, done = brain.survey.plan, status.lanes_done
+    assert done >= 1
+    rig.revise(mode="hold")  # the operator pauses: the agents hold where they are
+    assert not brain.surveying and brain.survey.plan is plan
+    decision = brain.tick()  # the controller's path in hold: the state still says how far
+    assert decision is not None
+    paused = brain.state(decision, 1, rig.fx.T0_NS)
+    assert (paused.mode, paused.survey_lanes_done, paused.survey_lanes_total) == ("hold", done, 12)
+    rig.clock[0] += 120.0  # a long pause
+    rig.revise(mode="survey", max_speed_mps=2.0)  # resumed, slower
+    assert brain.surveying and brain.survey.plan is plan and brain.survey.speed_mps == 2.0
+    held = rig.where["uas0"]
+    status, command = rig.tick(follow=True)
+    assert status.lanes_done == done  # progress kept, not restarted
+    slot = command.slots[0]
+    assert math.dist((slot.east_m, slot.north_m), held) < 1e-9  # no jump after the pause
+    _, command = rig.tick(follow=True)
+    assert math.dist((command.slots[0].east_m, command.slots[0].north_m), held) <= 0.2 + 1e-9
+    rig.revise(area_max_m=(20.0, 30.0))  # another area in flight: another survey
+    assert brain.survey is not None and brain.survey.plan is None
+    assert len(brain.survey.lanes) == 6
