@@ -176,9 +176,14 @@ class AutopilotEmulator(Component):
         lat, lon, alt = self.home.from_enu([e, n, -d])
         return float(lat), float(lon), float(alt)
 
-    def true_position_enu(self, datum: Datum | None = None) -> tuple[float, float, float]:
-        """True antenna position in ENU about `datum` (default: home)."""
-        n, e, d = self.pos_ned.tolist()
+    def true_position_enu(
+        self, datum: Datum | None = None, ahead_s: float = 0.0
+    ) -> tuple[float, float, float]:
+        """True antenna position in ENU about `datum` (default: home), `ahead_s` seconds on at
+        the current velocity (the world sets the detectors for the middle of its next tick)."""
+        n, e, d = (
+            (self.pos_ned + self.vel_ned * ahead_s).tolist() if ahead_s else self.pos_ned.tolist()
+        )
         if datum is None or datum == self.home:
             return e, n, -d
         (a0, a1, a2), (b0, b1, b2), (c0, c1, c2), (o0, o1, o2) = self._home_to(datum)

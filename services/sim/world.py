@@ -304,21 +304,31 @@ class World:
         tmp.replace(path)
 
     def update_devices(self, t_s: float) -> list[tuple[float, float, float, float, float]]:
-        """Set every device's rates from the field at its drone's true position.
+        """Set every device's rates from the field where its drone will be mid-tick.
 
-        Returns (east, north, up, gamma_cps, neutron_cps) per drone, for the truth log.
+        The detectors hold these rates until the next tick (`TICK_S`): taken at the tick's
+        start, the counts of a drone flying at 2 m/s would lag their position by half a tick
+        (0.1 m, one way on eastbound lanes and the other on westbound ones, which splits a
+        source in two); taken at the middle, on the current velocity, they do not.
+
+        Returns (east, north, up, gamma_cps, neutron_cps) per drone at `t_s`, for the truth log.
         """
         background = self.gamma_field.background_cps
         clyc_scale = self.scenario.neutron.clyc_gamma_scale if self.scenario.neutron else 3.0
+        half_s = 0.5 * TICK_S
         truth = []
         for drone in self.drones:
-            east, north, up = drone.autopilot.true_position_enu(self.datum)
-            gamma = float(self.gamma_field.rate_cps(east, north, t_s))
-            neutron = float(self.neutrons.rate_cps(east, north, t_s))
-            counted = self.counted_by_nuclide(east, north, t_s, gamma)
+            east, north, up = drone.autopilot.true_position_enu(self.datum, half_s)
+            t_mid_s = t_s + half_s
+            gamma = float(self.gamma_field.rate_cps(east, north, t_mid_s))
+            neutron = float(self.neutrons.rate_cps(east, north, t_mid_s))
+            counted = self.counted_by_nuclide(east, north, t_mid_s, gamma)
             decays = drone.set_czt_scene(self.scene, counted, background)
             drone.clyc.set_rates(gamma * clyc_scale, neutron, self.scene.clyc_line_weights(decays))
-            truth.append((east, north, up, gamma, neutron))
+            east, north, up = drone.autopilot.true_position_enu(self.datum)
+            gamma_now = float(self.gamma_field.rate_cps(east, north, t_s))
+            neutron_now = float(self.neutrons.rate_cps(east, north, t_s))
+            truth.append((east, north, up, gamma_now, neutron_now))
         return truth
 
     def counted_by_nuclide(

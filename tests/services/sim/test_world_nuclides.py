@@ -79,3 +79,23 @@ def test_both_peaks_midway(world: World) -> None:
     drone.set_czt_scene(world.scene, counted, world.gamma_field.background_cps)
     assert _net(drone, 650.0, 675.0) > 0.01 * total
     assert _net(drone, 1315.0, 1350.0) > 0.005 * total
+
+
+def test_detectors_are_set_for_the_middle_of_the_tick(world: World) -> None:
+    """The rates hold for a tick: taken where the drone will be half a tick on, the counts do
+    not lag the position (a lag is a bias along track, opposite on opposite lanes)."""
+    from services.sim.world import TICK_S
+
+    drone = world.drones[0]
+    ap = drone.autopilot
+    ap.pos_ned[:] = (0.0, 4.0, -10.0)  # north, east, down (4 m east of home)
+    ap.vel_ned[:] = (0.0, 2.0, 0.0)  # 2 m/s east
+    truth = world.update_devices(0.0)
+    east_now = truth[0][0]
+    east_mid = east_now + 2.0 * TICK_S / 2
+    lld = drone.czt.device.lld_channel
+    counted = float(drone.czt.device.expected_cps[lld:].sum())
+    north = truth[0][1]
+    assert counted == pytest.approx(float(world.gamma_field.rate_cps(east_mid, north)), rel=1e-6)
+    assert truth[0][3] == pytest.approx(float(world.gamma_field.rate_cps(east_now, north)))
+    assert counted != pytest.approx(truth[0][3], rel=1e-3)
