@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
@@ -63,22 +64,34 @@ def _config_type() -> type:
     return GroundStationConfig
 
 
-def czt_counts_per_photon(energy_keV: float, photopeak: bool) -> float:
+def czt_counts_per_photon(energy_keV: float, window_keV: tuple[float, float] | None) -> float:
     """The GR1 CZT's counts per incident photon in the detector model the emulators use
-    (`services/sim/gamma_response.py`): full-energy peak only, or all the counts it reports
-    (those above its default LLD, as its gross count rate)."""
-    return _czt_counts_per_photon(round(energy_keV, 3), photopeak)
+    (`services/sim/gamma_response.py`): with a window (lo, hi keV), the net counts of that ROI
+    after the CZT service's side-window subtraction (`services/sensor_czt/net_roi.py`); without,
+    all the counts it reports (those above its default LLD, as its gross count rate)."""
+    window = None if window_keV is None else (round(window_keV[0], 3), round(window_keV[1], 3))
+    return _czt_counts_per_photon(round(energy_keV, 3), window)
 
 
-@lru_cache(maxsize=256)
-def _czt_counts_per_photon(energy_keV: float, photopeak: bool) -> float:
+@dataclass(frozen=True)
+class _Window:
+    lo_keV: float
+    hi_keV: float
+
+
+@lru_cache(maxsize=1024)
+def _czt_counts_per_photon(energy_keV: float, window_keV: tuple[float, float] | None) -> float:
+    from services.sensor_czt.net_roi import net_windows
     from services.sim.gamma_response import GammaLine, expected_spectrum, gr1_czt
     from shared.devices.gr1.protocol import DEFAULT_LLD_CHANNEL
 
-    spectrum = expected_spectrum(gr1_czt(), [GammaLine(energy_keV, 1.0)])
-    if photopeak:
-        return float(spectrum.components["photopeak"].sum())
-    return float(spectrum.total_cps[DEFAULT_LLD_CHANNEL:].sum())
+    detector = gr1_czt()
+    counts = expected_spectrum(detector, [GammaLine(energy_keV, 1.0)]).total_cps.copy()
+    counts[:DEFAULT_LLD_CHANNEL] = 0.0  # the device reports nothing below its LLD
+    if window_keV is None:
+        return float(counts.sum())
+    rois = net_windows([_Window(*window_keV)], detector.energy_cal_keV, detector.n_channels)
+    return float(rois.net(counts)[1][0])
 
 
 def _run(config: Any) -> int:

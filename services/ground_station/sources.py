@@ -46,9 +46,10 @@ CS137 = "Cs137"
 RTK = "rtk_fixed"
 MAIN_LINE_MIN_KEV = 100.0
 
-CountsPerPhoton = Callable[[float, bool], float]
-"""The CZT's counts per incident photon at an energy (keV): photopeak only (True) or all
-counts of its spectrum (False). The launcher passes the detector model it knows."""
+CountsPerPhoton = Callable[[float, tuple[float, float] | None], float]
+"""The CZT's counts per incident photon at an energy (keV): with a window (lo, hi keV), the net
+counts the sensor's side-window subtraction reports in that ROI; without, all the counts of its
+spectrum (its gross rate). The launcher passes the detector model it knows."""
 
 
 @lru_cache(maxsize=1)
@@ -110,13 +111,18 @@ def channel_spec(
     if counts_per_photon is None or not counted:
         return spec
 
-    def peak(e: float) -> float:
-        return counts_per_photon(e, True)
+    rois = same_roi_windows(roi_windows_keV)
+
+    def net(e: float) -> float:
+        # every line's net in every ROI of the channel, as a check source would calibrate it:
+        # the photopeak inside the window minus what its tail and continuum put into the side
+        # windows (a window seen in several placements counts once, at their mean response)
+        return sum(sum(counts_per_photon(e, w) for w in windows) / len(windows) for windows in rois)
 
     def gross(e: float) -> float:
-        return counts_per_photon(e, False)
+        return counts_per_photon(e, None)
 
-    per_bq = counts_per_decay_at_1m(counted, peak)
+    per_bq = counts_per_decay_at_1m(lines, net)
     # the gross equivalent counts every line of the nuclide, X-rays too, as a bare source emits
     # them and the emulated world sends them (Cs-137's 32 keV Ba X-rays add ~20 % to its gross)
     gross_per_bq = counts_per_decay_at_1m(lines, gross)
@@ -130,6 +136,20 @@ def channel_spec(
         cps_at_1m_per_mbq=per_bq * 1e6,
         dose_uSv_h_per_mbq=dose_rate_usv_h_per_mbq_at_1m(lines),
     )
+
+
+def same_roi_windows(
+    windows_keV: Iterable[tuple[float, float]],
+) -> list[list[tuple[float, float]]]:
+    """Windows grouped into ROIs: overlapping windows are one ROI placed differently over the
+    mission (another resolution model, a restarted sensor), distinct lines do not overlap."""
+    groups: list[list[tuple[float, float]]] = []
+    for lo, hi in sorted(windows_keV):
+        if groups and lo < max(h for _, h in groups[-1]):
+            groups[-1].append((lo, hi))
+        else:
+            groups.append([(lo, hi)])
+    return groups
 
 
 def _air_mu(nuclide: str) -> float:
@@ -337,10 +357,11 @@ class SourceInputs:
         counts = measurement_channels(m)
         offsets = measurement_offsets(m)
         offset_vars = measurement_offset_vars(m)
-        for nuclide, rois in roi_channels(m.rois).items():
-            self.roi_windows_keV.setdefault(nuclide, set()).update(
-                (r.lo_keV, r.hi_keV) for r in rois
-            )
+        if is_sensor_kind(m.sensor_id, "czt"):  # the channels count CZT ROIs only
+            for nuclide, rois in roi_channels(m.rois).items():
+                self.roi_windows_keV.setdefault(nuclide, set()).update(
+                    (r.lo_keV, r.hi_keV) for r in rois
+                )
         ok = usable(m)
         for name, n in counts.items():
             bins = self.channels.get(name)

@@ -159,3 +159,21 @@ def test_the_final_estimate_finds_the_source() -> None:
     assert best["strength_cps_at_1m"] == pytest.approx(STRENGTH_CPS_1M, rel=0.05)
     assert best["ellipse_95"]["major_m"] > best["ellipse_95"]["minor_m"] > 0
     assert final.status() == {"gross": "ok", "Cs137": "ok"}
+
+
+def test_roi_windows_come_from_the_czt_only() -> None:
+    """The CLYC's wider ROIs of the same lines are not CZT windows: calibrating the CZT channel
+    on them too counted each line twice and halved the strengths."""
+    inputs = SourceInputs()
+    inputs.add(_fused())
+    clyc_roi = RoiCounts(name="cs137_662", lo_keV=612, hi_keV=711, counts=9, rate_cps=90.0)
+    inputs.add(_fused(sensor_id="clyc-E1", rois=[clyc_roi]))
+    assert inputs.roi_windows_keV["Cs137"] == {(640, 684)}
+
+
+def test_overlapping_windows_are_one_roi() -> None:
+    from services.ground_station.sources import same_roi_windows
+
+    groups = same_roi_windows([(1300.0, 1364.0), (1145.0, 1202.0), (1150.0, 1196.0)])
+    assert groups == [[(1145.0, 1202.0), (1150.0, 1196.0)], [(1300.0, 1364.0)]]
+    assert same_roi_windows([]) == []
