@@ -55,7 +55,7 @@ class SourceOptions:
     """What the final estimate knows beyond the recording."""
 
     estimate: EstimateOptions = field(default_factory=EstimateOptions)
-    counts_per_photon: Callable[[float, bool], float] | None = None
+    counts_per_photon: Callable[[float, tuple[float, float] | None], float] | None = None
     """The CZT's response (activity, dose, gross strength from a photopeak channel)."""
 
 
@@ -134,6 +134,7 @@ def properties(entry: dict[str, Any], index: int, mission_id: str) -> dict[str, 
         open=entry["open"],
         flags=entry["flags"],
         channel_strength_cps_at_1m=entry["channel_strength_cps_at_1m"],
+        position_channel=entry.get("position_channel", entry["channel"]),
         mission_id=mission_id,
     )
     return out

@@ -484,8 +484,29 @@ def reported_channels(results: Sequence[ChannelResult], identified: Iterable[str
 def reported_entries(
     results: Sequence[ChannelResult], identified: Iterable[str]
 ) -> list[dict[str, Any]]:
-    """`sources_estimated`: the reported channels' sources, strongest first."""
+    """`sources_estimated`: the reported channels' sources, strongest first; a nuclide source
+    that is unambiguously a gross-channel source takes that one's position (gross_positions)."""
+    from services.ground_station.gross_positions import adopt_gross_positions
+
     chosen = set(reported_channels(results, identified))
     out = [e for r in results if r.spec.name in chosen for e in entries(r)]
+    gross = next((r for r in results if r.spec.name == GROSS), None)
+    if GROSS in chosen or gross is None:
+        out = [{**e, "position_channel": e["channel"]} for e in out]
+    else:
+        specs = {r.spec.name: r.spec for r in results if r.spec.name in chosen}
+        out = adopt_gross_positions(
+            out,
+            entries(gross),
+            {n: _mbq_per_gross_cps(s) for n, s in specs.items()},
+            {n: s.dose_uSv_h_per_mbq for n, s in specs.items()},
+        )
     out.sort(key=lambda e: -e["strength_cps_at_1m"])
     return out
+
+
+def _mbq_per_gross_cps(spec: ChannelSpec) -> float | None:
+    """MBq per gross cps at 1 m of the channel's nuclide (None: no detector model)."""
+    if not spec.cps_at_1m_per_mbq:
+        return None
+    return 1.0 / (spec.cps_at_1m_per_mbq * spec.to_gross)
