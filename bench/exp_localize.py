@@ -150,6 +150,11 @@ def summarise(name: str, runs: list[dict]) -> dict:
     }
 
 
+def cell(v: float | None, pct: bool = False) -> str:
+    """A table cell: a dash for None, a percentage or two decimals."""
+    return "–" if v is None else (f"{100 * v:.1f} %" if pct else f"{v:.2f}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
@@ -165,11 +170,8 @@ def main() -> int:
         "strength error median / max | in 95 % ellipse | open | map maximum error (m) |"
     )
     print("|---|---|---|---|---|---|---|---|")
+    f = cell
     for r in rows:
-
-        def f(v, pct=False):
-            return "–" if v is None else (f"{100 * v:.1f} %" if pct else f"{v:.2f}")
-
         print(
             f"| {r['scenario']} | {r['found']} / {r['true_total']} | {r['spurious']} | "
             f"{f(r['pos_err_m_median'])} / {f(r['pos_err_m_max'])} | "

@@ -18,11 +18,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 from pathlib import Path
 
 import numpy as np
-from exp_localize import score_scenario
+from exp_localize import cell, score_scenario, summarise
 
 from shared.scenario import parse_scenario
 
@@ -89,31 +88,13 @@ def main() -> int:
     rows = []
     for k in sorted({r["k"] for r in runs}):
         mine = [r for r in runs if r["k"] == k]
-        pos = [e for r in mine for e in r["pos_err_m"]]
-        st = [e for r in mine for e in r["strength_err"]]
-        cov = [c for r in mine for c in r["covered"]]
-        rows.append(
-            {
-                "k": k,
-                "trials": len(mine),
-                "right_count": sum(r["found"] == r["true"] and r["spurious"] == 0 for r in mine),
-                "found": sum(r["found"] for r in mine),
-                "true_total": sum(r["true"] for r in mine),
-                "spurious": sum(r["spurious"] for r in mine),
-                "pos_err_m_median": statistics.median(pos) if pos else None,
-                "pos_err_m_max": max(pos) if pos else None,
-                "strength_err_median": statistics.median(st) if st else None,
-                "strength_err_max": max(st) if st else None,
-                "coverage_95": sum(cov) / len(cov) if cov else None,
-            }
-        )
+        right = sum(r["found"] == r["true"] and r["spurious"] == 0 for r in mine)
+        rows.append({"k": k, "trials": len(mine), "right_count": right, **summarise(str(k), mine)})
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
 
-    def f(v: float | None, pct: bool = False) -> str:
-        return "–" if v is None else (f"{100 * v:.1f} %" if pct else f"{v:.2f}")
-
+    f = cell
     print(
         "| sources | trials | right count | found / true | spurious | position error median / "
         "max (m) | strength error median / max | in 95 % ellipse |"

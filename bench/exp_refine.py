@@ -22,7 +22,7 @@ import statistics
 from collections.abc import Callable
 
 import msgspec
-from exp_localize import score, summarise
+from exp_localize import cell, score, summarise
 
 from shared.scenario import Scenario
 
@@ -83,9 +83,7 @@ def main() -> int:
         print(json.dumps(rows, indent=2))
         return 0
 
-    def f(v: float | None, pct: bool = False) -> str:
-        return "–" if v is None else (f"{100 * v:.1f} %" if pct else f"{v:.2f}")
-
+    f = cell
     print(
         "| scenario | arm | found / true | spurious | position error median / max (m) | "
         "strength error median / max | in 95 % ellipse | weakest: position error median / max (m) "
