@@ -61,7 +61,7 @@ DoseRate = Annotated[float, Meta(ge=-1.0, le=1e12, description="µSv/h; -1 = not
 SchemaVersion = Literal[1]
 SensorKind = Literal["czt", "clyc"]
 FixQuality = Literal["none", "2d", "3d", "dgps", "rtk_float", "rtk_fixed"]
-MissionMode = Literal["seek", "contour", "hold", "abort", "survey"]
+MissionMode = Literal["seek", "contour", "hold", "abort", "survey", "refine"]
 AbortAction = Literal["land", "rtl"]
 HealthStatus = Literal["starting", "ok", "degraded", "failed"]
 
@@ -550,6 +550,14 @@ class Mission(Message, tag="mission", kw_only=True):
     battery_reserve_fraction: Fraction = 0.2
     """A drone whose battery (as its autopilot reports it) falls below this fraction returns to
     launch on its own and leaves the formation; the others fly on. Preflight is no-go below it."""
+    refine_east_m: LocalM = 0.0
+    refine_north_m: LocalM = 0.0
+    """Refine: the source estimate the swarm orbits (local ENU). It travels in the signed
+    mission, not in a message of its own, so that only the ground can steer the swarm."""
+    refine_radius_m: Annotated[float, Meta(ge=0.0, le=1000.0)] = 0.0
+    """Refine: the orbit's radius (> 0 in mode `refine`; the whole orbit inside the geofence)."""
+    refine_channel: Annotated[str, Meta(max_length=64)] = ""
+    """Refine: the estimate's channel the target came from ('gross', an ROI), for the record."""
     signer: Signer = ""
     """Who signed it (a `ground-{id}` identity); a secure fleet accepts only signed missions."""
     sig: Signature = b""
@@ -575,12 +583,32 @@ class Mission(Message, tag="mission", kw_only=True):
                 raise ValueError("a survey needs area_min_m below area_max_m")
             if self.line_spacing_m < 0.1 or (n1 - n0) / self.line_spacing_m > 10_000:
                 raise ValueError("a survey needs line_spacing_m >= 0.1 and at most 10000 lanes")
+        if self.mode == "refine":
+            self._check_refine()
         if self.altitude_m > self.geofence.max_up_m:
             # the agent clamps every setpoint into the fence: such a mission could never
             # reach its altitude, so it is refused where it is written, not discovered in flight
             raise ValueError(
                 f"altitude_m {self.altitude_m} exceeds the geofence's max_up_m "
                 f"{self.geofence.max_up_m}"
+            )
+
+    def _check_refine(self) -> None:
+        """An orbit the agents could fly whole: a radius, and every point inside the fence
+        (they clamp setpoints to it, so a cut orbit would fly a different path)."""
+        r, fence = self.refine_radius_m, self.geofence
+        e, n = self.refine_east_m, self.refine_north_m
+        if r <= 0.0:
+            raise ValueError("a refine mission needs refine_radius_m > 0")
+        if not (
+            fence.min_east_m <= e - r
+            and e + r <= fence.max_east_m
+            and fence.min_north_m <= n - r
+            and n + r <= fence.max_north_m
+        ):
+            raise ValueError(
+                f"refine_east_m, refine_north_m, refine_radius_m: the orbit of {r} m about "
+                f"({e}, {n}) leaves the geofence"
             )
 
 

@@ -61,6 +61,10 @@ class MissionFile(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, froz
     area_min_m: tuple[float, float] = (0.0, 0.0)
     area_max_m: tuple[float, float] = (0.0, 0.0)
     line_spacing_m: float = 0.0
+    refine_east_m: float = 0.0
+    refine_north_m: float = 0.0
+    refine_radius_m: float = 0.0
+    refine_channel: str = ""
 
     def to_message(self, t_ns: int, seq: int) -> Mission:
         """The validated `Mission` message (ranges checked by decoding, as on the wire)."""

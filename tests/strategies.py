@@ -109,6 +109,13 @@ def _fix_cross_field_rules(name: str, value: dict[str, Any]) -> dict[str, Any]:
             value["area_min_m"], value["area_max_m"] = tuple(lo), tuple(hi)
             span = value["area_max_m"][1] - value["area_min_m"][1]
             value["line_spacing_m"] = max(value["line_spacing_m"], 0.1, span / 10_000)
+        if value["mode"] == "refine":  # an orbit inside the fence whatever was drawn
+            fence = value["geofence"]
+            half_e = (fence["max_east_m"] - fence["min_east_m"]) / 2
+            half_n = (fence["max_north_m"] - fence["min_north_m"]) / 2
+            value["refine_east_m"] = fence["min_east_m"] + half_e
+            value["refine_north_m"] = fence["min_north_m"] + half_n
+            value["refine_radius_m"] = min(max(value["refine_radius_m"], 1e-3), half_e, half_n)
         recalled = {r["uas_id"]: r for r in value.get("recalled", [])}  # one recall per drone
         value["recalled"] = list(recalled.values())
         ceiling_m = value["geofence"].get("max_up_m", 120.0)

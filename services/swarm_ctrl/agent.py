@@ -6,8 +6,8 @@
 1. waits for the mission (`MissionWatch`: datum, altitude, geofence, speeds, `on_abort`);
 2. opens the autopilot link (`--autopilot`, a MAVLink connection string, e.g.
    `udpout:127.0.0.1:5762`) and, at the first HEARTBEAT, declares `rs/{f}/uas/{u}/alive`;
-3. while the mission mode is `seek`, `contour` or `survey`: establishes the frame (EKF origin
-   in fleet ENU), GUIDED/OFFBOARD, arms, takes off to `mission.altitude_m`, then streams
+3. while the mission mode is `seek`, `contour`, `survey` or `refine`: establishes the frame
+   (EKF origin in fleet ENU), GUIDED/OFFBOARD, arms, takes off to `mission.altitude_m`, then streams
    setpoints at 20 Hz from `rs/{f}/swarm/cmd` (`SwarmCommand`, plain subscription) through the
    `SetpointPlanner` (stale / replayed / impossible / no-slot commands are rejected and
    counted, setpoints clamped to the geofence). Without a fresh command for 1 s the setpoint is
@@ -77,7 +77,7 @@ from shared.signing import TrustStore, from_environment
 
 log = logging.getLogger(__name__)
 
-FLY_MODES = ("seek", "contour", "survey")
+FLY_MODES = ("seek", "contour", "survey", "refine")
 SETPOINT_RATE_HZ = 20.0
 HEARTBEAT_LOST_S = 3.0
 HOLD_AFTER_S = 1.0

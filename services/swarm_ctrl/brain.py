@@ -12,6 +12,14 @@ A drone the mission lists in `recalled` (sent back by the operator), or that hol
 `rs/{f}/uas/{u}/returning` (its agent sent it home: battery below the mission's reserve), gets
 no slot and adds no reading: the formation re-spaces over the others, as for a lost drone.
 
+Mission `refine` (a revision the ground issues to spend spare flight time on the least certain
+source estimate): the flying members go evenly onto a circle of `refine_radius_m` about
+(`refine_east_m`, `refine_north_m`) and turn on it at a safe fraction of the mission's speed
+(`shared.swarm.refine.OrbitFlight`, `shared.swarm.refine_leg`). The orbit is an ordinary
+`SwarmCommand` (centre = target, radius, spin phase and rate, a slot per member), so the agents
+advance their slots between commands and gate it as any other. A revision with another target
+starts a new orbit; a survey interrupted by a refinement keeps its lanes.
+
 Replicas: several brains (`--id brain-a`, `--id brain-b`) may run at once; exactly one is
 active, chosen by `LeaderElection` over liveliness tokens (`shared/swarm/election.py`:
 candidates `rs/{f}/swarm/candidate/{id}`, the active one holds `rs/{f}/swarm/leader/{id}`).
@@ -30,6 +38,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import os
 import sys
 import time
@@ -59,6 +68,8 @@ from shared.signing import SigningKey, TrustStore, from_environment, sign
 from shared.swarm.config import ControllerConfig
 from shared.swarm.controller import SwarmController
 from shared.swarm.election import LeaderElection, candidate_key, leader_key, parse_token
+from shared.swarm.refine import OrbitCommand, OrbitFlight, RefineTarget
+from shared.swarm.refine_leg import orbit_speed_mps
 from shared.swarm.types import MemberReading, Mode, SwarmDecision
 
 log = logging.getLogger(__name__)
@@ -151,6 +162,8 @@ class Brain:
         self.adopted = 0
         self.survey: SurveyFlight | None = None
         self.last_survey: SurveyStatus | None = None
+        self.orbit: OrbitFlight | None = None
+        self.last_orbit: OrbitCommand | None = None
         self._t0 = time.monotonic()
 
     def now_s(self) -> float:
@@ -167,21 +180,40 @@ class Brain:
             self.controller = SwarmController(config)
         else:
             self.controller.set_mission(config.mode, config.contour_cps)
-        if mission.mode != "survey":
-            self.survey = None
-        elif (
-            self.survey is None
-            or self.mission is None
-            or (self.mission.mission_id != mission.mission_id)
-        ):
-            self.survey = SurveyFlight(
-                mission.area_min_m, mission.area_max_m, mission.line_spacing_m,
-                speed_mps=mission.max_speed_mps,
-            )  # fmt: skip
+        same_mission = self.mission is not None and self.mission.mission_id == mission.mission_id
+        self.orbit = self._orbit_for(mission, self.orbit if same_mission else None)
+        if mission.mode == "survey":
+            if self.survey is None or not same_mission:
+                self.survey = SurveyFlight(
+                    mission.area_min_m, mission.area_max_m, mission.line_spacing_m,
+                    speed_mps=mission.max_speed_mps,
+                )  # fmt: skip
+        elif mission.mode != "refine" or not same_mission:
+            self.survey = None  # a refinement keeps the survey's progress for after it
         self.mission = mission
         log.info(
             "mission applied", extra={"fields": {"mode": config.mode, "id": mission.mission_id}}
         )
+
+    @staticmethod
+    def _orbit_for(mission: Mission, current: OrbitFlight | None) -> OrbitFlight | None:
+        """The orbit a refine mission asks for: the current one while the target is the same
+        (a recall, say, re-spaces it), a new one for a new target; None in other modes."""
+        if mission.mode != "refine":
+            return None
+        target = RefineTarget(
+            mission.refine_east_m, mission.refine_north_m, mission.refine_radius_m,
+            mission.refine_channel or "gross",
+        )  # fmt: skip
+        if current is not None and current.target == target:
+            return current
+        speed = orbit_speed_mps(mission.max_speed_mps, mission.refine_radius_m)
+        log.info(
+            "refine orbit",
+            extra={"fields": {"east_m": target.east_m, "north_m": target.north_m,
+                              "radius_m": target.radius_m, "speed_mps": speed}},
+        )  # fmt: skip
+        return OrbitFlight(target, speed)
 
     def on_fused(self, measurement: FusedMeasurement) -> None:
         if measurement.sensor_id.split("-", 1)[0] != self.sensor_kind:
@@ -204,9 +236,7 @@ class Brain:
         """One survey step: slots from the flying members' fresh positions (None: no one yet)."""
         assert self.survey is not None and self.mission is not None
         now = self.now_s()
-        flying = {
-            u for u in self.members if self.mission.recall_of(u) is None and u not in self.returning
-        }
+        flying = self.flying()
         positions = {
             uas: (m.east_m, m.north_m)
             for uas, (m, received) in sorted(self.latest.items())
@@ -220,6 +250,74 @@ class Brain:
             log.info("survey complete", extra={"fields": {"lanes": status.lanes_total}})
         self.last_survey = status
         return status
+
+    def flying(self) -> set[str]:
+        """Members with a slot: neither recalled by the operator nor returning on their own."""
+        assert self.mission is not None
+        return {
+            u for u in self.members if self.mission.recall_of(u) is None and u not in self.returning
+        }
+
+    def refine_tick(self) -> OrbitCommand | None:
+        """One orbit step over the flying members' last positions (None: no one yet).
+
+        Last positions, not only fresh ones: a member whose reading is late for a moment
+        keeps its place on the circle instead of making the others re-space twice."""
+        assert self.orbit is not None and self.mission is not None
+        flying = self.flying()
+        positions = {
+            uas: (m.east_m, m.north_m)
+            for uas, (m, _received) in sorted(self.latest.items())
+            if uas in flying
+        }
+        if not positions:
+            return None
+        self.last_orbit = self.orbit.step(self.now_s(), positions)
+        return self.last_orbit
+
+    def refine_command(self, orbit: OrbitCommand, seq: int, t_ns: int) -> SwarmCommand:
+        """The orbit as a formation command: the agents turn their slots at the spin rate."""
+        assert self.mission is not None
+        return SwarmCommand(
+            t_ns=t_ns,
+            seq=seq,
+            brain_id=self.brain_id,
+            mission_id=self.mission.mission_id,
+            mode="refine",
+            center_east_m=orbit.east_m,
+            center_north_m=orbit.north_m,
+            altitude_m=self.mission.altitude_m,
+            vel_east_mps=0.0,
+            vel_north_mps=0.0,
+            heading_rad=0.0,
+            radius_m=orbit.radius_m,
+            spin_phase_rad=math.remainder(orbit.spin_phase_rad, 2.0 * math.pi),
+            spin_rate_radps=orbit.spin_rate_radps,
+            slots=[WireSlot(s.uas_id, s.index, s.east_m, s.north_m) for s in orbit.slots],
+            valid_for_s=COMMAND_VALID_S,
+        )
+
+    def refine_state(self, orbit: OrbitCommand, seq: int, t_ns: int) -> SwarmState:
+        """The orbit for operators and the recorder; T_avg over the usable readings."""
+        usable = [r.rate_cps for r in self.readings(self.now_s()) if r.usable]
+        return SwarmState(
+            t_ns=t_ns,
+            seq=seq,
+            brain_id=self.brain_id,
+            mode="refine",
+            members=sorted(self.members),
+            t_avg_cps=sum(usable) / len(usable) if usable else 0.0,
+            grad_east_cps_per_m=0.0,
+            grad_north_cps_per_m=0.0,
+            theta_h_rad=0.0,
+            heading_rad=0.0,
+            error_cps=0.0,
+            r_c=0.0,
+            spin_rate_radps=orbit.spin_rate_radps,
+            estimator="refine",
+            survey_lanes_done=self.last_survey.lanes_done if self.last_survey else 0,
+            survey_lanes_total=self.last_survey.lanes_total if self.last_survey else 0,
+        )
 
     def survey_command(self, status: SurveyStatus, seq: int, t_ns: int) -> SwarmCommand:
         """Every flying member's carrot as its slot; no velocity, no spin (docs/swarm.md)."""
@@ -465,7 +563,18 @@ class Brain:
         next_tick = time.monotonic()
         while True:
             active = self._elect()
-            if self.survey is not None:
+            mode = self.mission.mode if self.mission is not None else None
+            if mode == "refine" and self.orbit is not None:
+                orbit = self.refine_tick()
+                if orbit is not None and orbit.slots and active:
+                    t_ns = time.time_ns()
+                    command = self.refine_command(orbit, commands.next_seq(), t_ns)
+                    commands.put(command if self.key is None else sign(command, self.key))
+                    states.put(self.refine_state(orbit, states.next_seq(), t_ns))
+                next_tick += period
+                await asyncio.sleep(max(0.0, next_tick - time.monotonic()))
+                continue
+            if mode == "survey" and self.survey is not None:
                 status = self.survey_tick()
                 if status is not None and status.slots and active:
                     t_ns = time.time_ns()
@@ -491,7 +600,14 @@ class Brain:
         d = self.last_decision
         if not self.election.active:
             return "ok", role
-        if self.survey is not None:
+        if self.mission.mode == "refine" and self.orbit is not None:
+            t = self.orbit.target
+            flying = len(self.last_orbit.slots) if self.last_orbit is not None else 0
+            return "ok", (
+                f"{role}: refine: orbit of {t.radius_m:.1f} m about ({t.east_m:.1f}, "
+                f"{t.north_m:.1f}), {flying} flying"
+            )
+        if self.mission.mode == "survey" and self.survey is not None:
             sv = self.last_survey
             if sv is None:
                 return "ok", f"{role}: survey: waiting for members"
