@@ -32,6 +32,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-live-sources", action="store_false", dest="live_sources", default=None,
         help="do not re-estimate the sources live (rs/{fleet}/ground/sources)",
     )  # fmt: skip
+    refine = parser.add_argument_group("refinement (docs/swarm.md, mode refine)")
+    refine.add_argument(
+        "--refine-s", type=float, metavar="S",
+        help="after the main mission, orbit the least certain source estimate for S s "
+        "(default 0: off)",
+    )  # fmt: skip
+    refine.add_argument(
+        "--refine-after-s", type=float, metavar="S",
+        help="a contour or seek mission's length before the refinement (a survey: its lanes)",
+    )  # fmt: skip
+    refine.add_argument(
+        "--refine-orbit-cps", type=float, metavar="CPS",
+        help="gross rate the refined source alone gives on the orbit (sets its radius; "
+        "default 5000)",
+    )  # fmt: skip
     parser.add_argument("--set", action="append", dest="overrides", metavar="KEY=VALUE",
                         help="override a mission.toml value")  # fmt: skip
     parser.add_argument(

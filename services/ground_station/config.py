@@ -37,6 +37,13 @@ class GroundStationConfig(ServiceConfig, frozen=True):
     """Serve the console over HTTPS with this certificate and key (given together)."""
     live_sources: bool = True
     """Re-estimate the sources live and publish them on `rs/{f}/ground/sources`."""
+    refine_s: Annotated[float, msgspec.Meta(ge=0.0, le=86400.0)] = 0.0
+    """Spare flight time after the main mission, spent orbiting the least certain source
+    estimate (the automatic refiner); 0: off."""
+    refine_after_s: Annotated[float, msgspec.Meta(ge=0.0, le=86400.0)] | None = None
+    """A contour or seek mission's length before the refinement (a survey's is its lanes)."""
+    refine_orbit_cps: Annotated[float, msgspec.Meta(gt=0.0, le=1e7)] = 5000.0
+    """Gross counts/s the refined source alone should give on the orbit (sets its radius)."""
 
     @property
     def http_address(self) -> tuple[str, int] | None:
@@ -56,5 +63,7 @@ class GroundStationConfig(ServiceConfig, frozen=True):
                 parse_http_address(self.http)
             except ValueError as error:
                 raise invalid("http", str(error)) from None
+        if self.refine_s > 0 and not self.live_sources:
+            raise invalid("refine_s", "the refinement needs the live source estimate")
         if self.staged and self.http is None:
             raise invalid("staged", "needs a dashboard address (the console starts the mission)")

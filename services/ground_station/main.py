@@ -5,8 +5,10 @@ from __future__ import annotations
 import logging
 import os
 import sys
+from collections.abc import Coroutine
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from services.ground_station.config import GroundStationConfig
 from services.ground_station.live_sources import LiveOptions, LiveSources
@@ -15,12 +17,16 @@ from services.ground_station.service import GroundStation
 from services.ground_station.source_products import SourceOptions
 from services.ground_station.sources import CountsPerPhoton, EstimateOptions
 from shared.config import ConfigError
+from shared.lifecycle import running
 from shared.log import setup_logging
 from shared.mesh.runtime import ServiceIdentity, ServiceRuntime, run_event_loop, serve
 from shared.messages import Mission
 from shared.mission import load_mission
 from shared.pki import PkiError
 from shared.signing import from_environment
+
+if TYPE_CHECKING:
+    from services.ground_station.console.desk import MissionDesk
 
 log = logging.getLogger(__name__)
 
@@ -82,6 +88,43 @@ def source_options(
                          counts_per_photon)  # fmt: skip
 
 
+def refine_desk(config: GroundStationConfig, station: GroundStation) -> MissionDesk | None:
+    """Without a console, the refiner's own mission desk (no operator can act on it)."""
+    from services.ground_station.console.control import MissionControl
+    from services.ground_station.console.desk import MissionDesk
+
+    if config.refine_s <= 0:
+        return None
+    return MissionDesk(station, MissionControl(station.mission), drones=list)
+
+
+def _refine_pass(
+    config: GroundStationConfig,
+    station: GroundStation,
+    desk: MissionDesk | None,
+    runtime: ServiceRuntime,
+) -> list[Coroutine[Any, Any, None]]:
+    """The refinement pass's loop (none when refine_s is 0). A console's refine action without
+    a target flies the pass's choice, or without a pass the least certain estimate."""
+    from services.ground_station.refine_pass import RefinePass
+    from services.ground_station.refiner import Refiner, candidates
+    from shared.swarm.refine import choose_target
+
+    if desk is None:
+        return []
+    if config.refine_s <= 0:
+        desk.choose_refine = lambda: choose_target(
+            candidates(station.sources), orbit_cps=config.refine_orbit_cps
+        )
+        return []
+    after_s = None if desk.control.plan.mode == "survey" else config.refine_after_s
+    refiner = Refiner(config.refine_s, after_s, orbit_cps=config.refine_orbit_cps)
+    refine = RefinePass(refiner, desk, lambda: station.sources, count=runtime.count)
+    desk.choose_refine = refine.choose
+    station.observers.append(refine.observe)
+    return [refine.run()]
+
+
 def run(config: GroundStationConfig, counts_per_photon: CountsPerPhoton | None = None) -> int:
     """Run until SIGTERM/SIGINT (then write the products); 2 when the mission file, the
     console's files or the dashboard address cannot be used, before joining the mesh.
@@ -111,6 +154,13 @@ def run(config: GroundStationConfig, counts_per_photon: CountsPerPhoton | None =
         print(
             f"radswarm ground: --identity {key.common_name}: missions are signed by a ground "
             "identity (ground-ID)",
+            file=sys.stderr,
+        )
+        return 2
+    if config.refine_s > 0 and config.refine_after_s is None and mission.mode != "survey":
+        print(
+            f"radswarm ground: --refine-s with a {mission.mode} mission needs --refine-after-s "
+            "(the main mission's length)",
             file=sys.stderr,
         )
         return 2
@@ -145,12 +195,16 @@ def run(config: GroundStationConfig, counts_per_photon: CountsPerPhoton | None =
             runtime, mission, Path(config.out), products, live_sources=live, key=key
         )
         if http is None:
-            await station.run()
+            desk = refine_desk(config, station)
+            async with running(*_refine_pass(config, station, desk, runtime)):
+                await station.run()
             return
         from services.ground_station.dashboard.server import serve_dashboard
 
-        async with serve_dashboard(station, *http, options):
-            await station.run()
+        async with serve_dashboard(station, *http, options) as server:
+            desk = server.console.desk if server.console is not None else None
+            async with running(*_refine_pass(config, station, desk, runtime)):
+                await station.run()
 
     if http is not None:
         from services.ground_station.dashboard.server import DashboardBindError, check_bindable

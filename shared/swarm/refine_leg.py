@@ -17,6 +17,9 @@ MAX_ORBIT_RATE_RADPS = 1.0
 """Turn rate ceiling on a small orbit (a 1 m orbit at 1 m/s would turn a radian a second)."""
 MIN_LEG_S = 15.0
 """A leg lasts at least this long: enough counts for the live estimate to move (≥ 15 runs)."""
+AUTO_REFINER = "auto-refiner"
+"""`issued_by` of the revisions the ground's automatic refiner puts (the demo waits for its
+closing one)."""
 
 
 def orbit_speed_mps(max_speed_mps: float, radius_m: float) -> float:

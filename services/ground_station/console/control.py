@@ -13,6 +13,12 @@ brain already follow, so the agents' freshness, fence and replay rules apply unc
 | abort (land / rtl) | running, paused | mode `abort`, `on_abort` = the action |
 | return / land one drone | running, paused | the same mode, the drone added to `recalled` |
 | edit | any | the new plan, in the mode the state calls for |
+| refine | running | mode `refine`: the swarm orbits the target (`refine_*` fields) |
+| refine_end | running, in mode refine | the plan's mode again |
+
+A refine leg (the ground's automatic refiner, `issued_by` `auto-refiner`, or an operator) keeps
+the mission running: a recall during it keeps the orbit, pause and resume put the plan's mode
+back afterwards, an edit flies the new plan.
 
 Each revision's `t_ns` is above the previous one (services keep the newest; agents fly again
 only for a newer one) and carries the operator in `issued_by`. Starting is refused while a
@@ -29,6 +35,7 @@ import msgspec
 
 from services.ground_station.console.preflight import DroneVerdict, blockers
 from shared.messages import AbortAction, Mission, MissionMode, Recall
+from shared.swarm.refine import RefineTarget
 
 State = Literal["staged", "running", "paused", "aborted"]
 FLY_MODES = ("seek", "contour", "survey")
@@ -71,6 +78,8 @@ class MissionControl:
     state: State = "running"
     current: Mission = field(init=False)
     recalled: dict[str, AbortAction] = field(default_factory=dict)
+    refining: RefineTarget | None = None
+    """The orbit in force while the mission flies a refine leg; None otherwise."""
 
     def __post_init__(self) -> None:
         self.recalled = {r.uas_id: r.action for r in self.plan.recalled}
@@ -123,7 +132,30 @@ class MissionControl:
     def resume(self, operator: str, now_ns: int) -> Outcome:
         self._require(("paused",), "resume")
         self.state = "running"
+        self.refining = None
         return self._put("resume", operator, now_ns, self.plan.mode)
+
+    def refine(self, operator: str, now_ns: int, target: RefineTarget, **detail: Any) -> Outcome:
+        """A refine leg: orbit `target`. Refused (400) when the orbit leaves the geofence."""
+        self._require(("running",), "refine")
+        previous, in_force = self.refining, self.current
+        self.refining = target
+        try:
+            outcome = self._put("refine", operator, now_ns, "refine", **detail)
+            # as receivers will decode it: the ranges too, not only the cross-field rules
+            msgspec.convert(msgspec.to_builtins(outcome.mission), Mission)
+        except (msgspec.ValidationError, ValueError) as error:
+            self.refining, self.current = previous, in_force
+            raise ControlError(f"refine: {error}", 400) from error
+        return outcome
+
+    def refine_end(self, operator: str, now_ns: int, **detail: Any) -> Outcome:
+        """The refinement is over: the plan's mode again."""
+        self._require(("running",), "end a refinement")
+        if self.refining is None:
+            raise ControlError("cannot end a refinement: no refine leg is flying")
+        self.refining = None
+        return self._put("refine_end", operator, now_ns, self.plan.mode, **detail)
 
     def abort(self, operator: str, now_ns: int, action: AbortAction | None = None) -> Outcome:
         self._require(("running", "paused"), "abort")
@@ -148,6 +180,7 @@ class MissionControl:
                     f"{', '.join(moved)} cannot change while the mission flies (abort first)"
                 )
         self.plan = plan
+        self.refining = None
         mode = {"running": plan.mode, "paused": "hold", "staged": "hold", "aborted": "abort"}
         changed = sorted(k for k in changes if k in EDITABLE)
         return self._put("edit", operator, now_ns, mode[self.state], changed=changed)
@@ -166,6 +199,10 @@ class MissionControl:
             "recalled": dict(sorted(self.recalled.items())),
             "revision": {"t_ns": self.current.t_ns, "seq": self.current.seq,
                          "mode": self.current.mode, "issued_by": self.current.issued_by},
+            "refine": None if self.refining is None else {
+                "east_m": self.refining.east_m, "north_m": self.refining.north_m,
+                "radius_m": self.refining.radius_m, "channel": self.refining.channel,
+            },
         }  # fmt: skip
 
     # --- internals --------------------------------------------------------------------------
@@ -188,6 +225,11 @@ class MissionControl:
     ) -> Outcome:
         previous = self.current
         t_ns = max(now_ns, previous.t_ns + 1)
+        orbit: dict[str, Any] = {}
+        if mode == "refine" and self.refining is not None:
+            t = self.refining
+            orbit = {"refine_east_m": t.east_m, "refine_north_m": t.north_m,
+                     "refine_radius_m": t.radius_m, "refine_channel": t.channel}  # fmt: skip
         mission = msgspec.structs.replace(
             self.plan,
             t_ns=t_ns,
@@ -196,6 +238,7 @@ class MissionControl:
             on_abort=on_abort or self.plan.on_abort,
             recalled=[Recall(u, a) for u, a in sorted(self.recalled.items())],
             issued_by=operator,
+            **orbit,
         )
         self.current = mission
         event = {
@@ -208,9 +251,15 @@ class MissionControl:
             "t_ns": t_ns,
             "seq": mission.seq,
             **({"on_abort": mission.on_abort} if mode == "abort" else {}),
+            **({"refine": _leg(orbit)} if orbit else {}),
             **detail,
         }
         return Outcome(mission, event)
+
+
+def _leg(orbit: Mapping[str, Any]) -> dict[str, Any]:
+    """A refine revision's target as its event records it (`east_m`, `north_m`, …)."""
+    return {name.removeprefix("refine_"): value for name, value in orbit.items()}
 
 
 def edited_plan(plan: Mission, changes: Mapping[str, Any]) -> Mission:

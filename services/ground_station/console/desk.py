@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 from services.ground_station.console.control import ControlError, MissionControl, Outcome
 from services.ground_station.console.preflight import DroneVerdict, NoPreflight, PreflightSource
 from shared.messages import AbortAction, Mission
+from shared.swarm.refine import RefineTarget
 
 if TYPE_CHECKING:
     from services.ground_station.service import GroundStation
@@ -27,6 +28,7 @@ log = logging.getLogger(__name__)
 
 MissionSigner = Callable[[Mission], Mission]
 RECENT_EVENTS = 50
+TARGET_FIELDS = ("east_m", "north_m", "radius_m")
 
 
 def unsigned(mission: Mission) -> Mission:
@@ -46,6 +48,8 @@ class MissionDesk:
     preflight: PreflightSource = field(default_factory=NoPreflight)
     sign_mission: MissionSigner = unsigned
     clock_ns: Callable[[], int] = time.time_ns
+    choose_refine: Callable[[], RefineTarget | None] = lambda: None
+    """The target a refine leg without one flies: the least certain live source estimate."""
     events: deque[dict[str, Any]] = field(default_factory=lambda: deque(maxlen=RECENT_EVENTS))
 
     def verdicts(self) -> dict[str, DroneVerdict]:
@@ -76,6 +80,11 @@ class MissionDesk:
                 outcome = control.recall(operator, now, uas, recall)
             elif action == "edit":
                 outcome = control.edit(operator, now, body)
+            elif action == "refine":
+                target, how = self._refine_target(body)
+                outcome = control.refine(operator, now, target, target_from=how, **_note(body))
+            elif action == "refine_end":
+                outcome = control.refine_end(operator, now, **_note(body))
             else:
                 raise ControlError(f"unknown action {action!r}", 404)
         except ControlError as error:
@@ -87,6 +96,34 @@ class MissionDesk:
         self.station.put_mission(self.sign_mission(outcome.mission), outcome.event)
         self.events.append(outcome.event)
         return outcome.event
+
+    def _refine_target(self, body: dict[str, Any]) -> tuple[RefineTarget, str]:
+        """The body's target (`east_m`, `north_m`, `radius_m`, optional `channel`), or with
+        none of them the least certain estimate; a partial or non-numeric one is refused."""
+        given = [name for name in TARGET_FIELDS if name in body]
+        if not given:
+            chosen = self.choose_refine()
+            if chosen is None:
+                raise ControlError("no source estimate to refine: give east_m, north_m, radius_m")
+            return chosen, "estimate"
+        if len(given) != len(TARGET_FIELDS):
+            raise ControlError("a refine target needs east_m, north_m and radius_m together", 400)
+        values = [body[name] for name in TARGET_FIELDS]
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
+            raise ControlError("east_m, north_m and radius_m must be numbers", 400)
+        channel = body.get("channel", "gross")
+        if not isinstance(channel, str) or not 1 <= len(channel) <= 64:
+            raise ControlError("channel must be a string of 1 to 64 characters", 400)
+        east, north, radius = (float(v) for v in values)
+        return RefineTarget(east, north, radius, channel), "operator"
+
+
+def _note(body: dict[str, Any]) -> dict[str, str]:
+    """The body's optional `reason` for the record (at most 200 characters)."""
+    reason = body.get("reason", "")
+    if not isinstance(reason, str) or len(reason) > 200:
+        raise ControlError("reason must be a string of at most 200 characters", 400)
+    return {"reason": reason} if reason else {}
 
 
 def _action(value: object) -> AbortAction | None:

@@ -43,7 +43,7 @@ log = logging.getLogger(__name__)
 COOKIE = "radswarm_session"
 CSRF_HEADER = "X-CSRF-Token"
 OPEN_PATHS = ("/", "/api/session", "/api/login", "/login")
-ACTIONS = ("start", "pause", "resume", "abort")
+ACTIONS = ("start", "pause", "resume", "abort", "refine", "refine_end")
 KDF_CONCURRENCY = 2
 """scrypt takes 32 MiB and is slow by design: at most this many checks at once, off the loop."""
 Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
