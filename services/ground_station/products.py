@@ -4,7 +4,8 @@
 - `measurements.csv`: one row per fused measurement;
 - `metrics.json`: as `radswarm sim run` (with the true field when the mission was simulated:
   `--scenario`), plus the recording's own numbers (fused measurements held and lost), the
-  map's numbers and which products were skipped and why;
+  map's numbers and which products were skipped and why; after a refinement its legs
+  (`refine`, `refine_products.py`), the contour and seek scores then being the main mission's;
 - `plot.png`: the field (in simulation), the true contour and the recorded paths;
 - `contour.geojson`, `contour.kml`: the T_r contour estimated from the measurements (`maps.py`,
   `geo_out.py`); `map.tif`: the estimated rate map as GeoTIFF (optional extra `geo`);
@@ -30,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from services.ground_station.recording import Recording
+from services.ground_station.refine_products import main_mission_end_ns, refine_entry
 from services.ground_station.source_products import FinalSources, SourceOptions, final_sources
 from services.ground_station.track import track_from_fixes, write_measurements
 from shared.geo import Datum
@@ -135,10 +137,12 @@ def write_products(
     if options.scenario_path is not None:
         path = options.scenario_path
         truth = writer.attempt("scenario (plot.png, scores)", lambda: _Truth.load(path))
+    main_end_ns = main_mission_end_ns(recording.revisions)
     if result is not None:
         write_track(out_dir / "track.csv", result)
         metrics["t0_ns"] = t0_ns
-        metrics = {**_track_metrics(result, truth), **metrics}
+        main_s = None if main_end_ns is None else (main_end_ns - t0_ns) / 1e9
+        metrics = {**_track_metrics(result, truth, main_s), **metrics}
         if truth is not None:
             writer.attempt("plot.png", lambda: _write_truth_plot(out_dir, truth, result))
     if survey is None:
@@ -149,6 +153,9 @@ def write_products(
         metrics["map"] = writer.attempt("map metrics", lambda: _map_metrics(survey, truth, result))
         writer.attempt("contour", lambda: _write_contour(out_dir, survey))
         writer.attempt("map.tif", lambda: _write_geotiff(out_dir, survey, writer))
+    if main_end_ns is not None:
+        end_ns = t0_ns + round(float(result.t_s[-1]) * 1e9) if result is not None else 0
+        metrics["refine"] = refine_entry(recording.revisions, end_ns, t0_ns if result else None)
     mission_id = recording.mission.mission_id if recording.mission else "unknown"
     from services.ground_station.n42_out import write_spectra
 
@@ -234,18 +241,29 @@ class _Truth:
             raise _Skip(str(error)) from error
 
 
-def _track_metrics(result: Track, truth: _Truth | None) -> dict[str, Any]:
+def _track_metrics(result: Track, truth: _Truth | None, main_s: float | None) -> dict[str, Any]:
+    """Scores against the scenario; with a refinement (`main_s`: when its first leg was put,
+    seconds on the track's clock) the contour and seek scores are those of the main mission,
+    as the orbits leave the contour on purpose; `duration_s` is the whole flight's."""
     from shared.mapping.contours import path_lengths_m
     from shared.mission_outputs import compute_metrics
 
     if truth is None:
         return {"path_length_m": [float(v) for v in path_lengths_m(result.members_m)]}
     present = _present(result)
-    metrics = compute_metrics(truth.scenario, truth.field, present)
+    scored = present
+    if main_s is not None:
+        first = int(np.argmax(np.all(np.isfinite(result.centers_m), axis=1)))
+        keep = present.t_s <= main_s - float(result.t_s[first])
+        if keep.sum() >= 2:
+            scored = Track(present.t_s[keep], present.members_m[keep], present.ids)
+    metrics = compute_metrics(truth.scenario, truth.field, scored)
     metrics["n_uas"] = len(present.ids)  # the drones recorded, not the scenario's default
     metrics.pop("sim_wall_s", None)
     metrics.pop("realtime_factor", None)
     metrics["duration_s"] = float(present.t_s[-1])
+    if scored is not present:
+        metrics["main_mission_s"] = float(scored.t_s[-1])
     return metrics
 
 

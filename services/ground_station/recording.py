@@ -49,6 +49,8 @@ class Recording:
     ledger: FusedLedger = field(default_factory=FusedLedger)
     identified: set[str] = field(default_factory=set)
     """Every nuclide any sensor identified during the mission (the source estimate's channels)."""
+    revisions: list[Mission] = field(default_factory=list)
+    """Every mission revision recorded (a few per operator action: the refinement's legs)."""
 
     @property
     def newest_seq(self) -> dict[str, int]:
@@ -79,6 +81,7 @@ class Recording:
             self.swarm.append(message)
         elif isinstance(message, Mission):
             self.mission = message
+            self.revisions.append(message)
         return True
 
     def note_newest(self, uas_id: str, seq: int) -> None:
