@@ -48,6 +48,7 @@ from shared.scenario import (
     load_scenario,
     mission_from_scenario,
 )
+from shared.swarm.refine_leg import AUTO_REFINER
 from shared.world_manifest import WorldManifest, load_manifest
 
 log = logging.getLogger(__name__)
@@ -58,6 +59,9 @@ SUCCESS_REL_RMSE = 0.08
 radius after reaching it (the seed's own indoor result), a seek when it ends within 2 m."""
 SUCCESS_SOURCE_ERROR_M = 2.0
 SUCCESS_SURVEY_COVERAGE = 0.95
+REFINE_GRACE_S = 30.0
+"""With a refinement, how long the demo waits past the main mission plus `refine_s` for the
+ground's refiner to hand the mission back (it starts counting at the first measurement)."""
 """A survey succeeds when every lane was flown and the true tracks passed ≥ 95 % of the area's
 line-spacing cells (`shared/swarm/coverage.py`)."""
 INSECURE_WARNING = (
@@ -126,7 +130,19 @@ class Demo:
 
     @property
     def duration_s(self) -> float:
+        """The main mission's length (a survey's: at most this, it ends with its lanes)."""
         return self.options.duration_s or self.scenario.duration_s
+
+    @property
+    def refine_s(self) -> float:
+        return self.scenario.mission.refine_s
+
+    @property
+    def total_s(self) -> float:
+        """How long the demo flies at most: the main mission, then the refinement."""
+        if self.refine_s <= 0:
+            return self.duration_s
+        return self.duration_s + self.refine_s + REFINE_GRACE_S
 
     async def start_router(
         self, name: str, connect: list[str], pki_args: list[str] | None = None
@@ -183,6 +199,11 @@ class Demo:
             ground_args += ["--staged"]
         if self.options.operators is not None:
             ground_args += ["--operators", str(self.options.operators.resolve())]
+        if self.refine_s > 0:
+            ground_args += ["--refine-s", str(self.refine_s), "--refine-orbit-cps",
+                            str(self.scenario.mission.refine_orbit_cps)]  # fmt: skip
+            if self.scenario.mission.mode != "survey":
+                ground_args += ["--refine-after-s", str(self.duration_s)]
         ground = self.group.start("ground-station", radswarm(*ground_args))
         brain_args = ["swarm", "--fleet", fleet, "--router", ground_endpoint]
         self.group.start("brain", radswarm(*brain_args, *self.pki_args("service", *BRAIN)))
@@ -268,14 +289,25 @@ class Demo:
             session.close()
 
     async def render_until_done(self) -> None:
-        deadline = self.started_monotonic + self.duration_s
+        deadline = self.started_monotonic + self.total_s
         live = self.options.live and sys.stdout.isatty()
         renderer = _RichRenderer(self) if live else None
         last_line = 0.0
+        surveyed = refining = False
         with renderer or contextlib.nullcontext():
             while not self.stop.is_set() and time.monotonic() < deadline:
-                if self.survey_complete():
+                if self.survey_complete() and not surveyed:
+                    surveyed = True
                     print("radswarm demo: survey complete: every lane flown", flush=True)
+                    if self.refine_s <= 0:
+                        return
+                mission = self.view.mission
+                if mission is not None and mission.mode == "refine" and not refining:
+                    refining = True
+                    print("radswarm demo: main mission over: refining the least certain "
+                          f"source for {self.refine_s:.0f} s", flush=True)  # fmt: skip
+                if self.refinement_over():
+                    print("radswarm demo: refinement over", flush=True)
                     return
                 supervision = self.group.supervise(time.monotonic())
                 for line in supervision.lines:
@@ -301,6 +333,16 @@ class Demo:
         await self.group.shutdown()
         for proxy in self.proxies.values():
             await proxy.stop()
+
+    def refinement_over(self) -> bool:
+        """The ground's refiner handed the mission back to the plan's mode."""
+        mission = self.view.mission
+        return (
+            self.refine_s > 0
+            and mission is not None
+            and mission.issued_by == AUTO_REFINER
+            and mission.mode != "refine"
+        )
 
     def survey_complete(self) -> bool:
         """The brain reports every lane of a survey flown."""
@@ -339,10 +381,27 @@ class Demo:
 
     def verdict(self) -> tuple[bool, str]:
         """Did the mission succeed? From the ground station's metrics.json (a survey: from the
-        area its true tracks covered, which is added to metrics.json as `survey_coverage`)."""
+        area its true tracks covered, which is added to metrics.json as `survey_coverage`).
+        With `refine_s` the main mission must succeed and at least one leg be flown; the
+        planned time goes into metrics.json's `refine` entry as `refine_s`."""
         path = self.out / "metrics.json"
         if not path.exists():
             return False, f"no {path} (see {self.out / 'logs'})"
+        ok, why = self._mission_verdict(path)
+        if self.refine_s <= 0:
+            return ok, why
+        metrics = json.loads(path.read_text())
+        refine = metrics.get("refine")
+        if not isinstance(refine, dict) or not refine.get("legs"):
+            metrics["refine"] = {"legs": [], "seconds": 0.0, "refine_s": self.refine_s}
+            path.write_text(json.dumps(metrics, indent=2) + "\n")
+            return False, f"{why}; no refinement leg was flown"
+        refine["refine_s"] = self.refine_s
+        path.write_text(json.dumps(metrics, indent=2) + "\n")
+        legs = refine["legs"]
+        return ok, f"{why}; refined {len(legs)} leg(s) in {refine['seconds']:.0f} s"
+
+    def _mission_verdict(self, path: Path) -> tuple[bool, str]:
         metrics = json.loads(path.read_text())
         if self.scenario.mission.mode == "survey":
             coverage = self.survey_coverage()
@@ -393,8 +452,7 @@ class _RichRenderer:
         elapsed = now - demo.started_monotonic
         table = Table(
             title=(
-                f"radswarm demo — fleet {demo.options.fleet} — "
-                f"{elapsed:.0f}/{demo.duration_s:.0f} s"
+                f"radswarm demo — fleet {demo.options.fleet} — {elapsed:.0f}/{demo.total_s:.0f} s"
             ),
             caption=demo.view.summary(),
         )

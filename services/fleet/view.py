@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from shared.keys import UnknownKeyError, parse_key
-from shared.messages import FusedMeasurement, Health, Message, NavFix, SwarmState
+from shared.messages import FusedMeasurement, Health, Message, Mission, NavFix, SwarmState
 
 LINK_LOST_AFTER_S = 1.5
 
@@ -44,6 +44,8 @@ class FleetView:
     contour_error_m: Callable[[float, float], float] | None = None
     drones: dict[str, DroneRow] = field(default_factory=dict)
     swarm: SwarmState | None = None
+    mission: Mission | None = None
+    """The newest mission revision put on the mesh."""
     brains: set[str] = field(default_factory=set)
 
     def _drone(self, uas_id: str) -> DroneRow:
@@ -58,6 +60,10 @@ class FleetView:
             return
         if isinstance(message, SwarmState):
             self.swarm = message
+            return
+        if isinstance(message, Mission):
+            if self.mission is None or message.t_ns >= self.mission.t_ns:
+                self.mission = message
             return
         if not parsed.uas:
             return
