@@ -1,4 +1,4 @@
-"""`radswarm mission start|pause|resume|abort`: mission control from a shell.
+"""`radswarm mission start|pause|resume|abort|refine|refine-end`: mission control from a shell.
 
 It uses the console's HTTP API (the path the dashboard's buttons take: same login, same
 checks, the action recorded in mission.mcap with the operator's name), so the ground station
@@ -18,7 +18,8 @@ ENV_PASSWORD = "RADSWARM_PASSWORD"
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "mission",
-        help="start, pause, resume or abort the mission through the ground station's console",
+        help="start, pause, resume, abort or refine the mission through the ground station's "
+        "console",
         description=(
             "Log in to the ground station's console and run one mission-control action. "
             f"The operator is --operator (or ${ENV_OPERATOR}); the password is asked for, or "
@@ -34,6 +35,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     verbs.add_parser("pause", help="every drone holds where it is")
     verbs.add_parser("resume", help="go on with the mission after a pause")
+    refine = verbs.add_parser(
+        "refine", help="orbit a source estimate (default: the least certain one) for a leg"
+    )
+    refine.add_argument(
+        "--target", type=_target, metavar="EAST,NORTH,RADIUS",
+        help="orbit this point (local ENU m) at this radius instead of the least certain estimate",
+    )  # fmt: skip
+    refine.add_argument("--channel", metavar="NAME", help="the estimate's channel, for the record")
+    verbs.add_parser("refine-end", help="end a refine leg: back to the plan's mode")
     abort = verbs.add_parser("abort", help="end the mission: land or return to launch")
     abort.add_argument(
         "--action", choices=["land", "rtl"],
@@ -95,7 +105,27 @@ def _requests(args: argparse.Namespace) -> list[tuple[str, dict[str, object]]]:
         return [(f"api/uas/{uas}/{kind}", {}) for uas in args.uas]
     if verb == "abort":
         return [("api/mission/abort", {"action": args.action} if args.action else {})]
+    if verb == "refine":
+        body: dict[str, object] = {}
+        if args.target is not None:
+            body = dict(zip(("east_m", "north_m", "radius_m"), args.target, strict=True))
+        if args.channel:
+            body["channel"] = args.channel
+        return [("api/mission/refine", body)]
+    if verb == "refine-end":
+        return [("api/mission/refine_end", {})]
     return [(f"api/mission/{verb}", {})]
+
+
+def _target(text: str) -> tuple[float, float, float]:
+    """argparse type for `--target EAST,NORTH,RADIUS` (the console checks the values)."""
+    parts = text.split(",")
+    try:
+        east, north, radius = (float(p) for p in parts)
+    except ValueError:
+        message = f"expected EAST,NORTH,RADIUS in metres, got {text!r}"
+        raise argparse.ArgumentTypeError(message) from None
+    return east, north, radius
 
 
 def _plan(path: Path) -> dict[str, object]:
@@ -108,6 +138,8 @@ def _plan(path: Path) -> dict[str, object]:
     plan = msgspec.to_builtins(mission)
     for name in ("schema", "version", "t_ns", "seq", "fleet_id", "recalled", "issued_by"):
         plan.pop(name, None)
+    for name in ("refine_east_m", "refine_north_m", "refine_radius_m", "refine_channel"):
+        plan.pop(name, None)  # a refine leg's target, not the plan's
     return plan
 
 

@@ -34,8 +34,9 @@ def main_mission_end_ns(revisions: Sequence[Mission]) -> int | None:
 def refine_entry(
     revisions: Sequence[Mission], end_ns: int, t0_ns: int | None = None
 ) -> dict[str, Any] | None:
-    """metrics.json's `refine`: the legs flown (target, radius, channel, who, when, how long)
-    and the seconds spent in mode refine; None when no leg was flown.
+    """metrics.json's `refine` (the keys of `radswarm sim run`'s, plus who put each leg and
+    how long it flew): `t_start_s`, the seconds spent in mode refine and the legs; None when
+    no leg was flown.
 
     A leg runs from its revision until the next revision that changes the target or the mode
     (a recall's revision keeps it); the last one until `end_ns` (the recording's end). Times
@@ -50,7 +51,7 @@ def refine_entry(
         base = t0_ns if t0_ns is not None else ordered[0].t_ns
         legs.append({
             "east_m": east, "north_m": north, "radius_m": radius, "channel": channel or "gross",
-            "issued_by": start.issued_by, "start_s": (start.t_ns - base) / 1e9,
+            "issued_by": start.issued_by, "t_s": (start.t_ns - base) / 1e9,
             "duration_s": max(0, until_ns - start.t_ns) / 1e9,
         })  # fmt: skip
 
@@ -65,4 +66,5 @@ def refine_entry(
         close(max(end_ns, open_leg[1].t_ns))
     if not legs:
         return None
-    return {"legs": legs, "seconds": sum(leg["duration_s"] for leg in legs)}
+    seconds = sum(leg["duration_s"] for leg in legs)
+    return {"t_start_s": legs[0]["t_s"], "seconds": seconds, "legs": legs}

@@ -45,8 +45,9 @@ log = logging.getLogger(__name__)
 
 RECORD_SIZE_LIMIT = 256 * 1024 * 1024
 """Largest record read (a chunk is ~1 MiB): a corrupt length is an error, not an allocation."""
-TRACK_TYPES = (FusedMeasurement, NavFix, SwarmState)
-"""Read back at the end: the many small messages the track, tables, map and source use."""
+TRACK_TYPES = (FusedMeasurement, NavFix, SwarmState, Mission)
+"""Read back at the end: the many small messages the track, tables, map and source use, and
+the mission's revisions (the refinement's legs)."""
 SENSOR_TYPES = (Spectrum, PeakReport, PsdSummary)
 """Kept live instead (a running sum and the latest of each per sensor: bounded) and read back
 only from an earlier run's files at a restart (a spectrum is a 4096-channel list: reading a

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import math
 
-ORBIT_SPEED_FRACTION = 0.5
+ORBIT_SPEED_FRACTION = 0.6
 """Tangential speed as a fraction of the mission's `max_speed_mps`: the agents refuse a command
-whose slot speed exceeds the maximum, and the vehicles need headroom to catch up with a slot."""
+whose slot speed exceeds the maximum, and the vehicles need headroom to catch up with a slot
+(the fast simulator's refinement flies the same fraction)."""
 MAX_ORBIT_RATE_RADPS = 1.0
 """Turn rate ceiling on a small orbit (a 1 m orbit at 1 m/s would turn a radian a second)."""
 MIN_LEG_S = 15.0
@@ -32,10 +33,10 @@ def orbit_speed_mps(max_speed_mps: float, radius_m: float) -> float:
 def leg_duration_s(
     max_speed_mps: float, radius_m: float, approach_m: float = 0.0, min_leg_s: float = MIN_LEG_S
 ) -> float:
-    """One revolution of the orbit (at least `min_leg_s`), plus the flight onto it.
+    """The flight onto the orbit plus one revolution, at least `min_leg_s`.
 
-    `approach_m` is how far the swarm is from the orbit when the leg begins, flown at about
-    the orbit speed (the agents chase their slots, which start on the circle)."""
+    `approach_m` is how far the swarm is from the orbit when the leg begins, flown at the
+    mission's top speed (the agents chase their slots, which start on the circle)."""
     speed = orbit_speed_mps(max_speed_mps, radius_m)
     revolution_s = 2.0 * math.pi * radius_m / speed
-    return max(min_leg_s, revolution_s) + max(0.0, approach_m) / speed
+    return max(min_leg_s, max(0.0, approach_m) / max_speed_mps + revolution_s)

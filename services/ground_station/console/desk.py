@@ -115,7 +115,7 @@ class MissionDesk:
         if not isinstance(channel, str) or not 1 <= len(channel) <= 64:
             raise ControlError("channel must be a string of 1 to 64 characters", 400)
         east, north, radius = (float(v) for v in values)
-        return RefineTarget(east, north, radius, channel), "operator"
+        return RefineTarget(east, north, radius, channel), "request"
 
 
 def _note(body: dict[str, Any]) -> dict[str, str]:

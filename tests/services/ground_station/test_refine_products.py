@@ -43,11 +43,11 @@ def test_legs_from_the_revisions_a_recall_keeps_a_leg() -> None:
     assert main_mission_end_ns(revisions) == T0 + 100 * S
     entry = refine_entry(list(reversed(revisions)), T0 + 160 * S, t0_ns=T0 + 5 * S)
     assert entry is not None
-    assert entry["seconds"] == pytest.approx(50.0)
+    assert entry["seconds"] == pytest.approx(50.0) and entry["t_start_s"] == 95.0
     first, second = entry["legs"]
     assert first == {
         "east_m": 26.0, "north_m": 38.0, "radius_m": 3.5, "channel": "gross",
-        "issued_by": "auto-refiner", "start_s": 95.0, "duration_s": 25.0,
+        "issued_by": "auto-refiner", "t_s": 95.0, "duration_s": 25.0,
     }  # fmt: skip
     assert (second["east_m"], second["radius_m"], second["duration_s"]) == (35.0, 4.0, 25.0)
 
@@ -55,4 +55,5 @@ def test_legs_from_the_revisions_a_recall_keeps_a_leg() -> None:
 def test_a_leg_cut_by_the_end_of_the_recording_lasts_until_it() -> None:
     entry = refine_entry([PLAN, _rev(100, 1)], T0 + 130 * S)
     assert entry is not None and entry["seconds"] == pytest.approx(30.0)
-    assert entry["legs"][0]["start_s"] == pytest.approx(100.0)  # from the first revision
+    assert entry["legs"][0]["t_s"] == pytest.approx(100.0)  # from the first revision
+    assert entry["t_start_s"] == entry["legs"][0]["t_s"]

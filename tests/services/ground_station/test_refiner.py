@@ -139,7 +139,7 @@ def test_legs_last_a_revolution_plus_the_approach_and_visits_share_the_time() ->
     r = math.sqrt(6e4 / 5000.0)
     approach = 17.1 - r
     expected_s = leg_duration_s(2.0, r, approach)
-    assert expected_s == pytest.approx(2 * math.pi * r / orbit_speed_mps(2.0, r) + approach)
+    assert expected_s == pytest.approx(2 * math.pi * r / orbit_speed_mps(2.0, r) + approach / 2)
     assert leg.ends_ns - leg.started_ns == pytest.approx(expected_s * 1e9, abs=1)
     assert leg.issued_by == AUTO_REFINER and refiner.visited == [(26.3, 37.1)]
     assert _fly(refiner, control, leg.ends_ns - 1, THREE) is None  # the leg goes on

@@ -90,7 +90,8 @@ def test_the_agent_accepts_the_orbit_and_turns_its_slot() -> None:
     assert (later.east_m, later.north_m) == pytest.approx(
         (e + r * math.cos(angle), n + r * math.sin(angle))
     )
-    assert math.hypot(later.vel_east_mps, later.vel_north_mps) == pytest.approx(1.0)
+    speed = math.hypot(later.vel_east_mps, later.vel_north_mps)
+    assert speed == pytest.approx(ORBIT_SPEED_FRACTION * 2.0)
     assert not later.hold and not later.clamped
 
 
