@@ -128,7 +128,7 @@ class FleetView:
 
     def summary(self) -> str:
         """The swarm line: mode, T_avg, error, spin, and the contour error when known (a
-        survey: its lanes flown)."""
+        survey: its lanes flown; a refinement: its orbit)."""
         s = self.swarm
         if s is None:
             return "swarm: waiting for the brain"
@@ -136,6 +136,12 @@ class FleetView:
             return (
                 f"swarm survey: {s.survey_lanes_done}/{s.survey_lanes_total} lanes flown, "
                 f"members {len(s.members)}"
+            )
+        m = self.mission
+        if s.mode == "refine" and m is not None and m.mode == "refine":
+            return (
+                f"swarm refine: orbit {m.refine_radius_m:.1f} m about ({m.refine_east_m:.1f}, "
+                f"{m.refine_north_m:.1f}), T_avg {s.t_avg_cps:.0f} cps, members {len(s.members)}"
             )
         line = (
             f"swarm {s.mode}: T_avg {s.t_avg_cps:.0f} cps, e_s {s.error_cps:+.0f} cps, "

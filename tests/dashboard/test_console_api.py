@@ -288,3 +288,46 @@ async def test_one_time_login_url_works_once(
                 assert info["operator"] == "demo" and info["role"] == "operator"
         async with _client() as http, http.get(login_url) as r:
             assert r.status == 401  # spent
+
+
+async def test_operator_starts_refine_legs_with_and_without_a_target(make_console) -> None:
+    from shared.swarm.refine import RefineTarget
+
+    async for console in make_console():
+        desk = console.server.console.desk
+        async with _client() as http:
+            csrf = {"X-CSRF-Token": (await _login(http, console.url, "alice"))["csrf_token"]}
+
+            async def post(path: str, body: dict, url=console.url, csrf=csrf) -> tuple[int, dict]:
+                async with http.post(url + path, json=body, headers=csrf) as r:
+                    return r.status, await r.json()
+
+            assert (await post("api/mission/refine", {}))[0] == 409  # staged: not running
+            await post("api/mission/start", {"override_reason": "no preflight yet"})
+            status, body = await post("api/mission/refine", {})
+            assert status == 409 and "no source estimate" in body["error"]
+            desk.choose_refine = lambda: RefineTarget(26.0, 38.0, 3.5, "Cs137")
+            status, body = await post("api/mission/refine", {})
+            assert status == 200 and body["event"]["target_from"] == "estimate"
+            assert body["control"]["refine"] == {
+                "east_m": 26.0, "north_m": 38.0, "radius_m": 3.5, "channel": "Cs137",
+            }  # fmt: skip
+            given = {"east_m": 10.0, "north_m": 5.0, "radius_m": 4.0, "reason": "look here"}
+            status, body = await post("api/mission/refine", given)
+            assert status == 200 and body["event"]["target_from"] == "request"
+            assert body["event"]["reason"] == "look here"
+            for bad in ({"east_m": 1.0}, {**given, "radius_m": "4"}, {**given, "east_m": 98.0}):
+                status, body = await post("api/mission/refine", bad)
+                assert status == 400, body
+            assert (await post("api/mission/refine_end", {}))[0] == 200
+            assert (await post("api/mission/refine_end", {}))[0] == 409
+        put = console.mission_server.put_missions
+        assert [m.mode for m in put] == ["contour", "refine", "refine", "contour"]
+        assert (put[1].refine_east_m, put[1].refine_radius_m, put[1].refine_channel) == (
+            26.0, 3.5, "Cs137",
+        )  # fmt: skip
+        assert (put[2].refine_east_m, put[2].refine_north_m, put[2].refine_radius_m) == (10, 5, 4)
+        console.station.log.close()
+        events = [e for e in _events(console.station.log.path) if e["kind"] == "mission_control"]
+        assert [e["action"] for e in events] == ["start", "refine", "refine", "refine_end"]
+        assert events[2]["refine"]["east_m"] == 10.0
