@@ -13,12 +13,13 @@ A drone the mission lists in `recalled` (sent back by the operator), or that hol
 no slot and adds no reading: the formation re-spaces over the others, as for a lost drone.
 
 Mission `refine` (a revision the ground issues to spend spare flight time on the least certain
-source estimate): the flying members go evenly onto a circle of `refine_radius_m` about
-(`refine_east_m`, `refine_north_m`) and turn on it at a safe fraction of the mission's speed
-(`shared.swarm.refine.OrbitFlight`, `shared.swarm.refine_leg`). The orbit is an ordinary
-`SwarmCommand` (centre = target, radius, spin phase and rate, a slot per member), so the agents
-advance their slots between commands and gate it as any other. A revision with another target
-starts a new orbit; a survey interrupted by a refinement keeps its lanes.
+source estimate): the flying members go onto a circle of `refine_radius_m` about
+(`refine_east_m`, `refine_north_m`) radially, spread evenly along it, never across the target,
+then turn on it at a safe fraction of the mission's speed (`refine_flight.py`, then
+`shared.swarm.refine.OrbitFlight`; the speed from `shared.swarm.refine_leg`). The orbit is an
+ordinary `SwarmCommand` (centre = target, radius, spin phase and rate, a slot per member), so
+the agents advance their slots between commands and gate it as any other. A revision with
+another target starts a new orbit; a survey interrupted by a refinement keeps its lanes.
 
 Replicas: several brains (`--id brain-a`, `--id brain-b`) may run at once; exactly one is
 active, chosen by `LeaderElection` over liveliness tokens (`shared/swarm/election.py`:
@@ -47,6 +48,7 @@ from dataclasses import dataclass, field
 import msgspec
 
 from services.swarm_ctrl.config import BrainConfig
+from services.swarm_ctrl.refine_flight import RefineFlight
 from services.swarm_ctrl.survey_flight import SurveyFlight, SurveyStatus
 from shared import keys
 from shared.lifecycle import running
@@ -68,7 +70,7 @@ from shared.signing import SigningKey, TrustStore, from_environment, sign
 from shared.swarm.config import ControllerConfig
 from shared.swarm.controller import SwarmController
 from shared.swarm.election import LeaderElection, candidate_key, leader_key, parse_token
-from shared.swarm.refine import OrbitCommand, OrbitFlight, RefineTarget
+from shared.swarm.refine import OrbitCommand, RefineTarget
 from shared.swarm.refine_leg import orbit_speed_mps
 from shared.swarm.types import MemberReading, Mode, SwarmDecision
 
@@ -162,7 +164,7 @@ class Brain:
         self.adopted = 0
         self.survey: SurveyFlight | None = None
         self.last_survey: SurveyStatus | None = None
-        self.orbit: OrbitFlight | None = None
+        self.orbit: RefineFlight | None = None
         self.last_orbit: OrbitCommand | None = None
         self._t0 = time.monotonic()
 
@@ -196,7 +198,7 @@ class Brain:
         )
 
     @staticmethod
-    def _orbit_for(mission: Mission, current: OrbitFlight | None) -> OrbitFlight | None:
+    def _orbit_for(mission: Mission, current: RefineFlight | None) -> RefineFlight | None:
         """The orbit a refine mission asks for: the current one while the target is the same
         (a recall, say, re-spaces it), a new one for a new target; None in other modes."""
         if mission.mode != "refine":
@@ -213,7 +215,7 @@ class Brain:
             extra={"fields": {"east_m": target.east_m, "north_m": target.north_m,
                               "radius_m": target.radius_m, "speed_mps": speed}},
         )  # fmt: skip
-        return OrbitFlight(target, speed)
+        return RefineFlight(target, speed)
 
     def on_fused(self, measurement: FusedMeasurement) -> None:
         if measurement.sensor_id.split("-", 1)[0] != self.sensor_kind:
@@ -604,8 +606,8 @@ class Brain:
             t = self.orbit.target
             flying = len(self.last_orbit.slots) if self.last_orbit is not None else 0
             return "ok", (
-                f"{role}: refine: orbit of {t.radius_m:.1f} m about ({t.east_m:.1f}, "
-                f"{t.north_m:.1f}), {flying} flying"
+                f"{role}: refine ({self.orbit.phase}): orbit of {t.radius_m:.1f} m about "
+                f"({t.east_m:.1f}, {t.north_m:.1f}), {flying} flying"
             )
         if self.mission.mode == "survey" and self.survey is not None:
             sv = self.last_survey

@@ -3,7 +3,8 @@
 The ground serves the mission; the brain runs for real; three drones are perfect vehicles that
 fly the setpoint their own `SetpointPlanner` (the agent's gate) makes of the brain's commands
 and report it as their fused position. The ground then puts a refine revision (the target in
-the mission, as the refiner issues it), then another target.
+the mission, as the refiner issues it): the drones go onto the circle, spread along it and
+turn; then another target.
 """
 
 from __future__ import annotations
@@ -95,7 +96,11 @@ async def test_a_refine_revision_makes_the_swarm_orbit_its_target(router: str) -
             issued_by="auto-refiner",
         )  # fmt: skip
         server.put(refine)
-        await fly(1.0)  # the brain takes it up and the drones jump onto the circle
+        await fly(1.0)  # the brain takes it up: onto the circle, each on its bearing
+        assert track[-1][2] is not None and track[-1][2].mode == "refine"
+        for e, n in track[-1][1].values():
+            assert math.hypot(e - 26.0, n - 38.0) == pytest.approx(3.5, abs=0.05)
+        await fly(14.0)  # they spread evenly along it (at most 240° at 0.34 rad/s)
         since = len(track)
         await fly(6.0)
         orbit = track[since:]

@@ -51,11 +51,23 @@ def _brain(positions: dict[str, tuple[float, float]]) -> Brain:
 POSITIONS = {"uas0": (40.0, 38.0), "uas1": (26.0, 50.0), "uas2": (10.0, 38.0)}
 
 
+def _settle(brain: Brain, seconds: float = 30.0, dt_s: float = 0.1):
+    """Perfect vehicles at their slot each tick, on the brain's own clock, until `seconds`."""
+    orbit = None
+    for k in range(round(seconds / dt_s)):
+        brain.now_s = lambda t=k * dt_s: t  # type: ignore[method-assign]
+        orbit = brain.refine_tick()
+        assert orbit is not None
+        for slot in orbit.slots:
+            brain.on_fused(_fused(slot.uas_id, slot.east_m, slot.north_m))
+    return orbit
+
+
 def test_refine_orbits_the_target_evenly_at_a_safe_speed() -> None:
     brain = _brain(POSITIONS)
     brain.apply_mission(_mission())
-    orbit = brain.refine_tick()
-    assert orbit is not None
+    orbit = _settle(brain)
+    assert orbit is not None and brain.orbit is not None and brain.orbit.phase == "orbit"
     command = brain.refine_command(orbit, seq=1, t_ns=time.time_ns())
     state = brain.refine_state(orbit, seq=1, t_ns=command.t_ns)
     e, n, r = TARGET
@@ -69,16 +81,25 @@ def test_refine_orbits_the_target_evenly_at_a_safe_speed() -> None:
     for s in command.slots:
         assert math.hypot(s.east_m - e, s.north_m - n) == pytest.approx(r)
     gaps = [b - a for a, b in zip(angles, [*angles[1:], angles[0] + 2 * math.pi], strict=True)]
-    assert gaps == pytest.approx([2 * math.pi / 3] * 3)
-    # no crossing on the way out: uas0, east of the target, gets the slot due east
-    east = next(s for s in command.slots if s.uas_id == "uas0")
-    assert (east.east_m, east.north_m) == pytest.approx((e + r, n))
+    assert gaps == pytest.approx([2 * math.pi / 3] * 3, abs=0.2)
+
+
+def test_the_first_command_takes_every_member_onto_the_circle_on_its_bearing() -> None:
+    brain = _brain(POSITIONS)
+    brain.apply_mission(_mission())
+    orbit = brain.refine_tick()
+    assert orbit is not None and orbit.spin_rate_radps == 0.0
+    e, n, r = TARGET
+    slots = {s.uas_id: (s.east_m, s.north_m) for s in orbit.slots}
+    assert slots["uas0"] == pytest.approx((e + r, n))  # due east, as uas0 is
+    assert slots["uas1"] == pytest.approx((e, n + r))
+    assert slots["uas2"] == pytest.approx((e - r, n))
 
 
 def test_the_agent_accepts_the_orbit_and_turns_its_slot() -> None:
     brain = _brain(POSITIONS)
     brain.apply_mission(_mission())
-    orbit = brain.refine_tick()
+    orbit = _settle(brain)
     assert orbit is not None
     t_ns = time.time_ns()
     command = brain.refine_command(orbit, seq=t_ns // 1_000_000 - 5, t_ns=t_ns)
@@ -86,8 +107,9 @@ def test_the_agent_accepts_the_orbit_and_turns_its_slot() -> None:
     assert planner.offer(command, t_ns) is None
     later = planner.setpoint(t_ns + 500_000_000, (40.0, 38.0, 10.0))
     e, n, r = TARGET
-    angle = command.spin_rate_radps * 0.5  # half a second later, still on the circle
-    assert (later.east_m, later.north_m) == pytest.approx(
+    slot = next(s for s in command.slots if s.uas_id == "uas0")
+    angle = math.atan2(slot.north_m - n, slot.east_m - e) + command.spin_rate_radps * 0.5
+    assert (later.east_m, later.north_m) == pytest.approx(  # half a second on, on the circle
         (e + r * math.cos(angle), n + r * math.sin(angle))
     )
     speed = math.hypot(later.vel_east_mps, later.vel_north_mps)
