@@ -184,14 +184,7 @@ class Brain:
             self.controller.set_mission(config.mode, config.contour_cps)
         same_mission = self.mission is not None and self.mission.mission_id == mission.mission_id
         self.orbit = self._orbit_for(mission, self.orbit if same_mission else None)
-        if mission.mode == "survey":
-            if self.survey is None or not same_mission:
-                self.survey = SurveyFlight(
-                    mission.area_min_m, mission.area_max_m, mission.line_spacing_m,
-                    speed_mps=mission.max_speed_mps,
-                )  # fmt: skip
-        elif mission.mode != "refine" or not same_mission:
-            self.survey = None  # a refinement keeps the survey's progress for after it
+        self._follow_survey(mission)
         self.mission = mission
         log.info(
             "mission applied", extra={"fields": {"mode": config.mode, "id": mission.mission_id}}
@@ -216,6 +209,33 @@ class Brain:
                               "radius_m": target.radius_m, "speed_mps": speed}},
         )  # fmt: skip
         return RefineFlight(target, speed)
+
+    def _follow_survey(self, mission: Mission) -> None:
+        """Keep the survey's progress across a pause, an abort (mode hold / abort) or a
+        refinement (mode refine) of the same mission; a new mission, another area or spacing,
+        or another flying mode ends it."""
+        geometry = (mission.area_min_m, mission.area_max_m, mission.line_spacing_m)
+        flight = self.survey
+        if flight is not None and (
+            self.mission is None
+            or self.mission.mission_id != mission.mission_id
+            or mission.mode not in ("survey", "hold", "abort", "refine")
+            or (mission.mode == "survey" and flight.geometry != geometry)
+        ):
+            self.survey = self.last_survey = flight = None
+        if flight is None:
+            if mission.mode == "survey":
+                self.survey = SurveyFlight(*geometry, speed_mps=mission.max_speed_mps)
+        elif mission.mode == "survey":
+            flight.speed_mps = mission.max_speed_mps  # a speed edit applies in flight
+        else:
+            flight.suspend()  # the agents hold or orbit: no carrot runs ahead meanwhile
+
+    @property
+    def surveying(self) -> bool:
+        """A survey flies now (its progress may be kept while the mission is paused)."""
+        mission = self.mission
+        return self.survey is not None and mission is not None and mission.mode == "survey"
 
     def on_fused(self, measurement: FusedMeasurement) -> None:
         if measurement.sensor_id.split("-", 1)[0] != self.sensor_kind:
@@ -248,6 +268,10 @@ class Brain:
             return None
         was_complete = self.last_survey is not None and self.last_survey.complete
         status = self.survey.step(now, positions, flying)
+        for uas, lanes in status.joined.items():
+            log.info("survey: joined", extra={"fields": {"uas": uas, "lanes": lanes}})
+        for uas in status.lost:
+            log.info("survey: lost, its lanes re-shared", extra={"fields": {"uas": uas}})
         if status.complete and not was_complete:
             log.info("survey complete", extra={"fields": {"lanes": status.lanes_total}})
         self.last_survey = status
@@ -440,7 +464,15 @@ class Brain:
             curvature_per_m=decision.curvature_per_m or 0.0,
             source=source,
             on_contour=decision.phase == "track",
+            **self._paused_survey(),
         )
+
+    def _paused_survey(self) -> dict[str, int]:
+        """A paused survey's progress, so the console still shows it while the agents hold."""
+        sv = self.last_survey if self.survey is not None else None
+        if sv is None:
+            return {}
+        return {"survey_lanes_done": sv.lanes_done, "survey_lanes_total": sv.lanes_total}
 
     # --- wiring --------------------------------------------------------------------------
 
@@ -576,7 +608,7 @@ class Brain:
                 next_tick += period
                 await asyncio.sleep(max(0.0, next_tick - time.monotonic()))
                 continue
-            if mode == "survey" and self.survey is not None:
+            if self.surveying:
                 status = self.survey_tick()
                 if status is not None and status.slots and active:
                     t_ns = time.time_ns()
@@ -609,7 +641,7 @@ class Brain:
                 f"{role}: refine ({self.orbit.phase}): orbit of {t.radius_m:.1f} m about "
                 f"({t.east_m:.1f}, {t.north_m:.1f}), {flying} flying"
             )
-        if self.mission.mode == "survey" and self.survey is not None:
+        if self.surveying:
             sv = self.last_survey
             if sv is None:
                 return "ok", f"{role}: survey: waiting for members"

@@ -1,9 +1,10 @@
 """Mission control: the operator's actions as new revisions of the one `Mission` message.
 
 Pure (no I/O, no clock: `now_ns` comes in). The ground keeps the *plan* (the mission as
-written: mode seek or contour, contour level, altitude, geofence, speed) and a state; every
-action yields the next `Mission` revision to put on `rs/{f}/mission`, the path agents and the
-brain already follow, so the agents' freshness, fence and replay rules apply unchanged:
+written: mode seek, contour or survey, contour level or survey area, altitude, geofence,
+speed) and a state; every action yields the next `Mission` revision to put on `rs/{f}/mission`,
+the path agents and the brain already follow, so the agents' freshness, fence and replay rules
+apply unchanged:
 
 | action | from | revision put |
 |---|---|---|
@@ -34,8 +35,10 @@ from typing import Any, Literal
 import msgspec
 
 from services.ground_station.console.preflight import DroneVerdict, blockers
+from services.ground_station.console.survey_check import check_survey
 from shared.messages import AbortAction, Mission, MissionMode, Recall
 from shared.swarm.refine import RefineTarget
+from shared.swarm.survey import SurveyError
 
 State = Literal["staged", "running", "paused", "aborted"]
 FLY_MODES = ("seek", "contour", "survey")
@@ -102,7 +105,9 @@ class MissionControl:
     ) -> Outcome:
         self._require(("staged", "aborted"), "start")
         if self.plan.mode not in FLY_MODES:
-            raise ControlError(f"the plan's mode is {self.plan.mode}: edit it to seek or contour")
+            raise ControlError(
+                f"the plan's mode is {self.plan.mode}: edit it to {' or '.join(FLY_MODES)}"
+            )
         if not verdicts:
             raise ControlError("no drone is up: nothing to start")
         reason = _reason(override_reason)
@@ -263,7 +268,8 @@ def _leg(orbit: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def edited_plan(plan: Mission, changes: Mapping[str, Any]) -> Mission:
-    """The plan with `changes` applied, validated as a `Mission` is on the wire (400 if not)."""
+    """The plan with `changes` applied, validated as a `Mission` is on the wire (400 if not);
+    a survey's area and spacing first, field by field (the refusal's `field` names it)."""
     unknown = sorted(set(changes) - EDITABLE)
     if unknown:
         raise ControlError(f"not editable: {', '.join(unknown)}", status=400)
@@ -273,12 +279,19 @@ def edited_plan(plan: Mission, changes: Mapping[str, Any]) -> Mission:
             data["geofence"] = {**data["geofence"], **value}
         else:
             data[name] = value
+    if data.get("mode") == "survey":
+        try:
+            check_survey(data)
+        except SurveyError as error:
+            raise ControlError(str(error), status=400, field=error.field) from error
     try:
         edited = msgspec.convert(data, Mission)
     except (msgspec.ValidationError, ValueError) as error:
         raise ControlError(f"mission: {error}", status=400) from error
     if edited.mode not in FLY_MODES:
-        raise ControlError("a plan's mode is seek or contour (pause and abort are actions)", 400)
+        raise ControlError(
+            f"a plan's mode is {' or '.join(FLY_MODES)} (pause and abort are actions)", 400
+        )
     return edited
 
 
