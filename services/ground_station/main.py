@@ -88,7 +88,7 @@ def source_options(
                          counts_per_photon)  # fmt: skip
 
 
-def refine_desk(config: GroundStationConfig, station: GroundStation) -> MissionDesk | None:
+def _refine_desk(config: GroundStationConfig, station: GroundStation) -> MissionDesk | None:
     """Without a console, the refiner's own mission desk (no operator can act on it)."""
     from services.ground_station.console.control import MissionControl
     from services.ground_station.console.desk import MissionDesk
@@ -195,7 +195,7 @@ def run(config: GroundStationConfig, counts_per_photon: CountsPerPhoton | None =
             runtime, mission, Path(config.out), products, live_sources=live, key=key
         )
         if http is None:
-            desk = refine_desk(config, station)
+            desk = _refine_desk(config, station)
             async with running(*_refine_pass(config, station, desk, runtime)):
                 await station.run()
             return

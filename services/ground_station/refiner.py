@@ -107,6 +107,8 @@ def target_of(mission: Mission) -> RefineTarget | None:
 
 @dataclass
 class Refiner:
+    """One mission's refinement pass: fed what the station sees, asked once a second."""
+
     refine_s: float
     after_s: float | None
     """Contour or seek: the main mission's length. None: a survey, over once its lanes are."""
