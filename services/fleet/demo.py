@@ -382,7 +382,8 @@ class Demo:
     def verdict(self) -> tuple[bool, str]:
         """Did the mission succeed? From the ground station's metrics.json (a survey: from the
         area its true tracks covered, which is added to metrics.json as `survey_coverage`).
-        With `refine_s` the main mission must succeed and at least one leg be flown; the
+        With `refine_s` the main mission must succeed and the ground's refiner must have
+        handed the mission back (after its legs, or none when every estimate was settled); the
         planned time goes into metrics.json's `refine` entry as `refine_s`."""
         path = self.out / "metrics.json"
         if not path.exists():
@@ -392,13 +393,13 @@ class Demo:
             return ok, why
         metrics = json.loads(path.read_text())
         refine = metrics.get("refine")
-        if not isinstance(refine, dict) or not refine.get("legs"):
-            metrics["refine"] = {"legs": [], "seconds": 0.0, "refine_s": self.refine_s}
-            path.write_text(json.dumps(metrics, indent=2) + "\n")
-            return False, f"{why}; no refinement leg was flown"
+        if not isinstance(refine, dict):
+            refine = metrics["refine"] = {"t_start_s": None, "seconds": 0.0, "legs": []}
         refine["refine_s"] = self.refine_s
         path.write_text(json.dumps(metrics, indent=2) + "\n")
         legs = refine["legs"]
+        if not self.refinement_over():
+            return False, f"{why}; the refinement did not end ({len(legs)} leg(s) flown)"
         return ok, f"{why}; refined {len(legs)} leg(s) in {refine['seconds']:.0f} s"
 
     def _mission_verdict(self, path: Path) -> tuple[bool, str]:

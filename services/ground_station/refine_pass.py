@@ -85,8 +85,9 @@ class RefinePass:
                 log.warning("refine leg refused", extra={"fields": {**body, "why": str(error)}})
                 self.refiner.refused_target(t)
         elif isinstance(decision, EndRefine):
+            body = {"reason": decision.reason, "none_flown": decision.legs == 0}
             try:
-                self.desk.act("refine_end", AUTO_REFINER, {"reason": decision.reason})
+                self.desk.act("refine_end", AUTO_REFINER, body)
             except ControlError as error:
                 self.count("refine_refused")
                 log.warning("refine end refused", extra={"fields": {"why": str(error)}})

@@ -16,7 +16,8 @@ turns the decisions into mission revisions through the console's `MissionControl
 * **how long**: a leg is one revolution of the orbit (at least `MIN_LEG_S`) plus the flight onto
   it from the formation's centre; then the target is chosen again on the estimate that leg
   improved. When `refine_s` is spent, or every estimate is settled, the refiner hands the
-  mission back to the plan's mode, which ends as it does without a refinement;
+  mission back to the plan's mode, which ends as it does without a refinement (with no leg
+  flown — nothing needed it — that revision only marks the end);
 * **operators**: a leg an operator starts (with or without a target) counts as a leg; a pause
   holds the pass (its time runs on), an abort, or the plan's mode put back by an operator
   (resume, edit, `refine_end`), ends it.
@@ -68,9 +69,11 @@ class StartLeg:
 
 @dataclass(frozen=True)
 class EndRefine:
-    """Hand the mission back to the plan's mode."""
+    """Hand the mission back to the plan's mode (with no leg in force: a revision in the
+    plan's mode all the same, which changes nothing in flight and marks the end)."""
 
     reason: str
+    legs: int
 
 
 Decision = StartLeg | EndRefine
@@ -209,7 +212,7 @@ class Refiner:
         if current.mode == plan.mode and self.legs:
             return self._end("the plan's mode was put back", issue=False)
         if now_ns >= self.deadline_ns:
-            return self._end("refine_s spent", issue=current.mode == "refine")
+            return self._end("refine_s spent", issue=True)
         target = target_of(current)
         if target is not None:
             self._adopt(current, target)
@@ -222,7 +225,7 @@ class Refiner:
         choice = choose_target(found, self.visited, orbit_cps=self.orbit_cps)
         if choice is None:
             if found:
-                return self._end("every estimate settled", issue=current.mode == "refine")
+                return self._end("every estimate settled", issue=True)
             return None  # no estimate yet: wait for one
         self._asked = (choice, now_ns)
         self._approach_from = self._centre_m
@@ -252,4 +255,4 @@ class Refiner:
 
     def _end(self, reason: str, *, issue: bool) -> Decision | None:
         self.phase, self.ended = "done", reason
-        return EndRefine(reason) if issue else None
+        return EndRefine(reason, len(self.legs)) if issue else None

@@ -154,10 +154,14 @@ class MissionControl:
             raise ControlError(f"refine: {error}", 400) from error
         return outcome
 
-    def refine_end(self, operator: str, now_ns: int, **detail: Any) -> Outcome:
-        """The refinement is over: the plan's mode again."""
+    def refine_end(
+        self, operator: str, now_ns: int, *, require_leg: bool = True, **detail: Any
+    ) -> Outcome:
+        """The refinement is over: the plan's mode again. `require_leg=False` (a pass that
+        flew nothing: every estimate settled) puts that revision while the plan flies, to
+        mark the end; it changes nothing in flight."""
         self._require(("running",), "end a refinement")
-        if self.refining is None:
+        if self.refining is None and require_leg:
             raise ControlError("cannot end a refinement: no refine leg is flying")
         self.refining = None
         return self._put("refine_end", operator, now_ns, self.plan.mode, **detail)

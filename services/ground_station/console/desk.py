@@ -84,7 +84,11 @@ class MissionDesk:
                 target, how = self._refine_target(body)
                 outcome = control.refine(operator, now, target, target_from=how, **_note(body))
             elif action == "refine_end":
-                outcome = control.refine_end(operator, now, **_note(body))
+                none_flown = body.get("none_flown", False)
+                if not isinstance(none_flown, bool):
+                    raise ControlError("none_flown must be true or false", 400)
+                note = _note(body)
+                outcome = control.refine_end(operator, now, require_leg=not none_flown, **note)
             else:
                 raise ControlError(f"unknown action {action!r}", 404)
         except ControlError as error:

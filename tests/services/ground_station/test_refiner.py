@@ -123,7 +123,8 @@ def _fly(refiner: Refiner, control: MissionControl, now_ns: int, estimates) -> o
     if isinstance(decision, StartLeg):
         refiner.note_revision(control.refine(AUTO_REFINER, now_ns, decision.target).mission)
     elif isinstance(decision, EndRefine):
-        refiner.note_revision(control.refine_end(AUTO_REFINER, now_ns).mission)
+        ended = control.refine_end(AUTO_REFINER, now_ns, require_leg=decision.legs > 0)
+        refiner.note_revision(ended.mission)
     return decision
 
 
@@ -166,7 +167,7 @@ def test_the_pass_ends_when_refine_s_is_spent_and_hands_back_the_plan() -> None:
     assert refiner.legs[0].ends_ns > T0 + 15 * S  # the deadline cuts the leg short
     assert _fly(refiner, control, T0 + 15 * S - 1, THREE) is None
     end = _fly(refiner, control, T0 + 15 * S, THREE)
-    assert isinstance(end, EndRefine) and end.reason == "refine_s spent"
+    assert isinstance(end, EndRefine) and end.reason == "refine_s spent" and end.legs == 1
     assert refiner.phase == "done" and control.current.mode == "contour"
     assert _fly(refiner, control, T0 + 100 * S, THREE) is None
 
@@ -177,8 +178,11 @@ def test_settled_estimates_end_the_pass_and_no_estimate_waits() -> None:
     refiner.note_fused(T0)
     assert _fly(refiner, control, T0, None) is None and refiner.phase == "refining"
     settled = _estimates(_source(20.0, 20.0, 0.05))
-    assert _fly(refiner, control, T0 + S, settled) is None  # nothing flown: nothing to end
+    end = _fly(refiner, control, T0 + S, settled)
+    assert isinstance(end, EndRefine) and end.legs == 0  # nothing flown: the end is marked
     assert refiner.phase == "done" and refiner.ended == "every estimate settled"
+    assert control.current.mode == "contour" and control.current.issued_by == AUTO_REFINER
+    assert control.current.seq == 1  # one revision, in the plan's mode
 
 
 def test_an_operator_leg_counts_and_an_abort_or_resume_ends_the_pass() -> None:
@@ -228,6 +232,7 @@ def test_control_refine_keeps_the_orbit_through_a_recall_and_records_the_target(
     assert back.mode == "contour" and back.refine_radius_m == 0.0
     with pytest.raises(ControlError, match="no refine leg"):
         control.refine_end(AUTO_REFINER, now + 3)
+    assert control.refine_end(AUTO_REFINER, now + 3, require_leg=False).mission.mode == "contour"
     control.pause("alice", now + 4)
     with pytest.raises(ControlError, match="cannot refine: the mission is paused"):
         control.refine("alice", now + 5, RefineTarget(0.0, 0.0, 3.0))
