@@ -115,7 +115,9 @@ def _fix_cross_field_rules(name: str, value: dict[str, Any]) -> dict[str, Any]:
             half_n = (fence["max_north_m"] - fence["min_north_m"]) / 2
             value["refine_east_m"] = fence["min_east_m"] + half_e
             value["refine_north_m"] = fence["min_north_m"] + half_n
-            value["refine_radius_m"] = min(max(value["refine_radius_m"], 1e-3), half_e, half_n)
+            # half the room at most: the centre and its rounding stay well inside the fence
+            room = min(half_e, half_n) / 2
+            value["refine_radius_m"] = min(max(value["refine_radius_m"], 1e-3), room)
         recalled = {r["uas_id"]: r for r in value.get("recalled", [])}  # one recall per drone
         value["recalled"] = list(recalled.values())
         ceiling_m = value["geofence"].get("max_up_m", 120.0)
