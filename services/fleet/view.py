@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from shared.keys import UnknownKeyError, parse_key
-from shared.messages import FusedMeasurement, Health, Message, NavFix, SwarmState
+from shared.messages import FusedMeasurement, Health, Message, Mission, NavFix, SwarmState
 
 LINK_LOST_AFTER_S = 1.5
 
@@ -44,6 +44,8 @@ class FleetView:
     contour_error_m: Callable[[float, float], float] | None = None
     drones: dict[str, DroneRow] = field(default_factory=dict)
     swarm: SwarmState | None = None
+    mission: Mission | None = None
+    """The newest mission revision put on the mesh."""
     brains: set[str] = field(default_factory=set)
 
     def _drone(self, uas_id: str) -> DroneRow:
@@ -58,6 +60,10 @@ class FleetView:
             return
         if isinstance(message, SwarmState):
             self.swarm = message
+            return
+        if isinstance(message, Mission):
+            if self.mission is None or message.t_ns >= self.mission.t_ns:
+                self.mission = message
             return
         if not parsed.uas:
             return
@@ -122,7 +128,7 @@ class FleetView:
 
     def summary(self) -> str:
         """The swarm line: mode, T_avg, error, spin, and the contour error when known (a
-        survey: its lanes flown)."""
+        survey: its lanes flown; a refinement: its orbit)."""
         s = self.swarm
         if s is None:
             return "swarm: waiting for the brain"
@@ -130,6 +136,12 @@ class FleetView:
             return (
                 f"swarm survey: {s.survey_lanes_done}/{s.survey_lanes_total} lanes flown, "
                 f"members {len(s.members)}"
+            )
+        m = self.mission
+        if s.mode == "refine" and m is not None and m.mode == "refine":
+            return (
+                f"swarm refine: orbit {m.refine_radius_m:.1f} m about ({m.refine_east_m:.1f}, "
+                f"{m.refine_north_m:.1f}), T_avg {s.t_avg_cps:.0f} cps, members {len(s.members)}"
             )
         line = (
             f"swarm {s.mode}: T_avg {s.t_avg_cps:.0f} cps, e_s {s.error_cps:+.0f} cps, "
