@@ -1,6 +1,6 @@
 """A photopeak channel beside another nuclide's source: the continuum fixed or profiled.
 
-On ROI counts drawn through the emulators' detector physics (`services/sim/roi_survey.py`:
+On ROI counts drawn through the emulators' detector physics (`tests/roi_survey.py`:
 GR1 response, Poisson channels, the sensor's side-window continuum and its variance) over the
 `two_nuclides` survey (70 × 40 m, lanes 5 m apart), the `cs137_662` channel is fitted twice
 per seed: with the continuum as a known offset (`fixed`) and profiled as an on/off
@@ -28,12 +28,12 @@ from typing import Any
 import exp_common  # noqa: F401 — puts the repository on sys.path
 import numpy as np
 
-from services.sim.roi_survey import RoiSurvey, draw_survey, lanes
 from shared.localization import Channel, EstimatorConfig, Measurements, estimate_sources
 from shared.localization.air import mu_per_m
 from shared.localization.continuum import median_ratio
 from shared.localization.fit import Bounds, maximize_likelihood
 from shared.localization.model import Data
+from tests.roi_survey import RoiSurvey, draw_survey, lanes
 
 ROI = "cs137_662"
 MU = mu_per_m(661.657)

@@ -1,6 +1,6 @@
 """A Cs-137 channel beside a Co-60 source: no false Cs-137 source, and a weak real one kept.
 
-Data: `services/sim/roi_survey.py` — each window's spectrum from the emulators' GR1 response
+Data: `tests/roi_survey.py` — each window's spectrum from the emulators' GR1 response
 model to the sources' lines at the simulator's field, Poisson-drawn, and the sensor's
 side-window code for the 662 keV ROI's counts, continuum and its variance; nothing from the
 estimator's model. The survey is the `two_nuclides` scenario's: 70 × 40 m, lanes 5 m apart,
@@ -14,9 +14,9 @@ import math
 import numpy as np
 import pytest
 
-from services.sim.roi_survey import RoiSurvey, draw_survey, lanes
 from shared.localization import Channel, EstimatorConfig, Measurements, estimate_sources
 from shared.localization.air import mu_per_m
+from tests.roi_survey import RoiSurvey, draw_survey, lanes
 
 CS = (20.0, 30.0)
 CO = (50.0, 30.0)
