@@ -21,6 +21,7 @@ import numpy as np
 from shared.localization.continuum import median_ratio
 from shared.localization.fit import Bounds, FitResult, fit_from_starts, maximize_likelihood
 from shared.localization.model import Channel, Data, mean_counts, nll
+from shared.localization.sandwich import dispersion_scales
 from shared.localization.scan import scan_candidates
 from shared.localization.uncertainty import (
     MAX_SCALE,
@@ -390,6 +391,7 @@ def _summarise(
     else:
         bg = background_cps
     positions = np.column_stack([data.east_m, data.north_m])
+    scales = dispersion_scales(data, fit.theta, k, cov, channel, background_cps) if cov_ok else []
     sources = []
     for j in range(k):
         e, n, ln_s = fit.theta[3 * j : 3 * j + 3]
@@ -397,8 +399,10 @@ def _summarise(
         flags: list[str] = []
         c2 = cov[3 * j : 3 * j + 2, 3 * j : 3 * j + 2]
         if cov_ok:
+            phi_pos, phi_s = scales[j]
+            c2 = c2 * phi_pos
             ell = ellipse_from_cov(c2)
-            sd_ln = math.sqrt(cov[3 * j + 2, 3 * j + 2])
+            sd_ln = math.sqrt(cov[3 * j + 2, 3 * j + 2] * phi_s)
             if config.profile_check:
                 sa, sb = profile_axis_scales(data, fit, j, c2, channel, background_cps, bounds)
                 if max(sa, sb) >= MAX_SCALE:

@@ -226,30 +226,14 @@ def nll_grad_hess(
     (f″ − f′/d) w wᵀ/d² + (f′/d) I, w = (dx, dy); ∇²m = m (∇ln m ∇ln mᵀ + ∇² ln m).
     Inside the clip radius g is constant and its position derivatives are zero.
     """
-    src, ln_b = split(theta, n_sources)
     k = n_sources
-    dx, dy, d, free, g = _geometry(data, src, channel)
-    t = data.live_time_s
-    m_k = g * t * np.exp(src[:, 2:3])  # (K, n)
-    b = background_cps if ln_b is None else float(np.exp(ln_b))
-    m_b = t * b
-    y = data.counts
     p = theta.size
-    value, r, w2 = _terms(data, m_b + m_k.sum(axis=0), data.onoff)  # ∂L/∂m, ∂²L/∂m²
-    if not np.isfinite(value):
+    parts = _first_order(data, theta, n_sources, channel, background_cps)
+    if parts is None:
         return float("inf"), np.zeros(p), np.eye(p)
-    inv_d = 1.0 / d
-    fp_d = np.where(free, (-channel.air_mu_per_m - 2.0 * inv_d) * inv_d, 0.0)  # f′/d
-    c = np.where(free, (2.0 * inv_d - fp_d * d) * inv_d * inv_d * inv_d, 0.0)  # (f″ − f′/d)/d²
-    ux = -fp_d * dx  # ∂ ln m_ik / ∂ east_k
-    uy = -fp_d * dy
-    # Jacobian of m (p, n): rows east_k, north_k, lnS_k, then ln b.
-    jac = np.empty((p, y.size))
-    jac[0 : 3 * k : 3] = m_k * ux
-    jac[1 : 3 * k : 3] = m_k * uy
-    jac[2 : 3 * k : 3] = m_k
-    if ln_b is not None:
-        jac[3 * k] = m_b
+    value, r, w2, jac, m_k, geo = parts
+    dx, dy, d, fp_d, ux, uy = geo
+    c = np.where(fp_d != 0.0, (2.0 / d - fp_d * d) / (d * d * d), 0.0)  # (f″ − f′/d)/d²
     grad = jac @ r
     hess = (jac * w2) @ jac.T
     # Second derivatives of m: per source, ∇²m = m (∇ln m ∇ln mᵀ + ∇² ln m); weight r.
@@ -272,6 +256,46 @@ def nll_grad_hess(
         hess[a + 1, a + 2] += sy[j]
         hess[a + 2, a + 1] += sy[j]
         hess[a + 2, a + 2] += ss[j]
-    if ln_b is not None:
-        hess[3 * k, 3 * k] += float(r @ m_b)
+    if p > 3 * k:
+        hess[3 * k, 3 * k] += float(r @ jac[3 * k])
     return value, grad, hess
+
+
+def _first_order(
+    data: Data, theta: np.ndarray, n_sources: int, channel: Channel, background_cps: float | None
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, ...]] | None:
+    """L, per window ∂L/∂m and ∂²L/∂m², the Jacobian of m (p, n: rows east_k, north_k, lnS_k,
+    then ln b), the per-source means m_ik and the geometry (dx, dy, d, f′/d, ∂ln m/∂east,
+    ∂ln m/∂north); None where L is infinite."""
+    src, ln_b = split(theta, n_sources)
+    k = n_sources
+    dx, dy, d, free, g = _geometry(data, src, channel)
+    t = data.live_time_s
+    m_k = g * t * np.exp(src[:, 2:3])  # (K, n)
+    b = background_cps if ln_b is None else float(np.exp(ln_b))
+    m_b = t * b
+    value, r, w2 = _terms(data, m_b + m_k.sum(axis=0), data.onoff)  # ∂L/∂m, ∂²L/∂m²
+    if not np.isfinite(value):
+        return None
+    inv_d = 1.0 / d
+    fp_d = np.where(free, (-channel.air_mu_per_m - 2.0 * inv_d) * inv_d, 0.0)  # f′/d
+    ux = -fp_d * dx  # ∂ ln m_ik / ∂ east_k
+    uy = -fp_d * dy
+    jac = np.empty((theta.size, data.counts.size))
+    jac[0 : 3 * k : 3] = m_k * ux
+    jac[1 : 3 * k : 3] = m_k * uy
+    jac[2 : 3 * k : 3] = m_k
+    if ln_b is not None:
+        jac[3 * k] = m_b
+    return value, r, w2, jac, m_k, (dx, dy, d, fp_d, ux, uy)
+
+
+def window_scores(
+    data: Data, theta: np.ndarray, n_sources: int, channel: Channel, background_cps: float | None
+) -> np.ndarray | None:
+    """Each window's score ∂L_i/∂θ (p, n), for a sandwich covariance; None where L is inf."""
+    parts = _first_order(data, theta, n_sources, channel, background_cps)
+    if parts is None:
+        return None
+    _, r, _, jac, _, _ = parts
+    return jac * r
