@@ -43,6 +43,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import msgspec
@@ -597,35 +598,40 @@ class Brain:
         next_tick = time.monotonic()
         while True:
             active = self._elect()
-            mode = self.mission.mode if self.mission is not None else None
-            if mode == "refine" and self.orbit is not None:
-                orbit = self.refine_tick()
-                if orbit is not None and orbit.slots and active:
-                    t_ns = time.time_ns()
-                    command = self.refine_command(orbit, commands.next_seq(), t_ns)
-                    commands.put(command if self.key is None else sign(command, self.key))
-                    states.put(self.refine_state(orbit, states.next_seq(), t_ns))
-                next_tick += period
-                await asyncio.sleep(max(0.0, next_tick - time.monotonic()))
-                continue
-            if self.surveying:
-                status = self.survey_tick()
-                if status is not None and status.slots and active:
-                    t_ns = time.time_ns()
-                    command = self.survey_command(status, commands.next_seq(), t_ns)
-                    commands.put(command if self.key is None else sign(command, self.key))
-                    states.put(self.survey_state(status, states.next_seq(), t_ns))
-                next_tick += period
-                await asyncio.sleep(max(0.0, next_tick - time.monotonic()))
-                continue
-            decision = self.tick()  # a standby ticks too (warm filters), without publishing
-            if decision is not None and active:
+            make = self._this_tick()  # a standby ticks too (warm filters), without publishing
+            if make is not None and active:
                 t_ns = time.time_ns()
-                command = self.command(decision, commands.next_seq(), t_ns)
+                command, state = make(commands.next_seq(), states.next_seq(), t_ns)
                 commands.put(command if self.key is None else sign(command, self.key))
-                states.put(self.state(decision, states.next_seq(), t_ns))
+                states.put(state)
             next_tick += period
             await asyncio.sleep(max(0.0, next_tick - time.monotonic()))
+
+    def _this_tick(self) -> Callable[[int, int, int], tuple[SwarmCommand, SwarmState]] | None:
+        """Step the flight the mission calls for (orbit, survey lanes or the controller) and
+        say how to make this tick's command and state from their seqs and time (None: nothing
+        to send: no member yet, or no slot)."""
+        mode = self.mission.mode if self.mission is not None else None
+        if mode == "refine" and self.orbit is not None:
+            orbit = self.refine_tick()
+            if orbit is None or not orbit.slots:
+                return None
+            return lambda c, s, t: (
+                self.refine_command(orbit, c, t),
+                self.refine_state(orbit, s, t),
+            )
+        if self.surveying:
+            status = self.survey_tick()
+            if status is None or not status.slots:
+                return None
+            return lambda c, s, t: (
+                self.survey_command(status, c, t),
+                self.survey_state(status, s, t),
+            )
+        decision = self.tick()
+        if decision is None:
+            return None
+        return lambda c, s, t: (self.command(decision, c, t), self.state(decision, s, t))
 
     def health(self) -> tuple[HealthStatus, str]:
         if self.mission is None:
