@@ -45,6 +45,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import msgspec
 
@@ -304,16 +305,12 @@ class Brain:
 
     def refine_command(self, orbit: OrbitCommand, seq: int, t_ns: int) -> SwarmCommand:
         """The orbit as a formation command: the agents turn their slots at the spin rate."""
-        assert self.mission is not None
-        return SwarmCommand(
-            t_ns=t_ns,
-            seq=seq,
-            brain_id=self.brain_id,
-            mission_id=self.mission.mission_id,
+        return self._command(
+            seq,
+            t_ns,
             mode="refine",
             center_east_m=orbit.east_m,
             center_north_m=orbit.north_m,
-            altitude_m=self.mission.altitude_m,
             vel_east_mps=0.0,
             vel_north_mps=0.0,
             heading_rad=0.0,
@@ -321,7 +318,6 @@ class Brain:
             spin_phase_rad=math.remainder(orbit.spin_phase_rad, 2.0 * math.pi),
             spin_rate_radps=orbit.spin_rate_radps,
             slots=[WireSlot(s.uas_id, s.index, s.east_m, s.north_m) for s in orbit.slots],
-            valid_for_s=COMMAND_VALID_S,
         )
 
     def refine_state(self, orbit: OrbitCommand, seq: int, t_ns: int) -> SwarmState:
@@ -348,17 +344,13 @@ class Brain:
 
     def survey_command(self, status: SurveyStatus, seq: int, t_ns: int) -> SwarmCommand:
         """Every flying member's carrot as its slot; no velocity, no spin (docs/swarm.md)."""
-        assert self.mission is not None
         n = max(len(status.slots), 1)
-        return SwarmCommand(
-            t_ns=t_ns,
-            seq=seq,
-            brain_id=self.brain_id,
-            mission_id=self.mission.mission_id,
+        return self._command(
+            seq,
+            t_ns,
             mode="survey",
             center_east_m=sum(s.east_m for s in status.slots) / n,
             center_north_m=sum(s.north_m for s in status.slots) / n,
-            altitude_m=self.mission.altitude_m,
             vel_east_mps=0.0,
             vel_north_mps=0.0,
             heading_rad=0.0,
@@ -369,7 +361,6 @@ class Brain:
                 WireSlot(slot.uas_id, index, slot.east_m, slot.north_m)
                 for index, slot in enumerate(status.slots)
             ],
-            valid_for_s=COMMAND_VALID_S,
         )
 
     def survey_state(self, status: SurveyStatus, seq: int, t_ns: int) -> SwarmState:
@@ -418,17 +409,28 @@ class Brain:
         self.last_decision = decision
         return decision
 
-    def command(self, decision: SwarmDecision, seq: int, t_ns: int) -> SwarmCommand:
+    def _command(self, seq: int, t_ns: int, **formation: Any) -> SwarmCommand:
+        """A command of this brain for the current mission: the header here, the formation
+        (mode, centre, velocity, heading, radius, spin, slots) from the caller."""
         assert self.mission is not None
         return SwarmCommand(
             t_ns=t_ns,
             seq=seq,
             brain_id=self.brain_id,
             mission_id=self.mission.mission_id,
+            altitude_m=self.mission.altitude_m,
+            valid_for_s=COMMAND_VALID_S,
+            **formation,
+        )
+
+    def command(self, decision: SwarmDecision, seq: int, t_ns: int) -> SwarmCommand:
+        assert self.mission is not None
+        return self._command(
+            seq,
+            t_ns,
             mode=self.mission.mode,
             center_east_m=decision.center_east_m,
             center_north_m=decision.center_north_m,
-            altitude_m=self.mission.altitude_m,
             vel_east_mps=decision.vel_east_mps,
             vel_north_mps=decision.vel_north_mps,
             heading_rad=decision.heading_rad,
@@ -439,7 +441,6 @@ class Brain:
                 WireSlot(slot.uas_id, index, slot.east_m, slot.north_m)
                 for index, slot in enumerate(decision.slots)
             ],
-            valid_for_s=COMMAND_VALID_S,
         )
 
     def state(self, decision: SwarmDecision, seq: int, t_ns: int) -> SwarmState:
